@@ -1,0 +1,82 @@
+"""Typed, frozen parameter sets built from plain mappings (YAML) with errors that name
+the source, the key and what is allowed."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, TypeVar, get_type_hints
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+def param(default: Any, *, lo: float | None = None, hi: float | None = None,
+          choices: tuple[str, ...] | None = None, unit: str = "") -> Any:
+    """A dataclass field with its allowed range or choices, for :func:`build`."""
+    return dataclasses.field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "unit": unit})
+
+
+def allowed(f: dataclasses.Field) -> str:
+    """Human-readable description of what a field accepts."""
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(m["choices"])
+    lo, hi, unit = m.get("lo"), m.get("hi"), m.get("unit") or ""
+    rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+    return f"a number in {rng}{(' ' + unit) if unit else ''}"
+
+
+def build(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:
+    """Build the frozen dataclass ``cls`` from ``data``, defaults for what is omitted.
+
+    ``where`` names the source (file and key path) in every error.
+    """
+    data = {} if data is None else data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of parameters, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    hints = get_type_hints(cls)
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        raise ConfigError(f"{where}: unknown key '{unknown[0]}'; allowed keys: {', '.join(fields)}")
+    values = {}
+    for name, value in data.items():
+        f = fields[name]
+        values[name] = _check(value, hints[name], f, f"{where}.{name}")
+    return cls(**values)
+
+
+def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
+    m = f.metadata
+    if hint is str or m.get("choices"):
+        if not isinstance(value, str) or (m.get("choices") and value not in m["choices"]):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected true or false")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+    if hint is int:
+        if value != int(value):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected an integer")
+        value = int(value)
+    else:
+        value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+    lo, hi = m.get("lo"), m.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
+    return value
+
+
+def as_dict(obj: Any) -> dict[str, Any]:
+    """Plain-data view of a parameter set (for storage and replay)."""
+    return dataclasses.asdict(obj)

@@ -1,0 +1,65 @@
+"""Objective metrics of one trial (SPEC §7, the paper's §4.5): T_end, TTC_avg, DST_avg."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from .scene import Geometry
+
+KAPPA = 0.05  # [m/s] κ, speed floor of TTC
+T_SAFE = 1.0  # [s] t_safe of DST
+
+
+def ttc(x_veh: float, v_veh: float, y_ped: float, kappa: float = KAPPA) -> float:
+    """TTC(t) = (|x_veh| + |y_ped|) / max(v_veh, κ) [s]."""
+    return (abs(x_veh) + abs(y_ped)) / max(v_veh, kappa)
+
+
+def dst(x_veh: float, v_veh: float, y_ped: float, v_ped: float, t_safe: float = T_SAFE) -> float:
+    """DST(t) = ½ (v_ped² + v_veh²) / (|x_veh| + |y_ped| + v_veh·t_safe) [m/s²]."""
+    den = abs(x_veh) + abs(y_ped) + v_veh * t_safe
+    return 0.5 * (v_ped * v_ped + v_veh * v_veh) / den if den > 0 else math.inf
+
+
+def t_end(t: np.ndarray, x_veh: np.ndarray, y_ped: np.ndarray, g: Geometry) -> float:
+    """First time the vehicle's rear or the pedestrian has left the collision zone [s].
+
+    Interpolated linearly between ticks, so that the value does not depend on the
+    tick rate; NaN if neither agent leaves it."""
+    best = math.nan
+    for s, limit in ((x_veh, g.vehicle_clear), (y_ped, -g.kerb)):
+        hit = np.flatnonzero(s < limit)
+        if hit.size == 0:
+            continue
+        k = int(hit[0])
+        tk = float(t[k])
+        if k > 0 and s[k - 1] != s[k]:
+            frac = (s[k - 1] - limit) / (s[k - 1] - s[k])
+            tk = float(t[k - 1] + frac * (t[k] - t[k - 1]))
+        best = tk if math.isnan(best) else min(best, tk)
+    return best
+
+
+def trial_metrics(t: Sequence[float], x_veh: Sequence[float], v_veh: Sequence[float], y_ped: Sequence[float],
+                  v_ped: Sequence[float], g: Geometry | None = None,
+                  kappa: float = KAPPA, t_safe: float = T_SAFE) -> dict[str, float]:
+    """T_end, TTC_avg and DST_avg of one trial's ticks (NaN where undefined).
+
+    TTC_avg and DST_avg are the means of the per-tick values over t0 ≤ t ≤ T_end."""
+    g = g or Geometry()
+    t, x, v, y, vp = (np.asarray(a, dtype=float) for a in (t, x_veh, v_veh, y_ped, v_ped))
+    if not (t.size == x.size == v.size == y.size == vp.size):
+        raise ValueError("metrics: all columns must have the same length")
+    if t.size == 0:
+        return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
+    te = t_end(t, x, y, g)
+    if math.isnan(te):
+        return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
+    sel = (t >= t[0]) & (t <= te + 1e-12)
+    d = np.abs(x[sel]) + np.abs(y[sel])
+    ttc_avg = float(np.mean(d / np.maximum(v[sel], kappa)))
+    dst_avg = float(np.mean(0.5 * (vp[sel] ** 2 + v[sel] ** 2) / (d + v[sel] * t_safe)))
+    return {"T_end": te - float(t[0]), "TTC_avg": ttc_avg, "DST_avg": dst_avg}

@@ -1,0 +1,116 @@
+"""Scene geometry: the lane, the zones, the collision zone and the tracker calibration.
+
+All positions are *distances to the conflict point* (SPEC §2): ``x_veh`` is how far
+the vehicle's front still has to drive to the crossing, ``y_ped`` how far the
+pedestrian still has to walk to the lane centre; both are positive while
+approaching and negative once past.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+
+class Zone(IntEnum):
+    """Where the pedestrian is, by ``y_ped`` (the paper's bird's-eye figure)."""
+
+    SAFE = 0  # y_ped > kerb + near-zone width
+    NEAR = 1  # at the kerb
+    CROSSING = 2  # on the road: the crossing zone CZ
+    PASSED = 3  # reached the far side
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
+
+    lane_width: float = 3.5  # [m]
+    crosswalk_width: float = 3.0  # [m] along x
+    vehicle_length: float = 4.5  # [m]
+    stop_line_gap: float = 2.0  # [m] from the stop line to the crosswalk's near edge
+    near_zone_width: float = 1.25  # [m]
+    ped_start: float = 4.25  # [m] y_ped of the start mark (safe zone)
+    veh_start: float = 80.0  # [m] x_veh at trial start
+    v_start: float = 8.33  # [m/s] vehicle speed at trial start
+
+    @property
+    def kerb(self) -> float:
+        """|y_ped| of the road edge [m]."""
+        return self.lane_width / 2
+
+    @property
+    def near_limit(self) -> float:
+        """y_ped beyond which the pedestrian is in the safe zone [m]."""
+        return self.kerb + self.near_zone_width
+
+    @property
+    def crosswalk_edge(self) -> float:
+        """x_veh of the crosswalk's near edge [m]."""
+        return self.crosswalk_width / 2
+
+    @property
+    def stop_line(self) -> float:
+        """x_veh at which a yielding vehicle's front comes to rest [m]."""
+        return self.crosswalk_edge + self.stop_line_gap
+
+    @property
+    def vehicle_clear(self) -> float:
+        """x_veh below which the vehicle's rear has left the collision zone [m]."""
+        return -(self.crosswalk_edge + self.vehicle_length)
+
+
+def zone(y_ped: float, g: Geometry) -> Zone:
+    """The pedestrian's zone for a distance ``y_ped`` to the lane centre."""
+    if y_ped > g.near_limit:
+        return Zone.SAFE
+    if y_ped > g.kerb:
+        return Zone.NEAR
+    if y_ped >= -g.kerb:
+        return Zone.CROSSING
+    return Zone.PASSED
+
+
+def pedestrian_in_collision_zone(y_ped: float, g: Geometry) -> bool:
+    """The pedestrian is on the lane (the crosswalk spans the lane's width)."""
+    return -g.kerb <= y_ped <= g.kerb
+
+
+def vehicle_in_collision_zone(x_veh: float, g: Geometry) -> bool:
+    """Any part of the vehicle overlaps the crosswalk (front at x_veh, rear behind it)."""
+    return g.vehicle_clear <= x_veh <= g.crosswalk_edge
+
+
+def pedestrian_passed(y_ped: float, g: Geometry) -> bool:
+    """The pedestrian has left the collision zone on the far side."""
+    return y_ped < -g.kerb
+
+
+def vehicle_passed(x_veh: float, g: Geometry) -> bool:
+    """The vehicle's rear has left the collision zone."""
+    return x_veh < g.vehicle_clear
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Rigid 2-D transform from room (tracker) coordinates to the scene.
+
+    ``scene = R(yaw) · room + offset``; the scene's x runs along the road (conflict
+    point at 0) and its y is ``y_ped``, positive on the pedestrian's start side.
+    """
+
+    yaw: float = 0.0  # [rad]
+    offset_x: float = 0.0  # [m]
+    offset_y: float = 0.0  # [m]
+
+    def to_scene(self, room_x: float, room_y: float) -> tuple[float, float]:
+        """Scene (x along the road, y_ped) of a room position."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return (c * room_x - s * room_y + self.offset_x, s * room_x + c * room_y + self.offset_y)
+
+    def to_room(self, scene_x: float, scene_y: float) -> tuple[float, float]:
+        """Inverse of :meth:`to_scene` (simulated participants publish room positions)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = scene_x - self.offset_x, scene_y - self.offset_y
+        return (c * dx + s * dy, -s * dx + c * dy)

@@ -1,0 +1,40 @@
+"""The automated vehicle's longitudinal model: a first-order acceleration lag, a jerk
+limit, and no reversing. It stands in for SILAB's vehicle dynamics."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical limits of the simulated vehicle (not the planner's comfort bounds)."""
+
+    accel_lag: float = 0.1  # [s] time constant from commanded to actual acceleration
+    jerk_max: float = 20.0  # [m/s³] actuator rate limit
+    a_min: float = -8.0  # [m/s²] full braking
+    a_max: float = 3.0  # [m/s²]
+    v_max: float = 20.0  # [m/s]
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    x: float  # [m] x_veh, distance of the front to the conflict point
+    v: float  # [m/s] v_veh >= 0
+    a: float  # [m/s²] actual acceleration
+
+
+def step_vehicle(s: VehicleState, command: float, dt: float, p: VehicleParams) -> VehicleState:
+    """Advance the vehicle by ``dt`` under a commanded acceleration."""
+    command = min(max(command, p.a_min), p.a_max)
+    target = s.a + (command - s.a) * (1.0 - math.exp(-dt / p.accel_lag)) if p.accel_lag > 0 else command
+    da = p.jerk_max * dt
+    a = min(max(target, s.a - da), s.a + da)
+    v = s.v + a * dt
+    if v <= 0.0:  # comes to rest inside this step; a vehicle does not reverse
+        t_stop = s.v / -a if a < 0 else 0.0
+        return VehicleState(x=s.x - 0.5 * s.v * t_stop, v=0.0, a=0.0 if command <= 0 else a)
+    if v > p.v_max:
+        v = p.v_max
+    return VehicleState(x=s.x - 0.5 * (s.v + v) * dt, v=v, a=a)
