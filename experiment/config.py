@@ -31,23 +31,33 @@ def allowed(f: dataclasses.Field) -> str:
     return f"a number in {rng}{(' ' + unit) if unit else ''}"
 
 
-def build(cls: type[T], data: Mapping[str, Any] | None, where: str) -> T:
+def build(cls: type[T], data: Mapping[str, Any] | None, where: str,
+          lines: Mapping[str, int] | None = None, source: str = "") -> T:
     """Build the frozen dataclass ``cls`` from ``data``, defaults for what is omitted.
 
-    ``where`` names the source (file and key path) in every error.
+    ``where`` is the key path of ``data``; with ``source`` (a file) and ``lines`` (line
+    numbers by key path, from :func:`experiment.protocol.load_yaml`) every error
+    starts with ``file:line:``.
     """
+    def key_of(k: str) -> str:
+        return f"{where}.{k}" if where else k
+
+    def at(key: str) -> str:
+        line = (lines or {}).get(key) or (lines or {}).get(where)
+        return f"{source}:{line}: {key}" if source and line else (f"{source}: {key}" if source else key)
+
     data = {} if data is None else data
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: expected a mapping of parameters, got {type(data).__name__}")
+        raise ConfigError(f"{at(where)}: expected a mapping of parameters, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     hints = get_type_hints(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
-        raise ConfigError(f"{where}: unknown key '{unknown[0]}'; allowed keys: {', '.join(fields)}")
+        raise ConfigError(f"{at(key_of(unknown[0]))}: unknown key '{unknown[0]}'; "
+                          f"allowed keys: {', '.join(fields)}")
     values = {}
     for name, value in data.items():
-        f = fields[name]
-        values[name] = _check(value, hints[name], f, f"{where}.{name}")
+        values[name] = _check(value, hints[name], fields[name], at(key_of(name)))
     return cls(**values)
 
 

@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+from .config import param
+
 
 class Zone(IntEnum):
     """Where the pedestrian is, by ``y_ped`` (the paper's bird's-eye figure)."""
@@ -26,14 +28,14 @@ class Zone(IntEnum):
 class Geometry:
     """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
 
-    lane_width: float = 3.5  # [m]
-    crosswalk_width: float = 3.0  # [m] along x
-    vehicle_length: float = 4.5  # [m]
-    stop_line_gap: float = 2.0  # [m] from the stop line to the crosswalk's near edge
-    near_zone_width: float = 1.25  # [m]
-    ped_start: float = 4.25  # [m] y_ped of the start mark (safe zone)
-    veh_start: float = 80.0  # [m] x_veh at trial start
-    v_start: float = 8.33  # [m/s] vehicle speed at trial start
+    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m")
+    crosswalk_width: float = param(3.0, lo=0.5, hi=10.0, unit="m")  # along x
+    vehicle_length: float = param(4.5, lo=1.0, hi=20.0, unit="m")
+    stop_line_gap: float = param(2.0, lo=0.0, hi=20.0, unit="m")  # stop line to the crosswalk's near edge
+    near_zone_width: float = param(1.25, lo=0.1, hi=10.0, unit="m")
+    ped_start: float = param(4.25, lo=0.0, hi=20.0, unit="m")  # y_ped of the start mark (safe zone)
+    veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m")  # x_veh at trial start
+    v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")  # vehicle speed at trial start
 
     @property
     def kerb(self) -> float:
@@ -100,9 +102,9 @@ class Calibration:
     point at 0) and its y is ``y_ped``, positive on the pedestrian's start side.
     """
 
-    yaw: float = 0.0  # [rad]
-    offset_x: float = 0.0  # [m]
-    offset_y: float = 0.0  # [m]
+    yaw: float = param(0.0, lo=-7.0, hi=7.0, unit="rad")
+    offset_x: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
+    offset_y: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
 
     def to_scene(self, room_x: float, room_y: float) -> tuple[float, float]:
         """Scene (x along the road, y_ped) of a room position."""

@@ -16,11 +16,12 @@ PARAMS = {"iampdm": IampdmParams, "rbdm": RbdmParams, "nia": NiaParams}
 NAMES = tuple(PARAMS)
 
 
-def parameters(name: str, values: Mapping[str, Any] | None = None, where: str = "parameters"):
+def parameters(name: str, values: Mapping[str, Any] | None = None, where: str = "",
+               lines: Mapping[str, int] | None = None, source: str = ""):
     """The validated parameter set of algorithm ``name`` (defaults for what is omitted)."""
     if name not in PARAMS:
-        raise ConfigError(f"{where}: unknown algorithm '{name}'; allowed: {', '.join(NAMES)}")
-    return build(PARAMS[name], values, f"{where}.{name}")
+        raise ConfigError(f"{source or where or 'algorithm'}: unknown algorithm '{name}'; allowed: {', '.join(NAMES)}")
+    return build(PARAMS[name], values, where, lines, source)
 
 
 def make(name: str, params: Any = None, geometry: Geometry | None = None) -> Algorithm:

@@ -1,0 +1,52 @@
+# Parameter sets of the three algorithms, at the defaults of SPEC §4–6.
+# Copy this file, change what you tune, and pass it with --params FILE;
+# keys left out keep their defaults. tests/test_protocol_files.py keeps it in step with the code.
+
+iampdm:
+  w_safe: 100.0
+  w_com: 1.0
+  w_ref_ped: 1.0
+  w_ref_veh: 1.0
+  d_min: 5.0  # [m]
+  k_d: 1.0  # [1/s]
+  v_max: 13.9  # [m/s]
+  a_min: -4.0  # [m/s²]
+  a_max: 2.0  # [m/s²]
+  v_ref_veh: 8.33  # [m/s]
+  v_ped_ref: 1.4  # [m/s]
+  c: 1.0  # [s]
+  horizon: 30
+  dt: 0.1  # [s]
+  safe_eps: 0.1  # [m²]
+  slack_weight: 1000.0
+  intention_tolerance: 0.05
+  speed_gain: 0.5  # [1/s]
+  solver: fatrop  # one of fatrop, ipopt
+  max_iter: 25
+  restart_max_iter: 15
+  tol: 0.0001
+  compiled: true
+  fallback_plan_steps: 10
+  fallback_decel: -2.5  # [m/s²]
+  fallback_jerk: 1.5  # [m/s³]
+
+rbdm:
+  tau_rb: 4.0  # [s]
+  i_th: 0.5
+  v_slow: 3.0  # [m/s]
+  k_d: 1.0  # [1/s]
+  intention_tolerance: 0.05
+  v_ref_veh: 8.33  # [m/s]
+  a_min: -4.0  # [m/s²]
+  a_max: 2.0  # [m/s²]
+  speed_gain: 0.5  # [1/s]
+
+nia:
+  tau_nia: 6.0  # [s]
+  t_nia: 6.0  # [s]
+  a_restart: 0.8  # [m/s²]
+  v_ref_veh: 8.33  # [m/s]
+  a_min: -4.0  # [m/s²]
+  a_max: 2.0  # [m/s²]
+  speed_gain: 0.5  # [1/s]
+  stopped_speed: 0.05  # [m/s]
