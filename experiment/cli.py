@@ -12,21 +12,11 @@ from pathlib import Path
 import yaml
 
 from .config import ConfigError
-
-
-def _json_safe(obj):
-    """NaN and inf are not JSON: they become null."""
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
+from .messages import json_safe
 
 
 def print_json(obj) -> None:
-    print(json.dumps(_json_safe(obj), indent=2))
+    print(json.dumps(json_safe(obj), indent=2))
 
 
 def cmd_demo(args) -> int:
@@ -50,7 +40,7 @@ def cmd_metrics(args) -> int:
     df = read_ticks(Path(args.file))
     m = trial_metrics(df["t"], df["x_veh"], df["v_veh"], df["y_ped"], df["v_ped"], geometry)
     if args.json:
-        print(json.dumps(_json_safe(m)))
+        print(json.dumps(json_safe(m)))
     else:
         for k in ("T_end", "TTC_avg", "DST_avg"):
             v = m[k]
@@ -114,9 +104,86 @@ def cmd_analyze_trials(args) -> int:
     return 0
 
 
+def _endpoints(args, hub: bool):
+    from . import bus
+
+    mode = args.mode or ("peer" if hub else "client")
+    if hub:
+        return bus.Endpoints.hub(args.listen or (), args.connect or (), mode)
+    return bus.Endpoints.node(args.connect or (), args.listen or (), mode)
+
+
+def _add_bus_flags(p, hub: bool) -> None:
+    p.add_argument("--rig", default="lab", help="rig name in the keys hil/<rig>/... (default lab)")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on" + (" (default tcp/127.0.0.1:7447)" if hub else ""))
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to" + ("" if hub else " (default tcp/127.0.0.1:7447)"))
+    p.add_argument("--mode", choices=("peer", "client", "router"),
+                   help=f"Zenoh mode (default {'peer' if hub else 'client'})")
+
+
+def cmd_loop(args) -> int:
+    from .algorithms import NAMES
+    from .nodes import LoopConfig, run_loop_node
+    from .runtime import Watchdog
+
+    cfg = LoopConfig(rig=args.rig, tracker_device=args.tracker_device, joystick_device=args.joystick_device,
+                     watchdog=Watchdog(args.tracker_timeout, args.joystick_timeout))
+    run_loop_node(cfg, _endpoints(args, hub=True), preload=() if args.no_preload else NAMES)
+    return 0
+
+
+def cmd_sim_participant(args) -> int:
+    from .nodes import run_sim_participant
+
+    counts = run_sim_participant(args.scenario, args.seed, args.rig, _endpoints(args, hub=False), args.device,
+                                 duration=args.duration, stop_tracker_after=args.stop_tracker_after)
+    print(json.dumps(counts), file=sys.stderr)
+    return 0
+
+
+def cmd_trial(args) -> int:
+    from . import bus
+    from .benchbus import ask
+
+    req: dict = {"command": args.action}
+    if args.action == "start":
+        values = {}
+        for item in args.param or []:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise ConfigError(f"--param {item!r}: expected KEY=VALUE")
+            values[key.strip()] = yaml.safe_load(value)
+        req.update(algorithm=args.algorithm, scenario=args.scenario or "", color=args.color or "",
+                   trial_id=args.trial_id or "", parameters=values)
+    with bus.session(_endpoints(args, hub=False), say=lambda m: print(m, file=sys.stderr)) as s:
+        reply = ask(s, bus.Keys(args.rig), req, timeout=args.timeout)
+    print(json.dumps(reply, indent=2))
+    return 0 if reply.get("ok") else 1
+
+
+def cmd_bench_bus(args) -> int:
+    from .benchbus import bench_bus
+
+    r = bench_bus(args.seconds)
+    if args.json:
+        print(json.dumps({k: r[k] for k in ("latency_ms", "samples", "lost", "period_jitter_ms",
+                                             "deadline_misses")}))
+    else:
+        lat, jit = r["latency_ms"], r["period_jitter_ms"]
+        print(f"tracker samples   {r['samples']} sent at 90 Hz, {r['lost']} lost")
+        print(f"latency ms        median {lat['median']:.3f}   p99 {lat['p99']:.3f}   max {lat['max']:.3f}"
+              "   (publish -> arrival in the loop process)")
+        print(f"period jitter ms  median {jit['median']:.3f}   p99 {jit['p99']:.3f}   max {jit['max']:.3f}"
+              f"   over {r['loop_ticks']} loop ticks")
+        print(f"deadline misses   {r['deadline_misses']}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     from .algorithms import NAMES
-    from .simulate import SCENARIOS
+    from .simulate import BEHAVIOURS, SCENARIOS
 
     p = argparse.ArgumentParser(prog="experiment", description=(
         "Runtime for human-in-the-loop pedestrian–automated-vehicle crossing experiments."))
@@ -148,6 +215,40 @@ def parser() -> argparse.ArgumentParser:
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=cmd_bench_loop)
 
+    lp = sub.add_parser("loop", help="the real-time decision loop node (the rig's Zenoh hub)")
+    _add_bus_flags(lp, hub=True)
+    lp.add_argument("--tracker-device", help="take the tracker only from this device (default: the first heard)")
+    lp.add_argument("--joystick-device", help="take the joystick only from this device")
+    lp.add_argument("--tracker-timeout", type=float, default=0.1, help="watchdog: tracker silence [s] (0.1)")
+    lp.add_argument("--joystick-timeout", type=float, default=0.5, help="watchdog: joystick silence [s] (0.5)")
+    lp.add_argument("--no-preload", action="store_true", help="build the solvers at the first trial, not now")
+    lp.set_defaults(func=cmd_loop)
+
+    sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
+    sp.add_argument("--scenario", choices=BEHAVIOURS, required=True)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
+    sp.add_argument("--duration", type=float, help="stop after this many seconds (default: until interrupted)")
+    sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
+    _add_bus_flags(sp, hub=False)
+    sp.set_defaults(func=cmd_sim_participant)
+
+    tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial")
+    tr.add_argument("action", choices=("start", "stop", "status"))
+    tr.add_argument("--algorithm", choices=NAMES, default="nia")
+    tr.add_argument("--scenario", choices=SCENARIOS)
+    tr.add_argument("--color", choices=("red", "green", "blue"))
+    tr.add_argument("--trial-id")
+    tr.add_argument("--param", action="append", metavar="KEY=VALUE")
+    tr.add_argument("--timeout", type=float, default=10.0)
+    _add_bus_flags(tr, hub=False)
+    tr.set_defaults(func=cmd_trial)
+
+    bb = bsub.add_parser("bus", help="90 Hz tracker stream into a loop node in another process, over Zenoh")
+    bb.add_argument("--seconds", type=float, default=60.0)
+    bb.add_argument("--json", action="store_true")
+    bb.set_defaults(func=cmd_bench_bus)
+
     a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11)")
     asub = a.add_subparsers(dest="analysis", required=True)
     ar = asub.add_parser("ratings", help="ratings per algorithm: CSV with participant, algorithm, score")
@@ -167,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, ValueError, FileNotFoundError) as e:
+    except (ConfigError, ValueError, FileNotFoundError, ConnectionError) as e:
         print(f"experiment: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

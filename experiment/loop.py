@@ -35,10 +35,16 @@ class JoystickSample(NamedTuple):
 
 
 class Inputs(NamedTuple):
-    """The latest valid sample of each input at a tick (None: none yet)."""
+    """The latest valid sample of each input at a tick (None: none yet).
+
+    ``stale`` names the inputs the runtime's watchdog found silent for too long
+    ("", "tracker", "joystick" or "tracker+joystick"): the step then drives the
+    minimal-risk manoeuvre instead of the algorithm. It is an input, not a clock
+    reading, so that a replay reproduces it."""
 
     tracker: TrackerSample | None
     joystick: JoystickSample | None
+    stale: str = ""
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,9 @@ class Trial:
     end_delay: float = 2.0  # [s] after T_end
     x_end: float = -30.0  # [m] the vehicle is far past
     timeout: float = 90.0  # [s]
+    mrm_decel: float = -2.5  # [m/s²] minimal-risk manoeuvre on a stale input
+    mrm_jerk: float = 1.5  # [m/s³]
+    on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
 
     @property
     def decision_ticks(self) -> int:
@@ -73,6 +82,8 @@ class World:
     decision: Decision  # the decision in force (held between the algorithm's decisions)
     t_end: float = math.nan  # [s] first time an agent left the collision zone
     end: str = ""  # why the trial ended, "" while it runs
+    flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
+    minimal_risk: bool = False  # the watchdog's braking is in force
 
     def time(self, rate: float) -> float:
         return self.tick / rate
@@ -100,6 +111,10 @@ class TickRecord(NamedTuple):
     decided: bool  # the algorithm ran this tick
     tracker_t: float  # source time of the tracker sample in use
     joystick_t: float
+    tracker_x: float  # [m] raw room position of that sample (inputs as consumed, for replay)
+    tracker_y: float
+    joystick: float  # raw joystick value as consumed
+    stale: str  # the watchdog's verdict at this tick
 
 
 def initial_world(trial: Trial) -> World:
@@ -121,7 +136,16 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     z = zone(y, g)
     decided = world.tick % trial.decision_ticks == 0
     memory, decision = world.memory, world.decision
-    if decided:
+    flags, minimal_risk = world.flags, world.minimal_risk
+    if inputs.stale:
+        flags = flags if f"watchdog:{inputs.stale}" in flags else flags + (f"watchdog:{inputs.stale}",)
+        minimal_risk = True
+    elif minimal_risk and trial.on_recovery == "resume":
+        minimal_risk = False
+    if minimal_risk:
+        decision = _minimal_risk(world.decision.accel, veh.v, trial, inputs.stale or "hold")
+        decided = False
+    elif decided:
         still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
         obs = Observation(t=t, x_veh=veh.x, v_veh=veh.v, a_veh=veh.a, y_ped=y, v_ped=v_ped, zone=z,
                           intention=intention, still_since=still, ttc=ttc_metric(veh.x, veh.v, y),
@@ -134,7 +158,9 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     if math.isnan(t_end) and (vehicle_passed(veh.x, g) or pedestrian_passed(y, g)):
         t_end = t
     end = ""
-    if not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
+    if inputs.stale and trial.on_recovery == "abort":
+        end = "aborted:watchdog"
+    elif not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
         end = "complete"
     elif veh_next.x < trial.x_end:
         end = "vehicle_far"
@@ -145,10 +171,22 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         intention, decision.intention_star, decision.status, decision.solve_ms if decided else 0.0,
         decision.iterations if decided else 0, decision.fallback, decided,
         ped.t if ped is not None else math.nan,
-        inputs.joystick.t if inputs.joystick is not None else math.nan)
+        inputs.joystick.t if inputs.joystick is not None else math.nan,
+        inputs.tracker.x if inputs.tracker is not None else math.nan,
+        inputs.tracker.y if inputs.tracker is not None else math.nan,
+        inputs.joystick.value if inputs.joystick is not None else math.nan, inputs.stale)
     world = replace(world, tick=world.tick + 1, vehicle=veh_next, pedestrian=ped, intention=intention,
-                    memory=memory, decision=decision, t_end=t_end, end=end)
+                    memory=memory, decision=decision, t_end=t_end, end=end, flags=flags,
+                    minimal_risk=minimal_risk)
     return world, command, record
+
+
+def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: str) -> Decision:
+    """Jerk-limited braking to ``mrm_decel`` and holding at rest (Autoware's emergency stop)."""
+    if v_veh <= 0.0:
+        return Decision(0.0, f"watchdog:{why}", fallback=True)
+    a = max(min(previous, 0.0) - trial.mrm_jerk / trial.rate, trial.mrm_decel)
+    return Decision(a, f"watchdog:{why}", fallback=True)
 
 
 def _estimate(e: PedestrianEstimate | None, s: TrackerSample | None, now: float, trial: Trial):

@@ -1,0 +1,336 @@
+"""The processes of a lab, over Zenoh: the loop node (the hub) and simulated participants.
+
+The loop node takes tracker and joystick samples, runs trials started over its
+queryable, publishes the vehicle every tick, tick batches and events for the
+store, and its health once per second. Nothing that can block (publishing ticks,
+events, health) runs on the loop's thread.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import bus
+from .algorithms import NAMES, make, parameters
+from .config import ConfigError, build
+from .loop import TickRecord, Trial, initial_world, step
+from .messages import (COLORS, JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
+                       decode_vehicle, encode_joystick, encode_json, encode_tracker, encode_vehicle)
+from .metrics import trial_metrics
+from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots
+from .scene import Calibration, Geometry
+
+TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
+RECOVERY = ("resume", "hold", "abort")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    rig: str = "lab"
+    tracker_device: str | None = None
+    joystick_device: str | None = None
+    watchdog: Watchdog = Watchdog()
+    rate: float = 90.0
+
+
+def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
+    """The trial described by a start request (validated; errors name the key)."""
+    name = req.get("algorithm")
+    if name not in NAMES:
+        raise ConfigError(f"start.algorithm: {name!r} is not allowed; allowed: {', '.join(NAMES)}")
+    color = req.get("color", "")
+    if color not in COLORS:
+        raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
+    geometry = build(Geometry, req.get("geometry"), "start.geometry")
+    calibration = build(Calibration, req.get("calibration"), "start.calibration")
+    algorithm = make(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
+    opts = dict(req.get("trial") or {})
+    recovery = opts.pop("on_recovery", "resume")
+    if recovery not in RECOVERY:
+        raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
+    allowed = {"timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
+    for k, v in opts.items():
+        if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
+    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **{k: float(v) for k, v in opts.items()})
+    info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
+    return trial, info
+
+
+class LoopNode:
+    """One rig's decision loop over an open Zenoh session."""
+
+    def __init__(self, cfg: LoopConfig, session, clock=None):
+        self.cfg, self.s = cfg, session
+        self.clock = clock or MonotonicClock()
+        self.keys = bus.Keys(cfg.rig)
+        self.tracker, self.joystick = new_slots(cfg.tracker_device, cfg.joystick_device)
+        self._arrivals: deque = deque(maxlen=65536)  # (kind, device, payload, arrival time)
+        k = self.keys
+        self._subs = [session.declare_subscriber(k.tracker(cfg.tracker_device or "*"), self._on("tracker")),
+                      session.declare_subscriber(k.joystick(cfg.joystick_device or "*"), self._on("joystick"))]
+        self._control = session.declare_queryable(k.trial_control, bus.fifo(64))
+        self._vehicle = session.declare_publisher(k.vehicle, congestion_control=bus.CongestionControl.DROP,
+                                                  express=True)
+        self.outbox = Outbox(lambda key, payload: session.put(key, payload,
+                                                               congestion_control=bus.CongestionControl.BLOCK))
+        self.runner = Runner(cfg.rate, self.clock)
+        self.world = self.trial = None
+        self.info: dict = {}
+        self.records: list[TickRecord] = []
+        self.batch: list[TickRecord] = []
+        self.stale = ""
+        self.seq = 0
+        self.trials_run = 0
+        self.latency_ms: deque = deque(maxlen=200_000)  # tracker publish → arrival, same-machine clocks
+        self.trial_misses = 0
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on(self, kind: str):
+        arrivals, clock = self._arrivals, self.clock
+
+        def callback(sample) -> None:  # zenoh's thread: stamp and enqueue, nothing else
+            arrivals.append((kind, str(sample.key_expr), sample.payload.to_bytes(), clock.now()))
+        return callback
+
+    def _drain(self) -> None:
+        arrivals = self._arrivals
+        while arrivals:
+            kind, key, payload, rx = arrivals.popleft()
+            device = key.rsplit("/", 1)[-1]
+            slot = self.tracker if kind == "tracker" else self.joystick
+            if slot.offer(device, payload, rx) and kind == "tracker":
+                self.latency_ms.append((rx - slot.latest.t_src) * 1e3)
+
+    # -- control ------------------------------------------------------------------------
+    def _serve(self) -> None:
+        for _ in range(4):
+            q = self._control.try_recv()
+            if q is None:
+                return
+            try:
+                req = decode_json(q.payload.to_bytes()) if q.payload is not None else {}
+                if req.get("command") == "stats":  # percentiles of long series: off the loop's thread
+                    if req.get("reset"):
+                        self.runner.timing.reset_samples()
+                        self.latency_ms.clear()
+                    self.outbox.call(lambda q=q: self._reply(q, {"ok": True, **self.stats()}))
+                    continue
+                reply = self._handle(req)
+            except Exception as e:  # a bad request must never stop the loop
+                reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
+            self._reply(q, reply)
+
+    def _reply(self, q, reply: dict) -> None:
+        try:
+            q.reply(self.keys.trial_control, encode_json(reply))
+        finally:
+            q.drop()
+
+    def _handle(self, req: dict) -> dict:
+        cmd = req.get("command")
+        if cmd == "start":
+            if self.world is not None:
+                return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
+            trial, info = trial_from_request(req)
+            self._start(trial, info)
+            return {"ok": True, "trial_id": info["trial_id"]}
+        if cmd == "stop":
+            if self.world is None:
+                return {"ok": False, "error": "no trial is running"}
+            tid = self.info.get("trial_id")
+            self._finish(f"aborted:{req.get('reason', 'stop')}")
+            return {"ok": True, "trial_id": tid}
+        if cmd == "status":
+            return {"ok": True, **self.health()}
+        return {"ok": False, "error": f"unknown command {cmd!r}; allowed: start, stop, status, stats"}
+
+    def _start(self, trial: Trial, info: dict) -> None:
+        self.trial, self.info = trial, info
+        self.world = initial_world(trial)
+        self.records, self.batch, self.stale = [], [], ""
+        self.trial_misses = self.runner.timing.deadline_misses
+        self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
+
+    def _finish(self, end: str) -> None:
+        recs = self.records
+        if self.batch:
+            self._publish_batch()
+        if recs:
+            cols = {f: np.array([getattr(r, f) for r in recs], dtype=float)
+                    for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+            metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"],
+                                    self.trial.geometry)
+        else:
+            metrics = {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
+        flags = list(self.world.flags)
+        if end == "timeout":
+            flags.append("timeout")
+        self._event("trial_ended", end=end, ticks=len(recs), metrics=metrics, flags=flags,
+                    deadline_misses=self.runner.timing.deadline_misses - self.trial_misses)
+        self.trials_run += 1
+        self.world = self.trial = None
+
+    def _event(self, event: str, **fields) -> None:
+        t = self.world.tick / self.trial.rate if self.world is not None else math.nan
+        self.outbox.put(self.keys.trial_events, encode_json(
+            {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}))
+
+    def _publish_batch(self) -> None:
+        self.outbox.put(self.keys.trial_ticks, encode_json(
+            {"trial_id": self.info.get("trial_id"), "fields": list(TickRecord._fields),
+             "rows": [list(r) for r in self.batch]}))
+        self.batch = []
+
+    # -- the tick -----------------------------------------------------------------------
+    def tick(self, k: int, now: float) -> None:
+        self._drain()
+        self._serve()
+        state, rec = "idle", None
+        if self.world is not None:
+            stale = self.cfg.watchdog.stale(self.tracker, self.joystick, now)
+            if stale != self.stale:
+                self._event("watchdog" if stale else "watchdog_recovered", input=stale or self.stale)
+                self.stale = stale
+            self.world, _, rec = step(self.world, inputs_of(self.tracker, self.joystick, stale), self.trial)
+            self.records.append(rec)
+            self.batch.append(rec)
+            if len(self.batch) >= TICK_BATCH:
+                self._publish_batch()
+            state = "minimal_risk" if self.world.minimal_risk else "running"
+        self._publish_vehicle(state, rec, now)
+        if self.world is not None and self.world.end:
+            self._finish(self.world.end)
+        if k % int(self.cfg.rate) == 0:
+            self.outbox.put(self.keys.health("loop"), encode_json(self.health()))
+
+    def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
+        self.seq += 1
+        w = self.world
+        if rec is None or w is None:
+            m = VehicleMessage(self.seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0,
+                               math.nan)
+        else:
+            v = w.vehicle  # the state after this tick's step: what the world looks like now
+            m = VehicleMessage(self.seq, now, w.tick, state, self.info.get("color", ""), w.tick / self.trial.rate,
+                               v.x, v.v, v.a, rec.y_ped, rec.v_ped, rec.x_ped, rec.intention, w.t_end)
+        self._vehicle.put(encode_vehicle(m))
+
+    # -- reporting ----------------------------------------------------------------------
+    def health(self) -> dict:
+        tm = self.runner.timing
+        return {"node": "loop", "ticks": tm.ticks, "deadline_misses": tm.deadline_misses,
+                "rejected": {"tracker": sum(self.tracker.rejected.values()),
+                             "joystick": sum(self.joystick.rejected.values())},
+                "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
+                "watchdog": self.stale or "ok", "trial": self.info.get("trial_id") if self.world else None,
+                "trials_run": self.trials_run, "outbox_dropped": self.outbox.dropped}
+
+    def stats(self) -> dict:
+        tm = self.runner.timing
+
+        def summary(values) -> dict:
+            a = np.asarray(values, dtype=float)
+            if a.size == 0:
+                return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+            return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+                    "n": int(a.size)}
+        starts = np.asarray(list(tm.starts))
+        periods = np.diff(starts) * 1e3 if starts.size > 1 else np.array([])
+        return {**self.health(), "latency_ms": summary(list(self.latency_ms)),
+                "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
+                "compute_ms": summary(list(tm.compute_ms)), "lateness_ms": summary(list(tm.lateness_ms)),
+                "tracker_last_seq": self.tracker.last_seq}
+
+    def run(self, max_ticks: int | None = None) -> None:
+        try:
+            self.runner.run(self.tick, max_ticks)
+        finally:
+            if self.world is not None:
+                self._finish("aborted:shutdown")
+            self.outbox.close()
+            for sub in self._subs:
+                sub.undeclare()
+
+
+def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES) -> None:
+    """``experiment loop``: until interrupted."""
+    say = say or (lambda m: print(m, file=sys.stderr, flush=True))
+    for name in preload:  # build solvers now, so that a trial starts without delay
+        make(name)
+    with bus.session(endpoints, say=say) as s:
+        node = LoopNode(cfg, s)
+        say(f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz, listening on {', '.join(endpoints.listen) or '-'}"
+            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}")
+        try:
+            node.run()
+        except KeyboardInterrupt:
+            node.runner.stop.set()
+
+
+# -- simulated participants ----------------------------------------------------------------
+
+def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpoints, device: str = "sim",
+                        rate: float = 90.0, duration: float | None = None, say=None,
+                        stop_tracker_after: float | None = None) -> dict:
+    """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
+
+    The person reacts to the vehicle state they receive; each new trial of the loop
+    gets a fresh person (seed, seed + 1, ...). Between trials they stand at the start
+    mark. ``stop_tracker_after`` silences the tracker that many seconds into a trial
+    (a test of the watchdog)."""
+    from .simulate import initial_state, make_person, person_step
+
+    say = say or (lambda m: print(m, file=sys.stderr, flush=True))
+    keys, g = bus.Keys(rig), Geometry()
+    counts = {"tracker": 0, "joystick": 0, "trials": 0}
+    dt, clock = 1.0 / rate, MonotonicClock()
+    with bus.session(endpoints, say=say) as s:
+        tracker = s.declare_publisher(keys.tracker(device), express=True)
+        joystick = s.declare_publisher(keys.joystick(device), express=True)
+        vehicle = s.declare_subscriber(keys.vehicle, bus.fifo(256))
+        person = pstate = None
+        last_tick, k, n, t_trial, veh = -1, 0, 0, 0.0, (g.veh_start, g.v_start, 0.0)
+        t0 = clock.now()
+        try:
+            while duration is None or clock.now() - t0 < duration:
+                clock.sleep_until(t0 + k * dt)
+                k += 1
+                latest = None
+                while (sample := vehicle.try_recv()) is not None:
+                    try:
+                        latest = decode_vehicle(sample.payload.to_bytes())
+                    except WireError:
+                        continue
+                if latest is not None:
+                    if latest.state in ("running", "minimal_risk"):
+                        if person is None or latest.tick < last_tick:  # a new trial: a new person
+                            person = make_person(scenario, seed + counts["trials"], g)
+                            pstate, n = initial_state(person), 0
+                            counts["trials"] += 1
+                        last_tick, t_trial = latest.tick, latest.t
+                        veh = (latest.x_veh, latest.v_veh, latest.a_veh)
+                    else:
+                        person, last_tick = None, -1
+                if person is not None:
+                    pstate, ts, js = person_step(person, pstate, n, t_trial, dt, *veh)
+                    n += 1
+                    room, value = (ts.x, ts.y), js.value
+                else:
+                    room, value = (0.0, g.ped_start), 0.0
+                now = clock.now()
+                silenced = stop_tracker_after is not None and person is not None and t_trial >= stop_tracker_after
+                if not silenced:
+                    tracker.put(encode_tracker(TrackerMessage(k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0, 0.0)))
+                    counts["tracker"] += 1
+                joystick.put(encode_joystick(JoystickMessage(k, now, value)))
+                counts["joystick"] += 1
+        except KeyboardInterrupt:
+            pass
+    return counts
