@@ -143,6 +143,13 @@ def cmd_sim_participant(args) -> int:
     return 0
 
 
+def cmd_record(args) -> int:
+    from .nodes import run_recorder
+
+    run_recorder(args.rig, _endpoints(args, hub=False), args.out, duration=args.duration)
+    return 0
+
+
 def cmd_trial(args) -> int:
     from . import bus
     from .benchbus import ask
@@ -161,6 +168,35 @@ def cmd_trial(args) -> int:
         reply = ask(s, bus.Keys(args.rig), req, timeout=args.timeout)
     print(json.dumps(reply, indent=2))
     return 0 if reply.get("ok") else 1
+
+
+def cmd_bridge(args) -> int:
+    from . import bridges
+    from .config import build
+
+    ep = _endpoints(args, hub=False)
+    if args.device_kind == "gamepad":
+        mapping = build(bridges.TriggerMapping, {k: v for k, v in {
+            "source": args.source, "index": args.index, "released": args.released, "pressed": args.pressed,
+            "dead_zone": args.dead_zone}.items() if v is not None}, "bridge gamepad")
+        read = bridges.pygame_reader(args.joystick, mapping)
+        if args.calibrate:
+            from .runtime import MonotonicClock
+
+            clock, t0, seen = MonotonicClock(), MonotonicClock().now(), []
+            print(f"press and release the {mapping.source} {mapping.index} fully for {args.calibrate:g} s ...")
+            while clock.now() - t0 < args.calibrate:
+                seen.append(read())
+                clock.sleep_until(clock.now() + 0.01)
+            print(f"raw range {min(seen):.3f} .. {max(seen):.3f}: use --released {seen[0]:.3f} "
+                  f"--pressed {max(seen, key=lambda v: abs(v - seen[0])):.3f}")
+            return 0
+        counts = bridges.run_gamepad_bridge(read, mapping, args.rig, ep, args.device, duration=args.duration)
+    else:
+        counts = bridges.run_vive_bridge(bridges.openvr_reader(args.serial), args.rig, ep, args.device,
+                                         duration=args.duration)
+    print(json.dumps(counts), file=sys.stderr)
+    return 0
 
 
 def cmd_bench_bus(args) -> int:
@@ -232,6 +268,33 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
     _add_bus_flags(sp, hub=False)
     sp.set_defaults(func=cmd_sim_participant)
+
+    br = sub.add_parser("bridge", help="publish a real device: a gamepad trigger or a Vive tracker")
+    brs = br.add_subparsers(dest="device_kind", required=True)
+    gp = brs.add_parser("gamepad", help="an SDL joystick axis or button as the crossing intention (pygame)")
+    gp.add_argument("--joystick", type=int, default=0, help="SDL joystick number (default 0)")
+    gp.add_argument("--source", choices=("axis", "button"))
+    gp.add_argument("--index", type=int, help="axis or button number (default axis 5)")
+    gp.add_argument("--released", type=float, help="raw value when released (see --calibrate)")
+    gp.add_argument("--pressed", type=float, help="raw value when fully pressed")
+    gp.add_argument("--dead-zone", type=float)
+    gp.add_argument("--calibrate", type=float, metavar="SECONDS", help="print the raw range seen, then exit")
+    gp.add_argument("--device", default="gamepad")
+    gp.add_argument("--duration", type=float)
+    _add_bus_flags(gp, hub=False)
+    gp.set_defaults(func=cmd_bridge)
+    vv = brs.add_parser("vive", help="a Vive tracker's pose through OpenVR (SteamVR must run)")
+    vv.add_argument("--serial", help="the tracker's serial number (default: the first tracker)")
+    vv.add_argument("--device", default="vive")
+    vv.add_argument("--duration", type=float)
+    _add_bus_flags(vv, hub=False)
+    vv.set_defaults(func=cmd_bridge)
+
+    rc = sub.add_parser("record", help="store every tick and event of a rig's trials in a store file")
+    rc.add_argument("--out", required=True, help="SQLite store file (created if missing)")
+    rc.add_argument("--duration", type=float, help="stop after this many seconds")
+    _add_bus_flags(rc, hub=False)
+    rc.set_defaults(func=cmd_record)
 
     tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial")
     tr.add_argument("action", choices=("start", "stop", "status"))
