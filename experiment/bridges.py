@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -126,6 +127,7 @@ def pump(read: Callable[[], object], publish: Callable[[int, float, object], Non
     so that the loop's watchdog sees a lost device instead of a frozen one)."""
     clock = clock or MonotonicClock()
     t0, dt, k = clock.now(), 1.0 / rate, 0
+    base = time.time_ns() // 1000 if isinstance(clock, MonotonicClock) else 0  # increasing across restarts
     counts = {"published": 0, "skipped": 0, "errors": 0}
     try:
         while (ticks is None or k < ticks) and (duration is None or clock.now() - t0 < duration):
@@ -140,7 +142,7 @@ def pump(read: Callable[[], object], publish: Callable[[int, float, object], Non
             if value is None:
                 counts["skipped"] += 1
                 continue
-            publish(k, clock.now(), value)
+            publish(base + k, clock.now(), value)
             counts["published"] += 1
     except KeyboardInterrupt:
         pass

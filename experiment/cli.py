@@ -88,6 +88,32 @@ def cmd_bench_loop(args) -> int:
     return 0
 
 
+def cmd_exclude(args) -> int:
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id) as st:
+        if args.undo:
+            st.set_meta("exclusion", None)
+            st.add_event("exclusion_removed")
+            print(f"{args.id}: exclusion removed")
+        else:
+            if not args.reason or not args.reason.strip():
+                raise ConfigError("exclude: --reason TEXT is required (it is recorded with the data)")
+            st.set_meta("exclusion", {"subjective": True, "reason": args.reason.strip()})
+            st.add_event("excluded", reason=args.reason.strip())
+            print(f"{args.id}: excluded from the subjective analysis ({args.reason.strip()})")
+    return 0
+
+
+def cmd_analyze_store(args) -> int:
+    from .report import analyze_store
+
+    summary = analyze_store(Path(args.data_dir), Path(args.out), progress=sys.stderr)
+    print(f"report: {Path(args.out) / 'report.html'} ({summary['participants']} participants, "
+          f"{summary['excluded']} excluded from the subjective analysis)")
+    return 0
+
+
 def cmd_analyze_ratings(args) -> int:
     from . import analysis
 
@@ -197,6 +223,119 @@ def cmd_bridge(args) -> int:
                                          duration=args.duration)
     print(json.dumps(counts), file=sys.stderr)
     return 0
+
+
+def _protocol_of(store):
+    """The participant's protocol, checked against the hash stored at creation."""
+    from .protocol import load_protocol
+
+    meta = store.meta("protocol")
+    path = Path(meta["path"])
+    if not path.is_file():
+        raise FileNotFoundError(f"the participant's protocol {path} is gone (study {meta['study']})")
+    p = load_protocol(path)
+    if p.sha256 != meta["sha256"]:
+        raise ConfigError(f"{path} (or a parameter file it names) changed since this participant was created: "
+                          f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant")
+    return p
+
+
+def cmd_participant(args) -> int:
+    from .protocol import load_protocol
+    from .session import progress
+    from .store import create_participant, open_participant, participants
+
+    data = Path(args.data)
+    if args.action == "new":
+        if not args.protocol:
+            raise ConfigError("participant new: --protocol FILE is required")
+        demographics = {}
+        for item in args.demographic or []:
+            k, sep, v = item.partition("=")
+            if not sep:
+                raise ConfigError(f"--demographic {item!r}: expected KEY=VALUE")
+            demographics[k.strip()] = v.strip()
+        protocol = load_protocol(Path(args.protocol))
+        pid = create_participant(data, protocol, args.id, args.seed, args.index, demographics or None)
+        with open_participant(data, pid) as st:
+            p = st.meta("participant")
+        print(f"created participant {pid} (index {p['index']}, seed {p['seed']}) for study {protocol.study}: "
+              f"{protocol.n_trials} trials; data in {data / pid}")
+        return 0
+    ids = participants(data)
+    if not ids:
+        print(f"no participants in {data}")
+        return 0
+    print(f"{'id':10s} {'index':>5s} {'study':12s} {'trials':>9s} {'answers':>7s}  next")
+    for pid in ids:
+        with open_participant(data, pid) as st:
+            p, meta = st.meta("participant"), st.meta("protocol")
+            trials = st.trials()
+            done = sum(t["status"] == "complete" for t in trials)
+            total = len({t["idx"] for t in trials if t["status"] != "invalid"})
+            nxt = "?"
+            try:
+                from .session import next_step
+
+                step = next_step(st, _protocol_of(st))
+                nxt = {"trial": lambda: f"trial {step.trial['trial_id']}",
+                       "questionnaire": lambda: f"questionnaire {step.questionnaire}",
+                       "done": lambda: "done"}[step.kind]()
+            except (ConfigError, FileNotFoundError) as e:
+                nxt = f"(protocol: {e})"
+            print(f"{pid:10s} {p['index']:>5d} {meta['study']:12s} {done:>4d}/{total:<4d} {len(st.answers()):>7d}  {nxt}")
+    return 0
+
+
+def cmd_plan(args) -> int:
+    from .plan import PlannedTrial, plan_json
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id) as st:
+        p = st.meta("participant")
+        trials = [PlannedTrial(**t) for t in st.meta("plan")]
+        key = st.color_key() if args.unblind else None
+    obj = plan_json(p["id"], p["seed"], trials, key)
+    if args.json:
+        print(json.dumps(obj, indent=2))
+        return 0
+    print(f"plan of {p['id']} (index {p['index']}, seed {p['seed']}){' — UNBLINDED' if key else ''}")
+    for t in obj["trials"]:
+        print(f"  {t['index']:3d}  block {t['block']}  {t['scenario']:18s} {t['color']:6s}{t.get('algorithm', '')}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from .export import export
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id) as st:
+        for path in export(st, args.format, Path(args.out), unblind=args.unblind):
+            print(path)
+    return 0
+
+
+def cmd_run(args) -> int:
+    from .console import AutoUI, TerminalUI
+    from .session import SimExecutor, free_disk_ok, run_session
+    from .store import open_participant
+
+    data = Path(args.data)
+    with open_participant(data, args.id) as store:
+        protocol = _protocol_of(store)
+        ok, msg = free_disk_ok(data)
+        print(("✓ " if ok else "✗ ") + msg)
+        if not ok:
+            return 1
+        sim = args.inputs == "sim"
+        ui = AutoUI(protocol, store, pace=args.pace) if sim or args.yes else TerminalUI(protocol)
+        if args.clock == "sim":
+            if not sim:
+                raise ConfigError("--clock sim needs --inputs sim: real devices run in real time")
+            return 0 if run_session(store, protocol, SimExecutor(protocol), ui, say=ui.say) in ("done", "quit") else 1
+        from .live import live_session
+
+        return live_session(store, protocol, ui, args)
 
 
 def cmd_bench_bus(args) -> int:
@@ -312,8 +451,58 @@ def parser() -> argparse.ArgumentParser:
     bb.add_argument("--json", action="store_true")
     bb.set_defaults(func=cmd_bench_bus)
 
-    a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11)")
+    pa = sub.add_parser("participant", help="create or list participants")
+    pa.add_argument("action", choices=("new", "list"))
+    pa.add_argument("--protocol", help="study protocol YAML (new)")
+    pa.add_argument("--id", help="participant id (default: the next free P01, P02, ...)")
+    pa.add_argument("--seed", type=int, help="plan seed (default: the protocol's)")
+    pa.add_argument("--index", type=int, help="counterbalancing index (default: participants so far)")
+    pa.add_argument("--demographic", action="append", metavar="KEY=VALUE", help="kept apart from the data")
+    pa.add_argument("--data", default="participants", help="data directory (default participants/)")
+    pa.set_defaults(func=cmd_participant)
+
+    pl = sub.add_parser("plan", help="show a participant's plan (colors only unless --unblind)")
+    pl.add_argument("id")
+    pl.add_argument("--json", action="store_true")
+    pl.add_argument("--unblind", action="store_true", help="also show which algorithm each color hides")
+    pl.add_argument("--data", default="participants")
+    pl.set_defaults(func=cmd_plan)
+
+    ru = sub.add_parser("run", help="run (or resume) a participant's session")
+    ru.add_argument("id")
+    ru.add_argument("--inputs", choices=("zenoh", "sim"), default="zenoh",
+                    help="devices over Zenoh (default), or a simulated participant")
+    ru.add_argument("--clock", choices=("real", "sim"), default="real",
+                    help="real time (default), or as fast as possible (needs --inputs sim)")
+    ru.add_argument("--no-view", action="store_true", help="no browser view")
+    ru.add_argument("--yes", action="store_true", help="start each trial without waiting for Enter")
+    ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
+    ru.add_argument("--data", default="participants")
+    _add_bus_flags(ru, hub=False)
+    ru.set_defaults(func=cmd_run)
+
+    ex = sub.add_parser("export", help="write a participant's data as tidy tables")
+    ex.add_argument("id")
+    ex.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    ex.add_argument("--out", required=True)
+    ex.add_argument("--unblind", action="store_true", help="add the algorithm behind each color")
+    ex.add_argument("--data", default="participants")
+    ex.set_defaults(func=cmd_export)
+
+    xc = sub.add_parser("exclude", help="exclude a participant from the subjective analysis, with a reason")
+    xc.add_argument("id")
+    xc.add_argument("--reason", help="why (recorded), e.g. 'could not recall which color was which'")
+    xc.add_argument("--undo", action="store_true", help="remove the exclusion")
+    xc.add_argument("--data", default="participants")
+    xc.set_defaults(func=cmd_exclude)
+
+    a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11): from the store, or from a CSV")
     asub = a.add_subparsers(dest="analysis", required=True)
+    ad = asub.add_parser("store", help="the paper's tables, tests and plots from a participant data directory "
+                                       "(also: experiment analyze DATA_DIR --out DIR)")
+    ad.add_argument("data_dir", help="participant data directory (e.g. participants/)")
+    ad.add_argument("--out", required=True, help="directory for tables, plots, summary.json and report.html")
+    ad.set_defaults(func=cmd_analyze_store)
     ar = asub.add_parser("ratings", help="ratings per algorithm: CSV with participant, algorithm, score")
     ar.add_argument("file")
     ar.add_argument("--json", action="store_true")
@@ -328,10 +517,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if len(argv) >= 2 and argv[0] == "analyze" and argv[1] not in ("ratings", "trials", "store", "-h", "--help"):
+        argv.insert(1, "store")  # `experiment analyze DATA_DIR --out DIR`
     args = parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, ValueError, FileNotFoundError, ConnectionError) as e:
+    except (ConfigError, ValueError, OSError, RuntimeError) as e:  # OSError: missing or existing files, no hub
         print(f"experiment: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections import deque
 from dataclasses import dataclass
 from typing import Any
@@ -302,6 +303,7 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
         vehicle = s.declare_subscriber(keys.vehicle, bus.fifo(256))
         person = pstate = None
         last_tick, k, n, t_trial, veh = -1, 0, 0, 0.0, (g.veh_start, g.v_start, 0.0)
+        base = time.time_ns() // 1000  # sequence numbers keep increasing across restarts of this node
         t0 = clock.now()
         try:
             while duration is None or clock.now() - t0 < duration:
@@ -332,9 +334,10 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
                 now = clock.now()
                 silenced = stop_tracker_after is not None and person is not None and t_trial >= stop_tracker_after
                 if not silenced:
-                    tracker.put(encode_tracker(TrackerMessage(k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0, 0.0)))
+                    tracker.put(encode_tracker(TrackerMessage(base + k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0,
+                                                              0.0)))
                     counts["tracker"] += 1
-                joystick.put(encode_joystick(JoystickMessage(k, now, value)))
+                joystick.put(encode_joystick(JoystickMessage(base + k, now, value)))
                 counts["joystick"] += 1
         except KeyboardInterrupt:
             pass

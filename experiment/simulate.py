@@ -193,3 +193,25 @@ def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
         world, _, record = step(world, Inputs(tracker, joystick), trial)
         records.append(record)
     return records
+
+
+def questionnaire_answer(item, color: str, block: int, trials: list[dict], seed: int):
+    """What a simulated participant answers, from the trials they experienced: colors
+    whose trials ended sooner rate higher (SPEC §10); seeded, so reproducible."""
+    rng = np.random.default_rng([seed, block, sum(map(ord, item.id)), sum(map(ord, color))])
+    seen = [t for t in trials if t["status"] == "complete" and (block == 0 or t["block"] == block)]
+
+    def score(c: str) -> float:
+        te = [t["T_end"] for t in seen if t["color"] == c and t["T_end"] is not None]
+        mean = float(np.mean(te)) if te else 15.0
+        return min(max(15.0 - 0.6 * (mean - 8.0), 0.0), 15.0)
+
+    if item.type == "scale":
+        lo, hi = item.min, item.max
+        return int(min(max(round(lo + (hi - lo) * score(color) / 15.0 + rng.normal(0, 1.5)), lo), hi))
+    if item.type == "choice":
+        if set(item.options) <= {"red", "green", "blue"}:
+            return max(item.options, key=lambda c: score(c) + rng.normal(0, 0.5))
+        return str(rng.choice(list(item.options)))
+    te = [t["T_end"] for t in seen if t["color"] == color and t["T_end"] is not None]
+    return f"It let me cross after about {np.mean(te):.0f} s on average." if te else "No opinion."

@@ -11,7 +11,11 @@ half-written trial because a trial's status changes only after its ticks are in.
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
 import sqlite3
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -21,6 +25,10 @@ from .loop import TickRecord
 from .messages import json_safe
 
 SCHEMA_VERSION = 1
+STORE_FILE = "store.sqlite"
+DEMOGRAPHICS_FILE = "demographics.json"  # kept apart from the data, never exported with it
+ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+STATUSES = ("planned", "running", "complete", "aborted", "invalid")
 TICK_FIELDS = TickRecord._fields
 _TICK_TYPES = {"tick": "INTEGER", "zone": "INTEGER", "iterations": "INTEGER", "fallback": "INTEGER",
                "decided": "INTEGER", "status": "TEXT", "stale": "TEXT"}
@@ -30,9 +38,9 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS color_key (color TEXT PRIMARY KEY, algorithm TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS trials (
     trial_id TEXT PRIMARY KEY, idx INTEGER NOT NULL, attempt INTEGER NOT NULL, block INTEGER NOT NULL,
-    scenario TEXT NOT NULL, color TEXT NOT NULL, status TEXT NOT NULL, started_at REAL, ended_at REAL,
-    end_reason TEXT, T_end REAL, TTC_avg REAL, DST_avg REAL, flags TEXT NOT NULL DEFAULT '[]',
-    ticks INTEGER NOT NULL DEFAULT 0);
+    scenario TEXT NOT NULL, color TEXT NOT NULL, run_order REAL NOT NULL, status TEXT NOT NULL,
+    started_at REAL, ended_at REAL, end_reason TEXT, T_end REAL, TTC_avg REAL, DST_avg REAL,
+    flags TEXT NOT NULL DEFAULT '[]', ticks INTEGER NOT NULL DEFAULT 0, UNIQUE (idx, attempt));
 CREATE TABLE IF NOT EXISTS ticks (
     trial_id TEXT NOT NULL, {", ".join(f"{f} {_TICK_TYPES.get(f, 'REAL')}" for f in TICK_FIELDS)},
     PRIMARY KEY (trial_id, tick)) WITHOUT ROWID;
@@ -88,6 +96,55 @@ class Store:
         row = self.con.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return json.loads(row[0]) if row else default
 
+    # -- trials ------------------------------------------------------------------------
+    def trials(self) -> list[dict]:
+        """Every attempt of every trial, in session order."""
+        cur = self.con.execute("SELECT * FROM trials ORDER BY run_order, attempt")
+        cols = [d[0] for d in cur.description]
+        return [{**dict(zip(cols, r)), "flags": json.loads(r[cols.index("flags")])} for r in cur]
+
+    def trial(self, trial_id: str) -> dict:
+        for t in self.trials():
+            if t["trial_id"] == trial_id:
+                return t
+        raise KeyError(trial_id)
+
+    def add_trial(self, trial_id: str, idx: int, attempt: int, block: int, scenario: str, color: str,
+                  run_order: float) -> None:
+        with self.con:
+            self.con.execute("INSERT INTO trials (trial_id, idx, attempt, block, scenario, color, run_order, status)"
+                             " VALUES (?, ?, ?, ?, ?, ?, ?, 'planned')",
+                             (trial_id, idx, attempt, block, scenario, color, run_order))
+
+    def set_trial(self, trial_id: str, status: str, **fields) -> None:
+        """Change a trial's status (and its metrics, end reason, flags ...) in one commit."""
+        if status not in STATUSES:
+            raise ValueError(f"status {status!r}; allowed: {', '.join(STATUSES)}")
+        if "flags" in fields:
+            fields["flags"] = json.dumps(list(fields["flags"]))
+        sets = ", ".join(["status = ?", *(f"{k} = ?" for k in fields)])
+        with self.con:
+            n = self.con.execute(f"UPDATE trials SET {sets} WHERE trial_id = ?",
+                                 (status, *json_safe(list(fields.values())), trial_id)).rowcount
+        if n != 1:
+            raise KeyError(trial_id)
+
+    # -- answers -------------------------------------------------------------------------
+    def add_answer(self, questionnaire: str, block: int, item: str, color: str, value: Any) -> None:
+        """Commit one answer the moment it is given; a second answer to the same item is refused."""
+        with self.con:
+            self.con.execute("INSERT INTO answers VALUES (?, ?, ?, ?, ?, ?)",
+                             (questionnaire, block, item, color, json.dumps(value), time.time()))
+
+    def answers(self) -> list[dict]:
+        cur = self.con.execute("SELECT questionnaire, block, item, color, value, answered_at FROM answers"
+                               " ORDER BY answered_at")
+        return [{"questionnaire": r[0], "block": r[1], "item": r[2], "color": r[3], "value": json.loads(r[4]),
+                 "answered_at": r[5]} for r in cur]
+
+    def color_key(self) -> dict[str, str]:
+        return dict(self.con.execute("SELECT color, algorithm FROM color_key").fetchall())
+
     # -- ticks and events (written by the recorder) --------------------------------------
     def add_ticks(self, trial_id: str, fields: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
         """Insert tick rows (a batch from the loop); a repeated batch is ignored."""
@@ -132,3 +189,78 @@ def _tick_types(row: Sequence[Any]) -> tuple:
         else:
             out.append(v)
     return tuple(out)
+
+
+# -- participants -----------------------------------------------------------------------------
+
+def check_id(pid: str) -> str:
+    if not isinstance(pid, str) or not ID_PATTERN.match(pid):
+        raise ValueError(f"participant id {pid!r} is not allowed: use 1-32 letters, digits, '-' or '_', "
+                         "starting with a letter or digit (no path separators)")
+    return pid
+
+
+def participants(data: Path) -> list[str]:
+    """The participant ids in a data directory, in the order they were created."""
+    data = Path(data)
+    if not data.is_dir():
+        return []
+    found = [d for d in data.iterdir() if (d / STORE_FILE).is_file() and ID_PATTERN.match(d.name)]
+    return [d.name for d in sorted(found, key=lambda d: (Store(d / STORE_FILE).meta("participant") or {})
+                                   .get("index", 1 << 30))]
+
+
+def open_participant(data: Path, pid: str) -> Store:
+    path = Path(data) / check_id(pid) / STORE_FILE
+    if not path.is_file():
+        known = participants(data)
+        raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known
+                                                                        else ""))
+    return Store(path)
+
+
+def create_participant(data: Path, protocol, pid: str | None = None, seed: int | None = None,
+                       index: int | None = None, demographics: dict | None = None) -> str:
+    """Create a participant: record, protocol and hash, plan, color key (apart), trials.
+
+    Built in a temporary directory and renamed into place, so a participant exists
+    either completely or not at all; an existing participant is never overwritten."""
+    from .plan import make_plan
+
+    data = Path(data)
+    data.mkdir(parents=True, exist_ok=True)
+    existing = participants(data)
+    index = len(existing) if index is None else index
+    if pid is None:
+        pid = next(f"P{n:02d}" for n in range(1, 10_000) if f"P{n:02d}" not in existing)
+    check_id(pid)
+    final = data / pid
+    if final.exists():
+        raise FileExistsError(f"participant '{pid}' already exists in {data}; choose another --id")
+    seed = protocol.seed if seed is None else seed
+    trials, key = make_plan(protocol, index, seed)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{pid}-", dir=data))
+    try:
+        with Store(tmp / STORE_FILE, create=True) as st:
+            st.set_meta("participant", {"id": pid, "index": index, "seed": seed, "created_at": time.time()})
+            st.set_meta("protocol", {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path,
+                                     "text": protocol.text})
+            st.set_meta("plan", [{"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color}
+                                 for t in trials])
+            with st.con:
+                st.con.executemany("INSERT INTO color_key VALUES (?, ?)", list(key.items()))
+            for t in trials:
+                st.add_trial(trial_id(pid, t.index, 1), t.index, 1, t.block, t.scenario, t.color, float(t.index))
+        if demographics:
+            (tmp / DEMOGRAPHICS_FILE).write_text(json.dumps(demographics, indent=2))
+        for leftover in tmp.glob(f"{STORE_FILE}-*"):  # WAL side files of a closed store
+            leftover.unlink()
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return pid
+
+
+def trial_id(pid: str, idx: int, attempt: int) -> str:
+    return f"{pid}-t{idx:03d}a{attempt}"

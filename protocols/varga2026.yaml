@@ -1,0 +1,82 @@
+# The study of Varga et al. (../shared/paper), as SPEC §8 reads it.
+study: varga2026
+title: Interaction-aware decision-making at an unsignalised crossing
+seed: 2026          # with the participant's index, this fixes every plan
+rig: lab
+colors: [red, green, blue]
+
+algorithms:         # each color hides one of these; the key is drawn per participant
+  iampdm: {parameter_file: parameters.yaml}
+  rbdm: {parameter_file: parameters.yaml}
+  nia: {parameter_file: parameters.yaml}
+
+scenarios:          # instruction texts of the paper's Appendix A, read out before each trial
+  crossing:
+    instruction: >-
+      Please proceed to the markings. In this situation, you want to cross the road in front
+      of the vehicle. Behave as you would with a real vehicle and driver. Please only interact
+      with the vehicle when you think the vehicle is aware of you. Remember to press the button
+      when you want to signal that you want to cross the road. Keep the button pressed as long
+      as you want to cross the road in front of the vehicle. Please remember that you should
+      only cross the road if you feel safe, otherwise do not cross the road.
+  remaining:
+    instruction: >-
+      Please proceed to the markings. In this situation, you only want to cross the road after
+      the vehicle. Behave as you would with a real vehicle and driver. Remember to press the
+      button when you want to signal that you want to cross the road. Keep the button pressed
+      as long as you want to cross the road in front of the vehicle.
+  delayed_crossing:
+    instruction: >-
+      Please proceed to the markings. In this situation, you actually want to cross the road
+      after the vehicle. However, you change your mind and spontaneously decide to cross the
+      road before the vehicle. Behave as you would with a real vehicle and driver. Please only
+      interact with the vehicle when you think the vehicle is aware of you. Remember to press
+      the button when you want to signal that you want to cross the road. Keep the button
+      pressed as long as you want to cross the road in front of the vehicle. Please remember
+      that you should only cross the road if you feel safe, otherwise do not cross the road.
+  delayed_remaining:
+    instruction: >-
+      Please move to the markings. In this situation, you actually want to cross the road in
+      front of the vehicle. However, you change your mind and spontaneously decide to cross
+      the road after the vehicle. Behave as you would with a real vehicle and driver. Remember
+      to press the button when you want to signal that you want to cross the road. Keep the
+      button pressed as long as you want to cross the road in front of the vehicle.
+
+blocks:             # scenario order within a block is counterbalanced across participants
+  - scenarios: [crossing, remaining]
+    repetitions: 3  # per algorithm: 9 trials per scenario
+    questionnaire: intermediate
+  - scenarios: [delayed_crossing, delayed_remaining]
+    repetitions: 3
+    questionnaire: intermediate
+final_questionnaire: final
+
+questionnaires:
+  intermediate:
+    title: Intermediate questionnaire
+    items:
+      - {id: appropriate, type: scale, per_color: true, min: 0, max: 15,
+         text: "How appropriate was the behaviour of the {color} vehicle?"}
+      - {id: safe, type: scale, per_color: true, min: 0, max: 15,
+         text: "How safe did you feel with the {color} vehicle?"}
+  final:
+    title: Final questions
+    items:
+      - {id: q1, type: choice, options: colors,
+         text: "Which decision-making did you find overall to be the most appropriate concerning the experienced situations?"}
+      - {id: q2, type: scale, per_color: true, min: 0, max: 15,
+         text: "Can you imagine a {color} vehicle with this decision-making operating in real traffic?"}
+      - {id: general, type: text, per_color: true,
+         text: "What do you think of {color} decision-making in general?"}
+
+answer_table:       # the paper's Table "Answer Table for the test-subjects"
+  - {from: 0, to: 0, label: not at all}
+  - {from: 1, to: 3, label: very little}
+  - {from: 4, to: 6, label: little}
+  - {from: 7, to: 9, label: medium}
+  - {from: 10, to: 12, label: strong}
+  - {from: 13, to: 15, label: very strong}
+
+geometry: {}        # SPEC §2 defaults: lane 3.5 m, crosswalk 3 m, vehicle from 80 m at 30 km/h
+calibration: {yaw: 0.0, offset_x: 0.0, offset_y: 0.0}   # tracker room frame -> scene; measure per rig
+timing: {rate: 90, timeout: 90, end_delay: 2, tracker_timeout: 0.1, joystick_timeout: 0.5, on_recovery: resume}
