@@ -400,7 +400,8 @@ def parser() -> argparse.ArgumentParser:
     lp.set_defaults(func=cmd_loop)
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
-    sp.add_argument("--scenario", choices=BEHAVIOURS, required=True)
+    sp.add_argument("--scenario", choices=BEHAVIOURS + ("follow",), required=True,
+                    help="how to behave; follow: as each trial_started event says")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
     sp.add_argument("--duration", type=float, help="stop after this many seconds (default: until interrupted)")

@@ -78,12 +78,10 @@ def live_session(store, protocol, ui, args) -> int:
                              "--joystick-timeout", str(protocol.timing.joystick_timeout)], logs / "loop.log"))
         endpoints = bus.Endpoints.node([endpoint])
         ui.say(f"loop node started on {endpoint} (log: {logs / 'loop.log'})")
-    counter = iter(range(1, 1 << 30))
-
-    def participant(scenario: str, seed: int) -> subprocess.Popen:
-        return _spawn(["sim-participant", "--scenario", scenario, "--seed", str(seed), "--rig", rig,
-                       "--connect", endpoints.connect[0], "--device", f"sim{next(counter)}"],
-                      logs / "sim-participant.log")
+    if sim:  # one simulated person for the session, told each trial's scenario like a participant
+        p = store.meta("participant")
+        procs.append(_spawn(["sim-participant", "--scenario", "follow", "--seed", str(p["seed"] * 1009 + p["index"]),
+                             "--rig", rig, "--connect", endpoints.connect[0]], logs / "sim-participant.log"))
     try:
         with bus.session(endpoints, wait=30.0, say=ui.say) as s:
             rec = Recorder(s, rig, store)
@@ -91,7 +89,7 @@ def live_session(store, protocol, ui, args) -> int:
                 if not preflight(s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")):
                     ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
                     return 1
-            ex = BusExecutor(protocol, s, rig, rec, participant if sim else None, say=ui.say)
+            ex = BusExecutor(protocol, s, rig, rec, say=ui.say)
             result = run_session(store, protocol, ex, ui, say=ui.say)
             rec.close()
             return 0 if result in ("done", "quit") else 1

@@ -288,10 +288,12 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
     """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
 
     The person reacts to the vehicle state they receive; each new trial of the loop
-    gets a fresh person (seed, seed + 1, ...). Between trials they stand at the start
-    mark. ``stop_tracker_after`` silences the tracker that many seconds into a trial
-    (a test of the watchdog)."""
-    from .simulate import initial_state, make_person, person_step
+    gets a fresh person (seed, seed + 1, ...). With ``scenario="follow"`` they behave
+    as the scenario each ``trial_started`` event names — the instruction a person
+    would be read — so one process serves a whole session. Between trials they stand
+    at the start mark. ``stop_tracker_after`` silences the tracker that many seconds
+    into a trial (a test of the watchdog)."""
+    from .simulate import BEHAVIOURS, initial_state, make_person, person_step
 
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     keys, g = bus.Keys(rig), Geometry()
@@ -301,6 +303,8 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
         tracker = s.declare_publisher(keys.tracker(device), express=True)
         joystick = s.declare_publisher(keys.joystick(device), express=True)
         vehicle = s.declare_subscriber(keys.vehicle, bus.fifo(256))
+        events = s.declare_subscriber(keys.trial_events, bus.fifo(64)) if scenario == "follow" else None
+        current = None if scenario == "follow" else scenario
         person = pstate = None
         last_tick, k, n, t_trial, veh = -1, 0, 0, 0.0, (g.veh_start, g.v_start, 0.0)
         base = time.time_ns() // 1000  # sequence numbers keep increasing across restarts of this node
@@ -309,6 +313,13 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
             while duration is None or clock.now() - t0 < duration:
                 clock.sleep_until(t0 + k * dt)
                 k += 1
+                while events is not None and (sample := events.try_recv()) is not None:
+                    try:
+                        e = decode_json(sample.payload.to_bytes())
+                    except WireError:
+                        continue
+                    if e.get("event") == "trial_started" and e.get("scenario") in BEHAVIOURS:
+                        current, person = e["scenario"], None  # a new trial: a new person
                 latest = None
                 while (sample := vehicle.try_recv()) is not None:
                     try:
@@ -316,9 +327,9 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
                     except WireError:
                         continue
                 if latest is not None:
-                    if latest.state in ("running", "minimal_risk"):
+                    if latest.state in ("running", "minimal_risk") and current is not None:
                         if person is None or latest.tick < last_tick:  # a new trial: a new person
-                            person = make_person(scenario, seed + counts["trials"], g)
+                            person = make_person(current, seed + counts["trials"], g)
                             pstate, n = initial_state(person), 0
                             counts["trials"] += 1
                         last_tick, t_trial = latest.tick, latest.t

@@ -56,21 +56,27 @@ class InputSlot:
 
     Each payload is decoded and validated; rejects are counted by reason, never
     raised. Without a named device the slot follows the first device it hears and
-    counts the others as ignored, so two trackers can never be mixed."""
+    counts the others as ignored, so two trackers are never mixed; only when the
+    followed device has been silent for over a second does it follow another."""
 
     def __init__(self, kind: str, decode: Callable[[bytes], Any], device: str | None = None):
         self.kind, self.decode, self.device = kind, decode, device
+        self.named = device is not None
         self.latest: Any = None
         self.last_rx = -math.inf  # [s] receive time of the latest valid sample
         self.last_seq = -1
         self.accepted = 0
         self.rejected: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()
+        self.switches = 0
 
     def offer(self, device: str, payload: bytes, rx: float) -> bool:
         if self.device is not None and device != self.device:
-            self.ignored[device] += 1
-            return False
+            if self.named or rx - self.last_rx <= RESTART_GAP:
+                self.ignored[device] += 1
+                return False
+            self.device, self.last_seq = None, -1  # the followed device is gone: follow this one
+            self.switches += 1
         try:
             m = self.decode(payload)
         except WireError as e:
@@ -90,7 +96,8 @@ class InputSlot:
 
     def counts(self) -> dict:
         return {"accepted": self.accepted, "rejected": sum(self.rejected.values()),
-                "by_reason": dict(self.rejected), "ignored": dict(self.ignored), "device": self.device}
+                "by_reason": dict(self.rejected), "ignored": dict(self.ignored), "device": self.device,
+                "switches": self.switches}
 
 
 @dataclass(frozen=True)

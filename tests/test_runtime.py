@@ -57,3 +57,11 @@ def test_runner_skips_missed_ticks_instead_of_bursting():
     assert seen == [0, 1, 2, 3, 6, 7, 8, 9]  # 4 and 5 skipped, not run late in a burst; 6 runs 1.6 ms late
     assert runner.timing.missed == 2 and runner.timing.overruns == 1 and runner.timing.deadline_misses == 3
     assert math.isclose(max(runner.timing.compute_ms), 35.0)
+
+
+def test_unnamed_slot_follows_a_new_device_only_after_the_old_one_fell_silent():
+    slot, _ = new_slots()
+    slot.offer("sim", tracker(10**9), 0.0)
+    assert not slot.offer("other", tracker(1), 0.5)  # the followed device is alive: never mix
+    assert slot.offer("other", tracker(1), 1.6)  # silent for over a second: follow the new one
+    assert slot.device == "other" and slot.counts()["switches"] == 1
