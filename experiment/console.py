@@ -48,13 +48,17 @@ class TerminalUI:
                  f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}")
         self.say(f"   read out: “{instruction}”")
         while True:
-            a = self.input("   [Enter] start   r: repeat the last trial   q: quit (resume later) > ").strip().lower()
+            a = self.input("   [Enter] start   r: repeat the last trial   p: pause   q: quit (resume later) > ")
+            a = a.strip().lower()
             if a in ("", "s", "start"):
                 return "start"
             if a in ("r", "repeat"):
                 return "repeat"
             if a in ("q", "quit"):
                 return "quit"
+            if a in ("p", "pause"):
+                self.input("   paused — press Enter when the participant is ready > ")
+                continue
             self.say("   (Ctrl-C during a trial aborts it; it is then run again)")
 
     def after_trial(self, t: dict, result: dict) -> None:

@@ -27,6 +27,11 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
     """Tracker at about 90 Hz, joystick present (and moving over its range, with a person)."""
     keys = bus.Keys(rig)
     a = ask(s, keys, {"command": "status"}, timeout=30.0)
+    if sim:  # the simulated participant's process may still be starting
+        deadline = time.monotonic() + 20.0
+        while not a["inputs"]["tracker"]["accepted"] and time.monotonic() < deadline:
+            time.sleep(0.2)
+            a = ask(s, keys, {"command": "status"})
     time.sleep(1.0)
     b = ask(s, keys, {"command": "status"})
     ok = True
@@ -85,10 +90,9 @@ def live_session(store, protocol, ui, args) -> int:
     try:
         with bus.session(endpoints, wait=30.0, say=ui.say) as s:
             rec = Recorder(s, rig, store)
-            if not sim:
-                if not preflight(s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")):
-                    ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
-                    return 1
+            if not preflight(s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")):
+                ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
+                return 1
             ex = BusExecutor(protocol, s, rig, rec, say=ui.say)
             result = run_session(store, protocol, ex, ui, say=ui.say)
             rec.close()

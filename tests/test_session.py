@@ -168,3 +168,35 @@ def test_a_live_session_over_zenoh_with_a_simulated_participant(tmp_path, cli):
             assert len(ticks) == t["ticks"] and ticks[-1].tick == len(ticks) - 1  # every tick stored
             assert all(r.stale == "" for r in ticks)
         assert len(st.answers()) == 3 + 4
+
+
+def test_terminal_questionnaire_validates_every_answer():
+    from experiment.console import TerminalUI, parse_answer
+
+    p = load_protocol(ROOT / "protocols" / "varga2026.yaml")
+    q2, q1, text = p.questionnaires["final"].items[1], p.questionnaires["final"].items[0], p.questionnaires["final"].items[2]
+    assert parse_answer(q2, " 12 ") == 12 and parse_answer(q1, "2") == "green" and parse_answer(q1, "Blue") == "blue"
+    for bad in ("16", "-1", "twelve", "7.5"):
+        with pytest.raises(ValueError, match="from 0 to 15"):
+            parse_answer(q2, bad)
+    with pytest.raises(ValueError, match="red, green, blue"):
+        parse_answer(q1, "purple")
+    assert parse_answer(text, "  fine ") == "fine"
+    typed = iter(["abc", "99", "11"])
+    import io
+    out = io.StringIO()
+    ui = TerminalUI(p, input_fn=lambda prompt: next(typed), out=out)
+    assert ui.answer(q2, "red", q2.text.replace("{color}", "red"), 0) == 11
+    assert out.getvalue().count("✗") == 2  # told twice what is allowed
+    typed = iter(["x", "p", "", ""])
+    assert ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 36, "go", 0) == "start"
+
+
+def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
+    cli("participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "F1", "--data", str(tmp_path))
+    r = cli("run", "F1", "--no-view", "--data", str(tmp_path), check=False, timeout=120)
+    assert r.returncode == 1
+    assert "✗ tracker: 0 samples/s" in r.stdout and "experiment bridge vive" in r.stdout
+    assert "✗ joystick: 0 samples/s" in r.stdout and "pre-flight checks failed" in r.stdout
+    with open_participant(tmp_path, "F1") as st:
+        assert all(t["status"] == "planned" for t in st.trials())  # nothing was started
