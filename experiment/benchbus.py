@@ -5,33 +5,14 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 
 from . import bus
-from .messages import TrackerMessage, decode_json, encode_json, encode_tracker
+from .bus import ask, free_port
+from .messages import TrackerMessage, encode_tracker
 from .runtime import MonotonicClock
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
-def ask(s, keys: bus.Keys, command: dict, timeout: float = 5.0) -> dict:
-    """One request to the loop node's queryable; retried while the node is not yet
-    known to this session (a queryable declared moments ago)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        replies = bus.query(s, keys.trial_control, encode_json(command), min(1.0, timeout))
-        if replies:
-            return decode_json(replies[0])
-        if time.monotonic() >= deadline:
-            raise ConnectionError(f"no reply from the loop node on {keys.trial_control}")
-        time.sleep(0.05)
 
 
 def bench_bus(seconds: float, rate: float = 90.0) -> dict:

@@ -11,6 +11,7 @@ or run ``--mode router`` nodes: only endpoints change.
 from __future__ import annotations
 
 import json
+import socket
 import sys
 import time
 from collections.abc import Sequence
@@ -19,13 +20,11 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from .messages import decode_json, encode_json
+
 DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
 MODES = ("peer", "client", "router")
-
-
-def keys(rig: str) -> "Keys":
-    return Keys(rig)
 
 
 @dataclass(frozen=True)
@@ -152,6 +151,27 @@ def query(s, key: str, payload: bytes, timeout: float = 5.0) -> list[bytes]:
         else:
             out.append(reply.err.payload.to_bytes())
     return out
+
+
+def free_port() -> int:
+    """A free TCP port on loopback (Zenoh cannot report the one it picked for :0)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def ask(s, keys: "Keys", command: dict, timeout: float = 5.0) -> dict:
+    """One request to the loop node's queryable; retried while the node is not yet
+    known to this session (a queryable declared moments ago)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        replies = query(s, keys.trial_control, encode_json(command), min(1.0, timeout))
+        if replies:
+            return decode_json(replies[0])
+        if time.monotonic() >= deadline:
+            raise ConnectionError(f"no reply from the loop node on {keys.trial_control}")
+        time.sleep(0.05)
+
 
 
 CongestionControl = zenoh.CongestionControl

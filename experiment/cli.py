@@ -15,6 +15,17 @@ from .config import ConfigError
 from .messages import json_safe
 
 
+def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:
+    """KEY=VALUE options as a mapping; values read as YAML scalars (numbers, true/false)."""
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{flag} {item!r}: expected KEY=VALUE")
+        out[key.strip()] = yaml.safe_load(value) if parse else value.strip()
+    return out
+
+
 def print_json(obj) -> None:
     print(json.dumps(json_safe(obj), indent=2))
 
@@ -68,11 +79,7 @@ def cmd_bench_loop(args) -> int:
         from .protocol import load_parameter_file
 
         values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
-    for item in args.param or []:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ConfigError(f"--param {item!r}: expected KEY=VALUE")
-        values[key.strip()] = yaml.safe_load(value)
+    values.update(key_values(args.param, "--param"))
     r = bench_loop(args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed)
     if args.json:
         print(json.dumps({k: r[k] for k in ("algorithm", "ticks", "tick_ms", "deadline_misses",
@@ -156,7 +163,8 @@ def cmd_loop(args) -> int:
 
     cfg = LoopConfig(rig=args.rig, tracker_device=args.tracker_device, joystick_device=args.joystick_device,
                      watchdog=Watchdog(args.tracker_timeout, args.joystick_timeout))
-    run_loop_node(cfg, _endpoints(args, hub=True), preload=() if args.no_preload else NAMES)
+    run_loop_node(cfg, _endpoints(args, hub=True), preload=() if args.no_preload else NAMES,
+                  realtime=not args.no_realtime)
     return 0
 
 
@@ -178,16 +186,11 @@ def cmd_record(args) -> int:
 
 def cmd_trial(args) -> int:
     from . import bus
-    from .benchbus import ask
+    from .bus import ask
 
     req: dict = {"command": args.action}
     if args.action == "start":
-        values = {}
-        for item in args.param or []:
-            key, sep, value = item.partition("=")
-            if not sep:
-                raise ConfigError(f"--param {item!r}: expected KEY=VALUE")
-            values[key.strip()] = yaml.safe_load(value)
+        values = key_values(args.param, "--param")
         req.update(algorithm=args.algorithm, scenario=args.scenario or "", color=args.color or "",
                    trial_id=args.trial_id or "", parameters=values)
     with bus.session(_endpoints(args, hub=False), say=lambda m: print(m, file=sys.stderr)) as s:
@@ -249,12 +252,7 @@ def cmd_participant(args) -> int:
     if args.action == "new":
         if not args.protocol:
             raise ConfigError("participant new: --protocol FILE is required")
-        demographics = {}
-        for item in args.demographic or []:
-            k, sep, v = item.partition("=")
-            if not sep:
-                raise ConfigError(f"--demographic {item!r}: expected KEY=VALUE")
-            demographics[k.strip()] = v.strip()
+        demographics = {k: str(v) for k, v in key_values(args.demographic, "--demographic", parse=False).items()}
         protocol = load_protocol(Path(args.protocol))
         pid = create_participant(data, protocol, args.id, args.seed, args.index, demographics or None)
         with open_participant(data, pid) as st:
@@ -397,6 +395,7 @@ def parser() -> argparse.ArgumentParser:
     lp.add_argument("--tracker-timeout", type=float, default=0.1, help="watchdog: tracker silence [s] (0.1)")
     lp.add_argument("--joystick-timeout", type=float, default=0.5, help="watchdog: joystick silence [s] (0.5)")
     lp.add_argument("--no-preload", action="store_true", help="build the solvers at the first trial, not now")
+    lp.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
     lp.set_defaults(func=cmd_loop)
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")

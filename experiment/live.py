@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from . import bus
-from .benchbus import ask, free_port
+from .bus import ask, free_port
 from .messages import WireError, decode_joystick
 from .nodes import Recorder
 from .session import BusExecutor, run_session

@@ -24,7 +24,7 @@ from .loop import TickRecord, Trial, initial_world, step
 from .messages import (COLORS, JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
                        decode_vehicle, encode_joystick, encode_json, encode_tracker, encode_vehicle)
 from .metrics import trial_metrics
-from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots
+from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots, realtime_priority
 from .scene import Calibration, Geometry
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
@@ -91,6 +91,7 @@ class LoopNode:
         self.trials_run = 0
         self.latency_ms: deque = deque(maxlen=200_000)  # tracker publish → arrival, same-machine clocks
         self.trial_misses = 0
+        self.scheduling = "normal"
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -236,7 +237,7 @@ class LoopNode:
                              "joystick": sum(self.joystick.rejected.values())},
                 "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
                 "watchdog": self.stale or "ok", "trial": self.info.get("trial_id") if self.world else None,
-                "trials_run": self.trials_run, "outbox_dropped": self.outbox.dropped}
+                "trials_run": self.trials_run, "outbox_dropped": self.outbox.dropped, "scheduling": self.scheduling}
 
     def stats(self) -> dict:
         tm = self.runner.timing
@@ -265,14 +266,16 @@ class LoopNode:
                 sub.undeclare()
 
 
-def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES) -> None:
+def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:
     """``experiment loop``: until interrupted."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     for name in preload:  # build solvers now, so that a trial starts without delay
         make(name)
     with bus.session(endpoints, say=say) as s:
         node = LoopNode(cfg, s)
-        say(f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz, listening on {', '.join(endpoints.listen) or '-'}"
+        node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's
+        say(f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
+            f"{', '.join(endpoints.listen) or '-'}"
             f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}")
         try:
             node.run()

@@ -9,6 +9,7 @@ time, and skips missed ticks instead of bursting them (as ros2_control does).
 from __future__ import annotations
 
 import math
+import os
 import queue
 import threading
 import time
@@ -32,7 +33,7 @@ class MonotonicClock:
             left = deadline - time.monotonic()
             if left <= 0:
                 return
-            time.sleep(left if left > 0.0015 else 0.0)  # the last sub-ms: yield instead of oversleeping
+            time.sleep(left if left > 0.0005 else 0.0)  # the last half ms: yield instead of oversleeping
 
 
 class SimClock:
@@ -46,6 +47,17 @@ class SimClock:
 
     def sleep_until(self, deadline: float) -> None:
         self.t = max(self.t, deadline)
+
+
+def realtime_priority(priority: int = 20) -> str:
+    """Ask for SCHED_FIFO for the calling thread (the loop's), as robot controllers do, so
+    that other processes on a busy machine cannot delay a tick; 'normal' if not allowed.
+    The loop sleeps between ticks, so a real-time priority cannot starve the machine."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"fifo:{priority}"
+    except (AttributeError, PermissionError, OSError):
+        return "normal"
 
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers

@@ -184,7 +184,7 @@ class BusExecutor:
 
     def run(self, store: Store, key: dict[str, str], t: dict, on_tick: Callable[[], None] | None = None) -> dict:
         from . import bus
-        from .benchbus import ask
+        from .bus import ask
 
         keys = bus.Keys(self.rig)
         req = trial_request(self.protocol, key, t)

@@ -5,7 +5,7 @@ import time
 import pytest
 
 from experiment import bus
-from experiment.benchbus import free_port
+from experiment.bus import free_port
 from experiment.bridges import TriggerMapping, intention_from_raw, pose_from_matrix, pump, run_gamepad_bridge
 from experiment.messages import decode_joystick
 from experiment.runtime import SimClock

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from experiment import bus
-from experiment.benchbus import ask, free_port
+from experiment.bus import ask, free_port
 from experiment.messages import (JoystickMessage, TrackerMessage, WireError, decode_vehicle, encode_joystick,
                                  encode_tracker)
 from experiment.nodes import Recorder
