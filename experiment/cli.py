@@ -266,7 +266,7 @@ def cmd_participant(args) -> int:
         return 0
     print(f"{'id':10s} {'index':>5s} {'study':12s} {'trials':>9s} {'answers':>7s}  next")
     for pid in ids:
-        with open_participant(data, pid) as st:
+        with open_participant(data, pid, readonly=True) as st:
             p, meta = st.meta("participant"), st.meta("protocol")
             trials = st.trials()
             done = sum(t["status"] == "complete" for t in trials)
@@ -289,7 +289,7 @@ def cmd_plan(args) -> int:
     from .plan import PlannedTrial, plan_json
     from .store import open_participant
 
-    with open_participant(Path(args.data), args.id) as st:
+    with open_participant(Path(args.data), args.id, readonly=True) as st:
         p = st.meta("participant")
         trials = [PlannedTrial(**t) for t in st.meta("plan")]
         key = st.color_key() if args.unblind else None
@@ -307,7 +307,7 @@ def cmd_export(args) -> int:
     from .export import export
     from .store import open_participant
 
-    with open_participant(Path(args.data), args.id) as st:
+    with open_participant(Path(args.data), args.id, readonly=True) as st:
         for path in export(st, args.format, Path(args.out), unblind=args.unblind):
             print(path)
     return 0

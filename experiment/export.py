@@ -31,9 +31,10 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     answers = pd.DataFrame([{"participant": pid, **a, "value": a["value"] if not isinstance(a["value"], str)
                              else a["value"]} for a in store.answers()],
                            columns=["participant", "questionnaire", "block", "item", "color", "value", "answered_at"])
-    answers["value"] = answers["value"].map(lambda v: v if isinstance(v, str) else json.dumps(v))
-    if unblind:
+    if unblind:  # the color an item is about, and for a choice of color (Q1) the algorithm chosen
         answers.insert(answers.columns.get_loc("color") + 1, "algorithm", answers["color"].map(key))
+        answers["value_algorithm"] = answers["value"].map(lambda v: key.get(v) if isinstance(v, str) else None)
+    answers["value"] = answers["value"].map(lambda v: v if isinstance(v, str) else json.dumps(v))
     events = pd.DataFrame([{"participant": pid, "trial": e.pop("trial_id"), "t": e.pop("t"),
                             "wall": e.pop("wall"), "event": e.pop("event"), "data": json.dumps(e)}
                            for e in store.events()], columns=["participant", "trial", "t", "wall", "event", "data"])

@@ -68,10 +68,13 @@ def connect(path: Path, readonly: bool = False) -> sqlite3.Connection:
 class Store:
     """One participant's store file."""
 
-    def __init__(self, path: Path, create: bool = False):
+    def __init__(self, path: Path, create: bool = False, readonly: bool = False):
         self.path = Path(path)
         if not create and not self.path.exists():
             raise FileNotFoundError(f"{self.path}: no such store")
+        if readonly:  # readers (export, analysis, listings) never write, so archived copies work too
+            self.con = connect(self.path, readonly=True)
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.con = connect(self.path)
         with self.con:
@@ -206,17 +209,20 @@ def participants(data: Path) -> list[str]:
     if not data.is_dir():
         return []
     found = [d for d in data.iterdir() if (d / STORE_FILE).is_file() and ID_PATTERN.match(d.name)]
-    return [d.name for d in sorted(found, key=lambda d: (Store(d / STORE_FILE).meta("participant") or {})
-                                   .get("index", 1 << 30))]
+
+    def index(d: Path) -> int:
+        with Store(d / STORE_FILE, readonly=True) as st:
+            return (st.meta("participant") or {}).get("index", 1 << 30)
+    return [d.name for d in sorted(found, key=index)]
 
 
-def open_participant(data: Path, pid: str) -> Store:
+def open_participant(data: Path, pid: str, readonly: bool = False) -> Store:
     path = Path(data) / check_id(pid) / STORE_FILE
     if not path.is_file():
         known = participants(data)
         raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known
                                                                         else ""))
-    return Store(path)
+    return Store(path, readonly=readonly)
 
 
 def create_participant(data: Path, protocol, pid: str | None = None, seed: int | None = None,
