@@ -166,33 +166,35 @@ class LoopNode:
         self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
 
     def _finish(self, end: str) -> None:
-        recs = self.records
+        """End the trial on this tick; its metrics and the event are made off the loop's thread."""
         if self.batch:
             self._publish_batch()
-        if recs:
+        recs, trial, info = self.records, self.trial, dict(self.info)
+        flags = list(self.world.flags) + (["timeout"] if end == "timeout" else [])
+        t = self.world.tick / trial.rate
+        misses = self.runner.timing.deadline_misses - self.trial_misses
+
+        def publish() -> None:
             cols = {f: np.array([getattr(r, f) for r in recs], dtype=float)
                     for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
             metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"],
-                                    self.trial.geometry)
-        else:
-            metrics = {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
-        flags = list(self.world.flags)
-        if end == "timeout":
-            flags.append("timeout")
-        self._event("trial_ended", end=end, ticks=len(recs), metrics=metrics, flags=flags,
-                    deadline_misses=self.runner.timing.deadline_misses - self.trial_misses)
+                                    trial.geometry)
+            self.outbox.send(self.keys.trial_events, encode_json(
+                {"event": "trial_ended", "trial_id": info.get("trial_id"), "t": t, "end": end, "ticks": len(recs),
+                 "metrics": metrics, "flags": flags, "deadline_misses": misses}))
+        self.outbox.call(publish)
         self.trials_run += 1
         self.world = self.trial = None
 
     def _event(self, event: str, **fields) -> None:
         t = self.world.tick / self.trial.rate if self.world is not None else math.nan
-        self.outbox.put(self.keys.trial_events, encode_json(
-            {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}))
+        msg = {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}
+        self.outbox.call(lambda: self.outbox.send(self.keys.trial_events, encode_json(msg)))
 
     def _publish_batch(self) -> None:
-        self.outbox.put(self.keys.trial_ticks, encode_json(
-            {"trial_id": self.info.get("trial_id"), "fields": list(TickRecord._fields),
-             "rows": [list(r) for r in self.batch]}))
+        batch, tid = self.batch, self.info.get("trial_id")
+        self.outbox.call(lambda: self.outbox.send(self.keys.trial_ticks, encode_json(  # encoded off the tick
+            {"trial_id": tid, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]})))
         self.batch = []
 
     # -- the tick -----------------------------------------------------------------------
@@ -215,7 +217,8 @@ class LoopNode:
         if self.world is not None and self.world.end:
             self._finish(self.world.end)
         if k % int(self.cfg.rate) == 0:
-            self.outbox.put(self.keys.health("loop"), encode_json(self.health()))
+            health = self.health()
+            self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)))
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1

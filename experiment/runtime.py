@@ -201,9 +201,6 @@ class Outbox:
         self.thread = threading.Thread(target=self._run, name="outbox", daemon=True)
         self.thread.start()
 
-    def put(self, key: str, payload: bytes) -> None:
-        self.call(lambda: self.send(key, payload))
-
     def call(self, fn: Callable[[], None]) -> None:
         """Run ``fn`` on the outbox thread (work too slow for a tick, e.g. statistics)."""
         try:
