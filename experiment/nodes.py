@@ -8,6 +8,7 @@ events, health) runs on the loop's thread.
 
 from __future__ import annotations
 
+import gc
 import math
 import sys
 import time
@@ -274,6 +275,8 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     for name in preload:  # build solvers now, so that a trial starts without delay
         make(name)
+    gc.collect()
+    gc.freeze()  # what exists now is never collected: later collections scan only the trials' objects
     with bus.session(endpoints, say=say) as s:
         node = LoopNode(cfg, s)
         node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's
