@@ -83,6 +83,17 @@ def quaternion(r) -> tuple[float, float, float, float]:
     return ((r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s)
 
 
+def calibrate(read: Callable[[], float], seconds: float, clock=None) -> tuple[float, float, float, float]:
+    """Watch a trigger pressed and released for ``seconds``: (min, max, released, pressed),
+    taking the first reading as the released end."""
+    clock = clock or MonotonicClock()
+    t0, seen = clock.now(), []
+    while clock.now() - t0 < seconds:
+        seen.append(read())
+        clock.sleep_until(clock.now() + 0.01)
+    return min(seen), max(seen), seen[0], max(seen, key=lambda v: abs(v - seen[0]))
+
+
 def pose_from_matrix(m) -> tuple[float, ...]:
     """OpenVR's 3×4 device-to-room matrix as the room pose the wire carries: position
     (x, y on the floor, z up) and orientation (w, x, y, z), both in room axes."""

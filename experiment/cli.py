@@ -100,14 +100,10 @@ def cmd_exclude(args) -> int:
 
     with open_participant(Path(args.data), args.id) as st:
         if args.undo:
-            st.set_meta("exclusion", None)
-            st.add_event("exclusion_removed")
+            st.set_exclusion(None)
             print(f"{args.id}: exclusion removed")
         else:
-            if not args.reason or not args.reason.strip():
-                raise ConfigError("exclude: --reason TEXT is required (it is recorded with the data)")
-            st.set_meta("exclusion", {"subjective": True, "reason": args.reason.strip()})
-            st.add_event("excluded", reason=args.reason.strip())
+            st.set_exclusion(args.reason)
             print(f"{args.id}: excluded from the subjective analysis ({args.reason.strip()})")
     return 0
 
@@ -210,15 +206,9 @@ def cmd_bridge(args) -> int:
             "dead_zone": args.dead_zone}.items() if v is not None}, "bridge gamepad")
         read = bridges.pygame_reader(args.joystick, mapping)
         if args.calibrate:
-            from .runtime import MonotonicClock
-
-            clock, t0, seen = MonotonicClock(), MonotonicClock().now(), []
             print(f"press and release the {mapping.source} {mapping.index} fully for {args.calibrate:g} s ...")
-            while clock.now() - t0 < args.calibrate:
-                seen.append(read())
-                clock.sleep_until(clock.now() + 0.01)
-            print(f"raw range {min(seen):.3f} .. {max(seen):.3f}: use --released {seen[0]:.3f} "
-                  f"--pressed {max(seen, key=lambda v: abs(v - seen[0])):.3f}")
+            lo, hi, released, pressed = bridges.calibrate(read, args.calibrate)
+            print(f"raw range {lo:.3f} .. {hi:.3f}: use --released {released:.3f} --pressed {pressed:.3f}")
             return 0
         counts = bridges.run_gamepad_bridge(read, mapping, args.rig, ep, args.device, duration=args.duration)
     else:
@@ -228,24 +218,9 @@ def cmd_bridge(args) -> int:
     return 0
 
 
-def _protocol_of(store):
-    """The participant's protocol, checked against the hash stored at creation."""
-    from .protocol import load_protocol
-
-    meta = store.meta("protocol")
-    path = Path(meta["path"])
-    if not path.is_file():
-        raise FileNotFoundError(f"the participant's protocol {path} is gone (study {meta['study']})")
-    p = load_protocol(path)
-    if p.sha256 != meta["sha256"]:
-        raise ConfigError(f"{path} (or a parameter file it names) changed since this participant was created: "
-                          f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant")
-    return p
-
-
 def cmd_participant(args) -> int:
     from .protocol import load_protocol
-    from .session import progress
+    from .session import standing
     from .store import create_participant, open_participant, participants
 
     data = Path(args.data)
@@ -267,21 +242,9 @@ def cmd_participant(args) -> int:
     print(f"{'id':10s} {'index':>5s} {'study':12s} {'trials':>9s} {'answers':>7s}  next")
     for pid in ids:
         with open_participant(data, pid, readonly=True) as st:
-            p, meta = st.meta("participant"), st.meta("protocol")
-            trials = st.trials()
-            done = sum(t["status"] == "complete" for t in trials)
-            total = len({t["idx"] for t in trials if t["status"] != "invalid"})
-            nxt = "?"
-            try:
-                from .session import next_step
-
-                step = next_step(st, _protocol_of(st))
-                nxt = {"trial": lambda: f"trial {step.trial['trial_id']}",
-                       "questionnaire": lambda: f"questionnaire {step.questionnaire}",
-                       "done": lambda: "done"}[step.kind]()
-            except (ConfigError, FileNotFoundError) as e:
-                nxt = f"(protocol: {e})"
-            print(f"{pid:10s} {p['index']:>5d} {meta['study']:12s} {done:>4d}/{total:<4d} {len(st.answers()):>7d}  {nxt}")
+            r = standing(st)
+        print(f"{pid:10s} {r['index']:>5d} {r['study']:12s} {r['complete']:>4d}/{r['trials']:<4d} "
+              f"{r['answers']:>7d}  {r['next']}")
     return 0
 
 
@@ -315,12 +278,12 @@ def cmd_export(args) -> int:
 
 def cmd_run(args) -> int:
     from .console import AutoUI, TerminalUI
-    from .session import SimExecutor, free_disk_ok, run_session
+    from .session import SimExecutor, free_disk_ok, participant_protocol, run_session
     from .store import open_participant
 
     data = Path(args.data)
     with open_participant(data, args.id) as store:
-        protocol = _protocol_of(store)
+        protocol = participant_protocol(store)
         ok, msg = free_disk_ok(data)
         print(("✓ " if ok else "✗ ") + msg)
         if not ok:

@@ -123,6 +123,41 @@ def sim_seed(store: Store, t: dict) -> int:
     return int(p["seed"]) * 100_003 + int(p["index"]) * 1009 + int(t["idx"]) * 11 + int(t["attempt"])
 
 
+def participant_protocol(store: Store) -> Protocol:
+    """The participant's protocol, checked against the hash stored at creation: a study
+    whose protocol or parameter files changed mid-way must not go on unnoticed."""
+    from .config import ConfigError
+    from .protocol import load_protocol
+
+    meta = store.meta("protocol")
+    path = Path(meta["path"])
+    if not path.is_file():
+        raise FileNotFoundError(f"the participant's protocol {path} is gone (study {meta['study']})")
+    p = load_protocol(path)
+    if p.sha256 != meta["sha256"]:
+        raise ConfigError(f"{path} (or a parameter file it names) changed since this participant was created: "
+                          f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant")
+    return p
+
+
+def standing(store: Store) -> dict:
+    """Where a participant stands, for listings."""
+    from .config import ConfigError
+
+    p, meta = store.meta("participant"), store.meta("protocol")
+    trials = store.trials()
+    try:
+        step = next_step(store, participant_protocol(store))
+        nxt = {"trial": lambda: f"trial {step.trial['trial_id']}",
+               "questionnaire": lambda: f"questionnaire {step.questionnaire}", "done": lambda: "done"}[step.kind]()
+    except (ConfigError, FileNotFoundError) as e:
+        nxt = f"(protocol: {e})"
+    return {"id": p["id"], "index": p["index"], "study": meta["study"],
+            "complete": sum(t["status"] == "complete" for t in trials),
+            "trials": len({t["idx"] for t in trials if t["status"] != "invalid"}),
+            "answers": len(store.answers()), "next": nxt}
+
+
 def free_disk_ok(path: Path, need: int = 500 * 2**20) -> tuple[bool, str]:
     free = shutil.disk_usage(path).free
     return free >= need, f"free disk {free / 2**30:.1f} GiB in {path} (need {need / 2**20:.0f} MiB)"

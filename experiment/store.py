@@ -145,6 +145,17 @@ class Store:
         return [{"questionnaire": r[0], "block": r[1], "item": r[2], "color": r[3], "value": json.loads(r[4]),
                  "answered_at": r[5]} for r in cur]
 
+    def set_exclusion(self, reason: str | None) -> None:
+        """Exclude the participant from the subjective analysis, with the reason (None: undo)."""
+        if reason is None:
+            self.set_meta("exclusion", None)
+            self.add_event("exclusion_removed")
+            return
+        if not reason.strip():
+            raise ValueError("an exclusion needs a reason (it is recorded with the data)")
+        self.set_meta("exclusion", {"subjective": True, "reason": reason.strip()})
+        self.add_event("excluded", reason=reason.strip())
+
     def color_key(self) -> dict[str, str]:
         return dict(self.con.execute("SELECT color, algorithm FROM color_key").fetchall())
 

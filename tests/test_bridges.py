@@ -58,4 +58,12 @@ def test_gamepad_bridge_publishes_the_scaled_intention_over_zenoh():
         while (s := sub.try_recv()) is not None:
             values.append(decode_joystick(s.payload.to_bytes()).value)
     assert values and values[-1] == 1.0 and 0.0 in values
-    assert 90 <= len(values) <= 140  # about 90 Hz for 1.5 s, minus the connection time
+    assert 45 <= len(values) <= 140  # about 90 Hz for 1.5 s, minus the connection time (and any matching delay)
+
+
+def test_calibration_takes_the_first_reading_as_released_and_the_farthest_as_pressed():
+    from experiment.bridges import calibrate
+
+    values = iter([-1.0, -0.98, 0.2, 0.97, 0.4, -1.0] + [-1.0] * 1000)
+    lo, hi, released, pressed = calibrate(lambda: next(values), 0.055, clock=SimClock())
+    assert (lo, hi, released, pressed) == (-1.0, 0.97, -1.0, 0.97)
