@@ -77,6 +77,9 @@ def make_person(behaviour: str, seed: int, geometry: Geometry | None = None,
     g = geometry or Geometry()
     rng = np.random.default_rng(seed)
     tr = draw_traits(rng, g)
+    if behaviour.startswith("delayed"):
+        # a change of mind needs time to play out: these people wait at the kerb while the car is far
+        tr = replace(tr, start_distance=float(rng.uniform(60.0, 78.0)))
     return Person(behaviour, tr, rng.normal(0, tr.noise, MAX_SAMPLES), rng.normal(0, tr.noise, MAX_SAMPLES),
                   rng.normal(0, 0.003, MAX_SAMPLES), g, calibration or Calibration())
 
