@@ -53,3 +53,13 @@ def test_random_bytes_only_ever_raise_wire_errors(data):
             decode(data)
         except WireError:
             pass
+
+
+def test_message_sizes_are_the_documented_ones():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "WIRE.md").read_text()
+    v = VehicleMessage(1, 0.0, 0, "idle", "", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for name, payload in (("Tracker", encode_tracker(T)), ("Joystick", encode_joystick(J)),
+                          ("Vehicle", encode_vehicle(v))):
+        assert f"**{name}** — {len(payload)} bytes" in doc
