@@ -289,7 +289,7 @@ def cmd_run(args) -> int:
         if not ok:
             return 1
         sim = args.inputs == "sim"
-        ui = AutoUI(protocol, store, pace=args.pace) if sim or args.yes else TerminalUI(protocol)
+        ui = AutoUI(protocol, store, pace=args.pace) if sim else TerminalUI(protocol, auto_start=args.yes)
         if args.clock == "sim":
             if not sim:
                 raise ConfigError("--clock sim needs --inputs sim: real devices run in real time")
@@ -438,7 +438,8 @@ def parser() -> argparse.ArgumentParser:
     ru.add_argument("--clock", choices=("real", "sim"), default="real",
                     help="real time (default), or as fast as possible (needs --inputs sim)")
     ru.add_argument("--no-view", action="store_true", help="no browser view")
-    ru.add_argument("--yes", action="store_true", help="start each trial without waiting for Enter")
+    ru.add_argument("--yes", action="store_true",
+                    help="start each trial without waiting for Enter (questionnaires are still typed)")
     ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
     ru.add_argument("--data", default="participants")
     _add_bus_flags(ru, hub=False)

@@ -36,8 +36,10 @@ def parse_answer(item: Item, raw: str):
 class TerminalUI:
     """Prompts on a terminal: Enter to start a trial, r to repeat the last, q to quit."""
 
-    def __init__(self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout):
+    def __init__(self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout,
+                 auto_start: bool = False):
         self.p, self.input, self.out = protocol, input_fn, out
+        self.auto_start = auto_start  # --yes: trials start without Enter; answers are still typed
 
     def say(self, text: str = "") -> None:
         print(text, file=self.out, flush=True)
@@ -47,6 +49,8 @@ class TerminalUI:
         self.say(f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
                  f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}")
         self.say(f"   read out: “{instruction}”")
+        if self.auto_start:
+            return "start"
         while True:
             a = self.input("   [Enter] start   r: repeat the last trial   p: pause   q: quit (resume later) > ")
             a = a.strip().lower()

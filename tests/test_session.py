@@ -200,3 +200,14 @@ def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
     assert "✗ joystick: 0 samples/s" in r.stdout and "pre-flight checks failed" in r.stdout
     with open_participant(tmp_path, "F1") as st:
         assert all(t["status"] == "planned" for t in st.trials())  # nothing was started
+
+
+def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
+    from experiment.console import TerminalUI
+
+    p = load_protocol(ROOT / "protocols" / "pilot.yaml")
+    typed = iter(["7"])
+    ui = TerminalUI(p, input_fn=lambda prompt: next(typed), auto_start=True, out=open(os.devnull, "w"))
+    assert ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 6, "go", 0) == "start"
+    item = p.questionnaires["quick"].items[0]
+    assert ui.answer(item, "red", item.text, 1) == 7  # typed, not simulated
