@@ -1,5 +1,6 @@
 """Device bridges: a gamepad (SDL via pygame) as the intention, a Vive tracker (OpenVR)
-as the position, each published at 90 Hz on the rig's keys.
+as the position, each published at 90 Hz on the rig's keys. A bridge waits for the
+rig's hub and outlives it: Zenoh clients reconnect when the loop node restarts.
 
 The hardware is read through one injected function (``read``), so the bridges are
 tested without devices; ``pygame_reader`` and ``openvr_reader`` are the real ones
@@ -162,7 +163,7 @@ def pump(read: Callable[[], object], publish: Callable[[int, float, object], Non
 
 def run_gamepad_bridge(read: Callable[[], float], mapping: TriggerMapping, rig: str, endpoints: bus.Endpoints,
                        device: str = "gamepad", **kw) -> dict:
-    with bus.session(endpoints, say=lambda m: print(m, file=sys.stderr)) as s:
+    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:  # until the hub is up
         pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True)
         return pump(read, lambda seq, t, raw: pub.put(encode_joystick(
             JoystickMessage(seq, t, intention_from_raw(raw, mapping)))), **kw)
@@ -170,6 +171,6 @@ def run_gamepad_bridge(read: Callable[[], float], mapping: TriggerMapping, rig: 
 
 def run_vive_bridge(read: Callable[[], tuple[float, ...] | None], rig: str, endpoints: bus.Endpoints,
                     device: str = "vive", **kw) -> dict:
-    with bus.session(endpoints, say=lambda m: print(m, file=sys.stderr)) as s:
+    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
         pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True)
         return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

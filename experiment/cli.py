@@ -490,7 +490,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError, OSError, RuntimeError) as e:  # OSError: missing or existing files, no hub
         print(f"experiment: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, EOFError):  # Ctrl-C or a closed terminal: what was committed stays
+        print("\nexperiment: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
 
 

@@ -68,21 +68,33 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
     return ok
 
 
+def _hub_running(endpoint: str) -> bool:
+    try:
+        with bus.session(bus.Endpoints.node([endpoint]), wait=0.5, say=lambda m: None):
+            return True
+    except ConnectionError:
+        return False
+
+
 def live_session(store, protocol, ui, args) -> int:
+    """Real devices: the rig's hub on the default endpoint (a running ``experiment loop``, or
+    one embedded now), which the device bridges reach without flags. Simulated inputs:
+    a private hub on a free port, so rehearsals never meet a lab's devices."""
     sim = args.inputs == "sim"
-    rig = args.rig if args.rig != "lab" or not args.connect else args.rig
+    rig = args.rig
     logs = Path(store.path).parent
     procs = []
-    if args.connect:
-        endpoints = bus.Endpoints.node(args.connect)
-    else:  # embedded: our own loop node on a free loopback port
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
+    endpoint = args.connect[0] if args.connect else (f"tcp/127.0.0.1:{free_port()}" if sim else bus.DEFAULT_ENDPOINT)
+    if sim and not args.connect:
         rig = f"{rig}{os.getpid()}"
+    if args.connect or (not sim and _hub_running(endpoint)):
+        ui.say(f"using the loop node at {endpoint} (rig '{rig}')")
+    else:
         procs.append(_spawn(["loop", "--rig", rig, "--listen", endpoint,
                              "--tracker-timeout", str(protocol.timing.tracker_timeout),
                              "--joystick-timeout", str(protocol.timing.joystick_timeout)], logs / "loop.log"))
-        endpoints = bus.Endpoints.node([endpoint])
-        ui.say(f"loop node started on {endpoint} (log: {logs / 'loop.log'})")
+        ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
+    endpoints = bus.Endpoints.node([endpoint])
     if sim:  # one simulated person for the session, told each trial's scenario like a participant
         p = store.meta("participant")
         procs.append(_spawn(["sim-participant", "--scenario", "follow", "--seed", str(p["seed"] * 1009 + p["index"]),

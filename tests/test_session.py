@@ -211,3 +211,23 @@ def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
     assert ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 6, "go", 0) == "start"
     item = p.questionnaires["quick"].items[0]
     assert ui.answer(item, "red", item.text, 1) == 7  # typed, not simulated
+
+
+def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path):
+    """A simulated participant stands in for the bridges (same keys, same default endpoint):
+    the tracker check passes; the range check fails, as nobody presses the trigger."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    create_participant(tmp_path, PILOT, "D1")
+    device = subprocess.Popen([sys.executable, "-m", "experiment", "sim-participant", "--scenario", "follow",
+                               "--duration", "60"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        r = subprocess.run([sys.executable, "-m", "experiment", "run", "D1", "--no-view", "--data", str(tmp_path)],
+                           cwd=ROOT, env=env, input="\n", capture_output=True, text=True, timeout=120)
+    finally:
+        device.send_signal(signal.SIGINT)
+        device.wait(15)
+    assert "loop node started on tcp/127.0.0.1:7447, rig 'lab'" in r.stdout, r.stdout + r.stderr
+    rate = int(r.stdout.split("✓ tracker: ")[1].split(" ")[0])
+    assert 80 <= rate <= 100 and "from sim" in r.stdout
+    assert "✗ joystick range: 0.00 .. 0.00" in r.stdout and r.returncode == 1
