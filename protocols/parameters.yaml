@@ -22,8 +22,8 @@ iampdm:
   intention_tolerance: 0.05
   speed_gain: 0.5  # [1/s]
   solver: fatrop  # one of fatrop, ipopt
-  max_iter: 25
-  restart_max_iter: 15
+  max_iter: 20
+  restart_max_iter: 12
   tol: 0.0001
   compiled: true
   fallback_plan_steps: 10

@@ -56,8 +56,8 @@ class IampdmParams:
     intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")  # velocity control
     solver: str = param("fatrop", choices=("fatrop", "ipopt"))
-    max_iter: int = param(25, lo=1, hi=3000)  # bounds the warm solve by iterations (deterministic)
-    restart_max_iter: int = param(15, lo=1, hi=3000)  # ... and the restart from a braking guess
+    max_iter: int = param(20, lo=1, hi=3000)  # bounds the warm solve by iterations (deterministic)
+    restart_max_iter: int = param(12, lo=1, hi=3000)  # ... and the restart from a braking guess
     tol: float = param(1e-4, lo=1e-10, hi=1e-1)  # solver convergence tolerance
     compiled: bool = param(True)  # evaluate the NLP from generated C (needs a C compiler once)
     fallback_plan_steps: int = param(10, lo=0, hi=100)  # decisions the last plan may stand in
