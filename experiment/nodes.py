@@ -93,6 +93,8 @@ class LoopNode:
         self.latency_ms: deque = deque(maxlen=200_000)  # tracker publish → arrival, same-machine clocks
         self.trial_misses = 0
         self.scheduling = "normal"
+        self.slow: list = []  # the slowest ticks and what they did, for diagnosis
+        self._served = ""
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -117,8 +119,10 @@ class LoopNode:
             q = self._control.try_recv()
             if q is None:
                 return
+            self._served = "?"
             try:
                 req = decode_json(q.payload.to_bytes()) if q.payload is not None else {}
+                self._served = str(req.get("command", "?"))
                 if req.get("command") == "stats":  # percentiles of long series: off the loop's thread
                     if req.get("reset"):
                         self.runner.timing.reset_samples()
@@ -200,7 +204,10 @@ class LoopNode:
 
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:
+        t0 = time.perf_counter()
+        arrivals = len(self._arrivals)
         self._drain()
+        self._served = ""
         self._serve()
         state, rec = "idle", None
         if self.world is not None:
@@ -220,6 +227,13 @@ class LoopNode:
         if k % int(self.cfg.rate) == 0:
             health = self.health()
             self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)))
+            if self.world is None:
+                gc.collect(1)  # the collector is off in the loop node: young objects go between trials
+        ms = (time.perf_counter() - t0) * 1e3
+        if ms > 4.0 and len(self.slow) < 50:
+            self.slow.append({"ms": round(ms, 3), "tick": k, "state": state, "arrivals": arrivals,
+                              "decided": bool(rec and rec.decided), "status": rec.status if rec else "",
+                              "iterations": rec.iterations if rec else 0, "served": self._served})
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1
@@ -257,7 +271,8 @@ class LoopNode:
         return {**self.health(), "latency_ms": summary(list(self.latency_ms)),
                 "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
                 "compute_ms": summary(list(tm.compute_ms)), "lateness_ms": summary(list(tm.lateness_ms)),
-                "tracker_last_seq": self.tracker.last_seq}
+                "tracker_last_seq": self.tracker.last_seq, "slowest_ticks": sorted(
+                    self.slow, key=lambda e: -e["ms"])[:10]}
 
     def run(self, max_ticks: int | None = None) -> None:
         try:
@@ -276,7 +291,8 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
     for name in preload:  # build solvers now, so that a trial starts without delay
         make(name)
     gc.collect()
-    gc.freeze()  # what exists now is never collected: later collections scan only the trials' objects
+    gc.freeze()  # what exists now is never scanned again
+    gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
     with bus.session(endpoints, say=say) as s:
         node = LoopNode(cfg, s)
         node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's

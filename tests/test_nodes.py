@@ -251,5 +251,6 @@ def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
                 start(s, rig, trial_id=f"L{k}", algorithm="iampdm", scenario="delayed_crossing")
             time.sleep(0.5)
         st = ask(s, keys, {"command": "stats"}, timeout=30.0)
-    print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run")})
+    print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run",
+                              "slowest_ticks")})
     assert st["ticks"] >= 600 * 90 * 0.99 and st["deadline_misses"] == 0 and st["trials_run"] >= 20
