@@ -9,6 +9,7 @@ events, health) runs on the loop's thread.
 from __future__ import annotations
 
 import gc
+import heapq
 import math
 import sys
 import time
@@ -230,10 +231,11 @@ class LoopNode:
             if self.world is None:
                 gc.collect(1)  # the collector is off in the loop node: young objects go between trials
         ms = (time.perf_counter() - t0) * 1e3
-        if ms > 4.0 and len(self.slow) < 50:
-            self.slow.append({"ms": round(ms, 3), "tick": k, "state": state, "arrivals": arrivals,
-                              "decided": bool(rec and rec.decided), "status": rec.status if rec else "",
-                              "iterations": rec.iterations if rec else 0, "served": self._served})
+        if ms > 4.0 and (len(self.slow) < 20 or ms > self.slow[0][0]):  # keep the 20 slowest
+            entry = (ms, k, {"ms": round(ms, 3), "tick": k, "state": state, "arrivals": arrivals,
+                             "decided": bool(rec and rec.decided), "status": rec.status if rec else "",
+                             "iterations": rec.iterations if rec else 0, "served": self._served})
+            (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1
@@ -271,8 +273,8 @@ class LoopNode:
         return {**self.health(), "latency_ms": summary(list(self.latency_ms)),
                 "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
                 "compute_ms": summary(list(tm.compute_ms)), "lateness_ms": summary(list(tm.lateness_ms)),
-                "tracker_last_seq": self.tracker.last_seq, "slowest_ticks": sorted(
-                    self.slow, key=lambda e: -e["ms"])[:10]}
+                "tracker_last_seq": self.tracker.last_seq,
+                "slowest_ticks": [e[2] for e in sorted(list(self.slow), reverse=True)[:10]]}
 
     def run(self, max_ticks: int | None = None) -> None:
         try:
