@@ -128,10 +128,6 @@ def fifo(capacity: int = 1024):
     return zenoh.handlers.FifoChannel(capacity)
 
 
-def payload_bytes(sample) -> bytes:
-    return sample.payload.to_bytes()
-
-
 def wait_matching(publisher, timeout: float) -> bool:
     """Wait until a subscriber matches: samples put before are lost."""
     deadline = time.monotonic() + timeout
@@ -175,4 +171,3 @@ def ask(s, keys: "Keys", command: dict, timeout: float = 5.0) -> dict:
 
 
 CongestionControl = zenoh.CongestionControl
-Priority = zenoh.Priority

@@ -86,7 +86,3 @@ def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
         raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
     return value
 
-
-def as_dict(obj: Any) -> dict[str, Any]:
-    """Plain-data view of a parameter set (for storage and replay)."""
-    return dataclasses.asdict(obj)

@@ -85,9 +85,6 @@ class World:
     flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
     minimal_risk: bool = False  # the watchdog's braking is in force
 
-    def time(self, rate: float) -> float:
-        return self.tick / rate
-
 
 class TickRecord(NamedTuple):
     """One row of the tick log: the state the decision saw, and the decision."""

@@ -1,8 +1,6 @@
 import math
 import threading
-import time
 
-import pytest
 
 from experiment import bus
 from experiment.bus import free_port

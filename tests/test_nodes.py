@@ -14,7 +14,7 @@ import pytest
 
 from experiment import bus
 from experiment.bus import ask, free_port
-from experiment.messages import (JoystickMessage, TrackerMessage, WireError, decode_vehicle, encode_joystick,
+from experiment.messages import (JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick,
                                  encode_tracker)
 from experiment.nodes import Recorder
 from experiment.store import Store
