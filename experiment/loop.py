@@ -11,8 +11,10 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple
 
-from .algorithms import Algorithm
+from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation
+from .config import ConfigError, build
+from .messages import COLORS
 from .metrics import ttc as ttc_metric
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
 from .scene import Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
@@ -112,6 +114,35 @@ class TickRecord(NamedTuple):
     tracker_y: float
     joystick: float  # raw joystick value as consumed
     stale: str  # the watchdog's verdict at this tick
+
+
+RECOVERY = ("resume", "hold", "abort")
+
+
+def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
+    """The trial a start request describes (docs/WIRE.md), validated; errors name the key.
+
+    The loop node and the headless session both build their trials here."""
+    name = req.get("algorithm")
+    if name not in NAMES:
+        raise ConfigError(f"start.algorithm: {name!r} is not allowed; allowed: {', '.join(NAMES)}")
+    color = req.get("color", "")
+    if color not in COLORS:
+        raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
+    geometry = build(Geometry, req.get("geometry"), "start.geometry")
+    calibration = build(Calibration, req.get("calibration"), "start.calibration")
+    algorithm = make(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
+    opts = dict(req.get("trial") or {})
+    recovery = opts.pop("on_recovery", "resume")
+    if recovery not in RECOVERY:
+        raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
+    allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
+    for k, v in opts.items():
+        if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
+    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **{k: float(v) for k, v in opts.items()})
+    info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
+    return trial, info
 
 
 def initial_world(trial: Trial) -> World:

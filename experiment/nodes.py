@@ -15,22 +15,19 @@ import sys
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from . import bus
-from .algorithms import NAMES, make, parameters
-from .config import ConfigError, build
-from .loop import TickRecord, Trial, initial_world, step
-from .messages import (COLORS, JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
+from .algorithms import NAMES, make
+from .loop import TickRecord, Trial, initial_world, step, trial_from_request
+from .messages import (JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
                        decode_vehicle, encode_joystick, encode_json, encode_tracker, encode_vehicle)
 from .metrics import trial_metrics
 from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots, realtime_priority
-from .scene import Calibration, Geometry
+from .scene import Geometry
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
-RECOVERY = ("resume", "hold", "abort")
 
 
 @dataclass(frozen=True)
@@ -42,28 +39,6 @@ class LoopConfig:
     rate: float = 90.0
 
 
-def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
-    """The trial described by a start request (validated; errors name the key)."""
-    name = req.get("algorithm")
-    if name not in NAMES:
-        raise ConfigError(f"start.algorithm: {name!r} is not allowed; allowed: {', '.join(NAMES)}")
-    color = req.get("color", "")
-    if color not in COLORS:
-        raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
-    geometry = build(Geometry, req.get("geometry"), "start.geometry")
-    calibration = build(Calibration, req.get("calibration"), "start.calibration")
-    algorithm = make(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
-    opts = dict(req.get("trial") or {})
-    recovery = opts.pop("on_recovery", "resume")
-    if recovery not in RECOVERY:
-        raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
-    allowed = {"timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
-    for k, v in opts.items():
-        if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
-    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **{k: float(v) for k, v in opts.items()})
-    info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
-    return trial, info
 
 
 class LoopNode:
@@ -147,6 +122,9 @@ class LoopNode:
             if self.world is not None:
                 return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
             trial, info = trial_from_request(req)
+            if abs(trial.rate - self.cfg.rate) > 1e-9:
+                return {"ok": False, "error": f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at "
+                                              f"{self.cfg.rate:g} Hz"}
             stale = self.cfg.watchdog.stale(self.tracker, self.joystick, self.clock.now())
             if stale and req.get("require_inputs", True):
                 return {"ok": False, "error": f"inputs silent: {stale} (no valid samples within the watchdog "

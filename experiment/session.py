@@ -19,8 +19,6 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .algorithms import make
-from .loop import Trial
 from .protocol import Protocol
 from .store import TICK_FIELDS, Store, trial_id
 
@@ -113,7 +111,7 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
             "parameters": dataclasses.asdict(protocol.algorithms[algorithm]), "scenario": t["scenario"],
             "color": t["color"], "geometry": dataclasses.asdict(protocol.geometry),
             "calibration": dataclasses.asdict(protocol.calibration),
-            "trial": {"timeout": tm.timeout, "end_delay": tm.end_delay, "x_end": tm.x_end,
+            "trial": {"rate": tm.rate, "timeout": tm.timeout, "end_delay": tm.end_delay, "x_end": tm.x_end,
                       "on_recovery": tm.on_recovery}}
 
 
@@ -174,17 +172,13 @@ class SimExecutor:
     def __init__(self, protocol: Protocol):
         self.protocol = protocol
 
-    def run(self, store: Store, key: dict[str, str], t: dict, on_tick: Callable[[], None] | None = None) -> dict:
-        from .loop import Inputs, initial_world, step
+    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
+        from .loop import Inputs, initial_world, step, trial_from_request
         from .metrics import trial_metrics
         from .simulate import initial_state, make_person, person_step
 
         p = self.protocol
-        req = trial_request(p, key, t)
-        tm = p.timing
-        trial = Trial(make(req["algorithm"], p.algorithms[req["algorithm"]], p.geometry), p.geometry,
-                      p.calibration, rate=tm.rate, end_delay=tm.end_delay, x_end=tm.x_end, timeout=tm.timeout,
-                      on_recovery=tm.on_recovery)
+        trial, _ = trial_from_request(trial_request(p, key, t))  # the very trial a loop node would build
         person = make_person(t["scenario"], sim_seed(store, t), p.geometry, p.calibration)
         world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
         fields = list(TICK_FIELDS)
@@ -199,8 +193,6 @@ class SimExecutor:
             if len(batch) >= self.batch:
                 store.add_ticks(t["trial_id"], fields, batch)
                 batch = []
-                if on_tick:
-                    on_tick()
         store.add_ticks(t["trial_id"], fields, batch)
         cols = {f: np.array([getattr(r, f) for r in rows]) for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
         metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], p.geometry)
@@ -217,7 +209,7 @@ class BusExecutor:
         self.say = say
         self.margin = timeout_margin
 
-    def run(self, store: Store, key: dict[str, str], t: dict, on_tick: Callable[[], None] | None = None) -> dict:
+    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
         from . import bus
         from .bus import ask
 
@@ -239,8 +231,6 @@ class BusExecutor:
                         time.sleep(0.2)
                         self.recorder.poll()  # the last tick batch
                         return {"end": e["end"], "metrics": e["metrics"], "flags": e["flags"], "ticks": e["ticks"]}
-                if on_tick:
-                    on_tick()
                 time.sleep(0.05)
         except KeyboardInterrupt:  # the experimenter aborts: stop the loop's trial, then say so
             ask(self.s, keys, {"command": "stop", "reason": "experimenter"})

@@ -231,6 +231,8 @@ def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
         assert not r["ok"] and "allowed: iampdm, rbdm, nia" in r["error"]
         r = ask(s, keys, {"command": "start", "algorithm": "rbdm", "parameters": {"tau_rb": "soon"}})
         assert not r["ok"] and "tau_rb" in r["error"]
+        r = ask(s, keys, {"command": "start", "algorithm": "nia", "trial": {"rate": 120}, "require_inputs": False})
+        assert not r["ok"] and "120 Hz, but this loop node runs at 90 Hz" in r["error"]
         r = ask(s, keys, {"command": "dance"})
         assert not r["ok"] and "allowed: start, stop, status" in r["error"]
         assert bus.query(s, keys.trial_control, b"\xff\x00not json", 5.0)
