@@ -1,0 +1,52 @@
+"""Commands of the benchmarks: the loop's ticks headless, the bus between processes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from ..core.params import key_values
+
+def bench_loop(args) -> int:
+    from .loop import bench_loop
+
+    from ..core.algorithms import parameters
+
+    values = {}
+    if args.params:
+        from ..study.protocol import load_parameter_file
+
+        values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
+    values.update(key_values(args.param, "--param"))
+    r = bench_loop(args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed)
+    if args.json:
+        print(json.dumps({k: r[k] for k in ("algorithm", "ticks", "tick_ms", "deadline_misses",
+                                             "solver_failures", "fallbacks")}))
+    else:
+        t = r["tick_ms"]
+        print(f"algorithm        {r['algorithm']}")
+        print(f"ticks            {r['ticks']}  ({r['interacting_ticks']} inside an interaction, {r['trials']} trials)")
+        print(f"tick compute ms  median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
+        print(f"deadline misses  {r['deadline_misses']}  (compute > {1000 / 90:.1f} ms)")
+        print(f"solver failures  {r['solver_failures']}")
+        print(f"fallbacks        {r['fallbacks']}  ({100 * r['fallbacks'] / r['ticks']:.3f} % of ticks)")
+    return 0
+
+
+def bench_bus(args) -> int:
+    from .bus import bench_bus
+
+    r = bench_bus(args.seconds)
+    if args.json:
+        print(json.dumps({k: r[k] for k in ("latency_ms", "samples", "lost", "period_jitter_ms",
+                                             "deadline_misses")}))
+    else:
+        lat, jit = r["latency_ms"], r["period_jitter_ms"]
+        print(f"tracker samples   {r['samples']} sent at 90 Hz, {r['lost']} lost")
+        print(f"latency ms        median {lat['median']:.3f}   p99 {lat['p99']:.3f}   max {lat['max']:.3f}"
+              "   (publish -> arrival in the loop process)")
+        print(f"period jitter ms  median {jit['median']:.3f}   p99 {jit['p99']:.3f}   max {jit['max']:.3f}"
+              f"   over {r['loop_ticks']} loop ticks")
+        print(f"deadline misses   {r['deadline_misses']}")
+    return 0

@@ -1,0 +1,68 @@
+"""Benchmarks that time what they say: ``bench loop`` times the decision loop's step.
+
+The closed loop runs headless through the four scenarios with simulated
+pedestrians; only the :func:`experiment.loop.step` call of each tick is timed
+(the simulated person is the outside world, not the loop).
+"""
+
+from __future__ import annotations
+
+import gc
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..core.algorithms import make
+from ..core.loop import Inputs, Trial, initial_world, step
+from ..core.scene import pedestrian_passed, vehicle_passed
+from ..core.people import SCENARIOS, initial_state, make_person, person_step
+
+DEADLINE_MS = 1e3 / 90.0
+
+
+def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0) -> dict:
+    """Run ``ticks`` loop ticks in closed loop and summarise their compute times."""
+    trial = Trial(make(algorithm, params))
+    g, dt = trial.geometry, 1.0 / trial.rate
+    times = np.empty(ticks)
+    done = interacting = failures = fallbacks = trials = 0
+    gc_was_enabled = gc.isenabled()
+    gc.collect()
+    gc.disable()  # as the real-time runner does during a trial: no collector pauses inside ticks
+    try:
+        while done < ticks:
+            scenario = SCENARIOS[trials % len(SCENARIOS)]
+            person = make_person(scenario, seed + trials, g)
+            world, s = initial_world(trial), initial_state(person)
+            trials += 1
+            while not world.end and done < ticks:
+                t = world.tick * dt
+                s, tracker, joystick = person_step(person, s, world.tick, t, dt,
+                                                   world.vehicle.x, world.vehicle.v, world.vehicle.a)
+                inputs = Inputs(tracker, joystick)
+                t0 = time.perf_counter_ns()
+                world, _, rec = step(world, inputs, trial)
+                times[done] = (time.perf_counter_ns() - t0) * 1e-6
+                done += 1
+                if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
+                    interacting += 1
+                if rec.decided:
+                    fallbacks += rec.fallback
+                    failures += rec.fallback or rec.status == "mpc_rescued"  # a solver call failed
+            gc.collect(0)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    return {
+        "algorithm": algorithm,
+        "ticks": ticks,
+        "tick_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
+                    "max": float(times.max())},
+        "deadline_misses": int(np.sum(times > DEADLINE_MS)),
+        "solver_failures": int(failures),
+        "fallbacks": int(fallbacks),
+        "interacting_ticks": int(interacting),
+        "trials": trials,
+    }

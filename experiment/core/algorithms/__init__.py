@@ -1,0 +1,39 @@
+"""The three decision-making algorithms, chosen by name through one registry."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from ..params import ConfigError, build
+from ..scene import Geometry
+from .base import Algorithm, Decision, Observation
+from .iampdm import Iampdm, IampdmParams
+from .nia import Nia, NiaParams
+from .rbdm import Rbdm, RbdmParams
+
+PARAMS = {"iampdm": IampdmParams, "rbdm": RbdmParams, "nia": NiaParams}
+NAMES = tuple(PARAMS)
+
+
+def parameters(name: str, values: Mapping[str, Any] | None = None, where: str = "",
+               lines: Mapping[str, int] | None = None, source: str = ""):
+    """The validated parameter set of algorithm ``name`` (defaults for what is omitted)."""
+    if name not in PARAMS:
+        raise ConfigError(f"{source or where or 'algorithm'}: unknown algorithm '{name}'; allowed: {', '.join(NAMES)}")
+    return build(PARAMS[name], values, where, lines, source)
+
+
+def make(name: str, params: Any = None, geometry: Geometry | None = None) -> Algorithm:
+    """The algorithm called ``name`` with a parameter set (object or mapping)."""
+    if params is None or isinstance(params, Mapping):
+        params = parameters(name, params)
+    geometry = geometry or Geometry()
+    if name == "iampdm":
+        return Iampdm(params)
+    if name == "rbdm":
+        return Rbdm(params, geometry)
+    return Nia(params, geometry)
+
+
+__all__ = ["Algorithm", "Decision", "Observation", "NAMES", "PARAMS", "make", "parameters"]

@@ -1,0 +1,72 @@
+"""RBDM: rule-based, intention-aware decision-making (SPEC §5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..params import param
+from ..pedestrian import Discount, discounted_intention
+from ..scene import Geometry, Zone
+from .base import Decision, Observation, can_stop_before, stop_at, track_speed
+
+
+@dataclass(frozen=True)
+class RbdmParams:
+    tau_rb: float = param(4.0, lo=0.0, hi=60.0, unit="s")  # τ_RB: anticipation horizon
+    i_th: float = param(0.5, lo=0.0, hi=1.0)  # I_th
+    v_slow: float = param(3.0, lo=0.0, hi=20.0, unit="m/s")
+    k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")  # K_d of eq. (10)
+    intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
+    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
+    a_min: float = param(-4.0, lo=-10.0, hi=0.0, unit="m/s²")
+    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
+    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
+
+
+@dataclass(frozen=True)
+class RbdmMemory:
+    discount: Discount = Discount()
+    anticipating: bool = False  # rule 4 latched: TTC rises as the car slows, so no re-test
+    yielding: bool = False  # rule 3 holding
+    released: bool = False  # a yield ended by the discount: no new yield while out of the CZ
+
+
+class Rbdm:
+    name = "rbdm"
+    period = 0.0  # decides every tick
+
+    def __init__(self, params: RbdmParams | None = None, geometry: Geometry | None = None):
+        self.params = params or RbdmParams()
+        self.geometry = geometry or Geometry()
+
+    def initial_memory(self) -> RbdmMemory:
+        return RbdmMemory()
+
+    def decide(self, m: RbdmMemory, obs: Observation) -> tuple[RbdmMemory, Decision]:
+        p, g = self.params, self.geometry
+        discount, i_star = discounted_intention(
+            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_tolerance)
+        cruise = track_speed(obs.v_veh, p.v_ref_veh, p.speed_gain, p.a_min, p.a_max)
+        before_crosswalk = obs.x_veh > g.crosswalk_edge
+        # rule 1
+        if obs.ped_passed or obs.veh_passed:
+            return RbdmMemory(discount), Decision(cruise, "rule_passed", intention_star=i_star)
+        # rule 2: a pedestrian on the road; stop at the line, or as hard as needed before the crosswalk
+        if obs.zone == Zone.CROSSING and before_crosswalk:
+            line = g.stop_line if obs.x_veh > g.stop_line else g.crosswalk_edge
+            a = stop_at(obs.x_veh, obs.v_veh, line, p.a_min)
+            return RbdmMemory(discount, released=m.released), Decision(a, "rule_crossing_zone", intention_star=i_star)
+        wants = i_star >= p.i_th and not m.released
+        # rule 3: yield to an intending pedestrian at the kerb, if a comfortable stop is possible
+        if obs.zone == Zone.NEAR and wants and before_crosswalk and (
+                m.yielding or can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min)):
+            a = stop_at(obs.x_veh, obs.v_veh, g.stop_line, p.a_min)
+            return RbdmMemory(discount, yielding=True), Decision(a, "rule_yield", intention_star=i_star)
+        # a yield that the discount ended (the button still pressed) is not taken up again
+        released = m.released or (m.yielding and obs.intention >= p.i_th and obs.zone == Zone.NEAR)
+        # rule 4: anticipate an intending pedestrian approaching the road
+        if obs.zone == Zone.SAFE and wants and (m.anticipating or obs.ttc < p.tau_rb):
+            a = track_speed(obs.v_veh, p.v_slow, p.speed_gain, p.a_min, p.a_max)
+            return RbdmMemory(discount, anticipating=True), Decision(a, "rule_anticipate", intention_star=i_star)
+        # rule 5
+        return RbdmMemory(discount, released=released), Decision(cruise, "rule_cruise", intention_star=i_star)

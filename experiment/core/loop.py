@@ -1,0 +1,226 @@
+"""The 90 Hz decision loop as a pure step: (world, latest inputs) → (world, command, record).
+
+No clock, no bus, no files: the runtime feeds it the latest valid samples and
+its own tick count, and replay feeds it the recorded ones, so both produce the
+same records bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
+
+from .algorithms import NAMES, Algorithm, make, parameters
+from .algorithms.base import Decision, Observation
+from .params import ConfigError, build
+from .metrics import ttc as ttc_metric
+from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
+from .scene import COLORS, Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
+from .vehicle import VehicleParams, VehicleState, step_vehicle
+
+
+class TrackerSample(NamedTuple):
+    """A tracker position in room coordinates, stamped by its source [s, m, m]."""
+
+    t: float
+    x: float
+    y: float
+
+
+class JoystickSample(NamedTuple):
+    """The crossing intention in [0, 1], stamped by its source [s]."""
+
+    t: float
+    value: float
+
+
+class Inputs(NamedTuple):
+    """The latest valid sample of each input at a tick (None: none yet).
+
+    ``stale`` names the inputs the runtime's watchdog found silent for too long
+    ("", "tracker", "joystick" or "tracker+joystick"): the step then drives the
+    minimal-risk manoeuvre instead of the algorithm. It is an input, not a clock
+    reading, so that a replay reproduces it."""
+
+    tracker: TrackerSample | None
+    joystick: JoystickSample | None
+    stale: str = ""
+
+
+@dataclass(frozen=True)
+class Trial:
+    """Everything fixed for one trial."""
+
+    algorithm: Algorithm
+    geometry: Geometry = field(default_factory=Geometry)
+    calibration: Calibration = field(default_factory=Calibration)
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    rate: float = 90.0  # [Hz]
+    end_delay: float = 2.0  # [s] after T_end
+    x_end: float = -30.0  # [m] the vehicle is far past
+    timeout: float = 90.0  # [s]
+    mrm_decel: float = -2.5  # [m/s²] minimal-risk manoeuvre on a stale input
+    mrm_jerk: float = 1.5  # [m/s³]
+    on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
+
+    @property
+    def decision_ticks(self) -> int:
+        """Ticks between decisions: the algorithm's own rate, at least every tick."""
+        return max(1, round(self.algorithm.period * self.rate))
+
+
+@dataclass(frozen=True)
+class World:
+    """The loop's whole state between ticks."""
+
+    tick: int
+    vehicle: VehicleState
+    pedestrian: PedestrianEstimate | None
+    intention: float
+    memory: Any  # the algorithm's memory
+    decision: Decision  # the decision in force (held between the algorithm's decisions)
+    t_end: float = math.nan  # [s] first time an agent left the collision zone
+    end: str = ""  # why the trial ended, "" while it runs
+    flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
+    minimal_risk: bool = False  # the watchdog's braking is in force
+
+
+class TickRecord(NamedTuple):
+    """One row of the tick log: the state the decision saw, and the decision."""
+
+    tick: int
+    t: float
+    x_veh: float
+    v_veh: float
+    a_veh: float
+    a_cmd: float
+    y_ped: float
+    v_ped: float
+    x_ped: float
+    zone: int  # a scene.Zone
+    intention: float
+    intention_star: float
+    status: str
+    solve_ms: float
+    iterations: int
+    fallback: bool
+    decided: bool  # the algorithm ran this tick
+    tracker_t: float  # source time of the tracker sample in use
+    joystick_t: float
+    tracker_x: float  # [m] raw room position of that sample (inputs as consumed, for replay)
+    tracker_y: float
+    joystick: float  # raw joystick value as consumed
+    stale: str  # the watchdog's verdict at this tick
+
+
+RECOVERY = ("resume", "hold", "abort")
+
+
+def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
+    """The trial a start request describes (docs/WIRE.md), validated; errors name the key.
+
+    The loop node and the headless session both build their trials here."""
+    name = req.get("algorithm")
+    if name not in NAMES:
+        raise ConfigError(f"start.algorithm: {name!r} is not allowed; allowed: {', '.join(NAMES)}")
+    color = req.get("color", "")
+    if color not in ("", *COLORS):
+        raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
+    geometry = build(Geometry, req.get("geometry"), "start.geometry")
+    calibration = build(Calibration, req.get("calibration"), "start.calibration")
+    algorithm = make(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
+    opts = dict(req.get("trial") or {})
+    recovery = opts.pop("on_recovery", "resume")
+    if recovery not in RECOVERY:
+        raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
+    allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
+    for k, v in opts.items():
+        if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
+    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **{k: float(v) for k, v in opts.items()})
+    info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
+    return trial, info
+
+
+def initial_world(trial: Trial) -> World:
+    g = trial.geometry
+    return World(tick=0, vehicle=VehicleState(g.veh_start, g.v_start, 0.0), pedestrian=None, intention=0.0,
+                 memory=trial.algorithm.initial_memory(), decision=Decision(0.0, "start"))
+
+
+def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, TickRecord]:
+    """Advance the trial by one tick of 1/rate."""
+    g, rate = trial.geometry, trial.rate
+    t = world.tick / rate
+    ped = _estimate(world.pedestrian, inputs.tracker, t, trial)
+    intention = world.intention
+    if inputs.joystick is not None:
+        intention = min(max(inputs.joystick.value, 0.0), 1.0)
+    veh = world.vehicle
+    y, v_ped = (ped.y, ped.v) if ped is not None else (g.ped_start, 0.0)
+    z = zone(y, g)
+    decided = world.tick % trial.decision_ticks == 0
+    memory, decision = world.memory, world.decision
+    flags, minimal_risk = world.flags, world.minimal_risk
+    if inputs.stale:
+        flags = flags if f"watchdog:{inputs.stale}" in flags else flags + (f"watchdog:{inputs.stale}",)
+        minimal_risk = True
+    elif minimal_risk and trial.on_recovery == "resume":
+        minimal_risk = False
+    if minimal_risk:
+        decision = _minimal_risk(world.decision.accel, veh.v, trial, inputs.stale or "hold")
+        decided = False
+    elif decided:
+        still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
+        obs = Observation(t=t, x_veh=veh.x, v_veh=veh.v, a_veh=veh.a, y_ped=y, v_ped=v_ped, zone=z,
+                          intention=intention, still_since=still, ttc=ttc_metric(veh.x, veh.v, y),
+                          ped_passed=pedestrian_passed(y, g), veh_passed=vehicle_passed(veh.x, g))
+        memory, decision = trial.algorithm.decide(memory, obs)
+    command = decision.accel
+    veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
+    t_next = (world.tick + 1) / rate
+    t_end = world.t_end
+    if math.isnan(t_end) and (vehicle_passed(veh.x, g) or pedestrian_passed(y, g)):
+        t_end = t
+    end = ""
+    if inputs.stale and trial.on_recovery == "abort":
+        end = "aborted:watchdog"
+    elif not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
+        end = "complete"
+    elif veh_next.x < trial.x_end:
+        end = "vehicle_far"
+    elif t_next >= trial.timeout - 1e-9:
+        end = "timeout"
+    record = TickRecord(
+        world.tick, t, veh.x, veh.v, veh.a, command, y, v_ped, ped.x if ped is not None else 0.0, int(z),
+        intention, decision.intention_star, decision.status, decision.solve_ms if decided else 0.0,
+        decision.iterations if decided else 0, decision.fallback, decided,
+        ped.t if ped is not None else math.nan,
+        inputs.joystick.t if inputs.joystick is not None else math.nan,
+        inputs.tracker.x if inputs.tracker is not None else math.nan,
+        inputs.tracker.y if inputs.tracker is not None else math.nan,
+        inputs.joystick.value if inputs.joystick is not None else math.nan, inputs.stale)
+    world = replace(world, tick=world.tick + 1, vehicle=veh_next, pedestrian=ped, intention=intention,
+                    memory=memory, decision=decision, t_end=t_end, end=end, flags=flags,
+                    minimal_risk=minimal_risk)
+    return world, command, record
+
+
+def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: str) -> Decision:
+    """Jerk-limited braking to ``mrm_decel`` and holding at rest (Autoware's emergency stop)."""
+    if v_veh <= 0.0:
+        return Decision(0.0, f"watchdog:{why}", fallback=True)
+    a = max(min(previous, 0.0) - trial.mrm_jerk / trial.rate, trial.mrm_decel)
+    return Decision(a, f"watchdog:{why}", fallback=True)
+
+
+def _estimate(e: PedestrianEstimate | None, s: TrackerSample | None, now: float, trial: Trial):
+    if s is None:
+        return e
+    x, y = trial.calibration.to_scene(s.x, s.y)
+    if e is None:
+        return initial_estimate(y, x, s.t, trial.estimator)
+    return update_estimate(e, y, x, s.t, now, trial.estimator)
+

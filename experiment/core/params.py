@@ -1,0 +1,101 @@
+"""Typed, frozen parameter sets built from plain mappings (YAML) with errors that name
+the source, the key and what is allowed."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any, TypeVar, get_type_hints
+
+import yaml
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown, of the wrong type or out of range."""
+
+
+def param(default: Any, *, lo: float | None = None, hi: float | None = None,
+          choices: tuple[str, ...] | None = None, unit: str = "") -> Any:
+    """A dataclass field with its allowed range or choices, for :func:`build`."""
+    return dataclasses.field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "unit": unit})
+
+
+def allowed(f: dataclasses.Field) -> str:
+    """Human-readable description of what a field accepts."""
+    m = f.metadata
+    if m.get("choices"):
+        return "one of " + ", ".join(m["choices"])
+    lo, hi, unit = m.get("lo"), m.get("hi"), m.get("unit") or ""
+    rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]"
+    return f"a number in {rng}{(' ' + unit) if unit else ''}"
+
+
+def build(cls: type[T], data: Mapping[str, Any] | None, where: str,
+          lines: Mapping[str, int] | None = None, source: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from ``data``, defaults for what is omitted.
+
+    ``where`` is the key path of ``data``; with ``source`` (a file) and ``lines`` (line
+    numbers by key path, from :func:`experiment.protocol.load_yaml`) every error
+    starts with ``file:line:``.
+    """
+    def key_of(k: str) -> str:
+        return f"{where}.{k}" if where else k
+
+    def at(key: str) -> str:
+        line = (lines or {}).get(key) or (lines or {}).get(where)
+        return f"{source}:{line}: {key}" if source and line else (f"{source}: {key}" if source else key)
+
+    data = {} if data is None else data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{at(where)}: expected a mapping of parameters, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    hints = get_type_hints(cls)
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        raise ConfigError(f"{at(key_of(unknown[0]))}: unknown key '{unknown[0]}'; "
+                          f"allowed keys: {', '.join(fields)}")
+    values = {}
+    for name, value in data.items():
+        values[name] = _check(value, hints[name], fields[name], at(key_of(name)))
+    return cls(**values)
+
+
+def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
+    m = f.metadata
+    if hint is str or m.get("choices"):
+        if not isinstance(value, str) or (m.get("choices") and value not in m["choices"]):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected true or false")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+    if hint is int:
+        if value != int(value):
+            raise ConfigError(f"{where}: {value!r} is not allowed; expected an integer")
+        value = int(value)
+    else:
+        value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
+    lo, hi = m.get("lo"), m.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
+    return value
+
+
+
+def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:
+    """KEY=VALUE options as a mapping; values read as YAML scalars (numbers, true/false)."""
+    out = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{flag} {item!r}: expected KEY=VALUE")
+        out[key.strip()] = yaml.safe_load(value) if parse else value.strip()
+    return out

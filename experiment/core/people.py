@@ -1,0 +1,220 @@
+"""Simulated participants (SPEC §10): seeded, pure behaviour models that produce the
+tracker and joystick samples a person would, for tests, demos, tuning and dry runs.
+
+A person perceives the vehicle (position, speed), decides with the gap-acceptance
+model of eq. (1)–(2) and their own traits, and walks with a bounded acceleration;
+the tracker adds a few millimetres of noise. All randomness is drawn up front
+from the seed, so ``person_step`` is a pure function of its arguments.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, initial_world, step
+from .pedestrian import ttc_mpc
+from .scene import COLORS, Calibration, Geometry
+
+SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
+BEHAVIOURS = SCENARIOS + ("press_and_stay",)  # the last: a test of the deadlock breaker
+MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
+
+
+@dataclass(frozen=True)
+class Traits:
+    """One simulated person."""
+
+    walk_speed: float  # [m/s]
+    gap: float  # [s] accepted TTC_MPC (the c of eq. 1 at which they go)
+    wait_y: float  # [m] y_ped where they wait at the kerb
+    start_distance: float  # [m] vehicle distance at which they walk to the kerb
+    reaction: float  # [s] from a decision to the first step
+    delay: float  # [s] at the kerb before the delayed scenarios' change of mind
+    step_back: float  # [m] delayed remaining: how far they step back
+    yield_speed: float  # [m/s] a car this slow that visibly brakes to a stop is yielding
+    press: float  # joystick value while pressing
+    noise: float  # [m] tracker noise (std)
+    lateral: float  # [m] where along the crosswalk they walk
+
+
+def draw_traits(rng: np.random.Generator, g: Geometry) -> Traits:
+    return Traits(
+        walk_speed=float(rng.uniform(1.1, 1.6)),
+        gap=float(rng.uniform(2.5, 4.5)),
+        wait_y=float(g.kerb + rng.uniform(0.2, 0.6)),
+        start_distance=float(rng.uniform(40.0, 60.0)),
+        reaction=float(rng.uniform(0.3, 0.8)),
+        delay=float(rng.uniform(1.5, 4.0)),
+        step_back=float(rng.uniform(0.4, 0.8)),
+        yield_speed=float(rng.uniform(2.0, 5.0)),
+        press=float(rng.uniform(0.9, 1.0)),
+        noise=float(rng.uniform(0.002, 0.005)),
+        lateral=float(rng.uniform(-0.8, 0.8)),
+    )
+
+
+@dataclass(frozen=True)
+class Person:
+    """A simulated participant in one trial: behaviour, traits and pre-drawn noise."""
+
+    behaviour: str
+    traits: Traits
+    noise_x: np.ndarray
+    noise_y: np.ndarray
+    noise_joy: np.ndarray
+    geometry: Geometry
+    calibration: Calibration
+
+
+def make_person(behaviour: str, seed: int, geometry: Geometry | None = None,
+                calibration: Calibration | None = None) -> Person:
+    """The simulated person ``seed`` behaving as in scenario ``behaviour``."""
+    if behaviour not in BEHAVIOURS:
+        raise ValueError(f"unknown behaviour '{behaviour}'; allowed: {', '.join(BEHAVIOURS)}")
+    g = geometry or Geometry()
+    rng = np.random.default_rng(seed)
+    tr = draw_traits(rng, g)
+    if behaviour.startswith("delayed"):
+        # a change of mind needs time to play out: these people wait at the kerb while the car is far
+        tr = replace(tr, start_distance=float(rng.uniform(60.0, 78.0)))
+    return Person(behaviour, tr, rng.normal(0, tr.noise, MAX_SAMPLES), rng.normal(0, tr.noise, MAX_SAMPLES),
+                  rng.normal(0, 0.003, MAX_SAMPLES), g, calibration or Calibration())
+
+
+@dataclass(frozen=True)
+class PersonState:
+    phase: str  # wait_start, to_kerb, at_kerb, step_back, crossing, done
+    y: float  # [m] true y_ped
+    speed: float  # [m/s] towards the lane (negative: stepping back)
+    pressing: bool
+    since: float  # [s] when the phase began
+    go_at: float  # [s] when a decision taken will be acted on (inf: none)
+    changed_mind: bool
+
+
+def initial_state(p: Person) -> PersonState:
+    return PersonState("wait_start", p.geometry.ped_start, 0.0, False, 0.0, math.inf, False)
+
+
+ACCEL = 1.5  # [m/s²] how fast a person changes walking speed
+
+
+def _walk(s: PersonState, target_speed: float, dt: float) -> PersonState:
+    dv = max(min(target_speed - s.speed, ACCEL * dt), -ACCEL * dt)
+    speed = s.speed + dv
+    return replace(s, speed=speed, y=s.y - speed * dt)
+
+
+def _gap_accepted(p: Person, y: float, x_veh: float, v_veh: float, a_veh: float, margin: float = 1.0) -> bool:
+    """Go if the gap of eq. (2), with the person's own speed, is large enough, or if the
+    car is visibly braking to a stop before the crosswalk (people read deceleration)."""
+    g = p.geometry
+    if x_veh < g.vehicle_clear:
+        return True
+    if x_veh < g.crosswalk_edge:  # the car is on the crosswalk: never step in front of or into it
+        return False
+    if v_veh < 0.3:
+        return True
+    if a_veh < -0.5 and v_veh <= p.traits.yield_speed / margin:
+        if x_veh - v_veh * v_veh / (-2 * a_veh) >= g.crosswalk_edge + 1.0:
+            return True
+    return ttc_mpc(x_veh, v_veh, y, p.traits.walk_speed) >= margin * p.traits.gap
+
+
+def person_step(p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: float, v_veh: float,
+                a_veh: float) -> tuple[PersonState, TrackerSample, JoystickSample]:
+    """Advance the person by one sample period; ``k`` indexes the pre-drawn noise."""
+    g, tr, b = p.geometry, p.traits, p.behaviour
+    passed = x_veh < g.vehicle_clear
+    if s.phase == "wait_start":
+        if x_veh <= tr.start_distance:
+            s = replace(s, phase="to_kerb", since=t)
+    elif s.phase == "to_kerb":
+        stop_in = (s.y - tr.wait_y)
+        brake_speed = math.sqrt(max(2 * ACCEL * stop_in, 0.0))
+        s = _walk(s, min(tr.walk_speed * 0.8, brake_speed), dt)
+        if s.y <= tr.wait_y + 0.01 or (s.speed <= 0.02 and stop_in < 0.05):
+            s = replace(s, phase="at_kerb", since=t, speed=0.0,
+                        pressing=b in ("crossing", "delayed_remaining", "press_and_stay"))
+    elif s.phase == "at_kerb":
+        s = _walk(s, 0.0, dt)
+        s = _at_kerb(p, s, t, x_veh, v_veh, a_veh, passed)
+    elif s.phase == "step_back":
+        target = tr.wait_y + tr.step_back
+        s = _walk(s, -0.5 if s.y < target else 0.0, dt)
+        if s.y >= target and abs(s.speed) < 0.05:
+            s = replace(s, phase="at_kerb", since=t, speed=0.0)
+    elif s.phase == "crossing":
+        s = _walk(s, tr.walk_speed, dt)
+        if s.y < -g.kerb:
+            s = replace(s, pressing=False)
+        if s.y <= -g.near_limit:
+            s = replace(s, phase="done", since=t)
+    elif s.phase == "done":
+        s = _walk(s, 0.0, dt)
+    i = k % MAX_SAMPLES
+    sx, sy = tr.lateral + float(p.noise_x[i]), s.y + float(p.noise_y[i])
+    rx, ry = p.calibration.to_room(sx, sy)
+    joy = min(max(tr.press + float(p.noise_joy[i]), 0.0), 1.0) if s.pressing else 0.0
+    return s, TrackerSample(t, rx, ry), JoystickSample(t, joy)
+
+
+def _at_kerb(p: Person, s: PersonState, t: float, x_veh: float, v_veh: float, a_veh: float,
+             passed: bool) -> PersonState:
+    tr, b = p.traits, p.behaviour
+    if s.go_at <= t:  # a last look before stepping onto the road
+        if passed or _gap_accepted(p, s.y, x_veh, v_veh, a_veh, 0.7):
+            return replace(s, phase="crossing", since=t, go_at=math.inf)
+        return replace(s, go_at=math.inf)
+    if s.go_at < math.inf:
+        return s
+    if b == "press_and_stay":
+        return s
+    wants_first = b == "crossing" or (b == "delayed_crossing" and s.changed_mind)
+    if b == "delayed_crossing" and not s.changed_mind and t - s.since >= tr.delay:
+        return replace(s, changed_mind=True, pressing=True)
+    if b == "delayed_remaining" and not s.changed_mind and t - s.since >= tr.delay:
+        return replace(s, changed_mind=True, pressing=False, phase="step_back", since=t)
+    if passed or (wants_first and _gap_accepted(p, s.y, x_veh, v_veh, a_veh)):
+        return replace(s, go_at=t + tr.reaction)
+    return s
+
+
+def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
+    """One trial in closed loop with a simulated person, as fast as the machine allows.
+
+    The person sees the vehicle as it was at the start of each tick, as they would
+    see the last published vehicle state over the bus."""
+    world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
+    records = []
+    while not world.end:
+        t = world.tick * dt
+        s, tracker, joystick = person_step(person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a)
+        world, _, record = step(world, Inputs(tracker, joystick), trial)
+        records.append(record)
+    return records
+
+
+def questionnaire_answer(item, color: str, block: int, trials: list[dict], seed: int):
+    """What a simulated participant answers, from the trials they experienced: colors
+    whose trials ended sooner rate higher (SPEC §10); seeded, so reproducible."""
+    rng = np.random.default_rng([seed, block, sum(map(ord, item.id)), sum(map(ord, color))])
+    seen = [t for t in trials if t["status"] == "complete" and (block == 0 or t["block"] == block)]
+
+    def score(c: str) -> float:
+        te = [t["T_end"] for t in seen if t["color"] == c and t["T_end"] is not None]
+        mean = float(np.mean(te)) if te else 15.0
+        return min(max(15.0 - 0.6 * (mean - 8.0), 0.0), 15.0)
+
+    if item.type == "scale":
+        lo, hi = item.min, item.max
+        return int(min(max(round(lo + (hi - lo) * score(color) / 15.0 + rng.normal(0, 1.5)), lo), hi))
+    if item.type == "choice":
+        if set(item.options) <= set(COLORS):
+            return max(item.options, key=lambda c: score(c) + rng.normal(0, 0.5))
+        return str(rng.choice(list(item.options)))
+    te = [t["T_end"] for t in seen if t["color"] == color and t["T_end"] is not None]
+    return f"It let me cross after about {np.mean(te):.0f} s on average." if te else "No opinion."

@@ -1,0 +1,120 @@
+"""Scene geometry: the lane, the zones, the collision zone and the tracker calibration.
+
+All positions are *distances to the conflict point* (SPEC §2): ``x_veh`` is how far
+the vehicle's front still has to drive to the crossing, ``y_ped`` how far the
+pedestrian still has to walk to the lane centre; both are positive while
+approaching and negative once past.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+from .params import param
+
+COLORS = ("red", "green", "blue")  # the vehicle's paints: all a participant learns of its algorithm
+
+
+class Zone(IntEnum):
+    """Where the pedestrian is, by ``y_ped`` (the paper's bird's-eye figure)."""
+
+    SAFE = 0  # y_ped > kerb + near-zone width
+    NEAR = 1  # at the kerb
+    CROSSING = 2  # on the road: the crossing zone CZ
+    PASSED = 3  # reached the far side
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
+
+    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m")
+    crosswalk_width: float = param(3.0, lo=0.5, hi=10.0, unit="m")  # along x
+    vehicle_length: float = param(4.5, lo=1.0, hi=20.0, unit="m")
+    stop_line_gap: float = param(2.0, lo=0.0, hi=20.0, unit="m")  # stop line to the crosswalk's near edge
+    near_zone_width: float = param(1.25, lo=0.1, hi=10.0, unit="m")
+    ped_start: float = param(4.25, lo=0.0, hi=20.0, unit="m")  # y_ped of the start mark (safe zone)
+    veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m")  # x_veh at trial start
+    v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")  # vehicle speed at trial start
+
+    @property
+    def kerb(self) -> float:
+        """|y_ped| of the road edge [m]."""
+        return self.lane_width / 2
+
+    @property
+    def near_limit(self) -> float:
+        """y_ped beyond which the pedestrian is in the safe zone [m]."""
+        return self.kerb + self.near_zone_width
+
+    @property
+    def crosswalk_edge(self) -> float:
+        """x_veh of the crosswalk's near edge [m]."""
+        return self.crosswalk_width / 2
+
+    @property
+    def stop_line(self) -> float:
+        """x_veh at which a yielding vehicle's front comes to rest [m]."""
+        return self.crosswalk_edge + self.stop_line_gap
+
+    @property
+    def vehicle_clear(self) -> float:
+        """x_veh below which the vehicle's rear has left the collision zone [m]."""
+        return -(self.crosswalk_edge + self.vehicle_length)
+
+
+def zone(y_ped: float, g: Geometry) -> Zone:
+    """The pedestrian's zone for a distance ``y_ped`` to the lane centre."""
+    if y_ped > g.near_limit:
+        return Zone.SAFE
+    if y_ped > g.kerb:
+        return Zone.NEAR
+    if y_ped >= -g.kerb:
+        return Zone.CROSSING
+    return Zone.PASSED
+
+
+def pedestrian_in_collision_zone(y_ped: float, g: Geometry) -> bool:
+    """The pedestrian is on the lane (the crosswalk spans the lane's width)."""
+    return -g.kerb <= y_ped <= g.kerb
+
+
+def vehicle_in_collision_zone(x_veh: float, g: Geometry) -> bool:
+    """Any part of the vehicle overlaps the crosswalk (front at x_veh, rear behind it)."""
+    return g.vehicle_clear <= x_veh <= g.crosswalk_edge
+
+
+def pedestrian_passed(y_ped: float, g: Geometry) -> bool:
+    """The pedestrian has left the collision zone on the far side."""
+    return y_ped < -g.kerb
+
+
+def vehicle_passed(x_veh: float, g: Geometry) -> bool:
+    """The vehicle's rear has left the collision zone."""
+    return x_veh < g.vehicle_clear
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Rigid 2-D transform from room (tracker) coordinates to the scene.
+
+    ``scene = R(yaw) · room + offset``; the scene's x runs along the road (conflict
+    point at 0) and its y is ``y_ped``, positive on the pedestrian's start side.
+    """
+
+    yaw: float = param(0.0, lo=-7.0, hi=7.0, unit="rad")
+    offset_x: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
+    offset_y: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
+
+    def to_scene(self, room_x: float, room_y: float) -> tuple[float, float]:
+        """Scene (x along the road, y_ped) of a room position."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        return (c * room_x - s * room_y + self.offset_x, s * room_x + c * room_y + self.offset_y)
+
+    def to_room(self, scene_x: float, scene_y: float) -> tuple[float, float]:
+        """Inverse of :meth:`to_scene` (simulated participants publish room positions)."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = scene_x - self.offset_x, scene_y - self.offset_y
+        return (c * dx + s * dy, -s * dx + c * dy)

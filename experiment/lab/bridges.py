@@ -1,0 +1,176 @@
+"""Device bridges: a gamepad (SDL via pygame) as the intention, a Vive tracker (OpenVR)
+as the position, each published at 90 Hz on the rig's keys. A bridge waits for the
+rig's hub and outlives it: Zenoh clients reconnect when the loop node restarts.
+
+The hardware is read through one injected function (``read``), so the bridges are
+tested without devices; ``pygame_reader`` and ``openvr_reader`` are the real ones
+(optional extras: ``pip install -e '.[gamepad]'`` / ``'.[vive]'``).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ..wire import bus
+from ..core.params import param
+from ..wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
+from .runtime import MonotonicClock
+
+
+@dataclass(frozen=True)
+class TriggerMapping:
+    """How a raw axis or button becomes the crossing intention in [0, 1]."""
+
+    source: str = param("axis", choices=("axis", "button"))
+    index: int = param(5, lo=0, hi=64)  # axis 5 is the right trigger of most SDL gamepads
+    released: float = param(-1.0, lo=-1.0, hi=1.0)  # raw value when not pressed (calibrate!)
+    pressed: float = param(1.0, lo=-1.0, hi=1.0)  # raw value when fully pressed
+    dead_zone: float = param(0.05, lo=0.0, hi=0.5)  # below this (after scaling) counts as 0
+
+
+def intention_from_raw(raw: float, m: TriggerMapping) -> float:
+    """Scale a raw reading to [0, 1] between the calibrated ends, with a dead zone so
+    that a resting trigger's noise reads as no intention at all."""
+    if not math.isfinite(raw):
+        return 0.0
+    if m.source == "button":
+        return 1.0 if raw >= 0.5 else 0.0
+    span = m.pressed - m.released
+    v = (raw - m.released) / span if span else 0.0
+    v = min(max(v, 0.0), 1.0)
+    return 0.0 if v < m.dead_zone else (v - m.dead_zone) / (1.0 - m.dead_zone)
+
+
+def pygame_reader(joystick: int, m: TriggerMapping) -> Callable[[], float]:
+    """The raw value of one axis or button of SDL joystick ``joystick``."""
+    import os
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    import pygame
+
+    pygame.init()
+    pygame.joystick.init()
+    if pygame.joystick.get_count() <= joystick:
+        raise ConnectionError(f"no SDL joystick {joystick} (found {pygame.joystick.get_count()})")
+    js = pygame.joystick.Joystick(joystick)
+    js.init()
+
+    def read() -> float:
+        pygame.event.pump()
+        return float(js.get_axis(m.index) if m.source == "axis" else js.get_button(m.index))
+    return read
+
+
+_VR_TO_ROOM = ((1, 0, 0), (0, 0, -1), (0, 1, 0))  # OpenVR (x right, y up, z back) -> room (x, y floor, z up)
+
+
+def quaternion(r) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of a 3×3 rotation matrix."""
+    tr = r[0][0] + r[1][1] + r[2][2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return (0.25 * s, (r[2][1] - r[1][2]) / s, (r[0][2] - r[2][0]) / s, (r[1][0] - r[0][1]) / s)
+    if r[0][0] > r[1][1] and r[0][0] > r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[0][0] - r[1][1] - r[2][2])
+        return ((r[2][1] - r[1][2]) / s, 0.25 * s, (r[0][1] + r[1][0]) / s, (r[0][2] + r[2][0]) / s)
+    if r[1][1] > r[2][2]:
+        s = 2.0 * math.sqrt(1.0 + r[1][1] - r[0][0] - r[2][2])
+        return ((r[0][2] - r[2][0]) / s, (r[0][1] + r[1][0]) / s, 0.25 * s, (r[1][2] + r[2][1]) / s)
+    s = 2.0 * math.sqrt(1.0 + r[2][2] - r[0][0] - r[1][1])
+    return ((r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s)
+
+
+def calibrate(read: Callable[[], float], seconds: float, clock=None) -> tuple[float, float, float, float]:
+    """Watch a trigger pressed and released for ``seconds``: (min, max, released, pressed),
+    taking the first reading as the released end."""
+    clock = clock or MonotonicClock()
+    t0, seen = clock.now(), []
+    while clock.now() - t0 < seconds:
+        seen.append(read())
+        clock.sleep_until(clock.now() + 0.01)
+    return min(seen), max(seen), seen[0], max(seen, key=lambda v: abs(v - seen[0]))
+
+
+def pose_from_matrix(m) -> tuple[float, ...]:
+    """OpenVR's 3×4 device-to-room matrix as the room pose the wire carries: position
+    (x, y on the floor, z up) and orientation (w, x, y, z), both in room axes."""
+    t = _VR_TO_ROOM
+    pos = tuple(sum(t[i][a] * m[a][3] for a in range(3)) for i in range(3))
+    rot = [[sum(t[i][a] * m[a][b] * t[j][b] for a in range(3) for b in range(3)) for j in range(3)]
+           for i in range(3)]
+    return (*pos, *quaternion(rot))
+
+
+def openvr_reader(serial: str | None = None) -> Callable[[], tuple[float, ...] | None]:
+    """The pose of the first (or the named) Vive tracker, None while it is not tracked."""
+    import openvr
+
+    vr = openvr.init(openvr.VRApplication_Other)
+
+    def find() -> int | None:
+        for i in range(openvr.k_unMaxTrackedDeviceCount):
+            if vr.getTrackedDeviceClass(i) != openvr.TrackedDeviceClass_GenericTracker:
+                continue
+            if serial is None or vr.getStringTrackedDeviceProperty(i, openvr.Prop_SerialNumber_String) == serial:
+                return i
+        return None
+
+    index = find()
+    if index is None:
+        raise ConnectionError(f"no Vive tracker{' ' + serial if serial else ''} found by OpenVR")
+
+    def read():
+        poses = vr.getDeviceToAbsoluteTrackingPose(openvr.TrackingUniverseStanding, 0,
+                                                   openvr.k_unMaxTrackedDeviceCount)
+        p = poses[index]
+        if not (p.bPoseIsValid and p.bDeviceIsConnected):
+            return None
+        return pose_from_matrix(p.mDeviceToAbsoluteTracking)
+    return read
+
+
+def pump(read: Callable[[], object], publish: Callable[[int, float, object], None], rate: float = 90.0,
+         clock=None, ticks: int | None = None, duration: float | None = None) -> dict:
+    """Read the device at absolute deadlines and publish each reading (None: skipped,
+    so that the loop's watchdog sees a lost device instead of a frozen one)."""
+    clock = clock or MonotonicClock()
+    t0, dt, k = clock.now(), 1.0 / rate, 0
+    base = time.time_ns() // 1000 if isinstance(clock, MonotonicClock) else 0  # increasing across restarts
+    counts = {"published": 0, "skipped": 0, "errors": 0}
+    try:
+        while (ticks is None or k < ticks) and (duration is None or clock.now() - t0 < duration):
+            clock.sleep_until(t0 + k * dt)
+            k += 1
+            try:
+                value = read()
+            except (OSError, RuntimeError, ValueError) as e:  # a flaky device must not end the bridge
+                counts["errors"] += 1
+                counts["last_error"] = str(e)
+                continue
+            if value is None:
+                counts["skipped"] += 1
+                continue
+            publish(base + k, clock.now(), value)
+            counts["published"] += 1
+    except KeyboardInterrupt:
+        pass
+    return counts
+
+
+def run_gamepad_bridge(read: Callable[[], float], mapping: TriggerMapping, rig: str, endpoints: bus.Endpoints,
+                       device: str = "gamepad", **kw) -> dict:
+    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:  # until the hub is up
+        pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True)
+        return pump(read, lambda seq, t, raw: pub.put(encode_joystick(
+            JoystickMessage(seq, t, intention_from_raw(raw, mapping)))), **kw)
+
+
+def run_vive_bridge(read: Callable[[], tuple[float, ...] | None], rig: str, endpoints: bus.Endpoints,
+                    device: str = "vive", **kw) -> dict:
+    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
+        pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True)
+        return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

@@ -1,0 +1,285 @@
+"""The processes of a lab, over Zenoh: the loop node (the hub) and simulated participants.
+
+The loop node takes tracker and joystick samples, runs trials started over its
+queryable, publishes the vehicle every tick, tick batches and events for the
+store, and its health once per second. Nothing that can block (publishing ticks,
+events, health) runs on the loop's thread.
+"""
+
+from __future__ import annotations
+
+import gc
+import heapq
+import math
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..wire import bus
+from ..core.algorithms import NAMES, make
+from ..core.loop import TickRecord, Trial, initial_world, step, trial_from_request
+from ..wire.messages import (JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
+                       decode_vehicle, encode_joystick, encode_json, encode_tracker, encode_vehicle)
+from ..core.metrics import trial_metrics
+from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots, realtime_priority
+from ..core.scene import Geometry
+
+TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    rig: str = "lab"
+    tracker_device: str | None = None
+    joystick_device: str | None = None
+    watchdog: Watchdog = Watchdog()
+    rate: float = 90.0
+
+
+
+
+class LoopNode:
+    """One rig's decision loop over an open Zenoh session."""
+
+    def __init__(self, cfg: LoopConfig, session, clock=None):
+        self.cfg, self.s = cfg, session
+        self.clock = clock or MonotonicClock()
+        self.keys = bus.Keys(cfg.rig)
+        self.tracker, self.joystick = new_slots(cfg.tracker_device, cfg.joystick_device)
+        self._arrivals: deque = deque(maxlen=65536)  # (kind, device, payload, arrival time)
+        k = self.keys
+        self._subs = [session.declare_subscriber(k.tracker(cfg.tracker_device or "*"), self._on("tracker")),
+                      session.declare_subscriber(k.joystick(cfg.joystick_device or "*"), self._on("joystick"))]
+        self._control = session.declare_queryable(k.trial_control, bus.fifo(64))
+        self._vehicle = session.declare_publisher(k.vehicle, congestion_control=bus.CongestionControl.DROP,
+                                                  express=True)
+        self.outbox = Outbox(lambda key, payload: session.put(key, payload,
+                                                               congestion_control=bus.CongestionControl.BLOCK))
+        self.runner = Runner(cfg.rate, self.clock)
+        self.world = self.trial = None
+        self.info: dict = {}
+        self.records: list[TickRecord] = []
+        self.batch: list[TickRecord] = []
+        self.stale = ""
+        self.seq = 0
+        self.trials_run = 0
+        self.latency_ms: deque = deque(maxlen=200_000)  # tracker publish → arrival, same-machine clocks
+        self.trial_misses = 0
+        self.scheduling = "normal"
+        self.slow: list = []  # the slowest ticks and what they did, for diagnosis
+        self._served = ""
+
+    # -- inputs -------------------------------------------------------------------------
+    def _on(self, kind: str):
+        arrivals, clock = self._arrivals, self.clock
+
+        def callback(sample) -> None:  # zenoh's thread: stamp and enqueue, nothing else
+            arrivals.append((kind, str(sample.key_expr), sample.payload.to_bytes(), clock.now()))
+        return callback
+
+    def _drain(self) -> None:
+        arrivals = self._arrivals
+        while arrivals:
+            kind, key, payload, rx = arrivals.popleft()
+            device = key.rsplit("/", 1)[-1]
+            slot = self.tracker if kind == "tracker" else self.joystick
+            if slot.offer(device, payload, rx) and kind == "tracker":
+                self.latency_ms.append((rx - slot.latest.t_src) * 1e3)
+
+    # -- control ------------------------------------------------------------------------
+    def _serve(self) -> None:
+        for _ in range(4):
+            q = self._control.try_recv()
+            if q is None:
+                return
+            self._served = "?"
+            try:
+                req = decode_json(q.payload.to_bytes()) if q.payload is not None else {}
+                self._served = str(req.get("command", "?"))
+                if req.get("command") == "stats":  # percentiles of long series: off the loop's thread
+                    if req.get("reset"):
+                        self.runner.timing.reset_samples()
+                        self.latency_ms.clear()
+                    self.outbox.call(lambda q=q: self._reply(q, {"ok": True, **self.stats()}))
+                    continue
+                reply = self._handle(req)
+            except Exception as e:  # a bad request must never stop the loop
+                reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
+            self._reply(q, reply)
+
+    def _reply(self, q, reply: dict) -> None:
+        try:
+            q.reply(self.keys.trial_control, encode_json(reply))
+        finally:
+            q.drop()
+
+    def _handle(self, req: dict) -> dict:
+        cmd = req.get("command")
+        if cmd == "start":
+            if self.world is not None:
+                return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
+            trial, info = trial_from_request(req)
+            if abs(trial.rate - self.cfg.rate) > 1e-9:
+                return {"ok": False, "error": f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at "
+                                              f"{self.cfg.rate:g} Hz"}
+            stale = self.cfg.watchdog.stale(self.tracker, self.joystick, self.clock.now())
+            if stale and req.get("require_inputs", True):
+                return {"ok": False, "error": f"inputs silent: {stale} (no valid samples within the watchdog "
+                                              "timeout); is the participant's device publishing?",
+                        "stale": stale}
+            self._start(trial, info)
+            return {"ok": True, "trial_id": info["trial_id"]}
+        if cmd == "stop":
+            if self.world is None:
+                return {"ok": False, "error": "no trial is running"}
+            tid = self.info.get("trial_id")
+            self._finish(f"aborted:{req.get('reason', 'stop')}")
+            return {"ok": True, "trial_id": tid}
+        if cmd == "status":
+            return {"ok": True, **self.health()}
+        return {"ok": False, "error": f"unknown command {cmd!r}; allowed: start, stop, status, stats"}
+
+    def _start(self, trial: Trial, info: dict) -> None:
+        self.trial, self.info = trial, info
+        self.world = initial_world(trial)
+        self.records, self.batch, self.stale = [], [], ""
+        self.trial_misses = self.runner.timing.deadline_misses
+        self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
+
+    def _finish(self, end: str) -> None:
+        """End the trial on this tick; its metrics and the event are made off the loop's thread."""
+        if self.batch:
+            self._publish_batch()
+        recs, trial, info = self.records, self.trial, dict(self.info)
+        flags = list(self.world.flags) + (["timeout"] if end == "timeout" else [])
+        t = self.world.tick / trial.rate
+        misses = self.runner.timing.deadline_misses - self.trial_misses
+
+        def publish() -> None:
+            cols = {f: np.array([getattr(r, f) for r in recs], dtype=float)
+                    for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+            metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"],
+                                    trial.geometry)
+            self.outbox.send(self.keys.trial_events, encode_json(
+                {"event": "trial_ended", "trial_id": info.get("trial_id"), "t": t, "end": end, "ticks": len(recs),
+                 "metrics": metrics, "flags": flags, "deadline_misses": misses}))
+        self.outbox.call(publish)
+        self.trials_run += 1
+        self.world = self.trial = None
+
+    def _event(self, event: str, **fields) -> None:
+        t = self.world.tick / self.trial.rate if self.world is not None else math.nan
+        msg = {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}
+        self.outbox.call(lambda: self.outbox.send(self.keys.trial_events, encode_json(msg)))
+
+    def _publish_batch(self) -> None:
+        batch, tid = self.batch, self.info.get("trial_id")
+        self.outbox.call(lambda: self.outbox.send(self.keys.trial_ticks, encode_json(  # encoded off the tick
+            {"trial_id": tid, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]})))
+        self.batch = []
+
+    # -- the tick -----------------------------------------------------------------------
+    def tick(self, k: int, now: float) -> None:
+        t0 = time.perf_counter()
+        arrivals = len(self._arrivals)
+        self._drain()
+        self._served = ""
+        self._serve()
+        state, rec = "idle", None
+        if self.world is not None:
+            stale = self.cfg.watchdog.stale(self.tracker, self.joystick, now)
+            if stale != self.stale:
+                self._event("watchdog" if stale else "watchdog_recovered", input=stale or self.stale)
+                self.stale = stale
+            self.world, _, rec = step(self.world, inputs_of(self.tracker, self.joystick, stale), self.trial)
+            self.records.append(rec)
+            self.batch.append(rec)
+            if len(self.batch) >= TICK_BATCH:
+                self._publish_batch()
+            state = "minimal_risk" if self.world.minimal_risk else "running"
+        self._publish_vehicle(state, rec, now)
+        if self.world is not None and self.world.end:
+            self._finish(self.world.end)
+        if k % int(self.cfg.rate) == 0:
+            health = self.health()
+            self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)))
+            if self.world is None:
+                gc.collect(1)  # the collector is off in the loop node: young objects go between trials
+        ms = (time.perf_counter() - t0) * 1e3
+        if ms > 4.0 and (len(self.slow) < 20 or ms > self.slow[0][0]):  # keep the 20 slowest
+            entry = (ms, k, {"ms": round(ms, 3), "tick": k, "state": state, "arrivals": arrivals,
+                             "decided": bool(rec and rec.decided), "status": rec.status if rec else "",
+                             "iterations": rec.iterations if rec else 0, "served": self._served})
+            (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
+
+    def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
+        self.seq += 1
+        w = self.world
+        if rec is None or w is None:
+            m = VehicleMessage(self.seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0,
+                               math.nan)
+        else:
+            v = w.vehicle  # the state after this tick's step: what the world looks like now
+            m = VehicleMessage(self.seq, now, w.tick, state, self.info.get("color", ""), w.tick / self.trial.rate,
+                               v.x, v.v, v.a, rec.y_ped, rec.v_ped, rec.x_ped, rec.intention, w.t_end)
+        self._vehicle.put(encode_vehicle(m))
+
+    # -- reporting ----------------------------------------------------------------------
+    def health(self) -> dict:
+        tm = self.runner.timing
+        return {"node": "loop", "ticks": tm.ticks, "deadline_misses": tm.deadline_misses,
+                "rejected": {"tracker": sum(self.tracker.rejected.values()),
+                             "joystick": sum(self.joystick.rejected.values())},
+                "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
+                "watchdog": self.stale or "ok", "trial": self.info.get("trial_id") if self.world else None,
+                "trials_run": self.trials_run, "outbox_dropped": self.outbox.dropped, "scheduling": self.scheduling}
+
+    def stats(self) -> dict:
+        tm = self.runner.timing
+
+        def summary(values) -> dict:
+            a = np.asarray(values, dtype=float)
+            if a.size == 0:
+                return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+            return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
+                    "n": int(a.size)}
+        starts = np.asarray(list(tm.starts))
+        periods = np.diff(starts) * 1e3 if starts.size > 1 else np.array([])
+        return {**self.health(), "latency_ms": summary(list(self.latency_ms)),
+                "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
+                "compute_ms": summary(list(tm.compute_ms)), "lateness_ms": summary(list(tm.lateness_ms)),
+                "tracker_last_seq": self.tracker.last_seq,
+                "slowest_ticks": [e[2] for e in sorted(list(self.slow), reverse=True)[:10]]}
+
+    def run(self, max_ticks: int | None = None) -> None:
+        try:
+            self.runner.run(self.tick, max_ticks)
+        finally:
+            if self.world is not None:
+                self._finish("aborted:shutdown")
+            self.outbox.close()
+            for sub in self._subs:
+                sub.undeclare()
+
+
+def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:
+    """``experiment loop``: until interrupted."""
+    say = say or (lambda m: print(m, file=sys.stderr, flush=True))
+    for name in preload:  # build solvers now, so that a trial starts without delay
+        make(name)
+    gc.collect()
+    gc.freeze()  # what exists now is never scanned again
+    gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
+    with bus.session(endpoints, say=say) as s:
+        node = LoopNode(cfg, s)
+        node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's
+        say(f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
+            f"{', '.join(endpoints.listen) or '-'}"
+            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}")
+        try:
+            node.run()
+        except KeyboardInterrupt:
+            node.runner.stop.set()

@@ -1,0 +1,231 @@
+"""The real-time side of the loop: clocks, deadlines, input slots, the watchdog, and
+the loop node that serves trials over Zenoh.
+
+The tick itself is :func:`experiment.loop.step` (pure). Around it the runner keeps
+absolute deadlines on a monotonic clock, records each tick's lateness and compute
+time, and skips missed ticks instead of bursting them (as ros2_control does).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..core.loop import Inputs, JoystickSample, TrackerSample, step
+from ..wire.messages import WireError, decode_joystick, decode_tracker
+
+
+class MonotonicClock:
+    """The lab's clock: seconds of ``time.monotonic``; sleeps to absolute deadlines."""
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, deadline: float) -> None:
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            time.sleep(left if left > 0.0005 else 0.0)  # the last half ms: yield instead of oversleeping
+
+
+class SimClock:
+    """A simulated clock for tests and headless sessions: sleeping only advances it."""
+
+    def __init__(self, t0: float = 0.0):
+        self.t = t0
+
+    def now(self) -> float:
+        return self.t
+
+    def sleep_until(self, deadline: float) -> None:
+        self.t = max(self.t, deadline)
+
+
+def realtime_priority(priority: int = 20) -> str:
+    """Ask for SCHED_FIFO for the calling thread (the loop's), as robot controllers do, so
+    that other processes on a busy machine cannot delay a tick; 'normal' if not allowed.
+    The loop sleeps between ticks, so a real-time priority cannot starve the machine."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"fifo:{priority}"
+    except (AttributeError, PermissionError, OSError):
+        return "normal"
+
+
+RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers
+
+
+class InputSlot:
+    """The latest *valid* sample of one input, fed from a drained channel.
+
+    Each payload is decoded and validated; rejects are counted by reason, never
+    raised. Without a named device the slot follows the first device it hears and
+    counts the others as ignored, so two trackers are never mixed; only when the
+    followed device has been silent for over a second does it follow another."""
+
+    def __init__(self, kind: str, decode: Callable[[bytes], Any], device: str | None = None):
+        self.kind, self.decode, self.device = kind, decode, device
+        self.named = device is not None
+        self.latest: Any = None
+        self.last_rx = -math.inf  # [s] receive time of the latest valid sample
+        self.last_seq = -1
+        self.accepted = 0
+        self.rejected: Counter[str] = Counter()
+        self.ignored: Counter[str] = Counter()
+        self.switches = 0
+
+    def offer(self, device: str, payload: bytes, rx: float) -> bool:
+        if self.device is not None and device != self.device:
+            if self.named or rx - self.last_rx <= RESTART_GAP:
+                self.ignored[device] += 1
+                return False
+            self.device, self.last_seq = None, -1  # the followed device is gone: follow this one
+            self.switches += 1
+        try:
+            m = self.decode(payload)
+        except WireError as e:
+            self.rejected[e.reason] += 1
+            return False
+        if self.device is None:
+            self.device = device
+        if m.seq <= self.last_seq and rx - self.last_rx < RESTART_GAP:
+            self.rejected["duplicate" if m.seq == self.last_seq else "order"] += 1
+            return False
+        self.latest, self.last_rx, self.last_seq = m, rx, m.seq
+        self.accepted += 1
+        return True
+
+    def silent_for(self, now: float) -> float:
+        return now - self.last_rx
+
+    def counts(self) -> dict:
+        return {"accepted": self.accepted, "rejected": sum(self.rejected.values()),
+                "by_reason": dict(self.rejected), "ignored": dict(self.ignored), "device": self.device,
+                "switches": self.switches}
+
+
+@dataclass(frozen=True)
+class Watchdog:
+    tracker_timeout: float = 0.1  # [s]
+    joystick_timeout: float = 0.5  # [s]
+
+    def stale(self, tracker: InputSlot, joystick: InputSlot, now: float) -> str:
+        out = []
+        if tracker.silent_for(now) > self.tracker_timeout:
+            out.append("tracker")
+        if joystick.silent_for(now) > self.joystick_timeout:
+            out.append("joystick")
+        return "+".join(out)
+
+
+def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: str) -> Inputs:
+    """The loop's view of the slots: room position and intention with source times."""
+    tm, jm = tracker.latest, joystick.latest
+    return Inputs(TrackerSample(tm.t_src, tm.x, tm.y) if tm is not None else None,
+                  JoystickSample(jm.t_src, jm.value) if jm is not None else None, stale)
+
+
+@dataclass
+class TickTiming:
+    """What the runner measured of the ticks so far."""
+
+    ticks: int = 0
+    missed: int = 0  # deadlines that passed without a tick (skipped)
+    overruns: int = 0  # ticks whose compute exceeded the period
+    lateness_ms: list = field(default_factory=list)
+    compute_ms: list = field(default_factory=list)
+    starts: list = field(default_factory=list)
+
+    @property
+    def deadline_misses(self) -> int:
+        return self.missed + self.overruns
+
+    def reset_samples(self) -> None:
+        """Start the timing statistics afresh (the counts of ticks and misses stay)."""
+        self.lateness_ms, self.compute_ms, self.starts = [], [], []
+
+
+class Runner:
+    """Calls ``tick(k, now)`` at absolute deadlines ``t0 + k/rate`` until ``stop`` is set."""
+
+    def __init__(self, rate: float, clock=None, keep: int = 200_000):
+        self.period = 1.0 / rate
+        self.clock = clock or MonotonicClock()
+        self.timing = TickTiming()
+        self.keep = keep  # timing samples kept for statistics (bounded memory)
+        self.stop = threading.Event()
+
+    def run(self, tick: Callable[[int, float], None], max_ticks: int | None = None) -> TickTiming:
+        c, period, tm = self.clock, self.period, self.timing
+        t0 = c.now()
+        k = 0
+        while not self.stop.is_set() and (max_ticks is None or tm.ticks < max_ticks):
+            deadline = t0 + k * period
+            c.sleep_until(deadline)
+            start = c.now()
+            late = start - deadline
+            if late >= period:  # skip what was missed; never burst to catch up
+                skipped = int(late // period)
+                k += skipped
+                tm.missed += skipped
+                late -= skipped * period
+            tick(k, start)
+            compute = c.now() - start
+            if compute > period:
+                tm.overruns += 1
+            tm.ticks += 1
+            if len(tm.compute_ms) < self.keep:
+                tm.lateness_ms.append(late * 1e3)
+                tm.compute_ms.append(compute * 1e3)
+                tm.starts.append(start)
+            k += 1
+        return tm
+
+
+class Outbox:
+    """A background thread that publishes what the loop hands it, so that no network
+    back-pressure ever blocks a tick (the loop thread only enqueues)."""
+
+    def __init__(self, send: Callable[[str, bytes], None], capacity: int = 10_000):
+        self.q: queue.Queue = queue.Queue(capacity)
+        self.send = send
+        self.dropped = 0
+        self.thread = threading.Thread(target=self._run, name="outbox", daemon=True)
+        self.thread.start()
+
+    def call(self, fn: Callable[[], None]) -> None:
+        """Run ``fn`` on the outbox thread (work too slow for a tick, e.g. statistics)."""
+        try:
+            self.q.put_nowait(fn)
+        except queue.Full:
+            self.dropped += 1
+
+    def _run(self) -> None:
+        while True:
+            fn = self.q.get()
+            if fn is None:
+                return
+            try:
+                fn()
+            except Exception:  # a closed session at shutdown; nothing to do about it here
+                self.dropped += 1
+
+    def close(self, timeout: float = 2.0) -> None:
+        self.q.put(None)
+        self.thread.join(timeout)
+
+
+def new_slots(tracker_device: str | None = None, joystick_device: str | None = None) -> tuple[InputSlot, InputSlot]:
+    return InputSlot("tracker", decode_tracker, tracker_device), InputSlot("joystick", decode_joystick, joystick_device)
+
+
+__all__ = ["InputSlot", "MonotonicClock", "Outbox", "Runner", "SimClock", "Watchdog", "inputs_of",
+           "new_slots", "step"]

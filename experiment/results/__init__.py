@@ -1,0 +1,1 @@
+"""Results: the paper's statistics, the report, the headless demo table, tick files."""

@@ -1,0 +1,393 @@
+"""The paper's results (SPEC §11) from a directory of participant stores.
+
+``analyze_store`` reads every participant, unblinds the colors with each one's key,
+collects plain rows (one per objective trial, one per answer), runs
+``analysis.compare`` on them and writes the paper's tables (CSV, Markdown, LaTeX),
+box plots (PNG), ``summary.json`` and one self-contained ``report.html``.
+Statistics live in ``analysis``; this module only gathers, arranges and writes.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .analysis import ALGORITHMS, ALPHA, CRITICAL_H, METRICS, compare, remove_outliers
+from ..wire.messages import json_safe
+
+DELAYED = ("delayed_crossing", "delayed_remaining")  # SPEC §8: only scenarios 3 and 4 are objective data
+ORDER = ("nia", "rbdm", "iampdm")  # the paper's row order
+LABEL = {a: a.upper() for a in ALGORITHMS}
+TITLE = {"delayed_crossing": "Delayed Crossing", "delayed_remaining": "Delayed Remaining"}
+UNIT = {"T_end": "s", "TTC_avg": "s", "DST_avg": "m/s²"}
+TEX_HEAD = {"T_end": r"$T_{\mathrm{end}}$ in $s$", "TTC_avg": r"$TTC_{\mathrm{avg}}$ in $s$",
+            "DST_avg": r"$DST_{\mathrm{avg}}$ in $\frac{m}{s^2}$"}
+# The final questionnaire of protocols/varga2026.yaml (the session records it as block 0) and
+# its items Q1 (a color) and Q2 (a score per color); other scale items count as "intermediate".
+FINAL, FINAL_BLOCK, Q1, Q2 = "final", 0, "q1", "q2"
+MU_SD = (("μ", "mean"), ("σ", "std"))
+
+
+class ReportError(ValueError):
+    """The data directory cannot be analysed; the message says why and names participants."""
+
+
+# ---- reading ---------------------------------------------------------------------------
+
+def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFrame, pd.DataFrame]:
+    """(participants, objective trial rows, answer rows), colors already unblinded."""
+    from ..study.session import active_trials
+    from ..study.store import STORE_FILE, open_participant, participants
+
+    data_dir = Path(data_dir)
+    if not data_dir.is_dir():
+        raise ReportError(f"data directory {data_dir} does not exist")
+    ids = participants(data_dir)
+    if not ids:
+        raise ReportError(f"no participants in {data_dir} (expected sub-directories with a {STORE_FILE})")
+    people, trials, answers = [], [], []
+    for n, pid in enumerate(ids, 1):
+        say(f"reading {pid} ({n}/{len(ids)})")
+        with open_participant(data_dir, pid, readonly=True) as st:
+            key, protocol = st.color_key(), st.meta("protocol") or {}
+            exclusion = st.meta("exclusion")
+            done = [t for t in active_trials(st) if t["status"] == "complete"]
+            for t in done:
+                if t["scenario"] in DELAYED:
+                    trials.append({"participant": pid, "scenario": t["scenario"],
+                                   "algorithm": _unblind(key, t["color"], pid),
+                                   **{m: float("nan") if t[m] is None else t[m] for m in METRICS}})
+            for a in st.answers():
+                alg = _unblind(key, a["color"], pid) if a["color"] else ""
+                if a["item"] == Q1 and a["questionnaire"] == FINAL:  # the answer is a color: unblind it
+                    alg = _unblind(key, a["value"], pid)
+                answers.append({"participant": pid, **{k: a[k] for k in ("questionnaire", "block", "item", "value")},
+                                "algorithm": alg})
+        people.append({"id": pid, "study": protocol.get("study"), "sha256": protocol.get("sha256"),
+                       "complete_trials": len(done), "objective_trials": sum(t["scenario"] in DELAYED for t in done),
+                       "excluded": bool(exclusion), "reason": (exclusion or {}).get("reason")})
+    studies: dict = {}
+    for p in people:
+        studies.setdefault(p["study"], []).append(p["id"])
+    if len(studies) > 1:  # pooling two studies would mix different protocols into one test
+        raise ReportError("participants of different studies in " + str(data_dir) + ": "
+                          + "; ".join(f"{s}: {', '.join(who)}" for s, who in studies.items()))
+    cols = ["participant", "questionnaire", "block", "item", "value", "algorithm"]
+    return (people, pd.DataFrame(trials, columns=["participant", "scenario", "algorithm", *METRICS]),
+            pd.DataFrame(answers, columns=cols))
+
+
+def _unblind(key: dict, color: str, pid: str) -> str:
+    if color not in key:
+        raise ReportError(f"{pid}: color {color!r} is not in the participant's color key {sorted(key)}")
+    return key[color]
+
+
+def _finite(col: pd.Series) -> pd.Series:
+    # A bool mask even when empty: an empty object-typed mask would select columns, not rows.
+    return pd.Series(np.isfinite(col.to_numpy(dtype=float)), index=col.index, dtype=bool)
+
+
+def _is_scale(col: pd.Series) -> pd.Series:
+    """Scale answers are numbers; choice and text answers are strings."""
+    return col.map(lambda v: isinstance(v, (int, float)) and not isinstance(v, bool)).astype(bool)
+
+
+# ---- statistics (pure: rows in, dicts out) --------------------------------------------
+
+def objective_values(trials: pd.DataFrame, scenario: str, metric: str) -> dict[str, list[float]]:
+    """One scenario × metric's values per algorithm: trials with this metric and T_end defined
+    (no T_end means the trial never resolved, SPEC §7, so none of its metrics compare)."""
+    sel = trials[(trials["scenario"] == scenario) & _finite(trials["T_end"])
+                 & _finite(trials[metric])]
+    return {a: sel.loc[sel["algorithm"] == a, metric].tolist() for a in ALGORITHMS}
+
+
+def objective(trials: pd.DataFrame) -> tuple[dict, dict]:
+    """compare() per delayed scenario × metric, the unit being the trial; plus what was left out."""
+    results, left_out = {}, {}
+    for sc in DELAYED:
+        rows = trials[trials["scenario"] == sc]
+        resolved = rows[_finite(rows["T_end"])]
+        left_out[sc] = {"no_T_end": int(len(rows) - len(resolved)),
+                        **{f"no_{m}": int((~_finite(resolved[m])).sum()) for m in METRICS[1:]}}
+        results[sc] = {m: compare(objective_values(trials, sc, m)) for m in METRICS}
+    return results, left_out
+
+
+def scale_groups(answers: pd.DataFrame, questionnaire: str, block: int, item: str) -> dict[str, list[float]]:
+    """One scale item's scores per algorithm (one per participant and color)."""
+    sel = answers[(answers["questionnaire"] == questionnaire) & (answers["block"] == block)
+                  & (answers["item"] == item) & _is_scale(answers["value"]) & (answers["algorithm"] != "")]
+    return {a: [float(v) for v in sel.loc[sel["algorithm"] == a, "value"]] for a in ALGORITHMS}
+
+
+def subjective(answers: pd.DataFrame, included: set[str]) -> dict:
+    """Q1 counts, Q2 compare() and each intermediate scale item's compare(), of the included only."""
+    a = answers[answers["participant"].isin(included)]
+    q1 = a[(a["questionnaire"] == FINAL) & (a["item"] == Q1)]
+    counts = Counter(q1["algorithm"])
+    inter = {}
+    items = a[(a["questionnaire"] != FINAL) & _is_scale(a["value"])][["questionnaire", "block", "item"]]
+    for qid, block, item in sorted(set(items.itertuples(index=False, name=None))):
+        inter.setdefault(f"{qid} block {block}", {})[item] = compare(scale_groups(a, qid, block, item))
+    return {"participants": len(included),
+            "q1": {"counts": {alg: int(counts.get(alg, 0)) for alg in ALGORITHMS}, "n": int(len(q1))},
+            "q2": compare(scale_groups(a, FINAL, FINAL_BLOCK, Q2)), "intermediate": inter}
+
+
+# ---- tables (DataFrames keep full precision for CSV; text forms round) -----------------
+
+def scenario_table(res: dict) -> pd.DataFrame:
+    """The paper's res_table form: rows μ/σ per algorithm, columns the three metrics."""
+    rows = []
+    for alg in ORDER:
+        rows.append({"row": f"μ {LABEL[alg]}", **{m: res[m]["groups"][alg]["mean"] for m in METRICS}})
+        rows.append({"row": f"σ {LABEL[alg]}", **{m: res[m]["groups"][alg]["std"] for m in METRICS}})
+    return pd.DataFrame(rows)
+
+
+def kruskal_table(obj: dict) -> pd.DataFrame:
+    return pd.DataFrame([{"scenario": sc, "metric": m, "H": r["kruskal"]["H"], "p": r["kruskal"]["p"],
+                          "df": r["kruskal"]["df"], "critical": r["kruskal"]["critical"],
+                          "reject": r["kruskal"]["reject"],
+                          **{f"n_{LABEL[a]}": r["groups"][a]["n"] for a in ORDER}}
+                         for sc, ms in obj.items() for m, r in ms.items()])
+
+
+def mannwhitney_table(obj: dict) -> pd.DataFrame:
+    """The paper's p_mpc_rb table: Mann–Whitney IAMPDM vs RBDM per scenario × metric."""
+    return pd.DataFrame([{"scenario": sc, "metric": m, "U": r["mannwhitney"]["U"], "p": r["mannwhitney"]["p"]}
+                         for sc, ms in obj.items() for m, r in ms.items()])
+
+
+def q1_table(subj: dict) -> pd.DataFrame:
+    return pd.DataFrame([{"algorithm": LABEL[a], "preferences": subj["q1"]["counts"][a]} for a in ORDER])
+
+
+def score_table(res: dict) -> pd.DataFrame:
+    """The paper's Q2 table (rows μ/σ per algorithm, here with n), then the tests' H and p."""
+    g, kw, mw = res["groups"], res["kruskal"], res["mannwhitney"]
+    rows = [(f"{s} {LABEL[a]}", g[a][k]) for a in ORDER for s, k in (*MU_SD, ("n", "n"))]
+    rows += [("H (Kruskal–Wallis)", kw["H"]), ("p (Kruskal–Wallis)", kw["p"]), ("reject H0", kw["reject"]),
+             ("U (Mann–Whitney IAMPDM vs RBDM)", mw["U"]), ("p (Mann–Whitney IAMPDM vs RBDM)", mw["p"])]
+    return pd.DataFrame(rows, columns=["row", "score"], dtype=object)  # object: n stays an int
+
+
+def intermediate_table(inter: dict) -> pd.DataFrame:
+    return pd.DataFrame([{"questionnaire": q, "item": item,
+                          **{f"{s} {LABEL[a]}": r["groups"][a][k] for a in ORDER for s, k in MU_SD},
+                          "H": r["kruskal"]["H"], "p": r["kruskal"]["p"], "reject": r["kruskal"]["reject"],
+                          "MW p": r["mannwhitney"]["p"]}
+                         for q, items in inter.items() for item, r in items.items()])
+
+
+def _cell(v) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.3g}" if abs(v) < 0.01 and v != 0 else f"{v:.2f}"
+    return str(v)
+
+
+def markdown(df: pd.DataFrame) -> str:
+    lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def latex(df: pd.DataFrame, scenario: str) -> str:
+    """The tabular of the paper's res_table_v2crossing.tex / res_table_v2not_crossing.tex."""
+    lines = [r"\begin{tabular}{|c|c|c|c|}", r"\hline", " & " + " & ".join(TEX_HEAD[m] for m in METRICS) + r" \\",
+             r"\hline", r"\hline"]
+    for row in df.itertuples(index=False):
+        sym, alg = row.row.split(" ")
+        name = r"\mu" if sym == "μ" else r"\sigma"
+        lines.append(f"${name}_{{\\mathrm{{{alg}}}}}$ & "
+                     + " & ".join("--" if math.isnan(getattr(row, m)) else f"{getattr(row, m):.2f}" for m in METRICS)
+                     + r" \\")
+        if sym == "σ":
+            lines += [r"\hline", r"\hline"]
+    lines.append(r"\end{tabular}")
+    return (f"% Mean values and standard deviations of the objective metrics, {TITLE[scenario]}\n"
+            + "\n".join(lines) + "\n")
+
+
+# ---- plots -----------------------------------------------------------------------------
+
+def box_plot(groups: dict, title: str, ylabel: str) -> bytes:
+    """A small PNG box plot of all values; matplotlib's 1.5·IQR whiskers mark the very values
+    that analysis.remove_outliers drops, so fliers are exactly the removed outliers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 4), dpi=100)
+    try:
+        ax.boxplot([groups.get(a, []) for a in ORDER])
+        labels = []
+        for a in ORDER:
+            kept, removed = remove_outliers(groups.get(a, []))
+            labels.append(f"{LABEL[a]}\nn={len(kept)}" + (f" (+{len(removed)} outliers)" if removed else ""))
+        ax.set_xticks(range(1, len(ORDER) + 1), labels, fontsize=8)
+        ax.set_title(title, fontsize=10)
+        ax.set_ylabel(ylabel)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png")
+        return buf.getvalue()
+    finally:
+        plt.close(fig)
+
+
+# ---- writing ---------------------------------------------------------------------------
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write under a temporary name in the same directory, then rename: never a half file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())  # the rename must not land before the bytes do
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _reading(obj: dict, subj: dict) -> list[str]:
+    """Plain sentences for each test, as the paper reads them (H ≥ 9.21 rejects; α = 0.01)."""
+    out = []
+
+    def one(name: str, r: dict) -> str:
+        kw, mw = r["kruskal"], r["mannwhitney"]
+        if kw["reject"] is None:
+            s = f"{name}: Kruskal–Wallis not computed ({kw.get('reason', 'too few values')})"
+        else:
+            verdict = "the algorithms differ (H0 rejected)" if kw["reject"] else "no difference shown (H0 kept)"
+            s = f"{name}: H = {kw['H']:.2f} {'≥' if kw['reject'] else '<'} {CRITICAL_H:.2f}, {verdict}"
+        if mw["p"] is not None and not math.isnan(mw["p"]):
+            diff = "differ" if mw["p"] < ALPHA else "do not differ significantly"
+            s += f"; IAMPDM vs RBDM p = {_cell(mw['p'])}: they {diff} (α = {ALPHA})"
+        return s + "."
+
+    for sc, ms in obj.items():
+        out += [one(f"{TITLE[sc]} {m}", r) for m, r in ms.items()]
+    out.append(one("Q2", subj["q2"]))
+    return out
+
+
+def _html(ctx: dict) -> str:
+    esc = html.escape
+    parts = [f"<h1>Results of study {esc(str(ctx['study']))}</h1>",
+             f"<p>Data directory <code>{esc(ctx['data_dir'])}</code>, {ctx['participants']} participants, "
+             f"{ctx['excluded']} excluded from the subjective analysis. Generated {esc(ctx['generated'])}.</p>"]
+    exc = [p for p in ctx["people"] if p["excluded"]]
+    parts.append("<p>Excluded (subjective analysis only): "
+                 + (", ".join(f"<b>{esc(p['id'])}</b> ({esc(str(p['reason']))})" for p in exc) or "none") + "</p>")
+    parts.append(f"<p>Outliers removed by the IQR rule per group; Kruskal–Wallis rejects H0 when "
+                 f"H ≥ {CRITICAL_H:.2f} (χ², df = 2, α = {ALPHA}); Mann–Whitney compares IAMPDM with RBDM. "
+                 "Objective data: scenarios Delayed Crossing and Delayed Remaining, one value per completed trial.</p>")
+    parts.append("<h2>Reading of the statistics</h2><ul>"
+                 + "".join(f"<li>{esc(s)}</li>" for s in ctx["reading"]) + "</ul>")
+    if ctx["warnings"]:
+        parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li>{esc(w)}</li>" for w in ctx["warnings"]) + "</ul>")
+    for heading, df, figs in ctx["sections"]:
+        parts.append(f"<h2>{esc(heading)}</h2>" + df.map(_cell).to_html(index=False, border=1))
+        if figs:
+            parts.append("<div class='figs'>" + "".join(
+                f'<img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+                for name, png in figs) + "</div>")
+    parts.append("<h2>Participants</h2>" + pd.DataFrame(ctx["people"]).drop(columns=["sha256"]).to_html(
+        index=False, na_rep="", border=1))
+    style = ("body{font-family:sans-serif;max-width:70em;margin:1em auto}table{border-collapse:collapse;"
+             "margin:.5em 0}td,th{padding:2px 8px;text-align:right}.figs{display:flex;flex-wrap:wrap;gap:4px}"
+             ".figs img{width:min(100%,370px)}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>Study report</title><style>{style}</style>"
+            f"</head><body>{''.join(parts)}</body></html>\n")
+
+
+def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
+    """Read every participant in data_dir, write the paper's tables, plots and report to out."""
+    def say(msg: str) -> None:
+        if progress is not None:
+            print(msg, file=progress, flush=True)
+
+    data_dir, out = Path(data_dir), Path(out)
+    people, trials, answers = collect(data_dir, say)
+    excluded = {p["id"] for p in people if p["excluded"]}
+    say("statistics")
+    obj, left_out = objective(trials)
+    subj = subjective(answers, {p["id"] for p in people} - excluded)
+
+    warnings = [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
+    if len({p["sha256"] for p in people}) > 1:
+        warnings.append("participants ran different versions of the protocol file (different sha256)")
+    for sc, counts in left_out.items():
+        warnings += [f"{TITLE[sc]}: {n} trial(s) with {k[3:]} undefined left out" for k, n in counts.items() if n]
+    for sc, ms in obj.items():
+        warnings += [f"{TITLE[sc]} {m}: {w}" for m, r in ms.items() for w in r["warnings"]]
+    warnings += [f"Q2: {w}" for w in subj["q2"]["warnings"]]
+    warnings += [f"{q} {item}: {w}" for q, items in subj["intermediate"].items() for item, r in items.items()
+                 for w in r["warnings"]]
+    if subj["q1"]["n"] < subj["participants"]:
+        warnings.append(f"Q1: {subj['participants'] - subj['q1']['n']} included participant(s) did not answer")
+
+    # Figures: the values that entered compare() before outlier removal (the plot shows the fliers).
+    plots = []
+    for sc in DELAYED:
+        for m in METRICS:
+            plots.append((f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}",
+                          f"{m} [{UNIT[m]}]"))
+    included = answers[~answers["participant"].isin(excluded)]
+    plots.append(("box_q2.png", scale_groups(included, FINAL, FINAL_BLOCK, Q2), "Q2: imaginable in real traffic?",
+                  "score (0–15)"))
+    out.mkdir(parents=True, exist_ok=True)
+    figs = {}
+    for n, (name, values, title, ylabel) in enumerate(plots, 1):
+        say(f"plots {n}/{len(plots)}")
+        figs[name] = box_plot(values, title, ylabel)
+        write_atomic(out / name, figs[name])
+
+    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in DELAYED}
+    tables |= {"kruskal": kruskal_table(obj), "mannwhitney": mannwhitney_table(obj), "q1": q1_table(subj),
+               "q2": score_table(subj["q2"]), "intermediate": intermediate_table(subj["intermediate"])}
+    say("writing tables")
+    for name, df in tables.items():
+        write_atomic(out / f"{name}.csv", df.to_csv(index=False))
+        write_atomic(out / f"{name}.md", markdown(df))
+    for sc in DELAYED:
+        write_atomic(out / f"table_{sc}.tex", latex(tables[f"table_{sc}"], sc))
+
+    summary = json_safe({
+        "data_dir": str(data_dir), "study": people[0]["study"], "participants": len(people),
+        "excluded": len(excluded),
+        "exclusions": [{"id": p["id"], "reason": p["reason"]} for p in people if p["excluded"]],
+        "participant_details": people,
+        "objective": {"unit": "trial", "scenarios": obj, "left_out": left_out},
+        "subjective": subj, "reading": _reading(obj, subj), "warnings": warnings,
+        "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
+    })
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
+    sections = [(f"{TITLE[sc]}: mean and SD of the objective metrics", tables[f"table_{sc}"],
+                 [(n, figs[n]) for n in figs if n.startswith(f"box_{sc}_")]) for sc in DELAYED]
+    sections += [("Kruskal–Wallis per scenario and metric", tables["kruskal"], []),
+                 ("Mann–Whitney p-values, IAMPDM vs RBDM", tables["mannwhitney"], []),
+                 ("Q1: preferences of the test subjects", tables["q1"], []),
+                 ("Q2: mean values and standard deviations", tables["q2"], [("box_q2.png", figs["box_q2.png"])]),
+                 ("Intermediate questionnaire", tables["intermediate"], [])]
+    say("writing report.html")
+    write_atomic(out / "report.html", _html({**summary, "people": people, "sections": sections}))
+    return summary
+

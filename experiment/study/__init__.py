@@ -1,0 +1,1 @@
+"""The study: protocols, plans, the participant store, sessions, the terminal, recording and export."""

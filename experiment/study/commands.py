@@ -1,0 +1,109 @@
+"""Commands of the session manager: participants, plans, sessions, exports, exclusions, recording."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..core.params import ConfigError, key_values
+from ..wire.bus import Endpoints
+
+def participant(args) -> int:
+    from .protocol import load_protocol
+    from .session import standing
+    from .store import create_participant, open_participant, participants
+
+    data = Path(args.data)
+    if args.action == "new":
+        if not args.protocol:
+            raise ConfigError("participant new: --protocol FILE is required")
+        demographics = {k: str(v) for k, v in key_values(args.demographic, "--demographic", parse=False).items()}
+        protocol = load_protocol(Path(args.protocol))
+        pid = create_participant(data, protocol, args.id, args.seed, args.index, demographics or None)
+        with open_participant(data, pid) as st:
+            p = st.meta("participant")
+        print(f"created participant {pid} (index {p['index']}, seed {p['seed']}) for study {protocol.study}: "
+              f"{protocol.n_trials} trials; data in {data / pid}")
+        return 0
+    ids = participants(data)
+    if not ids:
+        print(f"no participants in {data}")
+        return 0
+    print(f"{'id':10s} {'index':>5s} {'study':12s} {'trials':>9s} {'answers':>7s}  next")
+    for pid in ids:
+        with open_participant(data, pid, readonly=True) as st:
+            r = standing(st)
+        print(f"{pid:10s} {r['index']:>5d} {r['study']:12s} {r['complete']:>4d}/{r['trials']:<4d} "
+              f"{r['answers']:>7d}  {r['next']}")
+    return 0
+
+
+def plan(args) -> int:
+    from .plan import PlannedTrial, plan_json
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id, readonly=True) as st:
+        p = st.meta("participant")
+        trials = [PlannedTrial(**t) for t in st.meta("plan")]
+        key = st.color_key() if args.unblind else None
+    obj = plan_json(p["id"], p["seed"], trials, key)
+    if args.json:
+        print(json.dumps(obj, indent=2))
+        return 0
+    print(f"plan of {p['id']} (index {p['index']}, seed {p['seed']}){' — UNBLINDED' if key else ''}")
+    for t in obj["trials"]:
+        print(f"  {t['index']:3d}  block {t['block']}  {t['scenario']:18s} {t['color']:6s}{t.get('algorithm', '')}")
+    return 0
+
+
+def export(args) -> int:
+    from .export import export
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id, readonly=True) as st:
+        for path in export(st, args.format, Path(args.out), unblind=args.unblind):
+            print(path)
+    return 0
+
+
+def run(args) -> int:
+    from .console import AutoUI, TerminalUI
+    from .session import SimExecutor, free_disk_ok, participant_protocol, run_session
+    from .store import open_participant
+
+    data = Path(args.data)
+    with open_participant(data, args.id) as store:
+        protocol = participant_protocol(store)
+        ok, msg = free_disk_ok(data)
+        print(("✓ " if ok else "✗ ") + msg)
+        if not ok:
+            return 1
+        sim = args.inputs == "sim"
+        ui = AutoUI(protocol, store, pace=args.pace) if sim else TerminalUI(protocol, auto_start=args.yes)
+        if args.clock == "sim":
+            if not sim:
+                raise ConfigError("--clock sim needs --inputs sim: real devices run in real time")
+            return 0 if run_session(store, protocol, SimExecutor(protocol), ui, say=ui.say) in ("done", "quit") else 1
+        from .live import live_session
+
+        return live_session(store, protocol, ui, args)
+
+
+def exclude(args) -> int:
+    from .store import open_participant
+
+    with open_participant(Path(args.data), args.id) as st:
+        if args.undo:
+            st.set_exclusion(None)
+            print(f"{args.id}: exclusion removed")
+        else:
+            st.set_exclusion(args.reason)
+            print(f"{args.id}: excluded from the subjective analysis ({args.reason.strip()})")
+    return 0
+
+
+def record(args) -> int:
+    from .recorder import run_recorder
+
+    run_recorder(args.rig, Endpoints.from_flags(args, hub=False), args.out, duration=args.duration)
+    return 0

@@ -1,0 +1,123 @@
+"""The experimenter's terminal: what comes next, the instruction to read out, and the
+questionnaires typed in with validation per item (for paper-and-pencil labs and until
+the browser view takes them)."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+import numpy as np
+
+from .protocol import Item, Protocol, Questionnaire
+
+
+def parse_answer(item: Item, raw: str):
+    """A typed answer as stored, or ValueError saying what is allowed."""
+    raw = raw.strip()
+    if item.type == "scale":
+        try:
+            v = int(raw)
+        except ValueError:
+            raise ValueError(f"type a whole number from {item.min} to {item.max}") from None
+        if not item.min <= v <= item.max:
+            raise ValueError(f"type a whole number from {item.min} to {item.max}")
+        return v
+    if item.type == "choice":
+        options = list(item.options)
+        if raw.isdigit() and 1 <= int(raw) <= len(options):
+            return options[int(raw) - 1]
+        if raw.lower() in [o.lower() for o in options]:
+            return options[[o.lower() for o in options].index(raw.lower())]
+        raise ValueError(f"type one of {', '.join(options)} (or 1-{len(options)})")
+    return raw
+
+
+class TerminalUI:
+    """Prompts on a terminal: Enter to start a trial, r to repeat the last, q to quit."""
+
+    def __init__(self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout,
+                 auto_start: bool = False):
+        self.p, self.input, self.out = protocol, input_fn, out
+        self.auto_start = auto_start  # --yes: trials start without Enter; answers are still typed
+
+    def say(self, text: str = "") -> None:
+        print(text, file=self.out, flush=True)
+
+    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+        m, s = divmod(int(elapsed), 60)
+        self.say(f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
+                 f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}")
+        self.say(f"   read out: “{instruction}”")
+        if self.auto_start:
+            return "start"
+        while True:
+            a = self.input("   [Enter] start   r: repeat the last trial   p: pause   q: quit (resume later) > ")
+            a = a.strip().lower()
+            if a in ("", "s", "start"):
+                return "start"
+            if a in ("r", "repeat"):
+                return "repeat"
+            if a in ("q", "quit"):
+                return "quit"
+            if a in ("p", "pause"):
+                self.input("   paused — press Enter when the participant is ready > ")
+                continue
+            self.say("   (Ctrl-C during a trial aborts it; it is then run again)")
+
+    def after_trial(self, t: dict, result: dict) -> None:
+        te = result["metrics"].get("T_end")
+        flags = f", flags: {', '.join(result['flags'])}" if result["flags"] else ""
+        te_s = f"{te:.1f} s" if isinstance(te, float) and np.isfinite(te) else "n/a"
+        self.say(f"   {result['end']}: T_end {te_s}, {result['ticks']} ticks stored{flags}")
+
+    def questionnaire_start(self, q: Questionnaire, block: int, n: int) -> None:
+        where = f"after block {block}" if block else "at the end"
+        self.say(f"\n── {q.title} ({where}): {n} answers to enter")
+        if self.p.answer_table:
+            self.say("   answer table: " + "; ".join(f"{a}-{b} {label}" if a != b else f"{a} {label}"
+                                                    for a, b, label in self.p.answer_table))
+
+    def answer(self, item: Item, color: str, text: str, block: int):
+        hint = {"scale": f"[{item.min}-{item.max}]", "choice": "[" + " / ".join(item.options) + "]",
+                "text": "[free text]"}[item.type]
+        while True:
+            raw = self.input(f"   {text} {hint} > ")
+            try:
+                return parse_answer(item, raw)
+            except ValueError as e:
+                self.say(f"   ✗ {e}")
+
+
+class AutoUI(TerminalUI):
+    """No prompts: trials start at once and the simulated participant answers
+    (``--inputs sim``); ``pace`` [s] stands for the time a person takes per answer."""
+
+    def __init__(self, protocol: Protocol, store, out=sys.stdout, pace: float = 0.0, quiet: bool = False):
+        super().__init__(protocol, out=out)
+        self.store, self.pace, self.quiet = store, pace, quiet
+
+    def say(self, text: str = "") -> None:
+        if not self.quiet:
+            super().say(text)
+
+    def before_trial(self, t, done, total, instruction, elapsed) -> str:
+        self.say(f"trial {done + 1:2d}/{total} · block {t['block']} · {t['scenario']:17s} · {t['color']:5s}"
+                 f" · attempt {t['attempt']}")
+        return "start"
+
+    def after_trial(self, t, result) -> None:
+        if not self.quiet:
+            super().after_trial(t, result)
+
+    def answer(self, item: Item, color: str, text: str, block: int):
+        from ..core.people import questionnaire_answer
+
+        if self.pace:
+            import time
+
+            time.sleep(self.pace)
+        p = self.store.meta("participant")
+        value = questionnaire_answer(item, color, block, self.store.trials(), seed=int(p["seed"]) + int(p["index"]))
+        self.say(f"   {text} → {value}")
+        return value

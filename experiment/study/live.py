@@ -1,0 +1,118 @@
+"""A session in real time over Zenoh: the loop node (embedded unless --connect names
+one), a recorder storing every tick and event, pre-flight checks of the devices, and,
+with --inputs sim, a simulated participant process per trial."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from ..wire import bus
+from ..wire.bus import ask, free_port
+from ..wire.messages import WireError, decode_joystick
+from .recorder import Recorder
+from .session import BusExecutor, run_session
+
+
+def _spawn(args: list[str], log: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "experiment", *args], stdout=open(log, "a"),
+                            stderr=subprocess.STDOUT, env={**os.environ})
+
+
+def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
+    """Tracker at about 90 Hz, joystick present (and moving over its range, with a person)."""
+    keys = bus.Keys(rig)
+    a = ask(s, keys, {"command": "status"}, timeout=30.0)
+    if sim:  # the simulated participant's process may still be starting
+        deadline = time.monotonic() + 20.0
+        while not a["inputs"]["tracker"]["accepted"] and time.monotonic() < deadline:
+            time.sleep(0.2)
+            a = ask(s, keys, {"command": "status"})
+    time.sleep(1.0)
+    b = ask(s, keys, {"command": "status"})
+    ok = True
+    for kind, lo in (("tracker", 80), ("joystick", 10)):
+        rate = b["inputs"][kind]["accepted"] - a["inputs"][kind]["accepted"]
+        good = rate >= lo
+        ok &= good
+        device = b["inputs"][kind]["device"]
+        hint = "" if good else (f"  — is the {'Vive' if kind == 'tracker' else 'gamepad'} bridge running? "
+                                f"(experiment bridge {'vive' if kind == 'tracker' else 'gamepad'} --rig {rig})")
+        say(f"{'✓' if good else '✗'} {kind}: {rate} samples/s from {device or 'no device'}"
+            f"{' (expected ~90)' if kind == 'tracker' else ''}{hint}")
+        rejected = b["rejected"][kind] - a["rejected"][kind]
+        if rejected:
+            say(f"  ! {rejected} invalid {kind} samples/s were dropped")
+    if ok and not sim and ask_person is not None:
+        sub = s.declare_subscriber(keys.joystick("*"), bus.fifo(4096))
+        ask_person("Ask the participant to press the trigger fully and release it, then press Enter")
+        seen = []
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline and not (seen and min(seen) <= 0.05 and max(seen) >= 0.95):
+            while (m := sub.try_recv()) is not None:
+                try:
+                    seen.append(decode_joystick(m.payload.to_bytes()).value)
+                except WireError:
+                    pass
+            time.sleep(0.05)
+        sub.undeclare()
+        full = bool(seen) and min(seen) <= 0.05 and max(seen) >= 0.95
+        ok &= full
+        say(f"{'✓' if full else '✗'} joystick range: {min(seen, default=float('nan')):.2f} .. "
+            f"{max(seen, default=float('nan')):.2f}" + ("" if full else "  — recalibrate: experiment bridge "
+                                                        "gamepad --calibrate 5"))
+    return ok
+
+
+def _hub_running(endpoint: str) -> bool:
+    try:
+        with bus.session(bus.Endpoints.node([endpoint]), wait=0.5, say=lambda m: None):
+            return True
+    except ConnectionError:
+        return False
+
+
+def live_session(store, protocol, ui, args) -> int:
+    """Real devices: the rig's hub on the default endpoint (a running ``experiment loop``, or
+    one embedded now), which the device bridges reach without flags. Simulated inputs:
+    a private hub on a free port, so rehearsals never meet a lab's devices."""
+    sim = args.inputs == "sim"
+    rig = args.rig
+    logs = Path(store.path).parent
+    procs = []
+    endpoint = args.connect[0] if args.connect else (f"tcp/127.0.0.1:{free_port()}" if sim else bus.DEFAULT_ENDPOINT)
+    if sim and not args.connect:
+        rig = f"{rig}{os.getpid()}"
+    if args.connect or (not sim and _hub_running(endpoint)):
+        ui.say(f"using the loop node at {endpoint} (rig '{rig}')")
+    else:
+        procs.append(_spawn(["loop", "--rig", rig, "--listen", endpoint,
+                             "--tracker-timeout", str(protocol.timing.tracker_timeout),
+                             "--joystick-timeout", str(protocol.timing.joystick_timeout)], logs / "loop.log"))
+        ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
+    endpoints = bus.Endpoints.node([endpoint])
+    if sim:  # one simulated person for the session, told each trial's scenario like a participant
+        p = store.meta("participant")
+        procs.append(_spawn(["sim-participant", "--scenario", "follow", "--seed", str(p["seed"] * 1009 + p["index"]),
+                             "--rig", rig, "--connect", endpoints.connect[0]], logs / "sim-participant.log"))
+    try:
+        with bus.session(endpoints, wait=30.0, say=ui.say) as s:
+            rec = Recorder(s, rig, store)
+            if not preflight(s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")):
+                ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
+                return 1
+            ex = BusExecutor(protocol, s, rig, rec, say=ui.say)
+            result = run_session(store, protocol, ex, ui, say=ui.say)
+            rec.close()
+            return 0 if result in ("done", "quit") else 1
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()

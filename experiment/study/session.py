@@ -1,0 +1,300 @@
+"""The session: what comes next for a participant, and running it — trials on the
+loop, questionnaires between blocks — so that a crash at any instant loses nothing.
+
+The state lives in the store alone. ``next_step`` reads it: the first trial of the
+session order whose latest attempt is not complete, else a questionnaire that is due,
+else done. A trial left ``running`` by a crash is marked ``aborted`` and gets a new
+attempt; an answer is committed the moment it is given and never asked again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .protocol import Protocol
+from .store import TICK_FIELDS, Store, trial_id
+
+
+@dataclass(frozen=True)
+class Step:
+    kind: str  # trial, questionnaire, done
+    trial: dict | None = None
+    questionnaire: str | None = None
+    block: int = 0  # the block a questionnaire follows; 0 for the final one
+
+
+def active_trials(store: Store) -> list[dict]:
+    """The latest attempt of each planned trial, in session order (invalid ones left out)."""
+    latest: dict[int, dict] = {}
+    for t in store.trials():
+        if t["idx"] not in latest or t["attempt"] > latest[t["idx"]]["attempt"]:
+            latest[t["idx"]] = t
+    return sorted((t for t in latest.values() if t["status"] != "invalid"), key=lambda t: t["run_order"])
+
+
+def questionnaire_done(store: Store, protocol: Protocol, qid: str, block: int) -> bool:
+    return not pending_items(store, protocol, qid, block)
+
+
+def pending_items(store: Store, protocol: Protocol, qid: str, block: int) -> list[tuple[Any, str, str]]:
+    """(item, color, text) still unanswered in questionnaire ``qid`` after ``block``."""
+    done = {(a["item"], a["color"]) for a in store.answers() if a["questionnaire"] == qid and a["block"] == block}
+    return [(it, c, text) for it in protocol.questionnaires[qid].items
+            for c, text in it.texts(protocol.colors) if (it.id, c) not in done]
+
+
+def next_step(store: Store, protocol: Protocol) -> Step:
+    trials = active_trials(store)
+    for b, block in enumerate(protocol.blocks, start=1):
+        for t in trials:
+            if t["block"] == b and t["status"] != "complete":
+                return Step("trial", trial=t)
+        if block.questionnaire and not questionnaire_done(store, protocol, block.questionnaire, b):
+            return Step("questionnaire", questionnaire=block.questionnaire, block=b)
+    final = protocol.final_questionnaire
+    if final and not questionnaire_done(store, protocol, final, 0):
+        return Step("questionnaire", questionnaire=final, block=0)
+    return Step("done")
+
+
+def recover(store: Store) -> list[str]:
+    """Trials a crash left running become aborted, with a fresh attempt to run."""
+    out = []
+    for t in active_trials(store):
+        if t["status"] == "running":
+            store.set_trial(t["trial_id"], "aborted", end_reason="interrupted", ended_at=time.time())
+            store.add_event("trial_interrupted", t["trial_id"])
+            out.append(t["trial_id"])
+    return out
+
+
+def retry(store: Store, t: dict) -> dict:
+    """A new attempt of an aborted trial, in the same place of the session."""
+    pid = store.meta("participant")["id"]
+    attempt = max(x["attempt"] for x in store.trials() if x["idx"] == t["idx"]) + 1
+    tid = trial_id(pid, t["idx"], attempt)
+    store.add_trial(tid, t["idx"], attempt, t["block"], t["scenario"], t["color"], t["run_order"])
+    return store.trial(tid)
+
+
+def repeat(store: Store, t: dict, reason: str = "repeat") -> dict:
+    """Mark a completed trial invalid and append a new one to the end of its scenario."""
+    pid = store.meta("participant")["id"]
+    store.set_trial(t["trial_id"], "invalid", end_reason=reason)
+    same = [x for x in store.trials() if x["block"] == t["block"] and x["scenario"] == t["scenario"]]
+    idx = max(x["idx"] for x in store.trials()) + 1
+    order = max(x["run_order"] for x in same) + 1e-3
+    tid = trial_id(pid, idx, 1)
+    store.add_trial(tid, idx, 1, t["block"], t["scenario"], t["color"], order)
+    store.add_event("trial_repeated", t["trial_id"], replaced_by=tid, reason=reason)
+    return store.trial(tid)
+
+
+def progress(store: Store, protocol: Protocol) -> tuple[int, int]:
+    trials = active_trials(store)
+    return sum(t["status"] == "complete" for t in trials), len(trials)
+
+
+def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
+    """The loop node's start request for a trial (SPEC geometry, timing, parameters)."""
+    algorithm = key[t["color"]]
+    tm = protocol.timing
+    return {"command": "start", "trial_id": t["trial_id"], "algorithm": algorithm,
+            "parameters": dataclasses.asdict(protocol.algorithms[algorithm]), "scenario": t["scenario"],
+            "color": t["color"], "geometry": dataclasses.asdict(protocol.geometry),
+            "calibration": dataclasses.asdict(protocol.calibration),
+            "trial": {"rate": tm.rate, "timeout": tm.timeout, "end_delay": tm.end_delay, "x_end": tm.x_end,
+                      "on_recovery": tm.on_recovery}}
+
+
+def sim_seed(store: Store, t: dict) -> int:
+    """The simulated person of a trial: fixed by the participant and the attempt."""
+    p = store.meta("participant")
+    return int(p["seed"]) * 100_003 + int(p["index"]) * 1009 + int(t["idx"]) * 11 + int(t["attempt"])
+
+
+def participant_protocol(store: Store) -> Protocol:
+    """The participant's protocol, checked against the hash stored at creation: a study
+    whose protocol or parameter files changed mid-way must not go on unnoticed."""
+    from ..core.params import ConfigError
+    from .protocol import load_protocol
+
+    meta = store.meta("protocol")
+    path = Path(meta["path"])
+    if not path.is_file():
+        raise FileNotFoundError(f"the participant's protocol {path} is gone (study {meta['study']})")
+    p = load_protocol(path)
+    if p.sha256 != meta["sha256"]:
+        raise ConfigError(f"{path} (or a parameter file it names) changed since this participant was created: "
+                          f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant")
+    return p
+
+
+def standing(store: Store) -> dict:
+    """Where a participant stands, for listings."""
+    from ..core.params import ConfigError
+
+    p, meta = store.meta("participant"), store.meta("protocol")
+    trials = store.trials()
+    try:
+        step = next_step(store, participant_protocol(store))
+        nxt = {"trial": lambda: f"trial {step.trial['trial_id']}",
+               "questionnaire": lambda: f"questionnaire {step.questionnaire}", "done": lambda: "done"}[step.kind]()
+    except (ConfigError, FileNotFoundError) as e:
+        nxt = f"(protocol: {e})"
+    return {"id": p["id"], "index": p["index"], "study": meta["study"],
+            "complete": sum(t["status"] == "complete" for t in trials),
+            "trials": len({t["idx"] for t in trials if t["status"] != "invalid"}),
+            "answers": len(store.answers()), "next": nxt}
+
+
+def free_disk_ok(path: Path, need: int = 500 * 2**20) -> tuple[bool, str]:
+    free = shutil.disk_usage(path).free
+    return free >= need, f"free disk {free / 2**30:.1f} GiB in {path} (need {need / 2**20:.0f} MiB)"
+
+
+# -- executing a trial ---------------------------------------------------------------------------
+
+class SimExecutor:
+    """``--clock sim``: the trial in this process, as fast as the machine allows, through
+    the same loop step; the simulated participant stands in for the devices."""
+
+    batch = 90
+
+    def __init__(self, protocol: Protocol):
+        self.protocol = protocol
+
+    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
+        from ..core.loop import Inputs, initial_world, step, trial_from_request
+        from ..core.metrics import trial_metrics
+        from ..core.people import initial_state, make_person, person_step
+
+        p = self.protocol
+        trial, _ = trial_from_request(trial_request(p, key, t))  # the very trial a loop node would build
+        person = make_person(t["scenario"], sim_seed(store, t), p.geometry, p.calibration)
+        world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
+        fields = list(TICK_FIELDS)
+        rows, batch = [], []
+        while not world.end:
+            tt = world.tick * dt
+            s, tracker, joystick = person_step(person, s, world.tick, tt, dt, world.vehicle.x, world.vehicle.v,
+                                               world.vehicle.a)
+            world, _, rec = step(world, Inputs(tracker, joystick), trial)
+            rows.append(rec)
+            batch.append(rec)
+            if len(batch) >= self.batch:
+                store.add_ticks(t["trial_id"], fields, batch)
+                batch = []
+        store.add_ticks(t["trial_id"], fields, batch)
+        cols = {f: np.array([getattr(r, f) for r in rows]) for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+        metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], p.geometry)
+        flags = list(world.flags) + (["timeout"] if world.end == "timeout" else [])
+        return {"end": world.end, "metrics": metrics, "flags": flags, "ticks": len(rows)}
+
+
+class BusExecutor:
+    """``--clock real``: the trial on a loop node over Zenoh; ticks and events stored by
+    a recorder in this process as they arrive."""
+
+    def __init__(self, protocol: Protocol, session, rig: str, recorder, say=print, timeout_margin: float = 30.0):
+        self.protocol, self.s, self.rig, self.recorder = protocol, session, rig, recorder
+        self.say = say
+        self.margin = timeout_margin
+
+    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
+        from ..wire import bus
+        from ..wire.bus import ask
+
+        keys = bus.Keys(self.rig)
+        req = trial_request(self.protocol, key, t)
+        deadline = time.monotonic() + 30.0
+        while True:
+            reply = ask(self.s, keys, req, timeout=10.0)
+            if reply.get("ok") or "stale" not in reply or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)  # the (simulated) participant's devices are still starting
+        if not reply.get("ok"):
+            raise RuntimeError(f"the loop node refused the trial: {reply.get('error')}")
+        limit = time.monotonic() + self.protocol.timing.timeout + self.margin
+        try:
+            while time.monotonic() < limit:
+                for e in self.recorder.poll():
+                    if e["event"] == "trial_ended" and e["trial_id"] == t["trial_id"]:
+                        time.sleep(0.2)
+                        self.recorder.poll()  # the last tick batch
+                        return {"end": e["end"], "metrics": e["metrics"], "flags": e["flags"], "ticks": e["ticks"]}
+                time.sleep(0.05)
+        except KeyboardInterrupt:  # the experimenter aborts: stop the loop's trial, then say so
+            ask(self.s, keys, {"command": "stop", "reason": "experimenter"})
+            time.sleep(0.2)
+            self.recorder.poll()
+            raise
+        raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
+
+
+def finish_trial(store: Store, t: dict, result: dict) -> None:
+    """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
+    m = result["metrics"]
+    fields = {"ended_at": time.time(), "end_reason": result["end"], "flags": result["flags"],
+              "ticks": result["ticks"], "T_end": m.get("T_end"), "TTC_avg": m.get("TTC_avg"),
+              "DST_avg": m.get("DST_avg")}
+    if result["end"].startswith("aborted"):
+        store.set_trial(t["trial_id"], "aborted", **fields)
+    else:
+        store.set_trial(t["trial_id"], "complete", **fields)
+    store.add_event("trial_stored", t["trial_id"], end=result["end"],
+                    T_end=None if m.get("T_end") is None or math.isnan(m["T_end"]) else m["T_end"])
+
+
+# -- the session loop --------------------------------------------------------------------------
+
+def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[str], None] = print) -> str:
+    """Run the participant's session from wherever it stands; returns "done" or "quit"."""
+    for tid in recover(store):
+        say(f"resuming: trial {tid} was interrupted; it is aborted and will be run again")
+    key = store.color_key()
+    t0 = time.monotonic()
+    while True:
+        step = next_step(store, protocol)
+        if step.kind == "done":
+            k, n = progress(store, protocol)
+            say(f"session complete: {k} of {n} trials, all questionnaires answered")
+            return "done"
+        if step.kind == "questionnaire":
+            q = protocol.questionnaires[step.questionnaire]
+            items = pending_items(store, protocol, step.questionnaire, step.block)
+            ui.questionnaire_start(q, step.block, len(items))
+            for item, color, text in items:
+                value = ui.answer(item, color, text, step.block)
+                store.add_answer(q.id, step.block, item.id, color, value)  # committed the moment it is given
+            continue
+        t = step.trial
+        if t["status"] == "aborted":
+            t = retry(store, t)
+        k, n = progress(store, protocol)
+        action = ui.before_trial(t, k, n, protocol.scenarios[t["scenario"]], time.monotonic() - t0)
+        if action == "quit":
+            say("stopped; run the same command again to resume here")
+            return "quit"
+        if action == "repeat":
+            done = [x for x in active_trials(store) if x["status"] == "complete"]
+            if done:
+                new = repeat(store, done[-1], "experimenter")
+                say(f"trial {done[-1]['trial_id']} marked invalid; {new['trial_id']} appended to its scenario")
+            continue
+        store.set_trial(t["trial_id"], "running", started_at=time.time())
+        try:
+            result = executor.run(store, key, t)
+        except KeyboardInterrupt:
+            result = {"end": "aborted:experimenter", "metrics": {}, "flags": [], "ticks": 0}
+            say(f"trial {t['trial_id']} aborted; it will be run again")
+        finish_trial(store, t, result)
+        ui.after_trial(t, result)

@@ -1,0 +1,283 @@
+"""The participant store: one SQLite file per participant, in WAL mode, so that every
+commit survives a crash of any process at any instant (SQLite's journal, not ours).
+
+Tables: ``meta`` (participant record, protocol and its hash, plan), ``color_key``
+(kept apart from the plan), ``trials`` (status and metrics of each attempt),
+``ticks`` (every tick of every trial: inputs as consumed, state, decision, timing),
+``events`` and ``answers``. Writes are small transactions; a reader never sees a
+half-written trial because a trial's status changes only after its ticks are in.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sqlite3
+import tempfile
+import time
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..core.loop import TickRecord
+from ..wire.messages import json_safe
+
+SCHEMA_VERSION = 1
+STORE_FILE = "store.sqlite"
+DEMOGRAPHICS_FILE = "demographics.json"  # kept apart from the data, never exported with it
+ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+STATUSES = ("planned", "running", "complete", "aborted", "invalid")
+TICK_FIELDS = TickRecord._fields
+_TICK_TYPES = {"tick": "INTEGER", "zone": "INTEGER", "iterations": "INTEGER", "fallback": "INTEGER",
+               "decided": "INTEGER", "status": "TEXT", "stale": "TEXT"}
+
+SCHEMA = f"""
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS color_key (color TEXT PRIMARY KEY, algorithm TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS trials (
+    trial_id TEXT PRIMARY KEY, idx INTEGER NOT NULL, attempt INTEGER NOT NULL, block INTEGER NOT NULL,
+    scenario TEXT NOT NULL, color TEXT NOT NULL, run_order REAL NOT NULL, status TEXT NOT NULL,
+    started_at REAL, ended_at REAL, end_reason TEXT, T_end REAL, TTC_avg REAL, DST_avg REAL,
+    flags TEXT NOT NULL DEFAULT '[]', ticks INTEGER NOT NULL DEFAULT 0, UNIQUE (idx, attempt));
+CREATE TABLE IF NOT EXISTS ticks (
+    trial_id TEXT NOT NULL, {", ".join(f"{f} {_TICK_TYPES.get(f, 'REAL')}" for f in TICK_FIELDS)},
+    PRIMARY KEY (trial_id, tick)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS events (
+    id INTEGER PRIMARY KEY, trial_id TEXT, t REAL, wall REAL NOT NULL, event TEXT NOT NULL, data TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS answers (
+    questionnaire TEXT NOT NULL, block INTEGER NOT NULL, item TEXT NOT NULL, color TEXT NOT NULL,
+    value TEXT NOT NULL, answered_at REAL NOT NULL, PRIMARY KEY (questionnaire, block, item, color));
+"""
+
+
+def connect(path: Path, readonly: bool = False) -> sqlite3.Connection:
+    """A connection in WAL mode with a busy timeout (the loop's recorder and the session
+    write the same file from different processes)."""
+    if readonly:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=10.0)
+    else:
+        con = sqlite3.connect(path, timeout=10.0)
+        con.execute("PRAGMA journal_mode=WAL")
+        con.execute("PRAGMA synchronous=NORMAL")  # survives an application crash; FULL only adds power loss
+    con.execute("PRAGMA busy_timeout=10000")
+    return con
+
+
+class Store:
+    """One participant's store file."""
+
+    def __init__(self, path: Path, create: bool = False, readonly: bool = False):
+        self.path = Path(path)
+        if not create and not self.path.exists():
+            raise FileNotFoundError(f"{self.path}: no such store")
+        if readonly:  # readers (export, analysis, listings) never write, so archived copies work too
+            self.con = connect(self.path, readonly=True)
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.con = connect(self.path)
+        with self.con:
+            self.con.executescript(SCHEMA)
+            self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+
+    def close(self) -> None:
+        self.con.close()
+
+    def __enter__(self) -> "Store":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- meta --------------------------------------------------------------------------
+    def set_meta(self, key: str, value: Any) -> None:
+        with self.con:
+            self.con.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, json.dumps(json_safe(value))))
+
+    def meta(self, key: str, default: Any = None) -> Any:
+        row = self.con.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return json.loads(row[0]) if row else default
+
+    # -- trials ------------------------------------------------------------------------
+    def trials(self) -> list[dict]:
+        """Every attempt of every trial, in session order."""
+        cur = self.con.execute("SELECT * FROM trials ORDER BY run_order, attempt")
+        cols = [d[0] for d in cur.description]
+        return [{**dict(zip(cols, r)), "flags": json.loads(r[cols.index("flags")])} for r in cur]
+
+    def trial(self, trial_id: str) -> dict:
+        for t in self.trials():
+            if t["trial_id"] == trial_id:
+                return t
+        raise KeyError(trial_id)
+
+    def add_trial(self, trial_id: str, idx: int, attempt: int, block: int, scenario: str, color: str,
+                  run_order: float) -> None:
+        with self.con:
+            self.con.execute("INSERT INTO trials (trial_id, idx, attempt, block, scenario, color, run_order, status)"
+                             " VALUES (?, ?, ?, ?, ?, ?, ?, 'planned')",
+                             (trial_id, idx, attempt, block, scenario, color, run_order))
+
+    def set_trial(self, trial_id: str, status: str, **fields) -> None:
+        """Change a trial's status (and its metrics, end reason, flags ...) in one commit."""
+        if status not in STATUSES:
+            raise ValueError(f"status {status!r}; allowed: {', '.join(STATUSES)}")
+        if "flags" in fields:
+            fields["flags"] = json.dumps(list(fields["flags"]))
+        sets = ", ".join(["status = ?", *(f"{k} = ?" for k in fields)])
+        with self.con:
+            n = self.con.execute(f"UPDATE trials SET {sets} WHERE trial_id = ?",
+                                 (status, *json_safe(list(fields.values())), trial_id)).rowcount
+        if n != 1:
+            raise KeyError(trial_id)
+
+    # -- answers -------------------------------------------------------------------------
+    def add_answer(self, questionnaire: str, block: int, item: str, color: str, value: Any) -> None:
+        """Commit one answer the moment it is given; a second answer to the same item is refused."""
+        with self.con:
+            self.con.execute("INSERT INTO answers VALUES (?, ?, ?, ?, ?, ?)",
+                             (questionnaire, block, item, color, json.dumps(value), time.time()))
+
+    def answers(self) -> list[dict]:
+        cur = self.con.execute("SELECT questionnaire, block, item, color, value, answered_at FROM answers"
+                               " ORDER BY answered_at")
+        return [{"questionnaire": r[0], "block": r[1], "item": r[2], "color": r[3], "value": json.loads(r[4]),
+                 "answered_at": r[5]} for r in cur]
+
+    def set_exclusion(self, reason: str | None) -> None:
+        """Exclude the participant from the subjective analysis, with the reason (None: undo)."""
+        if reason is None:
+            self.set_meta("exclusion", None)
+            self.add_event("exclusion_removed")
+            return
+        if not reason.strip():
+            raise ValueError("an exclusion needs a reason (it is recorded with the data)")
+        self.set_meta("exclusion", {"subjective": True, "reason": reason.strip()})
+        self.add_event("excluded", reason=reason.strip())
+
+    def color_key(self) -> dict[str, str]:
+        return dict(self.con.execute("SELECT color, algorithm FROM color_key").fetchall())
+
+    # -- ticks and events (written by the recorder) --------------------------------------
+    def add_ticks(self, trial_id: str, fields: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
+        """Insert tick rows (a batch from the loop); a repeated batch is ignored."""
+        fields = list(fields)
+        unknown = [f for f in fields if f not in TICK_FIELDS]
+        if unknown:
+            raise ValueError(f"unknown tick field '{unknown[0]}'")
+        cols = ", ".join(["trial_id", *fields])
+        marks = ", ".join("?" * (len(fields) + 1))
+        rows = [(trial_id, *r) for r in rows]
+        with self.con:
+            self.con.executemany(f"INSERT OR IGNORE INTO ticks ({cols}) VALUES ({marks})", rows)
+        return len(rows)
+
+    def add_event(self, event: str, trial_id: str | None = None, t: float | None = None, **data) -> None:
+        with self.con:
+            self.con.execute("INSERT INTO events (trial_id, t, wall, event, data) VALUES (?, ?, ?, ?, ?)",
+                             (trial_id, t, time.time(), event, json.dumps(json_safe(data))))
+
+    def events(self, trial_id: str | None = None) -> list[dict]:
+        q = "SELECT trial_id, t, wall, event, data FROM events"
+        args: tuple = ()
+        if trial_id is not None:
+            q, args = q + " WHERE trial_id = ?", (trial_id,)
+        return [{"trial_id": r[0], "t": r[1], "wall": r[2], "event": r[3], **json.loads(r[4])}
+                for r in self.con.execute(q + " ORDER BY id", args)]
+
+    def ticks(self, trial_id: str) -> list[TickRecord]:
+        rows = self.con.execute(f"SELECT {', '.join(TICK_FIELDS)} FROM ticks WHERE trial_id = ? ORDER BY tick",
+                                (trial_id,)).fetchall()
+        return [TickRecord(*_tick_types(r)) for r in rows]
+
+
+def _tick_types(row: Sequence[Any]) -> tuple:
+    """SQLite gives back 0/1 for booleans and None for NaN: restore the record's types."""
+    out = []
+    for f, v in zip(TICK_FIELDS, row):
+        if f in ("fallback", "decided"):
+            out.append(bool(v))
+        elif v is None and _TICK_TYPES.get(f, "REAL") == "REAL":
+            out.append(float("nan"))
+        else:
+            out.append(v)
+    return tuple(out)
+
+
+# -- participants -----------------------------------------------------------------------------
+
+def check_id(pid: str) -> str:
+    if not isinstance(pid, str) or not ID_PATTERN.match(pid):
+        raise ValueError(f"participant id {pid!r} is not allowed: use 1-32 letters, digits, '-' or '_', "
+                         "starting with a letter or digit (no path separators)")
+    return pid
+
+
+def participants(data: Path) -> list[str]:
+    """The participant ids in a data directory, in the order they were created."""
+    data = Path(data)
+    if not data.is_dir():
+        return []
+    found = [d for d in data.iterdir() if (d / STORE_FILE).is_file() and ID_PATTERN.match(d.name)]
+
+    def index(d: Path) -> int:
+        with Store(d / STORE_FILE, readonly=True) as st:
+            return (st.meta("participant") or {}).get("index", 1 << 30)
+    return [d.name for d in sorted(found, key=index)]
+
+
+def open_participant(data: Path, pid: str, readonly: bool = False) -> Store:
+    path = Path(data) / check_id(pid) / STORE_FILE
+    if not path.is_file():
+        known = participants(data)
+        raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known
+                                                                        else ""))
+    return Store(path, readonly=readonly)
+
+
+def create_participant(data: Path, protocol, pid: str | None = None, seed: int | None = None,
+                       index: int | None = None, demographics: dict | None = None) -> str:
+    """Create a participant: record, protocol and hash, plan, color key (apart), trials.
+
+    Built in a temporary directory and renamed into place, so a participant exists
+    either completely or not at all; an existing participant is never overwritten."""
+    from .plan import make_plan
+
+    data = Path(data)
+    data.mkdir(parents=True, exist_ok=True)
+    existing = participants(data)
+    index = len(existing) if index is None else index
+    if pid is None:
+        pid = next(f"P{n:02d}" for n in range(1, 10_000) if f"P{n:02d}" not in existing)
+    check_id(pid)
+    final = data / pid
+    if final.exists():
+        raise FileExistsError(f"participant '{pid}' already exists in {data}; choose another --id")
+    seed = protocol.seed if seed is None else seed
+    trials, key = make_plan(protocol, index, seed)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{pid}-", dir=data))
+    try:
+        with Store(tmp / STORE_FILE, create=True) as st:
+            st.set_meta("participant", {"id": pid, "index": index, "seed": seed, "created_at": time.time()})
+            st.set_meta("protocol", {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path,
+                                     "text": protocol.text})
+            st.set_meta("plan", [{"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color}
+                                 for t in trials])
+            with st.con:
+                st.con.executemany("INSERT INTO color_key VALUES (?, ?)", list(key.items()))
+            for t in trials:
+                st.add_trial(trial_id(pid, t.index, 1), t.index, 1, t.block, t.scenario, t.color, float(t.index))
+        if demographics:
+            (tmp / DEMOGRAPHICS_FILE).write_text(json.dumps(demographics, indent=2))
+        for leftover in tmp.glob(f"{STORE_FILE}-*"):  # WAL side files of a closed store
+            leftover.unlink()
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return pid
+
+
+def trial_id(pid: str, idx: int, attempt: int) -> str:
+    return f"{pid}-t{idx:03d}a{attempt}"

@@ -1,0 +1,165 @@
+"""The versioned wire schema (docs/WIRE.md), and validation of every field.
+
+The 90 Hz streams (tracker, joystick, vehicle) are fixed-size little-endian
+structs: cheap to decode and to check, and easy to write from a game engine or a
+driving simulator. Trial control, events and health are JSON objects. Every
+message carries the schema version, a sequence number and the sender's
+timestamp; a payload that fails any check raises :class:`WireError` with a short
+reason, which the receiver counts — it never reaches the loop.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from typing import Any, NamedTuple
+
+from ..core.scene import COLORS as SCENE_COLORS
+
+VERSION = 1
+
+_TRACKER = struct.Struct("<4sHxxQd3d4d")  # magic, version, seq, t_src, position xyz, orientation wxyz
+_JOYSTICK = struct.Struct("<4sHxxQdd")  # magic, version, seq, t_src, value
+_VEHICLE = struct.Struct("<4sHBBQdI10d")  # magic, version, state, color, seq, t_src, tick, 10 doubles
+TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC = b"HILT", b"HILJ", b"HILV"
+MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
+COLORS = ("",) + SCENE_COLORS  # "": no trial
+VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
+
+
+class WireError(ValueError):
+    """A payload that is not a valid message; ``reason`` is one of the counted kinds."""
+
+    def __init__(self, reason: str, detail: str = ""):
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+        self.reason = reason
+
+
+class TrackerMessage(NamedTuple):
+    seq: int
+    t_src: float  # [s] sender's clock
+    x: float  # [m] room coordinates
+    y: float
+    z: float
+    qw: float
+    qx: float
+    qy: float
+    qz: float
+
+
+class JoystickMessage(NamedTuple):
+    seq: int
+    t_src: float  # [s]
+    value: float  # crossing intention in [0, 1]
+
+
+class VehicleMessage(NamedTuple):
+    """What every observer may see of the vehicle: never which algorithm drives it."""
+
+    seq: int
+    t_src: float  # [s] loop's monotonic clock at publication
+    tick: int
+    state: str  # one of VEHICLE_STATES
+    color: str  # "", red, green, blue
+    t: float  # [s] trial time
+    x_veh: float  # [m]
+    v_veh: float  # [m/s]
+    a_veh: float  # [m/s²]
+    y_ped: float  # [m] estimated
+    v_ped: float  # [m/s]
+    x_ped: float  # [m] along the road
+    intention: float
+    t_end: float  # [s] NaN until an agent left the collision zone
+    reserved: float = 0.0
+
+
+def _check_header(payload: bytes, layout: struct.Struct, magic: bytes) -> tuple:
+    if not isinstance(payload, (bytes, bytearray, memoryview)):
+        raise WireError("type", type(payload).__name__)
+    if len(payload) != layout.size:
+        raise WireError("size", f"{len(payload)} bytes, expected {layout.size}")
+    fields = layout.unpack(payload)
+    if fields[0] != magic:
+        raise WireError("magic", repr(fields[0]))
+    if fields[1] != VERSION:
+        raise WireError("version", f"{fields[1]}, expected {VERSION}")
+    return fields
+
+
+def encode_tracker(m: TrackerMessage) -> bytes:
+    return _TRACKER.pack(TRACKER_MAGIC, VERSION, m.seq, m.t_src, m.x, m.y, m.z, m.qw, m.qx, m.qy, m.qz)
+
+
+def decode_tracker(payload: bytes) -> TrackerMessage:
+    f = _check_header(payload, _TRACKER, TRACKER_MAGIC)
+    m = TrackerMessage(*f[2:])
+    if not all(math.isfinite(v) for v in m[1:]):
+        raise WireError("nonfinite")
+    if max(abs(m.x), abs(m.y), abs(m.z)) > MAX_POSITION:
+        raise WireError("range", "position")
+    norm = math.sqrt(m.qw * m.qw + m.qx * m.qx + m.qy * m.qy + m.qz * m.qz)
+    if not 0.9 <= norm <= 1.1:
+        raise WireError("range", f"orientation norm {norm:.3f}")
+    return m
+
+
+def encode_joystick(m: JoystickMessage) -> bytes:
+    return _JOYSTICK.pack(JOYSTICK_MAGIC, VERSION, m.seq, m.t_src, m.value)
+
+
+def decode_joystick(payload: bytes) -> JoystickMessage:
+    f = _check_header(payload, _JOYSTICK, JOYSTICK_MAGIC)
+    m = JoystickMessage(*f[2:])
+    if not (math.isfinite(m.t_src) and math.isfinite(m.value)):
+        raise WireError("nonfinite")
+    if not 0.0 <= m.value <= 1.0:
+        raise WireError("range", f"value {m.value}")
+    return m
+
+
+def encode_vehicle(m: VehicleMessage) -> bytes:
+    return _VEHICLE.pack(VEHICLE_MAGIC, VERSION, VEHICLE_STATES.index(m.state), COLORS.index(m.color), m.seq,
+                         m.t_src, m.tick, m.t, m.x_veh, m.v_veh, m.a_veh, m.y_ped, m.v_ped, m.x_ped,
+                         m.intention, m.t_end, m.reserved)
+
+
+def decode_vehicle(payload: bytes) -> VehicleMessage:
+    f = _check_header(payload, _VEHICLE, VEHICLE_MAGIC)
+    state, color = f[2], f[3]
+    if state >= len(VEHICLE_STATES) or color >= len(COLORS):
+        raise WireError("range", "state or color")
+    return VehicleMessage(f[4], f[5], f[6], VEHICLE_STATES[state], COLORS[color], *f[7:])
+
+
+def json_safe(obj: Any) -> Any:
+    """Plain JSON data: NaN and infinities become null, tuples lists, named tuples objects."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if hasattr(obj, "_asdict"):
+        return json_safe(obj._asdict())
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if hasattr(obj, "item"):  # numpy scalars
+        return json_safe(obj.item())
+    return obj
+
+
+def encode_json(obj: dict[str, Any]) -> bytes:
+    """A JSON message (control, event, health) stamped with the schema version."""
+    return json.dumps(json_safe({"v": VERSION, **obj}), allow_nan=False).encode()
+
+
+def decode_json(payload: bytes) -> dict[str, Any]:
+    try:
+        obj = json.loads(bytes(payload).decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise WireError("json", str(e)) from e
+    if not isinstance(obj, dict):
+        raise WireError("json", "not an object")
+    if obj.get("v") != VERSION:
+        raise WireError("version", f"{obj.get('v')!r}, expected {VERSION}")
+    return obj
+

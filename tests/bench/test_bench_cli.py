@@ -1,0 +1,27 @@
+import json
+
+
+def test_bench_loop_json(cli):
+    out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--json").stdout)
+    assert set(out) == {"algorithm", "ticks", "tick_ms", "deadline_misses", "solver_failures", "fallbacks"}
+    assert out["ticks"] == 2000 and set(out["tick_ms"]) == {"median", "p99", "max"}
+    assert 0 < out["tick_ms"]["median"] <= out["tick_ms"]["p99"] <= out["tick_ms"]["max"]
+
+
+def test_bench_loop_iampdm_text(cli):
+    out = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "1200").stdout
+    assert "median" in out and "p99" in out and "inside an interaction" in out
+
+
+def test_demo_prints_the_table(cli):
+    out = cli("demo", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
+    assert "crossing" in out and "rbdm" in out and "T_end" in out
+
+
+def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):
+    from experiment.bench.loop import bench_loop
+
+    r = bench_loop("nia", 3000)
+    assert r["interacting_ticks"] >= r["ticks"] / 2
+    bad = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "10", "--param", "solver=osqp", check=False)
+    assert bad.returncode == 2 and "solver: 'osqp' is not allowed; expected one of fatrop, ipopt" in bad.stderr

@@ -1,0 +1,258 @@
+"""Integration over real Zenoh on loopback, in separate processes: the loop node,
+simulated participants, a recorder, and this test process as a third observer."""
+
+import os
+import random
+import signal
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from experiment.wire import bus
+from experiment.wire.bus import ask, free_port
+from experiment.wire.messages import (JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick,
+                                 encode_tracker)
+from experiment.study.recorder import Recorder
+from experiment.study.store import Store
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+class Rig:
+    """A loop node in its own process, and helpers to add nodes and talk to it."""
+
+    def __init__(self, tmp: Path):
+        self.name = f"t{os.getpid()}x{random.randrange(1 << 30)}"
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.tmp = tmp
+        self.procs: list[subprocess.Popen] = []
+        self.loop = self.spawn("loop", "--rig", self.name, "--listen", self.endpoint)
+
+    def spawn(self, *args: str) -> subprocess.Popen:
+        log = open(self.tmp / f"{args[0]}-{len(self.procs)}.log", "w")
+        p = subprocess.Popen([sys.executable, "-m", "experiment", *args], stdout=log, stderr=subprocess.STDOUT,
+                             cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        self.procs.append(p)
+        return p
+
+    def participant(self, scenario: str, seed: int = 1, *extra: str) -> subprocess.Popen:
+        return self.spawn("sim-participant", "--scenario", scenario, "--seed", str(seed), "--rig", self.name,
+                          "--connect", self.endpoint, *extra)
+
+    def session(self):
+        return bus.session(bus.Endpoints.node([self.endpoint]), wait=30.0, say=lambda m: None)
+
+    def stop(self) -> list[int]:
+        """SIGINT every process (as Ctrl-C would) and return their exit codes."""
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = []
+        for p in reversed(self.procs):
+            try:
+                codes.append(p.wait(15))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes.append("hung")
+        return codes
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {f.name}\n{f.read_text()}" for f in sorted(self.tmp.glob("*.log")))
+
+
+@pytest.fixture
+def rig(tmp_path):
+    r = Rig(tmp_path)
+    yield r
+    codes = r.stop()
+    assert all(c == 0 for c in codes), f"a node did not exit cleanly: {codes}\n{r.logs()}"
+
+
+def start(s, rig: Rig, **req) -> dict:
+    """Start a trial once the participant's samples flow (the loop refuses before)."""
+    deadline = time.monotonic() + 30.0
+    while True:
+        reply = ask(s, bus.Keys(rig.name), {"command": "start", **req}, timeout=30.0)
+        if reply["ok"] or "stale" not in reply or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
+    assert reply["ok"], reply
+    return reply
+
+
+def wait_event(rec: Recorder, name: str, timeout: float, seen: list) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        seen.extend(rec.poll())
+        for e in seen:
+            if e["event"] == name:
+                return e
+        time.sleep(0.05)
+    raise AssertionError(f"no '{name}' event within {timeout} s; saw {[e['event'] for e in seen]}")
+
+
+def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
+    rig.participant("crossing", 1)
+    with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
+        vehicle = s.declare_subscriber(bus.Keys(rig.name).vehicle, bus.fifo(100_000))
+        rec = Recorder(s, rig.name, store)
+        start(s, rig, trial_id="T1", algorithm="rbdm", scenario="crossing", color="green")
+        seen: list = []
+        ended = wait_event(rec, "trial_ended", 60.0, seen)
+        time.sleep(0.3)
+        rec.poll()
+        assert ended["end"] == "complete" and ended["flags"] == []
+        assert 8.0 < ended["metrics"]["T_end"] < 30.0
+        ticks = store.ticks("T1")
+        assert len(ticks) == ended["ticks"] and [r.tick for r in ticks] == list(range(len(ticks)))
+        assert any(r.y_ped < -1.75 for r in ticks)  # the simulated person crossed in front of the car
+        states = []
+        while (sample := vehicle.try_recv()) is not None:
+            states.append(decode_vehicle(sample.payload.to_bytes()))
+        running = [m for m in states if m.state == "running"]
+        assert len(running) >= 0.95 * len(ticks) and {m.color for m in running} == {"green"}
+        assert all(m.seq > p.seq for p, m in zip(states, states[1:]))
+        health = ask(s, bus.Keys(rig.name), {"command": "status"})
+        assert health["inputs"]["tracker"]["device"] == "sim" and health["deadline_misses"] == 0
+
+
+def _sockets_of(pid: int) -> set[str]:
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    return inodes
+
+
+def _net_table(name: str) -> list[tuple[str, str, str]]:
+    rows = []
+    for line in Path(f"/proc/net/{name}").read_text().splitlines()[1:]:
+        parts = line.split()
+        rows.append((parts[1], parts[3], parts[9]))  # local address, state, inode
+    return rows
+
+
+def test_default_config_listens_on_loopback_only_and_sends_no_multicast(rig, tmp_path):
+    rig.participant("remaining", 2)
+    rig.spawn("record", "--rig", rig.name, "--connect", rig.endpoint, "--out", str(tmp_path / "r.sqlite"))
+    with rig.session() as s:
+        start(s, rig, trial_id="T2", algorithm="nia", scenario="remaining")
+        time.sleep(2.0)
+        pids = [p.pid for p in rig.procs] + [os.getpid()]
+        owned = set().union(*(_sockets_of(pid) for pid in pids))
+        listening, udp = [], []
+        for table in ("tcp", "tcp6"):
+            listening += [local for local, state, inode in _net_table(table) if inode in owned and state == "0A"]
+        for table in ("udp", "udp6"):
+            udp += [local for local, _, inode in _net_table(table) if inode in owned]
+        assert listening, "the loop node should listen"
+        assert all(local.split(":")[0] == "0100007F" for local in listening), listening  # 127.0.0.1
+        assert udp == [], f"UDP sockets (scouting/multicast) opened: {udp}"
+        ask(s, bus.Keys(rig.name), {"command": "stop", "reason": "test"})
+
+
+def _garbage(rng: random.Random, k: int, kind: str) -> bytes:
+    good = (encode_tracker(TrackerMessage(1, 0.0, 0.0, 2.0, 1.0, 1.0, 0.0, 0.0, 0.0)) if kind == "tracker"
+            else encode_joystick(JoystickMessage(1, 0.0, 0.5)))
+    choice = k % 6
+    if choice == 0:
+        return bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 120)))
+    if choice == 1:
+        return good[: rng.randrange(0, len(good))]
+    if choice == 2:
+        return good[:4] + struct.pack("<H", 99) + good[6:]  # wrong schema version
+    if choice == 3:
+        return (encode_tracker(TrackerMessage(10**9 + k, 0.0, float("nan"), 2.0, 1.0, 1.0, 0.0, 0.0, 0.0))
+                if kind == "tracker" else encode_joystick(JoystickMessage(10**9 + k, 0.0, 7.0)))
+    if choice == 4:
+        return good  # sequence number 1: out of order after the participant's
+    return b"HILT" + bytes(rng.getrandbits(8) for _ in range(len(good) - 4))
+
+
+def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig):
+    rig.participant("crossing", 3)
+    n = 10_000
+    with rig.session() as s:
+        keys = bus.Keys(rig.name)
+        start(s, rig, trial_id="T3", algorithm="iampdm", scenario="crossing")
+        time.sleep(1.0)
+        before = ask(s, keys, {"command": "status"})
+        pubs = {kind: s.declare_publisher(getattr(keys, kind)("sim")) for kind in ("tracker", "joystick")}
+        rng = random.Random(0)
+        for k in range(n):
+            for kind, pub in pubs.items():
+                pub.put(_garbage(rng, k, kind))
+            if k % 500 == 499:
+                time.sleep(0.01)
+        time.sleep(1.0)
+        after = ask(s, keys, {"command": "status"})
+        assert after["trial"] == "T3", "the trial must still be running"
+        for kind in ("tracker", "joystick"):
+            assert after["rejected"][kind] - before["rejected"][kind] == n, after["inputs"][kind]
+        assert after["deadline_misses"] == before["deadline_misses"] == 0
+        assert after["inputs"]["tracker"]["accepted"] > before["inputs"]["tracker"]["accepted"] + 45
+
+
+def test_a_silent_tracker_brakes_within_a_tick_flags_the_trial_and_stores_an_event(rig, tmp_path):
+    rig.participant("remaining", 4, "--stop-tracker-after", "3.0")
+    with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
+        rec = Recorder(s, rig.name, store)
+        start(s, rig, trial_id="T4", algorithm="rbdm", scenario="remaining", trial={"timeout": 8.0})
+        seen: list = []
+        ended = wait_event(rec, "trial_ended", 30.0, seen)
+        time.sleep(0.3)
+        rec.poll()
+    assert "watchdog:tracker" in ended["flags"]
+    with Store(tmp_path / "store.sqlite") as store:  # as stored, read back by a new connection
+        events = [e["event"] for e in store.events("T4")]
+        ticks = store.ticks("T4")
+    assert "watchdog" in events and "trial_ended" in events
+    first_stale = next(i for i, r in enumerate(ticks) if r.stale)
+    last_fresh = max(i for i, r in enumerate(ticks[:first_stale]) if r.tracker_t != ticks[i - 1].tracker_t)
+    # silence > 100 ms, at 90 Hz: the 10th tick after the last sample (one tick of slack for arrival jitter)
+    assert 9 <= first_stale - last_fresh <= 11, (first_stale, last_fresh)
+    assert ticks[first_stale].status == "watchdog:tracker" and ticks[first_stale].a_cmd < 0
+    assert all(r.a_cmd <= 0 for r in ticks[first_stale:])
+    assert ticks[-1].v_veh < ticks[first_stale].v_veh
+
+
+def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
+    with rig.session() as s:
+        keys = bus.Keys(rig.name)
+        r = ask(s, keys, {"command": "start", "algorithm": "mpc"}, timeout=30.0)
+        assert not r["ok"] and "allowed: iampdm, rbdm, nia" in r["error"]
+        r = ask(s, keys, {"command": "start", "algorithm": "rbdm", "parameters": {"tau_rb": "soon"}})
+        assert not r["ok"] and "tau_rb" in r["error"]
+        r = ask(s, keys, {"command": "start", "algorithm": "nia", "trial": {"rate": 120}, "require_inputs": False})
+        assert not r["ok"] and "120 Hz, but this loop node runs at 90 Hz" in r["error"]
+        r = ask(s, keys, {"command": "dance"})
+        assert not r["ok"] and "allowed: start, stop, status" in r["error"]
+        assert bus.query(s, keys.trial_control, b"\xff\x00not json", 5.0)
+        assert ask(s, keys, {"command": "status"})["ok"]
+
+
+@pytest.mark.slow
+def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
+    rig.participant("delayed_crossing", 10)
+    with rig.session() as s:
+        keys = bus.Keys(rig.name)
+        t0 = time.monotonic()
+        k = 0
+        while time.monotonic() - t0 < 600:
+            status = ask(s, keys, {"command": "status"})
+            if status["trial"] is None:
+                k += 1
+                start(s, rig, trial_id=f"L{k}", algorithm="iampdm", scenario="delayed_crossing")
+            time.sleep(0.5)
+        st = ask(s, keys, {"command": "stats"}, timeout=30.0)
+    print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run",
+                              "slowest_ticks")})
+    assert st["ticks"] >= 600 * 90 * 0.99 and st["deadline_misses"] == 0 and st["trials_run"] >= 20

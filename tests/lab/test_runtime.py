@@ -1,0 +1,67 @@
+import math
+
+from experiment.wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
+from experiment.lab.runtime import InputSlot, Runner, SimClock, Watchdog, inputs_of, new_slots
+
+
+def tracker(seq, t=0.0, y=4.0):
+    return encode_tracker(TrackerMessage(seq, t, 0.0, y, 1.0, 1.0, 0.0, 0.0, 0.0))
+
+
+def test_slot_keeps_the_latest_valid_sample_and_counts_the_rest():
+    slot, _ = new_slots()
+    assert slot.offer("vive", tracker(1), 0.00)
+    assert not slot.offer("vive", b"garbage", 0.01)
+    assert not slot.offer("vive", tracker(1), 0.02)  # duplicate
+    assert not slot.offer("vive", tracker(0), 0.02)  # out of order
+    assert not slot.offer("other", tracker(5), 0.02)  # a second tracker is ignored, never mixed in
+    assert slot.offer("vive", tracker(2, y=3.0), 0.03)
+    assert slot.latest.y == 3.0 and slot.latest.seq == 2
+    c = slot.counts()
+    assert c["accepted"] == 2 and c["rejected"] == 3 and c["by_reason"] == {"size": 1, "duplicate": 1, "order": 1}
+    assert c["ignored"] == {"other": 1} and c["device"] == "vive"
+
+
+def test_slot_accepts_a_restarted_sender_after_a_silence():
+    slot, _ = new_slots()
+    slot.offer("vive", tracker(500), 0.0)
+    assert slot.offer("vive", tracker(1), 2.0)
+
+
+def test_named_device_only():
+    slot = InputSlot("tracker", new_slots()[0].decode, device="vive2")
+    assert not slot.offer("vive1", tracker(1), 0.0) and slot.offer("vive2", tracker(1), 0.0)
+
+
+def test_watchdog_timeouts():
+    tr, jo = new_slots()
+    wd = Watchdog(0.1, 0.5)
+    tr.offer("a", tracker(1), 1.0)
+    jo.offer("a", encode_joystick(JoystickMessage(1, 1.0, 1.0)), 1.0)
+    assert wd.stale(tr, jo, 1.099) == ""
+    assert wd.stale(tr, jo, 1.11) == "tracker"
+    assert wd.stale(tr, jo, 1.51) == "tracker+joystick"
+    assert inputs_of(tr, jo, "tracker").stale == "tracker"
+
+
+def test_runner_skips_missed_ticks_instead_of_bursting():
+    clock = SimClock()
+    runner = Runner(90.0, clock)
+    seen = []
+
+    def tick(k, now):
+        seen.append(k)
+        if k == 3:
+            clock.t += 0.035  # a slow tick: it ends at 68.3 ms, past the deadlines of ticks 4 and 5
+    runner.run(tick, max_ticks=8)
+    assert seen == [0, 1, 2, 3, 6, 7, 8, 9]  # 4 and 5 skipped, not run late in a burst; 6 runs 1.6 ms late
+    assert runner.timing.missed == 2 and runner.timing.overruns == 1 and runner.timing.deadline_misses == 3
+    assert math.isclose(max(runner.timing.compute_ms), 35.0)
+
+
+def test_unnamed_slot_follows_a_new_device_only_after_the_old_one_fell_silent():
+    slot, _ = new_slots()
+    slot.offer("sim", tracker(10**9), 0.0)
+    assert not slot.offer("other", tracker(1), 0.5)  # the followed device is alive: never mix
+    assert slot.offer("other", tracker(1), 1.6)  # silent for over a second: follow the new one
+    assert slot.device == "other" and slot.counts()["switches"] == 1
