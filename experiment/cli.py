@@ -11,20 +11,31 @@ from .core.params import ConfigError
 
 def _add_bus_flags(p, hub: bool) -> None:
     p.add_argument("--rig", default="lab", help="rig name in the keys hil/<rig>/... (default lab)")
-    p.add_argument("--listen", action="append", metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on" + (" (default tcp/127.0.0.1:7447)" if hub else ""))
-    p.add_argument("--connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to" + ("" if hub else " (default tcp/127.0.0.1:7447)"))
-    p.add_argument("--mode", choices=("peer", "client", "router"),
-                   help=f"Zenoh mode (default {'peer' if hub else 'client'})")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on" + (" (default tcp/127.0.0.1:7447)" if hub else ""),
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to" + ("" if hub else " (default tcp/127.0.0.1:7447)"),
+    )
+    p.add_argument(
+        "--mode", choices=("peer", "client", "router"), help=f"Zenoh mode (default {'peer' if hub else 'client'})"
+    )
 
 
 def parser() -> argparse.ArgumentParser:
     from .core.algorithms import NAMES
     from .core.people import BEHAVIOURS, SCENARIOS
 
-    p = argparse.ArgumentParser(prog="experiment", description=(
-        "Runtime for human-in-the-loop pedestrian–automated-vehicle crossing experiments."))
+    p = argparse.ArgumentParser(
+        prog="experiment",
+        description=("Runtime for human-in-the-loop pedestrian–automated-vehicle crossing experiments."),
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="closed-loop demo: every algorithm in every scenario with simulated pedestrians")
@@ -47,8 +58,12 @@ def parser() -> argparse.ArgumentParser:
     bl.add_argument("--algorithm", choices=NAMES, required=True)
     bl.add_argument("--ticks", type=int, default=54000, help="ticks to run (default 54000 = 10 min at 90 Hz)")
     bl.add_argument("--params", help="YAML parameter file for the algorithm")
-    bl.add_argument("--param", action="append", metavar="KEY=VALUE",
-                    help="override one parameter, e.g. --param solver=ipopt (repeatable)")
+    bl.add_argument(
+        "--param",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one parameter, e.g. --param solver=ipopt (repeatable)",
+    )
     bl.add_argument("--seed", type=int, default=0)
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func="bench.commands:bench_loop")
@@ -64,8 +79,12 @@ def parser() -> argparse.ArgumentParser:
     lp.set_defaults(func="lab.commands:loop")
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
-    sp.add_argument("--scenario", choices=BEHAVIOURS + ("follow",), required=True,
-                    help="how to behave; follow: as each trial_started event says")
+    sp.add_argument(
+        "--scenario",
+        choices=(*BEHAVIOURS, "follow"),
+        required=True,
+        help="how to behave; follow: as each trial_started event says",
+    )
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
     sp.add_argument("--duration", type=float, help="stop after this many seconds (default: until interrupted)")
@@ -135,13 +154,22 @@ def parser() -> argparse.ArgumentParser:
 
     ru = sub.add_parser("run", help="run (or resume) a participant's session")
     ru.add_argument("id")
-    ru.add_argument("--inputs", choices=("zenoh", "sim"), default="zenoh",
-                    help="devices over Zenoh (default), or a simulated participant")
-    ru.add_argument("--clock", choices=("real", "sim"), default="real",
-                    help="real time (default), or as fast as possible (needs --inputs sim)")
+    ru.add_argument(
+        "--inputs",
+        choices=("zenoh", "sim"),
+        default="zenoh",
+        help="devices over Zenoh (default), or a simulated participant",
+    )
+    ru.add_argument(
+        "--clock",
+        choices=("real", "sim"),
+        default="real",
+        help="real time (default), or as fast as possible (needs --inputs sim)",
+    )
     ru.add_argument("--no-view", action="store_true", help="no browser view")
-    ru.add_argument("--yes", action="store_true",
-                    help="start each trial without waiting for Enter (questionnaires are still typed)")
+    ru.add_argument(
+        "--yes", action="store_true", help="start each trial without waiting for Enter (questionnaires are still typed)"
+    )
     ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
     ru.add_argument("--data", default="participants")
     _add_bus_flags(ru, hub=False)
@@ -164,8 +192,11 @@ def parser() -> argparse.ArgumentParser:
 
     a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11): from the store, or from a CSV")
     asub = a.add_subparsers(dest="analysis", required=True)
-    ad = asub.add_parser("store", help="the paper's tables, tests and plots from a participant data directory "
-                                       "(also: experiment analyze DATA_DIR --out DIR)")
+    ad = asub.add_parser(
+        "store",
+        help="the paper's tables, tests and plots from a participant data directory "
+        "(also: experiment analyze DATA_DIR --out DIR)",
+    )
     ad.add_argument("data_dir", help="participant data directory (e.g. participants/)")
     ad.add_argument("--out", required=True, help="directory for tables, plots, summary.json and report.html")
     ad.set_defaults(func="results.commands:analyze_store")
@@ -173,8 +204,9 @@ def parser() -> argparse.ArgumentParser:
     ar.add_argument("file")
     ar.add_argument("--json", action="store_true")
     ar.set_defaults(func="results.commands:analyze_ratings")
-    at = asub.add_parser("trials", help="objective metrics: CSV with participant, scenario, algorithm, "
-                                        "T_end, TTC_avg, DST_avg")
+    at = asub.add_parser(
+        "trials", help="objective metrics: CSV with participant, scenario, algorithm, T_end, TTC_avg, DST_avg"
+    )
     at.add_argument("file")
     at.add_argument("--per-participant", action="store_true", help="analyse participant means, not trials")
     at.add_argument("--json", action="store_true")

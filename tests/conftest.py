@@ -13,8 +13,9 @@ def run_cli(*args: str, check: bool = True, timeout: float = 600):
     import subprocess
 
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-m", "experiment", *args], capture_output=True, text=True,
-                       env=env, cwd=ROOT, timeout=timeout)
+    p = subprocess.run(
+        [sys.executable, "-m", "experiment", *args], capture_output=True, text=True, env=env, cwd=ROOT, timeout=timeout
+    )
     if check and p.returncode != 0:
         raise AssertionError(f"exit {p.returncode}\nstdout:\n{p.stdout}\nstderr:\n{p.stderr}")
     return p

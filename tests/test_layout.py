@@ -15,8 +15,14 @@ pytestmark = pytest.mark.skipif(not LINT.exists(), reason="import-linter is not 
 
 def lint(tree: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    return subprocess.run([str(LINT), "--config", str(tree / "pyproject.toml"), "--no-cache"], cwd=tree, env=env,
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [str(LINT), "--config", str(tree / "pyproject.toml"), "--no-cache"],
+        cwd=tree,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 @pytest.fixture
@@ -32,12 +38,15 @@ def test_the_contracts_hold(tree: Path):
     assert "0 broken" in p.stdout
 
 
-@pytest.mark.parametrize("module, line, contract", [
-    ("core/scene.py", "from ..wire import messages", "Layers"),
-    ("view/__init__.py", "from ..study import store", "cannot reach the store"),
-    ("lab/runtime.py", "from ..study import store", "never touch the participant store"),
-    ("study/plan.py", "import zenoh", "Zenoh is imported only by wire.bus"),
-])
+@pytest.mark.parametrize(
+    "module, line, contract",
+    [
+        ("core/scene.py", "from ..wire import messages", "Layers"),
+        ("view/__init__.py", "from ..study import store", "cannot reach the store"),
+        ("lab/runtime.py", "from ..study import store", "never touch the participant store"),
+        ("study/plan.py", "import zenoh", "Zenoh is imported only by wire.bus"),
+    ],
+)
 def test_a_forbidden_import_fails_and_is_named(tree: Path, module: str, line: str, contract: str):
     path = tree / "experiment" / module
     path.write_text(path.read_text() + f"\n{line}  # noqa\n")
@@ -53,6 +62,9 @@ def test_top_level_holds_only_the_command_and_the_parts():
 
 
 def test_no_module_is_much_over_400_lines():
-    long = {str(p.relative_to(ROOT)): n for p in (ROOT / "experiment").rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 450}
+    long = {
+        str(p.relative_to(ROOT)): n
+        for p in (ROOT / "experiment").rglob("*.py")
+        if (n := len(p.read_text().splitlines())) > 450
+    }
     assert not long, long

@@ -9,18 +9,21 @@ import subprocess
 import sys
 import time
 
+from ..lab.runtime import MonotonicClock
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import TrackerMessage, encode_tracker
-from ..lab.runtime import MonotonicClock
 
 
 def bench_bus(seconds: float, rate: float = 90.0) -> dict:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"bench{os.getpid()}"
-    loop = subprocess.Popen([sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", endpoint,
-                             "--no-preload"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    loop = subprocess.Popen(
+        [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", endpoint, "--no-preload"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     try:
         with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s:
             keys = bus.Keys(rig)
@@ -43,8 +46,11 @@ def bench_bus(seconds: float, rate: float = 90.0) -> dict:
         except subprocess.TimeoutExpired:
             loop.kill()
     received = st["inputs"]["tracker"]["accepted"]
-    return {"latency_ms": {k: st["latency_ms"][k] for k in ("median", "p99", "max")},
-            "samples": n, "lost": n - received,
-            "period_jitter_ms": {k: st["period_jitter_ms"][k] for k in ("median", "p99", "max")},
-            "deadline_misses": st["deadline_misses"] - before["deadline_misses"],
-            "loop_ticks": st["ticks"]}
+    return {
+        "latency_ms": {k: st["latency_ms"][k] for k in ("median", "p99", "max")},
+        "samples": n,
+        "lost": n - received,
+        "period_jitter_ms": {k: st["period_jitter_ms"][k] for k in ("median", "p99", "max")},
+        "deadline_misses": st["deadline_misses"] - before["deadline_misses"],
+        "loop_ticks": st["ticks"],
+    }

@@ -8,10 +8,10 @@ from pathlib import Path
 
 from ..core.params import key_values
 
-def bench_loop(args) -> int:
-    from .loop import bench_loop
 
+def bench_loop(args) -> int:
     from ..core.algorithms import parameters
+    from .loop import bench_loop
 
     values = {}
     if args.params:
@@ -21,8 +21,11 @@ def bench_loop(args) -> int:
     values.update(key_values(args.param, "--param"))
     r = bench_loop(args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed)
     if args.json:
-        print(json.dumps({k: r[k] for k in ("algorithm", "ticks", "tick_ms", "deadline_misses",
-                                             "solver_failures", "fallbacks")}))
+        print(
+            json.dumps(
+                {k: r[k] for k in ("algorithm", "ticks", "tick_ms", "deadline_misses", "solver_failures", "fallbacks")}
+            )
+        )
     else:
         t = r["tick_ms"]
         print(f"algorithm        {r['algorithm']}")
@@ -39,14 +42,17 @@ def bench_bus(args) -> int:
 
     r = bench_bus(args.seconds)
     if args.json:
-        print(json.dumps({k: r[k] for k in ("latency_ms", "samples", "lost", "period_jitter_ms",
-                                             "deadline_misses")}))
+        print(json.dumps({k: r[k] for k in ("latency_ms", "samples", "lost", "period_jitter_ms", "deadline_misses")}))
     else:
         lat, jit = r["latency_ms"], r["period_jitter_ms"]
         print(f"tracker samples   {r['samples']} sent at 90 Hz, {r['lost']} lost")
-        print(f"latency ms        median {lat['median']:.3f}   p99 {lat['p99']:.3f}   max {lat['max']:.3f}"
-              "   (publish -> arrival in the loop process)")
-        print(f"period jitter ms  median {jit['median']:.3f}   p99 {jit['p99']:.3f}   max {jit['max']:.3f}"
-              f"   over {r['loop_ticks']} loop ticks")
+        print(
+            f"latency ms        median {lat['median']:.3f}   p99 {lat['p99']:.3f}   max {lat['max']:.3f}"
+            "   (publish -> arrival in the loop process)"
+        )
+        print(
+            f"period jitter ms  median {jit['median']:.3f}   p99 {jit['p99']:.3f}   max {jit['max']:.3f}"
+            f"   over {r['loop_ticks']} loop ticks"
+        )
         print(f"deadline misses   {r['deadline_misses']}")
     return 0

@@ -1,7 +1,7 @@
 """Benchmarks that time what they say: ``bench loop`` times the decision loop's step.
 
 The closed loop runs headless through the four scenarios with simulated
-pedestrians; only the :func:`experiment.loop.step` call of each tick is timed
+pedestrians; only the :func:`experiment.core.loop.step` call of each tick is timed
 (the simulated person is the outside world, not the loop).
 """
 
@@ -16,8 +16,8 @@ import numpy as np
 
 from ..core.algorithms import make
 from ..core.loop import Inputs, Trial, initial_world, step
-from ..core.scene import pedestrian_passed, vehicle_passed
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
+from ..core.scene import pedestrian_passed, vehicle_passed
 
 DEADLINE_MS = 1e3 / 90.0
 
@@ -39,8 +39,9 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
             trials += 1
             while not world.end and done < ticks:
                 t = world.tick * dt
-                s, tracker, joystick = person_step(person, s, world.tick, t, dt,
-                                                   world.vehicle.x, world.vehicle.v, world.vehicle.a)
+                s, tracker, joystick = person_step(
+                    person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
+                )
                 inputs = Inputs(tracker, joystick)
                 t0 = time.perf_counter_ns()
                 world, _, rec = step(world, inputs, trial)
@@ -58,8 +59,11 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
     return {
         "algorithm": algorithm,
         "ticks": ticks,
-        "tick_ms": {"median": float(np.median(times)), "p99": float(np.percentile(times, 99)),
-                    "max": float(times.max())},
+        "tick_ms": {
+            "median": float(np.median(times)),
+            "p99": float(np.percentile(times, 99)),
+            "max": float(times.max()),
+        },
         "deadline_misses": int(np.sum(times > DEADLINE_MS)),
         "solver_failures": int(failures),
         "fallbacks": int(fallbacks),

@@ -13,8 +13,8 @@ from typing import Any, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation
-from .params import ConfigError, build
 from .metrics import ttc as ttc_metric
+from .params import ConfigError, build
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
 from .scene import COLORS, Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
 from .vehicle import VehicleParams, VehicleState, step_vehicle
@@ -139,15 +139,22 @@ def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
     for k, v in opts.items():
         if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
             raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
-    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **{k: float(v) for k, v in opts.items()})
+    timing: dict[str, Any] = {k: float(v) for k, v in opts.items()}
+    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **timing)
     info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
     return trial, info
 
 
 def initial_world(trial: Trial) -> World:
     g = trial.geometry
-    return World(tick=0, vehicle=VehicleState(g.veh_start, g.v_start, 0.0), pedestrian=None, intention=0.0,
-                 memory=trial.algorithm.initial_memory(), decision=Decision(0.0, "start"))
+    return World(
+        tick=0,
+        vehicle=VehicleState(g.veh_start, g.v_start, 0.0),
+        pedestrian=None,
+        intention=0.0,
+        memory=trial.algorithm.initial_memory(),
+        decision=Decision(0.0, "start"),
+    )
 
 
 def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, TickRecord]:
@@ -165,7 +172,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     memory, decision = world.memory, world.decision
     flags, minimal_risk = world.flags, world.minimal_risk
     if inputs.stale:
-        flags = flags if f"watchdog:{inputs.stale}" in flags else flags + (f"watchdog:{inputs.stale}",)
+        flags = flags if f"watchdog:{inputs.stale}" in flags else (*flags, f"watchdog:{inputs.stale}")
         minimal_risk = True
     elif minimal_risk and trial.on_recovery == "resume":
         minimal_risk = False
@@ -174,9 +181,20 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         decided = False
     elif decided:
         still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
-        obs = Observation(t=t, x_veh=veh.x, v_veh=veh.v, a_veh=veh.a, y_ped=y, v_ped=v_ped, zone=z,
-                          intention=intention, still_since=still, ttc=ttc_metric(veh.x, veh.v, y),
-                          ped_passed=pedestrian_passed(y, g), veh_passed=vehicle_passed(veh.x, g))
+        obs = Observation(
+            t=t,
+            x_veh=veh.x,
+            v_veh=veh.v,
+            a_veh=veh.a,
+            y_ped=y,
+            v_ped=v_ped,
+            zone=z,
+            intention=intention,
+            still_since=still,
+            ttc=ttc_metric(veh.x, veh.v, y),
+            ped_passed=pedestrian_passed(y, g),
+            veh_passed=vehicle_passed(veh.x, g),
+        )
         memory, decision = trial.algorithm.decide(memory, obs)
     command = decision.accel
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
@@ -194,17 +212,43 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     elif t_next >= trial.timeout - 1e-9:
         end = "timeout"
     record = TickRecord(
-        world.tick, t, veh.x, veh.v, veh.a, command, y, v_ped, ped.x if ped is not None else 0.0, int(z),
-        intention, decision.intention_star, decision.status, decision.solve_ms if decided else 0.0,
-        decision.iterations if decided else 0, decision.fallback, decided,
+        world.tick,
+        t,
+        veh.x,
+        veh.v,
+        veh.a,
+        command,
+        y,
+        v_ped,
+        ped.x if ped is not None else 0.0,
+        int(z),
+        intention,
+        decision.intention_star,
+        decision.status,
+        decision.solve_ms if decided else 0.0,
+        decision.iterations if decided else 0,
+        decision.fallback,
+        decided,
         ped.t if ped is not None else math.nan,
         inputs.joystick.t if inputs.joystick is not None else math.nan,
         inputs.tracker.x if inputs.tracker is not None else math.nan,
         inputs.tracker.y if inputs.tracker is not None else math.nan,
-        inputs.joystick.value if inputs.joystick is not None else math.nan, inputs.stale)
-    world = replace(world, tick=world.tick + 1, vehicle=veh_next, pedestrian=ped, intention=intention,
-                    memory=memory, decision=decision, t_end=t_end, end=end, flags=flags,
-                    minimal_risk=minimal_risk)
+        inputs.joystick.value if inputs.joystick is not None else math.nan,
+        inputs.stale,
+    )
+    world = replace(
+        world,
+        tick=world.tick + 1,
+        vehicle=veh_next,
+        pedestrian=ped,
+        intention=intention,
+        memory=memory,
+        decision=decision,
+        t_end=t_end,
+        end=end,
+        flags=flags,
+        minimal_risk=minimal_risk,
+    )
     return world, command, record
 
 
@@ -223,4 +267,3 @@ def _estimate(e: PedestrianEstimate | None, s: TrackerSample | None, now: float,
     if e is None:
         return initial_estimate(y, x, s.t, trial.estimator)
     return update_estimate(e, y, x, s.t, now, trial.estimator)
-

@@ -43,23 +43,30 @@ def t_end(t: np.ndarray, x_veh: np.ndarray, y_ped: np.ndarray, g: Geometry) -> f
     return best
 
 
-def trial_metrics(t: Sequence[float], x_veh: Sequence[float], v_veh: Sequence[float], y_ped: Sequence[float],
-                  v_ped: Sequence[float], g: Geometry | None = None,
-                  kappa: float = KAPPA, t_safe: float = T_SAFE) -> dict[str, float]:
+def trial_metrics(
+    t: Sequence[float],
+    x_veh: Sequence[float],
+    v_veh: Sequence[float],
+    y_ped: Sequence[float],
+    v_ped: Sequence[float],
+    g: Geometry | None = None,
+    kappa: float = KAPPA,
+    t_safe: float = T_SAFE,
+) -> dict[str, float]:
     """T_end, TTC_avg and DST_avg of one trial's ticks (NaN where undefined).
 
     TTC_avg and DST_avg are the means of the per-tick values over t0 ≤ t ≤ T_end."""
     g = g or Geometry()
-    t, x, v, y, vp = (np.asarray(a, dtype=float) for a in (t, x_veh, v_veh, y_ped, v_ped))
-    if not (t.size == x.size == v.size == y.size == vp.size):
+    tt, x, v, y, vp = (np.asarray(a, dtype=float) for a in (t, x_veh, v_veh, y_ped, v_ped))
+    if not (tt.size == x.size == v.size == y.size == vp.size):
         raise ValueError("metrics: all columns must have the same length")
-    if t.size == 0:
+    if tt.size == 0:
         return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
-    te = t_end(t, x, y, g)
+    te = t_end(tt, x, y, g)
     if math.isnan(te):
         return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
-    sel = (t >= t[0]) & (t <= te + 1e-12)
+    sel = (tt >= tt[0]) & (tt <= te + 1e-12)
     d = np.abs(x[sel]) + np.abs(y[sel])
     ttc_avg = float(np.mean(d / np.maximum(v[sel], kappa)))
     dst_avg = float(np.mean(0.5 * (vp[sel] ** 2 + v[sel] ** 2) / (d + v[sel] * t_safe)))
-    return {"T_end": te - float(t[0]), "TTC_avg": ttc_avg, "DST_avg": dst_avg}
+    return {"T_end": te - float(tt[0]), "TTC_avg": ttc_avg, "DST_avg": dst_avg}

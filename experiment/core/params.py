@@ -17,8 +17,14 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range."""
 
 
-def param(default: Any, *, lo: float | None = None, hi: float | None = None,
-          choices: tuple[str, ...] | None = None, unit: str = "") -> Any:
+def param(
+    default: Any,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    choices: tuple[str, ...] | None = None,
+    unit: str = "",
+) -> Any:
     """A dataclass field with its allowed range or choices, for :func:`build`."""
     return dataclasses.field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "unit": unit})
 
@@ -33,14 +39,16 @@ def allowed(f: dataclasses.Field) -> str:
     return f"a number in {rng}{(' ' + unit) if unit else ''}"
 
 
-def build(cls: type[T], data: Mapping[str, Any] | None, where: str,
-          lines: Mapping[str, int] | None = None, source: str = "") -> T:
+def build(
+    cls: type[T], data: Mapping[str, Any] | None, where: str, lines: Mapping[str, int] | None = None, source: str = ""
+) -> T:
     """Build the frozen dataclass ``cls`` from ``data``, defaults for what is omitted.
 
     ``where`` is the key path of ``data``; with ``source`` (a file) and ``lines`` (line
     numbers by key path, from :func:`experiment.protocol.load_yaml`) every error
     starts with ``file:line:``.
     """
+
     def key_of(k: str) -> str:
         return f"{where}.{k}" if where else k
 
@@ -55,8 +63,7 @@ def build(cls: type[T], data: Mapping[str, Any] | None, where: str,
     hints = get_type_hints(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
-        raise ConfigError(f"{at(key_of(unknown[0]))}: unknown key '{unknown[0]}'; "
-                          f"allowed keys: {', '.join(fields)}")
+        raise ConfigError(f"{at(key_of(unknown[0]))}: unknown key '{unknown[0]}'; allowed keys: {', '.join(fields)}")
     values = {}
     for name, value in data.items():
         values[name] = _check(value, hints[name], fields[name], at(key_of(name)))
@@ -87,7 +94,6 @@ def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
     return value
-
 
 
 def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:

@@ -95,8 +95,13 @@ class Discount:
 
 
 def discounted_intention(
-    d: Discount, now: float, intention: float, still_since: float | None, zone: Zone,
-    k_d: float, tolerance: float,
+    d: Discount,
+    now: float,
+    intention: float,
+    still_since: float | None,
+    zone: Zone,
+    k_d: float,
+    tolerance: float,
 ) -> tuple[Discount, float]:
     """Eq. (10): I* = I(t_s)·0.9^(K_d·(t − t_s)) while the pedestrian stands still in the
     safe or near zone (``still_since`` is the standstill's onset t_s, or None while
@@ -108,4 +113,5 @@ def discounted_intention(
         d = Discount(onset=still_since, intention_at_onset=intention)
     elif abs(intention - d.intention_at_onset) > tolerance:
         d = Discount(onset=now, intention_at_onset=intention)
-    return d, d.intention_at_onset * 0.9 ** (k_d * (now - d.onset))
+    onset = still_since if d.onset is None else d.onset
+    return d, d.intention_at_onset * 0.9 ** (k_d * (now - onset))

@@ -19,7 +19,7 @@ from .pedestrian import ttc_mpc
 from .scene import COLORS, Calibration, Geometry
 
 SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
-BEHAVIOURS = SCENARIOS + ("press_and_stay",)  # the last: a test of the deadlock breaker
+BEHAVIOURS = (*SCENARIOS, "press_and_stay")  # the last: a test of the deadlock breaker
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
 
 
@@ -69,8 +69,9 @@ class Person:
     calibration: Calibration
 
 
-def make_person(behaviour: str, seed: int, geometry: Geometry | None = None,
-                calibration: Calibration | None = None) -> Person:
+def make_person(
+    behaviour: str, seed: int, geometry: Geometry | None = None, calibration: Calibration | None = None
+) -> Person:
     """The simulated person ``seed`` behaving as in scenario ``behaviour``."""
     if behaviour not in BEHAVIOURS:
         raise ValueError(f"unknown behaviour '{behaviour}'; allowed: {', '.join(BEHAVIOURS)}")
@@ -80,8 +81,15 @@ def make_person(behaviour: str, seed: int, geometry: Geometry | None = None,
     if behaviour.startswith("delayed"):
         # a change of mind needs time to play out: these people wait at the kerb while the car is far
         tr = replace(tr, start_distance=float(rng.uniform(60.0, 78.0)))
-    return Person(behaviour, tr, rng.normal(0, tr.noise, MAX_SAMPLES), rng.normal(0, tr.noise, MAX_SAMPLES),
-                  rng.normal(0, 0.003, MAX_SAMPLES), g, calibration or Calibration())
+    return Person(
+        behaviour,
+        tr,
+        rng.normal(0, tr.noise, MAX_SAMPLES),
+        rng.normal(0, tr.noise, MAX_SAMPLES),
+        rng.normal(0, 0.003, MAX_SAMPLES),
+        g,
+        calibration or Calibration(),
+    )
 
 
 @dataclass(frozen=True)
@@ -118,14 +126,15 @@ def _gap_accepted(p: Person, y: float, x_veh: float, v_veh: float, a_veh: float,
         return False
     if v_veh < 0.3:
         return True
-    if a_veh < -0.5 and v_veh <= p.traits.yield_speed / margin:
-        if x_veh - v_veh * v_veh / (-2 * a_veh) >= g.crosswalk_edge + 1.0:
-            return True
+    braking_to_yield = a_veh < -0.5 and v_veh <= p.traits.yield_speed / margin
+    if braking_to_yield and x_veh - v_veh * v_veh / (-2 * a_veh) >= g.crosswalk_edge + 1.0:
+        return True  # it will stop well before the crosswalk
     return ttc_mpc(x_veh, v_veh, y, p.traits.walk_speed) >= margin * p.traits.gap
 
 
-def person_step(p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: float, v_veh: float,
-                a_veh: float) -> tuple[PersonState, TrackerSample, JoystickSample]:
+def person_step(
+    p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: float, v_veh: float, a_veh: float
+) -> tuple[PersonState, TrackerSample, JoystickSample]:
     """Advance the person by one sample period; ``k`` indexes the pre-drawn noise."""
     g, tr, b = p.geometry, p.traits, p.behaviour
     passed = x_veh < g.vehicle_clear
@@ -133,12 +142,17 @@ def person_step(p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: f
         if x_veh <= tr.start_distance:
             s = replace(s, phase="to_kerb", since=t)
     elif s.phase == "to_kerb":
-        stop_in = (s.y - tr.wait_y)
+        stop_in = s.y - tr.wait_y
         brake_speed = math.sqrt(max(2 * ACCEL * stop_in, 0.0))
         s = _walk(s, min(tr.walk_speed * 0.8, brake_speed), dt)
         if s.y <= tr.wait_y + 0.01 or (s.speed <= 0.02 and stop_in < 0.05):
-            s = replace(s, phase="at_kerb", since=t, speed=0.0,
-                        pressing=b in ("crossing", "delayed_remaining", "press_and_stay"))
+            s = replace(
+                s,
+                phase="at_kerb",
+                since=t,
+                speed=0.0,
+                pressing=b in ("crossing", "delayed_remaining", "press_and_stay"),
+            )
     elif s.phase == "at_kerb":
         s = _walk(s, 0.0, dt)
         s = _at_kerb(p, s, t, x_veh, v_veh, a_veh, passed)
@@ -162,8 +176,9 @@ def person_step(p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: f
     return s, TrackerSample(t, rx, ry), JoystickSample(t, joy)
 
 
-def _at_kerb(p: Person, s: PersonState, t: float, x_veh: float, v_veh: float, a_veh: float,
-             passed: bool) -> PersonState:
+def _at_kerb(
+    p: Person, s: PersonState, t: float, x_veh: float, v_veh: float, a_veh: float, passed: bool
+) -> PersonState:
     tr, b = p.traits, p.behaviour
     if s.go_at <= t:  # a last look before stepping onto the road
         if passed or _gap_accepted(p, s.y, x_veh, v_veh, a_veh, 0.7):
@@ -192,7 +207,9 @@ def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
     records = []
     while not world.end:
         t = world.tick * dt
-        s, tracker, joystick = person_step(person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a)
+        s, tracker, joystick = person_step(
+            person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
+        )
         world, _, record = step(world, Inputs(tracker, joystick), trial)
         records.append(record)
     return records

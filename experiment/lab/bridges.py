@@ -15,8 +15,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..wire import bus
 from ..core.params import param
+from ..wire import bus
 from ..wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
 from .runtime import MonotonicClock
 
@@ -62,6 +62,7 @@ def pygame_reader(joystick: int, m: TriggerMapping) -> Callable[[], float]:
     def read() -> float:
         pygame.event.pump()
         return float(js.get_axis(m.index) if m.source == "axis" else js.get_button(m.index))
+
     return read
 
 
@@ -100,8 +101,7 @@ def pose_from_matrix(m) -> tuple[float, ...]:
     (x, y on the floor, z up) and orientation (w, x, y, z), both in room axes."""
     t = _VR_TO_ROOM
     pos = tuple(sum(t[i][a] * m[a][3] for a in range(3)) for i in range(3))
-    rot = [[sum(t[i][a] * m[a][b] * t[j][b] for a in range(3) for b in range(3)) for j in range(3)]
-           for i in range(3)]
+    rot = [[sum(t[i][a] * m[a][b] * t[j][b] for a in range(3) for b in range(3)) for j in range(3)] for i in range(3)]
     return (*pos, *quaternion(rot))
 
 
@@ -124,17 +124,23 @@ def openvr_reader(serial: str | None = None) -> Callable[[], tuple[float, ...] |
         raise ConnectionError(f"no Vive tracker{' ' + serial if serial else ''} found by OpenVR")
 
     def read():
-        poses = vr.getDeviceToAbsoluteTrackingPose(openvr.TrackingUniverseStanding, 0,
-                                                   openvr.k_unMaxTrackedDeviceCount)
+        poses = vr.getDeviceToAbsoluteTrackingPose(openvr.TrackingUniverseStanding, 0, openvr.k_unMaxTrackedDeviceCount)
         p = poses[index]
         if not (p.bPoseIsValid and p.bDeviceIsConnected):
             return None
         return pose_from_matrix(p.mDeviceToAbsoluteTracking)
+
     return read
 
 
-def pump(read: Callable[[], object], publish: Callable[[int, float, object], None], rate: float = 90.0,
-         clock=None, ticks: int | None = None, duration: float | None = None) -> dict:
+def pump(
+    read: Callable[[], object],
+    publish: Callable[[int, float, object], None],
+    rate: float = 90.0,
+    clock=None,
+    ticks: int | None = None,
+    duration: float | None = None,
+) -> dict:
     """Read the device at absolute deadlines and publish each reading (None: skipped,
     so that the loop's watchdog sees a lost device instead of a frozen one)."""
     clock = clock or MonotonicClock()
@@ -161,16 +167,26 @@ def pump(read: Callable[[], object], publish: Callable[[int, float, object], Non
     return counts
 
 
-def run_gamepad_bridge(read: Callable[[], float], mapping: TriggerMapping, rig: str, endpoints: bus.Endpoints,
-                       device: str = "gamepad", **kw) -> dict:
+def run_gamepad_bridge(
+    read: Callable[[], float],
+    mapping: TriggerMapping,
+    rig: str,
+    endpoints: bus.Endpoints,
+    device: str = "gamepad",
+    **kw,
+) -> dict:
     with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:  # until the hub is up
         pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True)
-        return pump(read, lambda seq, t, raw: pub.put(encode_joystick(
-            JoystickMessage(seq, t, intention_from_raw(raw, mapping)))), **kw)
+        return pump(
+            read,
+            lambda seq, t, raw: pub.put(encode_joystick(JoystickMessage(seq, t, intention_from_raw(raw, mapping)))),
+            **kw,
+        )
 
 
-def run_vive_bridge(read: Callable[[], tuple[float, ...] | None], rig: str, endpoints: bus.Endpoints,
-                    device: str = "vive", **kw) -> dict:
+def run_vive_bridge(
+    read: Callable[[], tuple[float, ...] | None], rig: str, endpoints: bus.Endpoints, device: str = "vive", **kw
+) -> dict:
     with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
         pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True)
         return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

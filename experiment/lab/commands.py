@@ -8,23 +8,39 @@ import sys
 from ..core.params import key_values
 from ..wire.bus import Endpoints
 
+
 def loop(args) -> int:
     from ..core.algorithms import NAMES
     from .loop_node import LoopConfig, run_loop_node
     from .runtime import Watchdog
 
-    cfg = LoopConfig(rig=args.rig, tracker_device=args.tracker_device, joystick_device=args.joystick_device,
-                     watchdog=Watchdog(args.tracker_timeout, args.joystick_timeout))
-    run_loop_node(cfg, Endpoints.from_flags(args, hub=True), preload=() if args.no_preload else NAMES,
-                  realtime=not args.no_realtime)
+    cfg = LoopConfig(
+        rig=args.rig,
+        tracker_device=args.tracker_device,
+        joystick_device=args.joystick_device,
+        watchdog=Watchdog(args.tracker_timeout, args.joystick_timeout),
+    )
+    run_loop_node(
+        cfg,
+        Endpoints.from_flags(args, hub=True),
+        preload=() if args.no_preload else NAMES,
+        realtime=not args.no_realtime,
+    )
     return 0
 
 
 def sim_participant(args) -> int:
     from .sim_node import run_sim_participant
 
-    counts = run_sim_participant(args.scenario, args.seed, args.rig, Endpoints.from_flags(args, hub=False), args.device,
-                                 duration=args.duration, stop_tracker_after=args.stop_tracker_after)
+    counts = run_sim_participant(
+        args.scenario,
+        args.seed,
+        args.rig,
+        Endpoints.from_flags(args, hub=False),
+        args.device,
+        duration=args.duration,
+        stop_tracker_after=args.stop_tracker_after,
+    )
     print(json.dumps(counts), file=sys.stderr)
     return 0
 
@@ -36,8 +52,13 @@ def trial(args) -> int:
     req: dict = {"command": args.action}
     if args.action == "start":
         values = key_values(args.param, "--param")
-        req.update(algorithm=args.algorithm, scenario=args.scenario or "", color=args.color or "",
-                   trial_id=args.trial_id or "", parameters=values)
+        req.update(
+            algorithm=args.algorithm,
+            scenario=args.scenario or "",
+            color=args.color or "",
+            trial_id=args.trial_id or "",
+            parameters=values,
+        )
     with bus.session(Endpoints.from_flags(args, hub=False), say=lambda m: print(m, file=sys.stderr)) as s:
         reply = ask(s, bus.Keys(args.rig), req, timeout=args.timeout)
     print(json.dumps(reply, indent=2))
@@ -45,14 +66,26 @@ def trial(args) -> int:
 
 
 def bridge(args) -> int:
-    from . import bridges
     from ..core.params import build
+    from . import bridges
 
     ep = Endpoints.from_flags(args, hub=False)
     if args.device_kind == "gamepad":
-        mapping = build(bridges.TriggerMapping, {k: v for k, v in {
-            "source": args.source, "index": args.index, "released": args.released, "pressed": args.pressed,
-            "dead_zone": args.dead_zone}.items() if v is not None}, "bridge gamepad")
+        mapping = build(
+            bridges.TriggerMapping,
+            {
+                k: v
+                for k, v in {
+                    "source": args.source,
+                    "index": args.index,
+                    "released": args.released,
+                    "pressed": args.pressed,
+                    "dead_zone": args.dead_zone,
+                }.items()
+                if v is not None
+            },
+            "bridge gamepad",
+        )
         read = bridges.pygame_reader(args.joystick, mapping)
         if args.calibrate:
             print(f"press and release the {mapping.source} {mapping.index} fully for {args.calibrate:g} s ...")
@@ -61,7 +94,8 @@ def bridge(args) -> int:
             return 0
         counts = bridges.run_gamepad_bridge(read, mapping, args.rig, ep, args.device, duration=args.duration)
     else:
-        counts = bridges.run_vive_bridge(bridges.openvr_reader(args.serial), args.rig, ep, args.device,
-                                         duration=args.duration)
+        counts = bridges.run_vive_bridge(
+            bridges.openvr_reader(args.serial), args.rig, ep, args.device, duration=args.duration
+        )
     print(json.dumps(counts), file=sys.stderr)
     return 0

@@ -18,14 +18,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..wire import bus
 from ..core.algorithms import NAMES, make
 from ..core.loop import TickRecord, Trial, initial_world, step, trial_from_request
-from ..wire.messages import (JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_json,
-                       decode_vehicle, encode_joystick, encode_json, encode_tracker, encode_vehicle)
 from ..core.metrics import trial_metrics
+from ..wire import bus
+from ..wire.messages import (
+    VehicleMessage,
+    decode_json,
+    encode_json,
+    encode_vehicle,
+)
 from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots, realtime_priority
-from ..core.scene import Geometry
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
 
@@ -39,8 +42,6 @@ class LoopConfig:
     rate: float = 90.0
 
 
-
-
 class LoopNode:
     """One rig's decision loop over an open Zenoh session."""
 
@@ -51,13 +52,17 @@ class LoopNode:
         self.tracker, self.joystick = new_slots(cfg.tracker_device, cfg.joystick_device)
         self._arrivals: deque = deque(maxlen=65536)  # (kind, device, payload, arrival time)
         k = self.keys
-        self._subs = [session.declare_subscriber(k.tracker(cfg.tracker_device or "*"), self._on("tracker")),
-                      session.declare_subscriber(k.joystick(cfg.joystick_device or "*"), self._on("joystick"))]
+        self._subs = [
+            session.declare_subscriber(k.tracker(cfg.tracker_device or "*"), self._on("tracker")),
+            session.declare_subscriber(k.joystick(cfg.joystick_device or "*"), self._on("joystick")),
+        ]
         self._control = session.declare_queryable(k.trial_control, bus.fifo(64))
-        self._vehicle = session.declare_publisher(k.vehicle, congestion_control=bus.CongestionControl.DROP,
-                                                  express=True)
-        self.outbox = Outbox(lambda key, payload: session.put(key, payload,
-                                                               congestion_control=bus.CongestionControl.BLOCK))
+        self._vehicle = session.declare_publisher(
+            k.vehicle, congestion_control=bus.CongestionControl.DROP, express=True
+        )
+        self.outbox = Outbox(
+            lambda key, payload: session.put(key, payload, congestion_control=bus.CongestionControl.BLOCK)
+        )
         self.runner = Runner(cfg.rate, self.clock)
         self.world = self.trial = None
         self.info: dict = {}
@@ -78,6 +83,7 @@ class LoopNode:
 
         def callback(sample) -> None:  # zenoh's thread: stamp and enqueue, nothing else
             arrivals.append((kind, str(sample.key_expr), sample.payload.to_bytes(), clock.now()))
+
         return callback
 
     def _drain(self) -> None:
@@ -123,13 +129,18 @@ class LoopNode:
                 return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
             trial, info = trial_from_request(req)
             if abs(trial.rate - self.cfg.rate) > 1e-9:
-                return {"ok": False, "error": f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at "
-                                              f"{self.cfg.rate:g} Hz"}
+                return {
+                    "ok": False,
+                    "error": f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at {self.cfg.rate:g} Hz",
+                }
             stale = self.cfg.watchdog.stale(self.tracker, self.joystick, self.clock.now())
             if stale and req.get("require_inputs", True):
-                return {"ok": False, "error": f"inputs silent: {stale} (no valid samples within the watchdog "
-                                              "timeout); is the participant's device publishing?",
-                        "stale": stale}
+                return {
+                    "ok": False,
+                    "error": f"inputs silent: {stale} (no valid samples within the watchdog "
+                    "timeout); is the participant's device publishing?",
+                    "stale": stale,
+                }
             self._start(trial, info)
             return {"ok": True, "trial_id": info["trial_id"]}
         if cmd == "stop":
@@ -159,13 +170,29 @@ class LoopNode:
         misses = self.runner.timing.deadline_misses - self.trial_misses
 
         def publish() -> None:
-            cols = {f: np.array([getattr(r, f) for r in recs], dtype=float)
-                    for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
-            metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"],
-                                    trial.geometry)
-            self.outbox.send(self.keys.trial_events, encode_json(
-                {"event": "trial_ended", "trial_id": info.get("trial_id"), "t": t, "end": end, "ticks": len(recs),
-                 "metrics": metrics, "flags": flags, "deadline_misses": misses}))
+            cols = {
+                f: np.array([getattr(r, f) for r in recs], dtype=float)
+                for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")
+            }
+            metrics = trial_metrics(
+                cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], trial.geometry
+            )
+            self.outbox.send(
+                self.keys.trial_events,
+                encode_json(
+                    {
+                        "event": "trial_ended",
+                        "trial_id": info.get("trial_id"),
+                        "t": t,
+                        "end": end,
+                        "ticks": len(recs),
+                        "metrics": metrics,
+                        "flags": flags,
+                        "deadline_misses": misses,
+                    }
+                ),
+            )
+
         self.outbox.call(publish)
         self.trials_run += 1
         self.world = self.trial = None
@@ -177,8 +204,14 @@ class LoopNode:
 
     def _publish_batch(self) -> None:
         batch, tid = self.batch, self.info.get("trial_id")
-        self.outbox.call(lambda: self.outbox.send(self.keys.trial_ticks, encode_json(  # encoded off the tick
-            {"trial_id": tid, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]})))
+        self.outbox.call(
+            lambda: self.outbox.send(
+                self.keys.trial_ticks,
+                encode_json(  # encoded off the tick
+                    {"trial_id": tid, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]}
+                ),
+            )
+        )
         self.batch = []
 
     # -- the tick -----------------------------------------------------------------------
@@ -210,32 +243,67 @@ class LoopNode:
                 gc.collect(1)  # the collector is off in the loop node: young objects go between trials
         ms = (time.perf_counter() - t0) * 1e3
         if ms > 4.0 and (len(self.slow) < 20 or ms > self.slow[0][0]):  # keep the 20 slowest
-            entry = (ms, k, {"ms": round(ms, 3), "tick": k, "state": state, "arrivals": arrivals,
-                             "decided": bool(rec and rec.decided), "status": rec.status if rec else "",
-                             "iterations": rec.iterations if rec else 0, "served": self._served})
+            entry = (
+                ms,
+                k,
+                {
+                    "ms": round(ms, 3),
+                    "tick": k,
+                    "state": state,
+                    "arrivals": arrivals,
+                    "decided": bool(rec and rec.decided),
+                    "status": rec.status if rec else "",
+                    "iterations": rec.iterations if rec else 0,
+                    "served": self._served,
+                },
+            )
             (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1
         w = self.world
         if rec is None or w is None:
-            m = VehicleMessage(self.seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0,
-                               math.nan)
+            m = VehicleMessage(
+                self.seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0, math.nan
+            )
         else:
             v = w.vehicle  # the state after this tick's step: what the world looks like now
-            m = VehicleMessage(self.seq, now, w.tick, state, self.info.get("color", ""), w.tick / self.trial.rate,
-                               v.x, v.v, v.a, rec.y_ped, rec.v_ped, rec.x_ped, rec.intention, w.t_end)
+            m = VehicleMessage(
+                self.seq,
+                now,
+                w.tick,
+                state,
+                self.info.get("color", ""),
+                w.tick / self.trial.rate,
+                v.x,
+                v.v,
+                v.a,
+                rec.y_ped,
+                rec.v_ped,
+                rec.x_ped,
+                rec.intention,
+                w.t_end,
+            )
         self._vehicle.put(encode_vehicle(m))
 
     # -- reporting ----------------------------------------------------------------------
     def health(self) -> dict:
         tm = self.runner.timing
-        return {"node": "loop", "ticks": tm.ticks, "deadline_misses": tm.deadline_misses,
-                "rejected": {"tracker": sum(self.tracker.rejected.values()),
-                             "joystick": sum(self.joystick.rejected.values())},
-                "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
-                "watchdog": self.stale or "ok", "trial": self.info.get("trial_id") if self.world else None,
-                "trials_run": self.trials_run, "outbox_dropped": self.outbox.dropped, "scheduling": self.scheduling}
+        return {
+            "node": "loop",
+            "ticks": tm.ticks,
+            "deadline_misses": tm.deadline_misses,
+            "rejected": {
+                "tracker": sum(self.tracker.rejected.values()),
+                "joystick": sum(self.joystick.rejected.values()),
+            },
+            "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
+            "watchdog": self.stale or "ok",
+            "trial": self.info.get("trial_id") if self.world else None,
+            "trials_run": self.trials_run,
+            "outbox_dropped": self.outbox.dropped,
+            "scheduling": self.scheduling,
+        }
 
     def stats(self) -> dict:
         tm = self.runner.timing
@@ -244,15 +312,24 @@ class LoopNode:
             a = np.asarray(values, dtype=float)
             if a.size == 0:
                 return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
-            return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()),
-                    "n": int(a.size)}
+            return {
+                "median": float(np.median(a)),
+                "p99": float(np.percentile(a, 99)),
+                "max": float(a.max()),
+                "n": int(a.size),
+            }
+
         starts = np.asarray(list(tm.starts))
         periods = np.diff(starts) * 1e3 if starts.size > 1 else np.array([])
-        return {**self.health(), "latency_ms": summary(list(self.latency_ms)),
-                "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
-                "compute_ms": summary(list(tm.compute_ms)), "lateness_ms": summary(list(tm.lateness_ms)),
-                "tracker_last_seq": self.tracker.last_seq,
-                "slowest_ticks": [e[2] for e in sorted(list(self.slow), reverse=True)[:10]]}
+        return {
+            **self.health(),
+            "latency_ms": summary(list(self.latency_ms)),
+            "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
+            "compute_ms": summary(list(tm.compute_ms)),
+            "lateness_ms": summary(list(tm.lateness_ms)),
+            "tracker_last_seq": self.tracker.last_seq,
+            "slowest_ticks": [e[2] for e in sorted(self.slow, reverse=True)[:10]],
+        }
 
     def run(self, max_ticks: int | None = None) -> None:
         try:
@@ -276,9 +353,11 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
     with bus.session(endpoints, say=say) as s:
         node = LoopNode(cfg, s)
         node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's
-        say(f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
+        say(
+            f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
             f"{', '.join(endpoints.listen) or '-'}"
-            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}")
+            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}"
+        )
         try:
             node.run()
         except KeyboardInterrupt:

@@ -1,7 +1,7 @@
 """The real-time side of the loop: clocks, deadlines, input slots, the watchdog, and
 the loop node that serves trials over Zenoh.
 
-The tick itself is :func:`experiment.loop.step` (pure). Around it the runner keeps
+The tick itself is :func:`experiment.core.loop.step` (pure). Around it the runner keeps
 absolute deadlines on a monotonic clock, records each tick's lateness and compute
 time, and skips missed ticks instead of bursting them (as ros2_control does).
 """
@@ -107,9 +107,14 @@ class InputSlot:
         return now - self.last_rx
 
     def counts(self) -> dict:
-        return {"accepted": self.accepted, "rejected": sum(self.rejected.values()),
-                "by_reason": dict(self.rejected), "ignored": dict(self.ignored), "device": self.device,
-                "switches": self.switches}
+        return {
+            "accepted": self.accepted,
+            "rejected": sum(self.rejected.values()),
+            "by_reason": dict(self.rejected),
+            "ignored": dict(self.ignored),
+            "device": self.device,
+            "switches": self.switches,
+        }
 
 
 @dataclass(frozen=True)
@@ -129,8 +134,11 @@ class Watchdog:
 def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: str) -> Inputs:
     """The loop's view of the slots: room position and intention with source times."""
     tm, jm = tracker.latest, joystick.latest
-    return Inputs(TrackerSample(tm.t_src, tm.x, tm.y) if tm is not None else None,
-                  JoystickSample(jm.t_src, jm.value) if jm is not None else None, stale)
+    return Inputs(
+        TrackerSample(tm.t_src, tm.x, tm.y) if tm is not None else None,
+        JoystickSample(jm.t_src, jm.value) if jm is not None else None,
+        stale,
+    )
 
 
 @dataclass
@@ -227,5 +235,4 @@ def new_slots(tracker_device: str | None = None, joystick_device: str | None = N
     return InputSlot("tracker", decode_tracker, tracker_device), InputSlot("joystick", decode_joystick, joystick_device)
 
 
-__all__ = ["InputSlot", "MonotonicClock", "Outbox", "Runner", "SimClock", "Watchdog", "inputs_of",
-           "new_slots", "step"]
+__all__ = ["InputSlot", "MonotonicClock", "Outbox", "Runner", "SimClock", "Watchdog", "inputs_of", "new_slots", "step"]

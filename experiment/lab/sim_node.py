@@ -9,14 +9,29 @@ import time
 from ..core.people import BEHAVIOURS, initial_state, make_person, person_step
 from ..core.scene import Geometry
 from ..wire import bus
-from ..wire.messages import (JoystickMessage, TrackerMessage, WireError, decode_json, decode_vehicle,
-                             encode_joystick, encode_tracker)
+from ..wire.messages import (
+    JoystickMessage,
+    TrackerMessage,
+    WireError,
+    decode_json,
+    decode_vehicle,
+    encode_joystick,
+    encode_tracker,
+)
 from .runtime import MonotonicClock
 
 
-def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpoints, device: str = "sim",
-                        rate: float = 90.0, duration: float | None = None, say=None,
-                        stop_tracker_after: float | None = None) -> dict:
+def run_sim_participant(
+    scenario: str,
+    seed: int,
+    rig: str,
+    endpoints: bus.Endpoints,
+    device: str = "sim",
+    rate: float = 90.0,
+    duration: float | None = None,
+    say=None,
+    stop_tracker_after: float | None = None,
+) -> dict:
     """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
 
     The person reacts to the vehicle state they receive; each new trial of the loop
@@ -75,8 +90,9 @@ def run_sim_participant(scenario: str, seed: int, rig: str, endpoints: bus.Endpo
                 now = clock.now()
                 silenced = stop_tracker_after is not None and person is not None and t_trial >= stop_tracker_after
                 if not silenced:
-                    tracker.put(encode_tracker(TrackerMessage(base + k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0,
-                                                              0.0)))
+                    tracker.put(
+                        encode_tracker(TrackerMessage(base + k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0, 0.0))
+                    )
                     counts["tracker"] += 1
                 joystick.put(encode_joystick(JoystickMessage(base + k, now, value)))
                 counts["joystick"] += 1

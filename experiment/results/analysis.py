@@ -59,10 +59,12 @@ def remove_outliers(values) -> tuple[list[float], list[float]]:
 
 def _summary(kept: list[float], removed: list[float]) -> dict:
     n = len(kept)
-    group = {"n": n,
-             "mean": float(np.mean(kept)) if n >= 1 else NAN,
-             "std": float(np.std(kept, ddof=1)) if n >= 2 else NAN,
-             "removed": removed}
+    group = {
+        "n": n,
+        "mean": float(np.mean(kept)) if n >= 1 else NAN,
+        "std": float(np.std(kept, ddof=1)) if n >= 2 else NAN,
+        "removed": removed,
+    }
     if n < MIN_N:
         group["warning"] = f"only {n} value(s) after outlier removal (need {MIN_N} for the tests)"
     return group
@@ -123,6 +125,7 @@ def compare(groups: dict) -> dict:
 
 # ---- CSV reading -----------------------------------------------------------------------
 
+
 def _rows(path: Path, required: tuple[str, ...]):
     """Yield (row number, line number, {column: stripped cell}) for each non-blank data row.
 
@@ -134,8 +137,9 @@ def _rows(path: Path, required: tuple[str, ...]):
         header = [h.strip() for h in next(reader, [])]
         missing = [c for c in required if c not in header]
         if missing:
-            raise AnalysisError(f"{path}: missing column(s) {missing}; "
-                                f"the file has columns {header}, needs {list(required)}")
+            raise AnalysisError(
+                f"{path}: missing column(s) {missing}; the file has columns {header}, needs {list(required)}"
+            )
         for row_no, cells in enumerate(reader, start=1):
             if not any(c.strip() for c in cells):
                 continue  # blank line: counted as a row, but carries no data
@@ -150,8 +154,9 @@ def _where(path, row_no, line_no, column) -> str:
 def _name(path, row_no, line_no, row, column, allowed) -> str:
     value = row[column].lower()  # the paper writes IAMPDM; accept any case
     if value not in allowed:
-        raise AnalysisError(f"{_where(path, row_no, line_no, column)}: unknown value {row[column]!r}; "
-                            f"allowed: {', '.join(allowed)}")
+        raise AnalysisError(
+            f"{_where(path, row_no, line_no, column)}: unknown value {row[column]!r}; allowed: {', '.join(allowed)}"
+        )
     return value
 
 
@@ -165,8 +170,9 @@ def _number(path, row_no, line_no, row, column) -> float:
     except ValueError:
         raise AnalysisError(f"{where}: {text!r} is not a number") from None
     if not math.isfinite(value):
-        raise AnalysisError(f"{where}: {text!r} is not a finite number "
-                            "(leave trials with an undefined metric out of the file)")
+        raise AnalysisError(
+            f"{where}: {text!r} is not a finite number (leave trials with an undefined metric out of the file)"
+        )
     return value
 
 
@@ -186,8 +192,10 @@ def ratings(path: Path) -> dict:
         alg = _name(path, row_no, line_no, row, "algorithm", ALGORITHMS)
         score = _number(path, row_no, line_no, row, "score")
         if (who, alg) in seen:  # a second rating would silently weigh one person double
-            raise AnalysisError(f"{_where(path, row_no, line_no, 'participant')}: participant {who!r} "
-                                f"already rated {alg} in row {seen[who, alg]}")
+            raise AnalysisError(
+                f"{_where(path, row_no, line_no, 'participant')}: participant {who!r} "
+                f"already rated {alg} in row {seen[who, alg]}"
+            )
         seen[who, alg] = row_no
         scores[alg].append(score)
     if not seen:
@@ -204,7 +212,7 @@ def trials(path: Path, per_participant: bool = False) -> dict:
     path = Path(path)
     # values[scenario][metric][algorithm][participant] -> that participant's trial values
     values = defaultdict(lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list))))
-    for row_no, line_no, row in _rows(path, ("participant", "scenario", "algorithm") + METRICS):
+    for row_no, line_no, row in _rows(path, ("participant", "scenario", "algorithm", *METRICS)):
         who = _participant(path, row_no, line_no, row)
         scenario = _name(path, row_no, line_no, row, "scenario", SCENARIOS)
         alg = _name(path, row_no, line_no, row, "algorithm", ALGORITHMS)
@@ -218,13 +226,18 @@ def trials(path: Path, per_participant: bool = False) -> dict:
             return [float(np.mean(v)) for v in by_participant.values()]
         return [x for v in by_participant.values() for x in v]
 
-    return {"unit": "participant" if per_participant else "trial",
-            "scenarios": {s: {m: compare({a: sample(values[s][m][a]) for a in values[s][m]})
-                              for m in METRICS}
-                          for s in SCENARIOS if s in values}}
+    return {
+        "unit": "participant" if per_participant else "trial",
+        "scenarios": {
+            s: {m: compare({a: sample(values[s][m][a]) for a in values[s][m]}) for m in METRICS}
+            for s in SCENARIOS
+            if s in values
+        },
+    }
 
 
 # ---- terminal tables -------------------------------------------------------------------
+
 
 def _fmt(x, spec: str) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
@@ -234,16 +247,20 @@ def _format_compare(result: dict, title: str) -> list[str]:
     lines = [title, f"  {'algorithm':<9} {'n':>4} {'mean':>10} {'SD':>10}  removed"]
     for alg, g in result["groups"].items():
         removed = ", ".join(f"{v:g}" for v in g["removed"]) or "-"
-        lines.append(f"  {alg.upper():<9} {g['n']:>4} {_fmt(g['mean'], '.2f'):>10} "
-                     f"{_fmt(g['std'], '.3f'):>10}  {removed}")
+        lines.append(
+            f"  {alg.upper():<9} {g['n']:>4} {_fmt(g['mean'], '.2f'):>10} {_fmt(g['std'], '.3f'):>10}  {removed}"
+        )
     kw, mw = result["kruskal"], result["mannwhitney"]
     crit = kw["critical"]
-    verdict = {True: f"reject H0 (H >= {crit:.2f})", False: f"keep H0 (H < {crit:.2f})",
-               None: "not tested"}[kw["reject"]]
-    lines.append(f"  Kruskal–Wallis  H = {_fmt(kw['H'], '.2f')}  df = {kw['df']}  p = {_fmt(kw['p'], '.3g')}"
-                 f"  -> {verdict}")
-    lines.append(f"  Mann–Whitney {mw['a'].upper()} vs {mw['b'].upper()}  U = {_fmt(mw['U'], 'g')}"
-                 f"  p = {_fmt(mw['p'], '.3g')}")
+    verdict = {True: f"reject H0 (H >= {crit:.2f})", False: f"keep H0 (H < {crit:.2f})", None: "not tested"}[
+        kw["reject"]
+    ]
+    lines.append(
+        f"  Kruskal–Wallis  H = {_fmt(kw['H'], '.2f')}  df = {kw['df']}  p = {_fmt(kw['p'], '.3g')}  -> {verdict}"
+    )
+    lines.append(
+        f"  Mann–Whitney {mw['a'].upper()} vs {mw['b'].upper()}  U = {_fmt(mw['U'], 'g')}  p = {_fmt(mw['p'], '.3g')}"
+    )
     lines += [f"  warning: {w}" for w in result["warnings"]]
     return lines
 
@@ -258,5 +275,5 @@ def format_trials(result: dict) -> str:
     lines = [f"Objective metrics, unit of analysis: {result.get('unit', 'trial')}"]
     for scenario, metrics in result["scenarios"].items():
         for metric, res in metrics.items():
-            lines += [""] + _format_compare(res, f"{scenario} / {metric}")
+            lines += ["", *_format_compare(res, f"{scenario} / {metric}")]
     return "\n".join(lines)

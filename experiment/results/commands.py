@@ -17,8 +17,13 @@ def _print_json(obj) -> None:
 def demo(args) -> int:
     from .demo import demo_table, format_table, run_demo
 
-    rows = run_demo(runs=args.runs, algorithms=args.algorithm, scenarios=args.scenario, seed=args.seed,
-                    progress=None if args.json else sys.stderr)
+    rows = run_demo(
+        runs=args.runs,
+        algorithms=args.algorithm,
+        scenarios=args.scenario,
+        seed=args.seed,
+        progress=None if args.json else sys.stderr,
+    )
     table = demo_table(rows)
     if args.json:
         _print_json(table)
@@ -57,8 +62,10 @@ def analyze_store(args) -> int:
     from .report import analyze_store
 
     summary = analyze_store(Path(args.data_dir), Path(args.out), progress=sys.stderr)
-    print(f"report: {Path(args.out) / 'report.html'} ({summary['participants']} participants, "
-          f"{summary['excluded']} excluded from the subjective analysis)")
+    print(
+        f"report: {Path(args.out) / 'report.html'} ({summary['participants']} participants, "
+        f"{summary['excluded']} excluded from the subjective analysis)"
+    )
     return 0
 
 

@@ -12,8 +12,8 @@ import numpy as np
 from ..core.algorithms import NAMES, make
 from ..core.loop import Trial
 from ..core.metrics import trial_metrics
-from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 from ..core.people import SCENARIOS, make_person, run_trial
+from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 
 METRICS = ("T_end", "TTC_avg", "DST_avg")
 
@@ -25,19 +25,34 @@ def simulate_one(algorithm: str, scenario: str, seed: int) -> dict:
     t, x, v, y, vp = (np.array(c) for c in zip(*((r.t, r.x_veh, r.v_veh, r.y_ped, r.v_ped) for r in recs)))
     m = trial_metrics(t, x, v, y, vp, g)
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
-    return {"algorithm": algorithm, "scenario": scenario, "seed": seed, **m,
-            "pedestrian_first": bool(np.any(y < -g.kerb) and (not np.any(x < g.vehicle_clear)
-                                     or np.argmax(y < -g.kerb) < np.argmax(x < g.vehicle_clear))),
-            "stopped": bool(np.any(v < 0.05)), "conflict_ticks": int(both),
-            "fallbacks": sum(r.decided and r.fallback for r in recs), "end": recs[-1].status}
+    return {
+        "algorithm": algorithm,
+        "scenario": scenario,
+        "seed": seed,
+        **m,
+        "pedestrian_first": bool(
+            np.any(y < -g.kerb)
+            and (not np.any(x < g.vehicle_clear) or np.argmax(y < -g.kerb) < np.argmax(x < g.vehicle_clear))
+        ),
+        "stopped": bool(np.any(v < 0.05)),
+        "conflict_ticks": int(both),
+        "fallbacks": sum(r.decided and r.fallback for r in recs),
+        "end": recs[-1].status,
+    }
 
 
 def _run(job: tuple[str, str, int]) -> dict:
     return simulate_one(*job)
 
 
-def run_demo(runs: int = 30, algorithms=None, scenarios=None, seed: int = 0, workers: int | None = None,
-             progress: IO[str] | None = None) -> list[dict]:
+def run_demo(
+    runs: int = 30,
+    algorithms=None,
+    scenarios=None,
+    seed: int = 0,
+    workers: int | None = None,
+    progress: IO[str] | None = None,
+) -> list[dict]:
     """All trials of the demo; runs in ``workers`` processes (each builds its own solver)."""
     jobs = [(a, s, seed + k) for a in (algorithms or NAMES) for s in (scenarios or SCENARIOS) for k in range(runs)]
     workers = workers or min(2, os.cpu_count() or 1)
@@ -46,7 +61,9 @@ def run_demo(runs: int = 30, algorithms=None, scenarios=None, seed: int = 0, wor
         for i, row in enumerate(pool.map(_run, jobs, chunksize=4), 1):
             rows.append(row)
             if progress is not None and (i % 20 == 0 or i == len(jobs)):
-                print(f"\rsimulated {i}/{len(jobs)} trials", end="" if i < len(jobs) else "\n", file=progress, flush=True)
+                print(
+                    f"\rsimulated {i}/{len(jobs)} trials", end="" if i < len(jobs) else "\n", file=progress, flush=True
+                )
     return rows
 
 
@@ -62,8 +79,10 @@ def demo_table(rows: list[dict]) -> list[dict]:
             for m in METRICS:
                 vals = np.array([r[m] for r in sel], dtype=float)
                 ok = vals[np.isfinite(vals)]
-                entry[m] = {"mean": float(ok.mean()) if ok.size else float("nan"),
-                            "std": float(ok.std(ddof=1)) if ok.size > 1 else float("nan")}
+                entry[m] = {
+                    "mean": float(ok.mean()) if ok.size else float("nan"),
+                    "std": float(ok.std(ddof=1)) if ok.size > 1 else float("nan"),
+                }
             entry["undefined"] = int(sum(not np.isfinite(r["T_end"]) for r in sel))
             entry["pedestrian_first"] = int(sum(r["pedestrian_first"] for r in sel))
             entry["stopped"] = int(sum(r["stopped"] for r in sel))
@@ -75,13 +94,20 @@ def demo_table(rows: list[dict]) -> list[dict]:
 
 def format_table(table: list[dict], runs: int) -> str:
     lines = [f"Closed loop, {runs} simulated pedestrians per algorithm × scenario (mean ± SD)", ""]
-    head = f"{'scenario':18s} {'algorithm':9s} {'T_end [s]':>14s} {'TTC_avg [s]':>15s} {'DST_avg [m/s²]':>15s}" \
-           f" {'ped first':>9s} {'stopped':>8s} {'conflicts':>9s}"
+    head = (
+        f"{'scenario':18s} {'algorithm':9s} {'T_end [s]':>14s} {'TTC_avg [s]':>15s} {'DST_avg [m/s²]':>15s}"
+        f" {'ped first':>9s} {'stopped':>8s} {'conflicts':>9s}"
+    )
     lines += [head, "-" * len(head)]
     for e in table:
         cells = [f"{e[m]['mean']:7.2f} ±{e[m]['std']:6.2f}" for m in METRICS]
-        lines.append(f"{e['scenario']:18s} {e['algorithm']:9s} {cells[0]:>14s} {cells[1]:>15s} {cells[2]:>15s}"
-                     f" {e['pedestrian_first']:>9d} {e['stopped']:>8d} {e['conflict_ticks']:>9d}")
-    lines += ["", "ped first: trials where the pedestrian crossed before the vehicle; stopped: the vehicle came "
-              "to rest;", "conflicts: ticks with vehicle and pedestrian in the collision zone at once (must be 0)."]
+        lines.append(
+            f"{e['scenario']:18s} {e['algorithm']:9s} {cells[0]:>14s} {cells[1]:>15s} {cells[2]:>15s}"
+            f" {e['pedestrian_first']:>9d} {e['stopped']:>8d} {e['conflict_ticks']:>9d}"
+        )
+    lines += [
+        "",
+        "ped first: trials where the pedestrian crossed before the vehicle; stopped: the vehicle came to rest;",
+        "conflicts: ticks with vehicle and pedestrian in the collision zone at once (must be 0).",
+    ]
     return "\n".join(lines)

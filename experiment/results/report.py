@@ -22,20 +22,28 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .analysis import ALGORITHMS, ALPHA, CRITICAL_H, METRICS, compare, remove_outliers
 from ..wire.messages import json_safe
+from .analysis import ALGORITHMS, ALPHA, CRITICAL_H, METRICS, compare, remove_outliers
+from .tables import (
+    LABEL,
+    ORDER,
+    TITLE,
+    UNIT,
+    cell,
+    intermediate_table,
+    kruskal_table,
+    latex,
+    mannwhitney_table,
+    markdown,
+    q1_table,
+    scenario_table,
+    score_table,
+)
 
 DELAYED = ("delayed_crossing", "delayed_remaining")  # SPEC §8: only scenarios 3 and 4 are objective data
-ORDER = ("nia", "rbdm", "iampdm")  # the paper's row order
-LABEL = {a: a.upper() for a in ALGORITHMS}
-TITLE = {"delayed_crossing": "Delayed Crossing", "delayed_remaining": "Delayed Remaining"}
-UNIT = {"T_end": "s", "TTC_avg": "s", "DST_avg": "m/s²"}
-TEX_HEAD = {"T_end": r"$T_{\mathrm{end}}$ in $s$", "TTC_avg": r"$TTC_{\mathrm{avg}}$ in $s$",
-            "DST_avg": r"$DST_{\mathrm{avg}}$ in $\frac{m}{s^2}$"}
 # The final questionnaire of protocols/varga2026.yaml (the session records it as block 0) and
 # its items Q1 (a color) and Q2 (a score per color); other scale items count as "intermediate".
 FINAL, FINAL_BLOCK, Q1, Q2 = "final", 0, "q1", "q2"
-MU_SD = (("μ", "mean"), ("σ", "std"))
 
 
 class ReportError(ValueError):
@@ -43,6 +51,7 @@ class ReportError(ValueError):
 
 
 # ---- reading ---------------------------------------------------------------------------
+
 
 def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFrame, pd.DataFrame]:
     """(participants, objective trial rows, answer rows), colors already unblinded."""
@@ -64,27 +73,52 @@ def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFr
             done = [t for t in active_trials(st) if t["status"] == "complete"]
             for t in done:
                 if t["scenario"] in DELAYED:
-                    trials.append({"participant": pid, "scenario": t["scenario"],
-                                   "algorithm": _unblind(key, t["color"], pid),
-                                   **{m: float("nan") if t[m] is None else t[m] for m in METRICS}})
+                    trials.append(
+                        {
+                            "participant": pid,
+                            "scenario": t["scenario"],
+                            "algorithm": _unblind(key, t["color"], pid),
+                            **{m: float("nan") if t[m] is None else t[m] for m in METRICS},
+                        }
+                    )
             for a in st.answers():
                 alg = _unblind(key, a["color"], pid) if a["color"] else ""
                 if a["item"] == Q1 and a["questionnaire"] == FINAL:  # the answer is a color: unblind it
                     alg = _unblind(key, a["value"], pid)
-                answers.append({"participant": pid, **{k: a[k] for k in ("questionnaire", "block", "item", "value")},
-                                "algorithm": alg})
-        people.append({"id": pid, "study": protocol.get("study"), "sha256": protocol.get("sha256"),
-                       "complete_trials": len(done), "objective_trials": sum(t["scenario"] in DELAYED for t in done),
-                       "excluded": bool(exclusion), "reason": (exclusion or {}).get("reason")})
+                answers.append(
+                    {
+                        "participant": pid,
+                        **{k: a[k] for k in ("questionnaire", "block", "item", "value")},
+                        "algorithm": alg,
+                    }
+                )
+        people.append(
+            {
+                "id": pid,
+                "study": protocol.get("study"),
+                "sha256": protocol.get("sha256"),
+                "complete_trials": len(done),
+                "objective_trials": sum(t["scenario"] in DELAYED for t in done),
+                "excluded": bool(exclusion),
+                "reason": (exclusion or {}).get("reason"),
+            }
+        )
     studies: dict = {}
     for p in people:
         studies.setdefault(p["study"], []).append(p["id"])
     if len(studies) > 1:  # pooling two studies would mix different protocols into one test
-        raise ReportError("participants of different studies in " + str(data_dir) + ": "
-                          + "; ".join(f"{s}: {', '.join(who)}" for s, who in studies.items()))
+        raise ReportError(
+            "participants of different studies in "
+            + str(data_dir)
+            + ": "
+            + "; ".join(f"{s}: {', '.join(who)}" for s, who in studies.items())
+        )
     cols = ["participant", "questionnaire", "block", "item", "value", "algorithm"]
-    return (people, pd.DataFrame(trials, columns=["participant", "scenario", "algorithm", *METRICS]),
-            pd.DataFrame(answers, columns=cols))
+    return (
+        people,
+        pd.DataFrame(trials, columns=["participant", "scenario", "algorithm", *METRICS]),
+        pd.DataFrame(answers, columns=cols),
+    )
 
 
 def _unblind(key: dict, color: str, pid: str) -> str:
@@ -105,11 +139,11 @@ def _is_scale(col: pd.Series) -> pd.Series:
 
 # ---- statistics (pure: rows in, dicts out) --------------------------------------------
 
+
 def objective_values(trials: pd.DataFrame, scenario: str, metric: str) -> dict[str, list[float]]:
     """One scenario × metric's values per algorithm: trials with this metric and T_end defined
     (no T_end means the trial never resolved, SPEC §7, so none of its metrics compare)."""
-    sel = trials[(trials["scenario"] == scenario) & _finite(trials["T_end"])
-                 & _finite(trials[metric])]
+    sel = trials[(trials["scenario"] == scenario) & _finite(trials["T_end"]) & _finite(trials[metric])]
     return {a: sel.loc[sel["algorithm"] == a, metric].tolist() for a in ALGORITHMS}
 
 
@@ -119,16 +153,23 @@ def objective(trials: pd.DataFrame) -> tuple[dict, dict]:
     for sc in DELAYED:
         rows = trials[trials["scenario"] == sc]
         resolved = rows[_finite(rows["T_end"])]
-        left_out[sc] = {"no_T_end": int(len(rows) - len(resolved)),
-                        **{f"no_{m}": int((~_finite(resolved[m])).sum()) for m in METRICS[1:]}}
+        left_out[sc] = {
+            "no_T_end": int(len(rows) - len(resolved)),
+            **{f"no_{m}": int((~_finite(resolved[m])).sum()) for m in METRICS[1:]},
+        }
         results[sc] = {m: compare(objective_values(trials, sc, m)) for m in METRICS}
     return results, left_out
 
 
 def scale_groups(answers: pd.DataFrame, questionnaire: str, block: int, item: str) -> dict[str, list[float]]:
     """One scale item's scores per algorithm (one per participant and color)."""
-    sel = answers[(answers["questionnaire"] == questionnaire) & (answers["block"] == block)
-                  & (answers["item"] == item) & _is_scale(answers["value"]) & (answers["algorithm"] != "")]
+    sel = answers[
+        (answers["questionnaire"] == questionnaire)
+        & (answers["block"] == block)
+        & (answers["item"] == item)
+        & _is_scale(answers["value"])
+        & (answers["algorithm"] != "")
+    ]
     return {a: [float(v) for v in sel.loc[sel["algorithm"] == a, "value"]] for a in ALGORITHMS}
 
 
@@ -141,89 +182,16 @@ def subjective(answers: pd.DataFrame, included: set[str]) -> dict:
     items = a[(a["questionnaire"] != FINAL) & _is_scale(a["value"])][["questionnaire", "block", "item"]]
     for qid, block, item in sorted(set(items.itertuples(index=False, name=None))):
         inter.setdefault(f"{qid} block {block}", {})[item] = compare(scale_groups(a, qid, block, item))
-    return {"participants": len(included),
-            "q1": {"counts": {alg: int(counts.get(alg, 0)) for alg in ALGORITHMS}, "n": int(len(q1))},
-            "q2": compare(scale_groups(a, FINAL, FINAL_BLOCK, Q2)), "intermediate": inter}
-
-
-# ---- tables (DataFrames keep full precision for CSV; text forms round) -----------------
-
-def scenario_table(res: dict) -> pd.DataFrame:
-    """The paper's res_table form: rows μ/σ per algorithm, columns the three metrics."""
-    rows = []
-    for alg in ORDER:
-        rows.append({"row": f"μ {LABEL[alg]}", **{m: res[m]["groups"][alg]["mean"] for m in METRICS}})
-        rows.append({"row": f"σ {LABEL[alg]}", **{m: res[m]["groups"][alg]["std"] for m in METRICS}})
-    return pd.DataFrame(rows)
-
-
-def kruskal_table(obj: dict) -> pd.DataFrame:
-    return pd.DataFrame([{"scenario": sc, "metric": m, "H": r["kruskal"]["H"], "p": r["kruskal"]["p"],
-                          "df": r["kruskal"]["df"], "critical": r["kruskal"]["critical"],
-                          "reject": r["kruskal"]["reject"],
-                          **{f"n_{LABEL[a]}": r["groups"][a]["n"] for a in ORDER}}
-                         for sc, ms in obj.items() for m, r in ms.items()])
-
-
-def mannwhitney_table(obj: dict) -> pd.DataFrame:
-    """The paper's p_mpc_rb table: Mann–Whitney IAMPDM vs RBDM per scenario × metric."""
-    return pd.DataFrame([{"scenario": sc, "metric": m, "U": r["mannwhitney"]["U"], "p": r["mannwhitney"]["p"]}
-                         for sc, ms in obj.items() for m, r in ms.items()])
-
-
-def q1_table(subj: dict) -> pd.DataFrame:
-    return pd.DataFrame([{"algorithm": LABEL[a], "preferences": subj["q1"]["counts"][a]} for a in ORDER])
-
-
-def score_table(res: dict) -> pd.DataFrame:
-    """The paper's Q2 table (rows μ/σ per algorithm, here with n), then the tests' H and p."""
-    g, kw, mw = res["groups"], res["kruskal"], res["mannwhitney"]
-    rows = [(f"{s} {LABEL[a]}", g[a][k]) for a in ORDER for s, k in (*MU_SD, ("n", "n"))]
-    rows += [("H (Kruskal–Wallis)", kw["H"]), ("p (Kruskal–Wallis)", kw["p"]), ("reject H0", kw["reject"]),
-             ("U (Mann–Whitney IAMPDM vs RBDM)", mw["U"]), ("p (Mann–Whitney IAMPDM vs RBDM)", mw["p"])]
-    return pd.DataFrame(rows, columns=["row", "score"], dtype=object)  # object: n stays an int
-
-
-def intermediate_table(inter: dict) -> pd.DataFrame:
-    return pd.DataFrame([{"questionnaire": q, "item": item,
-                          **{f"{s} {LABEL[a]}": r["groups"][a][k] for a in ORDER for s, k in MU_SD},
-                          "H": r["kruskal"]["H"], "p": r["kruskal"]["p"], "reject": r["kruskal"]["reject"],
-                          "MW p": r["mannwhitney"]["p"]}
-                         for q, items in inter.items() for item, r in items.items()])
-
-
-def _cell(v) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "–"
-    if isinstance(v, float):
-        return f"{v:.3g}" if abs(v) < 0.01 and v != 0 else f"{v:.2f}"
-    return str(v)
-
-
-def markdown(df: pd.DataFrame) -> str:
-    lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
-    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
-
-
-def latex(df: pd.DataFrame, scenario: str) -> str:
-    """The tabular of the paper's res_table_v2crossing.tex / res_table_v2not_crossing.tex."""
-    lines = [r"\begin{tabular}{|c|c|c|c|}", r"\hline", " & " + " & ".join(TEX_HEAD[m] for m in METRICS) + r" \\",
-             r"\hline", r"\hline"]
-    for row in df.itertuples(index=False):
-        sym, alg = row.row.split(" ")
-        name = r"\mu" if sym == "μ" else r"\sigma"
-        lines.append(f"${name}_{{\\mathrm{{{alg}}}}}$ & "
-                     + " & ".join("--" if math.isnan(getattr(row, m)) else f"{getattr(row, m):.2f}" for m in METRICS)
-                     + r" \\")
-        if sym == "σ":
-            lines += [r"\hline", r"\hline"]
-    lines.append(r"\end{tabular}")
-    return (f"% Mean values and standard deviations of the objective metrics, {TITLE[scenario]}\n"
-            + "\n".join(lines) + "\n")
+    return {
+        "participants": len(included),
+        "q1": {"counts": {alg: int(counts.get(alg, 0)) for alg in ALGORITHMS}, "n": len(q1)},
+        "q2": compare(scale_groups(a, FINAL, FINAL_BLOCK, Q2)),
+        "intermediate": inter,
+    }
 
 
 # ---- plots -----------------------------------------------------------------------------
+
 
 def box_plot(groups: dict, title: str, ylabel: str) -> bytes:
     """A small PNG box plot of all values; matplotlib's 1.5·IQR whiskers mark the very values
@@ -253,6 +221,7 @@ def box_plot(groups: dict, title: str, ylabel: str) -> bytes:
 
 # ---- writing ---------------------------------------------------------------------------
 
+
 def write_atomic(path: Path, data: str | bytes) -> None:
     """Write under a temporary name in the same directory, then rename: never a half file."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -279,7 +248,7 @@ def _reading(obj: dict, subj: dict) -> list[str]:
             s = f"{name}: H = {kw['H']:.2f} {'≥' if kw['reject'] else '<'} {CRITICAL_H:.2f}, {verdict}"
         if mw["p"] is not None and not math.isnan(mw["p"]):
             diff = "differ" if mw["p"] < ALPHA else "do not differ significantly"
-            s += f"; IAMPDM vs RBDM p = {_cell(mw['p'])}: they {diff} (α = {ALPHA})"
+            s += f"; IAMPDM vs RBDM p = {cell(mw['p'])}: they {diff} (α = {ALPHA})"
         return s + "."
 
     for sc, ms in obj.items():
@@ -290,36 +259,56 @@ def _reading(obj: dict, subj: dict) -> list[str]:
 
 def _html(ctx: dict) -> str:
     esc = html.escape
-    parts = [f"<h1>Results of study {esc(str(ctx['study']))}</h1>",
-             f"<p>Data directory <code>{esc(ctx['data_dir'])}</code>, {ctx['participants']} participants, "
-             f"{ctx['excluded']} excluded from the subjective analysis. Generated {esc(ctx['generated'])}.</p>"]
+    parts = [
+        f"<h1>Results of study {esc(str(ctx['study']))}</h1>",
+        f"<p>Data directory <code>{esc(ctx['data_dir'])}</code>, {ctx['participants']} participants, "
+        f"{ctx['excluded']} excluded from the subjective analysis. Generated {esc(ctx['generated'])}.</p>",
+    ]
     exc = [p for p in ctx["people"] if p["excluded"]]
-    parts.append("<p>Excluded (subjective analysis only): "
-                 + (", ".join(f"<b>{esc(p['id'])}</b> ({esc(str(p['reason']))})" for p in exc) or "none") + "</p>")
-    parts.append(f"<p>Outliers removed by the IQR rule per group; Kruskal–Wallis rejects H0 when "
-                 f"H ≥ {CRITICAL_H:.2f} (χ², df = 2, α = {ALPHA}); Mann–Whitney compares IAMPDM with RBDM. "
-                 "Objective data: scenarios Delayed Crossing and Delayed Remaining, one value per completed trial.</p>")
-    parts.append("<h2>Reading of the statistics</h2><ul>"
-                 + "".join(f"<li>{esc(s)}</li>" for s in ctx["reading"]) + "</ul>")
+    parts.append(
+        "<p>Excluded (subjective analysis only): "
+        + (", ".join(f"<b>{esc(p['id'])}</b> ({esc(str(p['reason']))})" for p in exc) or "none")
+        + "</p>"
+    )
+    parts.append(
+        f"<p>Outliers removed by the IQR rule per group; Kruskal–Wallis rejects H0 when "
+        f"H ≥ {CRITICAL_H:.2f} (χ², df = 2, α = {ALPHA}); Mann–Whitney compares IAMPDM with RBDM. "
+        "Objective data: scenarios Delayed Crossing and Delayed Remaining, one value per completed trial.</p>"
+    )
+    parts.append(
+        "<h2>Reading of the statistics</h2><ul>" + "".join(f"<li>{esc(s)}</li>" for s in ctx["reading"]) + "</ul>"
+    )
     if ctx["warnings"]:
         parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li>{esc(w)}</li>" for w in ctx["warnings"]) + "</ul>")
     for heading, df, figs in ctx["sections"]:
-        parts.append(f"<h2>{esc(heading)}</h2>" + df.map(_cell).to_html(index=False, border=1))
+        parts.append(f"<h2>{esc(heading)}</h2>" + df.map(cell).to_html(index=False, border=1))
         if figs:
-            parts.append("<div class='figs'>" + "".join(
-                f'<img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
-                for name, png in figs) + "</div>")
-    parts.append("<h2>Participants</h2>" + pd.DataFrame(ctx["people"]).drop(columns=["sha256"]).to_html(
-        index=False, na_rep="", border=1))
-    style = ("body{font-family:sans-serif;max-width:70em;margin:1em auto}table{border-collapse:collapse;"
-             "margin:.5em 0}td,th{padding:2px 8px;text-align:right}.figs{display:flex;flex-wrap:wrap;gap:4px}"
-             ".figs img{width:min(100%,370px)}")
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>Study report</title><style>{style}</style>"
-            f"</head><body>{''.join(parts)}</body></html>\n")
+            parts.append(
+                "<div class='figs'>"
+                + "".join(
+                    f'<img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
+                    for name, png in figs
+                )
+                + "</div>"
+            )
+    parts.append(
+        "<h2>Participants</h2>"
+        + pd.DataFrame(ctx["people"]).drop(columns=["sha256"]).to_html(index=False, na_rep="", border=1)
+    )
+    style = (
+        "body{font-family:sans-serif;max-width:70em;margin:1em auto}table{border-collapse:collapse;"
+        "margin:.5em 0}td,th{padding:2px 8px;text-align:right}.figs{display:flex;flex-wrap:wrap;gap:4px}"
+        ".figs img{width:min(100%,370px)}"
+    )
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>Study report</title><style>{style}</style>"
+        f"</head><body>{''.join(parts)}</body></html>\n"
+    )
 
 
 def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     """Read every participant in data_dir, write the paper's tables, plots and report to out."""
+
     def say(msg: str) -> None:
         if progress is not None:
             print(msg, file=progress, flush=True)
@@ -339,8 +328,12 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     for sc, ms in obj.items():
         warnings += [f"{TITLE[sc]} {m}: {w}" for m, r in ms.items() for w in r["warnings"]]
     warnings += [f"Q2: {w}" for w in subj["q2"]["warnings"]]
-    warnings += [f"{q} {item}: {w}" for q, items in subj["intermediate"].items() for item, r in items.items()
-                 for w in r["warnings"]]
+    warnings += [
+        f"{q} {item}: {w}"
+        for q, items in subj["intermediate"].items()
+        for item, r in items.items()
+        for w in r["warnings"]
+    ]
     if subj["q1"]["n"] < subj["participants"]:
         warnings.append(f"Q1: {subj['participants'] - subj['q1']['n']} included participant(s) did not answer")
 
@@ -348,11 +341,18 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     plots = []
     for sc in DELAYED:
         for m in METRICS:
-            plots.append((f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}",
-                          f"{m} [{UNIT[m]}]"))
+            plots.append(
+                (f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}", f"{m} [{UNIT[m]}]")
+            )
     included = answers[~answers["participant"].isin(excluded)]
-    plots.append(("box_q2.png", scale_groups(included, FINAL, FINAL_BLOCK, Q2), "Q2: imaginable in real traffic?",
-                  "score (0–15)"))
+    plots.append(
+        (
+            "box_q2.png",
+            scale_groups(included, FINAL, FINAL_BLOCK, Q2),
+            "Q2: imaginable in real traffic?",
+            "score (0–15)",
+        )
+    )
     out.mkdir(parents=True, exist_ok=True)
     figs = {}
     for n, (name, values, title, ylabel) in enumerate(plots, 1):
@@ -361,8 +361,13 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         write_atomic(out / name, figs[name])
 
     tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in DELAYED}
-    tables |= {"kruskal": kruskal_table(obj), "mannwhitney": mannwhitney_table(obj), "q1": q1_table(subj),
-               "q2": score_table(subj["q2"]), "intermediate": intermediate_table(subj["intermediate"])}
+    tables |= {
+        "kruskal": kruskal_table(obj),
+        "mannwhitney": mannwhitney_table(obj),
+        "q1": q1_table(subj),
+        "q2": score_table(subj["q2"]),
+        "intermediate": intermediate_table(subj["intermediate"]),
+    }
     say("writing tables")
     for name, df in tables.items():
         write_atomic(out / f"{name}.csv", df.to_csv(index=False))
@@ -370,24 +375,37 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     for sc in DELAYED:
         write_atomic(out / f"table_{sc}.tex", latex(tables[f"table_{sc}"], sc))
 
-    summary = json_safe({
-        "data_dir": str(data_dir), "study": people[0]["study"], "participants": len(people),
-        "excluded": len(excluded),
-        "exclusions": [{"id": p["id"], "reason": p["reason"]} for p in people if p["excluded"]],
-        "participant_details": people,
-        "objective": {"unit": "trial", "scenarios": obj, "left_out": left_out},
-        "subjective": subj, "reading": _reading(obj, subj), "warnings": warnings,
-        "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
-    })
+    summary = json_safe(
+        {
+            "data_dir": str(data_dir),
+            "study": people[0]["study"],
+            "participants": len(people),
+            "excluded": len(excluded),
+            "exclusions": [{"id": p["id"], "reason": p["reason"]} for p in people if p["excluded"]],
+            "participant_details": people,
+            "objective": {"unit": "trial", "scenarios": obj, "left_out": left_out},
+            "subjective": subj,
+            "reading": _reading(obj, subj),
+            "warnings": warnings,
+            "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
+    )
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
-    sections = [(f"{TITLE[sc]}: mean and SD of the objective metrics", tables[f"table_{sc}"],
-                 [(n, figs[n]) for n in figs if n.startswith(f"box_{sc}_")]) for sc in DELAYED]
-    sections += [("Kruskal–Wallis per scenario and metric", tables["kruskal"], []),
-                 ("Mann–Whitney p-values, IAMPDM vs RBDM", tables["mannwhitney"], []),
-                 ("Q1: preferences of the test subjects", tables["q1"], []),
-                 ("Q2: mean values and standard deviations", tables["q2"], [("box_q2.png", figs["box_q2.png"])]),
-                 ("Intermediate questionnaire", tables["intermediate"], [])]
+    sections = [
+        (
+            f"{TITLE[sc]}: mean and SD of the objective metrics",
+            tables[f"table_{sc}"],
+            [(n, figs[n]) for n in figs if n.startswith(f"box_{sc}_")],
+        )
+        for sc in DELAYED
+    ]
+    sections += [
+        ("Kruskal–Wallis per scenario and metric", tables["kruskal"], []),
+        ("Mann–Whitney p-values, IAMPDM vs RBDM", tables["mannwhitney"], []),
+        ("Q1: preferences of the test subjects", tables["q1"], []),
+        ("Q2: mean values and standard deviations", tables["q2"], [("box_q2.png", figs["box_q2.png"])]),
+        ("Intermediate questionnaire", tables["intermediate"], []),
+    ]
     say("writing report.html")
     write_atomic(out / "report.html", _html({**summary, "people": people, "sections": sections}))
     return summary
-

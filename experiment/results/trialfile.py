@@ -29,8 +29,10 @@ def read_ticks(path: Path) -> pd.DataFrame:
         raise ValueError(f"{path}: cannot read: {e}") from e
     missing = [c for c in REQUIRED if c not in df.columns]
     if missing:
-        raise ValueError(f"{path}: missing column '{missing[0]}'; required: {', '.join(REQUIRED)}; "
-                         f"present: {', '.join(map(str, df.columns))}")
+        raise ValueError(
+            f"{path}: missing column '{missing[0]}'; required: {', '.join(REQUIRED)}; "
+            f"present: {', '.join(map(str, df.columns))}"
+        )
     for c in REQUIRED:
         values = pd.to_numeric(df[c], errors="coerce").to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(values))

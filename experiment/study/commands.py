@@ -8,6 +8,7 @@ from pathlib import Path
 from ..core.params import ConfigError, key_values
 from ..wire.bus import Endpoints
 
+
 def participant(args) -> int:
     from .protocol import load_protocol
     from .session import standing
@@ -22,8 +23,10 @@ def participant(args) -> int:
         pid = create_participant(data, protocol, args.id, args.seed, args.index, demographics or None)
         with open_participant(data, pid) as st:
             p = st.meta("participant")
-        print(f"created participant {pid} (index {p['index']}, seed {p['seed']}) for study {protocol.study}: "
-              f"{protocol.n_trials} trials; data in {data / pid}")
+        print(
+            f"created participant {pid} (index {p['index']}, seed {p['seed']}) for study {protocol.study}: "
+            f"{protocol.n_trials} trials; data in {data / pid}"
+        )
         return 0
     ids = participants(data)
     if not ids:
@@ -33,8 +36,10 @@ def participant(args) -> int:
     for pid in ids:
         with open_participant(data, pid, readonly=True) as st:
             r = standing(st)
-        print(f"{pid:10s} {r['index']:>5d} {r['study']:12s} {r['complete']:>4d}/{r['trials']:<4d} "
-              f"{r['answers']:>7d}  {r['next']}")
+        print(
+            f"{pid:10s} {r['index']:>5d} {r['study']:12s} {r['complete']:>4d}/{r['trials']:<4d} "
+            f"{r['answers']:>7d}  {r['next']}"
+        )
     return 0
 
 

@@ -36,8 +36,9 @@ def parse_answer(item: Item, raw: str):
 class TerminalUI:
     """Prompts on a terminal: Enter to start a trial, r to repeat the last, q to quit."""
 
-    def __init__(self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout,
-                 auto_start: bool = False):
+    def __init__(
+        self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout, auto_start: bool = False
+    ):
         self.p, self.input, self.out = protocol, input_fn, out
         self.auto_start = auto_start  # --yes: trials start without Enter; answers are still typed
 
@@ -46,8 +47,10 @@ class TerminalUI:
 
     def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
         m, s = divmod(int(elapsed), 60)
-        self.say(f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
-                 f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}")
+        self.say(
+            f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
+            f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}"
+        )
         self.say(f"   read out: “{instruction}”")
         if self.auto_start:
             return "start"
@@ -75,12 +78,17 @@ class TerminalUI:
         where = f"after block {block}" if block else "at the end"
         self.say(f"\n── {q.title} ({where}): {n} answers to enter")
         if self.p.answer_table:
-            self.say("   answer table: " + "; ".join(f"{a}-{b} {label}" if a != b else f"{a} {label}"
-                                                    for a, b, label in self.p.answer_table))
+            self.say(
+                "   answer table: "
+                + "; ".join(f"{a}-{b} {label}" if a != b else f"{a} {label}" for a, b, label in self.p.answer_table)
+            )
 
     def answer(self, item: Item, color: str, text: str, block: int):
-        hint = {"scale": f"[{item.min}-{item.max}]", "choice": "[" + " / ".join(item.options) + "]",
-                "text": "[free text]"}[item.type]
+        hint = {
+            "scale": f"[{item.min}-{item.max}]",
+            "choice": "[" + " / ".join(item.options) + "]",
+            "text": "[free text]",
+        }[item.type]
         while True:
             raw = self.input(f"   {text} {hint} > ")
             try:
@@ -102,8 +110,10 @@ class AutoUI(TerminalUI):
             super().say(text)
 
     def before_trial(self, t, done, total, instruction, elapsed) -> str:
-        self.say(f"trial {done + 1:2d}/{total} · block {t['block']} · {t['scenario']:17s} · {t['color']:5s}"
-                 f" · attempt {t['attempt']}")
+        self.say(
+            f"trial {done + 1:2d}/{total} · block {t['block']} · {t['scenario']:17s} · {t['color']:5s}"
+            f" · attempt {t['attempt']}"
+        )
         return "start"
 
     def after_trial(self, t, result) -> None:

@@ -13,31 +13,61 @@ import pandas as pd
 
 from .store import TICK_FIELDS, Store
 
-TRIAL_COLUMNS = ["participant", "index", "attempt", "trial_id", "block", "scenario", "color", "status",
-                 "T_end", "TTC_avg", "DST_avg", "end_reason", "flags", "ticks", "started_at", "ended_at"]
+TRIAL_COLUMNS = [
+    "participant",
+    "index",
+    "attempt",
+    "trial_id",
+    "block",
+    "scenario",
+    "color",
+    "status",
+    "T_end",
+    "TTC_avg",
+    "DST_avg",
+    "end_reason",
+    "flags",
+    "ticks",
+    "started_at",
+    "ended_at",
+]
 
 
 def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     pid = store.meta("participant")["id"]
     key = store.color_key() if unblind else {}
-    trials = pd.DataFrame([{**t, "participant": pid, "index": t["idx"], "flags": ";".join(t["flags"])}
-                           for t in store.trials()], columns=TRIAL_COLUMNS + ["idx", "run_order"])
+    trials = pd.DataFrame(
+        [{**t, "participant": pid, "index": t["idx"], "flags": ";".join(t["flags"])} for t in store.trials()],
+        columns=[*TRIAL_COLUMNS, "idx", "run_order"],
+    )
     trials = trials[TRIAL_COLUMNS]
     if unblind:
         trials.insert(trials.columns.get_loc("color") + 1, "algorithm", trials["color"].map(key))
     rows = store.con.execute(f"SELECT trial_id, {', '.join(TICK_FIELDS)} FROM ticks ORDER BY trial_id, tick")
     ticks = pd.DataFrame(rows.fetchall(), columns=["trial", *TICK_FIELDS])
     ticks.insert(0, "participant", pid)
-    answers = pd.DataFrame([{"participant": pid, **a, "value": a["value"] if not isinstance(a["value"], str)
-                             else a["value"]} for a in store.answers()],
-                           columns=["participant", "questionnaire", "block", "item", "color", "value", "answered_at"])
+    answers = pd.DataFrame(
+        [{"participant": pid, **a} for a in store.answers()],
+        columns=["participant", "questionnaire", "block", "item", "color", "value", "answered_at"],
+    )
     if unblind:  # the color an item is about, and for a choice of color (Q1) the algorithm chosen
         answers.insert(answers.columns.get_loc("color") + 1, "algorithm", answers["color"].map(key))
         answers["value_algorithm"] = answers["value"].map(lambda v: key.get(v) if isinstance(v, str) else None)
     answers["value"] = answers["value"].map(lambda v: v if isinstance(v, str) else json.dumps(v))
-    events = pd.DataFrame([{"participant": pid, "trial": e.pop("trial_id"), "t": e.pop("t"),
-                            "wall": e.pop("wall"), "event": e.pop("event"), "data": json.dumps(e)}
-                           for e in store.events()], columns=["participant", "trial", "t", "wall", "event", "data"])
+    events = pd.DataFrame(
+        [
+            {
+                "participant": pid,
+                "trial": e.pop("trial_id"),
+                "t": e.pop("t"),
+                "wall": e.pop("wall"),
+                "event": e.pop("event"),
+                "data": json.dumps(e),
+            }
+            for e in store.events()
+        ],
+        columns=["participant", "trial", "t", "wall", "event", "data"],
+    )
     return {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
 
 

@@ -19,8 +19,9 @@ from .session import BusExecutor, run_session
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "experiment", *args], stdout=open(log, "a"),
-                            stderr=subprocess.STDOUT, env={**os.environ})
+    return subprocess.Popen(
+        [sys.executable, "-m", "experiment", *args], stdout=open(log, "a"), stderr=subprocess.STDOUT, env={**os.environ}
+    )
 
 
 def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
@@ -40,10 +41,18 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
         good = rate >= lo
         ok &= good
         device = b["inputs"][kind]["device"]
-        hint = "" if good else (f"  — is the {'Vive' if kind == 'tracker' else 'gamepad'} bridge running? "
-                                f"(experiment bridge {'vive' if kind == 'tracker' else 'gamepad'} --rig {rig})")
-        say(f"{'✓' if good else '✗'} {kind}: {rate} samples/s from {device or 'no device'}"
-            f"{' (expected ~90)' if kind == 'tracker' else ''}{hint}")
+        hint = (
+            ""
+            if good
+            else (
+                f"  — is the {'Vive' if kind == 'tracker' else 'gamepad'} bridge running? "
+                f"(experiment bridge {'vive' if kind == 'tracker' else 'gamepad'} --rig {rig})"
+            )
+        )
+        say(
+            f"{'✓' if good else '✗'} {kind}: {rate} samples/s from {device or 'no device'}"
+            f"{' (expected ~90)' if kind == 'tracker' else ''}{hint}"
+        )
         rejected = b["rejected"][kind] - a["rejected"][kind]
         if rejected:
             say(f"  ! {rejected} invalid {kind} samples/s were dropped")
@@ -62,9 +71,11 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
         sub.undeclare()
         full = bool(seen) and min(seen) <= 0.05 and max(seen) >= 0.95
         ok &= full
-        say(f"{'✓' if full else '✗'} joystick range: {min(seen, default=float('nan')):.2f} .. "
-            f"{max(seen, default=float('nan')):.2f}" + ("" if full else "  — recalibrate: experiment bridge "
-                                                        "gamepad --calibrate 5"))
+        say(
+            f"{'✓' if full else '✗'} joystick range: {min(seen, default=float('nan')):.2f} .. "
+            f"{max(seen, default=float('nan')):.2f}"
+            + ("" if full else "  — recalibrate: experiment bridge gamepad --calibrate 5")
+        )
     return ok
 
 
@@ -90,15 +101,42 @@ def live_session(store, protocol, ui, args) -> int:
     if args.connect or (not sim and _hub_running(endpoint)):
         ui.say(f"using the loop node at {endpoint} (rig '{rig}')")
     else:
-        procs.append(_spawn(["loop", "--rig", rig, "--listen", endpoint,
-                             "--tracker-timeout", str(protocol.timing.tracker_timeout),
-                             "--joystick-timeout", str(protocol.timing.joystick_timeout)], logs / "loop.log"))
+        procs.append(
+            _spawn(
+                [
+                    "loop",
+                    "--rig",
+                    rig,
+                    "--listen",
+                    endpoint,
+                    "--tracker-timeout",
+                    str(protocol.timing.tracker_timeout),
+                    "--joystick-timeout",
+                    str(protocol.timing.joystick_timeout),
+                ],
+                logs / "loop.log",
+            )
+        )
         ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
     endpoints = bus.Endpoints.node([endpoint])
     if sim:  # one simulated person for the session, told each trial's scenario like a participant
         p = store.meta("participant")
-        procs.append(_spawn(["sim-participant", "--scenario", "follow", "--seed", str(p["seed"] * 1009 + p["index"]),
-                             "--rig", rig, "--connect", endpoints.connect[0]], logs / "sim-participant.log"))
+        procs.append(
+            _spawn(
+                [
+                    "sim-participant",
+                    "--scenario",
+                    "follow",
+                    "--seed",
+                    str(p["seed"] * 1009 + p["index"]),
+                    "--rig",
+                    rig,
+                    "--connect",
+                    endpoints.connect[0],
+                ],
+                logs / "sim-participant.log",
+            )
+        )
     try:
         with bus.session(endpoints, wait=30.0, say=ui.say) as s:
             rec = Recorder(s, rig, store)

@@ -56,7 +56,7 @@ def make_plan(protocol: Protocol, index: int, seed: int) -> tuple[list[PlannedTr
     colors = list(protocol.colors)
     trials: list[PlannedTrial] = []
     for b, block in enumerate(protocol.blocks, start=1):
-        for s_i, scenario in enumerate(scenario_order(protocol, index, b)):
+        for _s_i, scenario in enumerate(scenario_order(protocol, index, b)):
             rng = np.random.default_rng([seed, index, b, protocol.blocks[b - 1].scenarios.index(scenario)])
             sequence = [c for c in colors for _ in range(block.repetitions)]
             rng.shuffle(sequence)

@@ -64,8 +64,9 @@ def load_parameter_file(path: Path, algorithm: str) -> Any:
     if any(k in NAMES for k in data):
         unknown = [k for k in data if k not in NAMES]
         if unknown:
-            raise ConfigError(f"{path}:{lines.get(unknown[0])}: unknown algorithm '{unknown[0]}'; "
-                              f"allowed: {', '.join(NAMES)}")
+            raise ConfigError(
+                f"{path}:{lines.get(unknown[0])}: unknown algorithm '{unknown[0]}'; allowed: {', '.join(NAMES)}"
+            )
         return parameters(algorithm, data.get(algorithm), algorithm, lines, str(path))
     return parameters(algorithm, data, "", lines, str(path))
 
@@ -161,8 +162,22 @@ def load_protocol(path: Path) -> Protocol:
 
     if not isinstance(data, dict):
         raise ConfigError(f"{src}: expected a mapping at the top level")
-    known = {"study", "title", "seed", "rig", "colors", "algorithms", "scenarios", "blocks", "questionnaires",
-             "final_questionnaire", "answer_table", "geometry", "calibration", "timing"}
+    known = {
+        "study",
+        "title",
+        "seed",
+        "rig",
+        "colors",
+        "algorithms",
+        "scenarios",
+        "blocks",
+        "questionnaires",
+        "final_questionnaire",
+        "answer_table",
+        "geometry",
+        "calibration",
+        "timing",
+    }
     for k in data:
         if k not in known:
             fail(k, f"unknown key; allowed keys: {', '.join(sorted(known))}")
@@ -230,8 +245,12 @@ def load_protocol(path: Path) -> Protocol:
         if not isinstance(b, dict) or set(b) - {"scenarios", "repetitions", "questionnaire"}:
             fail(key, "allowed keys: scenarios, repetitions, questionnaire")
         names = b.get("scenarios")
-        if not isinstance(names, list) or not names or any(n not in scenarios for n in names) \
-                or len(set(names)) != len(names):
+        if (
+            not isinstance(names, list)
+            or not names
+            or any(n not in scenarios for n in names)
+            or len(set(names)) != len(names)
+        ):
             fail(f"{key}.scenarios", f"{names!r} is not allowed; expected distinct names of: {', '.join(scenarios)}")
         reps = b.get("repetitions", 3)
         if isinstance(reps, bool) or not isinstance(reps, int) or not 1 <= reps <= 20:
@@ -246,8 +265,14 @@ def load_protocol(path: Path) -> Protocol:
 
     table = []
     for i, row in enumerate(data.get("answer_table") or []):
-        if not (isinstance(row, dict) and set(row) == {"from", "to", "label"} and isinstance(row["from"], int)
-                and isinstance(row["to"], int) and row["from"] <= row["to"] and isinstance(row["label"], str)):
+        if not (
+            isinstance(row, dict)
+            and set(row) == {"from", "to", "label"}
+            and isinstance(row["from"], int)
+            and isinstance(row["to"], int)
+            and row["from"] <= row["to"]
+            and isinstance(row["label"], str)
+        ):
             fail(f"answer_table[{i}]", "expected {from: int, to: int, label: text} with from <= to")
         table.append((row["from"], row["to"], row["label"]))
 
@@ -256,13 +281,24 @@ def load_protocol(path: Path) -> Protocol:
     for pf in sorted(set(referenced)):  # a changed parameter file changes the study too
         digest.update(pf.read_bytes())
     return Protocol(
-        study=study, title=str(data.get("title", study)), seed=seed, rig=str(data.get("rig", "lab")),
-        colors=colors, algorithms=algorithms, scenarios=scenarios, blocks=tuple(blocks),
-        final_questionnaire=final, questionnaires=questionnaires, answer_table=tuple(table),
+        study=study,
+        title=str(data.get("title", study)),
+        seed=seed,
+        rig=str(data.get("rig", "lab")),
+        colors=colors,
+        algorithms=algorithms,
+        scenarios=scenarios,
+        blocks=tuple(blocks),
+        final_questionnaire=final,
+        questionnaires=questionnaires,
+        answer_table=tuple(table),
         geometry=build(Geometry, data.get("geometry"), "geometry", lines, src),
         calibration=build(Calibration, data.get("calibration"), "calibration", lines, src),
         timing=build(Timing, data.get("timing"), "timing", lines, src),
-        text=raw.decode("utf-8"), sha256=digest.hexdigest(), path=str(path.resolve()))
+        text=raw.decode("utf-8"),
+        sha256=digest.hexdigest(),
+        path=str(path.resolve()),
+    )
 
 
 def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
@@ -294,8 +330,9 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
         options = it.get("options", [])
         if options == "colors":
             options = list(colors)
-        if typ == "choice" and (not isinstance(options, list) or len(options) < 2
-                                or not all(isinstance(o, str) for o in options)):
+        if typ == "choice" and (
+            not isinstance(options, list) or len(options) < 2 or not all(isinstance(o, str) for o in options)
+        ):
             fail(f"{ik}.options", "a choice item needs a list of at least two options, or 'colors'")
         items.append(Item(iid, typ, body, per_color, lo, hi, tuple(options)))
     return Questionnaire(qid, str(q.get("title", qid)), tuple(items))

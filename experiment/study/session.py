@@ -13,9 +13,10 @@ import dataclasses
 import math
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -47,8 +48,12 @@ def questionnaire_done(store: Store, protocol: Protocol, qid: str, block: int) -
 def pending_items(store: Store, protocol: Protocol, qid: str, block: int) -> list[tuple[Any, str, str]]:
     """(item, color, text) still unanswered in questionnaire ``qid`` after ``block``."""
     done = {(a["item"], a["color"]) for a in store.answers() if a["questionnaire"] == qid and a["block"] == block}
-    return [(it, c, text) for it in protocol.questionnaires[qid].items
-            for c, text in it.texts(protocol.colors) if (it.id, c) not in done]
+    return [
+        (it, c, text)
+        for it in protocol.questionnaires[qid].items
+        for c, text in it.texts(protocol.colors)
+        if (it.id, c) not in done
+    ]
 
 
 def next_step(store: Store, protocol: Protocol) -> Step:
@@ -107,12 +112,23 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters)."""
     algorithm = key[t["color"]]
     tm = protocol.timing
-    return {"command": "start", "trial_id": t["trial_id"], "algorithm": algorithm,
-            "parameters": dataclasses.asdict(protocol.algorithms[algorithm]), "scenario": t["scenario"],
-            "color": t["color"], "geometry": dataclasses.asdict(protocol.geometry),
-            "calibration": dataclasses.asdict(protocol.calibration),
-            "trial": {"rate": tm.rate, "timeout": tm.timeout, "end_delay": tm.end_delay, "x_end": tm.x_end,
-                      "on_recovery": tm.on_recovery}}
+    return {
+        "command": "start",
+        "trial_id": t["trial_id"],
+        "algorithm": algorithm,
+        "parameters": dataclasses.asdict(protocol.algorithms[algorithm]),
+        "scenario": t["scenario"],
+        "color": t["color"],
+        "geometry": dataclasses.asdict(protocol.geometry),
+        "calibration": dataclasses.asdict(protocol.calibration),
+        "trial": {
+            "rate": tm.rate,
+            "timeout": tm.timeout,
+            "end_delay": tm.end_delay,
+            "x_end": tm.x_end,
+            "on_recovery": tm.on_recovery,
+        },
+    }
 
 
 def sim_seed(store: Store, t: dict) -> int:
@@ -133,8 +149,10 @@ def participant_protocol(store: Store) -> Protocol:
         raise FileNotFoundError(f"the participant's protocol {path} is gone (study {meta['study']})")
     p = load_protocol(path)
     if p.sha256 != meta["sha256"]:
-        raise ConfigError(f"{path} (or a parameter file it names) changed since this participant was created: "
-                          f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant")
+        raise ConfigError(
+            f"{path} (or a parameter file it names) changed since this participant was created: "
+            f"sha256 {p.sha256[:12]} != {meta['sha256'][:12]}; restore it, or create a new participant"
+        )
     return p
 
 
@@ -146,14 +164,22 @@ def standing(store: Store) -> dict:
     trials = store.trials()
     try:
         step = next_step(store, participant_protocol(store))
-        nxt = {"trial": lambda: f"trial {step.trial['trial_id']}",
-               "questionnaire": lambda: f"questionnaire {step.questionnaire}", "done": lambda: "done"}[step.kind]()
+        nxt = {
+            "trial": lambda: f"trial {step.trial['trial_id']}",
+            "questionnaire": lambda: f"questionnaire {step.questionnaire}",
+            "done": lambda: "done",
+        }[step.kind]()
     except (ConfigError, FileNotFoundError) as e:
         nxt = f"(protocol: {e})"
-    return {"id": p["id"], "index": p["index"], "study": meta["study"],
-            "complete": sum(t["status"] == "complete" for t in trials),
-            "trials": len({t["idx"] for t in trials if t["status"] != "invalid"}),
-            "answers": len(store.answers()), "next": nxt}
+    return {
+        "id": p["id"],
+        "index": p["index"],
+        "study": meta["study"],
+        "complete": sum(t["status"] == "complete" for t in trials),
+        "trials": len({t["idx"] for t in trials if t["status"] != "invalid"}),
+        "answers": len(store.answers()),
+        "next": nxt,
+    }
 
 
 def free_disk_ok(path: Path, need: int = 500 * 2**20) -> tuple[bool, str]:
@@ -162,6 +188,7 @@ def free_disk_ok(path: Path, need: int = 500 * 2**20) -> tuple[bool, str]:
 
 
 # -- executing a trial ---------------------------------------------------------------------------
+
 
 class SimExecutor:
     """``--clock sim``: the trial in this process, as fast as the machine allows, through
@@ -185,8 +212,9 @@ class SimExecutor:
         rows, batch = [], []
         while not world.end:
             tt = world.tick * dt
-            s, tracker, joystick = person_step(person, s, world.tick, tt, dt, world.vehicle.x, world.vehicle.v,
-                                               world.vehicle.a)
+            s, tracker, joystick = person_step(
+                person, s, world.tick, tt, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
+            )
             world, _, rec = step(world, Inputs(tracker, joystick), trial)
             rows.append(rec)
             batch.append(rec)
@@ -243,18 +271,29 @@ class BusExecutor:
 def finish_trial(store: Store, t: dict, result: dict) -> None:
     """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
     m = result["metrics"]
-    fields = {"ended_at": time.time(), "end_reason": result["end"], "flags": result["flags"],
-              "ticks": result["ticks"], "T_end": m.get("T_end"), "TTC_avg": m.get("TTC_avg"),
-              "DST_avg": m.get("DST_avg")}
+    fields = {
+        "ended_at": time.time(),
+        "end_reason": result["end"],
+        "flags": result["flags"],
+        "ticks": result["ticks"],
+        "T_end": m.get("T_end"),
+        "TTC_avg": m.get("TTC_avg"),
+        "DST_avg": m.get("DST_avg"),
+    }
     if result["end"].startswith("aborted"):
         store.set_trial(t["trial_id"], "aborted", **fields)
     else:
         store.set_trial(t["trial_id"], "complete", **fields)
-    store.add_event("trial_stored", t["trial_id"], end=result["end"],
-                    T_end=None if m.get("T_end") is None or math.isnan(m["T_end"]) else m["T_end"])
+    store.add_event(
+        "trial_stored",
+        t["trial_id"],
+        end=result["end"],
+        T_end=None if m.get("T_end") is None or math.isnan(m["T_end"]) else m["T_end"],
+    )
 
 
 # -- the session loop --------------------------------------------------------------------------
+
 
 def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[str], None] = print) -> str:
     """Run the participant's session from wherever it stands; returns "done" or "quit"."""

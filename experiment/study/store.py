@@ -30,8 +30,15 @@ DEMOGRAPHICS_FILE = "demographics.json"  # kept apart from the data, never expor
 ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
 STATUSES = ("planned", "running", "complete", "aborted", "invalid")
 TICK_FIELDS = TickRecord._fields
-_TICK_TYPES = {"tick": "INTEGER", "zone": "INTEGER", "iterations": "INTEGER", "fallback": "INTEGER",
-               "decided": "INTEGER", "status": "TEXT", "stale": "TEXT"}
+_TICK_TYPES = {
+    "tick": "INTEGER",
+    "zone": "INTEGER",
+    "iterations": "INTEGER",
+    "fallback": "INTEGER",
+    "decided": "INTEGER",
+    "status": "TEXT",
+    "stale": "TEXT",
+}
 
 SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -84,7 +91,7 @@ class Store:
     def close(self) -> None:
         self.con.close()
 
-    def __enter__(self) -> "Store":
+    def __enter__(self) -> Store:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -112,12 +119,15 @@ class Store:
                 return t
         raise KeyError(trial_id)
 
-    def add_trial(self, trial_id: str, idx: int, attempt: int, block: int, scenario: str, color: str,
-                  run_order: float) -> None:
+    def add_trial(
+        self, trial_id: str, idx: int, attempt: int, block: int, scenario: str, color: str, run_order: float
+    ) -> None:
         with self.con:
-            self.con.execute("INSERT INTO trials (trial_id, idx, attempt, block, scenario, color, run_order, status)"
-                             " VALUES (?, ?, ?, ?, ?, ?, ?, 'planned')",
-                             (trial_id, idx, attempt, block, scenario, color, run_order))
+            self.con.execute(
+                "INSERT INTO trials (trial_id, idx, attempt, block, scenario, color, run_order, status)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, 'planned')",
+                (trial_id, idx, attempt, block, scenario, color, run_order),
+            )
 
     def set_trial(self, trial_id: str, status: str, **fields) -> None:
         """Change a trial's status (and its metrics, end reason, flags ...) in one commit."""
@@ -127,8 +137,9 @@ class Store:
             fields["flags"] = json.dumps(list(fields["flags"]))
         sets = ", ".join(["status = ?", *(f"{k} = ?" for k in fields)])
         with self.con:
-            n = self.con.execute(f"UPDATE trials SET {sets} WHERE trial_id = ?",
-                                 (status, *json_safe(list(fields.values())), trial_id)).rowcount
+            n = self.con.execute(
+                f"UPDATE trials SET {sets} WHERE trial_id = ?", (status, *json_safe(list(fields.values())), trial_id)
+            ).rowcount
         if n != 1:
             raise KeyError(trial_id)
 
@@ -136,14 +147,26 @@ class Store:
     def add_answer(self, questionnaire: str, block: int, item: str, color: str, value: Any) -> None:
         """Commit one answer the moment it is given; a second answer to the same item is refused."""
         with self.con:
-            self.con.execute("INSERT INTO answers VALUES (?, ?, ?, ?, ?, ?)",
-                             (questionnaire, block, item, color, json.dumps(value), time.time()))
+            self.con.execute(
+                "INSERT INTO answers VALUES (?, ?, ?, ?, ?, ?)",
+                (questionnaire, block, item, color, json.dumps(value), time.time()),
+            )
 
     def answers(self) -> list[dict]:
-        cur = self.con.execute("SELECT questionnaire, block, item, color, value, answered_at FROM answers"
-                               " ORDER BY answered_at")
-        return [{"questionnaire": r[0], "block": r[1], "item": r[2], "color": r[3], "value": json.loads(r[4]),
-                 "answered_at": r[5]} for r in cur]
+        cur = self.con.execute(
+            "SELECT questionnaire, block, item, color, value, answered_at FROM answers ORDER BY answered_at"
+        )
+        return [
+            {
+                "questionnaire": r[0],
+                "block": r[1],
+                "item": r[2],
+                "color": r[3],
+                "value": json.loads(r[4]),
+                "answered_at": r[5],
+            }
+            for r in cur
+        ]
 
     def set_exclusion(self, reason: str | None) -> None:
         """Exclude the participant from the subjective analysis, with the reason (None: undo)."""
@@ -175,20 +198,25 @@ class Store:
 
     def add_event(self, event: str, trial_id: str | None = None, t: float | None = None, **data) -> None:
         with self.con:
-            self.con.execute("INSERT INTO events (trial_id, t, wall, event, data) VALUES (?, ?, ?, ?, ?)",
-                             (trial_id, t, time.time(), event, json.dumps(json_safe(data))))
+            self.con.execute(
+                "INSERT INTO events (trial_id, t, wall, event, data) VALUES (?, ?, ?, ?, ?)",
+                (trial_id, t, time.time(), event, json.dumps(json_safe(data))),
+            )
 
     def events(self, trial_id: str | None = None) -> list[dict]:
         q = "SELECT trial_id, t, wall, event, data FROM events"
         args: tuple = ()
         if trial_id is not None:
             q, args = q + " WHERE trial_id = ?", (trial_id,)
-        return [{"trial_id": r[0], "t": r[1], "wall": r[2], "event": r[3], **json.loads(r[4])}
-                for r in self.con.execute(q + " ORDER BY id", args)]
+        return [
+            {"trial_id": r[0], "t": r[1], "wall": r[2], "event": r[3], **json.loads(r[4])}
+            for r in self.con.execute(q + " ORDER BY id", args)
+        ]
 
     def ticks(self, trial_id: str) -> list[TickRecord]:
-        rows = self.con.execute(f"SELECT {', '.join(TICK_FIELDS)} FROM ticks WHERE trial_id = ? ORDER BY tick",
-                                (trial_id,)).fetchall()
+        rows = self.con.execute(
+            f"SELECT {', '.join(TICK_FIELDS)} FROM ticks WHERE trial_id = ? ORDER BY tick", (trial_id,)
+        ).fetchall()
         return [TickRecord(*_tick_types(r)) for r in rows]
 
 
@@ -207,10 +235,13 @@ def _tick_types(row: Sequence[Any]) -> tuple:
 
 # -- participants -----------------------------------------------------------------------------
 
+
 def check_id(pid: str) -> str:
     if not isinstance(pid, str) or not ID_PATTERN.match(pid):
-        raise ValueError(f"participant id {pid!r} is not allowed: use 1-32 letters, digits, '-' or '_', "
-                         "starting with a letter or digit (no path separators)")
+        raise ValueError(
+            f"participant id {pid!r} is not allowed: use 1-32 letters, digits, '-' or '_', "
+            "starting with a letter or digit (no path separators)"
+        )
     return pid
 
 
@@ -224,6 +255,7 @@ def participants(data: Path) -> list[str]:
     def index(d: Path) -> int:
         with Store(d / STORE_FILE, readonly=True) as st:
             return (st.meta("participant") or {}).get("index", 1 << 30)
+
     return [d.name for d in sorted(found, key=index)]
 
 
@@ -231,13 +263,18 @@ def open_participant(data: Path, pid: str, readonly: bool = False) -> Store:
     path = Path(data) / check_id(pid) / STORE_FILE
     if not path.is_file():
         known = participants(data)
-        raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known
-                                                                        else ""))
+        raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known else ""))
     return Store(path, readonly=readonly)
 
 
-def create_participant(data: Path, protocol, pid: str | None = None, seed: int | None = None,
-                       index: int | None = None, demographics: dict | None = None) -> str:
+def create_participant(
+    data: Path,
+    protocol,
+    pid: str | None = None,
+    seed: int | None = None,
+    index: int | None = None,
+    demographics: dict | None = None,
+) -> str:
     """Create a participant: record, protocol and hash, plan, color key (apart), trials.
 
     Built in a temporary directory and renamed into place, so a participant exists
@@ -260,10 +297,13 @@ def create_participant(data: Path, protocol, pid: str | None = None, seed: int |
     try:
         with Store(tmp / STORE_FILE, create=True) as st:
             st.set_meta("participant", {"id": pid, "index": index, "seed": seed, "created_at": time.time()})
-            st.set_meta("protocol", {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path,
-                                     "text": protocol.text})
-            st.set_meta("plan", [{"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color}
-                                 for t in trials])
+            st.set_meta(
+                "protocol",
+                {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path, "text": protocol.text},
+            )
+            st.set_meta(
+                "plan", [{"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color} for t in trials]
+            )
             with st.con:
                 st.con.executemany("INSERT INTO color_key VALUES (?, ?)", list(key.items()))
             for t in trials:

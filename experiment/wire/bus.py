@@ -69,15 +69,15 @@ class Endpoints:
     extra: dict = field(default_factory=dict)
 
     @staticmethod
-    def hub(listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer") -> "Endpoints":
+    def hub(listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer") -> Endpoints:
         return Endpoints(mode, tuple(listen) or (DEFAULT_ENDPOINT,), tuple(connect))
 
     @staticmethod
-    def node(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client") -> "Endpoints":
+    def node(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client") -> Endpoints:
         return Endpoints(mode, tuple(listen), tuple(connect) or (DEFAULT_ENDPOINT,))
 
     @staticmethod
-    def from_flags(args, hub: bool) -> "Endpoints":
+    def from_flags(args, hub: bool) -> Endpoints:
         """From a command's --listen/--connect/--mode flags."""
         mode = args.mode or ("peer" if hub else "client")
         if hub:
@@ -164,7 +164,7 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def ask(s, keys: "Keys", command: dict, timeout: float = 5.0) -> dict:
+def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
     """One request to the loop node's queryable; retried while the node is not yet
     known to this session (a queryable declared moments ago)."""
     deadline = time.monotonic() + timeout
@@ -175,7 +175,6 @@ def ask(s, keys: "Keys", command: dict, timeout: float = 5.0) -> dict:
         if time.monotonic() >= deadline:
             raise ConnectionError(f"no reply from the loop node on {keys.trial_control}")
         time.sleep(0.05)
-
 
 
 CongestionControl = zenoh.CongestionControl

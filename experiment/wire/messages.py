@@ -24,7 +24,7 @@ _JOYSTICK = struct.Struct("<4sHxxQdd")  # magic, version, seq, t_src, value
 _VEHICLE = struct.Struct("<4sHBBQdI10d")  # magic, version, state, color, seq, t_src, tick, 10 doubles
 TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC = b"HILT", b"HILJ", b"HILV"
 MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
-COLORS = ("",) + SCENE_COLORS  # "": no trial
+COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
 
 
@@ -119,9 +119,25 @@ def decode_joystick(payload: bytes) -> JoystickMessage:
 
 
 def encode_vehicle(m: VehicleMessage) -> bytes:
-    return _VEHICLE.pack(VEHICLE_MAGIC, VERSION, VEHICLE_STATES.index(m.state), COLORS.index(m.color), m.seq,
-                         m.t_src, m.tick, m.t, m.x_veh, m.v_veh, m.a_veh, m.y_ped, m.v_ped, m.x_ped,
-                         m.intention, m.t_end, m.reserved)
+    return _VEHICLE.pack(
+        VEHICLE_MAGIC,
+        VERSION,
+        VEHICLE_STATES.index(m.state),
+        COLORS.index(m.color),
+        m.seq,
+        m.t_src,
+        m.tick,
+        m.t,
+        m.x_veh,
+        m.v_veh,
+        m.a_veh,
+        m.y_ped,
+        m.v_ped,
+        m.x_ped,
+        m.intention,
+        m.t_end,
+        m.reserved,
+    )
 
 
 def decode_vehicle(payload: bytes) -> VehicleMessage:
@@ -162,4 +178,3 @@ def decode_json(payload: bytes) -> dict[str, Any]:
     if obj.get("v") != VERSION:
         raise WireError("version", f"{obj.get('v')!r}, expected {VERSION}")
     return obj
-

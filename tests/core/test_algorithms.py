@@ -13,7 +13,7 @@ from experiment.core.scene import Geometry, pedestrian_passed, vehicle_passed, z
 G = Geometry()
 ALGS = {name: make(name) for name in NAMES}
 
-finite = dict(allow_nan=False, allow_infinity=False)
+finite = {"allow_nan": False, "allow_infinity": False}
 
 
 @st.composite
@@ -23,11 +23,20 @@ def observations(draw):
     y = draw(st.floats(-6, 8, **finite))
     t = draw(st.floats(0, 90, **finite))
     still = draw(st.one_of(st.none(), st.floats(0, 1, **finite).map(lambda f: t * f)))
-    return Observation(t=t, x_veh=x, v_veh=v, a_veh=draw(st.floats(-8, 3, **finite)), y_ped=y,
-                       v_ped=draw(st.floats(-2, 2.5, **finite)), zone=zone(y, G),
-                       intention=draw(st.floats(0, 1, **finite)), still_since=still,
-                       ttc=(abs(x) + abs(y)) / max(v, 0.05),
-                       ped_passed=pedestrian_passed(y, G), veh_passed=vehicle_passed(x, G))
+    return Observation(
+        t=t,
+        x_veh=x,
+        v_veh=v,
+        a_veh=draw(st.floats(-8, 3, **finite)),
+        y_ped=y,
+        v_ped=draw(st.floats(-2, 2.5, **finite)),
+        zone=zone(y, G),
+        intention=draw(st.floats(0, 1, **finite)),
+        still_since=still,
+        ttc=(abs(x) + abs(y)) / max(v, 0.05),
+        ped_passed=pedestrian_passed(y, G),
+        veh_passed=vehicle_passed(x, G),
+    )
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -61,8 +70,20 @@ def test_parameters_are_validated_with_key_and_allowed_values():
 
 
 def test_ipopt_and_fatrop_solve_the_same_nlp():
-    obs = Observation(t=0.0, x_veh=30.0, v_veh=8.33, a_veh=0.0, y_ped=2.2, v_ped=0.0, zone=zone(2.2, G),
-                      intention=1.0, still_since=None, ttc=(30 + 2.2) / 8.33, ped_passed=False, veh_passed=False)
+    obs = Observation(
+        t=0.0,
+        x_veh=30.0,
+        v_veh=8.33,
+        a_veh=0.0,
+        y_ped=2.2,
+        v_ped=0.0,
+        zone=zone(2.2, G),
+        intention=1.0,
+        still_since=None,
+        ttc=(30 + 2.2) / 8.33,
+        ped_passed=False,
+        veh_passed=False,
+    )
     algs = {s: make("iampdm", {"solver": s, "max_iter": 200}) for s in ("fatrop", "ipopt")}
     a = {s: alg.decide(alg.initial_memory(), obs)[1] for s, alg in algs.items()}
     assert a["fatrop"].status == a["ipopt"].status == "mpc"

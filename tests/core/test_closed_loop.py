@@ -5,8 +5,8 @@ import pytest
 
 from experiment.core.algorithms import NAMES, make
 from experiment.core.loop import Trial
-from experiment.core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 from experiment.core.people import BEHAVIOURS, make_person, run_trial
+from experiment.core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 
 G = Geometry()
 SEEDS = range(4)
@@ -36,8 +36,10 @@ def first_passed(r) -> str:
 def test_never_both_in_the_collision_zone(algorithm, behaviour):
     for seed in SEEDS:
         r = trial(algorithm, behaviour, seed)
-        both = [vehicle_in_collision_zone(x, G) and pedestrian_in_collision_zone(y, G)
-                for x, y in zip(r["x_veh"], r["y_ped"])]
+        both = [
+            vehicle_in_collision_zone(x, G) and pedestrian_in_collision_zone(y, G)
+            for x, y in zip(r["x_veh"], r["y_ped"])
+        ]
         assert not any(both), f"{algorithm}/{behaviour}/{seed}: both in the collision zone"
         assert first_passed(r) != "nobody", f"{algorithm}/{behaviour}/{seed} ended without anyone passing"
 

@@ -43,12 +43,14 @@ def test_undefined_when_nobody_leaves():
 
 def test_metrics_agree_across_tick_rates():
     """The same decelerating-and-crossing trajectory at 90 and 180 Hz: within 1 %."""
+
     def traj(rate):
         t = np.arange(0, 12, 1 / rate)
         v = np.maximum(8.33 - 1.2 * t, 0.0)
-        x = 60 - np.where(t < 8.33 / 1.2, 8.33 * t - 0.6 * t ** 2, 8.33 ** 2 / 2.4)
+        x = 60 - np.where(t < 8.33 / 1.2, 8.33 * t - 0.6 * t**2, 8.33**2 / 2.4)
         y = np.where(t < 6, 2.5, 2.5 - 1.3 * (t - 6))
         return t, x, v, y, np.where(t < 6, 0.0, 1.3)
+
     a, b = trial_metrics(*traj(90.0)), trial_metrics(*traj(180.0))
     for k in a:
         assert abs(a[k] - b[k]) <= 0.01 * abs(b[k]), (k, a[k], b[k])
@@ -74,7 +76,9 @@ def test_cli_metrics(cli, tmp_path, fmt):
 
 def test_cli_metrics_nulls_and_errors(cli, tmp_path):
     p = tmp_path / "still.csv"
-    pd.DataFrame({"t": [0, 0.1], "x_veh": [10, 10], "v_veh": [0, 0], "y_ped": [3, 3], "v_ped": [0, 0]}).to_csv(p, index=False)
+    pd.DataFrame({"t": [0, 0.1], "x_veh": [10, 10], "v_veh": [0, 0], "y_ped": [3, 3], "v_ped": [0, 0]}).to_csv(
+        p, index=False
+    )
     assert json.loads(cli("metrics", str(p), "--json").stdout) == {"T_end": None, "TTC_avg": None, "DST_avg": None}
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x_veh,v_veh,y_ped\n0,1,2,3\n")

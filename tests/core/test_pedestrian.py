@@ -2,8 +2,15 @@ import math
 
 import numpy as np
 
-from experiment.core.pedestrian import (Discount, EstimatorParams, crossing_speed, discounted_intention,
-                                   initial_estimate, ttc_mpc, update_estimate)
+from experiment.core.pedestrian import (
+    Discount,
+    EstimatorParams,
+    crossing_speed,
+    discounted_intention,
+    initial_estimate,
+    ttc_mpc,
+    update_estimate,
+)
 from experiment.core.scene import Zone
 
 
@@ -46,7 +53,7 @@ def test_estimator_follows_a_walking_person_within_a_few_tenths_of_a_second():
 
 def test_discount_of_eq10_starts_at_the_standstill_and_halves_in_6_6_s():
     d, i_star = discounted_intention(Discount(), 10.0, 1.0, 9.5, Zone.NEAR, 1.0, 0.05)
-    assert math.isclose(i_star, 0.9 ** 0.5)
+    assert math.isclose(i_star, 0.9**0.5)
     d, i_star = discounted_intention(d, 9.5 + 6.5, 1.0, 9.5, Zone.NEAR, 1.0, 0.05)
     assert i_star > 0.5
     d, i_star = discounted_intention(d, 9.5 + 6.7, 1.0, 9.5, Zone.NEAR, 1.0, 0.05)
@@ -60,4 +67,4 @@ def test_discount_resets_on_moving_or_a_new_intention_and_not_on_the_road():
     d2, i_star = discounted_intention(d, 21.0, 0.5, 10.0, Zone.NEAR, 1.0, 0.05)  # released halfway
     assert d2.onset == 21.0 and i_star == 0.5
     d3, i_star = discounted_intention(d, 21.0, 0.98, 10.0, Zone.NEAR, 1.0, 0.05)  # trigger noise
-    assert d3.onset == 10.0 and math.isclose(i_star, 0.9 ** 11)
+    assert d3.onset == 10.0 and math.isclose(i_star, 0.9**11)

@@ -3,8 +3,16 @@ import math
 from hypothesis import given
 from hypothesis import strategies as st
 
-from experiment.core.scene import (Calibration, Geometry, Zone, pedestrian_in_collision_zone, pedestrian_passed,
-                              vehicle_in_collision_zone, vehicle_passed, zone)
+from experiment.core.scene import (
+    Calibration,
+    Geometry,
+    Zone,
+    pedestrian_in_collision_zone,
+    pedestrian_passed,
+    vehicle_in_collision_zone,
+    vehicle_passed,
+    zone,
+)
 
 G = Geometry()
 

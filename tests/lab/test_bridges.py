@@ -1,12 +1,11 @@
 import math
 import threading
 
-
+from experiment.lab.bridges import TriggerMapping, intention_from_raw, pose_from_matrix, pump, run_gamepad_bridge
+from experiment.lab.runtime import SimClock
 from experiment.wire import bus
 from experiment.wire.bus import free_port
-from experiment.lab.bridges import TriggerMapping, intention_from_raw, pose_from_matrix, pump, run_gamepad_bridge
 from experiment.wire.messages import decode_joystick
-from experiment.lab.runtime import SimClock
 
 
 def test_trigger_scaling_with_calibration_and_dead_zone():
@@ -37,6 +36,7 @@ def test_pump_skips_lost_readings_and_survives_device_errors():
         if isinstance(r, Exception):
             raise r
         return r
+
     out = []
     counts = pump(read, lambda seq, t, v: out.append((seq, v)), clock=SimClock(), ticks=4)
     assert out == [(1, 0.1), (4, 0.4)] and counts["skipped"] == 1 and counts["errors"] == 1
@@ -47,9 +47,11 @@ def test_gamepad_bridge_publishes_the_scaled_intention_over_zenoh():
     with bus.session(bus.Endpoints.hub([endpoint])) as hub:
         sub = hub.declare_subscriber(bus.Keys("br").joystick("pad"), bus.fifo(1000))
         raw = iter([-1.0] * 30 + [1.0] * 1000)
-        t = threading.Thread(target=run_gamepad_bridge, args=(lambda: next(raw), TriggerMapping(), "br",
-                                                             bus.Endpoints.node([endpoint]), "pad"),
-                             kwargs={"duration": 1.5})
+        t = threading.Thread(
+            target=run_gamepad_bridge,
+            args=(lambda: next(raw), TriggerMapping(), "br", bus.Endpoints.node([endpoint]), "pad"),
+            kwargs={"duration": 1.5},
+        )
         t.start()
         t.join(10)
         values = []

@@ -1,6 +1,7 @@
 """Integration over real Zenoh on loopback, in separate processes: the loop node,
 simulated participants, a recorder, and this test process as a third observer."""
 
+import itertools
 import os
 import random
 import signal
@@ -12,12 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from experiment.wire import bus
-from experiment.wire.bus import ask, free_port
-from experiment.wire.messages import (JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick,
-                                 encode_tracker)
 from experiment.study.recorder import Recorder
 from experiment.study.store import Store
+from experiment.wire import bus
+from experiment.wire.bus import ask, free_port
+from experiment.wire.messages import JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick, encode_tracker
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -34,14 +34,29 @@ class Rig:
 
     def spawn(self, *args: str) -> subprocess.Popen:
         log = open(self.tmp / f"{args[0]}-{len(self.procs)}.log", "w")
-        p = subprocess.Popen([sys.executable, "-m", "experiment", *args], stdout=log, stderr=subprocess.STDOUT,
-                             cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        p = subprocess.Popen(
+            [sys.executable, "-m", "experiment", *args],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+        )
         self.procs.append(p)
         return p
 
     def participant(self, scenario: str, seed: int = 1, *extra: str) -> subprocess.Popen:
-        return self.spawn("sim-participant", "--scenario", scenario, "--seed", str(seed), "--rig", self.name,
-                          "--connect", self.endpoint, *extra)
+        return self.spawn(
+            "sim-participant",
+            "--scenario",
+            scenario,
+            "--seed",
+            str(seed),
+            "--rig",
+            self.name,
+            "--connect",
+            self.endpoint,
+            *extra,
+        )
 
     def session(self):
         return bus.session(bus.Endpoints.node([self.endpoint]), wait=30.0, say=lambda m: None)
@@ -115,7 +130,7 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
             states.append(decode_vehicle(sample.payload.to_bytes()))
         running = [m for m in states if m.state == "running"]
         assert len(running) >= 0.95 * len(ticks) and {m.color for m in running} == {"green"}
-        assert all(m.seq > p.seq for p, m in zip(states, states[1:]))
+        assert all(m.seq > p.seq for p, m in itertools.pairwise(states))
         health = ask(s, bus.Keys(rig.name), {"command": "status"})
         assert health["inputs"]["tracker"]["device"] == "sim" and health["deadline_misses"] == 0
 
@@ -160,8 +175,11 @@ def test_default_config_listens_on_loopback_only_and_sends_no_multicast(rig, tmp
 
 
 def _garbage(rng: random.Random, k: int, kind: str) -> bytes:
-    good = (encode_tracker(TrackerMessage(1, 0.0, 0.0, 2.0, 1.0, 1.0, 0.0, 0.0, 0.0)) if kind == "tracker"
-            else encode_joystick(JoystickMessage(1, 0.0, 0.5)))
+    good = (
+        encode_tracker(TrackerMessage(1, 0.0, 0.0, 2.0, 1.0, 1.0, 0.0, 0.0, 0.0))
+        if kind == "tracker"
+        else encode_joystick(JoystickMessage(1, 0.0, 0.5))
+    )
     choice = k % 6
     if choice == 0:
         return bytes(rng.getrandbits(8) for _ in range(rng.randrange(0, 120)))
@@ -170,8 +188,11 @@ def _garbage(rng: random.Random, k: int, kind: str) -> bytes:
     if choice == 2:
         return good[:4] + struct.pack("<H", 99) + good[6:]  # wrong schema version
     if choice == 3:
-        return (encode_tracker(TrackerMessage(10**9 + k, 0.0, float("nan"), 2.0, 1.0, 1.0, 0.0, 0.0, 0.0))
-                if kind == "tracker" else encode_joystick(JoystickMessage(10**9 + k, 0.0, 7.0)))
+        return (
+            encode_tracker(TrackerMessage(10**9 + k, 0.0, float("nan"), 2.0, 1.0, 1.0, 0.0, 0.0, 0.0))
+            if kind == "tracker"
+            else encode_joystick(JoystickMessage(10**9 + k, 0.0, 7.0))
+        )
     if choice == 4:
         return good  # sequence number 1: out of order after the participant's
     return b"HILT" + bytes(rng.getrandbits(8) for _ in range(len(good) - 4))
@@ -253,6 +274,5 @@ def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
                 start(s, rig, trial_id=f"L{k}", algorithm="iampdm", scenario="delayed_crossing")
             time.sleep(0.5)
         st = ask(s, keys, {"command": "stats"}, timeout=30.0)
-    print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run",
-                              "slowest_ticks")})
+    print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run", "slowest_ticks")})
     assert st["ticks"] >= 600 * 90 * 0.99 and st["deadline_misses"] == 0 and st["trials_run"] >= 20

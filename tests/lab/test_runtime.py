@@ -1,7 +1,7 @@
 import math
 
-from experiment.wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
 from experiment.lab.runtime import InputSlot, Runner, SimClock, Watchdog, inputs_of, new_slots
+from experiment.wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
 
 
 def tracker(seq, t=0.0, y=4.0):
@@ -53,6 +53,7 @@ def test_runner_skips_missed_ticks_instead_of_bursting():
         seen.append(k)
         if k == 3:
             clock.t += 0.035  # a slow tick: it ends at 68.3 ms, past the deadlines of ticks 4 and 5
+
     runner.run(tick, max_ticks=8)
     assert seen == [0, 1, 2, 3, 6, 7, 8, 9]  # 4 and 5 skipped, not run late in a burst; 6 runs 1.6 ms late
     assert runner.timing.missed == 2 and runner.timing.overruns == 1 and runner.timing.deadline_misses == 3

@@ -11,10 +11,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
-from experiment.results.analysis import AnalysisError, compare, format_ratings, format_trials, ratings, \
-    remove_outliers, trials
+from experiment.results.analysis import (
+    AnalysisError,
+    compare,
+    format_ratings,
+    format_trials,
+    ratings,
+    remove_outliers,
+    trials,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 Q2 = ROOT / "tests" / "data" / "analysis_appendix_b_q2.csv"
@@ -22,8 +30,14 @@ Q2 = ROOT / "tests" / "data" / "analysis_appendix_b_q2.csv"
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "experiment", *map(str, args)], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "experiment", *map(str, args)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def check_paper_q2(result: dict) -> None:
@@ -37,6 +51,7 @@ def check_paper_q2(result: dict) -> None:
 
 
 # ---- the paper's Appendix B ------------------------------------------------------------
+
 
 def test_appendix_b_q2_reproduces_the_paper_through_the_library():
     result = ratings(Q2)
@@ -61,6 +76,7 @@ def test_appendix_b_q2_reproduces_the_paper_through_the_cli():
 
 
 # ---- hand-checkable cases --------------------------------------------------------------
+
 
 def test_iqr_removes_the_known_outlier():
     # Q1 = 3.25, Q3 = 7.75 (linear percentiles), IQR = 4.5: fences -3.5 and 14.5.
@@ -111,8 +127,10 @@ def test_identical_values_give_a_reason_not_a_nan_without_one():
 
 def test_small_group_through_the_cli(tmp_path):
     f = tmp_path / "small.csv"
-    f.write_text("participant,algorithm,score\n1,iampdm,5\n2,iampdm,6\n"
-                 + "".join(f"{p},{a},{p + k}\n" for p in (1, 2, 3) for k, a in ((0, "rbdm"), (5, "nia"))))
+    f.write_text(
+        "participant,algorithm,score\n1,iampdm,5\n2,iampdm,6\n"
+        + "".join(f"{p},{a},{p + k}\n" for p in (1, 2, 3) for k, a in ((0, "rbdm"), (5, "nia")))
+    )
     r = run_cli("analyze", "ratings", f, "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
@@ -146,29 +164,30 @@ def test_missing_column(tmp_path):
     assert "score" in msg and "points" in msg  # what is missing, and what the file has
 
 
-@pytest.mark.parametrize("cell, words", [("abc", ["'abc'", "not a number"]), ("", ["empty"]),
-                                         ("inf", ["finite"]), ("nan", ["finite"])])
+@pytest.mark.parametrize(
+    "cell, words", [("abc", ["'abc'", "not a number"]), ("", ["empty"]), ("inf", ["finite"]), ("nan", ["finite"])]
+)
 def test_bad_score_names_row_and_column(tmp_path, cell, words):
-    lines = GOOD[:3] + [f"2,iampdm,{cell}"] + GOOD[4:]  # the 4th data row, line 5 of the file
+    lines = [*GOOD[:3], f"2,iampdm,{cell}", *GOOD[4:]]  # the 4th data row, line 5 of the file
     msg = error_of(write(tmp_path, lines))
     assert "row 4 " in msg and "line 5" in msg and "'score'" in msg
     assert all(w in msg for w in words)
 
 
 def test_unknown_algorithm(tmp_path):
-    msg = error_of(write(tmp_path, GOOD[:2] + ["1,mpc,7"]))
+    msg = error_of(write(tmp_path, [*GOOD[:2], "1,mpc,7"]))
     assert "row 3 " in msg and "'algorithm'" in msg and "'mpc'" in msg
     assert "iampdm, rbdm, nia" in msg
 
 
 def test_duplicate_rating_and_no_rows(tmp_path):
-    msg = error_of(write(tmp_path, GOOD + ["1,rbdm,3"]))
+    msg = error_of(write(tmp_path, [*GOOD, "1,rbdm,3"]))
     assert "row 6 " in msg and "already rated rbdm in row 2" in msg
     assert "no data rows" in error_of(write(tmp_path, []))
 
 
 def test_bad_csv_through_the_cli(tmp_path):
-    f = write(tmp_path, GOOD[:3] + ["2,iampdm,abc"])
+    f = write(tmp_path, [*GOOD[:3], "2,iampdm,abc"])
     r = run_cli("analyze", "ratings", f, "--json")
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith("experiment: error: ")

@@ -26,19 +26,33 @@ ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = ROOT / "protocols" / "varga2026.yaml"
 TABLES = ["table_delayed_crossing", "table_delayed_remaining", "kruskal", "mannwhitney", "q1", "q2", "intermediate"]
 PLOTS = [f"box_{s}_{m}.png" for s in report.DELAYED for m in analysis.METRICS] + ["box_q2.png"]
-PROMISED = ([f"{t}.{ext}" for t in TABLES for ext in ("csv", "md")] + PLOTS
-            + ["table_delayed_crossing.tex", "table_delayed_remaining.tex", "summary.json", "report.html"])
-HEADINGS = ["Delayed Crossing: mean and SD of the objective metrics",
-            "Delayed Remaining: mean and SD of the objective metrics", "Kruskal–Wallis per scenario and metric",
-            "Mann–Whitney p-values, IAMPDM vs RBDM", "Q1: preferences of the test subjects",
-            "Q2: mean values and standard deviations", "Intermediate questionnaire"]
+PROMISED = (
+    [f"{t}.{ext}" for t in TABLES for ext in ("csv", "md")]
+    + PLOTS
+    + ["table_delayed_crossing.tex", "table_delayed_remaining.tex", "summary.json", "report.html"]
+)
+HEADINGS = [
+    "Delayed Crossing: mean and SD of the objective metrics",
+    "Delayed Remaining: mean and SD of the objective metrics",
+    "Kruskal–Wallis per scenario and metric",
+    "Mann–Whitney p-values, IAMPDM vs RBDM",
+    "Q1: preferences of the test subjects",
+    "Q2: mean values and standard deviations",
+    "Intermediate questionnaire",
+]
 REASON = "could not recall the colors"
 
 
 def cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run([sys.executable, "-m", "experiment", *map(str, args)], capture_output=True, text=True,
-                       env=env, cwd=ROOT, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-m", "experiment", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=ROOT,
+        timeout=600,
+    )
     if check and p.returncode != 0:
         raise AssertionError(f"experiment {' '.join(map(str, args))}: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
     return p
@@ -50,8 +64,9 @@ def build(data: Path, n: int, parallel: int = 2) -> list[str]:
         cli("participant", "new", "--protocol", PROTOCOL, "--data", data)
     ids = [f"P{k:02d}" for k in range(1, n + 1)]
     with ThreadPoolExecutor(parallel) as pool:  # each session is its own process
-        list(pool.map(lambda pid: cli("run", pid, "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data),
-                      ids))
+        list(
+            pool.map(lambda pid: cli("run", pid, "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data), ids)
+        )
     cli("exclude", "P03", "--reason", REASON, "--data", data)
     return ids
 
@@ -128,8 +143,9 @@ def test_a_cell_matches_an_independent_computation(data, analyzed, tmp_path):
     sel = t[(t["status"] == "complete") & (t["scenario"] == "delayed_crossing") & (t["algorithm"] == "rbdm")]
     kept, _ = analysis.remove_outliers(sel["T_end"].dropna())
     s = summary(analyzed)
-    assert s["objective"]["scenarios"]["delayed_crossing"]["T_end"]["groups"]["rbdm"]["mean"] == \
-        pytest.approx(sum(kept) / len(kept), rel=1e-12)
+    assert s["objective"]["scenarios"]["delayed_crossing"]["T_end"]["groups"]["rbdm"]["mean"] == pytest.approx(
+        sum(kept) / len(kept), rel=1e-12
+    )
     table = pd.read_csv(analyzed / "table_delayed_crossing.csv").set_index("row")
     assert table.loc["μ RBDM", "T_end"] == pytest.approx(sum(kept) / len(kept), rel=1e-12)
 
@@ -213,8 +229,15 @@ def test_report_opens_in_chromium_with_every_figure(analyzed):
         from playwright.sync_api import sync_playwright
     except ImportError:
         pytest.skip("the playwright Python package is not installed (pip install playwright)")
-    args = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-            "--disable-component-update", "--disable-sync", "--no-first-run"]
+    args = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--no-first-run",
+    ]
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=str(chromium), headless=True, args=args)
         try:

@@ -11,34 +11,66 @@ VARGA = (ROOT / "protocols" / "varga2026.yaml").read_text()
 
 def test_the_papers_study():
     p = load_protocol(ROOT / "protocols" / "varga2026.yaml")
-    assert p.n_trials == 36 and [b.scenarios for b in p.blocks] == [("crossing", "remaining"),
-                                                                     ("delayed_crossing", "delayed_remaining")]
+    assert p.n_trials == 36 and [b.scenarios for b in p.blocks] == [
+        ("crossing", "remaining"),
+        ("delayed_crossing", "delayed_remaining"),
+    ]
     assert "Keep the button pressed" in p.scenarios["delayed_remaining"]
     final = p.questionnaires["final"]
     assert [i.id for i in final.items] == ["q1", "q2", "general"] and final.items[0].options == ("red", "green", "blue")
-    assert final.items[1].texts(p.colors)[1] == ("green", "Can you imagine a green vehicle with this "
-                                                          "decision-making operating in real traffic?")
+    assert final.items[1].texts(p.colors)[1] == (
+        "green",
+        "Can you imagine a green vehicle with this decision-making operating in real traffic?",
+    )
     assert p.answer_table[1] == (1, 3, "very little") and len(p.sha256) == 64
     assert load_protocol(ROOT / "protocols" / "pilot.yaml").n_trials == 6
 
 
-@pytest.mark.parametrize("old, new, message", [
-    ("repetitions: 3  # per", "repetitions: many  # per", r":\d+: blocks\[0\]\.repetitions: 'many' is not allowed; "
-                                                          r"expected an integer in \[1, 20\]"),
-    ("  rbdm: {parameter_file: parameters.yaml}", "  rbdm: {parameter_file: parameters.yaml}\n  mpc: {}",
-     r":\d+: algorithms\.mpc: unknown algorithm; allowed: iampdm, rbdm, nia"),
-    ("type: choice", "type: slider", r":\d+: questionnaires\.final\.items\[0\]\.type: 'slider' is not allowed; "
-                                     r"allowed: scale, choice, text"),
-    ("timing: {rate: 90,", "timing: {rate: 90, jitter: 1,", r":\d+: timing\.jitter: unknown key 'jitter'; allowed keys:"),
-    ("on_recovery: resume}", "on_recovery: panic}", r"timing\.on_recovery: 'panic' is not allowed; "
-                                                     r"expected one of resume, hold, abort"),
-    ("scenarios: [crossing, remaining]", "scenarios: [crossing, jaywalking]",
-     r"blocks\[0\]\.scenarios: .* expected distinct names of: crossing, remaining"),
-    ("seed: 2026", "seed: -3", r":\d+: seed: -3 is not allowed"),
-    ("How safe did you feel with the {color} vehicle?", "How safe did you feel?",
-     r"items\[1\]\.text: a per_color item must say \{color\}"),
-    ("geometry: {}", "geometry: {lane_width: wide}", r":\d+: geometry\.lane_width: 'wide' is not allowed"),
-])
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        (
+            "repetitions: 3  # per",
+            "repetitions: many  # per",
+            r":\d+: blocks\[0\]\.repetitions: 'many' is not allowed; "
+            r"expected an integer in \[1, 20\]",
+        ),
+        (
+            "  rbdm: {parameter_file: parameters.yaml}",
+            "  rbdm: {parameter_file: parameters.yaml}\n  mpc: {}",
+            r":\d+: algorithms\.mpc: unknown algorithm; allowed: iampdm, rbdm, nia",
+        ),
+        (
+            "type: choice",
+            "type: slider",
+            r":\d+: questionnaires\.final\.items\[0\]\.type: 'slider' is not allowed; "
+            r"allowed: scale, choice, text",
+        ),
+        (
+            "timing: {rate: 90,",
+            "timing: {rate: 90, jitter: 1,",
+            r":\d+: timing\.jitter: unknown key 'jitter'; allowed keys:",
+        ),
+        (
+            "on_recovery: resume}",
+            "on_recovery: panic}",
+            r"timing\.on_recovery: 'panic' is not allowed; "
+            r"expected one of resume, hold, abort",
+        ),
+        (
+            "scenarios: [crossing, remaining]",
+            "scenarios: [crossing, jaywalking]",
+            r"blocks\[0\]\.scenarios: .* expected distinct names of: crossing, remaining",
+        ),
+        ("seed: 2026", "seed: -3", r":\d+: seed: -3 is not allowed"),
+        (
+            "How safe did you feel with the {color} vehicle?",
+            "How safe did you feel?",
+            r"items\[1\]\.text: a per_color item must say \{color\}",
+        ),
+        ("geometry: {}", "geometry: {lane_width: wide}", r":\d+: geometry\.lane_width: 'wide' is not allowed"),
+    ],
+)
 def test_malformed_protocols_name_file_line_key_and_allowed_values(tmp_path, old, new, message):
     assert old in VARGA
     f = tmp_path / "study.yaml"

@@ -26,11 +26,29 @@ def test_ids_are_validated_and_never_overwritten(tmp_path, cli):
     assert create_participant(tmp_path, PILOT, "S1") == "S1"
     with pytest.raises(FileExistsError, match="already exists"):
         create_participant(tmp_path, PILOT, "S1")
-    r = cli("participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "S1",
-            "--data", str(tmp_path), check=False)
+    r = cli(
+        "participant",
+        "new",
+        "--protocol",
+        str(ROOT / "protocols" / "pilot.yaml"),
+        "--id",
+        "S1",
+        "--data",
+        str(tmp_path),
+        check=False,
+    )
     assert r.returncode == 2 and "already exists" in r.stderr
-    r = cli("participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "../etc",
-            "--data", str(tmp_path), check=False)
+    r = cli(
+        "participant",
+        "new",
+        "--protocol",
+        str(ROOT / "protocols" / "pilot.yaml"),
+        "--id",
+        "../etc",
+        "--data",
+        str(tmp_path),
+        check=False,
+    )
     assert r.returncode == 2 and "not allowed" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S1"]  # nothing half-made left behind
 
@@ -67,8 +85,16 @@ def test_state_machine_resume_abort_and_repeat(tmp_path):
 
 
 def test_whole_varga_session_headless_and_its_export(tmp_path, cli):
-    cli("participant", "new", "--protocol", str(ROOT / "protocols" / "varga2026.yaml"), "--data", str(tmp_path),
-        "--demographic", "occupation=zebrakeeper")
+    cli(
+        "participant",
+        "new",
+        "--protocol",
+        str(ROOT / "protocols" / "varga2026.yaml"),
+        "--data",
+        str(tmp_path),
+        "--demographic",
+        "occupation=zebrakeeper",
+    )
     t0 = time.monotonic()
     out = cli("run", "P01", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(tmp_path)).stdout
     assert time.monotonic() - t0 < 180
@@ -76,11 +102,13 @@ def test_whole_varga_session_headless_and_its_export(tmp_path, cli):
     cli("export", "P01", "--format", "csv", "--out", str(tmp_path / "out"), "--data", str(tmp_path))
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert (trials.status == "complete").sum() == 36 and trials["index"].is_unique
-    assert {"participant", "index", "block", "scenario", "color", "status", "T_end", "TTC_avg",
-            "DST_avg"} <= set(trials.columns) and "algorithm" not in trials.columns
+    assert {"participant", "index", "block", "scenario", "color", "status", "T_end", "TTC_avg", "DST_avg"} <= set(
+        trials.columns
+    ) and "algorithm" not in trials.columns
     ticks = pd.read_csv(tmp_path / "out" / "ticks.csv")
-    assert {"participant", "trial", "t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped", "intention",
-            "zone"} <= set(ticks.columns) and len(ticks) > 36 * 1000
+    assert {"participant", "trial", "t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped", "intention", "zone"} <= set(
+        ticks.columns
+    ) and len(ticks) > 36 * 1000
     answers = pd.read_csv(tmp_path / "out" / "answers.csv")
     assert len(answers) == 2 * 6 + 7 and not answers.duplicated(["questionnaire", "block", "item", "color"]).any()
     exported = "".join(f.read_text() for f in (tmp_path / "out").iterdir())
@@ -110,8 +138,22 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
     create_participant(data, load_protocol(ROOT / "protocols" / "varga2026.yaml"), "K1")
     db = data / "K1" / "store.sqlite"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "experiment", "run", "K1", "--inputs", "sim", "--clock", "sim", "--no-view",
-           "--data", str(data), "--pace", "0.15"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "experiment",
+        "run",
+        "K1",
+        "--inputs",
+        "sim",
+        "--clock",
+        "sim",
+        "--no-view",
+        "--data",
+        str(data),
+        "--pace",
+        "0.15",
+    ]
     rng = random.Random(1)
     kills = {"trial": 0, "questionnaire": 0}
     exports = []
@@ -121,7 +163,7 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
         deadline = time.monotonic() + 60
         killed = False
         while p.poll() is None and time.monotonic() < deadline:
-            running, answers, done = _status(db)
+            running, answers, _done = _status(db)
             inside_q = answers in range(1, 6) or answers in range(7, 12) or answers in range(13, 19)
             if (want == "trial" and running and rng.random() < 0.3) or (want == "questionnaire" and inside_q):
                 os.kill(p.pid, signal.SIGKILL)
@@ -134,8 +176,25 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
             assert p.returncode == 0, p.stderr.read().decode()
             break
         out = tmp_path / f"export{round_}"
-        subprocess.run([sys.executable, "-m", "experiment", "export", "K1", "--format", "parquet", "--out",
-                        str(out), "--data", str(data)], check=True, env=env, cwd=ROOT, capture_output=True)
+        subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "experiment",
+                "export",
+                "K1",
+                "--format",
+                "parquet",
+                "--out",
+                str(out),
+                "--data",
+                str(data),
+            ],
+            check=True,
+            env=env,
+            cwd=ROOT,
+            capture_output=True,
+        )
         exports.append(out)
     assert kills["trial"] >= 3 and kills["questionnaire"] >= 2, kills
     with open_participant(data, "K1") as st:
@@ -145,8 +204,9 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
         assert sorted(t["idx"] for t in complete) == list(range(36))  # each exactly once
         assert any(t["status"] == "aborted" and t["end_reason"] == "interrupted" for t in trials)
         answers = st.answers()
-        assert len(answers) == 19 and len({(a["questionnaire"], a["block"], a["item"], a["color"])
-                                           for a in answers}) == 19
+        assert (
+            len(answers) == 19 and len({(a["questionnaire"], a["block"], a["item"], a["color"]) for a in answers}) == 19
+        )
     for out in exports:  # every earlier file is still readable
         for name in ("trials", "ticks", "answers", "events"):
             pd.read_parquet(out / f"{name}.parquet")
@@ -174,7 +234,11 @@ def test_terminal_questionnaire_validates_every_answer():
     from experiment.study.console import TerminalUI, parse_answer
 
     p = load_protocol(ROOT / "protocols" / "varga2026.yaml")
-    q2, q1, text = p.questionnaires["final"].items[1], p.questionnaires["final"].items[0], p.questionnaires["final"].items[2]
+    q2, q1, text = (
+        p.questionnaires["final"].items[1],
+        p.questionnaires["final"].items[0],
+        p.questionnaires["final"].items[2],
+    )
     assert parse_answer(q2, " 12 ") == 12 and parse_answer(q1, "2") == "green" and parse_answer(q1, "Blue") == "blue"
     for bad in ("16", "-1", "twelve", "7.5"):
         with pytest.raises(ValueError, match="from 0 to 15"):
@@ -184,16 +248,28 @@ def test_terminal_questionnaire_validates_every_answer():
     assert parse_answer(text, "  fine ") == "fine"
     typed = iter(["abc", "99", "11"])
     import io
+
     out = io.StringIO()
     ui = TerminalUI(p, input_fn=lambda prompt: next(typed), out=out)
     assert ui.answer(q2, "red", q2.text.replace("{color}", "red"), 0) == 11
     assert out.getvalue().count("✗") == 2  # told twice what is allowed
     typed = iter(["x", "p", "", ""])
-    assert ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 36, "go", 0) == "start"
+    assert (
+        ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 36, "go", 0) == "start"
+    )
 
 
 def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
-    cli("participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "F1", "--data", str(tmp_path))
+    cli(
+        "participant",
+        "new",
+        "--protocol",
+        str(ROOT / "protocols" / "pilot.yaml"),
+        "--id",
+        "F1",
+        "--data",
+        str(tmp_path),
+    )
     r = cli("run", "F1", "--no-view", "--data", str(tmp_path), check=False, timeout=120)
     assert r.returncode == 1
     assert "✗ tracker: 0 samples/s" in r.stdout and "experiment bridge vive" in r.stdout
@@ -218,12 +294,23 @@ def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path
     the tracker check passes; the range check fails, as nobody presses the trigger."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     create_participant(tmp_path, PILOT, "D1")
-    device = subprocess.Popen([sys.executable, "-m", "experiment", "sim-participant", "--scenario", "follow",
-                               "--duration", "60"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    device = subprocess.Popen(
+        [sys.executable, "-m", "experiment", "sim-participant", "--scenario", "follow", "--duration", "60"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
-        r = subprocess.run([sys.executable, "-m", "experiment", "run", "D1", "--no-view", "--data", str(tmp_path)],
-                           cwd=ROOT, env=env, input="\n", capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [sys.executable, "-m", "experiment", "run", "D1", "--no-view", "--data", str(tmp_path)],
+            cwd=ROOT,
+            env=env,
+            input="\n",
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     finally:
         device.send_signal(signal.SIGINT)
         device.wait(15)

@@ -5,9 +5,20 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from experiment.wire.messages import (JoystickMessage, TrackerMessage, VehicleMessage, WireError, decode_joystick,
-                                 decode_json, decode_tracker, decode_vehicle, encode_joystick, encode_json,
-                                 encode_tracker, encode_vehicle)
+from experiment.wire.messages import (
+    JoystickMessage,
+    TrackerMessage,
+    VehicleMessage,
+    WireError,
+    decode_joystick,
+    decode_json,
+    decode_tracker,
+    decode_vehicle,
+    encode_joystick,
+    encode_json,
+    encode_tracker,
+    encode_vehicle,
+)
 
 T = TrackerMessage(7, 12.5, 0.1, 4.2, 1.0, 1.0, 0.0, 0.0, 0.0)
 J = JoystickMessage(8, 12.5, 0.75)
@@ -22,17 +33,20 @@ def test_round_trips():
     assert decode_json(encode_json({"a": math.nan, "b": (1, 2)})) == {"v": 1, "a": None, "b": [1, 2]}
 
 
-@pytest.mark.parametrize("payload, reason", [
-    (b"", "size"),
-    (encode_tracker(T)[:-1], "size"),
-    (b"XXXX" + encode_tracker(T)[4:], "magic"),
-    (encode_tracker(T)[:4] + struct.pack("<H", 2) + encode_tracker(T)[6:], "version"),
-    (encode_tracker(T._replace(x=math.nan)), "nonfinite"),
-    (encode_tracker(T._replace(y=math.inf)), "nonfinite"),
-    (encode_tracker(T._replace(x=5000.0)), "range"),
-    (encode_tracker(T._replace(qw=0.0)), "range"),
-    (encode_joystick(J), "size"),  # a joystick message on the tracker key
-])
+@pytest.mark.parametrize(
+    "payload, reason",
+    [
+        (b"", "size"),
+        (encode_tracker(T)[:-1], "size"),
+        (b"XXXX" + encode_tracker(T)[4:], "magic"),
+        (encode_tracker(T)[:4] + struct.pack("<H", 2) + encode_tracker(T)[6:], "version"),
+        (encode_tracker(T._replace(x=math.nan)), "nonfinite"),
+        (encode_tracker(T._replace(y=math.inf)), "nonfinite"),
+        (encode_tracker(T._replace(x=5000.0)), "range"),
+        (encode_tracker(T._replace(qw=0.0)), "range"),
+        (encode_joystick(J), "size"),  # a joystick message on the tracker key
+    ],
+)
 def test_bad_tracker_payloads_are_rejected_with_a_reason(payload, reason):
     with pytest.raises(WireError) as e:
         decode_tracker(payload)
@@ -60,6 +74,9 @@ def test_message_sizes_are_the_documented_ones():
 
     doc = (Path(__file__).resolve().parents[2] / "docs" / "WIRE.md").read_text()
     v = VehicleMessage(1, 0.0, 0, "idle", "", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    for name, payload in (("Tracker", encode_tracker(T)), ("Joystick", encode_joystick(J)),
-                          ("Vehicle", encode_vehicle(v))):
+    for name, payload in (
+        ("Tracker", encode_tracker(T)),
+        ("Joystick", encode_joystick(J)),
+        ("Vehicle", encode_vehicle(v)),
+    ):
         assert f"**{name}** — {len(payload)} bytes" in doc

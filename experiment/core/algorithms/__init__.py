@@ -16,8 +16,13 @@ PARAMS = {"iampdm": IampdmParams, "rbdm": RbdmParams, "nia": NiaParams}
 NAMES = tuple(PARAMS)
 
 
-def parameters(name: str, values: Mapping[str, Any] | None = None, where: str = "",
-               lines: Mapping[str, int] | None = None, source: str = ""):
+def parameters(
+    name: str,
+    values: Mapping[str, Any] | None = None,
+    where: str = "",
+    lines: Mapping[str, int] | None = None,
+    source: str = "",
+):
     """The validated parameter set of algorithm ``name`` (defaults for what is omitted)."""
     if name not in PARAMS:
         raise ConfigError(f"{source or where or 'algorithm'}: unknown algorithm '{name}'; allowed: {', '.join(NAMES)}")
@@ -36,4 +41,4 @@ def make(name: str, params: Any = None, geometry: Geometry | None = None) -> Alg
     return Nia(params, geometry)
 
 
-__all__ = ["Algorithm", "Decision", "Observation", "NAMES", "PARAMS", "make", "parameters"]
+__all__ = ["NAMES", "PARAMS", "Algorithm", "Decision", "Observation", "make", "parameters"]

@@ -76,4 +76,3 @@ def stop_at(x_veh: float, v_veh: float, x_stop: float, a_min: float, margin: flo
 def can_stop_before(x_veh: float, v_veh: float, x_stop: float, decel: float) -> bool:
     """The vehicle can come to rest before ``x_stop`` braking at ``decel`` (> 0) [m/s²]."""
     return x_veh - x_stop >= v_veh * v_veh / (2.0 * decel)
-

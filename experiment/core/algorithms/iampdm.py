@@ -30,7 +30,9 @@ from ..scene import Zone
 from .base import Decision, Observation, track_speed
 
 NX, NU = 4, 2  # state [x_veh, v_veh, y_ped, ẏ_ped]; input [u (acceleration), slack of eq. 7]
-N_PARAM = 14  # x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε, slack price
+# parameters: x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε,
+# slack price
+N_PARAM = 14
 
 
 @dataclass(frozen=True)
@@ -124,7 +126,7 @@ def _nlp(horizon: int, dt: float, v_floor: float) -> tuple[dict, list[bool]]:
     xs = [ca.SX.sym(f"x{k}", NX) for k in range(n + 1)]
     us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
     z, g, eq = [], [], []
-    cost = 0
+    cost = ca.SX(0)
     for k in range(n):
         z += [xs[k], us[k]]  # x_0 is pinned by its bounds (lbx = ubx = the measured state)
         g.append(xs[k + 1] - dyn(xs[k], us[k], p))
@@ -144,12 +146,26 @@ def _nlp(horizon: int, dt: float, v_floor: float) -> tuple[dict, list[bool]]:
 def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: float) -> dict:
     common = {"print_time": False, "record_time": True, "error_on_fail": False}
     if solver == "fatrop":  # FATROP takes no warm-start switch: it always starts from x0
-        return {**common, "structure_detection": "auto", "equality": eq,
-                "fatrop": {"print_level": 0, "max_iter": max_iter, "mu_init": mu_init, "bound_push": 1e-6,
-                           "tol": tol}}
-    return {**common, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": max_iter, "tol": tol,
-                                "warm_start_init_point": "yes", "mu_init": mu_init, "warm_start_bound_push": 1e-6,
-                                "warm_start_mult_bound_push": 1e-6, "linear_solver": "mumps"}}
+        return {
+            **common,
+            "structure_detection": "auto",
+            "equality": eq,
+            "fatrop": {"print_level": 0, "max_iter": max_iter, "mu_init": mu_init, "bound_push": 1e-6, "tol": tol},
+        }
+    return {
+        **common,
+        "ipopt": {
+            "print_level": 0,
+            "sb": "yes",
+            "max_iter": max_iter,
+            "tol": tol,
+            "warm_start_init_point": "yes",
+            "mu_init": mu_init,
+            "warm_start_bound_push": 1e-6,
+            "warm_start_mult_bound_push": 1e-6,
+            "linear_solver": "mumps",
+        },
+    }
 
 
 def cache_dir() -> Path:
@@ -180,8 +196,9 @@ def _compile(solver_fn) -> Path | None:
             return None
         lib.parent.mkdir(parents=True, exist_ok=True)
         part = lib.with_suffix(f".{os.getpid()}.part")
-        done = subprocess.run([cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)],
-                              capture_output=True)
+        done = subprocess.run(
+            [cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)], capture_output=True
+        )
         if done.returncode != 0:
             part.unlink(missing_ok=True)
             return None
@@ -190,8 +207,16 @@ def _compile(solver_fn) -> Path | None:
 
 
 @functools.lru_cache(maxsize=8)
-def build_solver(horizon: int, dt: float, solver: str, max_iter: int, tol: float, mu_init: float,
-                 compiled: bool = True, v_floor: float = 0.1):
+def build_solver(
+    horizon: int,
+    dt: float,
+    solver: str,
+    max_iter: int,
+    tol: float,
+    mu_init: float,
+    compiled: bool = True,
+    v_floor: float = 0.1,
+):
     """The NLP solver for one horizon and step, built once per process.
 
     Returns (solver, equality flags of g, whether the NLP runs compiled)."""
@@ -224,10 +249,12 @@ class Iampdm:
         prm = self.params
         self.period = prm.dt
         # warm starts sit near the optimum: a small initial barrier; cold guesses need a large one
-        self._warm, eq, self.compiled = build_solver(prm.horizon, prm.dt, prm.solver, prm.max_iter, prm.tol,
-                                                     1e-3, prm.compiled)
-        self._cold, _, _ = build_solver(prm.horizon, prm.dt, prm.solver, prm.restart_max_iter, prm.tol, 1e-1,
-                                        prm.compiled)
+        self._warm, eq, self.compiled = build_solver(
+            prm.horizon, prm.dt, prm.solver, prm.max_iter, prm.tol, 1e-3, prm.compiled
+        )
+        self._cold, _, _ = build_solver(
+            prm.horizon, prm.dt, prm.solver, prm.restart_max_iter, prm.tol, 1e-1, prm.compiled
+        )
         self._lbg = np.zeros(eq.size)
         self._ubg = np.where(eq, 0.0, np.inf)
         self._lbx, self._ubx = _bounds(prm)
@@ -239,16 +266,29 @@ class Iampdm:
     def decide(self, memory: MpcMemory, obs: Observation) -> tuple[MpcMemory, Decision]:
         prm = self.params
         discount, i_star = discounted_intention(
-            memory.discount, obs.t, obs.intention, obs.still_since, obs.zone, prm.k_d, prm.intention_tolerance)
+            memory.discount, obs.t, obs.intention, obs.still_since, obs.zone, prm.k_d, prm.intention_tolerance
+        )
         if obs.ped_passed or obs.veh_passed:  # Algorithm 1, first branch
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)
-            return (MpcMemory(discount=discount, accel=a),
-                    Decision(a, "velocity_control", intention_star=i_star))
+            return (MpcMemory(discount=discount, accel=a), Decision(a, "velocity_control", intention_star=i_star))
         # eq. (8)–(9): intention scales the safety weight and distance outside the CZ
         scale = 1.0 if obs.zone == Zone.CROSSING else i_star
         x0 = np.array([obs.x_veh, obs.v_veh, obs.y_ped, obs.v_ped])
-        p = np.array([*x0, prm.w_safe * scale, (prm.d_min * scale) ** 2, prm.w_com, prm.w_ref_veh,
-                      prm.w_ref_ped, prm.v_ref_veh, prm.v_ped_ref, prm.c, prm.safe_eps, prm.slack_weight])
+        p = np.array(
+            [
+                *x0,
+                prm.w_safe * scale,
+                (prm.d_min * scale) ** 2,
+                prm.w_com,
+                prm.w_ref_veh,
+                prm.w_ref_ped,
+                prm.v_ref_veh,
+                prm.v_ped_ref,
+                prm.c,
+                prm.safe_eps,
+                prm.slack_weight,
+            ]
+        )
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
         lbx[:NX] = ubx[:NX] = x0
         d_sq = p[5]
@@ -264,34 +304,41 @@ class Iampdm:
             if brake.ok and (not best.ok or brake.cost < best.cost):
                 best, status = brake, ("mpc_restart" if best.ok else "mpc_rescued")
         if best.ok:
-            plan = tuple(float(v) for v in best.z[NX:-NX:self._stride])
+            plan = tuple(float(v) for v in best.z[NX : -NX : self._stride])
             a = min(max(plan[0], prm.a_min), prm.a_max)
             mem = MpcMemory(discount, best.z, best.lam_g, best.lam_x, plan, 0, a)
             return mem, Decision(a, status, solve_ms, False, iters, i_star)
         return self._fallback(memory, discount, i_star, obs, solve_ms, iters, warm)
 
-    def _solve(self, solver, z0, lam_g0, lam_x0, p, lbx, ubx) -> "_Solution":
+    def _solve(self, solver, z0, lam_g0, lam_x0, p, lbx, ubx) -> _Solution:
         sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, lam_g0=lam_g0, lam_x0=lam_x0)
         st = solver.stats()
         z = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success")) and bool(np.all(np.isfinite(z)))
-        return _Solution(ok, z, np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel(),
-                         float(sol["f"]), float(np.sum(z[NX + 1:-NX:self._stride])),
-                         1e3 * float(st.get("t_wall_total", 0.0)), int(st.get("iter_count", 0)),
-                         str(st.get("return_status", "?")))
+        return _Solution(
+            ok,
+            z,
+            np.asarray(sol["lam_g"]).ravel(),
+            np.asarray(sol["lam_x"]).ravel(),
+            float(sol["f"]),
+            float(np.sum(z[NX + 1 : -NX : self._stride])),
+            1e3 * float(st.get("t_wall_total", 0.0)),
+            int(st.get("iter_count", 0)),
+            str(st.get("return_status", "?")),
+        )
 
     def _warm_start(self, m: MpcMemory, x0: np.ndarray):
         """Shift the last solution and multipliers one stage; cold: a constant-speed rollout.
 
         g is laid out [gap_0(4), (gap_k(4), dist_k) for k = 1..N−1]; stage k of the new
         problem takes stage k+1 of the old one, and the last stage is repeated."""
-        if m.z is None:
+        if m.z is None or m.lam_g is None or m.lam_x is None:
             return self._rollout(x0, 0.0), 0.0, 0.0
         s = self._stride
         z = np.concatenate([m.z[s:], m.z[-s:]])
         z[:NX] = x0
         g = m.lam_g
-        lam_g = np.concatenate([g[NX:2 * NX], g[2 * NX + 1:], g[-(NX + 1):]])
+        lam_g = np.concatenate([g[NX : 2 * NX], g[2 * NX + 1 :], g[-(NX + 1) :]])
         lam_x = np.concatenate([m.lam_x[s:], m.lam_x[-s:]])
         return z, lam_g, lam_x
 
@@ -301,7 +348,7 @@ class Iampdm:
         s = self._stride
         z = z.copy()
         xs, ys = z[0::s][1:-1], z[2::s][1:-1]  # stages 1..N−1 carry the constraint
-        z[s + NX + 1::s] = np.maximum(d_sq - xs ** 2 - ys ** 2, 0.0) + 1e-3
+        z[s + NX + 1 :: s] = np.maximum(d_sq - xs**2 - ys**2, 0.0) + 1e-3
         return z
 
     def _rollout(self, x0: np.ndarray, accel: float) -> np.ndarray:
@@ -312,7 +359,7 @@ class Iampdm:
         z = np.zeros(n * s + NX)
         xv, v, y, yd = (float(c) for c in x0)
         for k in range(n + 1):
-            z[k * s: k * s + NX] = (xv, v, y, yd)
+            z[k * s : k * s + NX] = (xv, v, y, yd)
             a = accel if v > 0 else 0.0
             if k < n:
                 z[k * s + NX] = a
@@ -327,21 +374,36 @@ class Iampdm:
             return self.params.a_min
         return max(-v * v / (2 * (x - stop)), self.params.a_min)
 
-    def _fallback(self, m: MpcMemory, discount: Discount, i_star: float, obs: Observation,
-                  solve_ms: float, iters: int, attempt: _Solution) -> tuple[MpcMemory, Decision]:
+    def _fallback(
+        self,
+        m: MpcMemory,
+        discount: Discount,
+        i_star: float,
+        obs: Observation,
+        solve_ms: float,
+        iters: int,
+        attempt: _Solution,
+    ) -> tuple[MpcMemory, Decision]:
         """The shifted previous plan while it lasts, then jerk-limited braking (SPEC §4).
 
         The unconverged iterate of the capped solve becomes the next warm start, so the
         solver carries on from where it stopped instead of starting over."""
         prm = self.params
         usable = bool(np.all(np.isfinite(attempt.z)) and np.all(np.isfinite(attempt.lam_g)))
-        m = replace(m, discount=discount, z=attempt.z if usable else None,
-                    lam_g=attempt.lam_g if usable else None, lam_x=attempt.lam_x if usable else None)
+        m = replace(
+            m,
+            discount=discount,
+            z=attempt.z if usable else None,
+            lam_g=attempt.lam_g if usable else None,
+            lam_x=attempt.lam_x if usable else None,
+        )
         age = m.plan_age + 1
         if age < min(len(m.plan), prm.fallback_plan_steps + 1):
             a = m.plan[age]
             return replace(m, plan_age=age, accel=a), Decision(
-                a, f"fallback_plan:{attempt.status}", solve_ms, True, iters, i_star)
+                a, f"fallback_plan:{attempt.status}", solve_ms, True, iters, i_star
+            )
         a = 0.0 if obs.v_veh <= 0.0 else min(max(m.accel - prm.fallback_jerk * prm.dt, prm.fallback_decel), 0.0)
         return replace(m, plan=(), plan_age=0, accel=a), Decision(
-            a, f"fallback_brake:{attempt.status}", solve_ms, True, iters, i_star)
+            a, f"fallback_brake:{attempt.status}", solve_ms, True, iters, i_star
+        )

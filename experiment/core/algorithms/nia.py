@@ -48,8 +48,9 @@ class Nia:
         if obs.zone == Zone.CROSSING and obs.x_veh > g.crosswalk_edge:
             line = g.stop_line if obs.x_veh > g.stop_line else g.crosswalk_edge
             a = stop_at(obs.x_veh, obs.v_veh, line, p.a_min)
-            return NiaMemory(stopping=True, stopped_since=self._since(m, obs)), \
-                Decision(a, "nia_crossing_zone", intention_star=i)
+            return NiaMemory(stopping=True, stopped_since=self._since(m, obs)), Decision(
+                a, "nia_crossing_zone", intention_star=i
+            )
         if m.released:
             a = min(cruise, p.a_restart)
             return m, Decision(a, "nia_restart", intention_star=i)

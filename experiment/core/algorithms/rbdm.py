@@ -45,7 +45,8 @@ class Rbdm:
     def decide(self, m: RbdmMemory, obs: Observation) -> tuple[RbdmMemory, Decision]:
         p, g = self.params, self.geometry
         discount, i_star = discounted_intention(
-            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_tolerance)
+            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_tolerance
+        )
         cruise = track_speed(obs.v_veh, p.v_ref_veh, p.speed_gain, p.a_min, p.a_max)
         before_crosswalk = obs.x_veh > g.crosswalk_edge
         # rule 1
@@ -58,8 +59,12 @@ class Rbdm:
             return RbdmMemory(discount, released=m.released), Decision(a, "rule_crossing_zone", intention_star=i_star)
         wants = i_star >= p.i_th and not m.released
         # rule 3: yield to an intending pedestrian at the kerb, if a comfortable stop is possible
-        if obs.zone == Zone.NEAR and wants and before_crosswalk and (
-                m.yielding or can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min)):
+        if (
+            obs.zone == Zone.NEAR
+            and wants
+            and before_crosswalk
+            and (m.yielding or can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min))
+        ):
             a = stop_at(obs.x_veh, obs.v_veh, g.stop_line, p.a_min)
             return RbdmMemory(discount, yielding=True), Decision(a, "rule_yield", intention_star=i_star)
         # a yield that the discount ended (the button still pressed) is not taken up again
