@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation
+from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .params import ConfigError, build
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
@@ -64,6 +65,7 @@ class Trial:
     mrm_decel: float = -2.5  # [m/s²] minimal-risk manoeuvre on a stale input
     mrm_jerk: float = 1.5  # [m/s³]
     on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
+    ehmi: bool = False  # the vehicle shows its light strip (a study factor)
 
     @property
     def decision_ticks(self) -> int:
@@ -85,6 +87,7 @@ class World:
     end: str = ""  # why the trial ended, "" while it runs
     flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
     minimal_risk: bool = False  # the watchdog's braking is in force
+    ehmi: int = 0  # the light strip's state (an ehmi.Ehmi)
 
 
 class TickRecord(NamedTuple):
@@ -113,6 +116,7 @@ class TickRecord(NamedTuple):
     tracker_y: float
     joystick: float  # raw joystick value as consumed
     stale: str  # the watchdog's verdict at this tick
+    ehmi: int  # the light strip the vehicle showed (an ehmi.Ehmi; 0 when the protocol has none)
 
 
 RECOVERY = ("resume", "hold", "abort")
@@ -135,12 +139,15 @@ def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
     recovery = opts.pop("on_recovery", "resume")
     if recovery not in RECOVERY:
         raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
+    ehmi = opts.pop("ehmi", False)
+    if not isinstance(ehmi, bool):
+        raise ConfigError(f"start.trial.ehmi: {ehmi!r} is not allowed; expected true or false")
     allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
     for k, v in opts.items():
         if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
             raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
     timing: dict[str, Any] = {k: float(v) for k, v in opts.items()}
-    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, **timing)
+    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, ehmi=ehmi, **timing)
     info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
     return trial, info
 
@@ -197,6 +204,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         )
         memory, decision = trial.algorithm.decide(memory, obs)
     command = decision.accel
+    ehmi = ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge) if trial.ehmi else Ehmi.OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_next = (world.tick + 1) / rate
     t_end = world.t_end
@@ -235,6 +243,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         inputs.tracker.y if inputs.tracker is not None else math.nan,
         inputs.joystick.value if inputs.joystick is not None else math.nan,
         inputs.stale,
+        int(ehmi),
     )
     world = replace(
         world,
@@ -248,6 +257,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         end=end,
         flags=flags,
         minimal_risk=minimal_risk,
+        ehmi=int(ehmi),
     )
     return world, command, record
 

@@ -283,6 +283,7 @@ class LoopNode:
                 rec.x_ped,
                 rec.intention,
                 w.t_end,
+                float(w.ehmi),
             )
         self._vehicle.put(encode_vehicle(m))
 

@@ -43,7 +43,7 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     trials = trials[TRIAL_COLUMNS]
     if unblind:
         trials.insert(trials.columns.get_loc("color") + 1, "algorithm", trials["color"].map(key))
-    rows = store.con.execute(f"SELECT trial_id, {', '.join(TICK_FIELDS)} FROM ticks ORDER BY trial_id, tick")
+    rows = store.con.execute(f"SELECT trial_id, {store.tick_columns()} FROM ticks ORDER BY trial_id, tick")
     ticks = pd.DataFrame(rows.fetchall(), columns=["trial", *TICK_FIELDS])
     ticks.insert(0, "participant", pid)
     answers = pd.DataFrame(

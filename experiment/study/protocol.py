@@ -141,6 +141,7 @@ class Protocol:
     geometry: Geometry = field(default_factory=Geometry)
     calibration: Calibration = field(default_factory=Calibration)
     timing: Timing = field(default_factory=Timing)
+    ehmi: bool = False  # the vehicle shows its light strip in every trial (core.ehmi)
     text: str = ""
     sha256: str = ""
     path: str = ""
@@ -177,6 +178,7 @@ def load_protocol(path: Path) -> Protocol:
         "geometry",
         "calibration",
         "timing",
+        "ehmi",
     }
     for k in data:
         if k not in known:
@@ -276,6 +278,10 @@ def load_protocol(path: Path) -> Protocol:
             fail(f"answer_table[{i}]", "expected {from: int, to: int, label: text} with from <= to")
         table.append((row["from"], row["to"], row["label"]))
 
+    ehmi = data.get("ehmi", False)
+    if not isinstance(ehmi, bool):
+        fail("ehmi", f"{ehmi!r} is not allowed; expected true or false")
+
     raw = path.read_bytes()
     digest = hashlib.sha256(raw)
     for pf in sorted(set(referenced)):  # a changed parameter file changes the study too
@@ -295,6 +301,7 @@ def load_protocol(path: Path) -> Protocol:
         geometry=build(Geometry, data.get("geometry"), "geometry", lines, src),
         calibration=build(Calibration, data.get("calibration"), "calibration", lines, src),
         timing=build(Timing, data.get("timing"), "timing", lines, src),
+        ehmi=ehmi,
         text=raw.decode("utf-8"),
         sha256=digest.hexdigest(),
         path=str(path.resolve()),

@@ -127,6 +127,7 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
             "end_delay": tm.end_delay,
             "x_end": tm.x_end,
             "on_recovery": tm.on_recovery,
+            "ehmi": protocol.ehmi,
         },
     }
 

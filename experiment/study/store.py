@@ -38,7 +38,9 @@ _TICK_TYPES = {
     "decided": "INTEGER",
     "status": "TEXT",
     "stale": "TEXT",
+    "ehmi": "INTEGER",
 }
+_TICK_DEFAULTS = {"ehmi": 0}  # fields added after schema 1: what older stores hold
 
 SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -81,12 +83,22 @@ class Store:
             raise FileNotFoundError(f"{self.path}: no such store")
         if readonly:  # readers (export, analysis, listings) never write, so archived copies work too
             self.con = connect(self.path, readonly=True)
-            return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.con = connect(self.path)
-        with self.con:
-            self.con.executescript(SCHEMA)
-            self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+        else:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.con = connect(self.path)
+            with self.con:
+                self.con.executescript(SCHEMA)
+                self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+                self._add_tick_columns()
+        self._tick_columns = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
+
+    def _add_tick_columns(self) -> None:
+        """A store made before a tick field existed gets its column, holding the field's default."""
+        have = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
+        for f in TICK_FIELDS:
+            if f not in have:
+                kind = _TICK_TYPES.get(f, "REAL")
+                self.con.execute(f"ALTER TABLE ticks ADD COLUMN {f} {kind} DEFAULT {_TICK_DEFAULTS.get(f, 'NULL')}")
 
     def close(self) -> None:
         self.con.close()
@@ -213,9 +225,13 @@ class Store:
             for r in self.con.execute(q + " ORDER BY id", args)
         ]
 
+    def tick_columns(self) -> str:
+        """The SELECT list of every tick field, with defaults for fields an older store lacks."""
+        return ", ".join(f if f in self._tick_columns else f"{_TICK_DEFAULTS.get(f, 'NULL')} AS {f}" for f in TICK_FIELDS)
+
     def ticks(self, trial_id: str) -> list[TickRecord]:
         rows = self.con.execute(
-            f"SELECT {', '.join(TICK_FIELDS)} FROM ticks WHERE trial_id = ? ORDER BY tick", (trial_id,)
+            f"SELECT {self.tick_columns()} FROM ticks WHERE trial_id = ? ORDER BY tick", (trial_id,)
         ).fetchall()
         return [TickRecord(*_tick_types(r)) for r in rows]
 

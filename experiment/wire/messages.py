@@ -71,7 +71,7 @@ class VehicleMessage(NamedTuple):
     x_ped: float  # [m] along the road
     intention: float
     t_end: float  # [s] NaN until an agent left the collision zone
-    reserved: float = 0.0
+    ehmi: float = 0.0  # the light strip's state code (core.ehmi.Ehmi): 0 off, 1 cruising, 2 yielding, 3 about to go
 
 
 def _check_header(payload: bytes, layout: struct.Struct, magic: bytes) -> tuple:
@@ -136,7 +136,7 @@ def encode_vehicle(m: VehicleMessage) -> bytes:
         m.x_ped,
         m.intention,
         m.t_end,
-        m.reserved,
+        m.ehmi,
     )
 
 
