@@ -227,7 +227,9 @@ class Store:
 
     def tick_columns(self) -> str:
         """The SELECT list of every tick field, with defaults for fields an older store lacks."""
-        return ", ".join(f if f in self._tick_columns else f"{_TICK_DEFAULTS.get(f, 'NULL')} AS {f}" for f in TICK_FIELDS)
+        return ", ".join(
+            f if f in self._tick_columns else f"{_TICK_DEFAULTS.get(f, 'NULL')} AS {f}" for f in TICK_FIELDS
+        )
 
     def ticks(self, trial_id: str) -> list[TickRecord]:
         rows = self.con.execute(
