@@ -73,11 +73,12 @@ def export(args) -> int:
 
 def run(args) -> int:
     from .console import AutoUI, TerminalUI
+    from .locks import session_lock
     from .session import SimExecutor, free_disk_ok, participant_protocol, run_session
     from .store import open_participant
 
     data = Path(args.data)
-    with open_participant(data, args.id) as store:
+    with open_participant(data, args.id) as store, session_lock(data, args.id):
         protocol = participant_protocol(store)
         ok, msg = free_disk_ok(data)
         print(("✓ " if ok else "✗ ") + msg)

@@ -297,10 +297,15 @@ def create_participant(
 
     Built in a temporary directory and renamed into place, so a participant exists
     either completely or not at all; an existing participant is never overwritten."""
+    from .locks import create_lock
+
+    with create_lock(data):  # the next index and id are taken under the lock: never shared
+        return _create(Path(data), protocol, pid, seed, index, demographics)
+
+
+def _create(data: Path, protocol, pid, seed, index, demographics) -> str:
     from .plan import make_plan
 
-    data = Path(data)
-    data.mkdir(parents=True, exist_ok=True)
     existing = participants(data)
     index = len(existing) if index is None else index
     if pid is None:
