@@ -8,7 +8,8 @@ same records bit for bit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
@@ -67,15 +68,14 @@ class Trial:
     on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
     ehmi: bool = False  # the vehicle shows its light strip (a study factor)
 
-    @property
+    @cached_property  # read every tick
     def decision_ticks(self) -> int:
         """Ticks between decisions: the algorithm's own rate, at least every tick."""
         return max(1, round(self.algorithm.period * self.rate))
 
 
-@dataclass(frozen=True)
-class World:
-    """The loop's whole state between ticks."""
+class World(NamedTuple):
+    """The loop's whole state between ticks (a named tuple: a new one every tick)."""
 
     tick: int
     vehicle: VehicleState
@@ -175,6 +175,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     veh = world.vehicle
     y, v_ped = (ped.y, ped.v) if ped is not None else (g.ped_start, 0.0)
     z = zone(y, g)
+    ped_passed, veh_passed = pedestrian_passed(y, g), vehicle_passed(veh.x, g)
     decided = world.tick % trial.decision_ticks == 0
     memory, decision = world.memory, world.decision
     flags, minimal_risk = world.flags, world.minimal_risk
@@ -199,8 +200,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
             intention=intention,
             still_since=still,
             ttc=ttc_metric(veh.x, veh.v, y),
-            ped_passed=pedestrian_passed(y, g),
-            veh_passed=vehicle_passed(veh.x, g),
+            ped_passed=ped_passed,
+            veh_passed=veh_passed,
         )
         memory, decision = trial.algorithm.decide(memory, obs)
     command = decision.accel
@@ -208,7 +209,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_next = (world.tick + 1) / rate
     t_end = world.t_end
-    if math.isnan(t_end) and (vehicle_passed(veh.x, g) or pedestrian_passed(y, g)):
+    if math.isnan(t_end) and (veh_passed or ped_passed):
         t_end = t
     end = ""
     if inputs.stale and trial.on_recovery == "abort":
@@ -245,19 +246,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         inputs.stale,
         int(ehmi),
     )
-    world = replace(
-        world,
-        tick=world.tick + 1,
-        vehicle=veh_next,
-        pedestrian=ped,
-        intention=intention,
-        memory=memory,
-        decision=decision,
-        t_end=t_end,
-        end=end,
-        flags=flags,
-        minimal_risk=minimal_risk,
-        ehmi=int(ehmi),
+    world = World(
+        world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, int(ehmi)
     )
     return world, command, record
 

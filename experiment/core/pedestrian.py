@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from .params import param
 from .scene import Zone
@@ -30,8 +31,7 @@ def crossing_speed(ttc: float, v_ref: float, c: float) -> float:
     return v_ref * 0.5 * (1.0 + math.tanh(0.5 * (ttc - c)))  # the same sigmoid, overflow-free
 
 
-@dataclass(frozen=True)
-class PedestrianEstimate:
+class PedestrianEstimate(NamedTuple):
     """Filtered pedestrian state from raw tracker samples.
 
     A constant-velocity Kalman filter on ``y_ped``: tracker noise of a few mm at
@@ -86,12 +86,14 @@ def update_estimate(
     return PedestrianEstimate(y_new, v_new, x, t, p_yy, p_yv, p_vv, still_since)
 
 
-@dataclass(frozen=True)
-class Discount:
+class Discount(NamedTuple):
     """Memory of eq. (10): the onset t_s of the standstill and the intention I(t_s)."""
 
     onset: float | None = None
     intention_at_onset: float = 0.0
+
+
+NO_DISCOUNT = Discount()
 
 
 def discounted_intention(
@@ -108,7 +110,7 @@ def discounted_intention(
     moving), I* = I otherwise. Changing the intention by more than ``tolerance``
     restarts the discount from the new value."""
     if still_since is None or zone not in (Zone.SAFE, Zone.NEAR):
-        return Discount(), intention
+        return NO_DISCOUNT, intention
     if d.onset is None:
         d = Discount(onset=still_since, intention_at_onset=intention)
     elif abs(intention - d.intention_at_onset) > tolerance:

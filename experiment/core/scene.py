@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from functools import cached_property
 
 from .params import param
 
@@ -39,27 +40,27 @@ class Geometry:
     veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m")  # x_veh at trial start
     v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")  # vehicle speed at trial start
 
-    @property
+    @cached_property  # read on every tick: computed once (a frozen dataclass keeps a __dict__)
     def kerb(self) -> float:
         """|y_ped| of the road edge [m]."""
         return self.lane_width / 2
 
-    @property
+    @cached_property
     def near_limit(self) -> float:
         """y_ped beyond which the pedestrian is in the safe zone [m]."""
         return self.kerb + self.near_zone_width
 
-    @property
+    @cached_property
     def crosswalk_edge(self) -> float:
         """x_veh of the crosswalk's near edge [m]."""
         return self.crosswalk_width / 2
 
-    @property
+    @cached_property
     def stop_line(self) -> float:
         """x_veh at which a yielding vehicle's front comes to rest [m]."""
         return self.crosswalk_edge + self.stop_line_gap
 
-    @property
+    @cached_property
     def vehicle_clear(self) -> float:
         """x_veh below which the vehicle's rear has left the collision zone [m]."""
         return -(self.crosswalk_edge + self.vehicle_length)
@@ -108,9 +109,13 @@ class Calibration:
     offset_x: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
     offset_y: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
 
+    @cached_property
+    def _rotation(self) -> tuple[float, float]:
+        return math.cos(self.yaw), math.sin(self.yaw)
+
     def to_scene(self, room_x: float, room_y: float) -> tuple[float, float]:
         """Scene (x along the road, y_ped) of a room position."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        c, s = self._rotation
         return (c * room_x - s * room_y + self.offset_x, s * room_x + c * room_y + self.offset_y)
 
     def to_room(self, scene_x: float, scene_y: float) -> tuple[float, float]:

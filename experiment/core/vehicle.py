@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 
 @dataclass(frozen=True)
@@ -18,8 +19,7 @@ class VehicleParams:
     v_max: float = 20.0  # [m/s]
 
 
-@dataclass(frozen=True)
-class VehicleState:
+class VehicleState(NamedTuple):
     x: float  # [m] x_veh, distance of the front to the conflict point
     v: float  # [m/s] v_veh >= 0
     a: float  # [m/s²] actual acceleration

@@ -1,5 +1,4 @@
 import math
-from dataclasses import replace
 
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -88,5 +87,5 @@ def test_ipopt_and_fatrop_solve_the_same_nlp():
     a = {s: alg.decide(alg.initial_memory(), obs)[1] for s, alg in algs.items()}
     assert a["fatrop"].status == a["ipopt"].status == "mpc"
     assert abs(a["fatrop"].accel - a["ipopt"].accel) < 1e-3
-    unpressed = algs["fatrop"].decide(algs["fatrop"].initial_memory(), replace(obs, intention=0.0))[1]
+    unpressed = algs["fatrop"].decide(algs["fatrop"].initial_memory(), obs._replace(intention=0.0))[1]
     assert a["fatrop"].accel < unpressed.accel - 0.1  # the intention makes it brake harder

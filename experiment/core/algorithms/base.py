@@ -8,15 +8,13 @@ an object.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from ..scene import Zone
 
 
-@dataclass(frozen=True)
-class Observation:
-    """The world as an algorithm sees it at one decision."""
+class Observation(NamedTuple):
+    """The world as an algorithm sees it at one decision (a named tuple: built every tick)."""
 
     t: float  # [s] time since trial start
     x_veh: float  # [m]
@@ -32,8 +30,7 @@ class Observation:
     veh_passed: bool
 
 
-@dataclass(frozen=True)
-class Decision:
+class Decision(NamedTuple):
     """One decision: the commanded acceleration and how it came about (never raises)."""
 
     accel: float  # [m/s²]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..params import param
 from ..scene import Geometry, Zone
@@ -21,8 +22,7 @@ class NiaParams:
     stopped_speed: float = param(0.05, lo=0.0, hi=1.0, unit="m/s")  # at rest below this
 
 
-@dataclass(frozen=True)
-class NiaMemory:
+class NiaMemory(NamedTuple):
     stopping: bool = False  # a stop for this pedestrian was decided (TTC grows as the car slows)
     stopped_since: float | None = None  # [s]
     released: bool = False  # waited t_NIA: drive off, no new stop while out of the CZ

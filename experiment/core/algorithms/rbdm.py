@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from ..params import param
 from ..pedestrian import Discount, discounted_intention
@@ -23,8 +24,7 @@ class RbdmParams:
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
 
 
-@dataclass(frozen=True)
-class RbdmMemory:
+class RbdmMemory(NamedTuple):
     discount: Discount = Discount()
     anticipating: bool = False  # rule 4 latched: TTC rises as the car slows, so no re-test
     yielding: bool = False  # rule 3 holding
