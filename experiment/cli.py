@@ -9,6 +9,10 @@ import sys
 from .core.params import ConfigError
 
 
+def _add_realtime_flag(p) -> None:
+    p.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
+
+
 def _add_bus_flags(p, hub: bool) -> None:
     p.add_argument("--rig", default="lab", help="rig name in the keys hil/<rig>/... (default lab)")
     p.add_argument(
@@ -75,7 +79,7 @@ def parser() -> argparse.ArgumentParser:
     lp.add_argument("--tracker-timeout", type=float, default=0.1, help="watchdog: tracker silence [s] (0.1)")
     lp.add_argument("--joystick-timeout", type=float, default=0.5, help="watchdog: joystick silence [s] (0.5)")
     lp.add_argument("--no-preload", action="store_true", help="build the solvers at the first trial, not now")
-    lp.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
+    _add_realtime_flag(lp)
     lp.set_defaults(func="lab.commands:loop")
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
@@ -90,6 +94,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=float, help="stop after this many seconds (default: until interrupted)")
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
     _add_bus_flags(sp, hub=False)
+    _add_realtime_flag(sp)
     sp.set_defaults(func="lab.commands:sim_participant")
 
     br = sub.add_parser("bridge", help="publish a real device: a gamepad trigger or a Vive tracker")
@@ -105,12 +110,14 @@ def parser() -> argparse.ArgumentParser:
     gp.add_argument("--device", default="gamepad")
     gp.add_argument("--duration", type=float)
     _add_bus_flags(gp, hub=False)
+    _add_realtime_flag(gp)
     gp.set_defaults(func="lab.commands:bridge")
     vv = brs.add_parser("vive", help="a Vive tracker's pose through OpenVR (SteamVR must run)")
     vv.add_argument("--serial", help="the tracker's serial number (default: the first tracker)")
     vv.add_argument("--device", default="vive")
     vv.add_argument("--duration", type=float)
     _add_bus_flags(vv, hub=False)
+    _add_realtime_flag(vv)
     vv.set_defaults(func="lab.commands:bridge")
 
     rc = sub.add_parser("record", help="store every tick and event of a rig's trials in a store file")

@@ -1,5 +1,8 @@
 """``bench bus``: a 90 Hz tracker stream from this process into a loop node running in
-another, over real Zenoh on loopback; the loop node measures what it receives."""
+another, over real Zenoh on loopback; the loop node measures what it receives.
+
+The publisher is built as the device bridges are (absolute deadlines, real-time
+scheduling when allowed), so the numbers are those of the lab's own path."""
 
 from __future__ import annotations
 
@@ -9,34 +12,41 @@ import subprocess
 import sys
 import time
 
-from ..lab.runtime import MonotonicClock
+from ..lab.runtime import Runner, realtime_priority, realtime_process
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import TrackerMessage, encode_tracker
 
 
-def bench_bus(seconds: float, rate: float = 90.0) -> dict:
+def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict:
+    """Stream for ``seconds``; latency, loss, the loop's period jitter and deadline misses."""
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"bench{os.getpid()}"
     loop = subprocess.Popen(
-        [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", endpoint, "--no-preload"],
+        [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", endpoint, "--no-preload"]
+        + ([] if realtime else ["--no-realtime"]),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
     )
+    if realtime:
+        realtime_process()  # after the loop node started: it must not inherit this process's policy
     try:
         with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s:
             keys = bus.Keys(rig)
-            pub = s.declare_publisher(keys.tracker("bench"), express=True)
+            pub = s.declare_publisher(keys.tracker("bench"), express=True, priority=bus.Priority.REAL_TIME)
             if not bus.wait_matching(pub, 30.0):
                 raise RuntimeError("the loop node never subscribed")
             before = ask(s, keys, {"command": "stats", "reset": True})
-            clock, dt = MonotonicClock(), 1.0 / rate
-            n = int(seconds * rate)
-            t0 = clock.now()
-            for k in range(1, n + 1):
-                clock.sleep_until(t0 + k * dt)
-                pub.put(encode_tracker(TrackerMessage(k, clock.now(), 0.0, 4.25, 1.0, 1.0, 0.0, 0.0, 0.0)))
+            runner, sent = Runner(rate, keep=1), [0]
+
+            def tick(k: int, now: float) -> None:
+                pub.put(encode_tracker(TrackerMessage(k + 1, now, 0.0, 4.25, 1.0, 1.0, 0.0, 0.0, 0.0)))
+                sent[0] += 1
+
+            if realtime:
+                realtime_priority()
+            runner.run(tick, max_ticks=int(seconds * rate))
             time.sleep(0.3)  # let the last samples arrive
             st = ask(s, keys, {"command": "stats"})
     finally:
@@ -48,8 +58,9 @@ def bench_bus(seconds: float, rate: float = 90.0) -> dict:
     received = st["inputs"]["tracker"]["accepted"]
     return {
         "latency_ms": {k: st["latency_ms"][k] for k in ("median", "p99", "max")},
-        "samples": n,
-        "lost": n - received,
+        "samples": sent[0],
+        "lost": sent[0] - received,
+        "publisher_missed": runner.timing.missed,  # deadlines the publisher skipped (not sent, not lost)
         "period_jitter_ms": {k: st["period_jitter_ms"][k] for k in ("median", "p99", "max")},
         "deadline_misses": st["deadline_misses"] - before["deadline_misses"],
         "loop_ticks": st["ticks"],

@@ -42,10 +42,14 @@ def bench_bus(args) -> int:
 
     r = bench_bus(args.seconds)
     if args.json:
-        print(json.dumps({k: r[k] for k in ("latency_ms", "samples", "lost", "period_jitter_ms", "deadline_misses")}))
+        keys = ("latency_ms", "samples", "lost", "publisher_missed", "period_jitter_ms", "deadline_misses")
+        print(json.dumps({k: r[k] for k in keys}))
     else:
         lat, jit = r["latency_ms"], r["period_jitter_ms"]
-        print(f"tracker samples   {r['samples']} sent at 90 Hz, {r['lost']} lost")
+        print(
+            f"tracker samples   {r['samples']} sent at 90 Hz, {r['lost']} lost"
+            f" ({r['publisher_missed']} publisher deadlines missed)"
+        )
         print(
             f"latency ms        median {lat['median']:.3f}   p99 {lat['p99']:.3f}   max {lat['max']:.3f}"
             "   (publish -> arrival in the loop process)"

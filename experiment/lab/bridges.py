@@ -13,12 +13,13 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from ..core.params import param
 from ..wire import bus
 from ..wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
-from .runtime import MonotonicClock
+from .runtime import MonotonicClock, Runner, realtime_priority, realtime_process
 
 
 @dataclass(frozen=True)
@@ -142,29 +143,47 @@ def pump(
     duration: float | None = None,
 ) -> dict:
     """Read the device at absolute deadlines and publish each reading (None: skipped,
-    so that the loop's watchdog sees a lost device instead of a frozen one)."""
-    clock = clock or MonotonicClock()
-    t0, dt, k = clock.now(), 1.0 / rate, 0
-    base = time.time_ns() // 1000 if isinstance(clock, MonotonicClock) else 0  # increasing across restarts
-    counts = {"published": 0, "skipped": 0, "errors": 0}
+    so that the loop's watchdog sees a lost device instead of a frozen one). A deadline
+    the process missed is skipped and counted, never made up by a burst of readings."""
+    runner = Runner(rate, clock, keep=1)
+    base = time.time_ns() // 1000 if isinstance(runner.clock, MonotonicClock) else 0  # increasing across restarts
+    counts = {"published": 0, "skipped": 0, "errors": 0, "missed_deadlines": 0}
+    t0 = runner.clock.now()
+
+    def tick(k: int, now: float) -> None:
+        if duration is not None and now - t0 >= duration:
+            runner.stop.set()
+            return
+        try:
+            value = read()
+        except (OSError, RuntimeError, ValueError) as e:  # a flaky device must not end the bridge
+            counts["errors"] += 1
+            counts["last_error"] = str(e)
+            return
+        if value is None:
+            counts["skipped"] += 1
+            return
+        publish(base + k + 1, runner.clock.now(), value)
+        counts["published"] += 1
+
     try:
-        while (ticks is None or k < ticks) and (duration is None or clock.now() - t0 < duration):
-            clock.sleep_until(t0 + k * dt)
-            k += 1
-            try:
-                value = read()
-            except (OSError, RuntimeError, ValueError) as e:  # a flaky device must not end the bridge
-                counts["errors"] += 1
-                counts["last_error"] = str(e)
-                continue
-            if value is None:
-                counts["skipped"] += 1
-                continue
-            publish(base + k, clock.now(), value)
-            counts["published"] += 1
+        runner.run(tick, ticks)
     except KeyboardInterrupt:
         pass
+    counts["missed_deadlines"] = runner.timing.missed
     return counts
+
+
+@contextmanager
+def _bridge_session(endpoints: bus.Endpoints, realtime: bool):
+    """A session that waits for the hub (and outlives it); with ``realtime``, every thread of
+    the bridge runs with SCHED_FIFO when allowed, as the loop node's do."""
+    if realtime:
+        realtime_process()
+    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
+        if realtime:
+            realtime_priority()
+        yield s
 
 
 def run_gamepad_bridge(
@@ -173,10 +192,11 @@ def run_gamepad_bridge(
     rig: str,
     endpoints: bus.Endpoints,
     device: str = "gamepad",
+    realtime: bool = False,
     **kw,
 ) -> dict:
-    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:  # until the hub is up
-        pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True)
+    with _bridge_session(endpoints, realtime) as s:
+        pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True, priority=bus.Priority.REAL_TIME)
         return pump(
             read,
             lambda seq, t, raw: pub.put(encode_joystick(JoystickMessage(seq, t, intention_from_raw(raw, mapping)))),
@@ -185,8 +205,13 @@ def run_gamepad_bridge(
 
 
 def run_vive_bridge(
-    read: Callable[[], tuple[float, ...] | None], rig: str, endpoints: bus.Endpoints, device: str = "vive", **kw
+    read: Callable[[], tuple[float, ...] | None],
+    rig: str,
+    endpoints: bus.Endpoints,
+    device: str = "vive",
+    realtime: bool = False,
+    **kw,
 ) -> dict:
-    with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
-        pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True)
+    with _bridge_session(endpoints, realtime) as s:
+        pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True, priority=bus.Priority.REAL_TIME)
         return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

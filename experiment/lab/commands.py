@@ -40,6 +40,7 @@ def sim_participant(args) -> int:
         args.device,
         duration=args.duration,
         stop_tracker_after=args.stop_tracker_after,
+        realtime=not args.no_realtime,
     )
     print(json.dumps(counts), file=sys.stderr)
     return 0
@@ -92,10 +93,17 @@ def bridge(args) -> int:
             lo, hi, released, pressed = bridges.calibrate(read, args.calibrate)
             print(f"raw range {lo:.3f} .. {hi:.3f}: use --released {released:.3f} --pressed {pressed:.3f}")
             return 0
-        counts = bridges.run_gamepad_bridge(read, mapping, args.rig, ep, args.device, duration=args.duration)
+        counts = bridges.run_gamepad_bridge(
+            read, mapping, args.rig, ep, args.device, realtime=not args.no_realtime, duration=args.duration
+        )
     else:
         counts = bridges.run_vive_bridge(
-            bridges.openvr_reader(args.serial), args.rig, ep, args.device, duration=args.duration
+            bridges.openvr_reader(args.serial),
+            args.rig,
+            ep,
+            args.device,
+            realtime=not args.no_realtime,
+            duration=args.duration,
         )
     print(json.dumps(counts), file=sys.stderr)
     return 0

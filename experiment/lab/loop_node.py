@@ -3,7 +3,10 @@
 The loop node takes tracker and joystick samples, runs trials started over its
 queryable, publishes the vehicle every tick, tick batches and events for the
 store, and its health once per second. Nothing that can block (publishing ticks,
-events, health) runs on the loop's thread.
+events, health) runs on the loop's thread. When the runner had to skip deadlines (the
+machine stalled the process), the trial is stepped once for each skipped tick with the
+latest inputs, so trial time stays equal to wall time and the simulated vehicle never
+falls behind the real pedestrian.
 """
 
 from __future__ import annotations
@@ -28,7 +31,18 @@ from ..wire.messages import (
     encode_json,
     encode_vehicle,
 )
-from .runtime import MonotonicClock, Outbox, Runner, Watchdog, inputs_of, new_slots, realtime_priority
+from .runtime import (
+    MonotonicClock,
+    Outbox,
+    Runner,
+    Series,
+    Watchdog,
+    inputs_of,
+    new_slots,
+    realtime_priority,
+    realtime_process,
+    summary,
+)
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
 
@@ -71,11 +85,14 @@ class LoopNode:
         self.stale = ""
         self.seq = 0
         self.trials_run = 0
-        self.latency_ms: deque = deque(maxlen=200_000)  # tracker publish → arrival, same-machine clocks
+        self.latency_ms = Series()  # tracker publish → arrival, same-machine clocks
         self.trial_misses = 0
         self.scheduling = "normal"
         self.slow: list = []  # the slowest ticks and what they did, for diagnosis
         self._served = ""
+        self._k = self._k0 = 0  # the runner's deadline index now, and at the trial's start
+        self._next_health = 0
+        self.simulated = 0  # ticks of trials stepped for skipped deadlines
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -93,7 +110,7 @@ class LoopNode:
             device = key.rsplit("/", 1)[-1]
             slot = self.tracker if kind == "tracker" else self.joystick
             if slot.offer(device, payload, rx) and kind == "tracker":
-                self.latency_ms.append((rx - slot.latest.t_src) * 1e3)
+                self.latency_ms.add((rx - slot.latest.t_src) * 1e3)
 
     # -- control ------------------------------------------------------------------------
     def _serve(self) -> None:
@@ -156,6 +173,7 @@ class LoopNode:
     def _start(self, trial: Trial, info: dict) -> None:
         self.trial, self.info = trial, info
         self.world = initial_world(trial)
+        self._k0 = self._k
         self.records, self.batch, self.stale = [], [], ""
         self.trial_misses = self.runner.timing.deadline_misses
         self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
@@ -217,6 +235,7 @@ class LoopNode:
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:
         t0 = time.perf_counter()
+        self._k = k
         arrivals = len(self._arrivals)
         self._drain()
         self._served = ""
@@ -227,16 +246,21 @@ class LoopNode:
             if stale != self.stale:
                 self._event("watchdog" if stale else "watchdog_recovered", input=stale or self.stale)
                 self.stale = stale
-            self.world, _, rec = step(self.world, inputs_of(self.tracker, self.joystick, stale), self.trial)
-            self.records.append(rec)
-            self.batch.append(rec)
-            if len(self.batch) >= TICK_BATCH:
-                self._publish_batch()
+            inputs = inputs_of(self.tracker, self.joystick, stale)
+            behind = k - self._k0 - self.world.tick  # deadlines skipped during this trial
+            if behind > 0:
+                self._event("ticks_simulated", first=self.world.tick, count=behind)
+                self.simulated += behind
+            for _ in range(behind + 1):
+                rec = self._advance(inputs)
+                if self.world.end:
+                    break
             state = "minimal_risk" if self.world.minimal_risk else "running"
         self._publish_vehicle(state, rec, now)
         if self.world is not None and self.world.end:
             self._finish(self.world.end)
-        if k % int(self.cfg.rate) == 0:
+        if k >= self._next_health:
+            self._next_health = k + int(self.cfg.rate)
             health = self.health()
             self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)))
             if self.world is None:
@@ -258,6 +282,15 @@ class LoopNode:
                 },
             )
             (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
+
+    def _advance(self, inputs) -> TickRecord:
+        """One step of the trial, its record kept and batched for the store."""
+        self.world, _, rec = step(self.world, inputs, self.trial)
+        self.records.append(rec)
+        self.batch.append(rec)
+        if len(self.batch) >= TICK_BATCH:
+            self._publish_batch()
+        return rec
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1
@@ -294,6 +327,7 @@ class LoopNode:
             "node": "loop",
             "ticks": tm.ticks,
             "deadline_misses": tm.deadline_misses,
+            "ticks_simulated": self.simulated,
             "rejected": {
                 "tracker": sum(self.tracker.rejected.values()),
                 "joystick": sum(self.joystick.rejected.values()),
@@ -308,26 +342,13 @@ class LoopNode:
 
     def stats(self) -> dict:
         tm = self.runner.timing
-
-        def summary(values) -> dict:
-            a = np.asarray(values, dtype=float)
-            if a.size == 0:
-                return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
-            return {
-                "median": float(np.median(a)),
-                "p99": float(np.percentile(a, 99)),
-                "max": float(a.max()),
-                "n": int(a.size),
-            }
-
-        starts = np.asarray(list(tm.starts))
-        periods = np.diff(starts) * 1e3 if starts.size > 1 else np.array([])
+        periods = np.diff(tm.starts.values()) * 1e3
         return {
             **self.health(),
-            "latency_ms": summary(list(self.latency_ms)),
+            "latency_ms": summary(self.latency_ms.values()),
             "period_jitter_ms": summary(np.abs(periods - 1e3 / self.cfg.rate)),
-            "compute_ms": summary(list(tm.compute_ms)),
-            "lateness_ms": summary(list(tm.lateness_ms)),
+            "compute_ms": summary(tm.compute_ms.values()),
+            "lateness_ms": summary(tm.lateness_ms.values()),
             "tracker_last_seq": self.tracker.last_seq,
             "slowest_ticks": [e[2] for e in sorted(self.slow, reverse=True)[:10]],
         }
@@ -351,9 +372,10 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
     gc.collect()
     gc.freeze()  # what exists now is never scanned again
     gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
+    helpers = realtime_process() if realtime else "normal"  # before Zenoh's threads and the outbox start
     with bus.session(endpoints, say=say) as s:
         node = LoopNode(cfg, s)
-        node.scheduling = realtime_priority() if realtime else "normal"  # this thread only: not Zenoh's
+        node.scheduling = f"{realtime_priority()}, helpers {helpers}" if realtime else "normal"
         say(
             f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
             f"{', '.join(endpoints.listen) or '-'}"

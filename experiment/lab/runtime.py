@@ -3,7 +3,9 @@ the loop node that serves trials over Zenoh.
 
 The tick itself is :func:`experiment.core.loop.step` (pure). Around it the runner keeps
 absolute deadlines on a monotonic clock, records each tick's lateness and compute
-time, and skips missed ticks instead of bursting them (as ros2_control does).
+time, and skips missed deadlines instead of bursting them (as ros2_control does); the
+tick is told its deadline's index, so a node can simulate what the skipped ticks
+would have done and keep its time equal to wall time.
 """
 
 from __future__ import annotations
@@ -11,12 +13,15 @@ from __future__ import annotations
 import math
 import os
 import queue
+import sys
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from ..core.loop import Inputs, JoystickSample, TrackerSample, step
 from ..wire.messages import WireError, decode_joystick, decode_tracker
@@ -49,15 +54,35 @@ class SimClock:
         self.t = max(self.t, deadline)
 
 
-def realtime_priority(priority: int = 20) -> str:
-    """Ask for SCHED_FIFO for the calling thread (the loop's), as robot controllers do, so
-    that other processes on a busy machine cannot delay a tick; 'normal' if not allowed.
-    The loop sleeps between ticks, so a real-time priority cannot starve the machine."""
+LOOP_PRIORITY = 20  # SCHED_FIFO priority of a node's deadline thread
+HELPER_PRIORITY = 10  # ... of every other thread of a real-time node (Zenoh's, the outbox)
+SWITCH_INTERVAL = 0.0005  # [s] longest a running thread keeps the GIL from a waiting one (Python: 5 ms)
+
+
+def realtime_priority(priority: int = LOOP_PRIORITY) -> str:
+    """Ask for SCHED_FIFO for the calling thread, as robot controllers do, so that other
+    processes on a busy machine cannot delay it; 'normal' if not allowed. The nodes
+    sleep between deadlines, so a real-time priority cannot starve the machine."""
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
         return f"fifo:{priority}"
     except (AttributeError, PermissionError, OSError):
         return "normal"
+
+
+def realtime_process() -> str:
+    """Make every thread of this process real-time: call it *before* opening the Zenoh
+    session and starting threads, then :func:`realtime_priority` on the deadline thread.
+
+    A real-time loop thread alone is not enough. Every thread that takes the GIL —
+    Zenoh's receive threads running the sample callbacks, the outbox — can be preempted
+    by ordinary processes while holding it, and the loop then waits for it (priority
+    inversion: the 17–38 ms stalls of ``bench bus`` on a loaded machine). New threads
+    inherit the policy of the thread that starts them, so this gives Zenoh's threads and
+    the outbox SCHED_FIFO below the loop's; a short GIL switch interval bounds how long a
+    running helper keeps the loop waiting."""
+    sys.setswitchinterval(SWITCH_INTERVAL)
+    return realtime_priority(HELPER_PRIORITY)
 
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers
@@ -141,6 +166,41 @@ def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: str) -> Inputs:
     )
 
 
+class Series:
+    """The latest ``keep`` values of one measurement, in a preallocated ring: nothing is
+    allocated per tick, and statistics never convert a long list while holding the GIL."""
+
+    def __init__(self, keep: int = 200_000):
+        self._a = np.empty(keep)
+        self.n = 0  # values added since the last clear
+
+    def add(self, value: float) -> None:
+        self._a[self.n % self._a.size] = value
+        self.n += 1
+
+    def values(self) -> np.ndarray:
+        """The kept values, oldest first (a copy)."""
+        size = self._a.size
+        if self.n <= size:
+            return self._a[: self.n].copy()
+        i = self.n % size
+        return np.concatenate([self._a[i:], self._a[:i]])
+
+    def clear(self) -> None:
+        self.n = 0
+
+    def __len__(self) -> int:
+        return min(self.n, self._a.size)
+
+
+def summary(values) -> dict:
+    """Median, p99, max and count of a series of measurements."""
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return {"median": math.nan, "p99": math.nan, "max": math.nan, "n": 0}
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": int(a.size)}
+
+
 @dataclass
 class TickTiming:
     """What the runner measured of the ticks so far."""
@@ -148,9 +208,13 @@ class TickTiming:
     ticks: int = 0
     missed: int = 0  # deadlines that passed without a tick (skipped)
     overruns: int = 0  # ticks whose compute exceeded the period
-    lateness_ms: list = field(default_factory=list)
-    compute_ms: list = field(default_factory=list)
-    starts: list = field(default_factory=list)
+    keep: int = 200_000  # timing samples kept for statistics (bounded memory)
+    lateness_ms: Series = field(init=False)
+    compute_ms: Series = field(init=False)
+    starts: Series = field(init=False)  # [s] clock time at which each tick started
+
+    def __post_init__(self) -> None:
+        self.lateness_ms, self.compute_ms, self.starts = Series(self.keep), Series(self.keep), Series(self.keep)
 
     @property
     def deadline_misses(self) -> int:
@@ -158,17 +222,21 @@ class TickTiming:
 
     def reset_samples(self) -> None:
         """Start the timing statistics afresh (the counts of ticks and misses stay)."""
-        self.lateness_ms, self.compute_ms, self.starts = [], [], []
+        for series in (self.lateness_ms, self.compute_ms, self.starts):
+            series.clear()
 
 
 class Runner:
-    """Calls ``tick(k, now)`` at absolute deadlines ``t0 + k/rate`` until ``stop`` is set."""
+    """Calls ``tick(k, now)`` at absolute deadlines ``t0 + k/rate`` until ``stop`` is set.
+
+    After a stall the deadlines that passed are skipped, never run late in a burst; ``k``
+    is the index of the deadline being served, so ``k`` minus the ticks run so far is what
+    was skipped."""
 
     def __init__(self, rate: float, clock=None, keep: int = 200_000):
         self.period = 1.0 / rate
         self.clock = clock or MonotonicClock()
-        self.timing = TickTiming()
-        self.keep = keep  # timing samples kept for statistics (bounded memory)
+        self.timing = TickTiming(keep=keep)
         self.stop = threading.Event()
 
     def run(self, tick: Callable[[int, float], None], max_ticks: int | None = None) -> TickTiming:
@@ -190,10 +258,9 @@ class Runner:
             if compute > period:
                 tm.overruns += 1
             tm.ticks += 1
-            if len(tm.compute_ms) < self.keep:
-                tm.lateness_ms.append(late * 1e3)
-                tm.compute_ms.append(compute * 1e3)
-                tm.starts.append(start)
+            tm.lateness_ms.add(late * 1e3)
+            tm.compute_ms.add(compute * 1e3)
+            tm.starts.add(start)
             k += 1
         return tm
 
@@ -235,4 +302,18 @@ def new_slots(tracker_device: str | None = None, joystick_device: str | None = N
     return InputSlot("tracker", decode_tracker, tracker_device), InputSlot("joystick", decode_joystick, joystick_device)
 
 
-__all__ = ["InputSlot", "MonotonicClock", "Outbox", "Runner", "SimClock", "Watchdog", "inputs_of", "new_slots", "step"]
+__all__ = [
+    "InputSlot",
+    "MonotonicClock",
+    "Outbox",
+    "Runner",
+    "Series",
+    "SimClock",
+    "Watchdog",
+    "inputs_of",
+    "new_slots",
+    "realtime_priority",
+    "realtime_process",
+    "step",
+    "summary",
+]

@@ -178,3 +178,4 @@ def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
 
 
 CongestionControl = zenoh.CongestionControl
+Priority = zenoh.Priority

@@ -135,6 +135,32 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
         assert health["inputs"]["tracker"]["device"] == "sim" and health["deadline_misses"] == 0
 
 
+def test_a_stopped_loop_process_catches_up_so_trial_time_stays_wall_time(rig):
+    """SIGSTOP freezes the loop node for 0.3 s, as an overloaded machine might: the ticks it
+    missed are simulated, so the vehicle's trial time keeps pace with the clock."""
+    rig.participant("remaining", 5)
+    with rig.session() as s:
+        keys = bus.Keys(rig.name)
+        vehicle = s.declare_subscriber(keys.vehicle, bus.fifo(100_000))
+        start(s, rig, trial_id="T5", algorithm="nia", scenario="remaining")
+        time.sleep(1.0)
+        os.kill(rig.loop.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(rig.loop.pid, signal.SIGCONT)
+        time.sleep(1.0)
+        status = ask(s, keys, {"command": "status"})
+        ask(s, keys, {"command": "stop", "reason": "test"})
+        states = []
+        while (sample := vehicle.try_recv()) is not None:
+            states.append(decode_vehicle(sample.payload.to_bytes()))
+    running = [m for m in states if m.state in ("running", "minimal_risk")]
+    first = running[0]
+    drift = [(m.t - first.t) - (m.t_src - first.t_src) for m in running]  # trial time minus wall time
+    assert running[-1].t_src - first.t_src > 2.0
+    assert max(abs(d) for d in drift) < 1.5 / 90, max(drift, key=abs)
+    assert 20 <= status["ticks_simulated"] <= 40 and status["deadline_misses"] >= 20
+
+
 def _sockets_of(pid: int) -> set[str]:
     inodes = set()
     for fd in Path(f"/proc/{pid}/fd").iterdir():
@@ -276,3 +302,23 @@ def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
         st = ask(s, keys, {"command": "stats"}, timeout=30.0)
     print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run", "slowest_ticks")})
     assert st["ticks"] >= 600 * 90 * 0.99 and st["deadline_misses"] == 0 and st["trials_run"] >= 20
+
+
+@pytest.mark.slow
+def test_the_live_preflight_with_a_simulated_participant_passes_20_times_in_20(tmp_path):
+    """As ``experiment run --inputs sim`` starts: a fresh loop node and participant each time."""
+    from experiment.study.live import preflight
+
+    failures = []
+    for i in range(20):
+        (tmp_path / str(i)).mkdir()
+        rig = Rig(tmp_path / str(i))
+        try:
+            rig.participant("follow", i)
+            said: list[str] = []
+            with rig.session() as s:
+                if not preflight(s, rig.name, True, said.append):
+                    failures.append(said)
+        finally:
+            assert all(c == 0 for c in rig.stop()), rig.logs()
+    assert not failures, failures

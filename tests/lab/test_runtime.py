@@ -57,7 +57,7 @@ def test_runner_skips_missed_ticks_instead_of_bursting():
     runner.run(tick, max_ticks=8)
     assert seen == [0, 1, 2, 3, 6, 7, 8, 9]  # 4 and 5 skipped, not run late in a burst; 6 runs 1.6 ms late
     assert runner.timing.missed == 2 and runner.timing.overruns == 1 and runner.timing.deadline_misses == 3
-    assert math.isclose(max(runner.timing.compute_ms), 35.0)
+    assert math.isclose(runner.timing.compute_ms.values().max(), 35.0)
 
 
 def test_unnamed_slot_follows_a_new_device_only_after_the_old_one_fell_silent():
@@ -66,3 +66,40 @@ def test_unnamed_slot_follows_a_new_device_only_after_the_old_one_fell_silent():
     assert not slot.offer("other", tracker(1), 0.5)  # the followed device is alive: never mix
     assert slot.offer("other", tracker(1), 1.6)  # silent for over a second: follow the new one
     assert slot.device == "other" and slot.counts()["switches"] == 1
+
+
+def test_a_stalled_tick_keeps_trial_time_equal_to_wall_time():
+    """The runner skips the deadlines a stall swallowed; the loop node steps the trial once
+    for each of them, so the vehicle is where it would be had the process not stalled."""
+    from experiment.lab.loop_node import LoopConfig, LoopNode
+    from experiment.wire import bus
+
+    clock = SimClock()
+    with bus.session(bus.Endpoints("peer", (), ())) as s:
+        node = LoopNode(LoopConfig(rig="stall"), s, clock)
+        tick, serve, seen = node.tick, node._serve, []
+
+        def serve_and_start():  # a start request served at deadline 5
+            serve()
+            if node._k == 5:
+                assert node._handle({"command": "start", "algorithm": "rbdm", "trial_id": "S"})["ok"]
+
+        def stalling(k, now):
+            node.tracker.offer("sim", tracker(k + 1, now), now)
+            node.joystick.offer("sim", encode_joystick(JoystickMessage(k + 1, now, 0.0)), now)
+            if k == 5:
+                seen.append(("start", k, now))
+            tick(k, now)
+            if k in (40, 100):
+                clock.t += 0.105 if k == 40 else 0.03  # stalls of 9.45 and 2.7 periods
+            if node.world is not None:
+                seen.append((k, now, node.world.tick))
+
+        node.tick, node._serve = stalling, serve_and_start
+        node.run(max_ticks=200)
+    _, k0, t0 = seen[0]
+    for k, now, ticks in seen[1:]:
+        assert ticks == k - k0 + 1  # every deadline since the start was stepped, skipped or not
+        assert abs((ticks - 1) / 90.0 - (now - t0)) < 1 / 90.0  # trial time is wall time
+    assert node.runner.timing.missed == 8 + 1 and node.simulated == 8 + 1
+    assert [r.tick for r in node.records] == list(range(len(node.records)))
