@@ -13,12 +13,12 @@ from functools import cached_property
 from typing import Any, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
-from .algorithms.base import Decision, Observation
+from .algorithms.base import Decision, Observation, can_stop_before
 from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .params import ConfigError, build
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
-from .scene import COLORS, Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
+from .scene import COLORS, Calibration, Geometry, Zone, pedestrian_passed, vehicle_passed, zone
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 
@@ -67,6 +67,8 @@ class Trial:
     mrm_jerk: float = 1.5  # [m/s³]
     on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
     ehmi: bool = False  # the vehicle shows its light strip (a study factor)
+    conflict_decel: float = -4.0  # [m/s²] the conflict rule's braking (SPEC §4's a_min)
+    conflict_margin: float = 0.5  # [m] the vehicle's front stops this far before the pedestrian's path
 
     @cached_property  # read every tick
     def decision_ticks(self) -> int:
@@ -88,6 +90,7 @@ class World(NamedTuple):
     flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
     minimal_risk: bool = False  # the watchdog's braking is in force
     ehmi: int = 0  # the light strip's state (an ehmi.Ehmi)
+    conflict: str = ""  # the conflict rule in force: "brake", "clear" or ""
 
 
 class TickRecord(NamedTuple):
@@ -142,7 +145,7 @@ def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
     ehmi = opts.pop("ehmi", False)
     if not isinstance(ehmi, bool):
         raise ConfigError(f"start.trial.ehmi: {ehmi!r} is not allowed; expected true or false")
-    allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk"}
+    allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk", "conflict_decel", "conflict_margin"}
     for k, v in opts.items():
         if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
             raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
@@ -178,7 +181,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     ped_passed, veh_passed = pedestrian_passed(y, g), vehicle_passed(veh.x, g)
     decided = world.tick % trial.decision_ticks == 0
     memory, decision = world.memory, world.decision
-    flags, minimal_risk = world.flags, world.minimal_risk
+    flags, minimal_risk, conflict = world.flags, world.minimal_risk, ""
     if inputs.stale:
         flags = flags if f"watchdog:{inputs.stale}" in flags else (*flags, f"watchdog:{inputs.stale}")
         minimal_risk = True
@@ -204,7 +207,14 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
             veh_passed=veh_passed,
         )
         memory, decision = trial.algorithm.decide(memory, obs)
-    command = decision.accel
+    applied = decision
+    if not minimal_risk and z == Zone.CROSSING and not veh_passed:
+        conflict = _conflict(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
+        if conflict:
+            a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
+            applied = decision._replace(accel=a, status=f"conflict_{conflict}")
+            flags = flags if "conflict" in flags else (*flags, "conflict")
+    command = applied.accel
     ehmi = ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge) if trial.ehmi else Ehmi.OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_next = (world.tick + 1) / rate
@@ -232,11 +242,11 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         ped.x if ped is not None else 0.0,
         int(z),
         intention,
-        decision.intention_star,
-        decision.status,
-        decision.solve_ms if decided else 0.0,
-        decision.iterations if decided else 0,
-        decision.fallback,
+        applied.intention_star,
+        applied.status,
+        applied.solve_ms if decided else 0.0,
+        applied.iterations if decided else 0,
+        applied.fallback,
         decided,
         ped.t if ped is not None else math.nan,
         inputs.joystick.t if inputs.joystick is not None else math.nan,
@@ -247,9 +257,28 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         int(ehmi),
     )
     world = World(
-        world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, int(ehmi)
+        world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, int(ehmi), conflict
     )
     return world, command, record
+
+
+def _conflict(previous: str, veh: VehicleState, x_ped: float, trial: Trial) -> str:
+    """The conflict rule every algorithm shares: with a pedestrian on the road and a vehicle
+    that can no longer stop before the crosswalk (its own stop rules no longer apply),
+    brake at ``conflict_decel`` if the front can still stop ``conflict_margin`` before the
+    pedestrian's path, else let the vehicle clear it (never brake inside it). The choice
+    holds until the pedestrian leaves the road: braking, the predicted stop only improves.
+
+    The pedestrian's path is their tracked position along the road, within the crosswalk;
+    the stopping distance includes the actuator's lag and jerk limit and one tick."""
+    if previous:
+        return previous
+    g, vp, decel = trial.geometry, trial.vehicle, -trial.conflict_decel
+    if can_stop_before(veh.x, veh.v, g.crosswalk_edge, decel):
+        return ""  # the algorithm's own rules stop before the crosswalk
+    path = min(max(x_ped, -g.crosswalk_edge), g.crosswalk_edge)
+    delay = vp.accel_lag + 0.5 * decel / vp.jerk_max + 1.0 / trial.rate  # [s] until the full braking acts
+    return "brake" if can_stop_before(veh.x - veh.v * delay, veh.v, path + trial.conflict_margin, decel) else "clear"
 
 
 def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: str) -> Decision:

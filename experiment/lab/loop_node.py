@@ -251,10 +251,13 @@ class LoopNode:
             if behind > 0:
                 self._event("ticks_simulated", first=self.world.tick, count=behind)
                 self.simulated += behind
+            was = self.world.conflict
             for _ in range(behind + 1):
                 rec = self._advance(inputs)
                 if self.world.end:
                     break
+            if self.world.conflict and not was:
+                self._event("conflict", action=self.world.conflict, x_veh=rec.x_veh, v_veh=rec.v_veh, y_ped=rec.y_ped)
             state = "minimal_risk" if self.world.minimal_risk else "running"
         self._publish_vehicle(state, rec, now)
         if self.world is not None and self.world.end:

@@ -103,3 +103,28 @@ def test_a_stalled_tick_keeps_trial_time_equal_to_wall_time():
         assert abs((ticks - 1) / 90.0 - (now - t0)) < 1 / 90.0  # trial time is wall time
     assert node.runner.timing.missed == 8 + 1 and node.simulated == 8 + 1
     assert [r.tick for r in node.records] == list(range(len(node.records)))
+
+
+def test_the_loop_node_tells_the_store_when_the_conflict_rule_acts():
+    from experiment.lab.loop_node import LoopConfig, LoopNode
+    from experiment.wire import bus
+
+    clock, events = SimClock(), []
+    with bus.session(bus.Endpoints("peer", (), ())) as s:
+        node = LoopNode(LoopConfig(rig="conflict"), s, clock)
+        tick, event = node.tick, node._event
+        node._event = lambda name, **fields: (events.append((name, fields)), event(name, **fields))
+        start = {"command": "start", "algorithm": "nia", "trial_id": "C", "geometry": {"veh_start": 5.0}}
+
+        def walking_in(k, now):  # a pedestrian steps off the kerb as the trial starts, 5 m from the car
+            node.tracker.offer("sim", tracker(k + 1, now, y=1.8 - 1.4 * now), now)
+            node.joystick.offer("sim", encode_joystick(JoystickMessage(k + 1, now, 0.0)), now)
+            if k == 0:
+                assert node._handle(start)["ok"]
+            tick(k, now)
+
+        node.tick = walking_in
+        node.run(max_ticks=60)
+    conflicts = [f for name, f in events if name == "conflict"]
+    assert len(conflicts) == 1 and conflicts[0]["action"] == "clear" and conflicts[0]["x_veh"] < 5.0
+    assert [r.status for r in node.records].count("conflict_clear") > 30
