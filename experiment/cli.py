@@ -32,6 +32,17 @@ def _add_bus_flags(p, hub: bool) -> None:
     )
 
 
+def _add_engine_flags(p) -> None:
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="local process pool (default), or Dask: a local cluster, or --scheduler's",
+    )
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler to use, e.g. tcp://10.0.0.5:8786")
+
+
 def parser() -> argparse.ArgumentParser:
     from .core.algorithms import NAMES
     from .core.people import BEHAVIOURS, SCENARIOS
@@ -71,6 +82,14 @@ def parser() -> argparse.ArgumentParser:
     bl.add_argument("--seed", type=int, default=0)
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func="bench.commands:bench_loop")
+
+    bt = bsub.add_parser("throughput", help="closed-loop trials per minute of a virtual study with 1, 2, ... workers")
+    bt.add_argument("--workers", default="1,2", help="worker counts to compare (default 1,2)")
+    bt.add_argument("--participants", type=int, default=8, help="simulated participants per run (default 8)")
+    bt.add_argument("--protocol", help="study protocol (default protocols/varga2026.yaml)")
+    bt.add_argument("--seed", type=int)
+    bt.add_argument("--json", action="store_true")
+    bt.set_defaults(func="bench.commands:bench_throughput")
 
     lp = sub.add_parser("loop", help="the real-time decision loop node (the rig's Zenoh hub)")
     _add_bus_flags(lp, hub=True)
@@ -196,6 +215,16 @@ def parser() -> argparse.ArgumentParser:
     xc.add_argument("--undo", action="store_true", help="remove the exclusion")
     xc.add_argument("--data", default="participants")
     xc.set_defaults(func="study.commands:exclude")
+
+    vs = sub.add_parser(
+        "simulate-study", help="a virtual study: N simulated participants through the session, into normal stores"
+    )
+    vs.add_argument("--protocol", required=True, help="study protocol YAML")
+    vs.add_argument("--participants", type=int, required=True, metavar="N", help="how many simulated participants")
+    vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
+    vs.add_argument("--seed", type=int, help="the participants' seed: plans and traits (default: the protocol's)")
+    _add_engine_flags(vs)
+    vs.set_defaults(func="results.commands:simulate_study")
 
     a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11): from the store, or from a CSV")
     asub = a.add_subparsers(dest="analysis", required=True)

@@ -60,3 +60,27 @@ def bench_bus(args) -> int:
         )
         print(f"deadline misses   {r['deadline_misses']}")
     return 0
+
+
+def bench_throughput(args) -> int:
+    from .throughput import PROTOCOL, bench_throughput
+
+    try:
+        workers = [int(w) for w in args.workers.split(",")]
+    except ValueError:
+        raise ValueError(f"--workers {args.workers!r}: expected worker counts like 1,2") from None
+    if not workers or min(workers) < 1:
+        raise ValueError(f"--workers {args.workers!r}: expected worker counts of at least 1, like 1,2")
+    if args.participants < 1:
+        raise ValueError(f"--participants {args.participants}: expected at least 1")
+    r = bench_throughput(workers, args.participants, Path(args.protocol) if args.protocol else PROTOCOL, args.seed)
+    if args.json:
+        print(json.dumps(r))
+        return 0
+    print(f"virtual study: {r['participants']} participants of {r['protocol']} ({r['cpus']} CPUs)")
+    for run in r["runs"]:
+        print(
+            f"workers {run['workers']}:  {run['trials']} trials in {run['seconds']:6.1f} s   "
+            f"{run['trials_per_min']:7.0f} trials/min   ×{run['speedup']:.2f}"
+        )
+    return 0

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, initial_world, step
+from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .pedestrian import ttc_mpc
 from .scene import COLORS, Calibration, Geometry
 
@@ -56,6 +56,18 @@ def draw_traits(rng: np.random.Generator, g: Geometry) -> Traits:
     )
 
 
+# Traits that make up who a person is; the others (where and when they start, how long they
+# wait) belong to the situation of one trial. Within a person these vary only a little
+# from trial to trial [SD per trait]; between people, as widely as draw_traits draws them.
+WITHIN_PERSON_SD = {"walk_speed": 0.05, "gap": 0.3, "reaction": 0.08, "yield_speed": 0.3, "press": 0.01}
+
+
+def draw_participant(seed: int | list[int], g: Geometry | None = None) -> Traits:
+    """The traits of one simulated participant, who keeps them (up to WITHIN_PERSON_SD)
+    through every trial of a session."""
+    return draw_traits(np.random.default_rng(seed), g or Geometry())
+
+
 @dataclass(frozen=True)
 class Person:
     """A simulated participant in one trial: behaviour, traits and pre-drawn noise."""
@@ -70,9 +82,14 @@ class Person:
 
 
 def make_person(
-    behaviour: str, seed: int, geometry: Geometry | None = None, calibration: Calibration | None = None
+    behaviour: str,
+    seed: int,
+    geometry: Geometry | None = None,
+    calibration: Calibration | None = None,
+    participant: Traits | None = None,
 ) -> Person:
-    """The simulated person ``seed`` behaving as in scenario ``behaviour``."""
+    """The simulated person ``seed`` behaving as in scenario ``behaviour``; with
+    ``participant``, that participant in one trial (``seed`` draws the situation)."""
     if behaviour not in BEHAVIOURS:
         raise ValueError(f"unknown behaviour '{behaviour}'; allowed: {', '.join(BEHAVIOURS)}")
     g = geometry or Geometry()
@@ -81,15 +98,17 @@ def make_person(
     if behaviour.startswith("delayed"):
         # a change of mind needs time to play out: these people wait at the kerb while the car is far
         tr = replace(tr, start_distance=float(rng.uniform(60.0, 78.0)))
-    return Person(
-        behaviour,
-        tr,
+    noise = (
         rng.normal(0, tr.noise, MAX_SAMPLES),
         rng.normal(0, tr.noise, MAX_SAMPLES),
         rng.normal(0, 0.003, MAX_SAMPLES),
-        g,
-        calibration or Calibration(),
     )
+    if participant is not None:  # drawn last, so that a person without a participant stays as before
+        own = {f: getattr(participant, f) + float(rng.normal(0, sd)) for f, sd in WITHIN_PERSON_SD.items()}
+        own["press"] = min(max(own["press"], 0.8), 1.0)
+        own["reaction"] = max(own["reaction"], 0.1)
+        tr = replace(tr, **own)
+    return Person(behaviour, tr, *noise, g, calibration or Calibration())
 
 
 @dataclass(frozen=True)
@@ -199,7 +218,12 @@ def _at_kerb(
 
 
 def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
-    """One trial in closed loop with a simulated person, as fast as the machine allows.
+    """One trial in closed loop with a simulated person, as fast as the machine allows."""
+    return closed_loop(trial, person)[0]
+
+
+def closed_loop(trial: Trial, person: Person) -> tuple[list[TickRecord], World]:
+    """One trial in closed loop: its tick records and the loop's final world (why it ended, flags).
 
     The person sees the vehicle as it was at the start of each tick, as they would
     see the last published vehicle state over the bus."""
@@ -212,7 +236,7 @@ def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
         )
         world, _, record = step(world, Inputs(tracker, joystick), trial)
         records.append(record)
-    return records
+    return records, world
 
 
 def questionnaire_answer(item, color: str, block: int, trials: list[dict], seed: int):

@@ -83,3 +83,27 @@ def analyze_trials(args) -> int:
     result = analysis.trials(Path(args.file), per_participant=args.per_participant)
     _print_json(result) if args.json else print(analysis.format_trials(result))
     return 0
+
+
+def _engine(args) -> dict:
+    if args.workers < 1:
+        raise ValueError(f"--workers {args.workers}: expected at least 1")
+    if args.scheduler and args.engine != "dask":
+        raise ValueError("--scheduler needs --engine dask")
+    return {"workers": args.workers, "engine": args.engine, "scheduler": args.scheduler}
+
+
+def simulate_study(args) -> int:
+    from .virtual import simulate_study
+
+    r = simulate_study(
+        Path(args.protocol), args.participants, Path(args.data), seed=args.seed, progress=sys.stderr, **_engine(args)
+    )
+    rate = 60.0 * r["trials_run"] / r["seconds"] if r["seconds"] > 0 else float("nan")
+    print(
+        f"{r['participants']} participants in {r['data']}: {r['run_now']} run now, {r['skipped']} already done; "
+        f"{r['trials_run']} trials in {r['seconds']:.1f} s ({rate:.0f} trials/min, {args.workers} workers, "
+        f"engine {args.engine})"
+    )
+    print(f"next: experiment analyze {r['data']} --out {Path(r['data']) / 'report'}")
+    return 0

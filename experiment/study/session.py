@@ -132,10 +132,32 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
     }
 
 
-def sim_seed(store: Store, t: dict) -> int:
-    """The simulated person of a trial: fixed by the participant and the attempt."""
-    p = store.meta("participant")
-    return int(p["seed"]) * 100_003 + int(p["index"]) * 1009 + int(t["idx"]) * 11 + int(t["attempt"])
+def trial_seed(seed: int, index: int, idx: int, attempt: int) -> int:
+    """The situation of a simulated trial: fixed by the participant, the trial and the attempt."""
+    return seed * 100_003 + index * 1009 + idx * 11 + attempt
+
+
+def simulate_trial(protocol: Protocol, key: dict[str, str], t: dict, seed: int, index: int):
+    """Trial ``t`` of simulated participant ``index`` (plan seed ``seed``) in closed loop,
+    as fast as the machine allows, through the very trial a loop node would build.
+
+    The participant keeps their traits across the session (``people.draw_participant``);
+    returns the tick records and the outcome as ``finish_trial`` stores it."""
+    from ..core.loop import trial_from_request
+    from ..core.metrics import trial_metrics
+    from ..core.people import closed_loop, draw_participant, make_person
+
+    p = protocol
+    trial, _ = trial_from_request(trial_request(p, key, t))
+    who = draw_participant([seed, index], p.geometry)
+    person = make_person(
+        t["scenario"], trial_seed(seed, index, int(t["idx"]), int(t["attempt"])), p.geometry, p.calibration, who
+    )
+    recs, world = closed_loop(trial, person)
+    cols = {f: np.array([getattr(r, f) for r in recs]) for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+    metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], p.geometry)
+    flags = list(world.flags) + (["timeout"] if world.end == "timeout" else [])
+    return recs, {"end": world.end, "metrics": metrics, "flags": flags, "ticks": len(recs)}
 
 
 def participant_protocol(store: Store) -> Protocol:
@@ -201,32 +223,11 @@ class SimExecutor:
         self.protocol = protocol
 
     def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
-        from ..core.loop import Inputs, initial_world, step, trial_from_request
-        from ..core.metrics import trial_metrics
-        from ..core.people import initial_state, make_person, person_step
-
-        p = self.protocol
-        trial, _ = trial_from_request(trial_request(p, key, t))  # the very trial a loop node would build
-        person = make_person(t["scenario"], sim_seed(store, t), p.geometry, p.calibration)
-        world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
-        fields = list(TICK_FIELDS)
-        rows, batch = [], []
-        while not world.end:
-            tt = world.tick * dt
-            s, tracker, joystick = person_step(
-                person, s, world.tick, tt, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-            )
-            world, _, rec = step(world, Inputs(tracker, joystick), trial)
-            rows.append(rec)
-            batch.append(rec)
-            if len(batch) >= self.batch:
-                store.add_ticks(t["trial_id"], fields, batch)
-                batch = []
-        store.add_ticks(t["trial_id"], fields, batch)
-        cols = {f: np.array([getattr(r, f) for r in rows]) for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
-        metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], p.geometry)
-        flags = list(world.flags) + (["timeout"] if world.end == "timeout" else [])
-        return {"end": world.end, "metrics": metrics, "flags": flags, "ticks": len(rows)}
+        p = store.meta("participant")
+        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]))
+        for i in range(0, len(recs), self.batch):
+            store.add_ticks(t["trial_id"], TICK_FIELDS, recs[i : i + self.batch])
+        return result
 
 
 class BusExecutor:

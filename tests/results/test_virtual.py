@@ -1,0 +1,102 @@
+"""Virtual studies: simulated participants through the normal session code into normal stores."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from experiment.results.virtual import simulate_study
+from experiment.study.session import active_trials
+from experiment.study.store import open_participant, participants
+from tests.conftest import ROOT
+
+PILOT = ROOT / "protocols" / "pilot.yaml"
+VARGA = ROOT / "protocols" / "varga2026.yaml"
+
+
+def _ended(data, pid):
+    with open_participant(data, pid, readonly=True) as st:
+        return {t["trial_id"]: (t["status"], t["ended_at"]) for t in st.trials()}
+
+
+def test_a_virtual_study_is_normal_stores_the_analysis_reads(tmp_path, cli):
+    data = tmp_path / "v"
+    out = cli("simulate-study", "--protocol", str(PILOT), "--participants", "3", "--data", str(data)).stdout
+    assert "3 participants" in out and "18 trials" in out
+    assert participants(data) == ["P01", "P02", "P03"]
+    for pid in participants(data):
+        with open_participant(data, pid, readonly=True) as st:
+            assert all(t["status"] == "complete" for t in active_trials(st))
+            assert st.answers()  # the simulated participant answered the questionnaires
+    before = {pid: _ended(data, pid) for pid in participants(data)}
+    again = cli("simulate-study", "--protocol", str(PILOT), "--participants", "3", "--data", str(data)).stdout
+    assert "0 run now, 3 already done" in again
+    assert {pid: _ended(data, pid) for pid in participants(data)} == before
+    rep = cli("analyze", str(data), "--out", str(tmp_path / "r")).stdout
+    assert "3 participants" in rep
+
+
+def test_participants_differ_and_keep_their_traits(tmp_path):
+    simulate_study(PILOT, 2, tmp_path, workers=1)
+    t_end = {}
+    for pid in ("P01", "P02"):
+        with open_participant(tmp_path, pid, readonly=True) as st:
+            t_end[pid] = sorted((t["scenario"], st.color_key()[t["color"]], t["T_end"]) for t in active_trials(st))
+    assert t_end["P01"] != t_end["P02"]
+
+
+def test_a_rerun_after_kill_9_finishes_without_redoing_finished_participants(tmp_path):
+    data = tmp_path / "v"
+    cmd = [sys.executable, "-m", "experiment", "simulate-study", "--protocol", str(VARGA)]
+    cmd += ["--participants", "5", "--data", str(data), "--workers", "2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # kill once a participant is done and another is midway
+            time.sleep(0.2)
+            ids = participants(data) if data.is_dir() else []
+            if len(ids) < 5:
+                continue
+            counts = [sum(s == "complete" for s, _ in _ended(data, pid).values()) for pid in ids]
+            if any(c >= 36 for c in counts) and any(0 < c < 36 for c in counts):
+                break
+        else:
+            pytest.fail("the virtual study never got midway")
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait(timeout=10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    done = {}
+    for pid in participants(data):
+        e = _ended(data, pid)
+        if sum(s == "complete" for s, _ in e.values()) == 36:
+            done[pid] = e
+    assert done and len(done) < 5
+    r = simulate_study(VARGA, 5, data, workers=2)
+    assert r["skipped"] == len(done) and r["run_now"] == 5 - len(done)
+    for pid, e in done.items():
+        assert _ended(data, pid) == e  # finished participants were not touched
+    for pid in participants(data):
+        with open_participant(data, pid, readonly=True) as st:
+            assert all(t["status"] == "complete" for t in active_trials(st))
+
+
+def test_real_participants_are_never_mixed_with_virtual_ones(tmp_path, cli):
+    cli("participant", "new", "--protocol", str(PILOT), "--data", str(tmp_path))
+    r = cli("simulate-study", "--protocol", str(PILOT), "--participants", "2", "--data", str(tmp_path), check=False)
+    assert r.returncode == 2 and "did not create" in r.stderr and "Traceback" not in r.stderr
+    assert participants(tmp_path) == ["P01"]
+
+
+def test_a_second_study_in_the_same_directory_is_refused(tmp_path, cli):
+    simulate_study(PILOT, 1, tmp_path, workers=1)
+    args = ["simulate-study", "--protocol", str(PILOT), "--participants", "1", "--data", str(tmp_path)]
+    r = cli(*args, "--seed", "99", check=False)
+    assert r.returncode == 2 and "seed" in r.stderr and "Traceback" not in r.stderr
+    r = cli(*args, "--workers", "0", check=False)
+    assert r.returncode == 2 and "--workers" in r.stderr
