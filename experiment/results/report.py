@@ -9,11 +9,8 @@ Statistics live in ``analysis``; this module only gathers, arranges and writes.
 
 from __future__ import annotations
 
-import base64
-import html
 import io
 import json
-import math
 import os
 import time
 from collections import Counter
@@ -23,13 +20,14 @@ import numpy as np
 import pandas as pd
 
 from ..wire.messages import json_safe
-from .analysis import ALGORITHMS, ALPHA, CRITICAL_H, METRICS, compare, remove_outliers
+from . import within
+from .analysis import ALGORITHMS, METRICS, compare, remove_outliers
+from .page import page, reading
 from .tables import (
     LABEL,
     ORDER,
     TITLE,
     UNIT,
-    cell,
     intermediate_table,
     kruskal_table,
     latex,
@@ -70,6 +68,7 @@ def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFr
         with open_participant(data_dir, pid, readonly=True) as st:
             key, protocol = st.color_key(), st.meta("protocol") or {}
             exclusion = st.meta("exclusion")
+            planned = sorted({t["scenario"] for t in st.meta("plan") or []})
             done = [t for t in active_trials(st) if t["status"] == "complete"]
             for t in done:
                 if t["scenario"] in DELAYED:
@@ -101,6 +100,7 @@ def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFr
                 "objective_trials": sum(t["scenario"] in DELAYED for t in done),
                 "excluded": bool(exclusion),
                 "reason": (exclusion or {}).get("reason"),
+                "scenarios": planned,
             }
         )
     studies: dict = {}
@@ -147,10 +147,10 @@ def objective_values(trials: pd.DataFrame, scenario: str, metric: str) -> dict[s
     return {a: sel.loc[sel["algorithm"] == a, metric].tolist() for a in ALGORITHMS}
 
 
-def objective(trials: pd.DataFrame) -> tuple[dict, dict]:
+def objective(trials: pd.DataFrame, scenarios=DELAYED) -> tuple[dict, dict]:
     """compare() per delayed scenario × metric, the unit being the trial; plus what was left out."""
     results, left_out = {}, {}
-    for sc in DELAYED:
+    for sc in scenarios:
         rows = trials[trials["scenario"] == sc]
         resolved = rows[_finite(rows["T_end"])]
         left_out[sc] = {
@@ -235,77 +235,6 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def _reading(obj: dict, subj: dict) -> list[str]:
-    """Plain sentences for each test, as the paper reads them (H ≥ 9.21 rejects; α = 0.01)."""
-    out = []
-
-    def one(name: str, r: dict) -> str:
-        kw, mw = r["kruskal"], r["mannwhitney"]
-        if kw["reject"] is None:
-            s = f"{name}: Kruskal–Wallis not computed ({kw.get('reason', 'too few values')})"
-        else:
-            verdict = "the algorithms differ (H0 rejected)" if kw["reject"] else "no difference shown (H0 kept)"
-            s = f"{name}: H = {kw['H']:.2f} {'≥' if kw['reject'] else '<'} {CRITICAL_H:.2f}, {verdict}"
-        if mw["p"] is not None and not math.isnan(mw["p"]):
-            diff = "differ" if mw["p"] < ALPHA else "do not differ significantly"
-            s += f"; IAMPDM vs RBDM p = {cell(mw['p'])}: they {diff} (α = {ALPHA})"
-        return s + "."
-
-    for sc, ms in obj.items():
-        out += [one(f"{TITLE[sc]} {m}", r) for m, r in ms.items()]
-    out.append(one("Q2", subj["q2"]))
-    return out
-
-
-def _html(ctx: dict) -> str:
-    esc = html.escape
-    parts = [
-        f"<h1>Results of study {esc(str(ctx['study']))}</h1>",
-        f"<p>Data directory <code>{esc(ctx['data_dir'])}</code>, {ctx['participants']} participants, "
-        f"{ctx['excluded']} excluded from the subjective analysis. Generated {esc(ctx['generated'])}.</p>",
-    ]
-    exc = [p for p in ctx["people"] if p["excluded"]]
-    parts.append(
-        "<p>Excluded (subjective analysis only): "
-        + (", ".join(f"<b>{esc(p['id'])}</b> ({esc(str(p['reason']))})" for p in exc) or "none")
-        + "</p>"
-    )
-    parts.append(
-        f"<p>Outliers removed by the IQR rule per group; Kruskal–Wallis rejects H0 when "
-        f"H ≥ {CRITICAL_H:.2f} (χ², df = 2, α = {ALPHA}); Mann–Whitney compares IAMPDM with RBDM. "
-        "Objective data: scenarios Delayed Crossing and Delayed Remaining, one value per completed trial.</p>"
-    )
-    parts.append(
-        "<h2>Reading of the statistics</h2><ul>" + "".join(f"<li>{esc(s)}</li>" for s in ctx["reading"]) + "</ul>"
-    )
-    if ctx["warnings"]:
-        parts.append("<h2>Warnings</h2><ul>" + "".join(f"<li>{esc(w)}</li>" for w in ctx["warnings"]) + "</ul>")
-    for heading, df, figs in ctx["sections"]:
-        parts.append(f"<h2>{esc(heading)}</h2>" + df.map(cell).to_html(index=False, border=1))
-        if figs:
-            parts.append(
-                "<div class='figs'>"
-                + "".join(
-                    f'<img alt="{esc(name)}" src="data:image/png;base64,{base64.b64encode(png).decode()}">'
-                    for name, png in figs
-                )
-                + "</div>"
-            )
-    parts.append(
-        "<h2>Participants</h2>"
-        + pd.DataFrame(ctx["people"]).drop(columns=["sha256"]).to_html(index=False, na_rep="", border=1)
-    )
-    style = (
-        "body{font-family:sans-serif;max-width:70em;margin:1em auto}table{border-collapse:collapse;"
-        "margin:.5em 0}td,th{padding:2px 8px;text-align:right}.figs{display:flex;flex-wrap:wrap;gap:4px}"
-        ".figs img{width:min(100%,370px)}"
-    )
-    return (
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>Study report</title><style>{style}</style>"
-        f"</head><body>{''.join(parts)}</body></html>\n"
-    )
-
-
 def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     """Read every participant in data_dir, write the paper's tables, plots and report to out."""
 
@@ -317,8 +246,12 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     people, trials, answers = collect(data_dir, say)
     excluded = {p["id"] for p in people if p["excluded"]}
     say("statistics")
-    obj, left_out = objective(trials)
+    planned = {sc for p in people for sc in p["scenarios"]}
+    present = [sc for sc in DELAYED if sc in planned]  # a protocol without a scenario gets a sentence, not a plot
+    absent = [f"{TITLE[sc]} is not in the protocol, so it is left out." for sc in DELAYED if sc not in planned]
+    obj, left_out = objective(trials, present)
     subj = subjective(answers, {p["id"] for p in people} - excluded)
+    ws = within.analyze(trials, answers, {p["id"] for p in people} - excluded, present)
 
     warnings = [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
     if len({p["sha256"] for p in people}) > 1:
@@ -339,7 +272,7 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
 
     # Figures: the values that entered compare() before outlier removal (the plot shows the fliers).
     plots = []
-    for sc in DELAYED:
+    for sc in present:
         for m in METRICS:
             plots.append(
                 (f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}", f"{m} [{UNIT[m]}]")
@@ -360,19 +293,21 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         figs[name] = box_plot(values, title, ylabel)
         write_atomic(out / name, figs[name])
 
-    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in DELAYED}
+    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in present}
     tables |= {
         "kruskal": kruskal_table(obj),
         "mannwhitney": mannwhitney_table(obj),
         "q1": q1_table(subj),
         "q2": score_table(subj["q2"]),
         "intermediate": intermediate_table(subj["intermediate"]),
+        "within": within.table(ws),
+        "within_means": within.means_table(ws),
     }
     say("writing tables")
     for name, df in tables.items():
         write_atomic(out / f"{name}.csv", df.to_csv(index=False))
-        write_atomic(out / f"{name}.md", markdown(df))
-    for sc in DELAYED:
+        write_atomic(out / f"{name}.md", markdown(df) + within.legend(name))
+    for sc in present:
         write_atomic(out / f"table_{sc}.tex", latex(tables[f"table_{sc}"], sc))
 
     summary = json_safe(
@@ -385,7 +320,9 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
             "participant_details": people,
             "objective": {"unit": "trial", "scenarios": obj, "left_out": left_out},
             "subjective": subj,
-            "reading": _reading(obj, subj),
+            "within_subject": ws,
+            "absent": absent,
+            "reading": reading(obj, subj),
             "warnings": warnings,
             "generated": time.strftime("%Y-%m-%d %H:%M:%S"),
         }
@@ -397,7 +334,7 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
             tables[f"table_{sc}"],
             [(n, figs[n]) for n in figs if n.startswith(f"box_{sc}_")],
         )
-        for sc in DELAYED
+        for sc in present
     ]
     sections += [
         ("Kruskal–Wallis per scenario and metric", tables["kruskal"], []),
@@ -405,7 +342,9 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         ("Q1: preferences of the test subjects", tables["q1"], []),
         ("Q2: mean values and standard deviations", tables["q2"], [("box_q2.png", figs["box_q2.png"])]),
         ("Intermediate questionnaire", tables["intermediate"], []),
+        ("Within-subject analysis: means over participants", tables["within_means"], [], within.MEANS_NOTE),
+        ("Within-subject analysis: tests", tables["within"], [], within.TESTS_NOTE, within.COLUMNS),
     ]
     say("writing report.html")
-    write_atomic(out / "report.html", _html({**summary, "people": people, "sections": sections}))
+    write_atomic(out / "report.html", page({**summary, "people": people, "sections": sections}))
     return summary

@@ -25,6 +25,7 @@ from experiment.study.store import open_participant
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = ROOT / "protocols" / "varga2026.yaml"
 TABLES = ["table_delayed_crossing", "table_delayed_remaining", "kruskal", "mannwhitney", "q1", "q2", "intermediate"]
+TABLES += ["within", "within_means"]
 PLOTS = [f"box_{s}_{m}.png" for s in report.DELAYED for m in analysis.METRICS] + ["box_q2.png"]
 PROMISED = (
     [f"{t}.{ext}" for t in TABLES for ext in ("csv", "md")]
@@ -39,6 +40,8 @@ HEADINGS = [
     "Q1: preferences of the test subjects",
     "Q2: mean values and standard deviations",
     "Intermediate questionnaire",
+    "Within-subject analysis: means over participants",
+    "Within-subject analysis: tests",
 ]
 REASON = "could not recall the colors"
 
