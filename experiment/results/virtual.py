@@ -16,6 +16,7 @@ import os
 import shutil
 import tempfile
 import time
+from contextlib import ExitStack
 from pathlib import Path
 from typing import IO
 
@@ -69,11 +70,12 @@ def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple
 def run_participant(data: str, pid: str) -> dict:
     """Run (or resume) one participant's whole session headless, in this process."""
     from ..study.console import AutoUI
+    from ..study.locks import session_lock
     from ..study.session import SimExecutor, participant_protocol, progress, run_session
     from ..study.store import open_participant
 
     t0 = time.perf_counter()
-    with open_participant(Path(data), pid) as store:
+    with open_participant(Path(data), pid) as store, session_lock(Path(data), pid):
         protocol = participant_protocol(store)
         run_session(store, protocol, SimExecutor(protocol), AutoUI(protocol, store, quiet=True), say=lambda s: None)
         done, total = progress(store, protocol)
@@ -138,6 +140,7 @@ def simulate_study(
     progress: IO[str] | None = None,
 ) -> dict:
     """Create and run N simulated participants; returns counts and timings."""
+    from ..study.locks import session_lock
     from ..study.session import next_step
     from ..study.store import open_participant
 
@@ -169,8 +172,11 @@ def simulate_study(
                 standing[todo[i]] = (res[0]["complete"], res[0]["trials"])
                 bar.update(sum(c for c, _ in standing.values()))
 
-            jobs = [(protocol, (data / pid / "store.sqlite").read_bytes()) for pid in todo]
-            results = [r[0] for r in run_jobs(pool, run_shipped, jobs, on_done=install)]
+            with ExitStack() as held:  # while a copy is out, no other session may write the original
+                for pid in todo:
+                    held.enter_context(session_lock(data, pid))
+                jobs = [(protocol, (data / pid / "store.sqlite").read_bytes()) for pid in todo]
+                results = [r[0] for r in run_jobs(pool, run_shipped, jobs, on_done=install)]
     wall = time.perf_counter() - t0
     standing = _standing(data, ids)
     bar.update(sum(c for c, _ in standing.values()))

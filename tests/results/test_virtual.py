@@ -100,3 +100,21 @@ def test_a_second_study_in_the_same_directory_is_refused(tmp_path, cli):
     assert r.returncode == 2 and "seed" in r.stderr and "Traceback" not in r.stderr
     r = cli(*args, "--workers", "0", check=False)
     assert r.returncode == 2 and "--workers" in r.stderr
+
+
+def test_a_local_dask_cluster_of_two_workers_runs_the_same_study(tmp_path):
+    """The engine for several machines, run locally: the stores travel to the workers and back."""
+    pytest.importorskip("distributed")
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    simulate_study(PILOT, 3, local, workers=2)
+    r = simulate_study(PILOT, 3, dask, workers=2, engine="dask")
+    assert r["run_now"] == 3 and r["complete"] == 18
+    for pid in participants(local):
+        with open_participant(local, pid, readonly=True) as a, open_participant(dask, pid, readonly=True) as b:
+            ta, tb = active_trials(a), active_trials(b)
+            assert [(t["scenario"], t["T_end"], t["ticks"]) for t in ta] == [
+                (t["scenario"], t["T_end"], t["ticks"]) for t in tb
+            ]
+            for x, y in zip(ta, tb):  # bit for bit, but for the solver's wall time
+                same = [r._replace(solve_ms=0.0) for r in a.ticks(x["trial_id"])]
+                assert same == [r._replace(solve_ms=0.0) for r in b.ticks(y["trial_id"])]
