@@ -58,6 +58,7 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--algorithm", action="append", choices=NAMES, help="only this algorithm (repeatable)")
     d.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
     d.add_argument("--seed", type=int, default=0, help="first simulated person's seed")
+    d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
     d.add_argument("--json", action="store_true", help="print the table as JSON")
     d.set_defaults(func="results.commands:demo")
 
@@ -225,6 +226,39 @@ def parser() -> argparse.ArgumentParser:
     vs.add_argument("--seed", type=int, help="the participants' seed: plans and traits (default: the protocol's)")
     _add_engine_flags(vs)
     vs.set_defaults(func="results.commands:simulate_study")
+
+    tu = sub.add_parser("tune", help="the paper's tuning loop: minimise J_glob over θ with simulated pedestrians")
+    tu.add_argument("--algorithm", choices=NAMES, required=True)
+    tu.add_argument(
+        "--k", required=True, metavar="K1,K2,K3,K4", help="weights of J_glob (eq. 12): time, a², d_min, 1/TTC"
+    )
+    tu.add_argument("--scenarios", metavar="S1,S2", help=f"scenarios to tune on (default all: {','.join(SCENARIOS)})")
+    tu.add_argument("--budget", type=int, default=200, metavar="EVALS", help="candidate evaluations (default 200)")
+    tu.add_argument("--seed", type=int, default=0)
+    tu.add_argument(
+        "--out", required=True, metavar="PARAMS.yaml", help="the tuned parameter file (with a journal beside)"
+    )
+    tu.add_argument("--optimizer", choices=("cmaes", "pso"), default="cmaes", help="CMA-ES (default) or particle swarm")
+    tu.add_argument(
+        "--people", type=int, default=2, help="simulated pedestrians per scenario and candidate (default 2)"
+    )
+    tu.add_argument("--held-out", type=int, default=10, help="held-out pedestrians per scenario for the report (10)")
+    tu.add_argument("--params", help="start from this parameter file (default: the defaults)")
+    tu.add_argument("--range", action="append", metavar="KEY=LO:HI", help="search box of one parameter (repeatable)")
+    tu.add_argument("--population", type=int, help="candidates per generation (default: the optimiser's)")
+    tu.add_argument("--restart", action="store_true", help="discard the checkpoint of an earlier --out and start anew")
+    tu.add_argument("--json", action="store_true")
+    _add_engine_flags(tu)
+    tu.set_defaults(func="results.commands:tune")
+
+    pw = sub.add_parser("power", help="probability of detecting each effect per cohort size, from virtual studies")
+    pw.add_argument("--protocol", required=True, help="study protocol YAML")
+    pw.add_argument("--participants", default="12,18,24,30", metavar="N1,N2", help="cohort sizes (default 12,18,24,30)")
+    pw.add_argument("--runs", type=int, default=100, help="virtual studies per cohort size (default 100)")
+    pw.add_argument("--seed", type=int, help="first virtual study's seed (default: the protocol's)")
+    pw.add_argument("--json", action="store_true")
+    _add_engine_flags(pw)
+    pw.set_defaults(func="results.commands:power")
 
     a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11): from the store, or from a CSV")
     asub = a.add_subparsers(dest="analysis", required=True)

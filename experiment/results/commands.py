@@ -17,12 +17,21 @@ def _print_json(obj) -> None:
 def demo(args) -> int:
     from .demo import demo_table, format_table, run_demo
 
+    params = {}
+    if args.params:
+        import dataclasses
+
+        from ..core.algorithms import NAMES
+        from ..study.protocol import load_parameter_file
+
+        params = {a: dataclasses.asdict(load_parameter_file(Path(args.params), a)) for a in NAMES}
     rows = run_demo(
         runs=args.runs,
         algorithms=args.algorithm,
         scenarios=args.scenario,
         seed=args.seed,
         progress=None if args.json else sys.stderr,
+        params=params,
     )
     table = demo_table(rows)
     if args.json:
@@ -106,4 +115,107 @@ def simulate_study(args) -> int:
         f"engine {args.engine})"
     )
     print(f"next: experiment analyze {r['data']} --out {Path(r['data']) / 'report'}")
+    return 0
+
+
+def tune(args) -> int:
+    from ..core.params import ConfigError, key_values
+    from ..core.people import SCENARIOS
+    from .tuning import tune
+
+    try:
+        k = tuple(float(v) for v in args.k.split(","))
+    except ValueError:
+        k = ()
+    if len(k) != 4 or not all(math.isfinite(v) for v in k):
+        raise ConfigError(f"--k {args.k!r}: expected four numbers K1,K2,K3,K4, e.g. --k 1,1,1,10")
+    scenarios = tuple(args.scenarios.split(",")) if args.scenarios else SCENARIOS
+    r = tune(
+        args.algorithm,
+        k,  # type: ignore[arg-type]
+        Path(args.out),
+        scenarios=scenarios,
+        budget=args.budget,
+        seed=args.seed,
+        method=args.optimizer,
+        people=args.people,
+        held_out=args.held_out,
+        base_file=Path(args.params) if args.params else None,
+        ranges={k: str(v) for k, v in key_values(args.range, "--range", parse=False).items()},
+        popsize=args.population,
+        restart=args.restart,
+        progress=None if args.json else sys.stderr,
+        **_engine(args),
+    )
+    if args.json:
+        _print_json(r)
+    else:
+        print(format_tuning(r))
+    return 0
+
+
+def format_tuning(r: dict) -> str:
+    """The tuning's report: θ before and after, and the held-out comparison."""
+    name = {"cmaes": "CMA-ES", "pso": "particle swarm"}[r["optimizer"]]
+    sel = ", ".join(f"{n} {v:.4g}" for n, v in r["selection"].items())
+    lines = [
+        f"tune {r['algorithm']}: {name}, {r['evaluations']} evaluations ({r['generations']} generations of "
+        f"{r['population']}), {r['seconds']:.0f} s; k = {', '.join(f'{v:g}' for v in r['k'])}",
+        f"result: {r['chosen']} (mean J_glob on the selection pedestrians: {sel})",
+        "",
+        f"{'θ':14s} {'start':>10s} {'tuned':>10s}",
+    ]
+    lines += [f"{n:14s} {r['start'][n]:>10.4g} {r['theta'][n]:>10.4g}" for n in r["theta"]]
+    b, a = r["before"], r["after"]
+    lines += ["", f"held-out: {r['held_out']} simulated pedestrians no decision was taken on", ""]
+    lines.append(f"{'':26s} {'start':>10s} {'tuned':>10s}")
+    rows = [
+        ("J_glob", "J"),
+        ("  ∫ t dt [s²]", "time"),
+        ("  ∫ a_veh² dt [m²/s³]", "accel"),
+        ("  d_min·T_end [m·s]", "distance"),
+        ("  ∫ 1/|TTC_MPC| dt", "ttc"),
+        ("T_end [s]", "T_end"),
+        ("TTC_avg [s]", "TTC_avg"),
+        ("DST_avg [m/s²]", "DST_avg"),
+    ]
+    lines += [f"{label:26s} {b['all'][key]:>10.4g} {a['all'][key]:>10.4g}" for label, key in rows]
+    for label, key in (("collision-zone conflicts", "conflicts"), ("unresolved (no T_end)", "unresolved")):
+        lines.append(f"{label:26s} {b['all'][key]:>10d} {a['all'][key]:>10d}")
+    lines.append(f"{'solver fallbacks':26s} {b['all']['fallbacks']:>10d} {a['all']['fallbacks']:>10d}")
+    lines += ["", "J_glob per scenario (start → tuned):"]
+    lines += [f"  {s:18s} {b[s]['J']:10.4g} → {a[s]['J']:.4g}" for s in b if s != "all"]
+    lines += ["", f"wrote {r['out']} (journal {r['journal']}); use it with --params or parameter_file: in a protocol"]
+    return "\n".join(lines)
+
+
+def power(args) -> int:
+    from ..core.params import ConfigError
+    from .power import format_power, power
+
+    try:
+        cohorts = [int(n) for n in args.participants.split(",")]
+    except ValueError:
+        raise ConfigError(f"--participants {args.participants!r}: expected cohort sizes like 12,18,24,30") from None
+    r = power(
+        Path(args.protocol),
+        cohorts,
+        runs=args.runs,
+        seed=args.seed,
+        progress=None if args.json else sys.stderr,
+        **_engine(args),
+    )
+    if args.json:
+        _print_json(
+            {
+                **r,
+                "power": [
+                    {"scenario": k[0], "metric": k[1], "test": k[2], "participants": k[3], "probability": v}
+                    for k, v in r["power"].items()
+                ],
+                "effects": [{"scenario": k[0], "metric": k[1], **v} for k, v in r["effects"].items()],
+            }
+        )
+    else:
+        print(format_power(r))
     return 0

@@ -18,10 +18,10 @@ from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_coll
 METRICS = ("T_end", "TTC_avg", "DST_avg")
 
 
-def simulate_one(algorithm: str, scenario: str, seed: int) -> dict:
-    """One closed-loop trial and what the demo reports of it."""
+def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None = None) -> dict:
+    """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values)."""
     g = Geometry()
-    recs = run_trial(Trial(make(algorithm), g), make_person(scenario, seed, g))
+    recs = run_trial(Trial(make(algorithm, params), g), make_person(scenario, seed, g))
     t, x, v, y, vp = (np.array(c) for c in zip(*((r.t, r.x_veh, r.v_veh, r.y_ped, r.v_ped) for r in recs)))
     m = trial_metrics(t, x, v, y, vp, g)
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
@@ -41,7 +41,7 @@ def simulate_one(algorithm: str, scenario: str, seed: int) -> dict:
     }
 
 
-def _run(job: tuple[str, str, int]) -> dict:
+def _run(job: tuple[str, str, int, dict | None]) -> dict:
     return simulate_one(*job)
 
 
@@ -52,9 +52,18 @@ def run_demo(
     seed: int = 0,
     workers: int | None = None,
     progress: IO[str] | None = None,
+    params: dict[str, dict] | None = None,
 ) -> list[dict]:
-    """All trials of the demo; runs in ``workers`` processes (each builds its own solver)."""
-    jobs = [(a, s, seed + k) for a in (algorithms or NAMES) for s in (scenarios or SCENARIOS) for k in range(runs)]
+    """All trials of the demo; runs in ``workers`` processes (each builds its own solver).
+
+    ``params`` maps an algorithm to its parameter values (the defaults for the others)."""
+    params = params or {}
+    jobs = [
+        (a, s, seed + k, params.get(a))
+        for a in (algorithms or NAMES)
+        for s in (scenarios or SCENARIOS)
+        for k in range(runs)
+    ]
     workers = workers or min(2, os.cpu_count() or 1)
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -149,13 +149,21 @@ def q2_table(answers: pd.DataFrame, included: set[str], questionnaire: str = "fi
     return _wide(sel.astype({"value": float}), "value")
 
 
-def analyze(trials: pd.DataFrame, answers: pd.DataFrame, included: set[str], scenarios, seed: int = 0) -> dict:
-    """Every within-subject comparison of a study, Holm-corrected as one family."""
+def analyze(
+    trials: pd.DataFrame,
+    answers: pd.DataFrame | None,
+    included: set[str],
+    scenarios,
+    seed: int = 0,
+    n_boot: int = BOOTSTRAP,
+) -> dict:
+    """Every within-subject comparison of a study (Q2 too, given answers), Holm-corrected as one family."""
     comparisons = {}
     for sc in scenarios:
         for m in METRICS:
-            comparisons[f"{sc} / {m}"] = compare_within(participant_means(trials, sc, m), seed)
-    comparisons["Q2"] = compare_within(q2_table(answers, included), seed)
+            comparisons[f"{sc} / {m}"] = compare_within(participant_means(trials, sc, m), seed, n_boot)
+    if answers is not None:
+        comparisons["Q2"] = compare_within(q2_table(answers, included), seed, n_boot)
     tests = [(c, r["friedman"]) for c, r in comparisons.items()] + [
         (c, w) for c, r in comparisons.items() for w in r["pairs"]
     ]

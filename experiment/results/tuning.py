@@ -1,0 +1,256 @@
+"""The paper's tuning loop (eq. 11–12, Algorithm 2; SPEC §9): θ* = argmin J_glob in closed
+loop with simulated pedestrians.
+
+The experimenter sets k1..k4; ``tune`` minimises the mean J_glob of θ over the chosen
+scenarios with a population-based optimiser — CMA-ES (``cmaes``) by default, particle
+swarm as the paper's predecessor used as a baseline — in the unit cube of θ's search
+box (log scale for weights and rates). Each generation draws new simulated pedestrians,
+the same for every candidate of the generation (common random numbers, so candidates are
+compared on equal terms). A trial in which vehicle and pedestrian share the collision
+zone makes a candidate infeasible (a penalty far above any J_glob). At the end the
+final CMA-ES mean, the best candidates seen and the starting θ are re-evaluated on fresh
+"selection" pedestrians; the best feasible one is the result, and it is compared with
+the starting θ on held-out pedestrians no decision was taken on.
+
+Every generation is appended to a JSON-lines journal beside the output; a re-run replays
+it into the optimiser (asking the same candidates, telling the recorded values) and goes
+on from there, so an interrupted tuning loses at most one generation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import yaml
+
+from ..core.algorithms import PARAMS, parameters
+from ..core.params import ConfigError
+from ..core.people import SCENARIOS
+from .engine import Progress, executor, run_jobs
+from .jglob import TERMS, evaluate
+from .search import OPTIMIZERS, SPACE, optimizer, space
+
+INFEASIBLE = 1e6  # added per trial with vehicle and pedestrian in the collision zone at once
+
+
+def person_seed(seed: int, phase: int, *index: int) -> int:
+    """The simulated pedestrian of a phase (1 training, 2 selection, 3 held-out) and index."""
+    return int(np.random.SeedSequence([seed, phase, *index]).generate_state(1)[0])
+
+
+def score(results: list[dict]) -> float:
+    """A candidate's objective: mean J_glob over its trials, plus the penalty of conflicts."""
+    return float(np.mean([r["J"] for r in results])) + INFEASIBLE * sum(r["conflict_ticks"] > 0 for r in results)
+
+
+def summary(results: list[dict]) -> dict:
+    """Mean J_glob, terms and metrics, per scenario and overall, with safety counts."""
+
+    def block(rs: list[dict]) -> dict:
+        out: dict[str, Any] = {k: float(np.mean([r[k] for r in rs])) for k in ("J", *TERMS)}
+        for m in ("T_end", "TTC_avg", "DST_avg"):
+            ok = [r[m] for r in rs if math.isfinite(r[m])]
+            out[m] = float(np.mean(ok)) if ok else math.nan
+        out.update(trials=len(rs), conflicts=sum(r["conflict_ticks"] > 0 for r in rs))
+        out.update(unresolved=sum(r["unresolved"] for r in rs), fallbacks=sum(r["fallbacks"] for r in rs))
+        return out
+
+    scen = sorted({r["scenario"] for r in results}, key=SCENARIOS.index)
+    return {"all": block(results), **{s: block([r for r in results if r["scenario"] == s]) for s in scen}}
+
+
+def _journal(path: Path, setup: dict) -> list[dict]:
+    """The generations recorded for this very setup; a different setup is refused, naming the key."""
+    if not path.is_file():
+        path.write_text(json.dumps({"setup": setup}) + "\n")
+        return []
+    lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+    have = lines[0].get("setup", {}) if lines else {}
+    for key in sorted(set(have) | set(setup)):
+        if have.get(key) != setup.get(key):
+            raise ConfigError(
+                f"{path}: the checkpoint was made with {key} = {have.get(key)!r}, not {setup.get(key)!r}; "
+                "run with the same settings to continue it, or add --restart (or choose another --out) to start anew"
+            )
+    return [x for x in lines[1:] if "generation" in x]
+
+
+def _write_params(out: Path, algorithm: str, theta: dict, bases: dict, header: list[str]) -> None:
+    doc = {name: dict(values) for name, values in bases.items()}
+    doc[algorithm] = {**bases[algorithm], **theta}
+    text = "".join(f"# {h}\n" for h in header) + yaml.safe_dump(doc, sort_keys=False, allow_unicode=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
+
+
+def tune(
+    algorithm: str,
+    k: tuple[float, float, float, float],
+    out: Path,
+    scenarios: tuple[str, ...] = SCENARIOS,
+    budget: int = 200,
+    workers: int = 2,
+    seed: int = 0,
+    method: str = "cmaes",
+    people: int = 2,
+    held_out: int = 10,
+    base_file: Path | None = None,
+    ranges: dict[str, str] | None = None,
+    popsize: int | None = None,
+    restart: bool = False,
+    engine: str = "local",
+    scheduler: str | None = None,
+    progress: IO[str] | None = None,
+) -> dict:
+    """Minimise J_glob over θ of ``algorithm``; write the parameter file ``out``; report
+    J_glob and the metrics of the start and the result on held-out pedestrians."""
+    from ..study.protocol import load_parameter_file
+
+    if algorithm not in SPACE:
+        raise ConfigError(f"--algorithm {algorithm!r}: allowed: {', '.join(SPACE)}")
+    if method not in OPTIMIZERS:
+        raise ConfigError(f"--optimizer {method!r}: allowed: {', '.join(OPTIMIZERS)}")
+    if budget < 1 or people < 1 or held_out < 1:
+        raise ConfigError("--budget, --people and --held-out must be at least 1")
+    bad = [s for s in scenarios if s not in SCENARIOS]
+    if bad or not scenarios:
+        raise ConfigError(f"--scenarios {','.join(scenarios)}: allowed: {', '.join(SCENARIOS)}")
+    bases = {
+        name: dataclasses.asdict(load_parameter_file(base_file, name) if base_file else parameters(name))
+        for name in PARAMS
+    }
+    base = bases[algorithm]
+    sp = space(algorithm, ranges)
+    x0 = sp.encode(base)
+    opt = optimizer(method, x0, popsize, seed)
+    pop = opt.population_size
+    generations = max(1, math.ceil(budget / pop))
+    setup = {
+        "algorithm": algorithm,
+        "k": list(k),
+        "scenarios": list(scenarios),
+        "budget": budget,
+        "seed": seed,
+        "optimizer": method,
+        "population": pop,
+        "people": people,
+        "space": {n: [lo, hi, "log" if lg else "lin"] for n, lo, hi, lg in zip(sp.names, sp.lo, sp.hi, sp.log)},
+        "start": base,
+    }
+    out = Path(out)
+    journal_path = out.with_name(out.name + ".tuning.jsonl")
+    if restart:
+        journal_path.unlink(missing_ok=True)
+    recorded = _journal(journal_path, setup)
+    per_gen = pop * len(scenarios) * people
+    n_select = 2 * people * len(scenarios)
+    total = generations * per_gen + 4 * n_select + 2 * held_out * len(scenarios)
+    bar = Progress(total, f"tune {algorithm}", progress, "trials", done=min(len(recorded), generations) * per_gen)
+    history: list[tuple[float, list[float]]] = []
+    t0 = time.perf_counter()
+
+    def trials(values: dict, phase: int, n: int, tag: int = 0) -> list[tuple]:
+        return [
+            (algorithm, {**base, **values}, sc, person_seed(seed, phase, tag, si, j), tuple(k))
+            for si, sc in enumerate(scenarios)
+            for j in range(n)
+        ]
+
+    done = [bar.done]
+
+    def tick(note: str):
+        def on_done(i, r):
+            done[0] += 1
+            bar.update(done[0], note)
+
+        return on_done
+
+    with executor(workers, engine, scheduler) as pool:
+        for g in range(generations):
+            xs = [opt.ask() for _ in range(pop)]
+            if g < len(recorded):
+                rec = recorded[g]
+                if not np.allclose(np.array(rec["x"]), np.array(xs), rtol=0, atol=1e-12):
+                    raise ConfigError(f"{journal_path}: generation {g} does not replay (another cmaes version?)")
+                scores = rec["J"]
+            else:
+                cands = [sp.decode(x) for x in xs]
+                jobs = [job for c in cands for job in trials(c, 1, people, g)]
+                best = min((s for s, _ in history), default=math.nan)
+                res = run_jobs(
+                    pool, evaluate, jobs, on_done=tick(f"generation {g + 1}/{generations} · best J {best:.4g}")
+                )
+                n = len(scenarios) * people
+                scores = [score(res[i * n : (i + 1) * n]) for i in range(pop)]
+                with journal_path.open("a") as f:
+                    f.write(
+                        json.dumps({"generation": g, "x": [x.tolist() for x in xs], "theta": cands, "J": scores}) + "\n"
+                    )
+            history += list(zip(scores, [x.tolist() for x in xs]))
+            opt.tell(list(zip(xs, scores)))
+        # selection: the start, the optimiser's mean and the two best seen, on fresh pedestrians
+        ranked = [x for _, x in sorted(history)[:2]]
+        picks = {"start": dict(base)}
+        for name, x in (("mean", opt.mean), ("best", ranked[0]), ("second", ranked[-1])):
+            theta = sp.decode(x)
+            if theta not in picks.values():
+                picks[name] = theta
+        sel = run_jobs(
+            pool, evaluate, [j for v in picks.values() for j in trials(v, 2, 2 * people)], on_done=tick("selection")
+        )
+        sel_scores = {name: score(sel[i * n_select : (i + 1) * n_select]) for i, name in enumerate(picks)}
+        chosen = min(sel_scores, key=sel_scores.get)
+        theta = {n: picks[chosen][n] for n in sp.names}
+        m = held_out * len(scenarios)
+        test = run_jobs(
+            pool, evaluate, trials(base, 3, held_out) + trials(theta, 3, held_out), on_done=tick("held-out test")
+        )
+    bar.update(total)
+    bar.close()
+    before, after = summary(test[:m]), summary(test[m:])
+    report = {
+        "algorithm": algorithm,
+        "k": list(k),
+        "optimizer": method,
+        "generations": generations,
+        "evaluations": generations * pop,
+        "population": pop,
+        "seconds": time.perf_counter() - t0,
+        "chosen": chosen,
+        "selection": sel_scores,
+        "start": {n: base[n] for n in sp.names},
+        "theta": theta,
+        "before": before,
+        "after": after,
+        "held_out": m,
+        "journal": str(journal_path),
+        "out": str(out),
+    }
+    if after["all"]["conflicts"]:
+        raise RuntimeError(
+            f"the tuned θ let vehicle and pedestrian share the collision zone in {after['all']['conflicts']} of {m} "
+            f"held-out trials; {out} not written (journal kept: {journal_path})"
+        )
+    stamp = time.strftime("%Y-%m-%d %H:%M")
+    _write_params(
+        out,
+        algorithm,
+        theta,
+        bases,
+        [
+            f"{algorithm} tuned by `experiment tune` ({method}, {generations * pop} evaluations, seed {seed})"
+            f" on {stamp}",
+            f"k = {', '.join(f'{v:g}' for v in k)}; scenarios: {', '.join(scenarios)}; result: {chosen}",
+            f"J_glob on {m} held-out simulated pedestrians: {before['all']['J']:.4g} before,"
+            f" {after['all']['J']:.4g} after",
+            f"journal of the run: {journal_path.name}; the other algorithms keep their starting values",
+        ],
+    )
+    return report

@@ -1,0 +1,48 @@
+"""Power by simulation: a table per effect and cohort size, reproducible for a fixed seed, made
+of the very participants simulate-study would create."""
+
+import json
+
+import pytest
+
+from experiment.results.power import TESTS, participant_trials, power
+from experiment.results.virtual import simulate_study
+from experiment.study.protocol import load_protocol
+from experiment.study.session import active_trials
+from experiment.study.store import open_participant
+from tests.conftest import ROOT
+
+PILOT = ROOT / "protocols" / "pilot.yaml"  # one objective scenario, 3 objective trials per participant
+
+
+def test_power_prints_a_table_per_effect_and_cohort_and_is_reproducible(cli):
+    args = ["power", "--protocol", str(PILOT), "--participants", "3,6", "--runs", "2", "--seed", "5"]
+    first = cli(*args).stdout
+    assert "delayed_remaining / T_end" in first and "delayed_crossing" not in first
+    assert all(t in first for t in TESTS) and first.splitlines()[3].split()[-2:] == ["3", "6"]
+    again = json.loads(cli(*args, "--json").stdout)
+    assert json.loads(cli(*args, "--json").stdout)["power"] == again["power"]  # same seed, same numbers
+    assert {(p["participants"], p["test"]) for p in again["power"]} == {(n, t) for n in (3, 6) for t in TESTS}
+    assert all(0.0 <= p["probability"] <= 1.0 for p in again["power"])
+
+
+def test_a_virtual_participant_of_power_is_the_one_simulate_study_creates(tmp_path):
+    simulate_study(PILOT, 2, tmp_path, workers=1, seed=11)
+    protocol = load_protocol(PILOT)
+    for index, pid in enumerate(("P01", "P02")):
+        with open_participant(tmp_path, pid, readonly=True) as st:
+            key = st.color_key()
+            stored = sorted(
+                (t["scenario"], key[t["color"]], t["T_end"], t["TTC_avg"])
+                for t in active_trials(st)
+                if t["scenario"] == "delayed_remaining"
+            )
+        rows = participant_trials(protocol, 11, index)
+        assert sorted((r["scenario"], r["algorithm"], r["T_end"], r["TTC_avg"]) for r in rows) == stored
+
+
+def test_bad_cohorts_are_clear_errors(cli):
+    r = cli("power", "--protocol", str(PILOT), "--participants", "12,x", check=False)
+    assert r.returncode == 2 and "expected cohort sizes like 12,18,24,30" in r.stderr and "Traceback" not in r.stderr
+    with pytest.raises(ValueError, match="at least 2 participants"):
+        power(PILOT, [1], runs=1)
