@@ -86,6 +86,7 @@ def realtime_process() -> str:
 
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers
+RESYNC = 3  # samples in a row, increasing but below the accepted sequence: a restarted sender
 
 
 class InputSlot:
@@ -94,7 +95,12 @@ class InputSlot:
     Each payload is decoded and validated; rejects are counted by reason, never
     raised. Without a named device the slot follows the first device it hears and
     counts the others as ignored, so two trackers are never mixed; only when the
-    followed device has been silent for over a second does it follow another."""
+    followed device has been silent for over a second does it follow another.
+
+    Sequence numbers must increase. A sender that restarts (or a single spoofed sample
+    with a huge number) leaves the real stream below the accepted one: after
+    ``RESYNC`` increasing samples of it the slot follows it again, so one stray
+    packet costs at most ``RESYNC - 1`` samples, never a second of them."""
 
     def __init__(self, kind: str, decode: Callable[[bytes], Any], device: str | None = None):
         self.kind, self.decode, self.device = kind, decode, device
@@ -106,6 +112,8 @@ class InputSlot:
         self.rejected: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()
         self.switches = 0
+        self.resyncs = 0
+        self._behind = (-1, 0)  # a stream below the accepted sequence: its last seq, its run length
 
     def offer(self, device: str, payload: bytes, rx: float) -> bool:
         if self.device is not None and device != self.device:
@@ -122,8 +130,13 @@ class InputSlot:
         if self.device is None:
             self.device = device
         if m.seq <= self.last_seq and rx - self.last_rx < RESTART_GAP:
-            self.rejected["duplicate" if m.seq == self.last_seq else "order"] += 1
-            return False
+            last, run = self._behind
+            self._behind = (m.seq, run + 1 if m.seq > last else 1)
+            if self._behind[1] < RESYNC:
+                self.rejected["duplicate" if m.seq == self.last_seq else "order"] += 1
+                return False
+            self.resyncs += 1
+        self._behind = (-1, 0)
         self.latest, self.last_rx, self.last_seq = m, rx, m.seq
         self.accepted += 1
         return True
@@ -139,6 +152,7 @@ class InputSlot:
             "ignored": dict(self.ignored),
             "device": self.device,
             "switches": self.switches,
+            "resyncs": self.resyncs,
         }
 
 

@@ -28,6 +28,28 @@ def test_slot_accepts_a_restarted_sender_after_a_silence():
     assert slot.offer("vive", tracker(1), 2.0)
 
 
+def test_one_spoofed_sequence_number_costs_the_real_tracker_two_samples_not_a_second():
+    slot, _ = new_slots()
+    t = 0.0
+    for seq in range(1, 11):
+        assert slot.offer("vive", tracker(seq, t), t)
+        t += 1 / 90
+    assert slot.offer("vive", tracker(2**64 - 1, t, y=9.0), t)  # one forged sample: valid, so taken
+    taken = []
+    for seq in range(11, 101):
+        t += 1 / 90
+        taken.append(slot.offer("vive", tracker(seq, t), t))
+    assert taken[:2] == [False, False] and all(taken[2:])  # resynchronised on the third real sample
+    assert slot.latest.seq == 100 and slot.counts()["resyncs"] == 1 and slot.counts()["by_reason"] == {"order": 2}
+
+
+def test_a_replayed_or_duplicated_sample_never_resynchronises():
+    slot, _ = new_slots()
+    for k, seq in enumerate([1, 2, 3, 3, 3, 2, 3, 1, 1, 2, 4]):
+        slot.offer("vive", tracker(seq), k / 90)
+    assert slot.latest.seq == 4 and slot.counts()["resyncs"] == 0 and slot.accepted == 4
+
+
 def test_named_device_only():
     slot = InputSlot("tracker", new_slots()[0].decode, device="vive2")
     assert not slot.offer("vive1", tracker(1), 0.0) and slot.offer("vive2", tracker(1), 0.0)
