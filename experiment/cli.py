@@ -146,8 +146,8 @@ def parser() -> argparse.ArgumentParser:
     _add_bus_flags(rc, hub=False)
     rc.set_defaults(func="study.commands:record")
 
-    tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial")
-    tr.add_argument("action", choices=("start", "stop", "status"))
+    tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial, or prepare its solver")
+    tr.add_argument("action", choices=("start", "stop", "status", "prepare"))
     tr.add_argument("--algorithm", choices=NAMES, default="nia")
     tr.add_argument("--scenario", choices=SCENARIOS)
     tr.add_argument("--color", choices=("red", "green", "blue"))

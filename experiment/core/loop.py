@@ -8,6 +8,8 @@ same records bit for bit.
 from __future__ import annotations
 
 import math
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -16,9 +18,9 @@ from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation, can_stop_before
 from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
-from .params import ConfigError, build
+from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
-from .scene import COLORS, Calibration, Geometry, Zone, pedestrian_passed, vehicle_passed, zone
+from .scene import BEHAVIOURS, COLORS, Calibration, Geometry, Zone, pedestrian_passed, vehicle_passed, zone
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 
@@ -50,6 +52,10 @@ class Inputs(NamedTuple):
     stale: str = ""
 
 
+RECOVERY = ("resume", "hold", "abort")
+TRIAL_ID = re.compile(r"^[A-Za-z0-9_.:-]{0,64}$")
+
+
 @dataclass(frozen=True)
 class Trial:
     """Everything fixed for one trial."""
@@ -59,16 +65,17 @@ class Trial:
     calibration: Calibration = field(default_factory=Calibration)
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    rate: float = 90.0  # [Hz]
-    end_delay: float = 2.0  # [s] after T_end
-    x_end: float = -30.0  # [m] the vehicle is far past
-    timeout: float = 90.0  # [s]
-    mrm_decel: float = -2.5  # [m/s²] minimal-risk manoeuvre on a stale input
-    mrm_jerk: float = 1.5  # [m/s³]
-    on_recovery: str = "resume"  # after a stale input: resume, hold (keep braking) or abort
-    ehmi: bool = False  # the vehicle shows its light strip (a study factor)
-    conflict_decel: float = -4.0  # [m/s²] the conflict rule's braking (SPEC §4's a_min)
-    conflict_margin: float = 0.5  # [m] the vehicle's front stops this far before the pedestrian's path
+    # what a start request may set (its "trial" object), each within physical sense (the protocol's bounds)
+    rate: float = param(90.0, lo=10.0, hi=1000.0, unit="Hz")
+    end_delay: float = param(2.0, lo=0.0, hi=60.0, unit="s")  # after T_end
+    x_end: float = param(-30.0, lo=-1000.0, hi=0.0, unit="m")  # the vehicle is far past
+    timeout: float = param(90.0, lo=1.0, hi=3600.0, unit="s")
+    mrm_decel: float = param(-2.5, lo=-8.0, hi=-0.5, unit="m/s²")  # minimal-risk manoeuvre: braking is negative
+    mrm_jerk: float = param(1.5, lo=0.1, hi=50.0, unit="m/s³")  # ... and its jerk limit positive
+    on_recovery: str = param("resume", choices=RECOVERY)  # after a stale input: resume, hold (keep braking), abort
+    ehmi: bool = param(False)  # the vehicle shows its light strip (a study factor)
+    conflict_decel: float = param(-4.0, lo=-8.0, hi=-0.5, unit="m/s²")  # the conflict rule's braking (SPEC §4's a_min)
+    conflict_margin: float = param(0.5, lo=0.0, hi=5.0, unit="m")  # the front stops this far before the path
 
     @cached_property  # read every tick
     def decision_ticks(self) -> int:
@@ -122,37 +129,39 @@ class TickRecord(NamedTuple):
     ehmi: int  # the light strip the vehicle showed (an ehmi.Ehmi; 0 when the protocol has none)
 
 
-RECOVERY = ("resume", "hold", "abort")
+def trial_from_request(req: dict[str, Any], algorithm_of: Callable[..., Algorithm] = make) -> tuple[Trial, dict]:
+    """The trial a start request describes (docs/WIRE.md), every field validated; errors
+    name the field and what is allowed.
 
-
-def trial_from_request(req: dict[str, Any]) -> tuple[Trial, dict]:
-    """The trial a start request describes (docs/WIRE.md), validated; errors name the key.
-
-    The loop node and the headless session both build their trials here."""
+    The loop node and the headless session both build their trials here; ``make`` builds
+    the algorithm with ``algorithm_of`` (the loop node's refuses what it has not prepared)."""
+    unknown = sorted(set(req) - START_KEYS)
+    if unknown:
+        raise ConfigError(f"start.{unknown[0]}: unknown key; allowed: {', '.join(sorted(START_KEYS))}")
     name = req.get("algorithm")
     if name not in NAMES:
         raise ConfigError(f"start.algorithm: {name!r} is not allowed; allowed: {', '.join(NAMES)}")
     color = req.get("color", "")
     if color not in ("", *COLORS):
         raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
+    scenario = req.get("scenario", "")
+    if scenario not in ("", *BEHAVIOURS):
+        raise ConfigError(f"start.scenario: {scenario!r} is not allowed; allowed: {', '.join(BEHAVIOURS)} (or none)")
+    trial_id = req.get("trial_id", "")
+    if not isinstance(trial_id, str) or not TRIAL_ID.match(trial_id):
+        raise ConfigError(f"start.trial_id: {trial_id!r} is not allowed; expected up to 64 letters, digits, _ . : -")
+    if not isinstance(req.get("require_inputs", True), bool):
+        raise ConfigError(f"start.require_inputs: {req['require_inputs']!r} is not allowed; expected true or false")
     geometry = build(Geometry, req.get("geometry"), "start.geometry")
     calibration = build(Calibration, req.get("calibration"), "start.calibration")
-    algorithm = make(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
-    opts = dict(req.get("trial") or {})
-    recovery = opts.pop("on_recovery", "resume")
-    if recovery not in RECOVERY:
-        raise ConfigError(f"start.trial.on_recovery: {recovery!r} is not allowed; allowed: {', '.join(RECOVERY)}")
-    ehmi = opts.pop("ehmi", False)
-    if not isinstance(ehmi, bool):
-        raise ConfigError(f"start.trial.ehmi: {ehmi!r} is not allowed; expected true or false")
-    allowed = {"rate", "timeout", "end_delay", "x_end", "mrm_decel", "mrm_jerk", "conflict_decel", "conflict_margin"}
-    for k, v in opts.items():
-        if k not in allowed or not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-            raise ConfigError(f"start.trial.{k}: {v!r} is not allowed; keys: {', '.join(sorted(allowed))}, numbers")
-    timing: dict[str, Any] = {k: float(v) for k, v in opts.items()}
-    trial = Trial(algorithm, geometry, calibration, on_recovery=recovery, ehmi=ehmi, **timing)
-    info = {"trial_id": str(req.get("trial_id", "")), "color": color, "scenario": str(req.get("scenario", ""))}
-    return trial, info
+    options = checked(Trial, req.get("trial"), "start.trial", params_only=True)
+    algorithm = algorithm_of(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
+    trial = Trial(algorithm, geometry, calibration, **options)
+    return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
+
+
+START_KEYS = {"v", "command", "trial_id", "algorithm", "parameters", "scenario", "color", "geometry", "calibration"}
+START_KEYS |= {"trial", "require_inputs"}
 
 
 def initial_world(trial: Trial) -> World:

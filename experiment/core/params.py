@@ -48,6 +48,20 @@ def build(
     numbers by key path, from :func:`experiment.protocol.load_yaml`) every error
     starts with ``file:line:``.
     """
+    return cls(**checked(cls, data, where, lines, source))
+
+
+def checked(
+    cls: type,
+    data: Mapping[str, Any] | None,
+    where: str,
+    lines: Mapping[str, int] | None = None,
+    source: str = "",
+    params_only: bool = False,
+) -> dict[str, Any]:
+    """The values of ``data`` checked against the fields of the dataclass ``cls`` (with
+    ``params_only``, only those declared with :func:`param`), for :func:`build` or for
+    a class that holds more than plain values."""
 
     def key_of(k: str) -> str:
         return f"{where}.{k}" if where else k
@@ -59,15 +73,12 @@ def build(
     data = {} if data is None else data
     if not isinstance(data, Mapping):
         raise ConfigError(f"{at(where)}: expected a mapping of parameters, got {type(data).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls) if not params_only or "lo" in f.metadata}
     hints = get_type_hints(cls)
     unknown = [k for k in data if k not in fields]
     if unknown:
         raise ConfigError(f"{at(key_of(unknown[0]))}: unknown key '{unknown[0]}'; allowed keys: {', '.join(fields)}")
-    values = {}
-    for name, value in data.items():
-        values[name] = _check(value, hints[name], fields[name], at(key_of(name)))
-    return cls(**values)
+    return {name: _check(value, hints[name], fields[name], at(key_of(name))) for name, value in data.items()}
 
 
 def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:

@@ -16,10 +16,9 @@ import numpy as np
 
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .pedestrian import ttc_mpc
-from .scene import COLORS, Calibration, Geometry
+from .scene import BEHAVIOURS, COLORS, Calibration, Geometry
+from .scene import SCENARIOS as SCENARIOS  # where the other parts have found it
 
-SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
-BEHAVIOURS = (*SCENARIOS, "press_and_stay")  # the last: a test of the deadlock breaker
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
 
 

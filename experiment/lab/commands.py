@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 
 from ..core.params import key_values
 from ..wire.bus import Endpoints
@@ -52,16 +53,20 @@ def trial(args) -> int:
 
     req: dict = {"command": args.action}
     if args.action == "start":
-        values = key_values(args.param, "--param")
         req.update(
             algorithm=args.algorithm,
             scenario=args.scenario or "",
             color=args.color or "",
             trial_id=args.trial_id or "",
-            parameters=values,
+            parameters=key_values(args.param, "--param"),
         )
+    if args.action == "prepare":  # build the solver for these parameters, waiting until it is ready
+        req.update(algorithm=args.algorithm, parameters=key_values(args.param, "--param"))
     with bus.session(Endpoints.from_flags(args, hub=False), say=lambda m: print(m, file=sys.stderr)) as s:
         reply = ask(s, bus.Keys(args.rig), req, timeout=args.timeout)
+        while args.action == "prepare" and reply.get("ok") and not reply.get("ready"):
+            time.sleep(0.5)
+            reply = ask(s, bus.Keys(args.rig), req, timeout=args.timeout)
     print(json.dumps(reply, indent=2))
     return 0 if reply.get("ok") else 1
 

@@ -21,9 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.algorithms import NAMES, make
+from ..core.algorithms import NAMES
 from ..core.loop import TickRecord, Trial, initial_world, step, trial_from_request
 from ..core.metrics import trial_metrics
+from ..core.params import ConfigError
 from ..wire import bus
 from ..wire.messages import (
     VehicleMessage,
@@ -31,6 +32,7 @@ from ..wire.messages import (
     encode_json,
     encode_vehicle,
 )
+from .control import Solvers, check_command
 from .runtime import (
     MonotonicClock,
     Outbox,
@@ -59,8 +61,9 @@ class LoopConfig:
 class LoopNode:
     """One rig's decision loop over an open Zenoh session."""
 
-    def __init__(self, cfg: LoopConfig, session, clock=None):
+    def __init__(self, cfg: LoopConfig, session, clock=None, solvers: Solvers | None = None):
         self.cfg, self.s = cfg, session
+        self.solvers = solvers or Solvers()
         self.clock = clock or MonotonicClock()
         self.keys = bus.Keys(cfg.rig)
         self.tracker, self.joystick = new_slots(cfg.tracker_device, cfg.joystick_device)
@@ -121,7 +124,7 @@ class LoopNode:
             self._served = "?"
             try:
                 req = decode_json(q.payload.to_bytes()) if q.payload is not None else {}
-                self._served = str(req.get("command", "?"))
+                self._served = check_command(req)
                 if req.get("command") == "stats":  # percentiles of long series: off the loop's thread
                     if req.get("reset"):
                         self.runner.timing.reset_samples()
@@ -129,6 +132,8 @@ class LoopNode:
                     self.outbox.call(lambda q=q: self._reply(q, {"ok": True, **self.stats()}))
                     continue
                 reply = self._handle(req)
+            except ConfigError as e:  # names the field and what is allowed
+                reply = {"ok": False, "error": str(e)}
             except Exception as e:  # a bad request must never stop the loop
                 reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
             self._reply(q, reply)
@@ -144,7 +149,9 @@ class LoopNode:
         if cmd == "start":
             if self.world is not None:
                 return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
-            trial, info = trial_from_request(req)
+            if self.solvers.building:  # a build would take the loop's interpreter from the trial
+                return {"ok": False, "error": "busy: a solver is being built (prepare); start when it is ready"}
+            trial, info = trial_from_request(req, self.solvers.algorithm_of)
             if abs(trial.rate - self.cfg.rate) > 1e-9:
                 return {
                     "ok": False,
@@ -166,9 +173,9 @@ class LoopNode:
             tid = self.info.get("trial_id")
             self._finish(f"aborted:{req.get('reason', 'stop')}")
             return {"ok": True, "trial_id": tid}
-        if cmd == "status":
-            return {"ok": True, **self.health()}
-        return {"ok": False, "error": f"unknown command {cmd!r}; allowed: start, stop, status, stats"}
+        if cmd == "prepare":
+            return self.solvers.prepare(req, trial_running=self.world is not None)
+        return {"ok": True, **self.health()}  # status
 
     def _start(self, trial: Trial, info: dict) -> None:
         self.trial, self.info = trial, info
@@ -370,14 +377,14 @@ class LoopNode:
 def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:
     """``experiment loop``: until interrupted."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
-    for name in preload:  # build solvers now, so that a trial starts without delay
-        make(name)
+    solvers = Solvers()
+    solvers.preload(preload)  # build solvers now, so that a trial starts without delay
     gc.collect()
     gc.freeze()  # what exists now is never scanned again
     gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
     helpers = realtime_process() if realtime else "normal"  # before Zenoh's threads and the outbox start
     with bus.session(endpoints, say=say) as s:
-        node = LoopNode(cfg, s)
+        node = LoopNode(cfg, s, solvers=solvers)
         node.scheduling = f"{realtime_priority()}, helpers {helpers}" if realtime else "normal"
         say(
             f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "

@@ -4,6 +4,7 @@ with --inputs sim, a simulated participant process per trial."""
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -79,6 +80,31 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
     return ok
 
 
+def prepare_solvers(s, rig: str, protocol, say, timeout: float = 600.0) -> bool:
+    """Every parameter set of the protocol built on the loop node before the first trial,
+    so that no start request ever waits for (or is refused for) a solver build."""
+    keys = bus.Keys(rig)
+    for name, params in protocol.algorithms.items():
+        req = {"command": "prepare", "algorithm": name, "parameters": dataclasses.asdict(params)}
+        deadline, told = time.monotonic() + timeout, False
+        while True:
+            r = ask(s, keys, req, timeout=30.0)
+            if not r.get("ok"):
+                say(f"✗ solvers: {r.get('error')}")
+                return False
+            if r.get("ready"):
+                break
+            if time.monotonic() > deadline:
+                say(f"✗ solvers: the loop node is still building one after {timeout:g} s ({r.get('building')})")
+                return False
+            if not told:
+                say(f"  the loop node builds a solver ({r.get('building')}) ...")
+                told = True
+            time.sleep(0.5)
+    say(f"✓ solvers ready on the loop node for the protocol's {len(protocol.algorithms)} parameter sets")
+    return True
+
+
 def _hub_running(endpoint: str) -> bool:
     try:
         with bus.session(bus.Endpoints.node([endpoint]), wait=0.5, say=lambda m: None):
@@ -140,7 +166,9 @@ def live_session(store, protocol, ui, args) -> int:
     try:
         with bus.session(endpoints, wait=30.0, say=ui.say) as s:
             rec = Recorder(s, rig, store)
-            if not preflight(s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")):
+            if not prepare_solvers(s, rig, protocol, ui.say) or not preflight(
+                s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")
+            ):
                 ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
                 return 1
             ex = BusExecutor(protocol, s, rig, rec, say=ui.say)

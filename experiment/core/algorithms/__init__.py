@@ -9,6 +9,7 @@ from ..params import ConfigError, build
 from ..scene import Geometry
 from .base import Algorithm, Decision, Observation
 from .iampdm import Iampdm, IampdmParams
+from .iampdm import build_key as _iampdm_build_key
 from .nia import Nia, NiaParams
 from .rbdm import Rbdm, RbdmParams
 
@@ -41,4 +42,10 @@ def make(name: str, params: Any = None, geometry: Geometry | None = None) -> Alg
     return Nia(params, geometry)
 
 
-__all__ = ["NAMES", "PARAMS", "Algorithm", "Decision", "Observation", "make", "parameters"]
+def build_key(name: str, params: Any) -> tuple:
+    """What making algorithm ``name`` with ``params`` builds once per process (IAMPDM's
+    solver): equal keys share one build; () when nothing is built (the rules)."""
+    return _iampdm_build_key(params) if name == "iampdm" else ()
+
+
+__all__ = ["NAMES", "PARAMS", "Algorithm", "Decision", "Observation", "build_key", "make", "parameters"]

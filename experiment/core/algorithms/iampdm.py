@@ -46,7 +46,7 @@ class IampdmParams:
     d_min: float = param(5.0, lo=0.0, hi=50.0, unit="m")
     k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")
     v_max: float = param(13.9, lo=0.1, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=0.0, unit="m/s²")
+    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
     v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
     v_ped_ref: float = param(1.4, lo=0.1, hi=5.0, unit="m/s")
@@ -63,7 +63,7 @@ class IampdmParams:
     tol: float = param(1e-4, lo=1e-10, hi=1e-1)  # solver convergence tolerance
     compiled: bool = param(True)  # evaluate the NLP from generated C (needs a C compiler once)
     fallback_plan_steps: int = param(10, lo=0, hi=100)  # decisions the last plan may stand in
-    fallback_decel: float = param(-2.5, lo=-10.0, hi=0.0, unit="m/s²")
+    fallback_decel: float = param(-2.5, lo=-10.0, hi=-0.5, unit="m/s²")
     fallback_jerk: float = param(1.5, lo=0.1, hi=50.0, unit="m/s³")
 
 
@@ -227,6 +227,13 @@ def build_solver(
     if lib is None:
         return plain, np.array(eq), False
     return ca.nlpsol("iampdm", solver, str(lib), opts), np.array(eq), True
+
+
+def build_key(prm: IampdmParams) -> tuple[tuple[str, object], ...]:
+    """The settings a solver build depends on (the arguments of :class:`Iampdm`'s two
+    ``build_solver`` calls): parameter sets that agree on them share one build."""
+    names = ("horizon", "dt", "solver", "max_iter", "restart_max_iter", "tol", "compiled")
+    return tuple((n, getattr(prm, n)) for n in names)
 
 
 def _bounds(prm: IampdmParams) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ class NiaParams:
     t_nia: float = param(6.0, lo=0.0, hi=120.0, unit="s")  # wait once stopped
     a_restart: float = param(0.8, lo=0.01, hi=5.0, unit="m/s²")  # cautious drive-off
     v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=0.0, unit="m/s²")
+    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
     stopped_speed: float = param(0.05, lo=0.0, hi=1.0, unit="m/s")  # at rest below this

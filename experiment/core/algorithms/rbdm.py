@@ -19,7 +19,7 @@ class RbdmParams:
     k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")  # K_d of eq. (10)
     intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
     v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=0.0, unit="m/s²")
+    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
 

@@ -1,0 +1,113 @@
+"""What the loop node's queryable accepts (docs/WIRE.md, trial control), checked field by
+field, and the solver builds it has made.
+
+No request can make the loop build or compile on its thread: a start whose solver is
+not built is refused, naming the parameters; ``prepare`` builds it on a thread of its
+own between trials (the session does so at pre-flight, for every parameter set of its
+protocol), and a start waits for no build.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from typing import Any
+
+from ..core.algorithms import Algorithm, build_key, make, parameters
+from ..core.loop import START_KEYS
+from ..core.params import ConfigError
+from ..core.scene import Geometry
+
+COMMANDS: dict[str, set[str]] = {
+    "start": START_KEYS,
+    "stop": {"v", "command", "reason"},
+    "status": {"v", "command"},
+    "stats": {"v", "command", "reset"},
+    "prepare": {"v", "command", "algorithm", "parameters"},
+}
+REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}$")
+MAX_BUILDS = 4  # solver structures kept; IAMPDM's build_solver caches 8 solvers, two per structure
+
+
+def check_command(req: Any) -> str:
+    """The command of a request whose every field is allowed; ConfigError names the one that is not.
+    (``start``'s contents are checked where the trial is built, by ``trial_from_request``.)"""
+    if not isinstance(req, dict):
+        raise ConfigError("request: expected a JSON object")
+    cmd = req.get("command")
+    if cmd not in COMMANDS:
+        raise ConfigError(f"command: {cmd!r} is not allowed; allowed: {', '.join(COMMANDS)}")
+    unknown = sorted(set(req) - COMMANDS[cmd])
+    if unknown:
+        raise ConfigError(f"{cmd}.{unknown[0]}: unknown key; allowed: {', '.join(sorted(COMMANDS[cmd]))}")
+    if cmd == "stop" and not REASON.match(str(req.get("reason", "stop"))):
+        raise ConfigError(f"stop.reason: {req['reason']!r} is not allowed; expected 1-64 of A-Z a-z 0-9 _.:- space")
+    if cmd == "stats" and not isinstance(req.get("reset", False), bool):
+        raise ConfigError(f"stats.reset: {req['reset']!r} is not allowed; expected true or false")
+    return cmd
+
+
+def _describe(key: tuple) -> str:
+    return ", ".join(f"{k}={v}" for k, v in key)
+
+
+class Solvers:
+    """The one-off builds (IAMPDM's NLP solver) this process has made, and the one it is making."""
+
+    def __init__(self) -> None:
+        self.ready: set[tuple] = set()  # (algorithm, build key)
+        self.building: tuple | None = None
+        self.failed: dict[tuple, str] = {}
+        self.built_s: dict[tuple, float] = {}
+
+    def preload(self, names) -> None:
+        """Build every named algorithm's default parameter set now (at start-up)."""
+        for name in names:
+            p = parameters(name)
+            make(name, p)
+            self.ready.add((name, build_key(name, p)))
+
+    def algorithm_of(self, name: str, params: Any, geometry: Geometry) -> Algorithm:
+        """The algorithm for a start request; ConfigError if its solver was never built here."""
+        key = (name, build_key(name, params))
+        if key[1] and key not in self.ready:
+            have = [_describe(k[1]) for k in self.ready if k[0] == name] or ["none"]
+            raise ConfigError(
+                f"start.parameters: the {name} solver for {_describe(key[1])} is not built on this loop node "
+                f"(built: {'; '.join(have)}); send a 'prepare' request with these parameters between trials "
+                "(experiment run does this at pre-flight)"
+            )
+        return make(name, params, geometry)
+
+    def prepare(self, req: dict, trial_running: bool) -> dict:
+        """Answer a ``prepare`` request at once: ready, being built (ask again), or refused."""
+        name = req.get("algorithm")
+        params = parameters(str(name), req.get("parameters"), "prepare.parameters")
+        key = (name, build_key(name, params))
+        if key in self.ready:
+            return {"ok": True, "ready": True, "built_s": self.built_s.get(key, 0.0)}
+        if key in self.failed:
+            return {"ok": False, "error": f"prepare: building the {name} solver failed: {self.failed.pop(key)}"}
+        if self.building == key:
+            return {"ok": True, "ready": False, "building": _describe(key[1])}
+        if self.building is not None:
+            return {"ok": False, "error": f"prepare: busy building the solver for {_describe(self.building[1])}"}
+        if trial_running:
+            return {"ok": False, "error": "prepare: a trial is running; solvers are built between trials"}
+        if len([k for k in self.ready if k[1]]) >= MAX_BUILDS:
+            return {"ok": False, "error": f"prepare: this loop node holds {MAX_BUILDS} solver builds; restart it"}
+        self.building = key
+        threading.Thread(target=self._build, args=(key, name, params), name="prepare", daemon=True).start()
+        return {"ok": True, "ready": False, "building": _describe(key[1])}
+
+    def _build(self, key: tuple, name: str, params: Any) -> None:
+        t0 = time.monotonic()
+        try:
+            make(name, params)
+            self.built_s[key] = round(time.monotonic() - t0, 3)
+            self.ready.add(key)
+        except Exception as e:  # reported to the next prepare of these parameters
+            self.failed[key] = f"{type(e).__name__}: {e}"
+        finally:
+            self.building = None
