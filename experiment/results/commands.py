@@ -111,7 +111,8 @@ def simulate_study(args) -> int:
     rate = 60.0 * r["trials_run"] / r["seconds"] if r["seconds"] > 0 else float("nan")
     print(
         f"{r['participants']} participants in {r['data']}: {r['run_now']} run now, {r['skipped']} already done; "
-        f"{r['trials_run']} trials in {r['seconds']:.1f} s ({rate:.0f} trials/min, {args.workers} workers, "
+        f"{r['trials_run']} trials in {r['seconds']:.1f} s ({rate:.0f} trials/min, {args.workers} "
+        f"worker{'s' if args.workers > 1 else ''}, "
         f"engine {args.engine})"
     )
     print(f"next: experiment analyze {r['data']} --out {Path(r['data']) / 'report'}")

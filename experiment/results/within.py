@@ -80,11 +80,35 @@ def rank_biserial(a: np.ndarray, b: np.ndarray) -> float:
     return float((plus - minus) / (plus + minus))
 
 
-def _bootstrap(fn, table: np.ndarray, rng: np.random.Generator, n_boot: int) -> list[float]:
+def _w_many(tables: np.ndarray) -> np.ndarray:
+    """Kendall's W of many n × 3 tables at once (B, n, 3), tie-corrected as scipy's Friedman."""
+    _, n, k = tables.shape
+    ranks = stats.rankdata(tables, axis=2)
+    chi = 12.0 / (n * k * (k + 1)) * np.sum(ranks.sum(axis=1) ** 2, axis=1) - 3 * n * (k + 1)
+    a, b, c = tables[..., 0], tables[..., 1], tables[..., 2]
+    pairs = (a == b).astype(int) + (a == c) + (b == c)  # k = 3: 1 equal pair is a tie of 2, 3 of all 3
+    ties = np.sum(np.where(pairs == 3, 24.0, np.where(pairs == 1, 6.0, 0.0)), axis=1)
+    corr = 1.0 - ties / (n * k * (k * k - 1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(corr > 0, chi / corr, np.nan) / (n * (k - 1))
+
+
+def _r_many(pairs: np.ndarray) -> np.ndarray:
+    """Rank-biserial r of many n × 2 tables (B, n, 2): zeros take the lowest ranks, so the
+    ranks among the non-zero differences are the overall ranks less the count of zeros."""
+    d = pairs[..., 0] - pairs[..., 1]
+    r = stats.rankdata(np.abs(d), axis=1) - np.sum(d == 0, axis=1, keepdims=True)
+    plus, minus = np.sum(np.where(d > 0, r, 0), axis=1), np.sum(np.where(d < 0, r, 0), axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (plus - minus) / (plus + minus)
+
+
+def _bootstrap(many, table: np.ndarray, rng: np.random.Generator, n_boot: int) -> list[float]:
+    """Percentile interval of a statistic over participants resampled with replacement."""
     n = table.shape[0]
-    values = [fn(table[rng.integers(0, n, n)]) for _ in range(n_boot)]
-    values = [v for v in values if math.isfinite(v)]
-    if len(values) < n_boot / 2:
+    values = many(table[rng.integers(0, n, (n_boot, n))])
+    values = values[np.isfinite(values)]
+    if values.size < n_boot / 2:
         return [NAN, NAN]
     return [float(np.percentile(values, 2.5)), float(np.percentile(values, 97.5))]
 
@@ -112,7 +136,7 @@ def compare_within(wide: pd.DataFrame, seed: int = 0, n_boot: int = BOOTSTRAP) -
         res = stats.friedmanchisquare(*table.T)
         fr.update(statistic=float(res.statistic), p=float(res.pvalue), value=kendall_w(table))
         if n_boot:
-            fr["ci"] = _bootstrap(kendall_w, table, rng, n_boot)
+            fr["ci"] = _bootstrap(_w_many, table, rng, n_boot)
     out["friedman"] = fr
     out["pairs"] = []
     col = {a: i for i, a in enumerate(ALGORITHMS)}
@@ -131,7 +155,7 @@ def compare_within(wide: pd.DataFrame, seed: int = 0, n_boot: int = BOOTSTRAP) -
             w.update(statistic=float(res.statistic), p=float(res.pvalue), value=rank_biserial(x, y))
             w.update(mean_diff=float(d.mean()), mean_diff_ci=[float(d.mean() - half), float(d.mean() + half)])
             if n_boot:
-                w["ci"] = _bootstrap(lambda t: rank_biserial(t[:, 0], t[:, 1]), np.c_[x, y], rng, n_boot)
+                w["ci"] = _bootstrap(_r_many, np.c_[x, y], rng, n_boot)
         out["pairs"].append(w)
     return out
 

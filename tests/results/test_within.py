@@ -104,3 +104,14 @@ def test_a_scenario_the_protocol_lacks_is_left_out_with_a_sentence(tmp_path):
     page = (tmp_path / "out" / "report.html").read_text()
     assert "Delayed Crossing is not in the protocol" in page and "Delayed Crossing:" not in page
     assert "delayed_crossing" not in str(s["within_subject"]["comparisons"])
+
+
+def test_the_bootstrap_statistics_are_the_point_statistics_vectorised():
+    rng = np.random.default_rng(0)
+    tables = rng.integers(0, 4, (50, 7, 3)).astype(float)  # small integers: many ties and zero differences
+    for t, w in zip(tables, within._w_many(tables)):
+        expected = within.kendall_w(t)
+        assert (math.isnan(w) and math.isnan(expected)) or w == pytest.approx(expected)
+    for t, r in zip(tables, within._r_many(tables[..., :2])):
+        expected = within.rank_biserial(t[:, 0], t[:, 1])
+        assert (math.isnan(r) and math.isnan(expected)) or r == pytest.approx(expected)
