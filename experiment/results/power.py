@@ -157,7 +157,7 @@ def format_power(r: dict) -> str:
             e = r["effects"][sc, m]
             for i, test in enumerate(TESTS):
                 lead = (
-                    f"{sc + ' / ' + m:28s} {e['mean_diff']:>10.3g} {UNIT[m]:<4s}{e['dz']:>6.2f}" if i == 0 else " " * 49
+                    f"{sc + ' / ' + m:28s} {e['mean_diff']:>9.3g} {UNIT[m]:<5s}{e['dz']:>6.2f}" if i == 0 else " " * 50
                 )
                 lines.append(f"{lead}  {test:32s}" + "".join(f"{r['power'][sc, m, test, n]:>7.2f}" for n in cohorts))
     lines += [
