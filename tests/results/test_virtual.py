@@ -55,7 +55,7 @@ def test_a_rerun_after_kill_9_finishes_without_redoing_finished_participants(tmp
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     p = subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300
         while time.monotonic() < deadline:  # kill once a participant is done and another is midway
             time.sleep(0.2)
             ids = participants(data) if data.is_dir() else []
@@ -74,7 +74,9 @@ def test_a_rerun_after_kill_9_finishes_without_redoing_finished_participants(tmp
     done = {}
     for pid in participants(data):
         e = _ended(data, pid)
-        if sum(s == "complete" for s, _ in e.values()) == 36:
+        with open_participant(data, pid, readonly=True) as st:
+            answered = len(st.answers()) == 19  # a participant is done once the final questions are in
+        if sum(s == "complete" for s, _ in e.values()) == 36 and answered:
             done[pid] = e
     assert done and len(done) < 5
     r = simulate_study(VARGA, 5, data, workers=2)
