@@ -65,8 +65,33 @@ def parser() -> argparse.ArgumentParser:
     m = sub.add_parser("metrics", help="T_end, TTC_avg and DST_avg of one trial's ticks (CSV or Parquet)")
     m.add_argument("file", help="ticks with at least the columns t, x_veh, v_veh, y_ped, v_ped")
     m.add_argument("--protocol", help="protocol YAML whose geometry to use (SPEC defaults without)")
+    m.add_argument("--trial", help="the trial's rows of an export holding many (its 'trial' column)")
     m.add_argument("--json", action="store_true", help="one JSON object with T_end, TTC_avg, DST_avg")
     m.set_defaults(func="results.commands:metrics")
+
+    rp = sub.add_parser(
+        "replay",
+        help="replay recorded trials through the loop and compare every tick (or try another algorithm on them)",
+        description="Feeds the inputs the loop consumed at each recorded tick through the same step, headless, "
+        "and compares every decision and state with the recording (exit 1 if any trial differs).",
+    )
+    rp.add_argument("id", nargs="?", help="participant id (with --all: only this participant)")
+    rp.add_argument("--trial", help="plan index as `experiment plan` prints it, or a trial id (P01-t003a1)")
+    rp.add_argument("--all", action="store_true", help="every recorded trial of the participant, or of --data")
+    rp.add_argument("--algorithm", choices=NAMES, help="counterfactual: drive the recorded pedestrian with this one")
+    rp.add_argument("--params", help="counterfactual: YAML parameter file for the algorithm")
+    rp.add_argument("--param", action="append", metavar="KEY=VALUE", help="counterfactual: override one parameter")
+    rp.add_argument("--data", default="participants", help="data directory (default participants/)")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func="results.replay_commands:replay")
+
+    sh = sub.add_parser("show", help="a recorded trial's timeline: states, intention, zones, decisions, T_end")
+    sh.add_argument("id", help="participant id")
+    sh.add_argument("--trial", required=True, help="plan index as `experiment plan` prints it, or a trial id")
+    sh.add_argument("--out", help="FILE.png or FILE.html (default TRIAL_ID.png here)")
+    sh.add_argument("--algorithm", choices=NAMES, help="also draw this algorithm's open-loop counterfactual")
+    sh.add_argument("--data", default="participants", help="data directory (default participants/)")
+    sh.set_defaults(func="results.replay_commands:show")
 
     b = sub.add_parser("bench", help="benchmarks")
     bsub = b.add_subparsers(dest="bench", required=True)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .params import param
-from .scene import Zone
+from .scene import NEAR, SAFE, Zone
 
 
 @dataclass(frozen=True)
@@ -94,6 +94,7 @@ class Discount(NamedTuple):
 
 
 NO_DISCOUNT = Discount()
+_DISCOUNTED = (SAFE, NEAR)  # zones where a standing pedestrian's intention is discounted
 
 
 def discounted_intention(
@@ -109,7 +110,7 @@ def discounted_intention(
     safe or near zone (``still_since`` is the standstill's onset t_s, or None while
     moving), I* = I otherwise. Changing the intention by more than ``tolerance``
     restarts the discount from the new value."""
-    if still_since is None or zone not in (Zone.SAFE, Zone.NEAR):
+    if still_since is None or zone not in _DISCOUNTED:
         return NO_DISCOUNT, intention
     if d.onset is None:
         d = Discount(onset=still_since, intention_at_onset=intention)

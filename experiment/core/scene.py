@@ -29,6 +29,11 @@ class Zone(IntEnum):
     PASSED = 3  # reached the far side
 
 
+# The members as plain names too: each ``Zone.X`` lookup costs about 0.1 µs in Python 3.11, and the
+# loop and the rules test zones several times a tick.
+SAFE, NEAR, CROSSING, PASSED = Zone
+
+
 @dataclass(frozen=True)
 class Geometry:
     """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
@@ -71,12 +76,12 @@ class Geometry:
 def zone(y_ped: float, g: Geometry) -> Zone:
     """The pedestrian's zone for a distance ``y_ped`` to the lane centre."""
     if y_ped > g.near_limit:
-        return Zone.SAFE
+        return SAFE
     if y_ped > g.kerb:
-        return Zone.NEAR
+        return NEAR
     if y_ped >= -g.kerb:
-        return Zone.CROSSING
-    return Zone.PASSED
+        return CROSSING
+    return PASSED
 
 
 def pedestrian_in_collision_zone(y_ped: float, g: Geometry) -> bool:

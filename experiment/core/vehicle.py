@@ -34,7 +34,7 @@ def step_vehicle(s: VehicleState, command: float, dt: float, p: VehicleParams) -
     v = s.v + a * dt
     if v <= 0.0:  # comes to rest inside this step; a vehicle does not reverse
         t_stop = s.v / -a if a < 0 else 0.0
-        return VehicleState(x=s.x - 0.5 * s.v * t_stop, v=0.0, a=0.0 if command <= 0 else a)
+        return VehicleState(s.x - 0.5 * s.v * t_stop, 0.0, 0.0 if command <= 0 else a)
     if v > p.v_max:
         v = p.v_max
-    return VehicleState(x=s.x - 0.5 * (s.v + v) * dt, v=v, a=a)
+    return VehicleState(s.x - 0.5 * (s.v + v) * dt, v, a)

@@ -1,4 +1,5 @@
-"""Commands of the results: the headless demo table, one trial's metrics, the paper's analysis."""
+"""Commands of the results: the headless demo table, one trial's metrics, the paper's analysis,
+replay (regression and counterfactual) and a trial's timeline."""
 
 from __future__ import annotations
 

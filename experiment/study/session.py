@@ -332,6 +332,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
                 say(f"trial {done[-1]['trial_id']} marked invalid; {new['trial_id']} appended to its scenario")
             continue
         store.set_trial(t["trial_id"], "running", started_at=time.time())
+        store.set_request(t["trial_id"], trial_request(protocol, key, t))  # what replay rebuilds the trial from
         try:
             result = executor.run(store, key, t)
         except KeyboardInterrupt:

@@ -2,7 +2,8 @@
 commit survives a crash of any process at any instant (SQLite's journal, not ours).
 
 Tables: ``meta`` (participant record, protocol and its hash, plan), ``color_key``
-(kept apart from the plan), ``trials`` (status and metrics of each attempt),
+(kept apart from the plan), ``requests`` (each attempt's start request, which names
+its algorithm: kept apart like the key, for replay), ``trials`` (status and metrics of each attempt),
 ``ticks`` (every tick of every trial: inputs as consumed, state, decision, timing),
 ``events`` and ``answers``. Writes are small transactions; a reader never sees a
 half-written trial because a trial's status changes only after its ticks are in.
@@ -45,6 +46,7 @@ _TICK_DEFAULTS = {"ehmi": 0}  # fields added after schema 1: what older stores h
 SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS color_key (color TEXT PRIMARY KEY, algorithm TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS requests (trial_id TEXT PRIMARY KEY, request TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS trials (
     trial_id TEXT PRIMARY KEY, idx INTEGER NOT NULL, attempt INTEGER NOT NULL, block INTEGER NOT NULL,
     scenario TEXT NOT NULL, color TEXT NOT NULL, run_order REAL NOT NULL, status TEXT NOT NULL,
@@ -193,6 +195,21 @@ class Store:
 
     def color_key(self) -> dict[str, str]:
         return dict(self.con.execute("SELECT color, algorithm FROM color_key").fetchall())
+
+    def set_request(self, trial_id: str, request: dict) -> None:
+        """Keep the start request a trial ran with (its algorithm, parameters, geometry, timing)."""
+        with self.con:
+            self.con.execute(
+                "INSERT OR REPLACE INTO requests VALUES (?, ?)", (trial_id, json.dumps(json_safe(request)))
+            )
+
+    def request(self, trial_id: str) -> dict | None:
+        """The start request a trial ran with; None if it was not kept (stores older than replay)."""
+        try:
+            row = self.con.execute("SELECT request FROM requests WHERE trial_id = ?", (trial_id,)).fetchone()
+        except sqlite3.OperationalError:  # an older store opened read-only: no such table
+            return None
+        return json.loads(row[0]) if row else None
 
     # -- ticks and events (written by the recorder) --------------------------------------
     def add_ticks(self, trial_id: str, fields: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from ..params import param
-from ..scene import Geometry, Zone
+from ..scene import CROSSING, NEAR, Geometry
 from .base import Decision, Observation, stop_at, track_speed
 
 
@@ -45,7 +45,7 @@ class Nia:
         cruise = track_speed(obs.v_veh, p.v_ref_veh, p.speed_gain, p.a_min, p.a_max)
         if obs.ped_passed or obs.veh_passed:
             return NiaMemory(), Decision(cruise, "nia_passed", intention_star=i)
-        if obs.zone == Zone.CROSSING and obs.x_veh > g.crosswalk_edge:
+        if obs.zone == CROSSING and obs.x_veh > g.crosswalk_edge:
             line = g.stop_line if obs.x_veh > g.stop_line else g.crosswalk_edge
             a = stop_at(obs.x_veh, obs.v_veh, line, p.a_min)
             return NiaMemory(stopping=True, stopped_since=self._since(m, obs)), Decision(
@@ -54,7 +54,7 @@ class Nia:
         if m.released:
             a = min(cruise, p.a_restart)
             return m, Decision(a, "nia_restart", intention_star=i)
-        near = obs.zone in (Zone.NEAR, Zone.CROSSING) and obs.x_veh > g.crosswalk_edge
+        near = obs.zone in (NEAR, CROSSING) and obs.x_veh > g.crosswalk_edge
         if near and (m.stopping or obs.ttc < p.tau_nia):
             since = self._since(m, obs)
             if since is not None and obs.t - since >= p.t_nia:

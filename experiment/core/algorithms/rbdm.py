@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 from ..params import param
 from ..pedestrian import Discount, discounted_intention
-from ..scene import Geometry, Zone
+from ..scene import CROSSING, NEAR, SAFE, Geometry
 from .base import Decision, Observation, can_stop_before, stop_at, track_speed
 
 
@@ -53,14 +53,14 @@ class Rbdm:
         if obs.ped_passed or obs.veh_passed:
             return RbdmMemory(discount), Decision(cruise, "rule_passed", intention_star=i_star)
         # rule 2: a pedestrian on the road; stop at the line, or as hard as needed before the crosswalk
-        if obs.zone == Zone.CROSSING and before_crosswalk:
+        if obs.zone == CROSSING and before_crosswalk:
             line = g.stop_line if obs.x_veh > g.stop_line else g.crosswalk_edge
             a = stop_at(obs.x_veh, obs.v_veh, line, p.a_min)
             return RbdmMemory(discount, released=m.released), Decision(a, "rule_crossing_zone", intention_star=i_star)
         wants = i_star >= p.i_th and not m.released
         # rule 3: yield to an intending pedestrian at the kerb, if a comfortable stop is possible
         if (
-            obs.zone == Zone.NEAR
+            obs.zone == NEAR
             and wants
             and before_crosswalk
             and (m.yielding or can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min))
@@ -68,9 +68,9 @@ class Rbdm:
             a = stop_at(obs.x_veh, obs.v_veh, g.stop_line, p.a_min)
             return RbdmMemory(discount, yielding=True), Decision(a, "rule_yield", intention_star=i_star)
         # a yield that the discount ended (the button still pressed) is not taken up again
-        released = m.released or (m.yielding and obs.intention >= p.i_th and obs.zone == Zone.NEAR)
+        released = m.released or (m.yielding and obs.intention >= p.i_th and obs.zone == NEAR)
         # rule 4: anticipate an intending pedestrian approaching the road
-        if obs.zone == Zone.SAFE and wants and (m.anticipating or obs.ttc < p.tau_rb):
+        if obs.zone == SAFE and wants and (m.anticipating or obs.ttc < p.tau_rb):
             a = track_speed(obs.v_veh, p.v_slow, p.speed_gain, p.a_min, p.a_max)
             return RbdmMemory(discount, anticipating=True), Decision(a, "rule_anticipate", intention_star=i_star)
         # rule 5

@@ -1,0 +1,181 @@
+"""Commands of replay and inspection: regression and counterfactual replay, a trial's timeline."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+from ..wire.messages import json_safe
+
+
+def replay(args) -> int:
+    from ..study.store import open_participant, participants
+    from .recordings import from_store
+
+    data = Path(args.data)
+    if args.all:
+        ids = [args.id] if args.id else participants(data)
+        if not ids:
+            raise ValueError(f"no participants in {data}; choose another --data")
+        return _replay_all(data, ids, args)
+    if not args.id or args.trial is None:
+        raise ValueError("replay: name a participant and a trial (ID --trial N), or replay everything with --all")
+    with open_participant(data, args.id, readonly=True) as st:
+        rec = from_store(st, args.trial)
+        if args.algorithm or args.params or args.param:
+            return _counterfactual(st, rec, args)
+    return _replay_one(rec, args)
+
+
+def _replay_one(rec, args) -> int:
+    from .replay import describe
+    from .replay import replay as run
+
+    result = run(rec)
+    if args.json:
+        print(json.dumps(json_safe(result.summary())))
+    else:
+        print(describe(result))
+    return 0 if result.identical else 1
+
+
+def _replay_all(data: Path, ids: list[str], args) -> int:
+    import numpy as np
+
+    from ..study.store import open_participant
+    from .recordings import from_store, recorded_trials
+    from .replay import describe
+    from .replay import replay as run
+
+    todo = []
+    for pid in ids:
+        with open_participant(data, pid, readonly=True) as st:
+            todo += [(pid, t) for t in recorded_trials(st)]
+    results = []
+    for i, (pid, t) in enumerate(todo, 1):
+        with open_participant(data, pid, readonly=True) as st:
+            rec = from_store(st, t)
+        r = run(rec)
+        results.append(r)
+        if not r.identical:
+            print(("\n" if sys.stderr.isatty() else "") + describe(r), file=sys.stderr)
+        bar = "#" * round(30 * i / len(todo))
+        print(f"\rreplay [{bar:30s}] {i}/{len(todo)} {t['trial_id']:16s}", end="", file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    by_algorithm = {}
+    for name in sorted({r.algorithm for r in results}):
+        mine = [r for r in results if r.algorithm == name]
+        speed = [r.speedup for r in mine]
+        by_algorithm[name] = {
+            "trials": len(mine),
+            "identical": sum(r.identical for r in mine),
+            "speedup_median": float(np.median(speed)),
+            "speedup_min": float(np.min(speed)),
+        }
+    summary = {
+        "trials": len(results),
+        "identical": sum(r.identical for r in results),
+        "ticks": sum(r.ticks for r in results),
+        "recorded_s": sum(r.recorded_s for r in results),
+        "wall_s": sum(r.wall_s for r in results),
+        "by_algorithm": by_algorithm,
+    }
+    if args.json:
+        print(json.dumps(json_safe({"trials": [r.summary() for r in results], "summary": summary})))
+    else:
+        print(
+            f"{summary['identical']} of {summary['trials']} trials identical ({summary['ticks']} ticks, "
+            f"{summary['recorded_s']:.0f} s recorded, replayed in {summary['wall_s']:.2f} s)"
+        )
+        for name, a in by_algorithm.items():
+            print(
+                f"  {name:7s} {a['identical']:>3d}/{a['trials']:<3d} identical   speedup median "
+                f"{a['speedup_median']:.0f}×, slowest {a['speedup_min']:.0f}×"
+            )
+    return 0 if summary["identical"] == summary["trials"] else 1
+
+
+def _counterfactual(store, rec, args) -> int:
+    from .replay import counterfactual, metrics_of
+
+    algorithm = args.algorithm or rec.algorithm
+    params, source = _counterfactual_parameters(store, rec, algorithm, args)
+    ticks, end = counterfactual(rec, algorithm, params)
+    recorded = {"algorithm": rec.algorithm, "end": rec.end, **metrics_of(rec.ticks, rec.request)}
+    alt = {"algorithm": algorithm, "parameters": source, "end": end, **metrics_of(ticks, rec.request)}
+    info = rec.info or {}
+    if args.json:
+        print(
+            json.dumps(
+                json_safe(
+                    {
+                        "participant": rec.participant,
+                        "trial": rec.trial_id,
+                        "scenario": info.get("scenario"),
+                        "open_loop": True,
+                        "recorded": recorded,
+                        "counterfactual": alt,
+                    }
+                )
+            )
+        )
+        return 0
+    print(
+        f"{rec.trial_id} · {info.get('scenario', '')} · recorded with {rec.algorithm} (color {info.get('color', '?')})"
+        f" · counterfactual: {algorithm} ({source})"
+    )
+    print("  OPEN LOOP: the recorded pedestrian's inputs are replayed as they were; they cannot react to this vehicle")
+    rows = [
+        ("T_end [s]", "T_end"),
+        ("TTC_avg [s]", "TTC_avg"),
+        ("DST_avg [m/s²]", "DST_avg"),
+        ("min distance [m]", "min_distance"),
+        ("min v_veh [m/s]", "min_v_veh"),
+        ("fallbacks", "fallbacks"),
+    ]
+    print(f"  {'':18s} {'recorded':>14s} {algorithm:>14s}")
+    for label, k in rows:
+        print(f"  {label:18s} {_num(recorded[k]):>14s} {_num(alt[k]):>14s}")
+    print(f"  {'ended':18s} {recorded['end'] or '?':>14s} {end:>14s}")
+    if end == "recording_end":
+        print("  (the counterfactual vehicle had not finished when the recorded inputs ran out)")
+    return 0
+
+
+def _counterfactual_parameters(store, rec, algorithm: str, args) -> tuple[dict, str]:
+    """The counterfactual's parameter set and where it came from: --params, else what this
+    participant's trials ran the algorithm with, else the defaults; --param on top."""
+    import dataclasses
+
+    from ..core.params import key_values
+    from .recordings import recorded_trials, request_of
+
+    if args.params:
+        from ..study.protocol import load_parameter_file
+
+        params, source = dataclasses.asdict(load_parameter_file(Path(args.params), algorithm)), args.params
+    elif algorithm == rec.algorithm:
+        params, source = dict(rec.request.get("parameters") or {}), "as recorded"
+    else:
+        params, source = {}, "defaults"
+        for t in recorded_trials(store):
+            try:
+                req = request_of(store, t)
+            except ValueError:
+                continue
+            if req.get("algorithm") == algorithm:
+                params, source = dict(req.get("parameters") or {}), f"as in {t['trial_id']}"
+                break
+    extra = key_values(args.param, "--param")
+    if extra:
+        params.update(extra)
+        source += " with " + ", ".join(f"{k}={v}" for k, v in extra.items())
+    return params, source
+
+
+def _num(v) -> str:
+    if isinstance(v, int):
+        return str(v)
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}"
