@@ -90,6 +90,8 @@ def parser() -> argparse.ArgumentParser:
     sh.add_argument("--trial", required=True, help="plan index as `experiment plan` prints it, or a trial id")
     sh.add_argument("--out", help="FILE.png or FILE.html (default TRIAL_ID.png here)")
     sh.add_argument("--algorithm", choices=NAMES, help="also draw this algorithm's open-loop counterfactual")
+    sh.add_argument("--params", help="... with this YAML parameter file")
+    sh.add_argument("--param", action="append", metavar="KEY=VALUE", help="... with this parameter (repeatable)")
     sh.add_argument("--data", default="participants", help="data directory (default participants/)")
     sh.set_defaults(func="results.replay_commands:show")
 

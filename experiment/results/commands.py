@@ -47,7 +47,7 @@ def metrics(args) -> int:
     from .trialfile import read_ticks
 
     geometry = _geometry(args.protocol)
-    df = read_ticks(Path(args.file))
+    df = read_ticks(Path(args.file), args.trial)
     m = trial_metrics(df["t"], df["x_veh"], df["v_veh"], df["y_ped"], df["v_ped"], geometry)
     if args.json:
         print(json.dumps(json_safe(m)))

@@ -179,3 +179,21 @@ def _num(v) -> str:
     if isinstance(v, int):
         return str(v)
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}"
+
+
+def show(args) -> int:
+    from ..study.store import open_participant
+    from .recordings import from_store
+    from .timeline import write
+
+    with open_participant(Path(args.data), args.id, readonly=True) as st:
+        rec = from_store(st, args.trial)
+        other = None
+        if args.algorithm:
+            from .replay import counterfactual
+
+            params, source = _counterfactual_parameters(st, rec, args.algorithm, args)
+            other = (f"{args.algorithm} ({source}), open loop", counterfactual(rec, args.algorithm, params)[0])
+    out = write(rec, Path(args.out or f"{rec.trial_id}.png"), other)
+    print(out)
+    return 0

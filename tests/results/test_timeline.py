@@ -1,0 +1,44 @@
+"""A trial's timeline (experiment show) and one trial's metrics out of a many-trial export."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def session(tmp_path, cli):
+    data = tmp_path
+    cli("participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "S1", "--data", str(data))
+    cli("run", "S1", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
+    cli("export", "S1", "--format", "csv", "--out", str(data / "export"), "--data", str(data))
+    return data
+
+
+def test_show_draws_a_png_and_a_self_contained_html_page(session, cli):
+    png = session / "t.png"
+    out = cli("show", "S1", "--trial", "1", "--out", str(png), "--algorithm", "iampdm", "--data", str(session))
+    assert out.stdout.strip() == str(png)
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 50_000
+    page = session / "t.html"
+    cli("show", "S1", "--trial", "S1-t002a1", "--out", str(page), "--data", str(session))
+    text = page.read_text()
+    assert "S1-t002a1" in text and "data:image/png;base64," in text and "T_end" in text and "trial_stored" in text
+    bad = cli("show", "S1", "--trial", "1", "--out", str(session / "t.pdf"), "--data", str(session), check=False)
+    assert bad.returncode == 2 and "allowed: .png, .html" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_metrics_of_one_trial_of_an_export_holding_many(session, cli):
+    ticks = session / "export" / "ticks.csv"
+    many = cli("metrics", str(ticks), check=False)
+    assert many.returncode == 2 and "holds 6 trials; choose one with --trial" in many.stderr
+    m = json.loads(cli("metrics", str(ticks), "--trial", "S1-t001a1", "--json").stdout)
+    stored = json.loads(
+        cli("replay", "S1", "--trial", "1", "--algorithm", "rbdm", "--json", "--data", str(session)).stdout
+    )
+    assert m["T_end"] == pytest.approx(stored["recorded"]["T_end"], abs=1e-9)
+    gone = cli("metrics", str(ticks), "--trial", "S1-t099a1", check=False)
+    assert gone.returncode == 2 and "no trial 'S1-t099a1'" in gone.stderr
