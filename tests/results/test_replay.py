@@ -127,6 +127,10 @@ def test_a_live_trial_with_solver_fallbacks_and_watchdog_braking_replays_identic
         ):
             rec = Recorder(s, rig, store)
             deadline = time.monotonic() + 30.0
+            prepare = {"command": "prepare", "algorithm": "iampdm", "parameters": request["parameters"]}
+            while not (ready := ask(s, bus.Keys(rig), prepare, timeout=30.0)).get("ready") and ready.get("ok"):
+                time.sleep(0.2)  # the node builds the capped solver off its loop's thread
+            assert ready.get("ok"), ready
             while not (reply := ask(s, bus.Keys(rig), request, timeout=30.0))["ok"] and time.monotonic() < deadline:
                 time.sleep(0.1)  # the participant's samples are not flowing yet
             assert reply["ok"], reply
