@@ -1,7 +1,10 @@
 """Tidy tables out of a participant store: trials, ticks, answers, events (CSV or Parquet).
 
-Each file is written under a temporary name, flushed and renamed into place, so a
-crash never leaves a truncated export behind (NOTES: Parquet written in place is)."""
+Blinded (the default), nothing in them names the algorithm behind a color: the ticks'
+``status`` is the neutral code of :mod:`experiment.core.blinding` and the fields that
+only describe how an algorithm decided are left out (docs/DATA.md). Each file is
+written under a temporary name, flushed and renamed into place, so a crash never
+leaves a truncated export behind (NOTES: Parquet written in place is)."""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..core.blinding import DECISION_FIELDS, neutral_status
 from .store import TICK_FIELDS, Store
 
 TRIAL_COLUMNS = [
@@ -32,6 +36,8 @@ TRIAL_COLUMNS = [
     "ended_at",
 ]
 
+UNBLINDED_EVENT_DATA = ("deadline_misses",)  # solver-heavy trials miss more: kept out of blinded events
+
 
 def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     pid = store.meta("participant")["id"]
@@ -46,6 +52,9 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     rows = store.con.execute(f"SELECT trial_id, {store.tick_columns()} FROM ticks ORDER BY trial_id, tick")
     ticks = pd.DataFrame(rows.fetchall(), columns=["trial", *TICK_FIELDS])
     ticks.insert(0, "participant", pid)
+    if not unblind:
+        ticks["status"] = [neutral_status(st, a) for st, a in zip(ticks["status"], ticks["a_veh"])]
+        ticks = ticks.drop(columns=list(DECISION_FIELDS))
     answers = pd.DataFrame(
         [{"participant": pid, **a} for a in store.answers()],
         columns=["participant", "questionnaire", "block", "item", "color", "value", "answered_at"],
@@ -62,7 +71,7 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
                 "t": e.pop("t"),
                 "wall": e.pop("wall"),
                 "event": e.pop("event"),
-                "data": json.dumps(e),
+                "data": json.dumps(e if unblind else {k: v for k, v in e.items() if k not in UNBLINDED_EVENT_DATA}),
             }
             for e in store.events()
         ],

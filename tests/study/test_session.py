@@ -11,6 +11,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from experiment.core.blinding import DECISION_FIELDS
 from experiment.study.protocol import load_protocol
 from experiment.study.session import active_trials, next_step, recover, repeat, retry
 from experiment.study.store import create_participant, open_participant
@@ -109,9 +110,18 @@ def test_whole_varga_session_headless_and_its_export(tmp_path, cli):
     assert {"participant", "trial", "t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped", "intention", "zone"} <= set(
         ticks.columns
     ) and len(ticks) > 36 * 1000
+    # blinded: every color speaks the same neutral vocabulary, and no field says how an algorithm decided
+    by_color = ticks.merge(trials[["trial_id", "color"]], left_on="trial", right_on="trial_id").groupby("color")
+    vocabulary = {c: set(g.status) for c, g in by_color}
+    assert len(vocabulary) == 3 and all(v == {"steady", "accelerate", "brake"} for v in vocabulary.values()), vocabulary
+    assert not set(DECISION_FIELDS) & set(ticks.columns)
+    exported = "".join(f.read_text() for f in (tmp_path / "out").iterdir())
+    assert not any(word in exported for word in ("iampdm", "rbdm", "nia", "mpc", "rule_", "fallback", "solve_ms"))
+    cli("export", "P01", "--unblind", "--out", str(tmp_path / "unblinded"), "--data", str(tmp_path))
+    raw = pd.read_csv(tmp_path / "unblinded" / "ticks.csv")
+    assert set(DECISION_FIELDS) <= set(raw.columns) and raw.status.str.startswith("mpc").any()
     answers = pd.read_csv(tmp_path / "out" / "answers.csv")
     assert len(answers) == 2 * 6 + 7 and not answers.duplicated(["questionnaire", "block", "item", "color"]).any()
-    exported = "".join(f.read_text() for f in (tmp_path / "out").iterdir())
     assert "zebrakeeper" not in exported  # demographics are kept apart
     assert json.loads((tmp_path / "P01" / "demographics.json").read_text()) == {"occupation": "zebrakeeper"}
     listing = cli("participant", "list", "--data", str(tmp_path)).stdout
