@@ -70,3 +70,10 @@ def trial_metrics(
     ttc_avg = float(np.mean(d / np.maximum(v[sel], kappa)))
     dst_avg = float(np.mean(0.5 * (vp[sel] ** 2 + v[sel] ** 2) / (d + v[sel] * t_safe)))
     return {"T_end": te - float(tt[0]), "TTC_avg": ttc_avg, "DST_avg": dst_avg}
+
+
+def metrics_of(records: Sequence, g: Geometry | None = None) -> dict[str, float]:
+    """:func:`trial_metrics` of a trial's tick records (anything with ``t``, ``x_veh``,
+    ``v_veh``, ``y_ped`` and ``v_ped``)."""
+    t, x, v, y, vp = ([getattr(r, f) for r in records] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped"))
+    return trial_metrics(t, x, v, y, vp, g)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import gc
 import heapq
 import math
+import secrets
 import sys
 import time
 from collections import deque
@@ -31,6 +32,7 @@ from ..wire.messages import (
     decode_json,
     encode_json,
     encode_vehicle,
+    seal,
 )
 from .control import Solvers, check_command
 from .runtime import (
@@ -78,10 +80,13 @@ class LoopNode:
             k.vehicle, congestion_control=bus.CongestionControl.DROP, express=True
         )
         self.outbox = Outbox(
-            lambda key, payload: session.put(key, payload, congestion_control=bus.CongestionControl.BLOCK)
+            lambda key, payload, tag=None: session.put(
+                key, payload, attachment=tag, congestion_control=bus.CongestionControl.BLOCK
+            )
         )
         self.runner = Runner(cfg.rate, self.clock)
         self.world = self.trial = None
+        self.trial_key, self.batches = b"", 0
         self.info: dict = {}
         self.records: list[TickRecord] = []
         self.batch: list[TickRecord] = []
@@ -165,8 +170,8 @@ class LoopNode:
                     "timeout); is the participant's device publishing?",
                     "stale": stale,
                 }
-            self._start(trial, info)
-            return {"ok": True, "trial_id": info["trial_id"]}
+            self._start(trial, info)  # the key goes only to the requester: a reply is routed to it alone
+            return {"ok": True, "trial_id": info["trial_id"], "key": self.trial_key.hex()}
         if cmd == "stop":
             if self.world is None:
                 return {"ok": False, "error": "no trial is running"}
@@ -182,6 +187,7 @@ class LoopNode:
         self.world = initial_world(trial)
         self._k0 = self._k
         self.records, self.batch, self.stale = [], [], ""
+        self.trial_key, self.batches = secrets.token_bytes(32), 0  # seals this trial's ticks and events
         self.trial_misses = self.runner.timing.deadline_misses
         self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
 
@@ -189,7 +195,7 @@ class LoopNode:
         """End the trial on this tick; its metrics and the event are made off the loop's thread."""
         if self.batch:
             self._publish_batch()
-        recs, trial, info = self.records, self.trial, dict(self.info)
+        recs, trial, info, key, batches = self.records, self.trial, dict(self.info), self.trial_key, self.batches
         flags = list(self.world.flags) + (["timeout"] if end == "timeout" else [])
         t = self.world.tick / trial.rate
         misses = self.runner.timing.deadline_misses - self.trial_misses
@@ -202,21 +208,9 @@ class LoopNode:
             metrics = trial_metrics(
                 cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], trial.geometry
             )
-            self.outbox.send(
-                self.keys.trial_events,
-                encode_json(
-                    {
-                        "event": "trial_ended",
-                        "trial_id": info.get("trial_id"),
-                        "t": t,
-                        "end": end,
-                        "ticks": len(recs),
-                        "metrics": metrics,
-                        "flags": flags,
-                        "deadline_misses": misses,
-                    }
-                ),
-            )
+            ended = {"event": "trial_ended", "trial_id": info.get("trial_id"), "t": t, "end": end}
+            ended |= {"ticks": len(recs), "batches": batches, "metrics": metrics, "flags": flags}
+            self._send_sealed(self.keys.trial_events, {**ended, "deadline_misses": misses}, key)
 
         self.outbox.call(publish)
         self.trials_run += 1
@@ -224,20 +218,24 @@ class LoopNode:
 
     def _event(self, event: str, **fields) -> None:
         t = self.world.tick / self.trial.rate if self.world is not None else math.nan
-        msg = {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}
-        self.outbox.call(lambda: self.outbox.send(self.keys.trial_events, encode_json(msg)))
+        msg, key = {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}, self.trial_key
+        self.outbox.call(lambda: self._send_sealed(self.keys.trial_events, msg, key))
 
     def _publish_batch(self) -> None:
-        batch, tid = self.batch, self.info.get("trial_id")
-        self.outbox.call(
-            lambda: self.outbox.send(
+        batch, tid, n, key = self.batch, self.info.get("trial_id"), self.batches, self.trial_key
+        self.outbox.call(  # encoded and sealed off the tick
+            lambda: self._send_sealed(
                 self.keys.trial_ticks,
-                encode_json(  # encoded off the tick
-                    {"trial_id": tid, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]}
-                ),
+                {"trial_id": tid, "batch": n, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]},
+                key,
             )
         )
-        self.batch = []
+        self.batch, self.batches = [], n + 1
+
+    def _send_sealed(self, key_expr: str, msg: dict, key: bytes) -> None:
+        """On the outbox thread: a trial's message with the tag that proves it comes from here."""
+        payload = encode_json(msg)
+        self.outbox.send(key_expr, payload, seal(key, payload))
 
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:

@@ -10,13 +10,15 @@ import signal
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
+from ..core.metrics import metrics_of
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import WireError, decode_joystick
 from .recorder import Recorder
-from .session import BusExecutor, run_session
+from .session import run_session, trial_request
 
 
 def _spawn(args: list[str], log: Path) -> subprocess.Popen:
@@ -111,6 +113,64 @@ def _hub_running(endpoint: str) -> bool:
             return True
     except ConnectionError:
         return False
+
+
+class BusExecutor:
+    """``--clock real``: the trial on a loop node over Zenoh; ticks and events stored by
+    a recorder in this process as they arrive, sealed by the loop node that accepted the
+    trial. A trial is complete only with every tick batch that node announced, and its
+    metrics are computed from the ticks as stored."""
+
+    def __init__(self, protocol, session, rig: str, recorder, say=print, timeout_margin: float = 30.0):
+        self.protocol, self.s, self.rig, self.recorder = protocol, session, rig, recorder
+        self.say = say
+        self.margin = timeout_margin
+
+    def run(self, store, key: dict[str, str], t: dict) -> dict:
+        keys = bus.Keys(self.rig)
+        req = trial_request(self.protocol, key, t)
+        rejected = sum(self.recorder.rejected.values())
+        deadline = time.monotonic() + 30.0
+        while True:
+            reply = ask(self.s, keys, req, timeout=10.0)
+            if reply.get("ok") or "stale" not in reply or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)  # the (simulated) participant's devices are still starting
+        if not reply.get("ok"):
+            raise RuntimeError(f"the loop node refused the trial: {reply.get('error')}")
+        self.recorder.expect(t["trial_id"], reply["key"])
+        limit = time.monotonic() + self.protocol.timing.timeout + self.margin
+        try:
+            while time.monotonic() < limit:
+                for e in self.recorder.poll():
+                    if e["event"] == "trial_ended" and e["trial_id"] == t["trial_id"]:
+                        return self._as_stored(store, t["trial_id"], e, rejected)
+                time.sleep(0.05)
+        except KeyboardInterrupt:  # the experimenter aborts: stop the loop's trial, then say so
+            ask(self.s, keys, {"command": "stop", "reason": "experimenter"})
+            time.sleep(0.2)
+            self.recorder.poll()
+            raise
+        raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
+
+    def _as_stored(self, store, tid: str, ended: dict, rejected_before: int) -> dict:
+        """The trial's result from what the store holds once the last batch is in."""
+        n, batches = int(ended["ticks"]), set(range(int(ended.get("batches", 0))))
+        deadline = time.monotonic() + 3.0
+        while self.recorder.batches[tid] != batches and time.monotonic() < deadline:
+            time.sleep(0.05)
+            self.recorder.poll()
+        ticks = store.ticks(tid)
+        result = {"end": ended["end"], "flags": list(ended["flags"]), "ticks": len(ticks)}
+        if [r.tick for r in ticks] != list(range(n)) or self.recorder.batches[tid] != batches:
+            self.say(f"   ! {len(ticks)} of the {n} ticks the loop node sent arrived: the trial is run again")
+            result["end"] = "aborted:incomplete"
+        rejected = Counter(self.recorder.rejected)
+        if sum(rejected.values()) > rejected_before:
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()))
+            self.say(f"   ! messages on the rig's trial keys rejected, never stored (so far: {counts})")
+            store.add_event("messages_rejected", tid, **rejected)
+        return {**result, "metrics": metrics_of(ticks, self.protocol.geometry)}
 
 
 def live_session(store, protocol, ui, args) -> int:

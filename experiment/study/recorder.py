@@ -1,13 +1,19 @@
-"""The recorder: the loop's tick batches and events of one rig, into a participant store."""
+"""The recorder: the loop's tick batches and events of one rig, into a participant store.
+
+A session's recorder stores only what the loop node that accepted the trial sealed
+with that trial's key (the key came back in the start reply, which Zenoh routes to the
+requester alone): a forged batch or event is rejected and counted, never stored.
+"""
 
 from __future__ import annotations
 
 import sys
 import time
+from collections import Counter, defaultdict
 from pathlib import Path
 
 from ..wire import bus
-from ..wire.messages import WireError, decode_json
+from ..wire.messages import WireError, authentic, decode_json
 from .store import Store
 
 
@@ -15,33 +21,63 @@ class Recorder:
     """Writes the loop's tick batches and events of one rig into a store.
 
     Drained by its owner (``poll``), so it needs no thread of its own: the session
-    manager polls it while it waits for a trial, ``experiment record`` in a loop."""
+    manager polls it while it waits for a trial, ``experiment record`` in a loop.
+    With ``verify`` (the default) only trials announced by :meth:`expect` are stored,
+    and only messages that carry their seal; ``experiment record`` is a capture tool
+    that cannot know the keys and stores what it hears (``verify=False``)."""
 
-    def __init__(self, session, rig: str, store):
+    def __init__(self, session, rig: str, store, verify: bool = True):
         keys = bus.Keys(rig)
-        self.store = store
+        self.store, self.verify = store, verify
         self._ticks = session.declare_subscriber(keys.trial_ticks, bus.fifo(4096))
         self._events = session.declare_subscriber(keys.trial_events, bus.fifo(1024))
-        self.bad = 0  # messages that were not valid (counted, never raised)
+        self.keys: dict[str, bytes] = {}  # trial id -> the key its loop node sealed it with
+        self.rejected: Counter[str] = Counter()  # malformed, unknown_trial, forged (counted, never raised)
+        self.batches: defaultdict[str, set] = defaultdict(set)  # batch numbers stored, per trial
+
+    def expect(self, trial_id: str, key_hex: str) -> None:
+        """Accept the trial's messages sealed with this key (from the loop's start reply)."""
+        self.keys[trial_id] = bytes.fromhex(key_hex)
+
+    def _accepted(self, sample) -> dict | None:
+        payload = sample.payload.to_bytes()
+        try:
+            m = decode_json(payload)
+            tid = m["trial_id"]
+            if not isinstance(tid, str):
+                raise TypeError("trial_id")
+        except (WireError, KeyError, TypeError):
+            self.rejected["malformed"] += 1
+            return None
+        if self.verify:
+            key = self.keys.get(tid)
+            tag = sample.attachment.to_bytes() if sample.attachment is not None else None
+            if key is None or not authentic(key, payload, tag):
+                self.rejected["unknown_trial" if key is None else "forged"] += 1
+                return None
+        return m
 
     def poll(self) -> list[dict]:
         """Store what has arrived; the events, for the caller to act on."""
         while (sample := self._ticks.try_recv()) is not None:
+            if (m := self._accepted(sample)) is None:
+                continue
             try:
-                m = decode_json(sample.payload.to_bytes())
-                self.store.add_ticks(str(m["trial_id"]), m["fields"], m["rows"])
-            except (WireError, KeyError, ValueError, TypeError):
-                self.bad += 1
+                self.store.add_ticks(m["trial_id"], m["fields"], m["rows"])
+                self.batches[m["trial_id"]].add(m.get("batch"))
+            except (KeyError, ValueError, TypeError):
+                self.rejected["malformed"] += 1
         events = []
         while (sample := self._events.try_recv()) is not None:
+            if (m := self._accepted(sample)) is None:
+                continue
             try:
-                m = decode_json(sample.payload.to_bytes())
                 m.pop("v", None)
-                name, trial_id, t = m.pop("event"), m.pop("trial_id", None), m.pop("t", None)
+                name, trial_id, t = m.pop("event"), m.pop("trial_id"), m.pop("t", None)
                 self.store.add_event(name, trial_id, t, **m)
                 events.append({"event": name, "trial_id": trial_id, "t": t, **m})
-            except (WireError, KeyError, ValueError, TypeError):
-                self.bad += 1
+            except (KeyError, ValueError, TypeError):
+                self.rejected["malformed"] += 1
         return events
 
     def close(self) -> None:
@@ -55,7 +91,7 @@ def run_recorder(rig: str, endpoints: bus.Endpoints, path, duration: float | Non
     t0 = time.monotonic()
     n = 0
     with Store(Path(path), create=True) as store, bus.session(endpoints, say=say) as s:
-        rec = Recorder(s, rig, store)
+        rec = Recorder(s, rig, store, verify=False)
         say(f"record: rig '{rig}' into {path}")
         try:
             while duration is None or time.monotonic() - t0 < duration:

@@ -230,46 +230,6 @@ class SimExecutor:
         return result
 
 
-class BusExecutor:
-    """``--clock real``: the trial on a loop node over Zenoh; ticks and events stored by
-    a recorder in this process as they arrive."""
-
-    def __init__(self, protocol: Protocol, session, rig: str, recorder, say=print, timeout_margin: float = 30.0):
-        self.protocol, self.s, self.rig, self.recorder = protocol, session, rig, recorder
-        self.say = say
-        self.margin = timeout_margin
-
-    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
-        from ..wire import bus
-        from ..wire.bus import ask
-
-        keys = bus.Keys(self.rig)
-        req = trial_request(self.protocol, key, t)
-        deadline = time.monotonic() + 30.0
-        while True:
-            reply = ask(self.s, keys, req, timeout=10.0)
-            if reply.get("ok") or "stale" not in reply or time.monotonic() > deadline:
-                break
-            time.sleep(0.1)  # the (simulated) participant's devices are still starting
-        if not reply.get("ok"):
-            raise RuntimeError(f"the loop node refused the trial: {reply.get('error')}")
-        limit = time.monotonic() + self.protocol.timing.timeout + self.margin
-        try:
-            while time.monotonic() < limit:
-                for e in self.recorder.poll():
-                    if e["event"] == "trial_ended" and e["trial_id"] == t["trial_id"]:
-                        time.sleep(0.2)
-                        self.recorder.poll()  # the last tick batch
-                        return {"end": e["end"], "metrics": e["metrics"], "flags": e["flags"], "ticks": e["ticks"]}
-                time.sleep(0.05)
-        except KeyboardInterrupt:  # the experimenter aborts: stop the loop's trial, then say so
-            ask(self.s, keys, {"command": "stop", "reason": "experimenter"})
-            time.sleep(0.2)
-            self.recorder.poll()
-            raise
-        raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
-
-
 def finish_trial(store: Store, t: dict, result: dict) -> None:
     """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
     m = result["metrics"]

@@ -147,9 +147,12 @@ def wait_matching(publisher, timeout: float) -> bool:
 
 
 def query(s, key: str, payload: bytes, timeout: float = 5.0) -> list[bytes]:
-    """A request over a queryable; the payloads of the replies."""
+    """A request over a queryable; the payloads of every reply. Sent to every queryable
+    and never consolidated: Zenoh's default keeps one reply per key, which may be an
+    impostor's."""
     out = []
-    for reply in s.get(key, payload=payload, timeout=timeout):
+    replies = s.get(key, payload=payload, timeout=timeout, target=zenoh.QueryTarget.ALL, consolidation=_NONE)
+    for reply in replies:
         if reply.ok is not None:
             out.append(reply.ok.payload.to_bytes())
         else:
@@ -166,10 +169,17 @@ def free_port() -> int:
 
 def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
     """One request to the loop node's queryable; retried while the node is not yet
-    known to this session (a queryable declared moments ago)."""
+    known to this session (a queryable declared moments ago). Two answers mean a second
+    node serves the rig's trial control — another loop node, or an impostor — and
+    neither is trusted."""
     deadline = time.monotonic() + timeout
     while True:
         replies = query(s, keys.trial_control, encode_json(command), min(1.0, timeout))
+        if len(replies) > 1:
+            raise ConnectionError(
+                f"{len(replies)} nodes answer on {keys.trial_control}: only the rig's loop node may; stop the "
+                "other (a second loop node of this rig, or an impostor; a secure lab's access control prevents it)"
+            )
         if replies:
             return decode_json(replies[0])
         if time.monotonic() >= deadline:
@@ -177,5 +187,6 @@ def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
         time.sleep(0.05)
 
 
+_NONE = zenoh.ConsolidationMode.NONE
 CongestionControl = zenoh.CongestionControl
 Priority = zenoh.Priority

@@ -10,6 +10,8 @@ reason, which the receiver counts — it never reaches the loop.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import json
 import math
 import struct
@@ -178,3 +180,15 @@ def decode_json(payload: bytes) -> dict[str, Any]:
     if obj.get("v") != VERSION:
         raise WireError("version", f"{obj.get('v')!r}, expected {VERSION}")
     return obj
+
+
+def seal(key: bytes, payload: bytes) -> bytes:
+    """The tag that proves a trial's tick batch or event comes from the loop node that
+    accepted the trial: HMAC-SHA256 of the exact payload under the trial's key (sent in
+    the Zenoh attachment, so the JSON stays as documented)."""
+    return hmac.new(key, payload, hashlib.sha256).digest()
+
+
+def authentic(key: bytes, payload: bytes, tag: bytes | None) -> bool:
+    """Whether ``tag`` seals ``payload`` under ``key`` (compared in constant time)."""
+    return tag is not None and hmac.compare_digest(seal(key, payload), tag)

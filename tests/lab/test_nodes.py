@@ -115,7 +115,7 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
         vehicle = s.declare_subscriber(bus.Keys(rig.name).vehicle, bus.fifo(100_000))
         rec = Recorder(s, rig.name, store)
-        start(s, rig, trial_id="T1", algorithm="rbdm", scenario="crossing", color="green")
+        rec.expect("T1", start(s, rig, trial_id="T1", algorithm="rbdm", scenario="crossing", color="green")["key"])
         seen: list = []
         ended = wait_event(rec, "trial_ended", 60.0, seen)
         time.sleep(0.3)
@@ -252,7 +252,9 @@ def test_a_silent_tracker_brakes_within_a_tick_flags_the_trial_and_stores_an_eve
     rig.participant("remaining", 4, "--stop-tracker-after", "3.0")
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
         rec = Recorder(s, rig.name, store)
-        start(s, rig, trial_id="T4", algorithm="rbdm", scenario="remaining", trial={"timeout": 8.0})
+        rec.expect(
+            "T4", start(s, rig, trial_id="T4", algorithm="rbdm", scenario="remaining", trial={"timeout": 8.0})["key"]
+        )
         seen: list = []
         ended = wait_event(rec, "trial_ended", 30.0, seen)
         time.sleep(0.3)
