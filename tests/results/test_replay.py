@@ -134,6 +134,7 @@ def test_a_live_trial_with_solver_fallbacks_and_watchdog_braking_replays_identic
             while not (reply := ask(s, bus.Keys(rig), request, timeout=30.0))["ok"] and time.monotonic() < deadline:
                 time.sleep(0.1)  # the participant's samples are not flowing yet
             assert reply["ok"], reply
+            rec.expect("W1", reply["key"])  # the trial's seal: only its loop node's ticks are stored
             ended = None
             while ended is None and time.monotonic() < deadline + 30.0:
                 ended = next((e for e in rec.poll() if e["event"] == "trial_ended"), None)
