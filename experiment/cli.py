@@ -229,9 +229,14 @@ def parser() -> argparse.ArgumentParser:
     _add_bus_flags(ru, hub=False)
     ru.set_defaults(func="study.commands:run")
 
-    ex = sub.add_parser("export", help="write a participant's data as tidy tables")
+    ex = sub.add_parser("export", help="write a participant's data as tidy tables, or each trial as an MCAP file")
     ex.add_argument("id")
-    ex.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    ex.add_argument(
+        "--format",
+        choices=("csv", "parquet", "mcap"),
+        default="csv",
+        help="csv, parquet: trials, ticks, answers, events tables; mcap: TRIAL_ID.mcap per trial (opens in Foxglove)",
+    )
     ex.add_argument("--out", required=True)
     ex.add_argument("--unblind", action="store_true", help="add the algorithm behind each color")
     ex.add_argument("--data", default="participants")

@@ -63,10 +63,15 @@ def plan(args) -> int:
 
 def export(args) -> int:
     from .export import export
+    from .export_mcap import write_mcap
     from .store import open_participant
 
     with open_participant(Path(args.data), args.id, readonly=True) as st:
-        for path in export(st, args.format, Path(args.out), unblind=args.unblind):
+        if args.format == "mcap":
+            written = write_mcap(st, Path(args.out), unblind=args.unblind)
+        else:
+            written = export(st, args.format, Path(args.out), unblind=args.unblind)
+        for path in written:
             print(path)
     return 0
 

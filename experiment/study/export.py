@@ -1,4 +1,5 @@
-"""Tidy tables out of a participant store: trials, ticks, answers, events (CSV or Parquet).
+"""Tidy tables out of a participant store: trials, ticks, answers, events (CSV or Parquet;
+MCAP, one file per trial, in :mod:`experiment.study.export_mcap`).
 
 Blinded (the default), nothing in them names the algorithm behind a color: the ticks'
 ``status`` is the neutral code of :mod:`experiment.core.blinding` and the fields that
@@ -100,8 +101,9 @@ def write_atomic(df: pd.DataFrame, path: Path, fmt: str) -> None:
 
 
 def export(store: Store, fmt: str, out: Path, unblind: bool = False) -> list[Path]:
+    """The store's four tables as ``out/NAME.csv`` or ``.parquet``."""
     if fmt not in ("csv", "parquet"):
-        raise ValueError(f"--format {fmt!r} is not allowed; allowed: csv, parquet")
+        raise ValueError(f"--format {fmt!r} is not allowed; allowed: csv, parquet (mcap: export_mcap.write_mcap)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
