@@ -30,6 +30,13 @@ def _add_bus_flags(p, hub: bool) -> None:
     p.add_argument(
         "--mode", choices=("peer", "client", "router"), help=f"Zenoh mode (default {'peer' if hub else 'client'})"
     )
+    p.add_argument("--lab", metavar="FILE", help="lab file (YAML): this machine's TLS files and the lab's roles")
+    p.add_argument("--tls-ca", metavar="FILE", help="the lab's CA certificate (mutual TLS; see experiment lab-certs)")
+    p.add_argument("--tls-cert", metavar="FILE", help="this node's certificate (its common name is its role)")
+    p.add_argument("--tls-key", metavar="FILE", help="this node's private key")
+    p.add_argument(
+        "--insecure", action="store_true", help="allow plain TCP beyond loopback (anyone there can start trials)"
+    )
 
 
 def _add_engine_flags(p) -> None:
@@ -183,6 +190,17 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--timeout", type=float, default=10.0)
     _add_bus_flags(tr, hub=False)
     tr.set_defaults(func="lab.commands:trial")
+
+    lc = sub.add_parser("lab-certs", help="a lab's certificate authority and a TLS certificate per role (openssl)")
+    lc.add_argument("--out", required=True, help="directory for ca.pem, ca.key and <role>.pem, <role>.key")
+    lc.add_argument(
+        "--role",
+        action="append",
+        help="a role to make a certificate for (repeatable; default: loop, session, device, simulated, view, monitor)",
+    )
+    lc.add_argument("--host", action="append", default=[], help="a name or address the hub is reached at (repeatable)")
+    lc.add_argument("--days", type=int, default=825, help="validity (default 825 days)")
+    lc.set_defaults(func="lab.commands:lab_certs")
 
     bb = bsub.add_parser("bus", help="90 Hz tracker stream into a loop node in another process, over Zenoh")
     bb.add_argument("--seconds", type=float, default=60.0)

@@ -112,3 +112,13 @@ def bridge(args) -> int:
         )
     print(json.dumps(counts), file=sys.stderr)
     return 0
+
+
+def lab_certs(args) -> int:
+    from pathlib import Path
+
+    from ..wire.access import ROLES
+    from .certs import make_certs
+
+    make_certs(Path(args.out), args.role or list(ROLES), args.host, args.days)
+    return 0

@@ -26,7 +26,7 @@ from ..core.algorithms import NAMES
 from ..core.loop import TickRecord, Trial, initial_world, step, trial_from_request
 from ..core.metrics import trial_metrics
 from ..core.params import ConfigError
-from ..wire import bus
+from ..wire import access, bus
 from ..wire.messages import (
     VehicleMessage,
     decode_json,
@@ -375,6 +375,7 @@ class LoopNode:
 def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:
     """``experiment loop``: until interrupted."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
+    access.check_endpoints(endpoints.listen, endpoints.connect, endpoints.tls, endpoints.insecure)  # before the builds
     solvers = Solvers()
     solvers.preload(preload)  # build solvers now, so that a trial starts without delay
     gc.collect()

@@ -14,6 +14,7 @@ from collections import Counter
 from pathlib import Path
 
 from ..core.metrics import metrics_of
+from ..core.params import ConfigError
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import WireError, decode_joystick
@@ -107,9 +108,9 @@ def prepare_solvers(s, rig: str, protocol, say, timeout: float = 600.0) -> bool:
     return True
 
 
-def _hub_running(endpoint: str) -> bool:
+def _hub_running(endpoints: bus.Endpoints) -> bool:
     try:
-        with bus.session(bus.Endpoints.node([endpoint]), wait=0.5, say=lambda m: None):
+        with bus.session(endpoints, wait=0.5, say=lambda m: None):
             return True
     except ConnectionError:
         return False
@@ -176,16 +177,29 @@ class BusExecutor:
 def live_session(store, protocol, ui, args) -> int:
     """Real devices: the rig's hub on the default endpoint (a running ``experiment loop``, or
     one embedded now), which the device bridges reach without flags. Simulated inputs:
-    a private hub on a free port, so rehearsals never meet a lab's devices."""
+    a private hub on a free port, so rehearsals never meet a lab's devices. On a secure
+    rig (TLS) the loop node runs on the hub with its own certificate: it is never embedded."""
     sim = args.inputs == "sim"
     rig = args.rig
     logs = Path(store.path).parent
     procs = []
-    endpoint = args.connect[0] if args.connect else (f"tcp/127.0.0.1:{free_port()}" if sim else bus.DEFAULT_ENDPOINT)
-    if sim and not args.connect:
-        rig = f"{rig}{os.getpid()}"
-    if args.connect or (not sim and _hub_running(endpoint)):
+    endpoints = bus.Endpoints.from_flags(args, hub=False)
+    secure = endpoints.tls is not None
+    if sim and not args.connect:  # a private rig: rehearsals never meet a lab's devices or certificates
+        endpoints, rig = bus.Endpoints.node([f"tcp/127.0.0.1:{free_port()}"]), f"{rig}{os.getpid()}"
+    elif sim and secure:
+        raise ConfigError(
+            "--inputs sim on a secure rig: start the simulated participant with its own certificate "
+            "(experiment sim-participant --scenario follow --lab FILE) and run with --inputs zenoh"
+        )
+    endpoint = endpoints.connect[0]
+    if args.connect or (not sim and _hub_running(endpoints)):
         ui.say(f"using the loop node at {endpoint} (rig '{rig}')")
+    elif secure:
+        raise ConnectionError(
+            f"no loop node answers at {endpoint}: on a secure rig, start it on the hub first "
+            "(experiment loop --lab FILE, with the loop's certificate)"
+        )
     else:
         procs.append(
             _spawn(
@@ -204,7 +218,6 @@ def live_session(store, protocol, ui, args) -> int:
             )
         )
         ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
-    endpoints = bus.Endpoints.node([endpoint])
     if sim:  # one simulated person for the session, told each trial's scenario like a participant
         p = store.meta("participant")
         procs.append(

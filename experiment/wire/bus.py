@@ -3,9 +3,11 @@
 The only module that imports zenoh. The loop node is the hub: a peer listening
 on ``tcp/127.0.0.1:7447``; every other node (simulated participants, device
 bridges, the session manager, views) connects to it as a client, so samples are
-routed through the hub without scouting. For a lab spread over machines, give
-the hub ``--listen tcp/0.0.0.0:7447`` and the others ``--connect tcp/HOST:7447``,
-or run ``--mode router`` nodes: only endpoints change.
+routed through the hub without scouting. A lab spread over machines uses Zenoh's
+mutual TLS and access control (:mod:`experiment.wire.access`): the hub listens on
+``tls/0.0.0.0:7447``, the others connect to ``tls/HOST:7447``, each with the lab's
+CA and its own certificate, whose common name is its role. Plain TCP beyond
+loopback is refused unless ``--insecure`` says otherwise.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ from dataclasses import dataclass, field
 
 import zenoh
 
+from . import access
+from .access import Tls
 from .messages import decode_json, encode_json
 
 DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
+SECURE_ENDPOINT = f"tls/127.0.0.1:{DEFAULT_PORT}"  # the default with TLS: still loopback until told otherwise
 MODES = ("peer", "client", "router")
 
 
@@ -67,26 +72,32 @@ class Endpoints:
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = (DEFAULT_ENDPOINT,)
     extra: dict = field(default_factory=dict)
+    tls: Tls | None = None  # mutual TLS, and access control where this node listens
+    roles: dict | None = None  # the lab's roles (None: access.ROLES)
+    insecure: bool = False  # plain TCP beyond loopback, knowingly
 
     @staticmethod
-    def hub(listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer") -> Endpoints:
-        return Endpoints(mode, tuple(listen) or (DEFAULT_ENDPOINT,), tuple(connect))
+    def hub(listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer", **secure) -> Endpoints:
+        default = SECURE_ENDPOINT if secure.get("tls") else DEFAULT_ENDPOINT
+        return Endpoints(mode, tuple(listen) or (default,), tuple(connect), **secure)
 
     @staticmethod
-    def node(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client") -> Endpoints:
-        return Endpoints(mode, tuple(listen), tuple(connect) or (DEFAULT_ENDPOINT,))
+    def node(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client", **secure) -> Endpoints:
+        default = SECURE_ENDPOINT if secure.get("tls") else DEFAULT_ENDPOINT
+        return Endpoints(mode, tuple(listen), tuple(connect) or (default,), **secure)
 
     @staticmethod
     def from_flags(args, hub: bool) -> Endpoints:
-        """From a command's --listen/--connect/--mode flags."""
+        """From a command's --listen/--connect/--mode, --lab and --tls-* and --insecure flags."""
         mode = args.mode or ("peer" if hub else "client")
+        tls, roles = access.load_lab(args.lab) if getattr(args, "lab", None) else (None, None)
+        ca, cert, key = (getattr(args, f"tls_{k}", None) for k in ("ca", "cert", "key"))
+        if ca or cert or key:
+            tls = access.tls_from(ca, cert, key)
+        secure = {"tls": tls, "roles": roles, "insecure": bool(getattr(args, "insecure", False))}
         if hub:
-            return Endpoints.hub(args.listen or (), args.connect or (), mode)
-        return Endpoints.node(args.connect or (), args.listen or (), mode)
-
-    def exposed(self) -> list[str]:
-        """Listen endpoints that reach beyond this machine (worth a warning)."""
-        return [e for e in self.listen if not any(h in e for h in ("127.0.0.1", "localhost", "[::1]"))]
+            return Endpoints.hub(args.listen or (), args.connect or (), mode, **secure)
+        return Endpoints.node(args.connect or (), args.listen or (), mode, **secure)
 
 
 def zenoh_config(ep: Endpoints) -> zenoh.Config:
@@ -99,9 +110,12 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
         "listen": {"endpoints": list(ep.listen)},
         "connect": {"endpoints": list(ep.connect)},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-        **ep.extra,
     }
-    return zenoh.Config.from_json5(json.dumps(conf))
+    if ep.tls is not None:
+        conf["transport"] = access.tls_config(ep.tls, bool(ep.listen), bool(ep.connect))
+        if ep.listen:  # where others connect, their certificate's role says what they may do
+            conf["access_control"] = access.acl_config(ep.roles or access.ROLES)
+    return zenoh.Config.from_json5(json.dumps({**conf, **ep.extra}))
 
 
 @contextmanager
@@ -109,8 +123,8 @@ def session(ep: Endpoints, wait: float = 10.0, say=None):
     """An open Zenoh session, closed on exit; a client waits up to ``wait`` seconds
     for the hub to appear (start order of the nodes does not matter)."""
     say = say or (lambda msg: print(msg, file=sys.stderr))
-    for e in ep.exposed():
-        say(f"warning: listening on {e}: reachable from other machines")
+    for warning in access.check_endpoints(ep.listen, ep.connect, ep.tls, ep.insecure):
+        say(warning)
     deadline = time.monotonic() + wait
     told = False
     while True:
@@ -149,15 +163,9 @@ def wait_matching(publisher, timeout: float) -> bool:
 def query(s, key: str, payload: bytes, timeout: float = 5.0) -> list[bytes]:
     """A request over a queryable; the payloads of every reply. Sent to every queryable
     and never consolidated: Zenoh's default keeps one reply per key, which may be an
-    impostor's."""
-    out = []
+    impostor's. Zenoh's own error replies (a queryable that timed out) are not answers."""
     replies = s.get(key, payload=payload, timeout=timeout, target=zenoh.QueryTarget.ALL, consolidation=_NONE)
-    for reply in replies:
-        if reply.ok is not None:
-            out.append(reply.ok.payload.to_bytes())
-        else:
-            out.append(reply.err.payload.to_bytes())
-    return out
+    return [reply.ok.payload.to_bytes() for reply in replies if reply.ok is not None]
 
 
 def free_port() -> int:
@@ -183,7 +191,10 @@ def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
         if replies:
             return decode_json(replies[0])
         if time.monotonic() >= deadline:
-            raise ConnectionError(f"no reply from the loop node on {keys.trial_control}")
+            raise ConnectionError(
+                f"no reply from the loop node on {keys.trial_control}: is it running, for rig '{keys.rig}'? (in a "
+                "secure lab, only the session's certificate may use trial control)"
+            )
         time.sleep(0.05)
 
 
