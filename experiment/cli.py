@@ -199,6 +199,11 @@ def parser() -> argparse.ArgumentParser:
         help="a role to make a certificate for (repeatable; default: loop, session, device, simulated, view, monitor)",
     )
     lc.add_argument("--host", action="append", default=[], help="a name or address the hub is reached at (repeatable)")
+    lc.add_argument(
+        "--hub",
+        action="append",
+        help="the role whose certificate serves TLS at --host (repeatable; default: loop, the rig's hub)",
+    )
     lc.add_argument("--days", type=int, default=825, help="validity (default 825 days)")
     lc.set_defaults(func="lab.commands:lab_certs")
 

@@ -120,5 +120,5 @@ def lab_certs(args) -> int:
     from ..wire.access import ROLES
     from .certs import make_certs
 
-    make_certs(Path(args.out), args.role or list(ROLES), args.host, args.days)
+    make_certs(Path(args.out), args.role or list(ROLES), args.host, args.days, args.hub or ["loop"])
     return 0

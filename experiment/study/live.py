@@ -14,7 +14,6 @@ from collections import Counter
 from pathlib import Path
 
 from ..core.metrics import metrics_of
-from ..core.params import ConfigError
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import WireError, decode_joystick
@@ -187,10 +186,10 @@ def live_session(store, protocol, ui, args) -> int:
     secure = endpoints.tls is not None
     if sim and not args.connect:  # a private rig: rehearsals never meet a lab's devices or certificates
         endpoints, rig = bus.Endpoints.node([f"tcp/127.0.0.1:{free_port()}"]), f"{rig}{os.getpid()}"
-    elif sim and secure:
-        raise ConfigError(
-            "--inputs sim on a secure rig: start the simulated participant with its own certificate "
-            "(experiment sim-participant --scenario follow --lab FILE) and run with --inputs zenoh"
+    elif sim and secure:  # a rehearsal on the lab's rig: the simulated participant has a certificate of its own
+        ui.say(
+            "a simulated participant on a secure rig: start it with the simulated role's certificate "
+            "(experiment sim-participant --scenario follow --lab FILE)"
         )
     endpoint = endpoints.connect[0]
     if args.connect or (not sim and _hub_running(endpoints)):
@@ -218,7 +217,7 @@ def live_session(store, protocol, ui, args) -> int:
             )
         )
         ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
-    if sim:  # one simulated person for the session, told each trial's scenario like a participant
+    if sim and not secure:  # one simulated person for the session, told each trial's scenario like a participant
         p = store.meta("participant")
         procs.append(
             _spawn(

@@ -23,7 +23,8 @@ from ..core.params import ConfigError
 
 KINDS = ("put", "subscribe", "query", "serve")  # what a role may do with a key expression
 
-# The built-in roles; key expressions are relative to hil/<rig>/ (any rig of this hub).
+# The built-in roles; key expressions are relative to hil/<rig>/ (any rig of this hub). Only
+# the session and the loop see what names an algorithm: start requests, tick batches.
 ROLES: dict[str, dict[str, list[str]]] = {
     "loop": {  # the decision loop, when it is not itself the hub
         "put": ["vehicle", "trial/ticks", "trial/events", "health/*"],
@@ -32,23 +33,24 @@ ROLES: dict[str, dict[str, list[str]]] = {
     },
     "session": {  # the session manager: the only one that starts and stops trials and stores their data
         "query": ["trial/control"],
-        "subscribe": ["trial/ticks", "trial/events", "health/*", "vehicle", "tracker/*", "joystick/*", "session/**"],
-        "put": ["session/**"],
+        "subscribe": ["trial/ticks", "trial/events", "health/*", "vehicle", "tracker/*", "joystick/*"],
+        "put": ["session/state", "session/questionnaire", "session/unblinded"],
+        "serve": ["session/answer", "session/command"],
     },
-    "device": {  # a tracker or gamepad bridge
+    "device": {  # a tracker or gamepad bridge: it only publishes
         "put": ["tracker/*", "joystick/*"],
-        "subscribe": ["vehicle"],
     },
     "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm)
         "put": ["tracker/*", "joystick/*"],
         "subscribe": ["vehicle", "trial/events"],
     },
-    "view": {  # the participant's page: the vehicle, its own keys, the questionnaire; never trial control
-        "subscribe": ["vehicle", "view/**", "session/questionnaire/**"],
-        "put": ["session/answers/**"],
+    "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
+        "subscribe": ["vehicle", "tracker/*", "session/state", "session/questionnaire"],
+        "query": ["session/answer"],
     },
-    "monitor": {  # the experimenter's monitor: no tick batches (they name the algorithm's decisions)
-        "subscribe": ["vehicle", "health/*", "trial/events", "view/**", "tracker/*", "joystick/*"],
+    "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
+        "subscribe": ["vehicle", "health/*", "session/state", "session/unblinded"],
+        "query": ["session/command"],
     },
 }
 

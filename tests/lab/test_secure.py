@@ -1,8 +1,9 @@
 """A secure lab over real Zenoh on loopback: mutual TLS with the lab's certificates and the
-hub's access control. Rogue clients — a participant's view, a device, a stranger with a
-certificate of the lab's CA, one of another CA — cannot read start requests, start or
-stop trials, or put ticks and events, while the session, the loop and the simulated
-participant work as usual."""
+hub's access control. Rogue clients — a participant's view, a device, the experimenter's
+monitor, a stranger with a certificate of the lab's CA, one of another CA — cannot read
+start requests, start or stop trials, or put ticks and events, even with wildcard keys,
+and a node holding a client's key cannot pose as the hub, while the session, the loop
+and the simulated participant work as usual."""
 
 import os
 import random
@@ -51,6 +52,13 @@ def _drain(sub) -> list[bytes]:
     return out
 
 
+def _keys(sub) -> list[str]:
+    out = []
+    while (s := sub.try_recv()) is not None:
+        out.append(str(s.key_expr))
+    return out
+
+
 def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path):
     rig, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(rig)
@@ -79,6 +87,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
             node("session") as s,
             node("view") as view,
             node("device") as device,
+            node("monitor") as monitor,
             node("stranger") as stranger,
             Store(tmp_path / "store.sqlite", create=True) as store,
         ):
@@ -86,23 +95,29 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
                 s, rig, store, verify=False
             )  # no seals checked: the access control alone keeps forgeries out
             ask(s, keys, {"command": "status"}, timeout=60.0)
-            rogues = {"view": view, "device": device, "stranger": stranger}
+            rogues = {"view": view, "device": device, "monitor": monitor, "stranger": stranger}
             spies = {
                 name: {
                     "control": r.declare_queryable(keys.trial_control, bus.fifo(64)),
                     "ticks": r.declare_subscriber(keys.trial_ticks, bus.fifo(4096)),
                     "events": r.declare_subscriber(keys.trial_events, bus.fifo(1024)),
                     "everything": r.declare_subscriber(f"hil/{rig}/**", bus.fifo(100_000)),
+                    "anything": r.declare_subscriber("**", bus.fifo(100_000)),
                     "vehicle": r.declare_subscriber(keys.vehicle, bus.fifo(100_000)),
                 }
                 for name, r in rogues.items()
             }
             time.sleep(0.5)  # declarations reach the hub (or are refused there)
-            for r in rogues.values():  # commands from a rogue get no answer at all
+            rogue_start = encode_json(
+                {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}
+            )
+            for r in rogues.values():  # commands from a rogue get no answer at all, on any key
                 with pytest.raises(ConnectionError, match="no reply"):
                     ask(
                         r, keys, {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}, 2.0
                     )
+                for wildcard in (f"hil/{rig}/**", f"hil/{rig}/trial/*", "**"):
+                    assert bus.query(r, wildcard, rogue_start, timeout=1.0) == []
             deadline = time.monotonic() + 30
             while not (reply := ask(s, keys, {"command": "start", "trial_id": "T1", "algorithm": "rbdm",
                                                   "scenario": "crossing", "color": "red"}))["ok"]:  # fmt: skip
@@ -122,6 +137,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
                 time.sleep(0.05)
             time.sleep(0.3)
             rec.poll()
+            heard = {name: {k: _keys(spy.pop(k)) for k in ("everything", "anything")} for name, spy in spies.items()}
             got = {name: {k: _drain(sub) for k, sub in spy.items() if k != "control"} for name, spy in spies.items()}
             queries = {name: _drain(spy["control"]) for name, spy in spies.items()}
             ticks = store.ticks("T1")
@@ -139,10 +155,12 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
     own = {forged_batch, forged_end}  # a rogue's subscribers hear its own puts, and nothing of the rig's trial
     for name, seen in got.items():
         assert set(seen["ticks"]) | set(seen["events"]) <= own and seen["ticks"] and seen["events"], name
-        others = {m for m in seen["everything"] if m not in own}  # hil/<rig>/**: only what the role may see
-        assert all(m.startswith(b"HILV") for m in others) and (name != "stranger" or not others), name
-    assert len(got["view"]["vehicle"]) > 100 and len(got["device"]["vehicle"]) > 100  # their role's one stream
-    assert got["stranger"]["vehicle"] == []
+    for name, seen in heard.items():  # hil/<rig>/** and **: the rig's vehicle where the role may see it, its own puts
+        for wildcard, ks in seen.items():
+            assert set(ks) <= {keys.trial_ticks, keys.trial_events, keys.vehicle}, (name, wildcard)
+            assert (keys.vehicle in ks) == (name in ("view", "monitor")), (name, wildcard)
+    assert len(got["view"]["vehicle"]) > 100 and len(got["monitor"]["vehicle"]) > 100  # their roles' stream
+    assert got["device"]["vehicle"] == got["stranger"]["vehicle"] == []
 
 
 def test_without_a_certificate_of_the_lab_a_node_cannot_even_connect(certs, tmp_path):
@@ -154,6 +172,23 @@ def test_without_a_certificate_of_the_lab_a_node_cannot_even_connect(certs, tmp_
         ):
             with pytest.raises(ConnectionError), bus.session(ep, wait=2.0, say=lambda m: None):
                 pass
+        with bus.session(bus.Endpoints.node([endpoint], tls=tls(certs, "session")), wait=10.0, say=lambda m: None):
+            pass  # the lab's session is let in
+
+
+@pytest.mark.parametrize("role", ["view", "device", "monitor"])
+def test_a_node_with_a_client_certificate_cannot_pose_as_the_hub(certs, role):
+    """The participant's machine holds the view's key: as a hub, the session would tell it the
+    algorithm of every start. Only the loop's certificate serves TLS."""
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    hub = bus.Endpoints.hub([endpoint], tls=tls(certs, role))
+    session = bus.Endpoints.node([endpoint], tls=tls(certs, "session"))
+    with (
+        bus.session(hub, say=lambda m: None),
+        pytest.raises(ConnectionError),
+        bus.session(session, wait=2.0, say=lambda m: None),
+    ):
+        pass
 
 
 def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_need_certificates(cli, certs):
@@ -166,3 +201,42 @@ def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_
     assert r.returncode == 2 and "needs --tls-ca, --tls-cert and --tls-key" in r.stderr
     r = cli("trial", "status", "--tls-ca", str(certs / "lab" / "ca.pem"), check=False)
     assert r.returncode == 2 and "no cert, key" in r.stderr
+
+
+def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cli):
+    """The lab's recipe on loopback: the loop node and the session with lab files, the simulated
+    participant with flags, each with its role's certificate; every trial stored complete."""
+    rig, endpoint = f"w{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    for role in ("loop", "session"):
+        files = {
+            k: str(certs / "lab" / f) for k, f in (("ca", "ca.pem"), ("cert", f"{role}.pem"), ("key", f"{role}.key"))
+        }
+        (tmp_path / f"{role}.yaml").write_text(
+            f"tls: {{ca: {files['ca']}, cert: {files['cert']}, key: {files['key']}}}\n"
+        )
+    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    (tmp_path / "p.yaml").write_text(text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]"))
+    cli("participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data"))
+    sim = ["sim-participant", "--scenario", "follow", "--connect", endpoint, *_flags(tls(certs, "simulated"))]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "experiment", *args, "--rig", rig],
+            cwd=ROOT,
+            env=ENV,
+            stdout=open(tmp_path / log, "w"),
+            stderr=subprocess.STDOUT,
+        )
+        for args, log in (
+            (["loop", "--listen", endpoint, "--lab", str(tmp_path / "loop.yaml")], "loop.log"),
+            (sim, "sim.log"),
+        )
+    ]
+    try:
+        run = ["run", "W1", "--inputs", "sim", "--no-view", "--data", str(tmp_path / "data"), "--rig", rig]
+        out = cli(*run, "--connect", endpoint, "--lab", str(tmp_path / "session.yaml"), timeout=300).stdout
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGINT)
+        codes = [p.wait(15) for p in procs]
+    assert "session complete: 3 of 3 trials" in out, out
+    assert codes == [0, 0], (tmp_path / "loop.log").read_text()

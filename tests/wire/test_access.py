@@ -26,11 +26,12 @@ def test_only_the_session_may_use_trial_control_and_only_the_loop_publish_trial_
         assert {r for r in ROLES if f"hil/*/{key}" in _allowed(acl, r, "put", "ingress")} == {"loop"}
     readers = {r for r in ROLES if "hil/*/trial/ticks" in _allowed(acl, r, "put", "egress")}
     assert readers == {"session"}  # tick batches name the algorithm's decisions
-    assert _allowed(acl, "view", "put", "egress") == {
-        "hil/*/vehicle",
-        "hil/*/view/**",
-        "hil/*/session/questionnaire/**",
-    }
+    views = {"hil/*/vehicle", "hil/*/tracker/*", "hil/*/session/state", "hil/*/session/questionnaire"}
+    assert _allowed(acl, "view", "put", "egress") == views  # the participant's page: never the unblinded key
+    assert _allowed(acl, "view", "query", "ingress") == {"hil/*/session/answer"}
+    assert _allowed(acl, "monitor", "query", "ingress") == {"hil/*/session/command"}
+    assert {r for r in ROLES if "hil/*/session/unblinded" in _allowed(acl, r, "put", "egress")} == {"monitor"}
+    assert {r for r in ROLES if _allowed(acl, r, "declare_queryable", "ingress")} == {"loop", "session"}
 
 
 def test_a_lab_file_adds_roles_and_names_what_is_wrong(tmp_path):
