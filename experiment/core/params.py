@@ -114,5 +114,14 @@ def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"{flag} {item!r}: expected KEY=VALUE")
-        out[key.strip()] = yaml.safe_load(value) if parse else value.strip()
+        if not parse:
+            out[key.strip()] = value.strip()
+            continue
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise ConfigError(
+                f"{flag} {item!r}: the value is not a number, true/false or text YAML can read "
+                f"({getattr(e, 'problem', None) or e}); quote a text that starts with [, {{, &, * or !"
+            ) from e
     return out

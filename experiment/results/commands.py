@@ -25,7 +25,7 @@ def demo(args) -> int:
         from ..core.algorithms import NAMES
         from ..study.protocol import load_parameter_file
 
-        params = {a: dataclasses.asdict(load_parameter_file(Path(args.params), a)) for a in NAMES}
+        params = {a: dataclasses.asdict(load_parameter_file(Path(args.params), a, required=False)) for a in NAMES}
     rows = run_demo(
         runs=args.runs,
         algorithms=args.algorithm,

@@ -123,7 +123,9 @@ def tune(
     if bad or not scenarios:
         raise ConfigError(f"--scenarios {','.join(scenarios)}: allowed: {', '.join(SCENARIOS)}")
     bases = {
-        name: dataclasses.asdict(load_parameter_file(base_file, name) if base_file else parameters(name))
+        name: dataclasses.asdict(
+            load_parameter_file(base_file, name, required=False) if base_file else parameters(name)
+        )
         for name in PARAMS
     }
     base = bases[algorithm]

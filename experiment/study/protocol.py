@@ -8,42 +8,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from ..core.algorithms import NAMES, parameters
 from ..core.params import ConfigError, build, param
 from ..core.scene import COLORS, Calibration, Geometry
-
-
-def load_yaml(path: Path) -> tuple[Any, dict[str, int]]:
-    """The YAML document and the line (1-based) of every key path, e.g. ``geometry.lane_width``."""
-    try:
-        text = path.read_text(encoding="utf-8")
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
-    except FileNotFoundError:
-        raise
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}{line}: not valid YAML: {getattr(e, 'problem', e)}") from e
-    lines: dict[str, int] = {}
-
-    def walk(n, prefix: str) -> None:
-        if isinstance(n, yaml.MappingNode):
-            for k, v in n.value:
-                key = f"{prefix}.{k.value}" if prefix else str(k.value)
-                lines[key] = k.start_mark.line + 1
-                walk(v, key)
-        elif isinstance(n, yaml.SequenceNode):
-            for i, v in enumerate(n.value):
-                key = f"{prefix}[{i}]"
-                lines[key] = v.start_mark.line + 1
-                walk(v, key)
-
-    if node is not None:
-        walk(node, "")
-    return data, lines
+from ..wire.messages import RIG_PATTERN
+from .yamlfile import load_yaml
 
 
 def load_geometry(path: Path) -> Geometry:
@@ -54,9 +23,12 @@ def load_geometry(path: Path) -> Geometry:
     return build(Geometry, (data or {}).get("geometry"), "geometry", lines, str(path))
 
 
-def load_parameter_file(path: Path, algorithm: str) -> Any:
+def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> Any:
     """An algorithm's parameter set from YAML: either its keys at the top level, or a
-    mapping ``{algorithm: {...}}`` of which this algorithm's entry is taken."""
+    mapping ``{algorithm: {...}}`` of which this algorithm's entry is taken. A file of
+    sections without this algorithm's is an error when ``required`` (a protocol's
+    ``parameter_file``, bench), its defaults otherwise (demo and tune, which take a file
+    for whichever algorithms it has)."""
     data, lines = load_yaml(path)
     data = data or {}
     if not isinstance(data, dict):
@@ -66,6 +38,11 @@ def load_parameter_file(path: Path, algorithm: str) -> Any:
         if unknown:
             raise ConfigError(
                 f"{path}:{lines.get(unknown[0])}: unknown algorithm '{unknown[0]}'; allowed: {', '.join(NAMES)}"
+            )
+        if required and algorithm not in data:
+            raise ConfigError(
+                f"{path}: has parameters for {', '.join(map(str, data))} but none for {algorithm}; "
+                f"add an '{algorithm}:' section (protocols/parameters.yaml lists every key)"
             )
         return parameters(algorithm, data.get(algorithm), algorithm, lines, str(path))
     return parameters(algorithm, data, "", lines, str(path))
@@ -196,9 +173,14 @@ def load_protocol(path: Path) -> Protocol:
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         fail("seed", f"{seed!r} is not allowed; expected a non-negative integer")
-    colors = tuple(data.get("colors", COLORS))
-    if sorted(colors) != sorted(COLORS):
-        fail("colors", f"{list(colors)!r} is not allowed; expected the three colors {', '.join(COLORS)}")
+    colors_data = data.get("colors", list(COLORS))
+    if not isinstance(colors_data, list) or sorted(map(str, colors_data)) != sorted(COLORS):
+        fail("colors", f"{colors_data!r} is not allowed; expected a list of the three colors {', '.join(COLORS)}")
+    colors = tuple(colors_data)
+    title = text("title", data.get("title", study))
+    rig = data.get("rig", "lab")
+    if not isinstance(rig, str) or not RIG_PATTERN.match(rig):
+        fail("rig", f"{rig!r} is not allowed; expected a name of 1-32 letters, digits, '_' or '-' (keys hil/<rig>/...)")
 
     algs = data["algorithms"]
     if not isinstance(algs, dict) or not algs:
@@ -209,8 +191,8 @@ def load_protocol(path: Path) -> Protocol:
         if name not in NAMES:
             fail(f"algorithms.{name}", f"unknown algorithm; allowed: {', '.join(NAMES)}")
         spec = spec or {}
-        if not isinstance(spec, dict) or any(k not in ("parameters", "parameter_file") for k in spec):
-            fail(f"algorithms.{name}", "allowed keys: parameters, parameter_file")
+        if not isinstance(spec, dict) or set(spec) - {"parameters", "parameter_file"} or len(spec) > 1:
+            fail(f"algorithms.{name}", "expected {} or one of the keys parameters, parameter_file")
         if "parameter_file" in spec:
             pf = (path.parent / text(f"algorithms.{name}.parameter_file", spec["parameter_file"])).resolve()
             if not pf.is_file():
@@ -250,7 +232,7 @@ def load_protocol(path: Path) -> Protocol:
         if (
             not isinstance(names, list)
             or not names
-            or any(n not in scenarios for n in names)
+            or any(not isinstance(n, str) or n not in scenarios for n in names)
             or len(set(names)) != len(names)
         ):
             fail(f"{key}.scenarios", f"{names!r} is not allowed; expected distinct names of: {', '.join(scenarios)}")
@@ -258,20 +240,23 @@ def load_protocol(path: Path) -> Protocol:
         if isinstance(reps, bool) or not isinstance(reps, int) or not 1 <= reps <= 20:
             fail(f"{key}.repetitions", f"{reps!r} is not allowed; expected an integer in [1, 20]")
         qn = b.get("questionnaire")
-        if qn is not None and qn not in questionnaires:
+        if qn is not None and (not isinstance(qn, str) or qn not in questionnaires):
             fail(f"{key}.questionnaire", f"{qn!r} is not allowed; defined questionnaires: {', '.join(questionnaires)}")
         blocks.append(Block(tuple(names), reps, qn))
     final = data.get("final_questionnaire")
-    if final is not None and final not in questionnaires:
+    if final is not None and (not isinstance(final, str) or final not in questionnaires):
         fail("final_questionnaire", f"{final!r} is not allowed; defined questionnaires: {', '.join(questionnaires)}")
 
     table = []
-    for i, row in enumerate(data.get("answer_table") or []):
+    rows = data.get("answer_table") or []
+    if not isinstance(rows, list):
+        fail("answer_table", f"{rows!r} is not allowed; expected a list of {{from: int, to: int, label: text}}")
+    for i, row in enumerate(rows):
         if not (
             isinstance(row, dict)
             and set(row) == {"from", "to", "label"}
-            and isinstance(row["from"], int)
-            and isinstance(row["to"], int)
+            and _integer(row["from"])
+            and _integer(row["to"])
             and row["from"] <= row["to"]
             and isinstance(row["label"], str)
         ):
@@ -288,9 +273,9 @@ def load_protocol(path: Path) -> Protocol:
         digest.update(pf.read_bytes())
     return Protocol(
         study=study,
-        title=str(data.get("title", study)),
+        title=title,
         seed=seed,
-        rig=str(data.get("rig", "lab")),
+        rig=rig,
         colors=colors,
         algorithms=algorithms,
         scenarios=scenarios,
@@ -312,6 +297,7 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
     key = f"questionnaires.{qid}"
     if not isinstance(q, dict) or set(q) - {"title", "items"} or not isinstance(q.get("items"), list):
         fail(key, "expected {title: text, items: [...]}")
+    title = text(f"{key}.title", q.get("title", str(qid)))
     items, seen = [], set()
     for i, it in enumerate(q["items"]):
         ik = f"{key}.items[{i}]"
@@ -323,7 +309,7 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
             fail(f"{ik}.id", f"{iid!r} is used twice")
         seen.add(iid)
         typ = it.get("type")
-        if typ not in ITEM_TYPES:
+        if not isinstance(typ, str) or typ not in ITEM_TYPES:
             fail(f"{ik}.type", f"{typ!r} is not allowed; allowed: {', '.join(ITEM_TYPES)}")
         per_color = it.get("per_color", False)
         if not isinstance(per_color, bool):
@@ -332,8 +318,8 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
         if per_color and "{color}" not in body:
             fail(f"{ik}.text", "a per_color item must say {color} in its text")
         lo, hi = it.get("min", 0), it.get("max", 15)
-        if typ == "scale" and not (isinstance(lo, int) and isinstance(hi, int) and lo < hi):
-            fail(f"{ik}.min", "expected integers min < max")
+        if typ == "scale" and not (_integer(lo) and _integer(hi) and lo < hi):
+            fail(f"{ik}.min", f"min {lo!r}, max {hi!r} are not allowed; expected integers min < max")
         options = it.get("options", [])
         if options == "colors":
             options = list(colors)
@@ -342,4 +328,8 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
         ):
             fail(f"{ik}.options", "a choice item needs a list of at least two options, or 'colors'")
         items.append(Item(iid, typ, body, per_color, lo, hi, tuple(options)))
-    return Questionnaire(qid, str(q.get("title", qid)), tuple(items))
+    return Questionnaire(qid, title, tuple(items))
+
+
+def _integer(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)  # YAML's true is not 1

@@ -92,5 +92,5 @@ def test_a_changed_parameter_file_changes_the_hash(tmp_path):
     (tmp_path / "parameters.yaml").write_text((ROOT / "protocols" / "parameters.yaml").read_text())
     (tmp_path / "s.yaml").write_text(VARGA)
     a = load_protocol(tmp_path / "s.yaml").sha256
-    (tmp_path / "parameters.yaml").write_text("iampdm: {w_safe: 300}\n")
+    (tmp_path / "parameters.yaml").write_text("iampdm: {w_safe: 300}\nrbdm: {}\nnia: {}\n")
     assert load_protocol(tmp_path / "s.yaml").sha256 != a
