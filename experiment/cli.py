@@ -3,10 +3,49 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import math
+import os
+import sqlite3
 import sys
 
 from .core.params import ConfigError
+
+
+def count(lowest: int):
+    """An argparse type: a whole number >= lowest."""
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if n < lowest:
+            raise argparse.ArgumentTypeError(f"{n} is not allowed; expected a whole number >= {lowest}")
+        return n
+
+    return parse
+
+
+def seconds(text: str) -> float:
+    """An argparse type: a finite, positive duration [s]."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not allowed; expected a positive number of seconds")
+    return x
+
+
+def rig_name(text: str) -> str:
+    """An argparse type: a rig name, one chunk of the keys hil/<rig>/..."""
+    from .wire.messages import RIG_PATTERN
+
+    if not RIG_PATTERN.match(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected 1-32 letters, digits, '_' or '-'")
+    return text
 
 
 def _add_realtime_flag(p) -> None:
@@ -14,7 +53,7 @@ def _add_realtime_flag(p) -> None:
 
 
 def _add_bus_flags(p, hub: bool) -> None:
-    p.add_argument("--rig", default="lab", help="rig name in the keys hil/<rig>/... (default lab)")
+    p.add_argument("--rig", default="lab", type=rig_name, help="rig name in the keys hil/<rig>/... (default lab)")
     p.add_argument(
         "--listen",
         action="append",
@@ -40,7 +79,7 @@ def _add_bus_flags(p, hub: bool) -> None:
 
 
 def _add_engine_flags(p) -> None:
-    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--workers", type=count(1), default=2, help="worker processes (default 2)")
     p.add_argument(
         "--engine",
         choices=("local", "dask"),
@@ -61,10 +100,12 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     d = sub.add_parser("demo", help="closed-loop demo: every algorithm in every scenario with simulated pedestrians")
-    d.add_argument("--runs", type=int, default=30, help="simulated pedestrians per algorithm × scenario (default 30)")
+    d.add_argument(
+        "--runs", type=count(1), default=30, help="simulated pedestrians per algorithm × scenario (default 30)"
+    )
     d.add_argument("--algorithm", action="append", choices=NAMES, help="only this algorithm (repeatable)")
     d.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
-    d.add_argument("--seed", type=int, default=0, help="first simulated person's seed")
+    d.add_argument("--seed", type=count(0), default=0, help="first simulated person's seed")
     d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
     d.add_argument("--json", action="store_true", help="print the table as JSON")
     d.set_defaults(func="results.commands:demo")
@@ -106,7 +147,7 @@ def parser() -> argparse.ArgumentParser:
     bsub = b.add_subparsers(dest="bench", required=True)
     bl = bsub.add_parser("loop", help="time the decision loop's ticks in closed loop, headless")
     bl.add_argument("--algorithm", choices=NAMES, required=True)
-    bl.add_argument("--ticks", type=int, default=54000, help="ticks to run (default 54000 = 10 min at 90 Hz)")
+    bl.add_argument("--ticks", type=count(1), default=54000, help="ticks to run (default 54000 = 10 min at 90 Hz)")
     bl.add_argument("--params", help="YAML parameter file for the algorithm")
     bl.add_argument(
         "--param",
@@ -114,15 +155,15 @@ def parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override one parameter, e.g. --param solver=ipopt (repeatable)",
     )
-    bl.add_argument("--seed", type=int, default=0)
+    bl.add_argument("--seed", type=count(0), default=0)
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func="bench.commands:bench_loop")
 
     bt = bsub.add_parser("throughput", help="closed-loop trials per minute of a virtual study with 1, 2, ... workers")
     bt.add_argument("--workers", default="1,2", help="worker counts to compare (default 1,2)")
-    bt.add_argument("--participants", type=int, default=8, help="simulated participants per run (default 8)")
+    bt.add_argument("--participants", type=count(1), default=8, help="simulated participants per run (default 8)")
     bt.add_argument("--protocol", help="study protocol (default protocols/varga2026.yaml)")
-    bt.add_argument("--seed", type=int)
+    bt.add_argument("--seed", type=count(0))
     bt.add_argument("--json", action="store_true")
     bt.set_defaults(func="bench.commands:bench_throughput")
 
@@ -130,8 +171,8 @@ def parser() -> argparse.ArgumentParser:
     _add_bus_flags(lp, hub=True)
     lp.add_argument("--tracker-device", help="take the tracker only from this device (default: the first heard)")
     lp.add_argument("--joystick-device", help="take the joystick only from this device")
-    lp.add_argument("--tracker-timeout", type=float, default=0.1, help="watchdog: tracker silence [s] (0.1)")
-    lp.add_argument("--joystick-timeout", type=float, default=0.5, help="watchdog: joystick silence [s] (0.5)")
+    lp.add_argument("--tracker-timeout", type=seconds, default=0.1, help="watchdog: tracker silence [s] (0.1)")
+    lp.add_argument("--joystick-timeout", type=seconds, default=0.5, help="watchdog: joystick silence [s] (0.5)")
     lp.add_argument("--no-preload", action="store_true", help="build the solvers at the first trial, not now")
     _add_realtime_flag(lp)
     lp.set_defaults(func="lab.commands:loop")
@@ -143,9 +184,9 @@ def parser() -> argparse.ArgumentParser:
         required=True,
         help="how to behave; follow: as each trial_started event says",
     )
-    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--seed", type=count(0), default=0)
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
-    sp.add_argument("--duration", type=float, help="stop after this many seconds (default: until interrupted)")
+    sp.add_argument("--duration", type=seconds, help="stop after this many seconds (default: until interrupted)")
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
     _add_bus_flags(sp, hub=False)
     _add_realtime_flag(sp)
@@ -160,23 +201,23 @@ def parser() -> argparse.ArgumentParser:
     gp.add_argument("--released", type=float, help="raw value when released (see --calibrate)")
     gp.add_argument("--pressed", type=float, help="raw value when fully pressed")
     gp.add_argument("--dead-zone", type=float)
-    gp.add_argument("--calibrate", type=float, metavar="SECONDS", help="print the raw range seen, then exit")
+    gp.add_argument("--calibrate", type=seconds, metavar="SECONDS", help="print the raw range seen, then exit")
     gp.add_argument("--device", default="gamepad")
-    gp.add_argument("--duration", type=float)
+    gp.add_argument("--duration", type=seconds)
     _add_bus_flags(gp, hub=False)
     _add_realtime_flag(gp)
     gp.set_defaults(func="lab.commands:bridge")
     vv = brs.add_parser("vive", help="a Vive tracker's pose through OpenVR (SteamVR must run)")
     vv.add_argument("--serial", help="the tracker's serial number (default: the first tracker)")
     vv.add_argument("--device", default="vive")
-    vv.add_argument("--duration", type=float)
+    vv.add_argument("--duration", type=seconds)
     _add_bus_flags(vv, hub=False)
     _add_realtime_flag(vv)
     vv.set_defaults(func="lab.commands:bridge")
 
     rc = sub.add_parser("record", help="store every tick and event of a rig's trials in a store file")
     rc.add_argument("--out", required=True, help="SQLite store file (created if missing)")
-    rc.add_argument("--duration", type=float, help="stop after this many seconds")
+    rc.add_argument("--duration", type=seconds, help="stop after this many seconds")
     _add_bus_flags(rc, hub=False)
     rc.set_defaults(func="study.commands:record")
 
@@ -187,7 +228,7 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--color", choices=("red", "green", "blue"))
     tr.add_argument("--trial-id")
     tr.add_argument("--param", action="append", metavar="KEY=VALUE")
-    tr.add_argument("--timeout", type=float, default=10.0)
+    tr.add_argument("--timeout", type=seconds, default=10.0)
     _add_bus_flags(tr, hub=False)
     tr.set_defaults(func="lab.commands:trial")
 
@@ -208,7 +249,7 @@ def parser() -> argparse.ArgumentParser:
     lc.set_defaults(func="lab.commands:lab_certs")
 
     bb = bsub.add_parser("bus", help="90 Hz tracker stream into a loop node in another process, over Zenoh")
-    bb.add_argument("--seconds", type=float, default=60.0)
+    bb.add_argument("--seconds", type=seconds, default=60.0)
     bb.add_argument("--json", action="store_true")
     bb.set_defaults(func="bench.commands:bench_bus")
 
@@ -216,8 +257,8 @@ def parser() -> argparse.ArgumentParser:
     pa.add_argument("action", choices=("new", "list"))
     pa.add_argument("--protocol", help="study protocol YAML (new)")
     pa.add_argument("--id", help="participant id (default: the next free P01, P02, ...)")
-    pa.add_argument("--seed", type=int, help="plan seed (default: the protocol's)")
-    pa.add_argument("--index", type=int, help="counterbalancing index (default: participants so far)")
+    pa.add_argument("--seed", type=count(0), help="plan seed (default: the protocol's)")
+    pa.add_argument("--index", type=count(0), help="counterbalancing index (default: participants so far)")
     pa.add_argument("--demographic", action="append", metavar="KEY=VALUE", help="kept apart from the data")
     pa.add_argument("--data", default="participants", help="data directory (default participants/)")
     pa.set_defaults(func="study.commands:participant")
@@ -276,9 +317,9 @@ def parser() -> argparse.ArgumentParser:
         "simulate-study", help="a virtual study: N simulated participants through the session, into normal stores"
     )
     vs.add_argument("--protocol", required=True, help="study protocol YAML")
-    vs.add_argument("--participants", type=int, required=True, metavar="N", help="how many simulated participants")
+    vs.add_argument("--participants", type=count(1), required=True, metavar="N", help="how many simulated participants")
     vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
-    vs.add_argument("--seed", type=int, help="the participants' seed: plans and traits (default: the protocol's)")
+    vs.add_argument("--seed", type=count(0), help="the participants' seed: plans and traits (default: the protocol's)")
     _add_engine_flags(vs)
     vs.set_defaults(func="results.commands:simulate_study")
 
@@ -288,19 +329,21 @@ def parser() -> argparse.ArgumentParser:
         "--k", required=True, metavar="K1,K2,K3,K4", help="weights of J_glob (eq. 12): time, a², d_min, 1/TTC"
     )
     tu.add_argument("--scenarios", metavar="S1,S2", help=f"scenarios to tune on (default all: {','.join(SCENARIOS)})")
-    tu.add_argument("--budget", type=int, default=200, metavar="EVALS", help="candidate evaluations (default 200)")
-    tu.add_argument("--seed", type=int, default=0)
+    tu.add_argument("--budget", type=count(1), default=200, metavar="EVALS", help="candidate evaluations (default 200)")
+    tu.add_argument("--seed", type=count(0), default=0)
     tu.add_argument(
         "--out", required=True, metavar="PARAMS.yaml", help="the tuned parameter file (with a journal beside)"
     )
     tu.add_argument("--optimizer", choices=("cmaes", "pso"), default="cmaes", help="CMA-ES (default) or particle swarm")
     tu.add_argument(
-        "--people", type=int, default=2, help="simulated pedestrians per scenario and candidate (default 2)"
+        "--people", type=count(1), default=2, help="simulated pedestrians per scenario and candidate (default 2)"
     )
-    tu.add_argument("--held-out", type=int, default=10, help="held-out pedestrians per scenario for the report (10)")
+    tu.add_argument(
+        "--held-out", type=count(1), default=10, help="held-out pedestrians per scenario for the report (10)"
+    )
     tu.add_argument("--params", help="start from this parameter file (default: the defaults)")
     tu.add_argument("--range", action="append", metavar="KEY=LO:HI", help="search box of one parameter (repeatable)")
-    tu.add_argument("--population", type=int, help="candidates per generation (default: the optimiser's)")
+    tu.add_argument("--population", type=count(2), help="candidates per generation (default: the optimiser's)")
     tu.add_argument("--restart", action="store_true", help="discard the checkpoint of an earlier --out and start anew")
     tu.add_argument("--json", action="store_true")
     _add_engine_flags(tu)
@@ -309,8 +352,8 @@ def parser() -> argparse.ArgumentParser:
     pw = sub.add_parser("power", help="probability of detecting each effect per cohort size, from virtual studies")
     pw.add_argument("--protocol", required=True, help="study protocol YAML")
     pw.add_argument("--participants", default="12,18,24,30", metavar="N1,N2", help="cohort sizes (default 12,18,24,30)")
-    pw.add_argument("--runs", type=int, default=100, help="virtual studies per cohort size (default 100)")
-    pw.add_argument("--seed", type=int, help="first virtual study's seed (default: the protocol's)")
+    pw.add_argument("--runs", type=count(1), default=100, help="virtual studies per cohort size (default 100)")
+    pw.add_argument("--seed", type=count(0), help="first virtual study's seed (default: the protocol's)")
     pw.add_argument("--json", action="store_true")
     _add_engine_flags(pw)
     pw.set_defaults(func="results.commands:power")
@@ -327,6 +370,7 @@ def parser() -> argparse.ArgumentParser:
     ad.set_defaults(func="results.commands:analyze_store")
     ar = asub.add_parser("ratings", help="ratings per algorithm: CSV with participant, algorithm, score")
     ar.add_argument("file")
+    ar.add_argument("--scale", default="0:15", metavar="LO:HI", help="the rating scale; scores outside it are errors")
     ar.add_argument("--json", action="store_true")
     ar.set_defaults(func="results.commands:analyze_ratings")
     at = asub.add_parser(
@@ -347,12 +391,36 @@ def main(argv: list[str] | None = None) -> int:
     module, _, name = args.func.partition(":")  # the command's module is imported only when it runs
     try:
         return getattr(importlib.import_module(f"experiment.{module}"), name)(args)
-    except (ConfigError, ValueError, OSError, RuntimeError) as e:  # OSError: missing or existing files, no hub
+    except OSError as e:  # missing or existing files, a damaged store (StoreError), no hub, a full disk
+        print(f"experiment: error: {e}{_safe(e)}", file=sys.stderr)
+        return 2
+    except (ConfigError, ValueError, RuntimeError) as e:
         print(f"experiment: error: {e}", file=sys.stderr)
+        return 2
+    except sqlite3.Error as e:  # a store not opened through Store (which names itself)
+        print(f"experiment: error: a store could not be read or written: {e}{_safe(e)}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, EOFError):  # Ctrl-C or a closed terminal: what was committed stays
         print("\nexperiment: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+    except Exception as e:  # a bug: said in one line; EXPERIMENT_TRACEBACK=1 shows where
+        if os.environ.get("EXPERIMENT_TRACEBACK"):
+            raise
+        print(
+            f"experiment: internal error ({type(e).__name__}: {e}); what was committed is safe. Please report it "
+            "with the command; EXPERIMENT_TRACEBACK=1 shows where it happened",
+            file=sys.stderr,
+        )
+        return 3
+
+
+def _safe(e: Exception) -> str:
+    """For a full disk or an I/O error: that what was committed survives it, and what to do."""
+    if "committed" in str(e):
+        return ""
+    if getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT, errno.EIO) or "full" in str(e):
+        return "; everything committed before is safe — free space (or check the disk) and run the same command again"
+    return ""
 
 
 if __name__ == "__main__":

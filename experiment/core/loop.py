@@ -53,7 +53,7 @@ class Inputs(NamedTuple):
 
 
 RECOVERY = ("resume", "hold", "abort")
-TRIAL_ID = re.compile(r"^[A-Za-z0-9_.:-]{0,64}$")
+TRIAL_ID = re.compile(r"^[A-Za-z0-9_.:-]{0,64}\Z")
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ COMMANDS: dict[str, set[str]] = {
     "stats": {"v", "command", "reset"},
     "prepare": {"v", "command", "algorithm", "parameters"},
 }
-REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}$")
+REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}\Z")
 MAX_BUILDS = 4  # solver structures kept; IAMPDM's build_solver caches 8 solvers, two per structure
 
 

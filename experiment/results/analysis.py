@@ -134,17 +134,26 @@ def _rows(path: Path, required: tuple[str, ...]):
     # utf-8-sig: a spreadsheet's byte-order mark would otherwise glue onto the first header.
     with open(path, newline="", encoding="utf-8-sig") as f:
         reader = csv.reader(f)
-        header = [h.strip() for h in next(reader, [])]
-        missing = [c for c in required if c not in header]
-        if missing:
-            raise AnalysisError(
-                f"{path}: missing column(s) {missing}; the file has columns {header}, needs {list(required)}"
-            )
-        for row_no, cells in enumerate(reader, start=1):
-            if not any(c.strip() for c in cells):
-                continue  # blank line: counted as a row, but carries no data
-            cells = [c.strip() for c in cells] + [""] * (len(header) - len(cells))
-            yield row_no, reader.line_num, dict(zip(header, cells))
+        try:
+            yield from _read_rows(path, reader, required)
+        except csv.Error as e:  # e.g. a cell over 128 kB, a NUL byte
+            raise AnalysisError(f"{path}: line {reader.line_num}: not readable as CSV ({e})") from None
+        except UnicodeDecodeError as e:
+            raise AnalysisError(f"{path}: not UTF-8 text (near line {reader.line_num + 1}, {e.reason})") from None
+
+
+def _read_rows(path: Path, reader, required: tuple[str, ...]):
+    header = [h.strip() for h in next(reader, [])]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise AnalysisError(
+            f"{path}: missing column(s) {missing}; the file has columns {header}, needs {list(required)}"
+        )
+    for row_no, cells in enumerate(reader, start=1):
+        if not any(c.strip() for c in cells):
+            continue  # blank line: counted as a row, but carries no data
+        cells = [c.strip() for c in cells] + [""] * (len(header) - len(cells))
+        yield row_no, reader.line_num, dict(zip(header, cells))
 
 
 def _where(path, row_no, line_no, column) -> str:
@@ -182,8 +191,9 @@ def _participant(path, row_no, line_no, row) -> str:
     return row["participant"]
 
 
-def ratings(path: Path) -> dict:
-    """Q2 ratings from a long CSV (participant, algorithm, score) through ``compare``."""
+def ratings(path: Path, scale: tuple[float, float] = (0, 15)) -> dict:
+    """Q2 ratings from a long CSV (participant, algorithm, score) through ``compare``; a score
+    outside ``scale`` (the questionnaire's range, SPEC: 0–15) is an error, not data."""
     path = Path(path)
     scores: dict[str, list[float]] = {a: [] for a in ALGORITHMS}
     seen: dict[tuple[str, str], int] = {}
@@ -191,6 +201,11 @@ def ratings(path: Path) -> dict:
         who = _participant(path, row_no, line_no, row)
         alg = _name(path, row_no, line_no, row, "algorithm", ALGORITHMS)
         score = _number(path, row_no, line_no, row, "score")
+        if not scale[0] <= score <= scale[1]:
+            raise AnalysisError(
+                f"{_where(path, row_no, line_no, 'score')}: {row['score']} is outside the scale "
+                f"{scale[0]:g}–{scale[1]:g} (--scale LO:HI if the questionnaire's differs)"
+            )
         if (who, alg) in seen:  # a second rating would silently weigh one person double
             raise AnalysisError(
                 f"{_where(path, row_no, line_no, 'participant')}: participant {who!r} "

@@ -76,13 +76,22 @@ def analyze_store(args) -> int:
         f"report: {Path(args.out) / 'report.html'} ({summary['participants']} participants, "
         f"{summary['excluded']} excluded from the subjective analysis)"
     )
-    return 0
+    for s in summary["skipped"]:  # a damaged store: the others are analysed, and the exit says so
+        print(f"experiment: error: skipped {s}", file=sys.stderr)
+    return 1 if summary["skipped"] else 0
 
 
 def analyze_ratings(args) -> int:
     from . import analysis
 
-    result = analysis.ratings(Path(args.file))
+    lo, sep, hi = args.scale.partition(":")
+    try:
+        scale = (float(lo), float(hi))
+    except ValueError:
+        sep = ""
+    if not sep or not scale[0] < scale[1]:
+        raise ValueError(f"--scale {args.scale!r}: expected LO:HI with LO < HI, e.g. 0:15")
+    result = analysis.ratings(Path(args.file), scale)
     _print_json(result) if args.json else print(analysis.format_ratings(result))
     return 0
 

@@ -51,10 +51,12 @@ class ReportError(ValueError):
 # ---- reading ---------------------------------------------------------------------------
 
 
-def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFrame, pd.DataFrame]:
-    """(participants, objective trial rows, answer rows), colors already unblinded."""
-    from ..study.session import active_trials
-    from ..study.store import STORE_FILE, open_participant, participants
+def collect(
+    data_dir: Path, say=lambda msg: None, skipped: list[str] | None = None
+) -> tuple[list[dict], pd.DataFrame, pd.DataFrame]:
+    """(participants, objective trial rows, answer rows), colors already unblinded. A store
+    that cannot be read is skipped and named in ``skipped`` (without it, it is an error)."""
+    from ..study.store import STORE_FILE, StoreError, participants
 
     data_dir = Path(data_dir)
     if not data_dir.is_dir():
@@ -65,44 +67,17 @@ def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFr
     people, trials, answers = [], [], []
     for n, pid in enumerate(ids, 1):
         say(f"reading {pid} ({n}/{len(ids)})")
-        with open_participant(data_dir, pid, readonly=True) as st:
-            key, protocol = st.color_key(), st.meta("protocol") or {}
-            exclusion = st.meta("exclusion")
-            planned = sorted({t["scenario"] for t in st.meta("plan") or []})
-            done = [t for t in active_trials(st) if t["status"] == "complete"]
-            for t in done:
-                if t["scenario"] in DELAYED:
-                    trials.append(
-                        {
-                            "participant": pid,
-                            "scenario": t["scenario"],
-                            "algorithm": _unblind(key, t["color"], pid),
-                            **{m: float("nan") if t[m] is None else t[m] for m in METRICS},
-                        }
-                    )
-            for a in st.answers():
-                alg = _unblind(key, a["color"], pid) if a["color"] else ""
-                if a["item"] == Q1 and a["questionnaire"] == FINAL:  # the answer is a color: unblind it
-                    alg = _unblind(key, a["value"], pid)
-                answers.append(
-                    {
-                        "participant": pid,
-                        **{k: a[k] for k in ("questionnaire", "block", "item", "value")},
-                        "algorithm": alg,
-                    }
-                )
-        people.append(
-            {
-                "id": pid,
-                "study": protocol.get("study"),
-                "sha256": protocol.get("sha256"),
-                "complete_trials": len(done),
-                "objective_trials": sum(t["scenario"] in DELAYED for t in done),
-                "excluded": bool(exclusion),
-                "reason": (exclusion or {}).get("reason"),
-                "scenarios": planned,
-            }
-        )
+        n_trials, n_answers = len(trials), len(answers)
+        try:
+            people.append(_read(data_dir, pid, trials, answers))
+        except StoreError as e:
+            if skipped is None:
+                raise
+            del trials[n_trials:], answers[n_answers:]  # nothing of a store read half-way
+            skipped.append(f"{pid}: {e}")
+            say(f"skipped {pid}: {e}")
+    if not people:
+        raise ReportError(f"no readable participant in {data_dir}: " + "; ".join(skipped or []))
     studies: dict = {}
     for p in people:
         studies.setdefault(p["study"], []).append(p["id"])
@@ -119,6 +94,49 @@ def collect(data_dir: Path, say=lambda msg: None) -> tuple[list[dict], pd.DataFr
         pd.DataFrame(trials, columns=["participant", "scenario", "algorithm", *METRICS]),
         pd.DataFrame(answers, columns=cols),
     )
+
+
+def _read(data_dir: Path, pid: str, trials: list, answers: list) -> dict:
+    """One participant's record; their trial and answer rows are appended to ``trials``, ``answers``."""
+    from ..study.session import active_trials
+    from ..study.store import open_participant
+
+    with open_participant(data_dir, pid, readonly=True) as st:
+        key, protocol = st.color_key(), st.meta("protocol") or {}
+        exclusion = st.meta("exclusion")
+        planned = sorted({t["scenario"] for t in st.meta("plan") or []})
+        done = [t for t in active_trials(st) if t["status"] == "complete"]
+        for t in done:
+            if t["scenario"] in DELAYED:
+                trials.append(
+                    {
+                        "participant": pid,
+                        "scenario": t["scenario"],
+                        "algorithm": _unblind(key, t["color"], pid),
+                        **{m: float("nan") if t[m] is None else t[m] for m in METRICS},
+                    }
+                )
+        for a in st.answers():
+            alg = _unblind(key, a["color"], pid) if a["color"] else ""
+            if a["item"] == Q1 and a["questionnaire"] == FINAL:  # the answer is a color: unblind it
+                alg = _unblind(key, a["value"], pid)
+            answers.append(
+                {
+                    "participant": pid,
+                    **{k: a[k] for k in ("questionnaire", "block", "item", "value")},
+                    "algorithm": alg,
+                }
+            )
+    return {
+        "id": pid,
+        "study": protocol.get("study"),
+        "sha256": protocol.get("sha256"),
+        "complete_trials": len(done),
+        "objective_trials": sum(t["scenario"] in DELAYED for t in done),
+        "excluded": bool(exclusion),
+        "reason": (exclusion or {}).get("reason"),
+        "scenarios": planned,
+    }
 
 
 def _unblind(key: dict, color: str, pid: str) -> str:
@@ -243,7 +261,8 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
             print(msg, file=progress, flush=True)
 
     data_dir, out = Path(data_dir), Path(out)
-    people, trials, answers = collect(data_dir, say)
+    skipped: list[str] = []
+    people, trials, answers = collect(data_dir, say, skipped)
     excluded = {p["id"] for p in people if p["excluded"]}
     say("statistics")
     planned = {sc for p in people for sc in p["scenarios"]}
@@ -253,7 +272,8 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     subj = subjective(answers, {p["id"] for p in people} - excluded)
     ws = within.analyze(trials, answers, {p["id"] for p in people} - excluded, present)
 
-    warnings = [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
+    warnings = [f"skipped {s}" for s in skipped]
+    warnings += [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
     if len({p["sha256"] for p in people}) > 1:
         warnings.append("participants ran different versions of the protocol file (different sha256)")
     for sc, counts in left_out.items():
@@ -315,6 +335,7 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
             "data_dir": str(data_dir),
             "study": people[0]["study"],
             "participants": len(people),
+            "skipped": skipped,
             "excluded": len(excluded),
             "exclusions": [{"id": p["id"], "reason": p["reason"]} for p in people if p["excluded"]],
             "participant_details": people,

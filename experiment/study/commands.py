@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from ..core.params import ConfigError, key_values
@@ -12,7 +13,7 @@ from ..wire.bus import Endpoints
 def participant(args) -> int:
     from .protocol import load_protocol
     from .session import standing
-    from .store import create_participant, open_participant, participants
+    from .store import StoreError, create_participant, open_participant, participants
 
     data = Path(args.data)
     if args.action == "new":
@@ -33,14 +34,22 @@ def participant(args) -> int:
         print(f"no participants in {data}")
         return 0
     print(f"{'id':10s} {'index':>5s} {'study':12s} {'trials':>9s} {'answers':>7s}  next")
+    damaged = []
     for pid in ids:
-        with open_participant(data, pid, readonly=True) as st:
-            r = standing(st)
+        try:
+            with open_participant(data, pid, readonly=True) as st:
+                r = standing(st)
+        except StoreError as e:  # one damaged store never hides the others
+            damaged.append(f"skipped {pid}: {e}")
+            print(f"{pid:10s} {'?':>5s} {'?':12s} {'?':>9s} {'?':>7s}  DAMAGED (below)")
+            continue
         print(
             f"{pid:10s} {r['index']:>5d} {r['study']:12s} {r['complete']:>4d}/{r['trials']:<4d} "
             f"{r['answers']:>7d}  {r['next']}"
         )
-    return 0
+    for d in damaged:
+        print(f"experiment: error: {d}", file=sys.stderr)
+    return 1 if damaged else 0
 
 
 def plan(args) -> int:
@@ -103,6 +112,10 @@ def run(args) -> int:
 def exclude(args) -> int:
     from .store import open_participant
 
+    if not args.undo and not (args.reason or "").strip():  # checked before the store is touched
+        raise ConfigError(
+            f"exclude {args.id}: --reason TEXT is required (it is recorded with the data); --undo removes an exclusion"
+        )
     with open_participant(Path(args.data), args.id) as st:
         if args.undo:
             st.set_exclusion(None)

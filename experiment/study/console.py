@@ -36,10 +36,9 @@ def parse_answer(item: Item, raw: str):
 class TerminalUI:
     """Prompts on a terminal: Enter to start a trial, r to repeat the last, q to quit."""
 
-    def __init__(
-        self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=sys.stdout, auto_start: bool = False
-    ):
-        self.p, self.input, self.out = protocol, input_fn, out
+    def __init__(self, protocol: Protocol, input_fn: Callable[[str], str] = input, out=None, auto_start: bool = False):
+        self.p, self.input = protocol, input_fn
+        self.out = sys.stdout if out is None else out  # the stdout of now, not of import time
         self.auto_start = auto_start  # --yes: trials start without Enter; answers are still typed
 
     def say(self, text: str = "") -> None:
@@ -101,7 +100,7 @@ class AutoUI(TerminalUI):
     """No prompts: trials start at once and the simulated participant answers
     (``--inputs sim``); ``pace`` [s] stands for the time a person takes per answer."""
 
-    def __init__(self, protocol: Protocol, store, out=sys.stdout, pace: float = 0.0, quiet: bool = False):
+    def __init__(self, protocol: Protocol, store, out=None, pace: float = 0.0, quiet: bool = False):
         super().__init__(protocol, out=out)
         self.store, self.pace, self.quiet = store, pace, quiet
 

@@ -24,11 +24,12 @@ from typing import Any
 
 from ..core.loop import TickRecord
 from ..wire.messages import json_safe
+from .storefile import DamagedStore, StoreError, connect, damaged, store_error
 
 SCHEMA_VERSION = 1
 STORE_FILE = "store.sqlite"
 DEMOGRAPHICS_FILE = "demographics.json"  # kept apart from the data, never exported with it
-ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}$")
+ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,31}\Z")
 STATUSES = ("planned", "running", "complete", "aborted", "invalid")
 TICK_FIELDS = TickRecord._fields
 _TICK_TYPES = {
@@ -63,19 +64,6 @@ CREATE TABLE IF NOT EXISTS answers (
 """
 
 
-def connect(path: Path, readonly: bool = False) -> sqlite3.Connection:
-    """A connection in WAL mode with a busy timeout (the loop's recorder and the session
-    write the same file from different processes)."""
-    if readonly:
-        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=10.0)
-    else:
-        con = sqlite3.connect(path, timeout=10.0)
-        con.execute("PRAGMA journal_mode=WAL")
-        con.execute("PRAGMA synchronous=NORMAL")  # survives an application crash; FULL only adds power loss
-    con.execute("PRAGMA busy_timeout=10000")
-    return con
-
-
 class Store:
     """One participant's store file."""
 
@@ -88,11 +76,26 @@ class Store:
         else:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.con = connect(self.path)
-            with self.con:
-                self.con.executescript(SCHEMA)
-                self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
-                self._add_tick_columns()
-        self._tick_columns = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
+        try:
+            tables = {r[0] for r in self.con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables and "meta" not in tables:  # someone else's database: never add our tables to it
+                raise damaged(self.path, f"an SQLite database, but not a store: tables {', '.join(sorted(tables))}")
+            if not readonly:
+                with self.con:
+                    self.con.executescript(SCHEMA)
+                    self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+                    self._add_tick_columns()
+            elif "trials" not in tables:
+                raise damaged(self.path, "empty: no tables")
+            if not create and not tables:
+                raise damaged(self.path, "empty: no tables")
+            self._tick_columns = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
+        except sqlite3.Error as e:
+            self.con.close()
+            raise store_error(self.path, e) from e
+        except DamagedStore:
+            self.con.close()
+            raise
 
     def _add_tick_columns(self) -> None:
         """A store made before a tick field existed gets its column, holding the field's default."""
@@ -108,8 +111,10 @@ class Store:
     def __enter__(self) -> Store:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, kind, e, tb) -> None:
         self.close()
+        if isinstance(e, sqlite3.Error) and not isinstance(e, sqlite3.IntegrityError):
+            raise store_error(self.path, e) from e  # damage or a full disk found mid-way: say which store
 
     # -- meta --------------------------------------------------------------------------
     def set_meta(self, key: str, value: Any) -> None:
@@ -288,8 +293,11 @@ def participants(data: Path) -> list[str]:
     found = [d for d in data.iterdir() if (d / STORE_FILE).is_file() and ID_PATTERN.match(d.name)]
 
     def index(d: Path) -> int:
-        with Store(d / STORE_FILE, readonly=True) as st:
-            return (st.meta("participant") or {}).get("index", 1 << 30)
+        try:
+            with Store(d / STORE_FILE, readonly=True) as st:
+                return (st.meta("participant") or {}).get("index", 1 << 30)
+        except StoreError:  # damaged: listed last, and reported by whoever reads it
+            return 1 << 30
 
     return [d.name for d in sorted(found, key=index)]
 
@@ -299,7 +307,14 @@ def open_participant(data: Path, pid: str, readonly: bool = False) -> Store:
     if not path.is_file():
         known = participants(data)
         raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known else ""))
-    return Store(path, readonly=readonly)
+    store = Store(path, readonly=readonly)
+    try:
+        if not isinstance(store.meta("participant"), dict):
+            raise damaged(path, "it has no participant record")
+    except (sqlite3.Error, ValueError) as e:  # ValueError: a record that is not JSON
+        store.close()
+        raise e if isinstance(e, StoreError) else damaged(path, e) from e
+    return store
 
 
 def create_participant(

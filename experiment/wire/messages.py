@@ -29,7 +29,7 @@ TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC = b"HILT", b"HILJ", b"HILV"
 MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
 COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
-RIG_PATTERN = re.compile(r"^[A-Za-z0-9_-]{1,32}$")  # one chunk of the keys hil/<rig>/...
+RIG_PATTERN = re.compile(r"^[A-Za-z0-9_-]{1,32}\Z")  # one chunk of the keys hil/<rig>/...
 
 
 class WireError(ValueError):
