@@ -99,6 +99,7 @@ class LoopNode:
         self.slow: list = []  # the slowest ticks and what they did, for diagnosis
         self._served = ""
         self._k = self._k0 = 0  # the runner's deadline index now, and at the trial's start
+        self._now = 0.0  # [s] the loop clock at this tick
         self._next_health = 0
         self.simulated = 0  # ticks of trials stepped for skipped deadlines
 
@@ -189,7 +190,8 @@ class LoopNode:
         self.records, self.batch, self.stale = [], [], ""
         self.trial_key, self.batches = secrets.token_bytes(32), 0  # seals this trial's ticks and events
         self.trial_misses = self.runner.timing.deadline_misses
-        self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"])
+        # monotonic: the loop's clock at tick 0, so a source time on the same clock is trial time t_src - monotonic
+        self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"], monotonic=self._now)
 
     def _finish(self, end: str) -> None:
         """End the trial on this tick; its metrics and the event are made off the loop's thread."""
@@ -240,7 +242,7 @@ class LoopNode:
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:
         t0 = time.perf_counter()
-        self._k = k
+        self._k, self._now = k, now
         arrivals = len(self._arrivals)
         self._drain()
         self._served = ""

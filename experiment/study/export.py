@@ -10,17 +10,19 @@ leaves a truncated export behind (NOTES: Parquet written in place is)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 
 import pandas as pd
 
 from ..core.blinding import DECISION_FIELDS, neutral_status
+from .dictionary import field_metadata
 from .store import TICK_FIELDS, Store
 
 TRIAL_COLUMNS = [
     "participant",
-    "index",
+    "plan_index",
     "attempt",
     "trial_id",
     "block",
@@ -41,29 +43,40 @@ UNBLINDED_EVENT_DATA = ("deadline_misses",)  # solver-heavy trials miss more: ke
 
 
 def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
+    """The four tables of docs/DATA.md (experiment/study/dictionary.py), blinded unless ``unblind``."""
     pid = store.meta("participant")["id"]
     key = store.color_key() if unblind else {}
     trials = pd.DataFrame(
-        [{**t, "participant": pid, "index": t["idx"], "flags": ";".join(t["flags"])} for t in store.trials()],
+        [{**t, "participant": pid, "plan_index": t["idx"], "flags": ";".join(t["flags"])} for t in store.trials()],
         columns=[*TRIAL_COLUMNS, "idx", "run_order"],
     )
     trials = trials[TRIAL_COLUMNS]
     if unblind:
         trials.insert(trials.columns.get_loc("color") + 1, "algorithm", trials["color"].map(key))
+    _add_utc(trials, "started_at", "ended_at")
     rows = store.con.execute(f"SELECT trial_id, {store.tick_columns()} FROM ticks ORDER BY trial_id, tick")
     ticks = pd.DataFrame(rows.fetchall(), columns=["trial", *TICK_FIELDS])
     ticks.insert(0, "participant", pid)
+    ticks[["fallback", "decided"]] = ticks[["fallback", "decided"]].astype(bool)  # SQLite keeps them as 0/1
     if not unblind:
         ticks["status"] = [neutral_status(st, a) for st, a in zip(ticks["status"], ticks["a_veh"])]
         ticks = ticks.drop(columns=list(DECISION_FIELDS))
+    given = store.answers()
     answers = pd.DataFrame(
-        [{"participant": pid, **a} for a in store.answers()],
-        columns=["participant", "questionnaire", "block", "item", "color", "value", "answered_at"],
+        [{"participant": pid, **a} for a in given],
+        columns=["participant", "questionnaire", "block", "item", "color", "answered_at"],
     )
+    values = [a["value"] for a in given]  # a scale's number, or a choice's or text's words: one column each
+    number = [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan for v in values]
+    text = [v if isinstance(v, str) else None if isinstance(v, (int, float)) else json.dumps(v) for v in values]
+    at = answers.columns.get_loc("answered_at")
+    answers.insert(at, "value_number", pd.Series(number, dtype="float64"))
+    answers.insert(at + 1, "value_text", pd.Series(text, dtype="object"))
     if unblind:  # the color an item is about, and for a choice of color (Q1) the algorithm chosen
         answers.insert(answers.columns.get_loc("color") + 1, "algorithm", answers["color"].map(key))
-        answers["value_algorithm"] = answers["value"].map(lambda v: key.get(v) if isinstance(v, str) else None)
-    answers["value"] = answers["value"].map(lambda v: v if isinstance(v, str) else json.dumps(v))
+        chosen = [key.get(v) if isinstance(v, str) else None for v in values]
+        answers.insert(answers.columns.get_loc("value_text") + 1, "value_algorithm", pd.Series(chosen, dtype="object"))
+    _add_utc(answers, "answered_at")
     events = pd.DataFrame(
         [
             {
@@ -78,16 +91,27 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
         ],
         columns=["participant", "trial", "t", "wall", "event", "data"],
     )
+    _add_utc(events, "wall")
     return {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
 
 
-def write_atomic(df: pd.DataFrame, path: Path, fmt: str) -> None:
+def _add_utc(df: pd.DataFrame, *epoch_columns: str) -> None:
+    """Beside each Unix-time column, the same moment as ISO 8601 UTC text (empty where none)."""
+    for c in epoch_columns:
+        stamps = pd.to_datetime(pd.to_numeric(df[c], errors="coerce"), unit="s", utc=True)
+        text = stamps.map(lambda ts: ts.isoformat(timespec="milliseconds").replace("+00:00", "Z"), na_action="ignore")
+        df.insert(df.columns.get_loc(c) + 1, f"{c}_utc", text.astype("object"))
+
+
+def write_atomic(df: pd.DataFrame, path: Path, fmt: str, table: str | None = None) -> None:
+    """``df`` as CSV or Parquet at ``path``, renamed into place; Parquet fields carry the
+    unit and description of ``table``'s columns (the data dictionary)."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         if fmt == "csv":
             df.to_csv(tmp, index=False)
         else:
-            df.to_parquet(tmp, index=False)
+            _write_parquet(df, tmp, table)
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -100,6 +124,23 @@ def write_atomic(df: pd.DataFrame, path: Path, fmt: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
+def _write_parquet(df: pd.DataFrame, path: Path, table: str | None) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    t = pa.Table.from_pandas(df, preserve_index=False)
+    meta = field_metadata(table) if table else {}
+    kinds = {b"number": pa.float64(), b"text": pa.string()}  # an all-empty column keeps its type
+
+    def typed(f: pa.Field) -> pa.Field:
+        m = meta.get(f.name, {})
+        kind = kinds.get(m.get(b"type", b""))
+        return (f.with_type(kind) if kind is not None and f.type == pa.null() else f).with_metadata(m)
+
+    schema = pa.schema([typed(f) for f in t.schema], metadata=t.schema.metadata)
+    pq.write_table(t.cast(schema), path)
+
+
 def export(store: Store, fmt: str, out: Path, unblind: bool = False) -> list[Path]:
     """The store's four tables as ``out/NAME.csv`` or ``.parquet``."""
     if fmt not in ("csv", "parquet"):
@@ -109,6 +150,6 @@ def export(store: Store, fmt: str, out: Path, unblind: bool = False) -> list[Pat
     written = []
     for name, df in tables(store, unblind).items():
         path = out / f"{name}.{fmt}"
-        write_atomic(df, path, fmt)
+        write_atomic(df, path, fmt, name)
         written.append(path)
     return written

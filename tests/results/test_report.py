@@ -142,7 +142,7 @@ def test_a_cell_matches_an_independent_computation(data, analyzed, tmp_path):
         trials.append(pd.read_csv(tmp_path / pid / "trials.csv"))
         answers.append(pd.read_csv(tmp_path / pid / "answers.csv"))
     t = pd.concat(trials)
-    t = t[t["status"] != "invalid"].sort_values("attempt").groupby(["participant", "index"]).tail(1)
+    t = t[t["status"] != "invalid"].sort_values("attempt").groupby(["participant", "plan_index"]).tail(1)
     sel = t[(t["status"] == "complete") & (t["scenario"] == "delayed_crossing") & (t["algorithm"] == "rbdm")]
     kept, _ = analysis.remove_outliers(sel["T_end"].dropna())
     s = summary(analyzed)
@@ -154,7 +154,7 @@ def test_a_cell_matches_an_independent_computation(data, analyzed, tmp_path):
 
     a = pd.concat(answers)
     q2 = a[(a["item"] == "q2") & (a["participant"] != "P03") & (a["algorithm"] == "iampdm")]
-    kept, _ = analysis.remove_outliers(q2["value"].astype(float))
+    kept, _ = analysis.remove_outliers(q2["value_number"])
     assert s["subjective"]["q2"]["groups"]["iampdm"]["mean"] == pytest.approx(sum(kept) / len(kept))
 
 

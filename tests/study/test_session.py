@@ -102,8 +102,8 @@ def test_whole_varga_session_headless_and_its_export(tmp_path, cli):
     assert "session complete: 36 of 36 trials" in out
     cli("export", "P01", "--format", "csv", "--out", str(tmp_path / "out"), "--data", str(tmp_path))
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
-    assert (trials.status == "complete").sum() == 36 and trials["index"].is_unique
-    assert {"participant", "index", "block", "scenario", "color", "status", "T_end", "TTC_avg", "DST_avg"} <= set(
+    assert (trials.status == "complete").sum() == 36 and trials["plan_index"].is_unique
+    assert {"participant", "plan_index", "block", "scenario", "color", "status", "T_end", "TTC_avg", "DST_avg"} <= set(
         trials.columns
     ) and "algorithm" not in trials.columns
     ticks = pd.read_csv(tmp_path / "out" / "ticks.csv")
