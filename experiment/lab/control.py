@@ -9,7 +9,6 @@ protocol), and a start waits for no build.
 
 from __future__ import annotations
 
-import re
 import threading
 import time
 from typing import Any
@@ -18,6 +17,7 @@ from ..core.algorithms import Algorithm, build_key, make, parameters
 from ..core.loop import START_KEYS
 from ..core.params import ConfigError
 from ..core.scene import Geometry
+from ..wire.messages import STOP_REASON
 
 COMMANDS: dict[str, set[str]] = {
     "start": START_KEYS,
@@ -26,7 +26,7 @@ COMMANDS: dict[str, set[str]] = {
     "stats": {"v", "command", "reset"},
     "prepare": {"v", "command", "algorithm", "parameters"},
 }
-REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}\Z")
+REASON = STOP_REASON
 MAX_BUILDS = 4  # solver structures kept; IAMPDM's build_solver caches 8 solvers, two per structure
 
 
@@ -41,7 +41,8 @@ def check_command(req: Any) -> str:
     unknown = sorted(set(req) - COMMANDS[cmd])
     if unknown:
         raise ConfigError(f"{cmd}.{unknown[0]}: unknown key; allowed: {', '.join(sorted(COMMANDS[cmd]))}")
-    if cmd == "stop" and not REASON.match(str(req.get("reason", "stop"))):
+    reason = req.get("reason", "stop")
+    if cmd == "stop" and not (isinstance(reason, str) and REASON.match(reason)):
         raise ConfigError(f"stop.reason: {req['reason']!r} is not allowed; expected 1-64 of A-Z a-z 0-9 _.:- space")
     if cmd == "stats" and not isinstance(req.get("reset", False), bool):
         raise ConfigError(f"stats.reset: {req['reset']!r} is not allowed; expected true or false")

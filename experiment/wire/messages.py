@@ -30,6 +30,7 @@ MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
 COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
 RIG_PATTERN = re.compile(r"^[A-Za-z0-9_-]{1,32}\Z")  # one chunk of the keys hil/<rig>/...
+STOP_REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}\Z")  # a stop request's reason, kept in the end reason
 
 
 class WireError(ValueError):
@@ -179,7 +180,7 @@ def decode_json(payload: bytes) -> dict[str, Any]:
         raise WireError("json", str(e)) from e
     if not isinstance(obj, dict):
         raise WireError("json", "not an object")
-    if obj.get("v") != VERSION:
+    if obj.get("v") != VERSION or isinstance(obj.get("v"), bool):  # true == 1 in Python, not in JSON
         raise WireError("version", f"{obj.get('v')!r}, expected {VERSION}")
     return obj
 

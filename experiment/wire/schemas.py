@@ -1,0 +1,333 @@
+"""The machine-readable wire schemas of docs/schemas/: JSON Schema (draft 2020-12) for the
+JSON messages, byte layouts for the binary ones, built from the classes that validate
+them (so their ranges and defaults are the code's). ``python -m experiment.wire.schemas
+docs/schemas`` writes them; tests/wire/test_schemas.py checks the files are current and
+that the schemas and the code accept and refuse the same messages."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from ..core.algorithms import NAMES, PARAMS
+from ..core.loop import TRIAL_ID, Trial
+from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
+from . import messages as m
+
+DRAFT = "https://json-schema.org/draft/2020-12/schema"
+BASE = "https://hil-experiment.example/schemas/"  # identifiers only; nothing is fetched
+
+
+def _number(f: dataclasses.Field, hint: Any) -> dict:
+    meta = f.metadata
+    if hint is bool:
+        out: dict = {"type": "boolean"}
+    elif hint is str or meta.get("choices"):
+        out = {"type": "string", **({"enum": list(meta["choices"])} if meta.get("choices") else {})}
+    else:
+        out = {"type": "integer" if hint is int else "number"}
+        if meta.get("lo") is not None:
+            out["minimum"] = meta["lo"]
+        if meta.get("hi") is not None:
+            out["maximum"] = meta["hi"]
+    if meta.get("unit"):
+        out["description"] = f"[{meta['unit']}]"
+    out["default"] = f.default
+    return out
+
+
+def object_of(cls: type, params_only: bool = False) -> dict:
+    """The JSON Schema of a mapping the frozen dataclass ``cls`` is built from (core.params)."""
+    hints = get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if not params_only or "lo" in f.metadata]
+    return {
+        "type": ["object", "null"],
+        "additionalProperties": False,
+        "properties": {f.name: _number(f, hints[f.name]) for f in fields},
+    }
+
+
+def _strict(pattern: str) -> str:
+    """A Python pattern written ``^...\\Z`` as JSON Schema's ``^...$`` (ECMA-262: end of text)."""
+    return pattern.replace("\\Z", "$")
+
+
+def control_request() -> dict:
+    """Requests to ``hil/<rig>/trial/control``."""
+    header = {"v": {"const": m.VERSION}}
+    start = {
+        "type": "object",
+        "required": ["v", "command", "algorithm"],
+        "additionalProperties": False,
+        "properties": {
+            **header,
+            "command": {"const": "start"},
+            "trial_id": {"type": "string", "pattern": _strict(TRIAL_ID.pattern), "default": ""},
+            "algorithm": {"enum": list(NAMES)},
+            "parameters": {"type": ["object", "null"], "description": "the algorithm's; see allOf"},
+            "scenario": {"enum": ["", *BEHAVIOURS], "default": ""},
+            "color": {"enum": ["", *COLORS], "default": ""},
+            "geometry": {"$ref": "#/$defs/geometry"},
+            "calibration": {"$ref": "#/$defs/calibration"},
+            "trial": {"$ref": "#/$defs/trial"},
+            "require_inputs": {"type": "boolean", "default": True},
+        },
+        "allOf": [
+            {
+                "if": {"properties": {"algorithm": {"const": name}}},
+                "then": {"properties": {"parameters": {"$ref": f"#/$defs/{name}"}}},
+            }
+            for name in NAMES
+        ],
+    }
+
+    def simple(cmd: str, **props: Any) -> dict:
+        return {
+            "type": "object",
+            "required": ["v", "command"],
+            "additionalProperties": False,
+            "properties": {**header, "command": {"const": cmd}, **props},
+        }
+
+    reason = {"type": "string", "pattern": _strict(m.STOP_REASON.pattern), "default": "stop"}
+    prepare = simple("prepare", algorithm={"enum": list(NAMES)}, parameters={"type": ["object", "null"]})
+    prepare["required"] = ["v", "command", "algorithm"]
+    prepare["allOf"] = start["allOf"]
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "control-request.schema.json",
+        "title": "trial control request",
+        "oneOf": [
+            start,
+            simple("stop", reason=reason),
+            simple("status"),
+            simple("stats", reset={"type": "boolean", "default": False}),
+            prepare,
+        ],
+        "$defs": {
+            "geometry": object_of(Geometry),
+            "calibration": object_of(Calibration),
+            "trial": object_of(Trial, params_only=True),
+            **{name: object_of(PARAMS[name]) for name in NAMES},
+        },
+    }
+
+
+def _object(required: list[str], props: dict, more: bool = True) -> dict:
+    return {"type": "object", "required": required, "properties": props, "additionalProperties": more}
+
+
+NUM = {"type": ["number", "null"]}  # NaN is sent as null
+
+
+def control_reply() -> dict:
+    """The one JSON reply to each request."""
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "control-reply.schema.json",
+        "title": "trial control reply",
+        "oneOf": [
+            _object(
+                ["v", "ok", "error"], {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}}
+            ),
+            _object(
+                ["v", "ok"],
+                {
+                    "v": {"const": m.VERSION},
+                    "ok": {"const": True},
+                    "trial_id": {"type": "string", "description": "start, stop"},
+                    "key": {"type": "string", "pattern": "^[0-9a-f]{64}$", "description": "start: the trial's key"},
+                    "ready": {"type": "boolean", "description": "prepare"},
+                    "building": {"type": "string", "description": "prepare: the build under way"},
+                    "built_s": {"type": "number", "description": "prepare: seconds the build took"},
+                },
+            ),
+        ],
+    }
+
+
+def trial_event() -> dict:
+    """Events on ``hil/<rig>/trial/events`` (sealed)."""
+    head = {"v": {"const": m.VERSION}, "trial_id": {"type": "string"}, "t": NUM}
+    events: dict[str, dict] = {
+        "trial_started": {
+            "fields": {"type": "array", "items": {"type": "string"}},
+            "scenario": {"type": "string"},
+            "monotonic": {"type": "number", "description": "[s] the loop's CLOCK_MONOTONIC at tick 0"},
+        },
+        "watchdog": {"input": {"enum": ["tracker", "joystick", "tracker+joystick"]}},
+        "watchdog_recovered": {"input": {"enum": ["tracker", "joystick", "tracker+joystick"]}},
+        "conflict": {"action": {"enum": ["brake", "clear"]}, "x_veh": NUM, "v_veh": NUM, "y_ped": NUM},
+        "ticks_simulated": {"first": {"type": "integer"}, "count": {"type": "integer", "minimum": 1}},
+        "trial_ended": {
+            "end": {"type": "string"},
+            "ticks": {"type": "integer", "minimum": 0},
+            "batches": {"type": "integer", "minimum": 0},
+            "metrics": _object(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}),
+            "flags": {"type": "array", "items": {"type": "string"}},
+            "deadline_misses": {"type": "integer", "minimum": 0},
+        },
+    }
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "trial-event.schema.json",
+        "title": "trial event",
+        "oneOf": [
+            _object(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props})
+            for name, props in events.items()
+        ],
+    }
+
+
+def tick_batch() -> dict:
+    """Tick batches on ``hil/<rig>/trial/ticks`` (sealed)."""
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "tick-batch.schema.json",
+        "title": "tick batch",
+        **_object(
+            ["v", "trial_id", "batch", "fields", "rows"],
+            {
+                "v": {"const": m.VERSION},
+                "trial_id": {"type": "string"},
+                "batch": {"type": "integer", "minimum": 0},
+                "fields": {"type": "array", "items": {"type": "string"}, "minItems": 1},
+                "rows": {
+                    "type": "array",
+                    "items": {"type": "array", "items": {"type": ["number", "string", "boolean", "null"]}},
+                },
+            },
+        ),
+    }
+
+
+def health() -> dict:
+    """Health on ``hil/<rig>/health/loop``, once a second."""
+    slot = _object(
+        ["accepted", "rejected", "device"], {"accepted": {"type": "integer"}, "device": {"type": ["string", "null"]}}
+    )
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "health.schema.json",
+        "title": "loop node health",
+        **_object(
+            ["v", "node", "ticks", "deadline_misses", "rejected", "inputs", "watchdog", "trial"],
+            {
+                "v": {"const": m.VERSION},
+                "node": {"const": "loop"},
+                "ticks": {"type": "integer"},
+                "deadline_misses": {"type": "integer"},
+                "ticks_simulated": {"type": "integer"},
+                "rejected": _object(["tracker", "joystick"], {}),
+                "inputs": _object(["tracker", "joystick"], {"tracker": slot, "joystick": slot}),
+                "watchdog": {"type": "string"},
+                "trial": {"type": ["string", "null"]},
+            },
+        ),
+    }
+
+
+_TYPES = {"s": "char", "H": "uint16", "B": "uint8", "I": "uint32", "Q": "uint64", "d": "float64", "x": "pad"}
+
+
+def binary() -> dict:
+    """Byte layouts of the 90 Hz streams: offsets, types, units, and what the loop refuses."""
+    names = {
+        "tracker": (
+            "magic version _ seq t_src x y z qw qx qy qz",
+            m._TRACKER,
+            m.TRACKER_MAGIC,
+            "hil/<rig>/tracker/<device>",
+        ),
+        "joystick": ("magic version _ seq t_src value", m._JOYSTICK, m.JOYSTICK_MAGIC, "hil/<rig>/joystick/<device>"),
+        "vehicle": (
+            "magic version state color seq t_src tick t x_veh v_veh a_veh y_ped v_ped x_ped intention t_end ehmi",
+            m._VEHICLE,
+            m.VEHICLE_MAGIC,
+            "hil/<rig>/vehicle",
+        ),
+    }
+    units = {"t_src": "s", "x": "m", "y": "m", "z": "m", "t": "s", "x_veh": "m", "v_veh": "m/s", "a_veh": "m/s²"}
+    units |= {"y_ped": "m", "v_ped": "m/s", "x_ped": "m", "t_end": "s"}
+    out: dict = {"byte_order": "little", "version": m.VERSION, "messages": {}}
+    for kind, (fields, layout, magic, key) in names.items():
+        rows: list[dict] = []
+        offset, it = 0, iter(fields.split())
+        fmt = layout.format.lstrip("<")
+        i = 0
+        while i < len(fmt):
+            count = ""
+            while fmt[i].isdigit():
+                count, i = count + fmt[i], i + 1
+            code, i = fmt[i], i + 1
+            n = int(count or 1)
+            if code == "x":
+                if count or not rows or rows[-1]["type"] != "pad":
+                    rows.append({"name": "pad", "type": "pad", "offset": offset, "size": n})
+                    next(it)
+                else:
+                    rows[-1]["size"] += 1
+                offset += n
+                continue
+            for _ in range(1 if code == "s" else n):
+                name = next(it)
+                size = n if code == "s" else {"H": 2, "B": 1, "I": 4, "Q": 8, "d": 8}[code]
+                row: dict = {"name": name, "type": f"char[{n}]" if code == "s" else _TYPES[code], "offset": offset}
+                if name in units:
+                    row["unit"] = units[name]
+                rows.append(row)
+                offset += size
+        out["messages"][kind] = {
+            "key": key,
+            "size": layout.size,
+            "struct": layout.format,
+            "magic": magic.decode(),
+            "fields": rows,
+        }
+    t, j, v = out["messages"]["tracker"], out["messages"]["joystick"], out["messages"]["vehicle"]
+    t["refused"] = {
+        "nonfinite": "any float64 field NaN or infinite",
+        "range": f"abs(x), abs(y) or abs(z) > {m.MAX_POSITION} m, or quaternion norm outside [0.9, 1.1]",
+    }
+    t["limits"] = {"position_abs_max": m.MAX_POSITION, "quaternion_norm": [0.9, 1.1]}
+    j["refused"] = {"nonfinite": "t_src or value NaN or infinite", "range": "value outside [0, 1]"}
+    j["limits"] = {"value": [0.0, 1.0]}
+    v["codes"] = {
+        "state": list(m.VEHICLE_STATES),
+        "color": ["none", *COLORS],
+        "ehmi": ["off", "cruising", "yielding", "about_to_go"],
+    }
+    for msg in out["messages"].values():
+        msg.setdefault("refused", {})
+        msg["refused"] |= {
+            "size": f"not {msg['size']} bytes",
+            "magic": f"not {msg['magic']}",
+            "version": f"not {m.VERSION}",
+        }
+    return {"$comment": "byte layouts of the binary messages of docs/WIRE.md", **out}
+
+
+SCHEMAS = {
+    "control-request.schema.json": control_request,
+    "control-reply.schema.json": control_reply,
+    "trial-event.schema.json": trial_event,
+    "tick-batch.schema.json": tick_batch,
+    "health.schema.json": health,
+    "binary-messages.json": binary,
+}
+
+
+def render(name: str) -> str:
+    """The text of one schema file as committed in docs/schemas/."""
+    return json.dumps(SCHEMAS[name](), indent=2, ensure_ascii=False) + "\n"
+
+
+if __name__ == "__main__":
+    folder = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/schemas")
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in SCHEMAS:
+        (folder / name).write_text(render(name))
+        print(folder / name)
