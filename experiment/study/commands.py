@@ -29,6 +29,8 @@ def participant(args) -> int:
             f"{protocol.n_trials} trials; data in {data / pid}"
         )
         return 0
+    if data.exists() and not data.is_dir():
+        raise ConfigError(f"--data {data}: not a directory")
     ids = participants(data)
     if not ids:
         print(f"no participants in {data}")

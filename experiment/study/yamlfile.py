@@ -40,6 +40,10 @@ def load_yaml(path: Path) -> tuple[Any, dict[str, int]]:
         node = loader.get_single_node()
         lines = _lines(node, path) if node is not None else {}
         data = loader.construct_document(node) if node is not None else None
+    except yaml.reader.ReaderError as e:  # a character YAML does not allow: where, in characters
+        ch = f"#x{e.character:04x}" if isinstance(e.character, int) else repr(e.character)
+        line = text[: e.position].count("\n") + 1
+        raise ConfigError(f"{path}:{line}: not YAML text: character {ch} (only printable text is allowed)") from e
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""

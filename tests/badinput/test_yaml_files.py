@@ -176,3 +176,9 @@ def test_fuzzed_protocols_give_a_study_or_a_config_error(tmp_path_factory, chang
         load_protocol(f)
     except ConfigError as e:
         assert str(f) in str(e)
+
+
+def test_a_control_character_names_its_line(tmp_path):
+    f = write(tmp_path, "study: pilot\ntitle: a\x00b\n")
+    with pytest.raises(ConfigError, match=rf"{f}:2: not YAML text: character #x0000"):
+        load_protocol(f)
