@@ -17,6 +17,7 @@ from ..core.params import ConfigError
 
 MAX_BYTES = 1 << 20  # a protocol or parameter file is a few kB
 MAX_VALUES = 100_000  # values after expanding aliases
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's when PyYAML has it: 5× faster
 _STR = "tag:yaml.org,2002:str"
 _MERGE = "tag:yaml.org,2002:merge"
 
@@ -36,7 +37,7 @@ def load_yaml(path: Path) -> tuple[Any, dict[str, int]]:
         raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from e
     loader = None
     try:
-        loader = yaml.SafeLoader(text)  # its reader refuses control characters at once
+        loader = _LOADER(text)  # its reader refuses control characters at once
         node = loader.get_single_node()
         lines = _lines(node, path) if node is not None else {}
         data = loader.construct_document(node) if node is not None else None

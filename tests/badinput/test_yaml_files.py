@@ -169,7 +169,9 @@ def test_fuzzed_protocols_give_a_study_or_a_config_error(tmp_path_factory, chang
             doc = _mutate(doc, path, value, delete)
         except (KeyError, IndexError, TypeError):  # an earlier change removed the path
             pass
-    text = yaml.safe_dump(doc, allow_unicode=True) + (junk if raw else "")
+    text = yaml.dump(doc, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper), allow_unicode=True) + (
+        junk if raw else ""
+    )
     f = tmp_path_factory.getbasetemp() / "fuzz.yaml"
     f.write_text(text)
     try:
