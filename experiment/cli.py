@@ -11,41 +11,30 @@ import sqlite3
 import sys
 
 from .core.params import ConfigError
+from .wire.messages import RIG_PATTERN
+
+
+def _type(parse, ok, expected: str):
+    """An argparse type: ``parse(text)`` where ``ok`` accepts it, else an error saying what is expected."""
+
+    def convert(text: str):
+        try:
+            value = parse(text)
+        except ValueError:
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected {expected}")
+        return value
+
+    return convert
 
 
 def count(lowest: int):
-    """An argparse type: a whole number >= lowest."""
-
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-        if n < lowest:
-            raise argparse.ArgumentTypeError(f"{n} is not allowed; expected a whole number >= {lowest}")
-        return n
-
-    return parse
+    return _type(int, lambda n: n >= lowest, f"a whole number >= {lowest}")
 
 
-def seconds(text: str) -> float:
-    """An argparse type: a finite, positive duration [s]."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"{text} is not allowed; expected a positive number of seconds")
-    return x
-
-
-def rig_name(text: str) -> str:
-    """An argparse type: a rig name, one chunk of the keys hil/<rig>/..."""
-    from .wire.messages import RIG_PATTERN
-
-    if not RIG_PATTERN.match(text):
-        raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected 1-32 letters, digits, '_' or '-'")
-    return text
+seconds = _type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
+rig_name = _type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
 
 
 def _add_realtime_flag(p) -> None:
@@ -391,14 +380,13 @@ def main(argv: list[str] | None = None) -> int:
     module, _, name = args.func.partition(":")  # the command's module is imported only when it runs
     try:
         return getattr(importlib.import_module(f"experiment.{module}"), name)(args)
-    except OSError as e:  # missing or existing files, a damaged store (StoreError), no hub, a full disk
-        print(f"experiment: error: {e}{_safe(e)}", file=sys.stderr)
+    except (OSError, sqlite3.Error) as e:  # missing or existing files, a damaged store, no hub, a full disk
+        full = getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT, errno.EIO) or "full" in str(e)
+        safe = "; everything committed before is safe — free space or check the disk, and run it again"
+        print(f"experiment: error: {e}{safe if full and 'committed' not in str(e) else ''}", file=sys.stderr)
         return 2
     except (ConfigError, ValueError, RuntimeError) as e:
         print(f"experiment: error: {e}", file=sys.stderr)
-        return 2
-    except sqlite3.Error as e:  # a store not opened through Store (which names itself)
-        print(f"experiment: error: a store could not be read or written: {e}{_safe(e)}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, EOFError):  # Ctrl-C or a closed terminal: what was committed stays
         print("\nexperiment: interrupted; run the same command again to resume", file=sys.stderr)
@@ -412,15 +400,6 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 3
-
-
-def _safe(e: Exception) -> str:
-    """For a full disk or an I/O error: that what was committed survives it, and what to do."""
-    if "committed" in str(e):
-        return ""
-    if getattr(e, "errno", None) in (errno.ENOSPC, errno.EDQUOT, errno.EIO) or "full" in str(e):
-        return "; everything committed before is safe — free space (or check the disk) and run the same command again"
-    return ""
 
 
 if __name__ == "__main__":

@@ -137,16 +137,19 @@ def test_a_full_disk_mid_run_is_said_plainly_and_the_session_resumes(study, caps
     [
         (
             ("bench", "loop", "--algorithm", "rbdm", "--ticks", "0"),
-            "--ticks: 0 is not allowed; expected a whole number >= 1",
+            "--ticks: '0' is not allowed; expected a whole number >= 1",
         ),
-        (("bench", "loop", "--algorithm", "rbdm", "--ticks", "-5"), "--ticks: -5 is not allowed"),
-        (("bench", "loop", "--algorithm", "rbdm", "--ticks", "many"), "--ticks: 'many' is not a whole number"),
+        (("bench", "loop", "--algorithm", "rbdm", "--ticks", "-5"), "--ticks: '-5' is not allowed"),
+        (
+            ("bench", "loop", "--algorithm", "rbdm", "--ticks", "many"),
+            "--ticks: 'many' is not allowed; expected a whole number",
+        ),
         (
             ("bench", "loop", "--algorithm", "iampdm", "--param", "solver=[unclosed"),
             "--param 'solver=[unclosed': the value is not a number, true/false or text YAML can read",
         ),
         (("bench", "loop", "--algorithm", "rbdm", "--param", "speed=fast"), "unknown key 'speed'"),
-        (("trial", "status", "--timeout", "-1"), "--timeout: -1 is not allowed; expected a positive number"),
+        (("trial", "status", "--timeout", "-1"), "--timeout: '-1' is not allowed; expected a positive number"),
         (("trial", "status", "--rig", "lab/*"), "--rig: 'lab/*' is not allowed"),
         (("participant", "new", "--protocol", str(PILOT), "--id", "P09\n"), "participant id 'P09\\n' is not allowed"),
         (("participant", "new", "--protocol", "/nonexistent.yaml"), "No such file"),
