@@ -20,7 +20,7 @@ from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
-from .scene import BEHAVIOURS, COLORS, Calibration, Geometry, Zone, pedestrian_passed, vehicle_passed, zone
+from .scene import BEHAVIOURS, COLORS, CROSSING, Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 
@@ -53,6 +53,10 @@ class Inputs(NamedTuple):
 
 
 RECOVERY = ("resume", "hold", "abort")
+# The values built every tick are made with tuple.__new__, all fields in order: a named tuple's own
+# constructor is a Python function, 0.1–0.2 µs a tuple more.
+_new = tuple.__new__
+_EHMI_OFF = int(Ehmi.OFF)  # a plain int: the enum's lookup and int() cost a tick 0.2 µs
 TRIAL_ID = re.compile(r"^[A-Za-z0-9_.:-]{0,64}\Z")
 
 
@@ -183,7 +187,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     ped = _estimate(world.pedestrian, inputs.tracker, t, trial)
     intention = world.intention
     if inputs.joystick is not None:
-        intention = min(max(inputs.joystick.value, 0.0), 1.0)
+        intention = inputs.joystick.value
+        intention = 0.0 if intention < 0.0 else 1.0 if intention > 1.0 else intention  # min(max(·, 0), 1), faster
     veh = world.vehicle
     y, v_ped = (ped.y, ped.v) if ped is not None else (g.ped_start, 0.0)
     z = zone(y, g)
@@ -201,30 +206,19 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         decided = False
     elif decided:
         still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
-        obs = Observation(
-            t=t,
-            x_veh=veh.x,
-            v_veh=veh.v,
-            a_veh=veh.a,
-            y_ped=y,
-            v_ped=v_ped,
-            zone=z,
-            intention=intention,
-            still_since=still,
-            ttc=ttc_metric(veh.x, veh.v, y),
-            ped_passed=ped_passed,
-            veh_passed=veh_passed,
-        )
+        ttc = ttc_metric(veh.x, veh.v, y)
+        # in the order of Observation's fields (see _new)
+        obs = _new(Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed))
         memory, decision = trial.algorithm.decide(memory, obs)
     applied = decision
-    if not minimal_risk and z == Zone.CROSSING and not veh_passed:
+    if not minimal_risk and z == CROSSING and not veh_passed:
         conflict = _conflict(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
         if conflict:
             a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
             applied = decision._replace(accel=a, status=f"conflict_{conflict}")
             flags = flags if "conflict" in flags else (*flags, "conflict")
     command = applied.accel
-    ehmi = ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge) if trial.ehmi else Ehmi.OFF
+    ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_next = (world.tick + 1) / rate
     t_end = world.t_end
@@ -239,34 +233,38 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         end = "vehicle_far"
     elif t_next >= trial.timeout - 1e-9:
         end = "timeout"
-    record = TickRecord(
-        world.tick,
-        t,
-        veh.x,
-        veh.v,
-        veh.a,
-        command,
-        y,
-        v_ped,
-        ped.x if ped is not None else 0.0,
-        int(z),
-        intention,
-        applied.intention_star,
-        applied.status,
-        applied.solve_ms if decided else 0.0,
-        applied.iterations if decided else 0,
-        applied.fallback,
-        decided,
-        ped.t if ped is not None else math.nan,
-        inputs.joystick.t if inputs.joystick is not None else math.nan,
-        inputs.tracker.x if inputs.tracker is not None else math.nan,
-        inputs.tracker.y if inputs.tracker is not None else math.nan,
-        inputs.joystick.value if inputs.joystick is not None else math.nan,
-        inputs.stale,
-        int(ehmi),
+    record = _new(  # a TickRecord, in its field order
+        TickRecord,
+        (
+            world.tick,
+            t,
+            veh.x,
+            veh.v,
+            veh.a,
+            command,
+            y,
+            v_ped,
+            ped.x if ped is not None else 0.0,
+            int(z),
+            intention,
+            applied.intention_star,
+            applied.status,
+            applied.solve_ms if decided else 0.0,
+            applied.iterations if decided else 0,
+            applied.fallback,
+            decided,
+            ped.t if ped is not None else math.nan,
+            inputs.joystick.t if inputs.joystick is not None else math.nan,
+            inputs.tracker.x if inputs.tracker is not None else math.nan,
+            inputs.tracker.y if inputs.tracker is not None else math.nan,
+            inputs.joystick.value if inputs.joystick is not None else math.nan,
+            inputs.stale,
+            ehmi,
+        ),
     )
-    world = World(
-        world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, int(ehmi), conflict
+    world = _new(
+        World,
+        (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi, conflict),
     )
     return world, command, record
 

@@ -15,7 +15,7 @@ T_SAFE = 1.0  # [s] t_safe of DST
 
 def ttc(x_veh: float, v_veh: float, y_ped: float, kappa: float = KAPPA) -> float:
     """TTC(t) = (|x_veh| + |y_ped|) / max(v_veh, κ) [s]."""
-    return (abs(x_veh) + abs(y_ped)) / max(v_veh, kappa)
+    return (abs(x_veh) + abs(y_ped)) / (kappa if kappa > v_veh else v_veh)  # max(v_veh, κ), called every tick
 
 
 def dst(x_veh: float, v_veh: float, y_ped: float, v_ped: float, t_safe: float = T_SAFE) -> float:

@@ -67,7 +67,7 @@ def update_estimate(
     dt = t - e.t
     if dt <= 0.0:  # a repeated or older sample carries no news
         return e
-    dt = min(dt, 1.0)  # after a gap, do not let the covariance explode
+    dt = 1.0 if dt > 1.0 else dt  # min(dt, 1): after a gap, do not let the covariance explode
     # predict (state: y decreasing at speed v)
     y_pred = e.y - e.v * dt
     q = p.process_noise

@@ -38,6 +38,7 @@ FIELDS = TickRecord._fields
 TIMING = ("solve_ms",)  # wall time of a solve: never the same twice, and no decision rests on it
 STEP_ENDS = ("complete", "vehicle_far", "timeout", "aborted:watchdog")  # the ends the step itself decides
 _SKIP = tuple(FIELDS.index(f) for f in TIMING)
+_new = tuple.__new__
 
 
 class Recording(NamedTuple):
@@ -109,9 +110,10 @@ def recorded_inputs(r: TickRecord) -> Inputs:
     ``tracker_t`` is the source time of the sample the estimate last used; an older
     sample in the slot changed nothing live, and repeats that time here, so it changes
     nothing in the replay either."""
-    tracker = None if r.tracker_x != r.tracker_x else TrackerSample(r.tracker_t, r.tracker_x, r.tracker_y)
-    joystick = None if r.joystick != r.joystick else JoystickSample(r.joystick_t, r.joystick)
-    return Inputs(tracker, joystick, r.stale)
+    # tuple.__new__ with every field in order: the named tuples' own constructors cost 0.1 µs more each
+    tracker = None if r.tracker_x != r.tracker_x else _new(TrackerSample, (r.tracker_t, r.tracker_x, r.tracker_y))
+    joystick = None if r.joystick != r.joystick else _new(JoystickSample, (r.joystick_t, r.joystick))
+    return _new(Inputs, (tracker, joystick, r.stale))
 
 
 def trial_of(request: Mapping[str, Any], algorithm: str | None = None, parameters: Mapping | None = None) -> Trial:

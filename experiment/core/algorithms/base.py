@@ -56,7 +56,8 @@ class Algorithm(Protocol):
 
 def track_speed(v: float, v_ref: float, gain: float, a_min: float, a_max: float) -> float:
     """Velocity-tracking controller: proportional on the speed error, within bounds."""
-    return min(max(gain * (v_ref - v), a_min), a_max)
+    a = gain * (v_ref - v)
+    return a_min if a_min > a else a_max if a_max < a else a  # min(max(a, a_min), a_max), without the builtins' cost
 
 
 def stop_at(x_veh: float, v_veh: float, x_stop: float, a_min: float, margin: float = 0.05) -> float:
@@ -67,7 +68,8 @@ def stop_at(x_veh: float, v_veh: float, x_stop: float, a_min: float, margin: flo
         return 0.0
     if d <= margin:
         return a_min
-    return max(-(v_veh * v_veh) / (2.0 * d), a_min)
+    a = -(v_veh * v_veh) / (2.0 * d)
+    return a_min if a_min > a else a  # max(a, a_min)
 
 
 def can_stop_before(x_veh: float, v_veh: float, x_stop: float, decel: float) -> bool:
