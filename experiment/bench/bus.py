@@ -18,6 +18,16 @@ from ..wire.bus import ask, free_port
 from ..wire.messages import TrackerMessage, encode_tracker
 
 
+def _stolen_ms() -> float:
+    """CPU time the hypervisor took from this (virtual) machine so far, all cores [ms]."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+        return 1e3 * int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict:
     """Stream for ``seconds``; latency, loss, the loop's period jitter and deadline misses."""
     port = free_port()
@@ -38,7 +48,7 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
             if not bus.wait_matching(pub, 30.0):
                 raise RuntimeError("the loop node never subscribed")
             before = ask(s, keys, {"command": "stats", "reset": True})
-            runner, sent = Runner(rate, keep=1), [0]
+            runner, sent, stolen = Runner(rate, keep=1), [0], _stolen_ms()
 
             def tick(k: int, now: float) -> None:
                 pub.put(encode_tracker(TrackerMessage(k + 1, now, 0.0, 4.25, 1.0, 1.0, 0.0, 0.0, 0.0)))
@@ -49,6 +59,7 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
             runner.run(tick, max_ticks=int(seconds * rate))
             time.sleep(0.3)  # let the last samples arrive
             st = ask(s, keys, {"command": "stats"})
+            stolen = _stolen_ms() - stolen
     finally:
         loop.send_signal(signal.SIGINT)
         try:
@@ -64,4 +75,6 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
         "period_jitter_ms": {k: st["period_jitter_ms"][k] for k in ("median", "p99", "max")},
         "deadline_misses": st["deadline_misses"] - before["deadline_misses"],
         "loop_ticks": st["ticks"],
+        "stolen_ms": stolen,  # a virtual machine's vCPUs descheduled by the host: stalls no process can avoid
+        "load": os.getloadavg()[0],
     }

@@ -42,7 +42,7 @@ def bench_bus(args) -> int:
 
     r = bench_bus(args.seconds)
     if args.json:
-        keys = ("latency_ms", "samples", "lost", "publisher_missed", "period_jitter_ms", "deadline_misses")
+        keys = ("latency_ms", "samples", "lost", "publisher_missed", "period_jitter_ms", "deadline_misses", "stolen_ms")
         print(json.dumps({k: r[k] for k in keys}))
     else:
         lat, jit = r["latency_ms"], r["period_jitter_ms"]
@@ -59,6 +59,9 @@ def bench_bus(args) -> int:
             f"   over {r['loop_ticks']} loop ticks"
         )
         print(f"deadline misses   {r['deadline_misses']}")
+        print(
+            f"machine           load {r['load']:.2f}; {r['stolen_ms']:.0f} ms stolen by the hypervisor during the run"
+        )
     return 0
 
 

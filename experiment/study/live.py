@@ -27,6 +27,9 @@ def _spawn(args: list[str], log: Path) -> subprocess.Popen:
     )
 
 
+PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
+
+
 def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
     """Tracker at about 90 Hz, joystick present (and moving over its range, with a person)."""
     keys = bus.Keys(rig)
@@ -36,11 +39,13 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
         while not a["inputs"]["tracker"]["accepted"] and time.monotonic() < deadline:
             time.sleep(0.2)
             a = ask(s, keys, {"command": "status"})
-    time.sleep(1.0)
+    t0 = time.monotonic()
+    time.sleep(PREFLIGHT_WINDOW)  # long enough that one stall of the machine does not fail a device
     b = ask(s, keys, {"command": "status"})
+    elapsed = time.monotonic() - t0
     ok = True
     for kind, lo in (("tracker", 80), ("joystick", 10)):
-        rate = b["inputs"][kind]["accepted"] - a["inputs"][kind]["accepted"]
+        rate = round((b["inputs"][kind]["accepted"] - a["inputs"][kind]["accepted"]) / elapsed)
         good = rate >= lo
         ok &= good
         device = b["inputs"][kind]["device"]
@@ -58,7 +63,7 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
         )
         rejected = b["rejected"][kind] - a["rejected"][kind]
         if rejected:
-            say(f"  ! {rejected} invalid {kind} samples/s were dropped")
+            say(f"  ! {rejected} invalid {kind} samples were dropped in {elapsed:.1f} s")
     if ok and not sim and ask_person is not None:
         sub = s.declare_subscriber(keys.joystick("*"), bus.fifo(4096))
         ask_person("Ask the participant to press the trigger fully and release it, then press Enter")

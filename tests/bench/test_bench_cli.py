@@ -25,3 +25,18 @@ def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):
     assert r["interacting_ticks"] >= r["ticks"] / 2
     bad = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "10", "--param", "solver=osqp", check=False)
     assert bad.returncode == 2 and "solver: 'osqp' is not allowed; expected one of fatrop, ipopt" in bad.stderr
+
+
+def test_bench_bus_json(cli):
+    out = json.loads(cli("bench", "bus", "--seconds", "2", "--json").stdout)
+    assert set(out) == {
+        "latency_ms",
+        "samples",
+        "lost",
+        "publisher_missed",
+        "period_jitter_ms",
+        "deadline_misses",
+        "stolen_ms",
+    }
+    assert out["samples"] == 180 and 0 <= out["lost"] < 180  # what was sent, and what never arrived
+    assert 0 < out["latency_ms"]["median"] < 5.0 and out["period_jitter_ms"]["median"] < 1.0
