@@ -34,6 +34,8 @@ def bench_loop(args) -> int:
         print(f"deadline misses  {r['deadline_misses']}  (compute > {1000 / 90:.1f} ms)")
         print(f"solver failures  {r['solver_failures']}")
         print(f"fallbacks        {r['fallbacks']}  ({100 * r['fallbacks'] / r['ticks']:.3f} % of ticks)")
+        slowest = (f"{e['ms']:.2f} ms {e['status']} ({e['iterations']} it)" for e in r["slowest"])
+        print("slowest ticks    " + "; ".join(slowest))
     return 0
 
 

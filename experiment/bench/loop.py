@@ -10,6 +10,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -24,9 +25,11 @@ DEADLINE_MS = 1e3 / 90.0
 
 def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0) -> dict:
     """Run ``ticks`` loop ticks in closed loop and summarise their compute times."""
-    trial = Trial(make(algorithm, params))
+    helper = ThreadPoolExecutor(1, "solver")  # as the loop node runs IAMPDM: its second class beside the first
+    trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
     times = np.empty(ticks)
+    slowest: list[tuple[float, str, int]] = []  # (ms, status, iterations) of the 5 slowest ticks
     done = interacting = failures = fallbacks = trials = 0
     gc_was_enabled = gc.isenabled()
     gc.collect()
@@ -45,15 +48,18 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                 inputs = Inputs(tracker, joystick)
                 t0 = time.perf_counter_ns()
                 world, _, rec = step(world, inputs, trial)
-                times[done] = (time.perf_counter_ns() - t0) * 1e-6
+                times[done] = ms = (time.perf_counter_ns() - t0) * 1e-6
                 done += 1
+                if len(slowest) < 5 or ms > slowest[-1][0]:
+                    slowest = sorted([*slowest, (ms, rec.status, rec.iterations)], reverse=True)[:5]
                 if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
                     interacting += 1
                 if rec.decided:
                     fallbacks += rec.fallback
-                    failures += rec.fallback or rec.status == "mpc_rescued"  # a solver call failed
+                    failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
             gc.collect(0)
     finally:
+        helper.shutdown()
         if gc_was_enabled:
             gc.enable()
     return {
@@ -69,4 +75,5 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
         "fallbacks": int(fallbacks),
         "interacting_ticks": int(interacting),
         "trials": trials,
+        "slowest": [{"ms": round(ms, 3), "status": st, "iterations": it} for ms, st, it in slowest],
     }

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from ..core.algorithms import Algorithm, build_key, make, parameters
@@ -18,6 +19,7 @@ from ..core.loop import START_KEYS
 from ..core.params import ConfigError
 from ..core.scene import Geometry
 from ..wire.messages import STOP_REASON
+from .runtime import realtime_priority
 
 COMMANDS: dict[str, set[str]] = {
     "start": START_KEYS,
@@ -56,7 +58,9 @@ def _describe(key: tuple) -> str:
 class Solvers:
     """The one-off builds (IAMPDM's NLP solver) this process has made, and the one it is making."""
 
-    def __init__(self) -> None:
+    def __init__(self, realtime: bool = False) -> None:
+        # IAMPDM solves its rival homotopy class on this thread, beside the loop's: the second core
+        self.helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority if realtime else None)
         self.ready: set[tuple] = set()  # (algorithm, build key)
         self.building: tuple | None = None
         self.failed: dict[tuple, str] = {}
@@ -79,7 +83,10 @@ class Solvers:
                 f"(built: {'; '.join(have)}); send a 'prepare' request with these parameters between trials "
                 "(experiment run does this at pre-flight)"
             )
-        return make(name, params, geometry)
+        return make(name, params, geometry, self.helper)
+
+    def close(self) -> None:
+        self.helper.shutdown()
 
     def prepare(self, req: dict, trial_running: bool) -> dict:
         """Answer a ``prepare`` request at once: ready, being built (ask again), or refused."""

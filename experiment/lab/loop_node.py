@@ -370,6 +370,7 @@ class LoopNode:
             if self.world is not None:
                 self._finish("aborted:shutdown")
             self.outbox.close()
+            self.solvers.close()
             for sub in self._subs:
                 sub.undeclare()
 
@@ -378,7 +379,7 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
     """``experiment loop``: until interrupted."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     access.check_endpoints(endpoints.listen, endpoints.connect, endpoints.tls, endpoints.insecure)  # before the builds
-    solvers = Solvers()
+    solvers = Solvers(realtime)
     solvers.preload(preload)  # build solvers now, so that a trial starts without delay
     gc.collect()
     gc.freeze()  # what exists now is never scanned again

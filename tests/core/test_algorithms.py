@@ -85,7 +85,7 @@ def test_ipopt_and_fatrop_solve_the_same_nlp():
     )
     algs = {s: make("iampdm", {"solver": s, "max_iter": 200}) for s in ("fatrop", "ipopt")}
     a = {s: alg.decide(alg.initial_memory(), obs)[1] for s, alg in algs.items()}
-    assert a["fatrop"].status == a["ipopt"].status == "mpc"
+    assert a["fatrop"].status == a["ipopt"].status == "mpc_yield"  # both classes found one plan
     assert abs(a["fatrop"].accel - a["ipopt"].accel) < 1e-3
     unpressed = algs["fatrop"].decide(algs["fatrop"].initial_memory(), obs._replace(intention=0.0))[1]
     assert a["fatrop"].accel < unpressed.accel - 0.1  # the intention makes it brake harder

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from concurrent.futures import Executor
 from typing import Any
 
 from ..params import ConfigError, build
@@ -30,13 +31,14 @@ def parameters(
     return build(PARAMS[name], values, where, lines, source)
 
 
-def make(name: str, params: Any = None, geometry: Geometry | None = None) -> Algorithm:
-    """The algorithm called ``name`` with a parameter set (object or mapping)."""
+def make(name: str, params: Any = None, geometry: Geometry | None = None, helper: Executor | None = None) -> Algorithm:
+    """The algorithm called ``name`` with a parameter set (object or mapping); ``helper``, a
+    one-thread executor, lets IAMPDM solve its second homotopy class on another core."""
     if params is None or isinstance(params, Mapping):
         params = parameters(name, params)
     geometry = geometry or Geometry()
     if name == "iampdm":
-        return Iampdm(params)
+        return Iampdm(params, helper)
     if name == "rbdm":
         return Rbdm(params, geometry)
     return Nia(params, geometry)

@@ -1,38 +1,38 @@
 """IAMPDM: interaction-aware model predictive decision-making (SPEC §4, the paper's
-eq. 3–10 and Algorithm 1), a CasADi NLP built once per process and warm-started.
+eq. 3–10 and Algorithm 1): the NLP of :mod:`.iampdm_nlp`, warm-started decision by
+decision.
 
-The NLP is laid out stage by stage — ``[x_0, u_0, x_1, u_1, …, x_N]`` with the
-continuity constraints written as ``x_{k+1} − F(x_k, u_k) = 0`` — so that FATROP
-can detect the optimal-control structure; IPOPT solves the same NLP. Everything
-that changes between decisions or between parameter sets (initial state,
-w*_safe, d*_min, weights, references) is an NLP parameter, so one build serves
-every trial and every tuning candidate.
+Eq. (7) asks for the arg min, but the distance constraint splits the plans into two
+homotopy classes — the vehicle *yields* (the pedestrian passes the conflict point
+first) or *goes* — and a solver converges to the local minimum of the class it starts
+in. So every decision solves the class applied last from its warm start and, while
+the classes can differ (d*_min > 0 and the disc within the horizon's reach), the other
+class from its own guess (braking to rest before the disc, or accelerating towards
+v_ref); the cheaper converged plan is applied. Every solve is bounded by iterations,
+never by the clock, so a replay reproduces every choice bit for bit.
 """
 
 from __future__ import annotations
 
-import functools
-import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
+import math
+from concurrent.futures import Executor
 from dataclasses import dataclass, replace
-from pathlib import Path
 from typing import NamedTuple
 
-import casadi as ca
 import numpy as np
 
 from ..params import param
-from ..pedestrian import Discount, discounted_intention
+from ..pedestrian import NO_DISCOUNT, Discount, crossing_speed, discounted_intention
 from ..scene import Zone
 from .base import Decision, Observation, track_speed
+from .iampdm_nlp import NU, SAFETY_COSTS, bounds, build_solver, objective, state_size
 
-NX, NU = 4, 2  # state [x_veh, v_veh, y_ped, ẏ_ped]; input [u (acceleration), slack of eq. 7]
-# parameters: x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε,
-# slack price
-N_PARAM = 14
+V_FLOOR = 0.1  # [m/s] the speed floor of eq. (2) inside the NLP
+CLASSES = ("yield", "go")  # the homotopy classes, by index
+D_MIN_JUMP = 0.5  # [m] a change of d*_min between decisions that makes the last plan no warm start
+SAME_COST = 1e-3  # relative cost difference within which two plans are the same minimum
+RIVAL_GUESS = 10.0  # a rival class is explored from its guess only if the guess costs at most this × the plan
+SWITCH = 5e-3  # the other class is applied when it is cheaper by this fraction (no flicker at a tie)
 
 
 @dataclass(frozen=True)
@@ -53,13 +53,15 @@ class IampdmParams:
     c: float = param(1.0, lo=-20.0, hi=20.0, unit="s")
     horizon: int = param(30, lo=5, hi=100)  # N
     dt: float = param(0.1, lo=0.02, hi=0.5, unit="s")  # Δt, also the decision period
+    safety_cost: str = param("per_stage", choices=SAFETY_COSTS)  # eq. (6c): a barrier per stage, or the paper's
     safe_eps: float = param(0.1, lo=1e-6, hi=100.0, unit="m²")  # ε of the safety cost
     slack_weight: float = param(1000.0, lo=0.0, hi=1e8)  # L1 price of violating d*_min
     intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")  # velocity control
     solver: str = param("fatrop", choices=("fatrop", "ipopt"))
-    max_iter: int = param(20, lo=1, hi=3000)  # bounds the warm solve by iterations (deterministic)
-    restart_max_iter: int = param(12, lo=1, hi=3000)  # ... and the restart from a braking guess
+    max_iter: int = param(40, lo=1, hi=3000)  # bounds a warm solve by iterations (deterministic)
+    restart_max_iter: int = param(20, lo=1, hi=3000)  # ... a restart of its class from its guess
+    rival_max_iter: int = param(20, lo=1, hi=3000)  # ... and a solve of the other class
     tol: float = param(1e-4, lo=1e-10, hi=1e-1)  # solver convergence tolerance
     compiled: bool = param(True)  # evaluate the NLP from generated C (needs a C compiler once)
     fallback_plan_steps: int = param(10, lo=0, hi=100)  # decisions the last plan may stand in
@@ -67,183 +69,55 @@ class IampdmParams:
     fallback_jerk: float = param(1.5, lo=0.1, hi=50.0, unit="m/s³")
 
 
-SLACK_TOL = 1e-3  # [m²] a plan leaning on the slack this much is checked against stopping
+def build_key(prm: IampdmParams) -> tuple[tuple[str, object], ...]:
+    """The settings a solver build depends on (the arguments of :class:`Iampdm`'s
+    ``build_solver`` calls): parameter sets that agree on them share one build."""
+    names = ("horizon", "dt", "solver", "max_iter", "restart_max_iter", "rival_max_iter", "tol", "compiled")
+    return tuple((n, getattr(prm, n)) for n in (*names, "safety_cost"))
 
 
-class _Solution(NamedTuple):
+class Solution(NamedTuple):
     ok: bool
     z: np.ndarray
     lam_g: np.ndarray
     lam_x: np.ndarray
     cost: float
-    slack: float  # [m²] total violation of eq. (7)
     ms: float
     iterations: int
     status: str
+
+
+class Start(NamedTuple):
+    """Where a class's next solve starts: its last iterate and multipliers."""
+
+    z: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+
+
+class Problem(NamedTuple):
+    """One decision's NLP data."""
+
+    x0: np.ndarray
+    p: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    d_min: float  # [m] d*_min of eq. (8)–(9)
 
 
 @dataclass(frozen=True)
 class MpcMemory:
     """Between decisions: the discount, the warm start and the last good plan."""
 
-    discount: Discount = Discount()
-    z: np.ndarray | None = None  # last primal solution, for the shifted warm start
-    lam_g: np.ndarray | None = None
-    lam_x: np.ndarray | None = None
+    discount: Discount = NO_DISCOUNT
+    start: Start | None = None  # where the next solve of the chosen class starts
+    rival: Start | None = None  # ... and of the other class, while it is a minimum of its own
+    chosen: int = 1  # the class applied last (an index of CLASSES); a trial starts going
     plan: tuple[float, ...] = ()  # accelerations of the last successful plan
     plan_age: int = 0  # decisions since that plan was made
     accel: float = 0.0  # last commanded acceleration (for the jerk-limited fallback)
-
-
-def _smooth_floor(v, floor):
-    """≈ max(v, floor), smooth: the solver needs derivatives where the car stops."""
-    return 0.5 * (v + ca.sqrt(v * v + 4 * floor * floor))
-
-
-def _sigmoid(a):
-    return 0.5 * (1 + ca.tanh(0.5 * a))  # 1/(1+exp(−a)) without overflow in exp or its derivative
-
-
-def _nlp(horizon: int, dt: float, v_floor: float) -> tuple[dict, list[bool]]:
-    """The NLP of eq. (3)–(7), stage by stage, with every setting an NLP parameter."""
-    n = horizon
-    x = ca.SX.sym("x", NX)
-    u = ca.SX.sym("u", NU)
-    p = ca.SX.sym("p", N_PARAM)
-    w_safe, d_min_sq, w_com, w_ref_veh, w_ref_ped = p[4], p[5], p[6], p[7], p[8]
-    v_ref_veh, v_ped_ref, c, eps, rho = p[9], p[10], p[11], p[12], p[13]
-
-    # eq. (4) in the distance convention, with the pedestrian model eq. (1)–(2) as ẏ⁺
-    ttc = x[0] / _smooth_floor(x[1], v_floor) - x[2] / v_ped_ref
-    f_next = ca.vertcat(
-        x[0] - dt * x[1] - 0.5 * dt * dt * u[0],
-        x[1] + dt * u[0],
-        x[2] - dt * x[3],
-        v_ped_ref * _sigmoid(ttc - c),
-    )
-    dyn = ca.Function("F", [x, u, p], [f_next])
-
-    xs = [ca.SX.sym(f"x{k}", NX) for k in range(n + 1)]
-    us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
-    z, g, eq = [], [], []
-    cost = ca.SX(0)
-    for k in range(n):
-        z += [xs[k], us[k]]  # x_0 is pinned by its bounds (lbx = ubx = the measured state)
-        g.append(xs[k + 1] - dyn(xs[k], us[k], p))
-        eq += [True] * NX
-        if k > 0:
-            # eq. (7) softened: d*² ≤ x_veh² + y_ped² + slack, slack ≥ 0 priced by rho
-            g.append(xs[k][0] ** 2 + xs[k][2] ** 2 + us[k][1] - d_min_sq)
-            eq.append(False)
-        xn = xs[k + 1]
-        cost += w_com * us[k][0] ** 2 + rho * us[k][1] + 1e-3 * us[k][1] ** 2
-        cost += w_ref_veh * (xn[1] - v_ref_veh) ** 2 + w_ref_ped * (xn[3] - v_ped_ref) ** 2  # eq. (6b)
-        cost += w_safe / (xn[0] ** 2 + xn[2] ** 2 + eps)  # eq. (6c)
-    z.append(xs[n])
-    return {"x": ca.vertcat(*z), "f": cost, "g": ca.vertcat(*g), "p": p}, eq
-
-
-def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: float) -> dict:
-    common = {"print_time": False, "record_time": True, "error_on_fail": False}
-    if solver == "fatrop":  # FATROP takes no warm-start switch: it always starts from x0
-        return {
-            **common,
-            "structure_detection": "auto",
-            "equality": eq,
-            "fatrop": {"print_level": 0, "max_iter": max_iter, "mu_init": mu_init, "bound_push": 1e-6, "tol": tol},
-        }
-    return {
-        **common,
-        "ipopt": {
-            "print_level": 0,
-            "sb": "yes",
-            "max_iter": max_iter,
-            "tol": tol,
-            "warm_start_init_point": "yes",
-            "mu_init": mu_init,
-            "warm_start_bound_push": 1e-6,
-            "warm_start_mult_bound_push": 1e-6,
-            "linear_solver": "mumps",
-        },
-    }
-
-
-def cache_dir() -> Path:
-    """Where compiled NLPs are kept between processes ($HIL_CACHE, else ~/.cache)."""
-    root = os.environ.get("HIL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hil-experiment")
-    return Path(root)
-
-
-def _compile(solver_fn) -> Path | None:
-    """C code of the NLP's functions compiled once per machine, keyed by its hash.
-
-    Generated code evaluates the NLP several times faster than CasADi's virtual
-    machine. Written to a temporary name and renamed, so concurrent processes
-    never load a half-written library; None when no C compiler is available."""
-    with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)  # CasADi writes the file by bare name
-            solver_fn.generate_dependencies("iampdm_nlp.c")
-        finally:
-            os.chdir(cwd)
-        source = Path(tmp, "iampdm_nlp.c").read_bytes()
-        lib = cache_dir() / f"iampdm_{hashlib.sha256(source).hexdigest()[:16]}.so"
-        if lib.exists():
-            return lib
-        cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-        if cc is None:
-            return None
-        lib.parent.mkdir(parents=True, exist_ok=True)
-        part = lib.with_suffix(f".{os.getpid()}.part")
-        done = subprocess.run(
-            [cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)], capture_output=True
-        )
-        if done.returncode != 0:
-            part.unlink(missing_ok=True)
-            return None
-        os.replace(part, lib)
-        return lib
-
-
-@functools.lru_cache(maxsize=8)
-def build_solver(
-    horizon: int,
-    dt: float,
-    solver: str,
-    max_iter: int,
-    tol: float,
-    mu_init: float,
-    compiled: bool = True,
-    v_floor: float = 0.1,
-):
-    """The NLP solver for one horizon and step, built once per process.
-
-    Returns (solver, equality flags of g, whether the NLP runs compiled)."""
-    nlp, eq = _nlp(horizon, dt, v_floor)
-    opts = _options(solver, eq, max_iter, tol, mu_init)
-    plain = ca.nlpsol("iampdm", solver, nlp, {**opts, "expand": True})
-    lib = _compile(plain) if compiled else None
-    if lib is None:
-        return plain, np.array(eq), False
-    return ca.nlpsol("iampdm", solver, str(lib), opts), np.array(eq), True
-
-
-def build_key(prm: IampdmParams) -> tuple[tuple[str, object], ...]:
-    """The settings a solver build depends on (the arguments of :class:`Iampdm`'s two
-    ``build_solver`` calls): parameter sets that agree on them share one build."""
-    names = ("horizon", "dt", "solver", "max_iter", "restart_max_iter", "tol", "compiled")
-    return tuple((n, getattr(prm, n)) for n in names)
-
-
-def _bounds(prm: IampdmParams) -> tuple[np.ndarray, np.ndarray]:
-    n = prm.horizon
-    stage_lo = [-np.inf, 0.0, -np.inf, -np.inf, prm.a_min, 0.0]
-    stage_hi = [np.inf, prm.v_max, np.inf, np.inf, prm.a_max, np.inf]
-    lbx = np.array(stage_lo * n + stage_lo[:NX])
-    ubx = np.array(stage_hi * n + stage_hi[:NX])
-    ubx[NX + 1] = 0.0  # no slack at stage 0 (no distance constraint there)
-    return lbx, ubx
+    cost: float = math.nan  # cost of the plan applied last
+    d_min: float = 0.0  # [m] d*_min of the last decision
 
 
 class Iampdm:
@@ -251,21 +125,33 @@ class Iampdm:
 
     name = "iampdm"
 
-    def __init__(self, params: IampdmParams | None = None):
+    def __init__(self, params: IampdmParams | None = None, helper: Executor | None = None):
+        """``helper``: a one-thread executor on which the solves from guesses run beside the
+        warm solve (the loop node's second core). FATROP's results are bit-identical on any
+        thread, so decisions do not depend on it; IPOPT's MUMPS is not thread-safe and never
+        uses it."""
         self.params = params or IampdmParams()
         prm = self.params
         self.period = prm.dt
+        self.nx = state_size(prm.safety_cost)
+        self.helper = helper if prm.solver == "fatrop" else None
         # warm starts sit near the optimum: a small initial barrier; cold guesses need a large one
+        build = (prm.horizon, prm.dt, prm.solver)
         self._warm, eq, self.compiled = build_solver(
-            prm.horizon, prm.dt, prm.solver, prm.max_iter, prm.tol, 1e-3, prm.compiled
+            *build, prm.max_iter, prm.tol, 1e-3, prm.compiled, safety=prm.safety_cost
         )
         self._cold, _, _ = build_solver(
-            prm.horizon, prm.dt, prm.solver, prm.restart_max_iter, prm.tol, 1e-1, prm.compiled
+            *build, prm.restart_max_iter, prm.tol, 1e-1, prm.compiled, safety=prm.safety_cost
         )
+        # the rival class's solvers: their own instances, as they may run on the helper thread
+        rival = (prm.rival_max_iter, 1e-3)
+        self._rival_warm = build_solver(*build, *rival, 1e-3, prm.compiled, safety=prm.safety_cost, copy=1)[0]
+        self._rival_cold = build_solver(*build, *rival, 1e-1, prm.compiled, safety=prm.safety_cost, copy=1)[0]
+        self._objective = objective(prm.horizon, prm.dt, safety=prm.safety_cost)
         self._lbg = np.zeros(eq.size)
         self._ubg = np.where(eq, 0.0, np.inf)
-        self._lbx, self._ubx = _bounds(prm)
-        self._stride = NX + NU
+        self._lbx, self._ubx = bounds(prm.horizon, self.nx, prm.v_max, prm.a_min, prm.a_max)
+        self._stride = self.nx + NU
 
     def initial_memory(self) -> MpcMemory:
         return MpcMemory()
@@ -279,13 +165,75 @@ class Iampdm:
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)
             return (MpcMemory(discount=discount, accel=a), Decision(a, "velocity_control", intention_star=i_star))
         # eq. (8)–(9): intention scales the safety weight and distance outside the CZ
-        scale = 1.0 if obs.zone == Zone.CROSSING else i_star
-        x0 = np.array([obs.x_veh, obs.v_veh, obs.y_ped, obs.v_ped])
+        pb = self.problem(obs, 1.0 if obs.zone == Zone.CROSSING else i_star)
+        split = self._split(pb)
+        # a warm start from another problem leads nowhere: d*_min jumps when the button is pressed
+        # or released, or the pedestrian steps onto the road
+        same = abs(pb.d_min - memory.d_min) <= D_MIN_JUMP
+        start, rival_start = (memory.start, memory.rival) if same else (None, None)
+        main, rival = (memory.chosen, 1 - memory.chosen) if split else (1, 0)  # one class: the plan is to go
+        # a guess far costlier than the plan in force descends into that plan's basin (measured): only
+        # one class exists there, e.g. going through while the pedestrian is on the road
+        if split and same and rival_start is None and memory.cost < math.inf:
+            split = self._guess_cost(rival, pb) <= RIVAL_GUESS * memory.cost
+        if not split:
+            first, other = self._solve_class(main, start, pb), None
+        elif self.helper is not None:  # the rival class on the helper thread, beside the warm solve
+            helped = self.helper.submit(self._solve_rival, rival, rival_start, pb)
+            first, other = self._solve_class(main, start, pb), helped.result()
+        else:
+            first, other = self._solve_class(main, start, pb), self._solve_rival(rival, rival_start, pb)
+        mine = first
+        if not first.ok and start is not None:  # the warm start led nowhere: start the class over
+            mine = self._solve_guess(main, pb, self._cold)
+        used = [s for s in (first, mine if mine is not first else None, other) if s is not None]
+        solve_ms, iters = sum(s.ms for s in used), sum(s.iterations for s in used)
+        best, loser = mine, other
+        if other is not None and other.ok and (not mine.ok or other.cost < mine.cost * (1 - SWITCH) - 1e-9):
+            best, loser = other, mine
+        if not best.ok:
+            return self._fallback(memory, discount, i_star, obs, solve_ms, iters, first, pb.d_min)
+        c = self.homotopy(best.z)
+        plan = tuple(float(v) for v in best.z[self.nx : -self.nx : self._stride])
+        a = min(max(plan[0], prm.a_min), prm.a_max)
+        status = f"mpc_{CLASSES[c]}"
+        if start is not None and not first.ok:
+            status += f":{CLASSES[main]}_{first.status}"  # the warm solve failed: a solver failure
+        if other is not None and not other.ok:
+            status += "~"  # the rival class's solve did not converge within its cap
+        # the loser is the rival's next warm start while it stays in the other class (an unconverged
+        # iterate too: the solver carries on from where it stopped)
+        kept = self._start(loser) if loser is not None and self._usable(loser) and self.homotopy(loser.z) != c else None
+        mem = MpcMemory(discount, self._start(best), kept, c, plan, 0, a, best.cost, pb.d_min)
+        return mem, Decision(a, status, solve_ms, False, iters, i_star)
+
+    def homotopy(self, z: np.ndarray) -> int:
+        """The class of a plan: 1 (go) if the vehicle reaches the conflict point before the
+        pedestrian is predicted to, within the horizon; else 0 (yield)."""
+        s, n = self._stride, self.params.horizon + 1
+        k_veh = int(np.argmax(z[0::s] <= 0.0)) if np.any(z[0::s] <= 0.0) else n
+        k_ped = int(np.argmax(z[2::s] <= 0.0)) if np.any(z[2::s] <= 0.0) else n
+        return int(k_veh < k_ped)
+
+    def _split(self, pb: Problem) -> bool:
+        """Whether the plans can split into two classes: the distance constraint is in force and
+        the vehicle could reach the d*_min disc within the horizon."""
+        prm = self.params
+        horizon = prm.horizon * prm.dt
+        reach = pb.x0[1] * horizon + 0.5 * prm.a_max * horizon * horizon
+        return pb.d_min > 0 and pb.x0[0] - reach < pb.d_min
+
+    def problem(self, obs: Observation, scale: float) -> Problem:
+        """The NLP's parameters and bounds for an observation and the intention's scale."""
+        prm = self.params
+        x0 = np.zeros(self.nx)
+        x0[:4] = (obs.x_veh, obs.v_veh, obs.y_ped, obs.v_ped)
+        d_min = prm.d_min * scale
         p = np.array(
             [
-                *x0,
+                *x0[:4],
                 prm.w_safe * scale,
-                (prm.d_min * scale) ** 2,
+                d_min**2,
                 prm.w_com,
                 prm.w_ref_veh,
                 prm.w_ref_ped,
@@ -297,89 +245,131 @@ class Iampdm:
             ]
         )
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
-        lbx[:NX] = ubx[:NX] = x0
-        d_sq = p[5]
-        z0, lam_g0, lam_x0 = self._warm_start(memory, x0)
-        warm = best = self._solve(self._warm, self._with_slack(z0, d_sq), lam_g0, lam_x0, p, lbx, ubx)
-        solve_ms, iters, status = best.ms, best.iterations, "mpc"
-        if not best.ok or best.slack > SLACK_TOL:
-            # The distance constraint splits the plans into "yield" and "go through"; a warm
-            # start from "go" stays there even when stopping is feasible and far cheaper.
-            guess = self._rollout(x0, self._braking(x0, prm.d_min * scale))
-            brake = self._solve(self._cold, self._with_slack(guess, d_sq), 0.0, 0.0, p, lbx, ubx)
-            solve_ms, iters = solve_ms + brake.ms, iters + brake.iterations
-            if brake.ok and (not best.ok or brake.cost < best.cost):
-                best, status = brake, ("mpc_restart" if best.ok else "mpc_rescued")
-        if best.ok:
-            plan = tuple(float(v) for v in best.z[NX : -NX : self._stride])
-            a = min(max(plan[0], prm.a_min), prm.a_max)
-            mem = MpcMemory(discount, best.z, best.lam_g, best.lam_x, plan, 0, a)
-            return mem, Decision(a, status, solve_ms, False, iters, i_star)
-        return self._fallback(memory, discount, i_star, obs, solve_ms, iters, warm)
+        lbx[: self.nx] = ubx[: self.nx] = x0
+        return Problem(x0, p, lbx, ubx, d_min)
 
-    def _solve(self, solver, z0, lam_g0, lam_x0, p, lbx, ubx) -> _Solution:
-        sol = solver(x0=z0, p=p, lbx=lbx, ubx=ubx, lbg=self._lbg, ubg=self._ubg, lam_g0=lam_g0, lam_x0=lam_x0)
+    def _solve_class(self, c: int, start: Start | None, pb: Problem) -> Solution:
+        """One solve of class ``c``: warm from its last iterate, else cold from its guess."""
+        if start is None:
+            return self._solve_guess(c, pb, self._cold)
+        return self.solve(self._warm, self._shift(start, pb.x0), pb, start.lam_g, start.lam_x, shift=True)
+
+    def _solve_rival(self, c: int, start: Start | None, pb: Problem) -> Solution:
+        """The other class: warm from its last iterate while it is a minimum of its own, else
+        from its guess; on its own solver instances (it may run on the helper thread)."""
+        if start is None:
+            return self._solve_guess(c, pb, self._rival_cold)
+        return self.solve(self._rival_warm, self._shift(start, pb.x0), pb, start.lam_g, start.lam_x, shift=True)
+
+    @staticmethod
+    def _usable(sol: Solution) -> bool:
+        return bool(all(np.all(np.isfinite(a)) for a in (sol.z, sol.lam_g, sol.lam_x)))
+
+    @staticmethod
+    def _start(sol: Solution) -> Start:
+        return Start(sol.z, sol.lam_g, sol.lam_x)
+
+    def _solve_guess(self, c: int, pb: Problem, solver) -> Solution:
+        """A solve from class ``c``'s guess: braking to rest before the disc, or going."""
+        return self.solve(solver, self.guess(c, pb), pb)
+
+    def guess(self, c: int, pb: Problem) -> np.ndarray:
+        """Class ``c``'s initial guess: braking to rest before the disc (yield), or going."""
+        return self.rollout(pb.x0, self.braking(pb.x0, pb.d_min) if c == 0 else self.going(pb.x0))
+
+    def _guess_cost(self, c: int, pb: Problem) -> float:
+        """The cost of class ``c``'s guess, its slacks at the guess's violation of eq. (7)."""
+        return float(self._objective(self._with_slack(self.guess(c, pb), pb.d_min**2), pb.p))
+
+    def solve(self, solver, z0: np.ndarray, pb: Problem, lam_g0=0.0, lam_x0=0.0, shift: bool = False) -> Solution:
+        """One bounded solve from ``z0`` (multipliers shifted one stage when ``shift``)."""
+        if shift:
+            lam_g0, lam_x0 = self._shift_multipliers(lam_g0, lam_x0)
+        sol = solver(
+            x0=self._with_slack(z0, pb.d_min**2),
+            p=pb.p,
+            lbx=pb.lbx,
+            ubx=pb.ubx,
+            lbg=self._lbg,
+            ubg=self._ubg,
+            lam_g0=lam_g0,
+            lam_x0=lam_x0,
+        )
         st = solver.stats()
         z = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success")) and bool(np.all(np.isfinite(z)))
-        return _Solution(
+        return Solution(
             ok,
             z,
             np.asarray(sol["lam_g"]).ravel(),
             np.asarray(sol["lam_x"]).ravel(),
             float(sol["f"]),
-            float(np.sum(z[NX + 1 : -NX : self._stride])),
             1e3 * float(st.get("t_wall_total", 0.0)),
             int(st.get("iter_count", 0)),
             str(st.get("return_status", "?")),
         )
 
-    def _warm_start(self, m: MpcMemory, x0: np.ndarray):
-        """Shift the last solution and multipliers one stage; cold: a constant-speed rollout.
-
-        g is laid out [gap_0(4), (gap_k(4), dist_k) for k = 1..N−1]; stage k of the new
-        problem takes stage k+1 of the old one, and the last stage is repeated."""
-        if m.z is None or m.lam_g is None or m.lam_x is None:
-            return self._rollout(x0, 0.0), 0.0, 0.0
+    def _shift(self, start: Start, x0: np.ndarray) -> np.ndarray:
+        """The last solution shifted one stage (the last stage repeated), starting at x0."""
         s = self._stride
-        z = np.concatenate([m.z[s:], m.z[-s:]])
-        z[:NX] = x0
-        g = m.lam_g
-        lam_g = np.concatenate([g[NX : 2 * NX], g[2 * NX + 1 :], g[-(NX + 1) :]])
-        lam_x = np.concatenate([m.lam_x[s:], m.lam_x[-s:]])
-        return z, lam_g, lam_x
+        z = np.concatenate([start.z[s:], start.z[-s:]])
+        z[: self.nx] = x0
+        return z
+
+    def _shift_multipliers(self, lam_g: np.ndarray, lam_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """g is laid out [gap_0(nx), (gap_k(nx), dist_k) for k = 1..N−1]; stage k of the new
+        problem takes stage k+1 of the old one, and the last stage is repeated."""
+        nx, s = self.nx, self._stride
+        g = np.concatenate([lam_g[nx : 2 * nx], lam_g[2 * nx + 1 :], lam_g[-(nx + 1) :]])
+        return g, np.concatenate([lam_x[s:], lam_x[-s:]])
 
     def _with_slack(self, z: np.ndarray, d_sq: float) -> np.ndarray:
         """Start each slack at the violation of the guess: an interior point that is
         already feasible converges in far fewer iterations when d*_min jumps."""
-        s = self._stride
+        s, nx = self._stride, self.nx
         z = z.copy()
         xs, ys = z[0::s][1:-1], z[2::s][1:-1]  # stages 1..N−1 carry the constraint
-        z[s + NX + 1 :: s] = np.maximum(d_sq - xs**2 - ys**2, 0.0) + 1e-3
+        z[s + nx + 1 :: s] = np.maximum(d_sq - xs**2 - ys**2, 0.0) + 1e-3
         return z
 
-    def _rollout(self, x0: np.ndarray, accel: float) -> np.ndarray:
-        """An initial guess: the vehicle under constant acceleration (stopping at rest),
-        the pedestrian at constant speed."""
+    def rollout(self, x0: np.ndarray, accel: float) -> np.ndarray:
+        """An initial guess: the vehicle under constant acceleration (stopping at rest, never
+        reversing), the pedestrian as the model of eq. (1)–(2) predicts them."""
         prm = self.params
-        n, dt, s = prm.horizon, prm.dt, self._stride
-        z = np.zeros(n * s + NX)
-        xv, v, y, yd = (float(c) for c in x0)
+        n, dt, s, nx = prm.horizon, prm.dt, self._stride, self.nx
+        z = np.zeros(n * s + nx)
+        xv, v, y, yd = (float(c) for c in x0[:4])
+        total = 0.0
         for k in range(n + 1):
-            z[k * s : k * s + NX] = (xv, v, y, yd)
-            a = accel if v > 0 else 0.0
+            z[k * s : k * s + 4] = (xv, v, y, yd)
+            if nx == 5:
+                z[k * s + 4] = total
+            a = min(max(accel, -v / dt), (prm.v_max - v) / dt)  # the speed stays in [0, v_max]
             if k < n:
-                z[k * s + NX] = a
-            xv, v, y = xv - v * dt - 0.5 * dt * dt * a, max(v + dt * a, 0.0), y - yd * dt
+                z[k * s + nx] = a
+            floor = 0.5 * (v + math.sqrt(v * v + 4 * V_FLOOR * V_FLOOR))  # as the NLP's smooth floor
+            ttc = xv / floor - y / prm.v_ped_ref
+            xv, v, y, yd = (
+                xv - v * dt - 0.5 * dt * dt * a,
+                v + dt * a,
+                y - yd * dt,
+                crossing_speed(ttc, prm.v_ped_ref, prm.c),
+            )
+            total += xv * xv + y * y
         return z
 
-    def _braking(self, x0: np.ndarray, d_min: float) -> float:
-        """Constant deceleration that stops the vehicle 1 m outside the d*_min disc."""
+    def braking(self, x0: np.ndarray, d_min: float) -> float:
+        """The yielding guess: constant deceleration to rest 1 m outside the d*_min disc."""
         x, v, y = float(x0[0]), float(x0[1]), float(x0[2])
         stop = np.sqrt(max(d_min * d_min - y * y, 0.0)) + 1.0
         if x <= stop:
             return self.params.a_min
         return max(-v * v / (2 * (x - stop)), self.params.a_min)
+
+    def going(self, x0: np.ndarray) -> float:
+        """The going guess: the velocity controller's acceleration towards v_ref, held."""
+        prm = self.params
+        return track_speed(float(x0[1]), prm.v_ref_veh, prm.speed_gain, 0.0, prm.a_max)
 
     def _fallback(
         self,
@@ -389,21 +379,16 @@ class Iampdm:
         obs: Observation,
         solve_ms: float,
         iters: int,
-        attempt: _Solution,
+        attempt: Solution,
+        d_min: float,
     ) -> tuple[MpcMemory, Decision]:
         """The shifted previous plan while it lasts, then jerk-limited braking (SPEC §4).
 
         The unconverged iterate of the capped solve becomes the next warm start, so the
         solver carries on from where it stopped instead of starting over."""
         prm = self.params
-        usable = bool(np.all(np.isfinite(attempt.z)) and np.all(np.isfinite(attempt.lam_g)))
-        m = replace(
-            m,
-            discount=discount,
-            z=attempt.z if usable else None,
-            lam_g=attempt.lam_g if usable else None,
-            lam_x=attempt.lam_x if usable else None,
-        )
+        carry = self._start(attempt) if self._usable(attempt) else None
+        m = replace(m, discount=discount, start=carry, rival=None, d_min=d_min)
         age = m.plan_age + 1
         if age < min(len(m.plan), prm.fallback_plan_steps + 1):
             a = m.plan[age]

@@ -1,0 +1,194 @@
+"""The NLP of IAMPDM (SPEC §4, the paper's eq. 3–7) and its solvers, built once per process.
+
+The NLP is laid out stage by stage — ``[x_0, u_0, x_1, u_1, …, x_N]`` with the
+continuity constraints written as ``x_{k+1} − F(x_k, u_k) = 0`` — so that FATROP
+can detect the optimal-control structure; IPOPT solves the same NLP. Everything
+that changes between decisions or between parameter sets (initial state,
+w*_safe, d*_min, weights, references) is an NLP parameter, so one build serves
+every trial and every tuning candidate.
+
+Two forms of the safety cost (6c): ``per_stage``, a barrier w*/(x_k² + y_k² + ε) at
+every stage (SPEC §4's reading), and ``paper``, the paper's single reciprocal
+w*/(Σ_k x_k² + y_k² + ε) over the horizon. The paper's form couples all stages, so
+a fifth state carries the running sum and the reciprocal is a terminal cost: the
+structure FATROP needs survives.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+NU = 2  # input [u (acceleration), slack of eq. 7]
+# parameters: x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε,
+# slack price
+N_PARAM = 14
+SAFETY_COSTS = ("per_stage", "paper")
+
+
+def state_size(safety: str) -> int:
+    """[x_veh, v_veh, y_ped, ẏ_ped], and for the paper's safety cost the running sum of eq. (6c)."""
+    return 5 if safety == "paper" else 4
+
+
+def _smooth_floor(v, floor):
+    """≈ max(v, floor), smooth: the solver needs derivatives where the car stops."""
+    return 0.5 * (v + ca.sqrt(v * v + 4 * floor * floor))
+
+
+def _sigmoid(a):
+    return 0.5 * (1 + ca.tanh(0.5 * a))  # 1/(1+exp(−a)) without overflow in exp or its derivative
+
+
+def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> tuple[dict, list[bool]]:
+    """The NLP of eq. (3)–(7), stage by stage, with every setting an NLP parameter."""
+    n, nx = horizon, state_size(safety)
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", NU)
+    p = ca.SX.sym("p", N_PARAM)
+    w_safe, d_min_sq, w_com, w_ref_veh, w_ref_ped = p[4], p[5], p[6], p[7], p[8]
+    v_ref_veh, v_ped_ref, c, eps, rho = p[9], p[10], p[11], p[12], p[13]
+
+    # eq. (4) in the distance convention, with the pedestrian model eq. (1)–(2) as ẏ⁺
+    ttc = x[0] / _smooth_floor(x[1], v_floor) - x[2] / v_ped_ref
+    x_next, y_next = x[0] - dt * x[1] - 0.5 * dt * dt * u[0], x[2] - dt * x[3]
+    rows = [x_next, x[1] + dt * u[0], y_next, v_ped_ref * _sigmoid(ttc - c)]
+    if nx == 5:  # the paper's eq. (6c): Σ_k x_k² + y_k² over the predicted stages
+        rows.append(x[4] + x_next**2 + y_next**2)
+    dyn = ca.Function("F", [x, u, p], [ca.vertcat(*rows)])
+
+    xs = [ca.SX.sym(f"x{k}", nx) for k in range(n + 1)]
+    us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
+    z, g, eq = [], [], []
+    cost = ca.SX(0)
+    for k in range(n):
+        z += [xs[k], us[k]]  # x_0 is pinned by its bounds (lbx = ubx = the measured state)
+        g.append(xs[k + 1] - dyn(xs[k], us[k], p))
+        eq += [True] * nx
+        if k > 0:
+            # eq. (7) softened: d*² ≤ x_veh² + y_ped² + slack, slack ≥ 0 priced by rho
+            g.append(xs[k][0] ** 2 + xs[k][2] ** 2 + us[k][1] - d_min_sq)
+            eq.append(False)
+        xn = xs[k + 1]
+        cost += w_com * us[k][0] ** 2 + rho * us[k][1] + 1e-3 * us[k][1] ** 2
+        cost += w_ref_veh * (xn[1] - v_ref_veh) ** 2 + w_ref_ped * (xn[3] - v_ped_ref) ** 2  # eq. (6b)
+        if nx == 4:
+            cost += w_safe / (xn[0] ** 2 + xn[2] ** 2 + eps)  # eq. (6c), a barrier per stage
+    if nx == 5:
+        cost += w_safe / (xs[n][4] + eps)  # eq. (6c) as the paper writes it
+    z.append(xs[n])
+    return {"x": ca.vertcat(*z), "f": cost, "g": ca.vertcat(*g), "p": p}, eq
+
+
+def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: float) -> dict:
+    common = {"print_time": False, "record_time": True, "error_on_fail": False}
+    if solver == "fatrop":  # FATROP takes no warm-start switch: it always starts from x0
+        return {
+            **common,
+            "structure_detection": "auto",
+            "equality": eq,
+            "fatrop": {"print_level": 0, "max_iter": max_iter, "mu_init": mu_init, "bound_push": 1e-6, "tol": tol},
+        }
+    return {
+        **common,
+        "ipopt": {
+            "print_level": 0,
+            "sb": "yes",
+            "max_iter": max_iter,
+            "tol": tol,
+            "warm_start_init_point": "yes",
+            "mu_init": mu_init,
+            "warm_start_bound_push": 1e-6,
+            "warm_start_mult_bound_push": 1e-6,
+            "linear_solver": "mumps",
+        },
+    }
+
+
+def cache_dir() -> Path:
+    """Where compiled NLPs are kept between processes ($HIL_CACHE, else ~/.cache)."""
+    root = os.environ.get("HIL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hil-experiment")
+    return Path(root)
+
+
+def _compile(solver_fn) -> Path | None:
+    """C code of the NLP's functions compiled once per machine, keyed by its hash.
+
+    Generated code evaluates the NLP several times faster than CasADi's virtual
+    machine. Written to a temporary name and renamed, so concurrent processes
+    never load a half-written library; None when no C compiler is available."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)  # CasADi writes the file by bare name
+            solver_fn.generate_dependencies("iampdm_nlp.c")
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, "iampdm_nlp.c").read_bytes()
+        lib = cache_dir() / f"iampdm_{hashlib.sha256(source).hexdigest()[:16]}.so"
+        if lib.exists():
+            return lib
+        cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+        if cc is None:
+            return None
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        part = lib.with_suffix(f".{os.getpid()}.part")
+        done = subprocess.run(
+            [cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)], capture_output=True
+        )
+        if done.returncode != 0:
+            part.unlink(missing_ok=True)
+            return None
+        os.replace(part, lib)
+        return lib
+
+
+@functools.lru_cache(maxsize=16)
+def build_solver(
+    horizon: int,
+    dt: float,
+    solver: str,
+    max_iter: int,
+    tol: float,
+    mu_init: float,
+    compiled: bool = True,
+    v_floor: float = 0.1,
+    safety: str = "per_stage",
+    copy: int = 0,
+):
+    """The NLP solver for one horizon, step and safety cost, built once per process
+    (``copy`` numbers separate instances of the same solver, one per thread).
+
+    Returns (solver, equality flags of g, whether the NLP runs compiled)."""
+    problem, eq = nlp(horizon, dt, v_floor, safety)
+    opts = _options(solver, eq, max_iter, tol, mu_init)
+    plain = ca.nlpsol("iampdm", solver, problem, {**opts, "expand": True})
+    lib = _compile(plain) if compiled else None
+    if lib is None:
+        return plain, np.array(eq), False
+    return ca.nlpsol("iampdm", solver, str(lib), opts), np.array(eq), True
+
+
+@functools.lru_cache(maxsize=8)
+def objective(horizon: int, dt: float, v_floor: float = 0.1, safety: str = "per_stage"):
+    """The cost J of eq. (5)–(6) as a function of (z, p), to price an initial guess."""
+    problem, _ = nlp(horizon, dt, v_floor, safety)
+    return ca.Function("J", [problem["x"], problem["p"]], [problem["f"]])
+
+
+def bounds(horizon: int, nx: int, v_max: float, a_min: float, a_max: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of z: speed in [0, v_max], acceleration in [a_min, a_max], slack ≥ 0 (none at stage 0)."""
+    stage_lo = [-np.inf, 0.0, -np.inf, -np.inf, *([-np.inf] * (nx - 4)), a_min, 0.0]
+    stage_hi = [np.inf, v_max, np.inf, np.inf, *([np.inf] * (nx - 4)), a_max, np.inf]
+    lbx = np.array(stage_lo * horizon + stage_lo[:nx])
+    ubx = np.array(stage_hi * horizon + stage_hi[:nx])
+    ubx[nx + 1] = 0.0  # no slack at stage 0 (no distance constraint there)
+    return lbx, ubx

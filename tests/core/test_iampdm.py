@@ -1,0 +1,92 @@
+"""IAMPDM picks the cheaper of yielding and going (eq. 7 asks for the arg min)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiment.core.algorithms import make
+from experiment.core.algorithms.base import Observation
+from experiment.core.algorithms.iampdm import MpcMemory, Start
+from experiment.core.scene import Zone
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "iampdm_hard_states.json"
+ALG = make("iampdm")
+REFERENCE = make("iampdm", {"max_iter": 300, "restart_max_iter": 300, "rival_max_iter": 300})
+
+
+def hard_states():
+    for st in json.loads(DATA.read_text())["states"]:
+        m = st["memory"]
+        start = None if m["start"] is None else Start(*(np.array(m["start"][k]) for k in Start._fields))
+        obs = st["obs"]
+        yield (
+            st["why"],
+            Observation(**{**obs, "zone": Zone(obs["zone"])}),
+            MpcMemory(start=start, chosen=m["chosen"], d_min=m["d_min"]),
+        )
+
+
+def best_of_starts(obs: Observation, memory: MpcMemory) -> float:
+    """The cheapest converged plan from the warm start and from braking, holding and going."""
+    alg = REFERENCE
+    pb = alg.problem(obs, 1.0 if obs.zone == Zone.CROSSING else obs.intention)
+    sols = [alg.solve(alg._cold, alg.rollout(pb.x0, a), pb) for a in (alg.braking(pb.x0, pb.d_min), 0.0)]
+    sols.append(alg.solve(alg._cold, alg.rollout(pb.x0, alg.going(pb.x0)), pb))
+    if memory.start is not None:
+        s = memory.start
+        sols.append(alg.solve(alg._warm, alg._shift(s, pb.x0), pb, s.lam_g, s.lam_x, shift=True))
+    return min(s.cost for s in sols if s.ok)
+
+
+@pytest.mark.parametrize("why, obs, memory", list(hard_states()), ids=lambda v: v if isinstance(v, str) else "")
+def test_the_applied_plan_is_as_cheap_as_the_best_of_several_starts(why, obs, memory):
+    applied, decision = ALG.decide(memory, obs)
+    assert not decision.fallback
+    assert applied.cost <= 1.01 * best_of_starts(obs, memory), (why, decision.status, applied.cost)
+
+
+def _reference_costs(obs: Observation, memory: MpcMemory) -> dict[int, float]:
+    """The cheapest converged plan of each class (0 yield, 1 go) from several starts."""
+    alg = REFERENCE
+    pb = alg.problem(obs, 1.0 if obs.zone == Zone.CROSSING else obs.intention)
+    sols = [alg.solve(alg._cold, alg.rollout(pb.x0, a), pb) for a in (alg.braking(pb.x0, pb.d_min), 0.0)]
+    sols.append(alg.solve(alg._cold, alg.rollout(pb.x0, alg.going(pb.x0)), pb))
+    for s in (memory.start, memory.rival):
+        if s is not None:
+            sols.append(alg.solve(alg._warm, alg._shift(s, pb.x0), pb, s.lam_g, s.lam_x, shift=True))
+    best: dict[int, float] = {}
+    for sol in sols:
+        if sol.ok:
+            c = alg.homotopy(sol.z)
+            best[c] = min(best.get(c, np.inf), sol.cost)
+    return best
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_pedestrian_who_presses_and_stays_is_passed_within_one_decision_of_going_being_cheaper(seed):
+    from experiment.core.loop import Inputs, Trial, initial_world, step
+    from experiment.core.people import initial_state, make_person, person_step
+
+    trial = Trial(ALG)
+    person, world = make_person("press_and_stay", seed), initial_world(trial)
+    s, cheaper, decisions = initial_state(person), None, []
+    while not world.end:
+        t = world.tick / trial.rate
+        s, tracker, joystick = person_step(person, s, world.tick, t, 1 / trial.rate, *world.vehicle)
+        before = world.memory
+        world, _, rec = step(world, Inputs(tracker, joystick), trial)
+        if not rec.decided or not rec.status.startswith("mpc"):
+            continue
+        decisions.append(rec)
+        if cheaper is None and rec.x_veh < 12.0 and rec.v_veh < 3.0:  # yielding to them at the kerb
+            obs = Observation(rec.t, rec.x_veh, rec.v_veh, rec.a_veh, rec.y_ped, rec.v_ped, Zone(rec.zone),
+                              rec.intention_star, None, 0.0, False, False)  # fmt: skip
+            costs = _reference_costs(obs, before)
+            if 0 in costs and costs.get(1, np.inf) < 0.99 * costs[0]:
+                cheaper = len(decisions) - 1
+    assert cheaper is not None, "going never became the cheaper plan"
+    assert any(r.status.startswith("mpc_go") for r in decisions[cheaper : cheaper + 2])  # within one decision
+    went = next(i for i in range(cheaper, len(decisions)) if decisions[i].status.startswith("mpc_go"))
+    assert all(r.v_veh > 0.0 for r in decisions[went + 2 :]) and world.t_end < 30.0  # and it drives on
