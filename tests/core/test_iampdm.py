@@ -90,3 +90,18 @@ def test_a_pedestrian_who_presses_and_stays_is_passed_within_one_decision_of_goi
     assert any(r.status.startswith("mpc_go") for r in decisions[cheaper : cheaper + 2])  # within one decision
     went = next(i for i in range(cheaper, len(decisions)) if decisions[i].status.startswith("mpc_go"))
     assert all(r.v_veh > 0.0 for r in decisions[went + 2 :]) and world.t_end < 30.0  # and it drives on
+
+
+def test_decisions_are_the_same_with_the_rival_class_on_a_helper_thread():
+    """The loop node solves the rival class on a second core; a replay solves it in line."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from experiment.core.loop import Trial
+    from experiment.core.people import make_person, run_trial
+
+    with ThreadPoolExecutor(1) as helper:
+        threaded = run_trial(Trial(make("iampdm", helper=helper)), make_person("press_and_stay", 1))
+    inline = run_trial(Trial(make("iampdm")), make_person("press_and_stay", 1))
+    assert {"mpc_go", "mpc_yield"} <= {r.status for r in inline}  # the rival class won at times
+    assert len(threaded) == len(inline)
+    assert all(a._replace(solve_ms=0.0) == b._replace(solve_ms=0.0) for a, b in zip(threaded, inline))  # bit for bit
