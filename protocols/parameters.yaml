@@ -17,13 +17,15 @@ iampdm:
   c: 1.0  # [s]
   horizon: 30
   dt: 0.1  # [s]
+  safety_cost: per_stage  # eq. (6c): per_stage (SPEC §4) or paper (one reciprocal over the horizon)
   safe_eps: 0.1  # [m²]
   slack_weight: 1000.0
   intention_tolerance: 0.05
   speed_gain: 0.5  # [1/s]
   solver: fatrop  # one of fatrop, ipopt
-  max_iter: 20
-  restart_max_iter: 12
+  max_iter: 40
+  restart_max_iter: 20
+  rival_max_iter: 20
   tol: 0.0001
   compiled: true
   fallback_plan_steps: 10

@@ -28,7 +28,7 @@ def test_the_golden_recordings_are_there_and_cover_what_they_claim():
     assert {"iampdm_crossing", "iampdm_fallback", "rbdm_delayed_crossing", "nia_crossing", "rbdm_watchdog"} <= names
     statuses = {n: {r.status for r in load_golden(GOLDEN / f"{n}.json.gz")[0].ticks} for n in names}
     assert any(s.startswith("fallback_plan") for s in statuses["iampdm_fallback"])
-    assert "mpc_rescued" in statuses["iampdm_crossing"] and "rule_yield" in statuses["rbdm_delayed_crossing"]
+    assert {"mpc_go", "mpc_yield"} <= statuses["iampdm_crossing"] and "rule_yield" in statuses["rbdm_delayed_crossing"]
     assert "watchdog:tracker" in statuses["rbdm_watchdog"] and "nia_stop" in statuses["nia_crossing"]
 
 
