@@ -96,6 +96,11 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
     d.add_argument("--seed", type=count(0), default=0, help="first simulated person's seed")
     d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
+    d.add_argument(
+        "--defaults-only",
+        action="store_true",
+        help="leave out the rows of the paper's own forms (iampdm safety_cost: paper, rbdm rules: paper)",
+    )
     d.add_argument("--json", action="store_true", help="print the table as JSON")
     d.set_defaults(func="results.commands:demo")
 

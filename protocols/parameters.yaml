@@ -42,6 +42,7 @@ rbdm:
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]
   speed_gain: 0.5  # [1/s]
+  rules: spec  # spec (SPEC §5) or paper (the paper's prose read literally, SPEC §5 note)
 
 nia:
   tau_nia: 6.0  # [s]

@@ -33,6 +33,7 @@ def demo(args) -> int:
         seed=args.seed,
         progress=None if args.json else sys.stderr,
         params=params,
+        paper_forms=not args.defaults_only,
     )
     table = demo_table(rows)
     if args.json:

@@ -16,10 +16,18 @@ from ..core.people import SCENARIOS, make_person, run_trial
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 
 METRICS = ("T_end", "TTC_avg", "DST_avg")
+# the paper's own forms, run beside the defaults: its safety cost (6c) and its RBDM prose read literally
+PAPER_FORMS = {"iampdm": {"safety_cost": "paper"}, "rbdm": {"rules": "paper"}}
 
 
-def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None = None) -> dict:
-    """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values)."""
+def label(algorithm: str, form: str) -> str:
+    """How the table names an algorithm and its form ("" for its defaults)."""
+    return f"{algorithm}/{form}" if form else algorithm
+
+
+def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None = None, form: str = "") -> dict:
+    """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values,
+    ``form``: "paper" for a row of the paper's own form)."""
     g = Geometry()
     recs = run_trial(Trial(make(algorithm, params), g), make_person(scenario, seed, g))
     t, x, v, y, vp = (np.array(c) for c in zip(*((r.t, r.x_veh, r.v_veh, r.y_ped, r.v_ped) for r in recs)))
@@ -27,6 +35,7 @@ def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None =
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
     return {
         "algorithm": algorithm,
+        "form": form,
         "scenario": scenario,
         "seed": seed,
         **m,
@@ -41,7 +50,7 @@ def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None =
     }
 
 
-def _run(job: tuple[str, str, int, dict | None]) -> dict:
+def _run(job: tuple[str, str, int, dict | None, str]) -> dict:
     return simulate_one(*job)
 
 
@@ -53,17 +62,19 @@ def run_demo(
     workers: int | None = None,
     progress: IO[str] | None = None,
     params: dict[str, dict] | None = None,
+    paper_forms: bool = True,
 ) -> list[dict]:
     """All trials of the demo; runs in ``workers`` processes (each builds its own solver).
 
-    ``params`` maps an algorithm to its parameter values (the defaults for the others)."""
+    ``params`` maps an algorithm to its parameter values (the defaults for the others);
+    ``paper_forms`` adds a row for each of the paper's own forms (PAPER_FORMS)."""
     params = params or {}
-    jobs = [
-        (a, s, seed + k, params.get(a))
-        for a in (algorithms or NAMES)
-        for s in (scenarios or SCENARIOS)
-        for k in range(runs)
-    ]
+    variants = [(a, "", params.get(a)) for a in (algorithms or NAMES)]
+    if paper_forms:
+        variants += [
+            (a, "paper", {**(params.get(a) or {}), **PAPER_FORMS[a]}) for a, _, _ in variants if a in PAPER_FORMS
+        ]
+    jobs = [(a, s, seed + k, p, form) for a, form, p in variants for s in (scenarios or SCENARIOS) for k in range(runs)]
     workers = workers or min(2, os.cpu_count() or 1)
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -80,11 +91,11 @@ def demo_table(rows: list[dict]) -> list[dict]:
     """Mean and sample SD of each metric per scenario × algorithm, with safety counts."""
     out = []
     for s in SCENARIOS:
-        for a in NAMES:
-            sel = [r for r in rows if r["scenario"] == s and r["algorithm"] == a]
+        for a, form in [(a, f) for f in ("", "paper") for a in NAMES]:
+            sel = [r for r in rows if r["scenario"] == s and r["algorithm"] == a and r.get("form", "") == form]
             if not sel:
                 continue
-            entry = {"scenario": s, "algorithm": a, "n": len(sel)}
+            entry = {"scenario": s, "algorithm": a, "form": form, "n": len(sel)}
             for m in METRICS:
                 vals = np.array([r[m] for r in sel], dtype=float)
                 ok = vals[np.isfinite(vals)]
@@ -104,14 +115,15 @@ def demo_table(rows: list[dict]) -> list[dict]:
 def format_table(table: list[dict], runs: int) -> str:
     lines = [f"Closed loop, {runs} simulated pedestrians per algorithm × scenario (mean ± SD)", ""]
     head = (
-        f"{'scenario':18s} {'algorithm':9s} {'T_end [s]':>14s} {'TTC_avg [s]':>15s} {'DST_avg [m/s²]':>15s}"
+        f"{'scenario':18s} {'algorithm':12s} {'T_end [s]':>14s} {'TTC_avg [s]':>15s} {'DST_avg [m/s²]':>15s}"
         f" {'ped first':>9s} {'stopped':>8s} {'conflicts':>9s}"
     )
     lines += [head, "-" * len(head)]
     for e in table:
         cells = [f"{e[m]['mean']:7.2f} ±{e[m]['std']:6.2f}" for m in METRICS]
         lines.append(
-            f"{e['scenario']:18s} {e['algorithm']:9s} {cells[0]:>14s} {cells[1]:>15s} {cells[2]:>15s}"
+            f"{e['scenario']:18s} {label(e['algorithm'], e['form']):12s}"
+            f" {cells[0]:>14s} {cells[1]:>15s} {cells[2]:>15s}"
             f" {e['pedestrian_first']:>9d} {e['stopped']:>8d} {e['conflict_ticks']:>9d}"
         )
     lines += [
@@ -119,4 +131,10 @@ def format_table(table: list[dict], runs: int) -> str:
         "ped first: trials where the pedestrian crossed before the vehicle; stopped: the vehicle came to rest;",
         "conflicts: ticks with vehicle and pedestrian in the collision zone at once (must be 0).",
     ]
+    if any(e["form"] for e in table):
+        lines += [
+            "iampdm/paper: the paper's safety cost (6c), one reciprocal over the horizon (safety_cost: paper);",
+            "rbdm/paper: the paper's RBDM prose read literally: stop in the safe zone, slow in the near zone",
+            "(rules: paper).",
+        ]
     return "\n".join(lines)

@@ -13,9 +13,14 @@ def test_bench_loop_iampdm_text(cli):
     assert "median" in out and "p99" in out and "inside an interaction" in out
 
 
-def test_demo_prints_the_table(cli):
+def test_demo_prints_the_table_with_the_papers_forms(cli):
     out = cli("demo", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
-    assert "crossing" in out and "rbdm" in out and "T_end" in out
+    assert "crossing" in out and "rbdm " in out and "T_end" in out
+    assert "rbdm/paper" in out and "(rules: paper)" in out  # the paper's prose, read literally, beside SPEC's
+    table = json.loads(cli("demo", "--runs", "1", "--algorithm", "iampdm", "--scenario", "crossing", "--json").stdout)
+    assert [(e["algorithm"], e["form"]) for e in table] == [("iampdm", ""), ("iampdm", "paper")]
+    only = cli("demo", "--runs", "1", "--algorithm", "nia", "--scenario", "crossing", "--defaults-only").stdout
+    assert "nia" in only and "/paper" not in only
 
 
 def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):

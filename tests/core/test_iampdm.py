@@ -29,7 +29,9 @@ def hard_states():
 
 
 def best_of_starts(obs: Observation, memory: MpcMemory) -> float:
-    """The cheapest converged plan from the warm start and from braking, holding and going."""
+    """The cheapest converged plan from the warm start and from braking, holding and going;
+    of those that keep d*_min when any does (eq. 7 is a constraint: its softening is a
+    numerical device, and a plan that leans on the slack is not a plan of eq. 7)."""
     alg = REFERENCE
     pb = alg.problem(obs, 1.0 if obs.zone == Zone.CROSSING else obs.intention)
     sols = [alg.solve(alg._cold, alg.rollout(pb.x0, a), pb) for a in (alg.braking(pb.x0, pb.d_min), 0.0)]
@@ -37,7 +39,9 @@ def best_of_starts(obs: Observation, memory: MpcMemory) -> float:
     if memory.start is not None:
         s = memory.start
         sols.append(alg.solve(alg._warm, alg._shift(s, pb.x0), pb, s.lam_g, s.lam_x, shift=True))
-    return min(s.cost for s in sols if s.ok)
+    ok = [s for s in sols if s.ok]
+    keep = [s for s in ok if not alg.violates(s)] or ok
+    return min(s.cost for s in keep)
 
 
 @pytest.mark.parametrize("why, obs, memory", list(hard_states()), ids=lambda v: v if isinstance(v, str) else "")
@@ -48,7 +52,8 @@ def test_the_applied_plan_is_as_cheap_as_the_best_of_several_starts(why, obs, me
 
 
 def _reference_costs(obs: Observation, memory: MpcMemory) -> dict[int, float]:
-    """The cheapest converged plan of each class (0 yield, 1 go) from several starts."""
+    """The cheapest converged plan of each class (0 yield, 1 go) from several starts, of those
+    that keep d*_min."""
     alg = REFERENCE
     pb = alg.problem(obs, 1.0 if obs.zone == Zone.CROSSING else obs.intention)
     sols = [alg.solve(alg._cold, alg.rollout(pb.x0, a), pb) for a in (alg.braking(pb.x0, pb.d_min), 0.0)]
@@ -58,7 +63,7 @@ def _reference_costs(obs: Observation, memory: MpcMemory) -> dict[int, float]:
             sols.append(alg.solve(alg._warm, alg._shift(s, pb.x0), pb, s.lam_g, s.lam_x, shift=True))
     best: dict[int, float] = {}
     for sol in sols:
-        if sol.ok:
+        if sol.ok and not alg.violates(sol):
             c = alg.homotopy(sol.z)
             best[c] = min(best.get(c, np.inf), sol.cost)
     return best
@@ -105,3 +110,43 @@ def test_decisions_are_the_same_with_the_rival_class_on_a_helper_thread():
     assert {"mpc_go", "mpc_yield"} <= {r.status for r in inline}  # the rival class won at times
     assert len(threaded) == len(inline)
     assert all(a._replace(solve_ms=0.0) == b._replace(solve_ms=0.0) for a, b in zip(threaded, inline))  # bit for bit
+
+
+def _feasible_start(alg, pb) -> bool:
+    """Whether a plan satisfying d*_min exists: one of the braking, holding, going or full-braking
+    rollouts keeps the distance of eq. (7) at every constrained stage (a small margin)."""
+    s, d_sq = alg._stride, pb.d_min**2
+    for a in (alg.braking(pb.x0, pb.d_min), 0.0, alg.going(pb.x0), alg.params.a_min):
+        z = alg.rollout(pb.x0, a)
+        xs, ys = z[0::s][1:-1], z[2::s][1:-1]
+        if np.all(xs**2 + ys**2 >= d_sq + 0.01):
+            return True
+    return False
+
+
+def test_the_softened_distance_constraint_is_exact_whenever_a_plan_satisfying_it_exists():
+    """Eq. (7) is softened by an L1 slack so that a pedestrian stepping in never makes the NLP
+    infeasible; the penalty is exact: the applied plan uses no slack where d*_min can be kept."""
+    from experiment.core.loop import Inputs, Trial, initial_world, step
+    from experiment.core.people import initial_state, make_person, person_step
+
+    checked, largest = 0, 0.0
+    for behaviour, seed in [("crossing", 0), ("crossing", 1), ("delayed_crossing", 0), ("press_and_stay", 0)]:
+        trial = Trial(ALG)
+        person, world = make_person(behaviour, seed), initial_world(trial)
+        s = initial_state(person)
+        while not world.end:
+            t = world.tick / trial.rate
+            s, tracker, joystick = person_step(person, s, world.tick, t, 1 / trial.rate, *world.vehicle)
+            world, _, rec = step(world, Inputs(tracker, joystick), trial)
+            if not (rec.decided and rec.status.startswith("mpc")):
+                continue
+            obs = Observation(rec.t, rec.x_veh, rec.v_veh, rec.a_veh, rec.y_ped, rec.v_ped, Zone(rec.zone),
+                              rec.intention_star, None, 0.0, False, False)  # fmt: skip
+            pb = ALG.problem(obs, 1.0 if obs.zone == Zone.CROSSING else rec.intention_star)
+            if pb.d_min > 0 and _feasible_start(ALG, pb):
+                slack = world.memory.start.z[ALG._stride + ALG.nx + 1 :: ALG._stride]
+                largest = max(largest, float(np.max(slack)))
+                checked += 1
+    assert checked > 100
+    assert largest < 1e-4, f"the applied plan leaned on the slack ({largest:.2e}) while d*_min could be kept"

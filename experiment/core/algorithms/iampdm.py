@@ -8,7 +8,8 @@ first) or *goes* — and a solver converges to the local minimum of the class it
 in. So every decision solves the class applied last from its warm start and, while
 the classes can differ (d*_min > 0 and the disc within the horizon's reach), the other
 class from its own guess (braking to rest before the disc, or accelerating towards
-v_ref); the cheaper converged plan is applied. Every solve is bounded by iterations,
+v_ref); the cheaper converged plan is applied, a plan that keeps d*_min before one
+that leans on the slack of the softened eq. (7). Every solve is bounded by iterations,
 never by the clock, so a replay reproduces every choice bit for bit.
 """
 
@@ -33,6 +34,7 @@ D_MIN_JUMP = 0.5  # [m] a change of d*_min between decisions that makes the last
 SAME_COST = 1e-3  # relative cost difference within which two plans are the same minimum
 RIVAL_GUESS = 10.0  # a rival class is explored from its guess only if the guess costs at most this × the plan
 SWITCH = 5e-3  # the other class is applied when it is cheaper by this fraction (no flicker at a tie)
+SLACK_TOL = 1e-3  # [m²] a plan whose slack stays below this keeps d*_min (the solver's tolerance)
 
 
 @dataclass(frozen=True)
@@ -189,7 +191,7 @@ class Iampdm:
         used = [s for s in (first, mine if mine is not first else None, other) if s is not None]
         solve_ms, iters = sum(s.ms for s in used), sum(s.iterations for s in used)
         best, loser = mine, other
-        if other is not None and other.ok and (not mine.ok or other.cost < mine.cost * (1 - SWITCH) - 1e-9):
+        if other is not None and self._better(other, mine):
             best, loser = other, mine
         if not best.ok:
             return self._fallback(memory, discount, i_star, obs, solve_ms, iters, first, pb.d_min)
@@ -206,6 +208,22 @@ class Iampdm:
         kept = self._start(loser) if loser is not None and self._usable(loser) and self.homotopy(loser.z) != c else None
         mem = MpcMemory(discount, self._start(best), kept, c, plan, 0, a, best.cost, pb.d_min)
         return mem, Decision(a, status, solve_ms, False, iters, i_star)
+
+    def _better(self, a: Solution, b: Solution) -> bool:
+        """Whether plan ``a`` replaces plan ``b``: converged, and keeping d*_min where ``b`` leans
+        on the slack (the L1 penalty is exact only within a class: a plan of the other class
+        can be cheaper with a small violation), else cheaper by more than SWITCH."""
+        if not a.ok:
+            return False
+        if not b.ok:
+            return True
+        if self.violates(a) != self.violates(b):
+            return self.violates(b)
+        return a.cost < b.cost * (1 - SWITCH) - 1e-9
+
+    def violates(self, sol: Solution) -> bool:
+        """The plan leans on the slack of eq. (7): it comes closer than d*_min."""
+        return bool(np.max(sol.z[self._stride + self.nx + 1 :: self._stride]) > SLACK_TOL)
 
     def homotopy(self, z: np.ndarray) -> int:
         """The class of a plan: 1 (go) if the vehicle reaches the conflict point before the

@@ -1,4 +1,11 @@
-"""RBDM: rule-based, intention-aware decision-making (SPEC §5)."""
+"""RBDM: rule-based, intention-aware decision-making (SPEC §5).
+
+Two readings of the paper's prose (``rules``): ``spec`` (the default, SPEC §5) stops for an
+intending pedestrian in the near zone and slows for one in the safe zone whose TTC is below
+τ_RB; ``paper`` reads the prose literally and swaps the two actions — it stops for an
+intending pedestrian in the safe zone whose TTC is below τ_RB and only slows to v_slow for
+one in the near zone. In both, the TTC test goes with the safe zone, a pedestrian on the
+road is stopped for (rule 2), and the loop's conflict rule acts when a stop is too late."""
 
 from __future__ import annotations
 
@@ -9,6 +16,8 @@ from ..params import param
 from ..pedestrian import Discount, discounted_intention
 from ..scene import CROSSING, NEAR, SAFE, Geometry
 from .base import Decision, Observation, can_stop_before, stop_at, track_speed
+
+RULES = ("spec", "paper")
 
 
 @dataclass(frozen=True)
@@ -22,6 +31,7 @@ class RbdmParams:
     a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
+    rules: str = param("spec", choices=RULES)  # SPEC §5's reading, or the paper's prose read literally
 
 
 class RbdmMemory(NamedTuple):
@@ -58,19 +68,21 @@ class Rbdm:
             a = stop_at(obs.x_veh, obs.v_veh, line, p.a_min)
             return RbdmMemory(discount, released=m.released), Decision(a, "rule_crossing_zone", intention_star=i_star)
         wants = i_star >= p.i_th and not m.released
-        # rule 3: yield to an intending pedestrian at the kerb, if a comfortable stop is possible
+        stop_zone, slow_zone = (NEAR, SAFE) if p.rules == "spec" else (SAFE, NEAR)
+        ttc_close = obs.zone != SAFE or obs.ttc < p.tau_rb  # the TTC test goes with the safe zone
+        # rule 3: yield to an intending pedestrian, if a comfortable stop is possible
         if (
-            obs.zone == NEAR
+            obs.zone == stop_zone
             and wants
             and before_crosswalk
-            and (m.yielding or can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min))
+            and (m.yielding or (ttc_close and can_stop_before(obs.x_veh, obs.v_veh, g.crosswalk_edge, -p.a_min)))
         ):
             a = stop_at(obs.x_veh, obs.v_veh, g.stop_line, p.a_min)
             return RbdmMemory(discount, yielding=True), Decision(a, "rule_yield", intention_star=i_star)
         # a yield that the discount ended (the button still pressed) is not taken up again
-        released = m.released or (m.yielding and obs.intention >= p.i_th and obs.zone == NEAR)
-        # rule 4: anticipate an intending pedestrian approaching the road
-        if obs.zone == SAFE and wants and (m.anticipating or obs.ttc < p.tau_rb):
+        released = m.released or (m.yielding and obs.intention >= p.i_th and obs.zone == stop_zone)
+        # rule 4: anticipate an intending pedestrian (latched: TTC rises as the car slows)
+        if obs.zone == slow_zone and wants and (m.anticipating or ttc_close):
             a = track_speed(obs.v_veh, p.v_slow, p.speed_gain, p.a_min, p.a_max)
             return RbdmMemory(discount, anticipating=True), Decision(a, "rule_anticipate", intention_star=i_star)
         # rule 5
