@@ -20,7 +20,7 @@ iampdm:
   safety_cost: per_stage  # eq. (6c): per_stage (SPEC §4) or paper (one reciprocal over the horizon)
   safe_eps: 0.1  # [m²]
   slack_weight: 1000.0
-  intention_tolerance: 0.05
+  intention_band: 0.25  # a change of the intention beyond this restarts the discount of eq. (10)
   speed_gain: 0.5  # [1/s]
   solver: fatrop  # one of fatrop, ipopt
   max_iter: 40
@@ -37,7 +37,7 @@ rbdm:
   i_th: 0.5
   v_slow: 3.0  # [m/s]
   k_d: 1.0  # [1/s]
-  intention_tolerance: 0.05
+  intention_band: 0.25  # a change of the intention beyond this restarts the discount of eq. (10)
   v_ref_veh: 8.33  # [m/s]
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]

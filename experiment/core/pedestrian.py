@@ -87,10 +87,11 @@ def update_estimate(
 
 
 class Discount(NamedTuple):
-    """Memory of eq. (10): the onset t_s of the standstill and the intention I(t_s)."""
+    """Memory of eq. (10): the onset t_s of the standstill and the intention held since then."""
 
     onset: float | None = None
-    intention_at_onset: float = 0.0
+    held: float = 0.0  # the running mean of I since t_s: I(t_s) as the person holds it
+    samples: int = 0  # decisions that went into that mean
 
 
 NO_DISCOUNT = Discount()
@@ -104,17 +105,24 @@ def discounted_intention(
     still_since: float | None,
     zone: Zone,
     k_d: float,
-    tolerance: float,
+    band: float,
 ) -> tuple[Discount, float]:
     """Eq. (10): I* = I(t_s)·0.9^(K_d·(t − t_s)) while the pedestrian stands still in the
     safe or near zone (``still_since`` is the standstill's onset t_s, or None while
-    moving), I* = I otherwise. Changing the intention by more than ``tolerance``
-    restarts the discount from the new value."""
+    moving), I* = I otherwise.
+
+    An analogue trigger jitters and drifts while held, so I(t_s) is the intention *held*
+    since t_s — the running mean of every I the decisions saw since then — and only a
+    value more than ``band`` away from it is a change of mind that restarts the discount
+    from the new value (hysteresis). Noise of ±band/2 around a held value never restarts it,
+    whatever value the first sample caught; a press or a release always does."""
     if still_since is None or zone not in _DISCOUNTED:
         return NO_DISCOUNT, intention
-    if d.onset is None:
-        d = Discount(onset=still_since, intention_at_onset=intention)
-    elif abs(intention - d.intention_at_onset) > tolerance:
-        d = Discount(onset=now, intention_at_onset=intention)
-    onset = still_since if d.onset is None else d.onset
-    return d, d.intention_at_onset * 0.9 ** (k_d * (now - onset))
+    onset = d.onset
+    if onset is None:
+        onset, d = still_since, Discount(still_since, intention, 1)
+    elif abs(intention - d.held) > band:
+        onset, d = now, Discount(now, intention, 1)
+    else:
+        d = Discount(onset, d.held + (intention - d.held) / (d.samples + 1), d.samples + 1)
+    return d, d.held * 0.9 ** (k_d * (now - onset))

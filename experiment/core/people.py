@@ -3,7 +3,8 @@ tracker and joystick samples a person would, for tests, demos, tuning and dry ru
 
 A person perceives the vehicle (position, speed), decides with the gap-acceptance
 model of eq. (1)–(2) and their own traits, and walks with a bounded acceleration;
-the tracker adds a few millimetres of noise. All randomness is drawn up front
+the tracker adds a few millimetres of noise; a held trigger jitters (std 0.01–0.04,
+within ±0.1) and drifts slowly (by up to 0.06 over 3–8 s). All randomness is drawn up front
 from the seed, so ``person_step`` is a pure function of its arguments.
 """
 
@@ -20,6 +21,7 @@ from .scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from .scene import SCENARIOS as SCENARIOS  # where the other parts have found it
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
+TRIGGER_NOISE_MAX = 0.1  # the trigger's jitter stays within ±0.1 of the held value
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,11 @@ class Traits:
     press: float  # joystick value while pressing
     noise: float  # [m] tracker noise (std)
     lateral: float  # [m] where along the crosswalk they walk
+    # an analogue trigger held down jitters and drifts (the finger's pressure); drawn per trial
+    trigger_noise: float = 0.003  # std of the trigger's jitter (clipped to ±TRIGGER_NOISE_MAX)
+    trigger_drift: float = 0.0  # amplitude of a slow drift of the held value
+    drift_period: float = 5.0  # [s]
+    drift_phase: float = 0.0  # [rad]
 
 
 def draw_traits(rng: np.random.Generator, g: Geometry) -> Traits:
@@ -100,14 +107,23 @@ def make_person(
     noise = (
         rng.normal(0, tr.noise, MAX_SAMPLES),
         rng.normal(0, tr.noise, MAX_SAMPLES),
-        rng.normal(0, 0.003, MAX_SAMPLES),
+        rng.normal(0, 1.0, MAX_SAMPLES),  # scaled by the trigger's noise, drawn below
     )
     if participant is not None:  # drawn last, so that a person without a participant stays as before
         own = {f: getattr(participant, f) + float(rng.normal(0, sd)) for f, sd in WITHIN_PERSON_SD.items()}
         own["press"] = min(max(own["press"], 0.8), 1.0)
         own["reaction"] = max(own["reaction"], 0.1)
         tr = replace(tr, **own)
-    return Person(behaviour, tr, *noise, g, calibration or Calibration())
+    # drawn last, so that everything drawn before stays as it was
+    trigger = {
+        "trigger_noise": float(rng.uniform(0.01, 0.04)),
+        "trigger_drift": float(rng.uniform(0.0, 0.06)),
+        "drift_period": float(rng.uniform(3.0, 8.0)),
+        "drift_phase": float(rng.uniform(0.0, 2 * math.pi)),
+    }
+    tr = replace(tr, **trigger)
+    jitter = np.clip(noise[2] * tr.trigger_noise, -TRIGGER_NOISE_MAX, TRIGGER_NOISE_MAX)
+    return Person(behaviour, tr, noise[0], noise[1], jitter, g, calibration or Calibration())
 
 
 @dataclass(frozen=True)
@@ -190,8 +206,14 @@ def person_step(
     i = k % MAX_SAMPLES
     sx, sy = tr.lateral + float(p.noise_x[i]), s.y + float(p.noise_y[i])
     rx, ry = p.calibration.to_room(sx, sy)
-    joy = min(max(tr.press + float(p.noise_joy[i]), 0.0), 1.0) if s.pressing else 0.0
+    joy = min(max(_held(tr, t) + float(p.noise_joy[i]), 0.0), 1.0) if s.pressing else 0.0
     return s, TrackerSample(t, rx, ry), JoystickSample(t, joy)
+
+
+def _held(tr: Traits, t: float) -> float:
+    """The trigger value a pressing person holds at ``t``: their press, drifting slowly (a
+    relaxed finger drifts down only, as a trigger pressed home cannot go further)."""
+    return tr.press - tr.trigger_drift * 0.5 * (1.0 - math.cos(2 * math.pi * t / tr.drift_period + tr.drift_phase))
 
 
 def _at_kerb(

@@ -58,7 +58,7 @@ class IampdmParams:
     safety_cost: str = param("per_stage", choices=SAFETY_COSTS)  # eq. (6c): a barrier per stage, or the paper's
     safe_eps: float = param(0.1, lo=1e-6, hi=100.0, unit="m²")  # ε of the safety cost
     slack_weight: float = param(1000.0, lo=0.0, hi=1e8)  # L1 price of violating d*_min
-    intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
+    intention_band: float = param(0.25, lo=0.0, hi=1.0)  # a change of I beyond it restarts eq. (10)
     speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")  # velocity control
     solver: str = param("fatrop", choices=("fatrop", "ipopt"))
     max_iter: int = param(40, lo=1, hi=3000)  # bounds a warm solve by iterations (deterministic)
@@ -161,7 +161,7 @@ class Iampdm:
     def decide(self, memory: MpcMemory, obs: Observation) -> tuple[MpcMemory, Decision]:
         prm = self.params
         discount, i_star = discounted_intention(
-            memory.discount, obs.t, obs.intention, obs.still_since, obs.zone, prm.k_d, prm.intention_tolerance
+            memory.discount, obs.t, obs.intention, obs.still_since, obs.zone, prm.k_d, prm.intention_band
         )
         if obs.ped_passed or obs.veh_passed:  # Algorithm 1, first branch
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)

@@ -26,7 +26,7 @@ class RbdmParams:
     i_th: float = param(0.5, lo=0.0, hi=1.0)  # I_th
     v_slow: float = param(3.0, lo=0.0, hi=20.0, unit="m/s")
     k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")  # K_d of eq. (10)
-    intention_tolerance: float = param(0.05, lo=0.0, hi=1.0)
+    intention_band: float = param(0.25, lo=0.0, hi=1.0)  # a change of I beyond it restarts eq. (10)
     v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
     a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
@@ -55,7 +55,7 @@ class Rbdm:
     def decide(self, m: RbdmMemory, obs: Observation) -> tuple[RbdmMemory, Decision]:
         p, g = self.params, self.geometry
         discount, i_star = discounted_intention(
-            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_tolerance
+            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_band
         )
         cruise = track_speed(obs.v_veh, p.v_ref_veh, p.speed_gain, p.a_min, p.a_max)
         before_crosswalk = obs.x_veh > g.crosswalk_edge
