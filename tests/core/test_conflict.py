@@ -57,8 +57,9 @@ def test_a_slow_vehicle_stops_before_the_pedestrian_and_waits(algorithm, x_veh):
     assert (r["v_veh"][at_rest[0] : np.flatnonzero(road)[-1] + 1] == 0.0).all()  # and waits for them
 
 
-def test_a_vehicle_behind_the_pedestrians_path_lets_them_pass():
-    world, r = step_in("rbdm", -2.0, 1.0)
+@pytest.mark.parametrize("algorithm", NAMES)
+def test_a_vehicle_behind_the_pedestrians_path_lets_them_pass(algorithm):
+    world, r = step_in(algorithm, -2.0, 1.0)
     inside = on_road(r) & (r["x_veh"] >= G.vehicle_clear)
     assert "conflict" in world.flags and (r["status"][inside] == "conflict_clear").all()
     assert (r["a_cmd"][inside] > 0).all()  # it drives on, out of their way
