@@ -7,6 +7,7 @@ import errno
 import importlib
 import math
 import os
+import signal
 import sqlite3
 import sys
 
@@ -34,6 +35,7 @@ def count(lowest: int):
 
 
 seconds = _type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
+port = _type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
 rig_name = _type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
 
 
@@ -88,20 +90,28 @@ def parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo", help="closed-loop demo: every algorithm in every scenario with simulated pedestrians")
-    d.add_argument(
-        "--runs", type=count(1), default=30, help="simulated pedestrians per algorithm × scenario (default 30)"
+    d = sub.add_parser(
+        "demo",
+        help="a live session with a simulated participant, both browser views; --headless: the closed-loop table",
     )
-    d.add_argument("--algorithm", action="append", choices=NAMES, help="only this algorithm (repeatable)")
-    d.add_argument("--scenario", action="append", choices=SCENARIOS, help="only this scenario (repeatable)")
-    d.add_argument("--seed", type=count(0), default=0, help="first simulated person's seed")
+    d.add_argument("--protocol", help="study protocol (default protocols/pilot.yaml)")
+    d.add_argument("--participant-port", type=port, default=8080, help="port of the participant's page (8080)")
+    d.add_argument("--monitor-port", type=port, default=8081, help="port of the experimenter's monitor (8081)")
+    d.add_argument("--host", default="127.0.0.1", help="address the pages are served on (default 127.0.0.1)")
+    d.add_argument("--screen", help="show the participant's page head-coupled on this wall screen (YAML)")
+    d.add_argument("--data", help="data directory (default: a fresh temporary one)")
+    d.add_argument("--headless", action="store_true", help="no session: every algorithm in every scenario, a table")
+    d.add_argument("--runs", type=count(1), help="--headless: pedestrians per algorithm × scenario (30)")
+    d.add_argument("--algorithm", action="append", choices=NAMES, help="--headless: only this algorithm (repeatable)")
+    d.add_argument("--scenario", action="append", choices=SCENARIOS, help="--headless: only this scenario (repeatable)")
+    d.add_argument("--seed", type=count(0), help="--headless: first simulated person's seed (0)")
     d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
     d.add_argument(
         "--defaults-only",
         action="store_true",
-        help="leave out the rows of the paper's own forms (iampdm safety_cost: paper, rbdm rules: paper)",
+        help="--headless: leave out the rows of the paper's own forms (iampdm safety_cost: paper, rbdm rules: paper)",
     )
-    d.add_argument("--json", action="store_true", help="print the table as JSON")
+    d.add_argument("--json", action="store_true", help="print the result as one JSON object")
     d.set_defaults(func="results.commands:demo")
 
     m = sub.add_parser("metrics", help="T_end, TTC_avg and DST_avg of one trial's ticks (CSV or Parquet)")
@@ -182,6 +192,12 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
     sp.add_argument("--duration", type=seconds, help="stop after this many seconds (default: until interrupted)")
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
+    sp.add_argument(
+        "--answer-delay",
+        type=_type(float, lambda x: 0 <= x < 60, "seconds, 0-60"),
+        default=1.0,
+        help="seconds the person takes per questionnaire answer (1.0)",
+    )
     _add_bus_flags(sp, hub=False)
     _add_realtime_flag(sp)
     sp.set_defaults(func="lab.commands:sim_participant")
@@ -215,6 +231,26 @@ def parser() -> argparse.ArgumentParser:
     _add_bus_flags(rc, hub=False)
     rc.set_defaults(func="study.commands:record")
 
+    vw = sub.add_parser("view", help="the browser views: the participant's page and the experimenter's monitor")
+    vws = vw.add_subparsers(dest="view", required=True)
+    vp = vws.add_parser(
+        "participant", help="the street and the car as the participant sees them, and the questionnaires"
+    )
+    vp.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
+    vp.add_argument(
+        "--port", type=port, default=8080, help="port of the page (default 8080; the next free one if busy)"
+    )
+    vp.add_argument(
+        "--screen", help="the rig's wall screen (YAML, e.g. protocols/screen.yaml): head-coupled projection"
+    )
+    _add_bus_flags(vp, hub=False)
+    vp.set_defaults(func="view.commands:participant")
+    vm = vws.add_parser("monitor", help="the experimenter's monitor: bird's-eye view, live plots, timing, controls")
+    vm.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
+    vm.add_argument("--port", type=port, default=8081, help="port of the page (default 8081)")
+    _add_bus_flags(vm, hub=False)
+    vm.set_defaults(func="view.commands:monitor")
+
     tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial, or prepare its solver")
     tr.add_argument("action", choices=("start", "stop", "status", "prepare"))
     tr.add_argument("--algorithm", choices=NAMES, default="nia")
@@ -247,6 +283,12 @@ def parser() -> argparse.ArgumentParser:
     bb.add_argument("--json", action="store_true")
     bb.set_defaults(func="bench.commands:bench_bus")
 
+    bv = bsub.add_parser("view", help="tracker sample to the frame that shows it, in a headless Chromium")
+    bv.add_argument("--seconds", type=seconds, default=20.0, help="how long the tracker streams (default 20)")
+    bv.add_argument("--screen", help="a wall screen file: measure the head-coupled camera (default: monitor camera)")
+    bv.add_argument("--json", action="store_true")
+    bv.set_defaults(func="bench.commands:bench_view")
+
     pa = sub.add_parser("participant", help="create or list participants")
     pa.add_argument("action", choices=("new", "list"))
     pa.add_argument("--protocol", help="study protocol YAML (new)")
@@ -278,9 +320,25 @@ def parser() -> argparse.ArgumentParser:
         default="real",
         help="real time (default), or as fast as possible (needs --inputs sim)",
     )
-    ru.add_argument("--no-view", action="store_true", help="no browser view")
+    ru.add_argument("--no-view", action="store_true", help=argparse.SUPPRESS)  # views run apart: experiment view
     ru.add_argument(
-        "--yes", action="store_true", help="start each trial without waiting for Enter (questionnaires are still typed)"
+        "--answers",
+        choices=("browser", "terminal"),
+        default="browser",
+        help="questionnaires on the participant's page (default; typing them here still works) or typed here",
+    )
+    ru.add_argument(
+        "--rehearse",
+        action="store_true",
+        help="with --inputs sim: the prompts, checks and questionnaires as with a person, a simulated one answering",
+    )
+    ru.add_argument(
+        "--unblind-monitor",
+        action="store_true",
+        help="let the experimenter's monitor show the algorithm behind each color (never the participant's page)",
+    )
+    ru.add_argument(
+        "--yes", action="store_true", help="start each trial without waiting for Enter or the monitor's Start"
     )
     ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
     ru.add_argument("--data", default="participants")
@@ -377,11 +435,16 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) >= 2 and argv[0] == "analyze" and argv[1] not in ("ratings", "trials", "store", "-h", "--help"):
         argv.insert(1, "store")  # `experiment analyze DATA_DIR --out DIR`
     args = parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)  # a service manager's stop ends a node as cleanly as Ctrl-C
     module, _, name = args.func.partition(":")  # the command's module is imported only when it runs
     try:
         return getattr(importlib.import_module(f"experiment.{module}"), name)(args)

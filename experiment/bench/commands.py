@@ -89,3 +89,20 @@ def bench_throughput(args) -> int:
             f"{run['trials_per_min']:7.0f} trials/min   ×{run['speedup']:.2f}"
         )
     return 0
+
+
+def bench_view(args) -> int:
+    from .view import bench_view as run
+
+    r = run(args.seconds, args.screen)
+    if args.json:
+        print(json.dumps(r))
+    else:
+        lat = r["latency_ms"]
+        print(f"camera            {r['camera']}, viewport {r['viewport'][0]}×{r['viewport'][1]}")
+        print(f"tracker → frame   median {lat['median']:.1f} ms   p95 {lat['p95']:.1f} ms   max {lat['max']:.1f} ms")
+        print(
+            f"frames            {lat['n']} showing a new sample ({r['frames_per_s']:.1f} per s); "
+            f"{r['samples_shown']} of {r['samples']} samples drawn"
+        )
+    return 0

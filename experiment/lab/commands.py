@@ -42,6 +42,7 @@ def sim_participant(args) -> int:
         duration=args.duration,
         stop_tracker_after=args.stop_tracker_after,
         realtime=not args.no_realtime,
+        answer_delay=args.answer_delay,
     )
     print(json.dumps(counts), file=sys.stderr)
     return 0

@@ -1,13 +1,20 @@
 """A simulated participant as a node on the bus: tracker and joystick at 90 Hz in real
-time, reacting to the vehicle it receives, as a person with devices would."""
+time, reacting to the vehicle it receives, as a person with devices would — and, when the
+session shows a questionnaire on the participant's page, answering it through the very
+keys the page uses (docs/WIRE.md, "Session")."""
 
 from __future__ import annotations
 
+import math
+import queue
 import sys
+import threading
 import time
+from types import SimpleNamespace
 
-from ..core.people import BEHAVIOURS, initial_state, make_person, person_step
-from ..core.scene import Geometry
+from ..core.params import ConfigError, build
+from ..core.people import BEHAVIOURS, initial_state, make_person, person_step, questionnaire_answer
+from ..core.scene import Calibration, Geometry
 from ..wire import bus
 from ..wire.messages import (
     JoystickMessage,
@@ -27,10 +34,30 @@ class SimParticipant:
 
     def __init__(self, scenario: str | None, seed: int, g: Geometry, dt: float):
         self.scenario, self.seed, self.g, self.dt = scenario, seed, g, dt
+        self.calibration = Calibration()
+        self.block = 0  # the block the session says it is in
+        self.checking_since: float | None = None  # the session checks the trigger's range
+        self.experienced: list[dict] = []  # trials as the person saw them: color, block, T_end
+        self._seen: dict | None = None
         self.person = self.state = None
         self.trials = self.n = 0  # trials met so far; steps of the current person
         self.last_tick, self.t_trial = -1, 0.0
         self.veh = (g.veh_start, g.v_start, 0.0)
+
+    def heard(self, state: dict, now: float) -> None:
+        """The session's state: the protocol's street and calibration, the block, and whether
+        the experimenter asks to press the trigger fully and release it."""
+        scene = state.get("scene") or {}
+        try:
+            self.g = build(Geometry, scene.get("geometry"), "scene.geometry")
+            self.calibration = build(Calibration, scene.get("calibration"), "scene.calibration")
+        except ConfigError:
+            pass
+        self.block = int((state.get("trial") or {}).get("block") or self.block)
+        if state.get("phase") == "joystick_check":
+            self.checking_since = now if self.checking_since is None else self.checking_since
+        else:
+            self.checking_since = None
 
     def instructed(self, scenario: str) -> None:
         """A trial_started event named the scenario: a new trial, a new person."""
@@ -39,22 +66,93 @@ class SimParticipant:
     def saw(self, m: VehicleMessage) -> None:
         if m.state in ("running", "minimal_risk") and self.scenario is not None:
             if self.person is None or m.tick < self.last_tick:  # a new trial: a new person
-                self.person = make_person(self.scenario, self.seed + self.trials, self.g)
+                self.person = make_person(self.scenario, self.seed + self.trials, self.g, self.calibration)
                 self.state, self.n = initial_state(self.person), 0
                 self.trials += 1
             self.last_tick, self.t_trial, self.veh = m.tick, m.t, (m.x_veh, m.v_veh, m.a_veh)
+            self._seen = {"status": "complete", "block": self.block, "color": m.color, "T_end": m.t_end}
         else:
             self.person, self.last_tick = None, -1
+            if self._seen is not None:  # the trial is over: remembered for the questionnaires
+                te = self._seen["T_end"]
+                self.experienced.append({**self._seen, "T_end": te if math.isfinite(te) else None})
+                self._seen = None
 
-    def step(self, steps: int) -> tuple[tuple[float, float], float]:
+    def step(self, steps: int, now: float = 0.0) -> tuple[tuple[float, float], float]:
         """Walk ``steps`` sample periods (more than one after skipped deadlines, so the
         person moves in wall time); the room position and intention to publish."""
         if self.person is None:
-            return (0.0, self.g.ped_start), 0.0
+            check = self.checking_since
+            pressed = check is not None and 0.2 <= now - check < 1.0  # press fully, then release, as asked
+            return self.calibration.to_room(0.0, self.g.ped_start), 1.0 if pressed else 0.0
         for _ in range(steps if self.n else 1):
             self.state, ts, js = person_step(self.person, self.state, self.n, self.t_trial, self.dt, *self.veh)
             self.n += 1
         return (ts.x, ts.y), js.value
+
+
+class Answerer:
+    """Answers the page's questionnaire items like a person would: after a moment's thought,
+    from the trials they experienced (colors whose trials ended sooner rate higher). Requests
+    go out on a thread of their own, so the 90 Hz streams never wait for a reply."""
+
+    def __init__(self, s, keys: bus.Keys, seed: int, delay: float, say):
+        self.s, self.keys, self.seed, self.delay, self.say = s, keys, seed, delay, say
+        self.experienced: list[dict] = []  # the person's trials (SimParticipant.experienced)
+        self.answered = 0
+        self._due: tuple[float, dict] | None = None
+        self._done: set[tuple] = set()
+        self._out: queue.Queue = queue.Queue()
+        threading.Thread(target=self._send, name="answers", daemon=True).start()
+
+    def offer(self, q: dict, now: float) -> None:
+        item = q.get("item")
+        if not isinstance(item, dict):
+            self._due = None
+            return
+        key = (q.get("questionnaire"), q.get("block"), item.get("key"))
+        if key in self._done or (self._due is not None and self._due[1]["key"] == key):
+            return
+        self._due = (now + self.delay, {"key": key, "q": q})
+
+    def tick(self, now: float) -> None:
+        if self._due is None or now < self._due[0]:
+            return
+        job = self._due[1]
+        self._due = None
+        self._done.add(job["key"])
+        self._out.put(job["q"])
+
+    def _send(self) -> None:
+        while True:
+            q = self._out.get()
+            it = q["item"]
+            item = SimpleNamespace(
+                id=it["id"],
+                type=it["type"],
+                min=it.get("min", 0),
+                max=it.get("max", 15),
+                options=tuple(it.get("options", ())),
+            )
+            value = questionnaire_answer(item, it.get("color", ""), int(q.get("block", 0)), self.experienced, self.seed)
+            msg = {
+                "questionnaire": q["questionnaire"],
+                "block": q["block"],
+                "item": it["id"],
+                "color": it.get("color", ""),
+            }
+            try:
+                reply = bus.request(
+                    self.s, self.keys.session_answer, {**msg, "value": value}, timeout=5.0, who="the session"
+                )
+            except (ConnectionError, WireError) as e:
+                self.say(f"sim-participant: answer not delivered ({e}); asking again")
+                self._done.discard((q["questionnaire"], q["block"], it["key"]))
+                continue
+            if reply.get("ok"):
+                self.answered += 1
+            else:
+                self.say(f"sim-participant: answer refused: {reply.get('error')}")
 
 
 def run_sim_participant(
@@ -68,6 +166,7 @@ def run_sim_participant(
     say=None,
     stop_tracker_after: float | None = None,
     realtime: bool = False,
+    answer_delay: float = 1.0,
 ) -> dict:
     """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
 
@@ -75,20 +174,26 @@ def run_sim_participant(
     gets a fresh person (seed, seed + 1, ...). With ``scenario="follow"`` they behave
     as the scenario each ``trial_started`` event names — the instruction a person
     would be read — so one process serves a whole session. Between trials they stand
-    at the start mark. ``stop_tracker_after`` silences the tracker that many seconds
-    into a trial (a test of the watchdog). Samples go out on absolute deadlines (a
+    at the start mark; they press and release the trigger fully when the session checks
+    its range, and answer the questionnaires the session shows on the participant's page.
+    ``stop_tracker_after`` silences the tracker that many seconds into a trial (a test of
+    the watchdog). Samples go out on absolute deadlines (a
     missed one is skipped, not burst); with ``realtime`` the process runs with
     SCHED_FIFO when allowed, as the loop node does."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     keys = bus.Keys(rig)
-    counts = {"tracker": 0, "joystick": 0, "trials": 0, "missed_deadlines": 0}
+    counts = {"tracker": 0, "joystick": 0, "trials": 0, "missed_deadlines": 0, "answers": 0}
     scheduling = realtime_process() if realtime else "normal"  # before Zenoh's threads start
     with bus.session(endpoints, say=say) as s:
         tracker = s.declare_publisher(keys.tracker(device), express=True, priority=bus.Priority.REAL_TIME)
         joystick = s.declare_publisher(keys.joystick(device), express=True, priority=bus.Priority.REAL_TIME)
         vehicle = s.declare_subscriber(keys.vehicle, bus.fifo(256))
         events = s.declare_subscriber(keys.trial_events, bus.fifo(64)) if scenario == "follow" else None
+        session = s.declare_subscriber(keys.session_state, bus.fifo(64))
+        questions = s.declare_subscriber(keys.session_questionnaire, bus.fifo(64))
         me = SimParticipant(None if scenario == "follow" else scenario, seed, Geometry(), 1.0 / rate)
+        answerer = Answerer(s, keys, seed, answer_delay, say)
+        answerer.experienced = me.experienced
         runner = Runner(rate, keep=1)
         scheduling = realtime_priority() if realtime else scheduling
         say(f"sim-participant: {scenario}, seed {seed}, {rate:g} Hz ({scheduling} scheduling)")
@@ -99,6 +204,11 @@ def run_sim_participant(
             if duration is not None and now - t0 >= duration:
                 runner.stop.set()
                 return
+            for m in _drain(session):
+                me.heard(m, now)
+            for m in _drain(questions):
+                answerer.offer(m, now)
+            answerer.tick(now)
             while events is not None and (sample := events.try_recv()) is not None:
                 try:
                     e = decode_json(sample.payload.to_bytes())
@@ -114,7 +224,7 @@ def run_sim_participant(
                     continue
             if latest is not None:
                 me.saw(latest)
-            room, value = me.step(k - last[0])
+            room, value = me.step(k - last[0], now)
             last[0] = k
             if stop_tracker_after is None or me.person is None or me.t_trial < stop_tracker_after:
                 tracker.put(encode_tracker(TrackerMessage(base + k, now, room[0], room[1], 1.0, 1.0, 0.0, 0.0, 0.0)))
@@ -126,5 +236,15 @@ def run_sim_participant(
             runner.run(tick)
         except KeyboardInterrupt:
             pass
-        counts.update(trials=me.trials, missed_deadlines=runner.timing.missed)
+        counts.update(trials=me.trials, missed_deadlines=runner.timing.missed, answers=answerer.answered)
     return counts
+
+
+def _drain(sub) -> list[dict]:
+    out = []
+    while (sample := sub.try_recv()) is not None:
+        try:
+            out.append(decode_json(sample.payload.to_bytes()))
+        except WireError:
+            continue
+    return out

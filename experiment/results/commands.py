@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+from ..core.params import ConfigError
 from ..wire.messages import json_safe
 
 
@@ -16,8 +17,24 @@ def _print_json(obj) -> None:
 
 
 def demo(args) -> int:
+    if not args.headless:
+        for flag, value in (
+            ("--runs", args.runs),
+            ("--algorithm", args.algorithm),
+            ("--scenario", args.scenario),
+            ("--seed", args.seed),
+            ("--defaults-only", args.defaults_only or None),
+        ):
+            if value is not None:
+                raise ConfigError(
+                    f"{flag} is an option of --headless (the closed-loop table); the live demo runs "
+                    "the protocol's session"
+                )
+        return _live_demo(args)
     from .demo import demo_table, format_table, run_demo
 
+    args.runs = 30 if args.runs is None else args.runs
+    args.seed = 0 if args.seed is None else args.seed
     params = {}
     if args.params:
         import dataclasses
@@ -41,6 +58,29 @@ def demo(args) -> int:
     else:
         print(format_table(table, args.runs))
     return 0
+
+
+def _live_demo(args) -> int:
+    from ..study.demo import run_demo
+    from ..study.protocol import PROTOCOLS
+
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: the demo's pages listen on {args.host}: reachable from other machines", file=sys.stderr)
+    say = (lambda m: print(m, file=sys.stderr, flush=True)) if args.json else (lambda m: print(m, flush=True))
+    out = run_demo(
+        Path(args.protocol) if args.protocol else PROTOCOLS / "pilot.yaml",
+        Path(args.data) if args.data else None,
+        args.participant_port,
+        args.monitor_port,
+        host=args.host,
+        screen=args.screen,
+        params=Path(args.params) if args.params else None,
+        say=say,
+        out=sys.stderr if args.json else sys.stdout,
+    )
+    if args.json:
+        print(json.dumps({k: out[k] for k in ("trials", "deadline_misses", "participant_url", "monitor_url", "data")}))
+    return 0 if out["result"] in ("done", "quit") else 1
 
 
 def metrics(args) -> int:

@@ -88,7 +88,7 @@ def export(args) -> int:
 
 
 def run(args) -> int:
-    from .console import AutoUI, TerminalUI
+    from .console import AutoUI
     from .locks import session_lock
     from .session import SimExecutor, free_disk_ok, participant_protocol, run_session
     from .store import open_participant
@@ -101,14 +101,26 @@ def run(args) -> int:
         if not ok:
             return 1
         sim = args.inputs == "sim"
-        ui = AutoUI(protocol, store, pace=args.pace) if sim else TerminalUI(protocol, auto_start=args.yes)
         if args.clock == "sim":
             if not sim:
                 raise ConfigError("--clock sim needs --inputs sim: real devices run in real time")
+            ui = AutoUI(protocol, store, pace=args.pace)
             return 0 if run_session(store, protocol, SimExecutor(protocol), ui, say=ui.say) in ("done", "quit") else 1
-        from .live import live_session
+        if args.rehearse and not sim:
+            raise ConfigError("--rehearse needs --inputs sim: a rehearsal has a simulated participant")
+        from .live import Live, live_session
 
-        return live_session(store, protocol, ui, args)
+        live = Live(
+            rig=args.rig,
+            endpoints=Endpoints.from_flags(args, hub=False),
+            connect=bool(args.connect),
+            sim=sim,
+            rehearse=args.rehearse,
+            answers=args.answers,
+            auto_start=args.yes or (sim and not args.rehearse),
+            unblind_monitor=args.unblind_monitor,
+        )
+        return 0 if live_session(store, protocol, live)["result"] in ("done", "quit") else 1
 
 
 def exclude(args) -> int:

@@ -44,13 +44,16 @@ class TerminalUI:
     def say(self, text: str = "") -> None:
         print(text, file=self.out, flush=True)
 
-    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+    def _header(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> None:
         m, s = divmod(int(elapsed), 60)
         self.say(
             f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
             f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}"
         )
         self.say(f"   read out: “{instruction}”")
+
+    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+        self._header(t, done, total, instruction, elapsed)
         if self.auto_start:
             return "start"
         while True:
@@ -63,9 +66,20 @@ class TerminalUI:
             if a in ("q", "quit"):
                 return "quit"
             if a in ("p", "pause"):
+                self.paused(t, True)
                 self.input("   paused — press Enter when the participant is ready > ")
+                self.paused(t, False)
                 continue
             self.say("   (Ctrl-C during a trial aborts it; it is then run again)")
+
+    def paused(self, t: dict, on: bool) -> None:
+        """The session pauses before trial ``t`` (or goes on)."""
+
+    def answered(self, item: Item, color: str, value) -> None:
+        """The answer to ``item`` is committed to the store."""
+
+    def finished(self, result: str) -> None:
+        """The session ends: "done" or "quit"."""
 
     def after_trial(self, t: dict, result: dict) -> None:
         te = result["metrics"].get("T_end")

@@ -1,6 +1,7 @@
 """A session in real time over Zenoh: the loop node (embedded unless --connect names
-one), a recorder storing every tick and event, pre-flight checks of the devices, and,
-with --inputs sim, a simulated participant process per trial."""
+one), a recorder storing every tick and event, the session's panel for the browser views,
+pre-flight checks of the devices, and, with simulated inputs, a simulated participant
+process that also answers the questionnaires on the participant's page."""
 
 from __future__ import annotations
 
@@ -11,12 +12,14 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.metrics import metrics_of
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import WireError, decode_joystick
+from .panel import LineReader, PanelUI, SessionPanel
 from .recorder import Recorder
 from .session import run_session, trial_request
 
@@ -30,8 +33,9 @@ def _spawn(args: list[str], log: Path) -> subprocess.Popen:
 PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
 
 
-def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
-    """Tracker at about 90 Hz, joystick present (and moving over its range, with a person)."""
+def preflight(s, rig: str, sim: bool, say, ask_person=None, check_range: bool | None = None, panel=None) -> bool:
+    """Tracker at about 90 Hz, joystick present, and (with a person, or in a rehearsal) moving
+    over its full range when the participant is asked to press and release it."""
     keys = bus.Keys(rig)
     a = ask(s, keys, {"command": "status"}, timeout=30.0)
     if sim:  # the simulated participant's process may still be starting
@@ -64,8 +68,12 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None) -> bool:
         rejected = b["rejected"][kind] - a["rejected"][kind]
         if rejected:
             say(f"  ! {rejected} invalid {kind} samples were dropped in {elapsed:.1f} s")
-    if ok and not sim and ask_person is not None:
+    if check_range is None:
+        check_range = not sim
+    if ok and check_range and ask_person is not None:
         sub = s.declare_subscriber(keys.joystick("*"), bus.fifo(4096))
+        if panel is not None:
+            panel.state("joystick_check")
         ask_person("Ask the participant to press the trigger fully and release it, then press Enter")
         seen = []
         deadline = time.monotonic() + 10.0
@@ -178,83 +186,109 @@ class BusExecutor:
         return {**result, "metrics": metrics_of(ticks, self.protocol.geometry)}
 
 
-def live_session(store, protocol, ui, args) -> int:
+@dataclass
+class Live:
+    """How a live session runs (``experiment run`` and ``experiment demo`` fill it)."""
+
+    rig: str = "lab"
+    endpoints: bus.Endpoints | None = None  # from the command's flags (TLS too); None: the default hub
+    connect: bool = False  # --connect named a running hub: use it, embed nothing
+    sim: bool = False  # a simulated participant instead of devices
+    rehearse: bool = False  # with sim: the experimenter's prompts and checks as with a person
+    answers: str = "browser"  # questionnaires on the participant's page, or typed in the terminal
+    auto_start: bool = False  # trials start by themselves (after instruction_time)
+    instruction_time: float = 0.0  # [s] the instruction shows before an automatic start
+    answer_delay: float = 0.3  # [s] a simulated participant's time per answer
+    unblind_monitor: bool = False  # the monitor may show the algorithm behind each color
+    views: list[list[str]] = field(
+        default_factory=list
+    )  # view commands to start, e.g. ["participant", "--port", "8080"]
+    say: object = print
+    out: object = None  # where the terminal UI writes (default stdout)
+
+
+def live_session(store, protocol, live: Live) -> dict:
     """Real devices: the rig's hub on the default endpoint (a running ``experiment loop``, or
-    one embedded now), which the device bridges reach without flags. Simulated inputs:
-    a private hub on a free port, so rehearsals never meet a lab's devices. On a secure
-    rig (TLS) the loop node runs on the hub with its own certificate: it is never embedded."""
-    sim = args.inputs == "sim"
-    rig = args.rig
+    one embedded now), which the device bridges reach without flags. Simulated inputs: a
+    private hub on a free port, so rehearsals never meet a lab's devices. On a secure rig
+    (TLS) the loop node runs on the hub with its own certificate, and the views with theirs:
+    neither is started here. Returns the session's result and the loop's deadline misses."""
+    say = live.say
+    rig = live.rig
     logs = Path(store.path).parent
     procs = []
-    endpoints = bus.Endpoints.from_flags(args, hub=False)
+    endpoints = live.endpoints or bus.Endpoints.node()
+    given = live.connect
     secure = endpoints.tls is not None
-    if sim and not args.connect:  # a private rig: rehearsals never meet a lab's devices or certificates
+    if live.sim and not given:  # a private rig: rehearsals never meet a lab's devices or certificates
         endpoints, rig = bus.Endpoints.node([f"tcp/127.0.0.1:{free_port()}"]), f"{rig}{os.getpid()}"
-    elif sim and secure:  # a rehearsal on the lab's rig: the simulated participant has a certificate of its own
-        ui.say(
+        secure = False
+    elif live.sim and secure:  # a rehearsal on the lab's rig: the simulated participant has a certificate of its own
+        say(
             "a simulated participant on a secure rig: start it with the simulated role's certificate "
             "(experiment sim-participant --scenario follow --lab FILE)"
         )
     endpoint = endpoints.connect[0]
-    if args.connect or (not sim and _hub_running(endpoints)):
-        ui.say(f"using the loop node at {endpoint} (rig '{rig}')")
+    if given or (not live.sim and _hub_running(endpoints)):
+        say(f"using the loop node at {endpoint} (rig '{rig}')")
     elif secure:
         raise ConnectionError(
             f"no loop node answers at {endpoint}: on a secure rig, start it on the hub first "
             "(experiment loop --lab FILE, with the loop's certificate)"
         )
     else:
-        procs.append(
-            _spawn(
-                [
-                    "loop",
-                    "--rig",
-                    rig,
-                    "--listen",
-                    endpoint,
-                    "--tracker-timeout",
-                    str(protocol.timing.tracker_timeout),
-                    "--joystick-timeout",
-                    str(protocol.timing.joystick_timeout),
-                ],
-                logs / "loop.log",
-            )
-        )
-        ui.say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
-    if sim and not secure:  # one simulated person for the session, told each trial's scenario like a participant
+        tm = protocol.timing
+        loop = ["loop", "--rig", rig, "--listen", endpoint, "--tracker-timeout", str(tm.tracker_timeout)]
+        procs.append(_spawn([*loop, "--joystick-timeout", str(tm.joystick_timeout)], logs / "loop.log"))
+        say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
+    if live.sim and not secure:  # one simulated person for the session, told each trial's scenario like a participant
         p = store.meta("participant")
-        procs.append(
-            _spawn(
-                [
-                    "sim-participant",
-                    "--scenario",
-                    "follow",
-                    "--seed",
-                    str(p["seed"] * 1009 + p["index"]),
-                    "--rig",
-                    rig,
-                    "--connect",
-                    endpoints.connect[0],
-                ],
-                logs / "sim-participant.log",
-            )
-        )
+        seed = str(p["seed"] * 1009 + p["index"])
+        sim = ["sim-participant", "--scenario", "follow", "--seed", seed, "--rig", rig, "--connect", endpoint]
+        procs.append(_spawn([*sim, "--answer-delay", str(live.answer_delay)], logs / "sim-participant.log"))
+    if secure and live.views:
+        say("a secure rig: start the views on their machines with their certificates (experiment view ... --lab FILE)")
+    for view in [] if secure else live.views:
+        procs.append(_spawn(["view", *view, "--rig", rig, "--connect", endpoint], logs / f"view-{view[0]}.log"))
+    pid = store.meta("participant")["id"]
     try:
-        with bus.session(endpoints, wait=30.0, say=ui.say) as s:
+        with bus.session(endpoints, wait=30.0, say=say) as s:
             rec = Recorder(s, rig, store)
-            if not prepare_solvers(s, rig, protocol, ui.say) or not preflight(
-                s, rig, sim, ui.say, ask_person=lambda m: ui.input(f"{m} > ")
-            ):
-                ui.say("pre-flight checks failed: fix what is marked ✗ and run again")
-                return 1
-            ex = BusExecutor(protocol, s, rig, rec, say=ui.say)
-            result = run_session(store, protocol, ex, ui, say=ui.say)
-            rec.close()
-            return 0 if result in ("done", "quit") else 1
+            panel = SessionPanel(s, rig, protocol, pid, unblind=store.color_key() if live.unblind_monitor else None)
+            try:
+                terminal = LineReader() if not live.sim or live.rehearse or live.answers == "terminal" else None
+                ui = PanelUI(
+                    protocol,
+                    panel,
+                    live.answers,
+                    live.auto_start,
+                    live.instruction_time,
+                    reader=terminal,
+                    out=live.out or sys.stdout,
+                )
+                panel.state("preflight")
+                check = not live.sim or live.rehearse
+
+                def ask_person(m: str) -> str:
+                    return ui.input(f"{m} > ")
+
+                if not prepare_solvers(s, rig, protocol, say) or not preflight(
+                    s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel
+                ):
+                    say("pre-flight checks failed: fix what is marked ✗ and run again")
+                    return {"result": "preflight", "deadline_misses": None}
+                ex = BusExecutor(protocol, s, rig, rec, say=say)
+                result = run_session(store, protocol, ex, ui, say=say)
+                misses = ask(s, bus.Keys(rig), {"command": "status"}).get("deadline_misses")
+                time.sleep(0.3)  # the views show the final state
+                return {"result": result, "deadline_misses": misses}
+            finally:
+                panel.close()
+                rec.close()
     finally:
         for p in procs:
-            p.send_signal(signal.SIGINT)
+            p.send_signal(signal.SIGTERM)  # as Ctrl-C; SIGINT is ignored by nodes started in the background
+        for p in procs:
             try:
                 p.wait(10)
             except subprocess.TimeoutExpired:

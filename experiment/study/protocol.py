@@ -50,6 +50,7 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
 
 # -- the study protocol (SPEC §8) ------------------------------------------------------------
 
+PROTOCOLS = Path(__file__).resolve().parents[2] / "protocols"  # the repository's study protocols
 SCENARIO_NAMES = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
 ITEM_TYPES = ("scale", "choice", "text")
 

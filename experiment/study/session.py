@@ -268,6 +268,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
         if step.kind == "done":
             k, n = progress(store, protocol)
             say(f"session complete: {k} of {n} trials, all questionnaires answered")
+            ui.finished("done")
             return "done"
         if step.kind == "questionnaire":
             q = protocol.questionnaires[step.questionnaire]
@@ -276,6 +277,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
             for item, color, text in items:
                 value = ui.answer(item, color, text, step.block)
                 store.add_answer(q.id, step.block, item.id, color, value)  # committed the moment it is given
+                ui.answered(item, color, value)
             continue
         t = step.trial
         if t["status"] == "aborted":
@@ -284,6 +286,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
         action = ui.before_trial(t, k, n, protocol.scenarios[t["scenario"]], time.monotonic() - t0)
         if action == "quit":
             say("stopped; run the same command again to resume here")
+            ui.finished("quit")
             return "quit"
         if action == "repeat":
             done = [x for x in active_trials(store) if x["status"] == "complete"]

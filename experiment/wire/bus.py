@@ -63,6 +63,31 @@ class Keys:
     def health(self, node: str = "*") -> str:
         return f"hil/{self.rig}/health/{node}"
 
+    @property
+    def session_state(self) -> str:
+        """What the session is doing, for the views (never the color key)."""
+        return f"hil/{self.rig}/session/state"
+
+    @property
+    def session_questionnaire(self) -> str:
+        """The questionnaire item the participant's page shows."""
+        return f"hil/{self.rig}/session/questionnaire"
+
+    @property
+    def session_answer(self) -> str:
+        """Queryable of the session: an answer from the participant's page, acknowledged once stored."""
+        return f"hil/{self.rig}/session/answer"
+
+    @property
+    def session_command(self) -> str:
+        """Queryable of the session: start, repeat, pause, resume, quit from the experimenter's monitor."""
+        return f"hil/{self.rig}/session/command"
+
+    @property
+    def session_unblinded(self) -> str:
+        """The algorithm behind the running trial's color: published only when the experimenter unblinds."""
+        return f"hil/{self.rig}/session/unblinded"
+
 
 @dataclass(frozen=True)
 class Endpoints:
@@ -175,29 +200,34 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
-    """One request to the loop node's queryable; retried while the node is not yet
-    known to this session (a queryable declared moments ago). Two answers mean a second
-    node serves the rig's trial control — another loop node, or an impostor — and
-    neither is trusted."""
+def request(s, key: str, message: dict, timeout: float = 5.0, who: str = "the loop node", hint: str = "") -> dict:
+    """One JSON request to a queryable and its reply; retried while the queryable is not
+    yet known to this session (one declared moments ago). Two answers mean a second
+    node serves the key — another node of this rig, or an impostor — and neither is
+    trusted."""
     deadline = time.monotonic() + timeout
     while True:
-        replies = query(s, keys.trial_control, encode_json(command), min(1.0, timeout))
+        replies = query(s, key, encode_json(message), min(1.0, timeout))
         if len(replies) > 1:
             raise ConnectionError(
-                f"{len(replies)} nodes answer on {keys.trial_control}: only the rig's loop node may; stop the "
-                "other (a second loop node of this rig, or an impostor; a secure lab's access control prevents it)"
+                f"{len(replies)} nodes answer on {key}: only {who} may; stop the other (a second node "
+                "of this rig, or an impostor; a secure lab's access control prevents it)"
             )
         if replies:
             return decode_json(replies[0])
         if time.monotonic() >= deadline:
-            raise ConnectionError(
-                f"no reply from the loop node on {keys.trial_control}: is it running, for rig '{keys.rig}'? (in a "
-                "secure lab, only the session's certificate may use trial control)"
-            )
+            raise ConnectionError(f"no reply from {who} on {key}: is it running?{hint}")
         time.sleep(0.05)
 
 
 _NONE = zenoh.ConsolidationMode.NONE
+
+
+def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
+    """One request to the loop node's trial control."""
+    hint = f" (rig '{keys.rig}'; in a secure lab, only the session's certificate may use trial control)"
+    return request(s, keys.trial_control, command, timeout, hint=hint)
+
+
 CongestionControl = zenoh.CongestionControl
 Priority = zenoh.Priority

@@ -14,13 +14,22 @@ def test_bench_loop_iampdm_text(cli):
 
 
 def test_demo_prints_the_table_with_the_papers_forms(cli):
-    out = cli("demo", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
+    out = cli("demo", "--headless", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
     assert "crossing" in out and "rbdm " in out and "T_end" in out
     assert "rbdm/paper" in out and "(rules: paper)" in out  # the paper's prose, read literally, beside SPEC's
-    table = json.loads(cli("demo", "--runs", "1", "--algorithm", "iampdm", "--scenario", "crossing", "--json").stdout)
+    table = json.loads(
+        cli("demo", "--headless", "--runs", "1", "--algorithm", "iampdm", "--scenario", "crossing", "--json").stdout
+    )
     assert [(e["algorithm"], e["form"]) for e in table] == [("iampdm", ""), ("iampdm", "paper")]
-    only = cli("demo", "--runs", "1", "--algorithm", "nia", "--scenario", "crossing", "--defaults-only").stdout
+    only = cli(
+        "demo", "--headless", "--runs", "1", "--algorithm", "nia", "--scenario", "crossing", "--defaults-only"
+    ).stdout
     assert "nia" in only and "/paper" not in only
+
+
+def test_the_live_demo_refuses_the_tables_options(cli):
+    r = cli("demo", "--runs", "1", check=False)
+    assert r.returncode == 2 and "--runs is an option of --headless" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):

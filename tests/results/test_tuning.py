@@ -88,7 +88,12 @@ def test_tuning_writes_a_file_protocols_demo_and_bench_accept(tmp_path, cli):
     text = (ROOT / "protocols" / "pilot.yaml").read_text().replace("rbdm: {}", f"rbdm: {{parameter_file: {out}}}")
     protocol.write_text(text)
     assert load_protocol(protocol).algorithms["rbdm"] == tuned
-    assert "rbdm" in cli("demo", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing", "--params", out).stdout
+    assert (
+        "rbdm"
+        in cli(
+            "demo", "--headless", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing", "--params", out
+        ).stdout
+    )
     assert "median" in cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "500", "--params", out).stdout
     header = out.read_text().splitlines()[:3]
     assert header[0].startswith("# rbdm tuned by `experiment tune`") and "held-out" in header[2]

@@ -240,6 +240,35 @@ def test_a_live_session_over_zenoh_with_a_simulated_participant(tmp_path, cli):
         assert len(st.answers()) == 3 + 4
 
 
+def test_a_rehearsal_has_the_prompts_the_trigger_check_and_the_browser_questionnaires(tmp_path):
+    """--rehearse: the experimenter's prompts and checks as with a person; the simulated person
+    presses the trigger when asked and answers on the participant's keys (docs/WIRE.md)."""
+    text = (ROOT / "protocols" / "pilot.yaml").read_text()
+    (tmp_path / "tiny.yaml").write_text(
+        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
+    )
+    create_participant(tmp_path, load_protocol(tmp_path / "tiny.yaml"), "R1")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "experiment", "run", "R1", "--inputs", "sim", "--rehearse", "--data", str(tmp_path)]
+    p = subprocess.Popen(
+        cmd, cwd=ROOT, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    p.stdin.write("\n" * 4)  # Enter after the trigger check and before each of the 3 trials; the terminal stays open
+    p.stdin.flush()
+    try:
+        p.wait(timeout=240)  # not communicate(): it would close the terminal
+        out, err = p.stdout.read(), p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+        p.stdin.close()
+    assert p.returncode == 0, out + err
+    assert "✓ joystick range: 0.00 .. 1.00" in out and out.count("[Enter] start") == 3
+    assert out.count("the participant answers in the browser") == 7 and "session complete: 3 of 3 trials" in out
+    with open_participant(tmp_path, "R1", readonly=True) as st:
+        assert len(st.answers()) == 7
+
+
 def test_terminal_questionnaire_validates_every_answer():
     from experiment.study.console import TerminalUI, parse_answer
 
@@ -301,7 +330,8 @@ def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
 
 def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path):
     """A simulated participant stands in for the bridges (same keys, same default endpoint):
-    the tracker check passes; the range check fails, as nobody presses the trigger."""
+    the tracker check passes, and the range check too — asked on the bus to press and
+    release the trigger (as the participant's page asks a person), the simulated person does."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     create_participant(tmp_path, PILOT, "D1")
     device = subprocess.Popen(
@@ -316,7 +346,7 @@ def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path
             [sys.executable, "-m", "experiment", "run", "D1", "--no-view", "--data", str(tmp_path)],
             cwd=ROOT,
             env=env,
-            input="\n",
+            input="\nq\n",  # Enter after the range check, then quit before the first trial
             capture_output=True,
             text=True,
             timeout=120,
@@ -327,4 +357,5 @@ def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path
     assert "loop node started on tcp/127.0.0.1:7447, rig 'lab'" in r.stdout, r.stdout + r.stderr
     rate = int(r.stdout.split("✓ tracker: ")[1].split(" ")[0])
     assert 80 <= rate <= 100 and "from sim" in r.stdout
-    assert "✗ joystick range: 0.00 .. 0.00" in r.stdout and r.returncode == 1
+    assert "✓ joystick range: 0.00 .. 1.00" in r.stdout and r.returncode == 0, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr

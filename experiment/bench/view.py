@@ -1,0 +1,122 @@
+"""Tracker sample to the frame that shows it: a 90 Hz tracker stream over Zenoh into the
+participant's view (a process of its own, as in a lab), rendered by a headless Chromium;
+each rendered frame logs which sample's eye it drew and when (web/participant.js)."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..lab.runtime import MonotonicClock
+from ..wire import bus
+from ..wire.messages import TrackerMessage, encode_tracker
+
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int, int] = (640, 360)) -> dict:
+    """Latency [ms] from publishing a tracker sample to the end of the frame drawn with it."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as e:
+        raise RuntimeError("bench view drives a browser: pip install -e '.[test]' (Playwright)") from e
+    if not Path(CHROMIUM).exists():
+        raise RuntimeError(f"bench view needs Debian's Chromium at {CHROMIUM} (apt-get install chromium)")
+    rig, ep, port = f"bv{os.getpid()}", f"tcp/127.0.0.1:{bus.free_port()}", bus.free_port()
+    profile = tempfile.mkdtemp(prefix="hil-bench-view-")
+    view_cmd = [
+        sys.executable,
+        "-m",
+        "experiment",
+        "view",
+        "participant",
+        "--rig",
+        rig,
+        "--connect",
+        ep,
+        "--port",
+        str(port),
+    ] + (["--screen", screen] if screen else [])
+    sent: dict[int, float] = {}
+    with bus.session(bus.Endpoints.hub([ep]), say=lambda m: None) as s:
+        view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            pub = s.declare_publisher(bus.Keys(rig).tracker("bench"), express=True)
+            with sync_playwright() as pw:
+                ctx = pw.chromium.launch_persistent_context(
+                    profile,
+                    executable_path=CHROMIUM,
+                    headless=True,
+                    args=FLAGS,
+                    viewport={"width": size[0], "height": size[1]},
+                )
+                page = ctx.new_page()
+                deadline = time.monotonic() + 60
+                while True:
+                    try:
+                        page.goto(f"http://127.0.0.1:{port}", timeout=2000)
+                        page.wait_for_function("window.__hil && window.__hil.configure", timeout=20000)
+                        break
+                    except Exception:
+                        if time.monotonic() > deadline:
+                            raise RuntimeError("the participant's view did not come up") from None
+                        time.sleep(0.5)
+                bus.wait_matching(pub, 10.0)
+                clock, k = MonotonicClock(), 0
+                t0 = clock.now()
+                warm = 2.0  # [s] before the measured samples: the page settles
+                while clock.now() - t0 < seconds + warm:
+                    k += 1
+                    clock.sleep_until(t0 + k / 90.0)
+                    y = 0.75 + 1.5 * math.sin(0.7 * k / 90.0)  # walking across the room
+                    msg = TrackerMessage(k, clock.now(), 0.0, y, 1.0, 1.0, 0.0, 0.0, 0.0)
+                    wall = time.time()
+                    pub.put(encode_tracker(msg))
+                    if clock.now() - t0 >= warm:
+                        sent[k] = wall
+                time.sleep(0.5)
+                frames = page.evaluate("() => window.__hil.frames")
+                ctx.close()
+        finally:
+            view.send_signal(signal.SIGTERM)
+            try:
+                view.wait(10)
+            except subprocess.TimeoutExpired:
+                view.kill()
+            shutil.rmtree(profile, ignore_errors=True)
+    lat = np.array([ms / 1e3 - sent[seq] for seq, ms in frames if seq in sent]) * 1e3
+    if lat.size == 0:
+        raise RuntimeError("no frame showed a measured sample")
+    shown = {seq for seq, _ in frames if seq in sent}
+    return {
+        "latency_ms": {
+            "median": float(np.median(lat)),
+            "p95": float(np.percentile(lat, 95)),
+            "max": float(lat.max()),
+            "n": int(lat.size),
+        },
+        "frames_per_s": lat.size / seconds,
+        "samples": len(sent),
+        "samples_shown": len(shown),
+        "camera": "wall (head-coupled)" if screen else "monitor",
+        "viewport": list(size),
+    }

@@ -1,0 +1,94 @@
+"""``experiment demo``, the live main job: a whole session of a protocol with a simulated
+participant, in real time over Zenoh — the loop node, the participant, the participant's
+page and the experimenter's monitor in processes of their own — into a fresh data folder."""
+
+from __future__ import annotations
+
+import socket
+import tempfile
+from pathlib import Path
+
+import yaml
+
+from ..core.params import ConfigError
+from .live import Live, live_session
+from .protocol import load_protocol
+from .store import create_participant, open_participant
+
+
+def with_parameters(protocol: Path, params: Path, data: Path) -> Path:
+    """A copy of ``protocol`` in ``data`` whose algorithms take their sets from ``params``."""
+    if not params.is_file():
+        raise FileNotFoundError(f"--params {params}: no such file")
+    text = yaml.safe_load(protocol.read_text())
+    if not isinstance(text, dict) or not isinstance(text.get("algorithms"), dict):
+        raise ConfigError(f"{protocol}: expected a protocol with an algorithms section")
+    text["algorithms"] = {name: {"parameter_file": str(params.resolve())} for name in text["algorithms"]}
+    data.mkdir(parents=True, exist_ok=True)
+    out = data / f"{protocol.stem}-with-{params.stem}.yaml"
+    out.write_text(yaml.safe_dump(text, sort_keys=False, allow_unicode=True))
+    return out
+
+
+def free_port_from(port: int, host: str) -> int:
+    """``port`` if nothing listens there, else the next free one (viser would silently move on,
+    and the printed address would be wrong)."""
+    for p in range(port, port + 100):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind((host if host not in ("0.0.0.0", "") else "127.0.0.1", p))
+                return p
+            except OSError:
+                continue
+    raise OSError(f"no free port in {port}..{port + 99} on {host}")
+
+
+def run_demo(
+    protocol: Path,
+    data: Path | None,
+    participant_port: int,
+    monitor_port: int,
+    host: str = "127.0.0.1",
+    screen: str | None = None,
+    instruction_time: float = 3.0,
+    answer_delay: float = 1.2,
+    say=print,
+    out=None,
+    params: Path | None = None,
+) -> dict:
+    """The demo session; what ``--json`` prints. With ``params`` (a parameter file, e.g. from
+    ``experiment tune``) every algorithm of the protocol runs with that file's sets."""
+    data = Path(data) if data is not None else Path(tempfile.mkdtemp(prefix="hil-demo-"))
+    if params is not None:
+        protocol = with_parameters(Path(protocol), Path(params), data)
+    p = load_protocol(protocol)
+    pid = create_participant(data, p, None, None, None, {"kind": "simulated participant (demo)"})
+    pport = free_port_from(participant_port, host)
+    mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    urls = {"participant_url": f"http://{shown}:{pport}", "monitor_url": f"http://{shown}:{mport}"}
+    say(f"demo: {p.title} — {p.n_trials} trials with a simulated participant ({pid}, data in {data})")
+    say(f"  participant's view  {urls['participant_url']}")
+    say(f"  experimenter's monitor  {urls['monitor_url']}")
+    say("  (open both in a browser; Ctrl-C stops the demo and every process it started)")
+    participant = ["participant", "--host", host, "--port", str(pport)] + (["--screen", screen] if screen else [])
+    with open_participant(data, pid) as store:
+        live = Live(
+            rig="demo",
+            sim=True,
+            auto_start=True,
+            instruction_time=instruction_time,
+            answer_delay=answer_delay,
+            views=[participant, ["monitor", "--host", host, "--port", str(mport)]],
+            say=say,
+            out=out,
+        )
+        out = live_session(store, p, live)
+        complete = sum(t["status"] == "complete" for t in store.trials())
+    return {
+        "trials": complete,
+        "deadline_misses": out["deadline_misses"],
+        **urls,
+        "data": str(data),
+        "result": out["result"],
+    }

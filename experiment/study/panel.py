@@ -1,0 +1,371 @@
+"""The session's face on the bus (docs/WIRE.md, "Session"): what it is doing, for the views;
+the questionnaire item the participant's page shows; and what comes back — answers from
+the page, acknowledged only once stored, and start/repeat/pause/quit from the monitor.
+
+The session owns the store; the pages only ever see colors, instruction texts and items,
+never the color key. ``PanelUI`` is the terminal UI with the panel beside it: the same
+prompts and read-outs, answers taken from the page (or typed), commands from either.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from ..wire import bus
+from ..wire.messages import WireError, decode_json, encode_json
+from .console import TerminalUI, parse_answer
+from .protocol import Item, Protocol
+
+COMMANDS = ("start", "repeat", "pause", "resume", "quit")
+AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
+MAX_TEXT = 2000  # [characters] of a free-text answer
+REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
+
+
+def item_key(item: Item, color: str) -> str:
+    return f"{item.id}:{color}" if color else item.id
+
+
+def item_json(item: Item, color: str, text: str, answer_table) -> dict:
+    """An item as the page shows it: its text as asked, the input it takes, its labels."""
+    out: dict[str, Any] = {"key": item_key(item, color), "id": item.id, "color": color, "type": item.type, "text": text}
+    if item.type == "scale":
+        out.update(min=item.min, max=item.max, labels=[list(r) for r in answer_table])
+    elif item.type == "choice":
+        out["options"] = list(item.options)
+    return out
+
+
+def check_answer(item: Item, value: Any):
+    """A page's answer as stored, or ValueError saying what is allowed (typed values, not text)."""
+    if item.type == "scale":
+        if isinstance(value, bool) or not isinstance(value, int) or not item.min <= value <= item.max:
+            raise ValueError(f"expected a whole number from {item.min} to {item.max}")
+        return value
+    if item.type == "choice":
+        if value not in item.options:
+            raise ValueError(f"expected one of {', '.join(item.options)}")
+        return value
+    if not isinstance(value, str) or len(value) > MAX_TEXT:
+        raise ValueError(f"expected a text of at most {MAX_TEXT} characters")
+    return value.strip()
+
+
+class SessionPanel:
+    """Publishes the session's state and questionnaire, serves answers and commands."""
+
+    def __init__(self, s, rig: str, protocol: Protocol, participant: str, unblind: dict[str, str] | None = None):
+        self.keys = bus.Keys(rig)
+        self.protocol, self.participant = protocol, participant
+        self.unblind = unblind  # color -> algorithm, only when the experimenter asked for it
+        self._s = s
+        self._state_pub = s.declare_publisher(self.keys.session_state)
+        self._q_pub = s.declare_publisher(self.keys.session_questionnaire)
+        self._unblind_pub = s.declare_publisher(self.keys.session_unblinded) if unblind else None
+        self._answers_in = s.declare_queryable(self.keys.session_answer, bus.fifo(64))
+        self._commands_in = s.declare_queryable(self.keys.session_command, bus.fifo(64))
+        self.answers: queue.Queue = queue.Queue()
+        self.commands: queue.Queue = queue.Queue()
+        self._lock = threading.Lock()
+        self._seq = 0
+        self._state: dict[str, Any] = {"phase": "idle"}
+        self._questionnaire: dict[str, Any] = {"item": None}
+        self._pending = None  # the page's query for the answer being stored
+        self._t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="session-panel", daemon=True)
+        self._thread.start()
+        self.state("idle")
+
+    # -- what the views see -------------------------------------------------------------------
+    def state(self, phase: str, trial: dict | None = None, instruction: str = "", **extra) -> None:
+        """The session's phase: idle, preflight, joystick_check, instruction, trial, after_trial,
+        paused, questionnaire or done; with the trial as the participant may know it."""
+        p = self.protocol
+        shown = None
+        if trial is not None:
+            shown = {k: trial[k] for k in ("trial_id", "block", "scenario", "color", "attempt") if k in trial}
+            shown.update({k: extra.pop(k) for k in ("number", "total") if k in extra})
+        with self._lock:
+            self._state = {
+                "phase": phase,
+                "study": p.study,
+                "participant": self.participant,
+                "trial": shown,
+                "instruction": instruction,
+                "scene": {
+                    "geometry": _plain(p.geometry),
+                    "calibration": _plain(p.calibration),
+                    "ehmi": p.ehmi,
+                },
+                **extra,
+            }
+            if phase != "questionnaire":
+                self._questionnaire = {"item": None}
+        self._publish()
+
+    def _publish(self) -> None:
+        with self._lock:
+            self._seq += 1
+            state = {**self._state, "seq": self._seq, "elapsed": time.monotonic() - self._t0}
+            q = {**self._questionnaire, "seq": self._seq}
+            trial = state.get("trial")
+            secret = None
+            if self._unblind_pub is not None and trial:
+                secret = {"seq": self._seq, "color": trial["color"], "algorithm": self.unblind.get(trial["color"], "")}
+        self._state_pub.put(encode_json(state))
+        self._q_pub.put(encode_json(q))
+        if secret is not None:
+            self._unblind_pub.put(encode_json(secret))
+
+    # -- answers from the page ----------------------------------------------------------------
+    def ask(
+        self,
+        qid: str,
+        title: str,
+        block: int,
+        item: Item,
+        color: str,
+        text: str,
+        position: int,
+        count: int,
+        typed: Callable[[], str | None] | None = None,
+    ):
+        """Show one item on the page and wait for its answer (or, with ``typed``, a line
+        typed in the terminal); invalid answers are refused with what is allowed."""
+        want = {"questionnaire": qid, "block": block, "item": item.id, "color": color}
+        with self._lock:
+            self._questionnaire = {
+                "questionnaire": qid,
+                "title": title,
+                "block": block,
+                "item": item_json(item, color, text, self.protocol.answer_table),
+                "position": position,
+                "count": count,
+            }
+        self._publish()
+        while True:
+            if typed is not None and (line := typed()) is not None:
+                try:
+                    return parse_answer(item, line)
+                except ValueError as e:
+                    print(f"   ✗ {e}", flush=True)
+                    continue
+            try:
+                msg, q = self.answers.get(timeout=0.05)
+            except queue.Empty:
+                continue
+            got = {k: msg.get(k) for k in want}
+            if got != want:
+                self._reply(q, {"ok": False, "error": f"this item is not asked now; the page should show {want}"})
+                continue
+            try:
+                value = check_answer(item, msg.get("value"))
+            except ValueError as e:
+                self._reply(q, {"ok": False, "error": str(e)})
+                continue
+            self._pending = q
+            return value
+
+    def stored(self, key: str) -> None:
+        """The answer is committed: only now does the page hear that it is saved."""
+        q, self._pending = self._pending, None
+        if q is not None:
+            self._reply(q, {"ok": True, "stored": key})
+
+    # -- the serving thread ---------------------------------------------------------------------
+    def _serve(self) -> None:
+        try:
+            self._serving()
+        except Exception:  # the bus session closed under us: the session is ending
+            if not self._stop.is_set():
+                raise
+
+    def _serving(self) -> None:
+        last = time.monotonic()
+        while not self._stop.is_set():
+            busy = False
+            while (q := self._commands_in.try_recv()) is not None:
+                busy = True
+                msg = self._decode(q)
+                if msg is None:
+                    continue
+                cmd = msg.get("command")
+                if cmd not in COMMANDS:
+                    self._reply(q, {"ok": False, "error": f"unknown command {cmd!r}; allowed: {', '.join(COMMANDS)}"})
+                    continue
+                self.commands.put(cmd)
+                self._reply(q, {"ok": True, "command": cmd})
+            while (q := self._answers_in.try_recv()) is not None:
+                busy = True
+                msg = self._decode(q)
+                if msg is not None:
+                    self.answers.put((msg, q))
+            if time.monotonic() - last >= REPUBLISH:
+                last = time.monotonic()
+                self._publish()
+            if not busy:
+                time.sleep(0.01)
+
+    def _decode(self, q) -> dict | None:
+        try:
+            return decode_json(q.payload.to_bytes() if q.payload is not None else b"")
+        except WireError as e:
+            self._reply(q, {"ok": False, "error": f"not a valid message: {e}"})
+            return None
+
+    def _reply(self, q, reply: dict) -> None:
+        try:
+            q.reply(q.key_expr, encode_json(reply))
+        except Exception:
+            import sys
+
+            print(
+                "DBG reply failed", reply, file=sys.stderr
+            )  # the asker gave up (timeout); it will see the state and ask again
+            pass
+        finally:
+            q.drop()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        for q in (self._answers_in, self._commands_in):
+            q.undeclare()
+
+
+def _plain(obj) -> dict:
+    return dataclasses.asdict(obj)
+
+
+# -- the terminal, with the panel beside it --------------------------------------------------------
+
+
+class LineReader:
+    """Lines typed in the terminal, read by one background thread, so that a prompt can also
+    be answered from the monitor; None once the terminal is closed."""
+
+    def __init__(self, stream=None):
+        self.lines: queue.Queue = queue.Queue()
+        self._stream = stream or sys.stdin
+        threading.Thread(target=self._read, name="terminal", daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self._stream:
+            self.lines.put(line.rstrip("\n"))
+        self.lines.put(None)
+
+    def poll(self) -> str | None:
+        try:
+            line = self.lines.get_nowait()
+        except queue.Empty:
+            return None
+        if line is None:
+            raise EOFError("the terminal was closed")
+        return line
+
+
+class PanelUI(TerminalUI):
+    """The experimenter's terminal, mirrored on the bus: each prompt is also answered by the
+    monitor's buttons; questionnaire items go to the participant's page (``answers="browser"``,
+    typing in the terminal still works) or are typed (``"terminal"``).
+
+    ``auto_start`` starts each trial by itself once ``instruction_time`` [s] has shown the
+    instruction (demos and rehearsals with a simulated participant)."""
+
+    def __init__(
+        self,
+        protocol: Protocol,
+        panel: SessionPanel,
+        answers: str = "browser",
+        auto_start: bool = False,
+        instruction_time: float = 0.0,
+        reader: LineReader | None = None,
+        out=sys.stdout,
+    ):
+        self.reader = reader
+        super().__init__(protocol, input_fn=self._next_input, out=out, auto_start=False)
+        self.panel, self.answers = panel, answers
+        self.auto, self.instruction_time = auto_start, instruction_time
+        self._trial: dict | None = None
+        self._q: tuple[str, str, int, int, int] = ("", "", 0, 0, 0)
+
+    def _next_input(self, prompt: str) -> str:
+        """A line from the terminal or a command from the monitor, whichever comes first."""
+        print(prompt, end="", file=self.out, flush=True)
+        while True:
+            try:
+                cmd = self.panel.commands.get(timeout=0.05)
+                print(f"[monitor: {cmd}]", file=self.out, flush=True)
+                return AS_TYPED[cmd]
+            except queue.Empty:
+                pass
+            if self.reader is not None and (line := self.reader.poll()) is not None:
+                return line
+
+    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+        self._trial = {**t, "number": done + 1, "total": total}
+        self.panel.state("instruction", trial=t, instruction=instruction, number=done + 1, total=total)
+        if self.auto:
+            self._header(t, done, total, instruction, elapsed)
+            deadline = time.monotonic() + self.instruction_time
+            while time.monotonic() < deadline:  # the monitor may still pause, repeat or quit
+                try:
+                    cmd = self.panel.commands.get(timeout=0.05)
+                except queue.Empty:
+                    continue
+                if cmd in ("repeat", "quit"):
+                    return cmd
+                if cmd == "pause":
+                    self.panel.state("paused", trial=t, number=done + 1, total=total)
+                    while self.panel.commands.get() not in ("resume", "start"):
+                        pass
+            action = "start"
+        else:
+            action = super().before_trial(t, done, total, instruction, elapsed)
+        if action == "start":
+            self.panel.state("trial", trial=t, number=done + 1, total=total)
+        return action
+
+    def paused(self, t: dict, on: bool) -> None:
+        n = self._trial or {}
+        self.panel.state("paused" if on else "instruction", trial=t, number=n.get("number", 0), total=n.get("total", 0))
+
+    def after_trial(self, t: dict, result: dict) -> None:
+        super().after_trial(t, result)
+        self.panel.state(
+            "after_trial",
+            trial=t,
+            number=self._trial["number"] if self._trial else 0,
+            total=self._trial["total"] if self._trial else 0,
+            end=result["end"],
+        )
+
+    def questionnaire_start(self, q, block: int, n: int) -> None:
+        super().questionnaire_start(q, block, n)
+        self._q = (q.id, q.title, block, 0, n)
+        self.panel.state("questionnaire", questionnaire=q.id, block=block)
+
+    def answer(self, item: Item, color: str, text: str, block: int):
+        qid, title, b, done, n = self._q
+        self._q = (qid, title, b, done + 1, n)
+        if self.answers != "browser":
+            return super().answer(item, color, text, block)
+        typed = self.reader.poll if self.reader is not None else None
+        hint = " (or type it here)" if typed else ""
+        self.say(f"   {text}  … the participant answers in the browser{hint}")
+        value = self.panel.ask(qid, title, block, item, color, text, done + 1, n, typed=typed)
+        self.say(f"     → {value}")
+        return value
+
+    def answered(self, item: Item, color: str, value) -> None:
+        self.panel.stored(item_key(item, color))
+
+    def finished(self, result: str) -> None:
+        self.panel.state("done" if result == "done" else "idle")

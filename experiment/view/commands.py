@@ -1,0 +1,44 @@
+"""Commands of the views: the participant's page and the experimenter's monitor."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..wire.bus import Endpoints
+
+
+def warn_exposed(host: str, what: str) -> None:
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: the {what} listens on {host}: reachable from other machines on this network", file=sys.stderr)
+
+
+def participant(args) -> int:
+    from .participant import run_participant_view
+    from .projection import load_screen
+
+    screen = load_screen(Path(args.screen)) if args.screen else None
+    warn_exposed(args.host, "participant's view")
+    run_participant_view(
+        args.rig,
+        Endpoints.from_flags(args, hub=False),
+        args.host,
+        args.port,
+        screen,
+        say=lambda m: print(m, file=sys.stderr, flush=True),
+    )
+    return 0
+
+
+def monitor(args) -> int:
+    from .monitor import run_monitor_view
+
+    warn_exposed(args.host, "experimenter's monitor")
+    run_monitor_view(
+        args.rig,
+        Endpoints.from_flags(args, hub=False),
+        args.host,
+        args.port,
+        say=lambda m: print(m, file=sys.stderr, flush=True),
+    )
+    return 0

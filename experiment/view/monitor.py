@@ -1,0 +1,307 @@
+"""The experimenter's monitor: the crossing from above (lane, crosswalk, zones, collision
+zone, vehicle, pedestrian), live plots of the running trial, where the session stands,
+the loop's timing and input health, and start/repeat/pause buttons that mirror the
+terminal. It shows colors only; the algorithm behind a color appears only when the
+session was started with ``--unblind-monitor`` (a key the participant's page never hears).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+
+import numpy as np
+
+from ..core.ehmi import Ehmi
+from ..core.metrics import ttc
+from ..core.params import ConfigError, build
+from ..core.scene import Geometry, zone
+from ..lab.runtime import MonotonicClock
+from ..wire import bus
+from ..wire.messages import WireError
+from .feed import MONITOR, Feed
+from .street import add_car, add_lights, add_street
+
+RATE = 30.0  # [Hz] the scene; the panel and the plots at a sixth of it
+HISTORY = 90 * 120  # samples of the running trial kept for the plots (2 min at 90 Hz)
+ZONE_NAMES = ("safe zone", "near zone", "crossing zone", "passed")
+SWATCH = {"red": "#e03131", "green": "#2f9e44", "blue": "#1c7ed6"}
+
+
+MONITOR_CSS = (
+    ".mantine-Notifications-root{display:none!important}"
+    "table.hil{width:100%;border-collapse:collapse;font-size:0.85em}"
+    "table.hil td{padding:1px 4px;vertical-align:top}table.hil td:first-child{color:#909296;white-space:nowrap}"
+)
+TIME_AXIS = {"x": {"time": False}}
+
+
+def _table(rows) -> str:
+    return '<table class="hil">' + "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows) + "</table>"
+
+
+class MonitorView:
+    """One viser server for the experimenter, fed by ``Feed`` (with health and unblinding)."""
+
+    def __init__(self, server, s, rig: str, say=print):
+        self.server, self.s, self.keys, self.say = server, s, bus.Keys(rig), say
+        self.feed = Feed(s, rig, MONITOR)
+        self.geometry = Geometry()
+        self.trial_tick = -1
+        self.series: dict[str, deque] = {k: deque(maxlen=HISTORY) for k in ("t", "v", "x", "y", "ttc", "i", "istar")}
+        self.rates: dict[str, float] = {}
+        self._last_health: tuple[float, dict] | None = None
+        self._k = 0
+        gui = server.gui
+        gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False, control_width="large")
+        gui.add_html(f"<style>{MONITOR_CSS}</style>")
+        add_lights(server.scene)
+        self._build(self.geometry)
+        server.on_client_connect(self._connect)
+        with gui.add_folder("Session"):
+            self.session_md = gui.add_html("<p>waiting for the session …</p>")
+            buttons = gui.add_button_group("Control", ("Start", "Repeat last", "Pause", "Resume", "Quit"))
+            buttons.on_click(lambda ev: self._command(ev.target.value))
+            self.command_md = gui.add_markdown(" ")
+        with gui.add_folder("Trial"):
+            self.trial_md = gui.add_html("<p>no trial running</p>")
+            empty = (np.zeros(1), np.zeros(1))
+            self.plot_speed = gui.add_uplot(
+                empty,
+                ({"label": "t [s]"}, {"label": "v_veh [m/s]", "stroke": "#4dabf7", "width": 2}),
+                title="vehicle speed [m/s]",
+                aspect=2.4,
+                scales=TIME_AXIS,
+            )
+            self.plot_dist = gui.add_uplot(
+                (np.zeros(1), np.zeros(1), np.zeros(1)),
+                (
+                    {"label": "t [s]"},
+                    {"label": "x_veh [m]", "stroke": "#ff922b", "width": 2},
+                    {"label": "y_ped [m]", "stroke": "#69db7c", "width": 2},
+                ),
+                title="distances to the conflict point [m]",
+                aspect=2.4,
+                scales=TIME_AXIS,
+            )
+            self.plot_ttc = gui.add_uplot(
+                empty,
+                ({"label": "t [s]"}, {"label": "TTC [s]", "stroke": "#f06595", "width": 2}),
+                title="TTC [s] (SPEC §7, clipped at 30 s)",
+                aspect=2.4,
+                scales={**TIME_AXIS, "y": {"auto": False, "range": [0, 30]}},
+            )
+            self.plot_intent = gui.add_uplot(
+                empty,
+                ({"label": "t [s]"}, {"label": "intention", "stroke": "#ffd43b", "width": 2}),
+                title="crossing intention (joystick)",
+                aspect=2.4,
+                scales={**TIME_AXIS, "y": {"auto": False, "range": [0, 1.05]}},
+            )
+        with gui.add_folder("Loop and inputs"):
+            self.loop_md = gui.add_html("<p>no health from the loop node yet</p>")
+
+    # -- scene --------------------------------------------------------------------------------
+    def _build(self, g: Geometry) -> None:
+        sc = self.server.scene
+        add_street(sc, g, scenery=False)
+        self.car = add_car(sc, g)
+        self.pedestrian = sc.add_cylinder(
+            "/pedestrian",
+            radius=0.28,
+            height=1.75,
+            color=(250, 250, 250),
+            position=(0.0, g.ped_start, 0.9),
+            cast_shadow=False,
+        )
+        k, near = g.kerb, g.near_limit
+        zones = ((0.0, k, near, (255, 212, 59)), (0.0, near, near + 2.0, (105, 219, 124)), (0.0, -k, k, (77, 171, 247)))
+        for i, (_x, y0, y1, color) in enumerate(zones):  # near, safe and crossing zones along the crosswalk
+            sc.add_box(
+                f"/zones/z{i}",
+                dimensions=(2 * g.crosswalk_edge + 6.0, abs(y1 - y0), 0.02),
+                position=(0.0, (y0 + y1) / 2, 0.16 if i < 2 else 0.02),
+                color=color,
+                opacity=0.35,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+        sc.add_box(
+            "/zones/collision",
+            dimensions=(2 * g.crosswalk_edge, 2 * k, 0.03),
+            position=(0.0, 0.0, 0.03),
+            color=(250, 82, 82),
+            opacity=0.45,
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+        for name, x, y, text in (
+            ("cz", -g.crosswalk_edge - 4.0, 0.0, "collision zone"),
+            ("near", -g.crosswalk_edge - 7.0, (k + near) / 2, "near zone"),
+            ("safe", -g.crosswalk_edge - 10.0, near + 1.0, "safe zone"),
+        ):
+            sc.add_label(f"/zones/label_{name}", text, position=(x, y, 0.3))
+        sc.add_label("/zones/label_stop", "stop line", position=(g.stop_line + 0.2, g.kerb + 0.6, 0.3))
+
+    def _connect(self, client) -> None:
+        client.camera.up_direction = (0.0, 0.0, 1.0)
+        # from above the far side: the road across the picture, the car coming from the right,
+        # the crossing left of the panel
+        client.camera.position = (10.0, -13.0, 19.0)
+        client.camera.look_at = (10.0, 1.5, 0.0)
+
+    def _command(self, label: str) -> None:
+        cmd = {"Start": "start", "Repeat last": "repeat", "Pause": "pause", "Resume": "resume", "Quit": "quit"}[label]
+        try:
+            reply = bus.request(self.s, self.keys.session_command, {"command": cmd}, timeout=3.0, who="the session")
+            self.command_md.content = f"sent: {cmd}" if reply.get("ok") else f"refused: {reply.get('error')}"
+        except (ConnectionError, WireError):
+            self.command_md.content = "no session answers (is `experiment run` running?)"
+
+    # -- one frame ------------------------------------------------------------------------------
+    def frame(self, now: float) -> None:
+        changed = self.feed.poll(now)
+        if "state" in changed:
+            self._scene_of(self.feed.state)
+        vm = self.feed.vehicle
+        if "vehicle" in changed and vm is not None and vm.state in ("running", "minimal_risk"):
+            if vm.tick < self.trial_tick:  # a new trial
+                for d in self.series.values():
+                    d.clear()
+            self.trial_tick = vm.tick
+            s = self.series
+            s["t"].append(vm.t)
+            s["v"].append(vm.v_veh)
+            s["x"].append(vm.x_veh)
+            s["y"].append(vm.y_ped)
+            s["ttc"].append(min(ttc(vm.x_veh, vm.v_veh, vm.y_ped), 30.0))
+            s["i"].append(vm.intention)
+            self.car.place(vm.x_veh)
+            self.car.repaint(vm.color)
+            self.car.light(int(vm.ehmi), now)
+            self.pedestrian.position = (vm.x_ped, vm.y_ped, 0.9)
+        self.car.frame.visible = vm is not None and vm.state in ("running", "minimal_risk")
+        if "health" in changed:
+            self._health(self.feed.health, now)
+        self._k += 1
+        if self._k % 6 == 0:
+            self._panel(vm)
+        self.server.flush()
+
+    def _scene_of(self, st: dict) -> None:
+        try:
+            g = build(Geometry, (st.get("scene") or {}).get("geometry"), "scene.geometry")
+        except ConfigError:
+            return
+        if g != self.geometry:
+            self.geometry = g
+            self._build(g)
+
+    def _health(self, h: dict, now: float) -> None:
+        if self._last_health is not None:
+            t0, h0 = self._last_health
+            dt = max(now - t0, 1e-3)
+            for kind in ("tracker", "joystick"):
+                a = (h.get("inputs") or {}).get(kind, {}).get("accepted", 0)
+                b = (h0.get("inputs") or {}).get(kind, {}).get("accepted", 0)
+                self.rates[kind] = (a - b) / dt
+        self._last_health = (now, h)
+
+    def _panel(self, vm) -> None:
+        st, h = self.feed.state, self.feed.health
+        trial = st.get("trial") or {}
+        color = trial.get("color", "")
+        secret = self.feed.unblinded
+        shown = secret.get("algorithm", "").upper() if color and secret.get("color") == color else ""
+        rows = [
+            ("study", st.get("study", "—")),
+            ("participant", st.get("participant", "—")),
+            ("phase", st.get("phase", "—")),
+        ]
+        if trial:
+            dot = f'<span style="color:{SWATCH.get(color, "#aaa")}">●</span>'
+            rows += [
+                ("trial", f"{trial.get('number', '?')} of {trial.get('total', '?')} · block {trial.get('block')}"),
+                ("scenario", trial.get("scenario", "")),
+                ("color", f"{dot} {color}" + (f" — <b>{shown}</b> (unblinded)" if shown else "")),
+                ("attempt", trial.get("attempt", "")),
+            ]
+        if st:
+            m, sec = divmod(int(st.get("elapsed", 0)), 60)
+            rows.append(("session time", f"{m:02d}:{sec:02d}"))
+        self.session_md.content = _table(rows)
+        if vm is not None and vm.state in ("running", "minimal_risk"):
+            z = ZONE_NAMES[int(zone(vm.y_ped, self.geometry))]
+            te = "—" if math.isnan(vm.t_end) else f"{vm.t_end:.2f} s"
+            self.trial_md.content = _table(
+                [
+                    ("t", f"{vm.t:.1f} s · {vm.state} · T_end {te}"),
+                    ("vehicle", f"x_veh {vm.x_veh:.1f} m · v_veh {vm.v_veh:.1f} m/s · a_veh {vm.a_veh:+.1f} m/s²"),
+                    ("pedestrian", f"y_ped {vm.y_ped:.2f} m ({z}) · intention {vm.intention:.2f}"),
+                    (
+                        "TTC · eHMI",
+                        f"{min(ttc(vm.x_veh, vm.v_veh, vm.y_ped), 999):.1f} s · {Ehmi(int(vm.ehmi)).name.lower()}",
+                    ),
+                ]
+            )
+            s = self.series
+            t = np.asarray(s["t"], dtype=float)
+            self.plot_speed.data = (t, np.asarray(s["v"]))
+            self.plot_dist.data = (t, np.asarray(s["x"]), np.asarray(s["y"]))
+            self.plot_ttc.data = (t, np.asarray(s["ttc"]))
+            self.plot_intent.data = (t, np.asarray(s["i"]))
+        elif vm is not None:
+            self.trial_md.content = _table([("vehicle", f"{vm.state} — no trial running")])
+        if h:
+            inputs = h.get("inputs") or {}
+            rej = h.get("rejected") or {}
+
+            def line(kind: str) -> str:
+                d = inputs.get(kind) or {}
+                device = d.get("device") or "no device"
+                return f"{self.rates.get(kind, 0):.0f}/s from {device} · rejected {rej.get(kind, 0)}"
+
+            misses = h.get("deadline_misses", 0)
+            warn = ' <span style="color:#ff6b6b">⚠</span>' if misses else ""
+            self.loop_md.content = _table(
+                [
+                    ("ticks", f"{h.get('ticks', 0)} · deadline misses <b>{misses}</b>{warn}"),
+                    ("scheduling", h.get("scheduling", "?")),
+                    ("watchdog", f"<b>{h.get('watchdog', '?')}</b> · trials run {h.get('trials_run', 0)}"),
+                    ("tracker", line("tracker")),
+                    ("joystick", line("joystick")),
+                ]
+            )
+
+    def close(self) -> None:
+        self.feed.close()
+
+
+def run_monitor_view(
+    rig: str, endpoints: bus.Endpoints, host: str, port: int, say=print, stop=None, on_ready=None
+) -> None:
+    """``experiment view monitor``: until interrupted (or ``stop`` is set)."""
+    import viser
+
+    stop = stop or threading.Event()
+    with bus.session(endpoints, wait=30.0, say=say) as s:
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+        try:
+            view = MonitorView(server, s, rig, say)
+            if on_ready is not None:
+                on_ready(view)
+            say(f"monitor: http://{host}:{server.get_port()}  (rig '{rig}')")
+            clock, dt = MonotonicClock(), 1.0 / RATE
+            t0, k = clock.now(), 0
+            while not stop.is_set():
+                k += 1
+                clock.sleep_until(t0 + k * dt)
+                if clock.now() - (t0 + k * dt) > 0.5:
+                    t0, k = clock.now(), 0
+                view.frame(clock.now())
+            view.close()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.stop()

@@ -1,0 +1,293 @@
+"""The participant's view: the street and the car in the trial's color, seen from the
+tracked eye through the rig's wall screen (or a plain perspective camera for a monitor),
+a dark screen with the instruction between trials, and the questionnaires, full screen.
+
+A Zenoh node like any other: it hears the vehicle, the tracker and the session's state and
+questionnaire (docs/WIRE.md) and never the store or the color key, so that a game engine
+could take its place. Rendering runs in this process at the tracker's 90 Hz; the loop never
+waits for it.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+from viser import _messages
+
+from ..core.params import ConfigError, build
+from ..core.scene import Calibration, Geometry
+from ..lab.runtime import MonotonicClock
+from ..wire import bus
+from ..wire.messages import WireError
+from .feed import PARTICIPANT, Feed
+from .projection import Screen
+from .street import SKY, add_car, add_lights, add_street
+
+WEB = Path(__file__).resolve().parents[2] / "web"
+RATE = 90.0  # [Hz] frames, the tracker's rate
+EXTRAPOLATE = 0.05  # [s] at most, of the car's motion since its last message
+MONITOR_HEADING = (1.0, -0.3, -0.07)  # a desk monitor looks along the street, towards the car
+DARK = ("idle", "preflight", "joystick_check", "instruction", "after_trial", "paused", "questionnaire", "done")
+PHASE_TEXT = {
+    "joystick_check": ("Please press the button", "Press the button fully, then release it."),
+    "paused": ("Short break", "The experiment continues in a moment."),
+    "done": ("Thank you", "The session is complete."),
+}
+
+
+def web_file(name: str) -> str:
+    path = WEB / name
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: the participant's view needs the repository's web/ folder")
+    return path.read_text()
+
+
+def run_js(client, source: str) -> None:
+    """Run a script in one client's page (viser's private message, sent per client: broadcast
+    ones would pile up in the buffer every new page replays)."""
+    client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
+
+
+class ParticipantView:
+    """One viser server drawing what the participant sees, fed by ``Feed``."""
+
+    def __init__(self, server, s, rig: str, screen: Screen | None = None, say=print):
+        self.server, self.s, self.keys, self.say = server, s, bus.Keys(rig), say
+        self.screen = screen
+        self.feed = Feed(s, rig, PARTICIPANT)
+        self.geometry, self.calibration = Geometry(), Calibration()
+        self.js = web_file("participant.js")
+        self.phase = ""
+        self.color = None
+        self.modal = None
+        self.shown = None  # what the modal shows: a phase, or an item key
+        self.dark = False
+        self._eye_seq = -1
+        self._lock = threading.Lock()
+        gui = server.gui
+        gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False)
+        gui.add_html(f"<style>{web_file('participant.css')}</style>")
+        add_lights(server.scene)
+        server.scene.configure_fog(80.0, 450.0, color=SKY)
+        self._build(Geometry())
+        server.on_client_connect(self._connect)
+        self._background(dark=False)
+
+    # -- scene ------------------------------------------------------------------------------------
+    def _build(self, g: Geometry) -> None:
+        self.geometry = g
+        add_street(self.server.scene, g)
+        self.car = add_car(self.server.scene, g)
+        self.car.frame.visible = False
+
+    def _background(self, dark: bool) -> None:
+        self.server.scene.set_global_visibility(not dark)
+        self.dark = dark
+        sky = json.dumps({"sky": None if dark else list(SKY)})
+        for client in self.server.get_clients().values():
+            run_js(client, f"window.__hil&&window.__hil.configure&&window.__hil.configure({sky})")
+
+    def _wall(self) -> Screen | None:
+        return self.screen.in_scene(self.calibration) if self.screen is not None else None
+
+    def _camera_config(self) -> dict:
+        wall = self._wall()
+        sky = None if self.dark else list(SKY)
+        if wall is None:
+            return {"mode": "monitor", "fov": 55.0, "heading": list(MONITOR_HEADING), "sky": sky}
+        return {"mode": "wall", "screen": wall.as_json(), "sky": sky}
+
+    def _connect(self, client) -> None:
+        cfg = json.dumps(self._camera_config())
+        run_js(client, self.js)
+        run_js(
+            client,
+            f"(function c(){{if(!window.__hil||!window.__hil.configure)return setTimeout(c,50);"
+            f"window.__hil.configure({cfg});}})();",
+        )
+        self._eye_seq = -1
+        client.flush()
+
+    # -- one frame --------------------------------------------------------------------------------
+    def frame(self, now: float) -> None:
+        changed = self.feed.poll(now)
+        if "state" in changed:
+            self._session(self.feed.state)
+        if "questionnaire" in changed or "state" in changed:
+            self._questionnaire(self.feed.questionnaire)
+        vm = self.feed.vehicle
+        running = vm is not None and vm.state in ("running", "minimal_risk")
+        showing = running and self.phase in ("", "trial")
+        if showing:
+            x = vm.x_veh - vm.v_veh * min(max(now - self.feed.vehicle_rx, 0.0), EXTRAPOLATE)
+            self.car.place(x)
+            if vm.color != self.color:
+                self.car.repaint(vm.color)
+                self.color = vm.color
+            self.car.light(int(vm.ehmi), now)
+        if self.car.frame.visible != showing:
+            self.car.frame.visible = showing
+        if "tracker" in changed:
+            self._eye()
+        self.server.flush()
+
+    def _eye(self) -> None:
+        tm = self.feed.tracker.latest
+        if tm is None or tm.seq == self._eye_seq:
+            return
+        self._eye_seq = tm.seq
+        x, y = self.calibration.to_scene(tm.x, tm.y)
+        off = self._wall().eye_offset if self.screen is not None else (0.0, 0.0, 0.65)
+        e = f"{tm.seq},{x + off[0]:.5f},{y + off[1]:.5f},{tm.z + off[2]:.5f}"
+        js = f"window.__hil&&window.__hil.setEye&&window.__hil.setEye({e})"
+        for client in self.server.get_clients().values():
+            run_js(client, js)
+
+    # -- the session: phases and the questionnaire -------------------------------------------------
+    def _session(self, st: dict) -> None:
+        scene = st.get("scene") or {}
+        try:
+            g = build(Geometry, scene.get("geometry"), "scene.geometry")
+            cal = build(Calibration, scene.get("calibration"), "scene.calibration")
+        except ConfigError as e:
+            self.say(f"view: ignoring the session's scene ({e})")
+            g, cal = self.geometry, self.calibration
+        if g != self.geometry:
+            self._build(g)
+        if cal != self.calibration:
+            self.calibration = cal
+            cfg = json.dumps(self._camera_config())
+            for client in self.server.get_clients().values():
+                run_js(client, f"window.__hil&&window.__hil.configure({cfg})")
+        phase = str(st.get("phase", ""))
+        if phase != self.phase:
+            self._background(dark=phase in DARK)
+            self.phase = phase
+        if phase == "instruction":
+            trial = st.get("trial") or {}
+            title = f"Next: trial {trial.get('number', '')} of {trial.get('total', '')}" if trial.get("number") else ""
+            self._modal(("instruction", st.get("instruction", "")), title, [st.get("instruction", "")])
+        elif phase in PHASE_TEXT:
+            title, text = PHASE_TEXT[phase]
+            self._modal(phase, title, [text])
+        elif phase != "questionnaire":
+            self._close()
+
+    def _questionnaire(self, q: dict) -> None:
+        item = q.get("item") if self.phase == "questionnaire" else None
+        if not isinstance(item, dict):
+            if self.phase == "questionnaire":
+                self._close()
+            return
+        key = ("item", q.get("questionnaire"), q.get("block"), item.get("key"))
+        if key == self.shown:
+            return
+        title = f"{q.get('title', '')} — {q.get('position', '')} of {q.get('count', '')}"
+        self._modal(key, title, [], item=(q, item))
+
+    def _close(self) -> None:
+        with self._lock:
+            if self.modal is not None:
+                self.modal.close()
+            self.modal, self.shown = None, None
+
+    def _modal(self, key, title: str, paragraphs: list[str], item=None) -> None:
+        with self._lock:
+            if key == self.shown:
+                return
+            if self.modal is not None:
+                self.modal.close()
+            gui = self.server.gui
+            with gui.add_modal(title or " ") as modal:
+                for p in paragraphs:
+                    gui.add_markdown(f"## {p}")
+                if item is not None:
+                    self._inputs(*item)
+            self.modal, self.shown = modal, key
+
+    def _inputs(self, q: dict, item: dict) -> None:
+        """The item's text and the input it takes; a click sends the answer to the session,
+        and only its acknowledgement (the answer is stored) says "saved"."""
+        gui = self.server.gui
+        gui.add_markdown(f"## {item.get('text', '')}")
+        status = None
+
+        def send(value) -> None:
+            status.content = "Saving …"
+            msg = {
+                "questionnaire": q.get("questionnaire"),
+                "block": q.get("block"),
+                "item": item.get("id"),
+                "color": item.get("color", ""),
+                "value": value,
+            }
+            try:
+                reply = bus.request(self.s, self.keys.session_answer, msg, timeout=5.0, who="the session")
+            except (ConnectionError, WireError):
+                status.content = "Not saved: the session does not answer. Please tell the experimenter."
+                return
+            status.content = "✓ Saved" if reply.get("ok") else f"Not saved: {reply.get('error', '')}"
+
+        kind = item.get("type")
+        if kind == "scale":
+            lo, hi = int(item.get("min", 0)), int(item.get("max", 15))
+            buttons = gui.add_button_group(" ", [str(v) for v in range(lo, hi + 1)])
+            buttons.on_click(lambda ev: send(int(ev.target.value)))
+            labels = [
+                f"**{a}**" + (f"–**{b}**" if b != a else "") + f" {label}" for a, b, label in item.get("labels", [])
+            ]
+            if labels:
+                gui.add_markdown(" · ".join(labels))
+        elif kind == "choice":
+            buttons = gui.add_button_group(" ", [str(o) for o in item.get("options", [])])
+            buttons.on_click(lambda ev: send(str(ev.target.value)))
+        else:
+            text = gui.add_text(" ", initial_value="", multiline=True)
+            done = gui.add_button("Done")
+            done.on_click(lambda ev: send(text.value))
+        status = gui.add_markdown(" ")
+
+    def close(self) -> None:
+        self.feed.close()
+
+
+def run_participant_view(
+    rig: str,
+    endpoints: bus.Endpoints,
+    host: str,
+    port: int,
+    screen: Screen | None = None,
+    say=print,
+    stop=None,
+    on_ready=None,
+) -> None:
+    """``experiment view participant``: until interrupted (or ``stop`` is set)."""
+    import viser
+
+    stop = stop or threading.Event()
+    with bus.session(endpoints, wait=30.0, say=say) as s:
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+        try:
+            view = ParticipantView(server, s, rig, screen, say)
+            if on_ready is not None:
+                on_ready(view)
+            say(
+                f"participant view: http://{host}:{server.get_port()}  (rig '{rig}', "
+                f"{'wall screen ' + str(screen.pixels) if screen else 'monitor camera'})"
+            )
+            clock, dt = MonotonicClock(), 1.0 / RATE
+            t0, k = clock.now(), 0
+            while not stop.is_set():
+                k += 1
+                clock.sleep_until(t0 + k * dt)
+                now = clock.now()
+                if now - (t0 + k * dt) > 0.5:  # fell far behind (a stalled machine): catch up
+                    t0, k = now, 0
+                view.frame(now)
+            view.close()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            server.stop()

@@ -1,0 +1,235 @@
+"""The street at real scale and the car, as viser scene nodes (scene frame: x along the
+road, the conflict point at 0, the vehicle coming from +x; y across, positive on the
+pedestrian's start side; z up; metres).
+
+Static geometry is laid out as plain arrays (``street_boxes``, ``street_crowns``: pure,
+tested) and sent as two batched meshes, so the whole street costs the browser two draw
+calls; the car is a dozen separate parts so that its paint and its light strip change
+without re-sending a model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from ..core.ehmi import Ehmi
+from ..core.scene import Geometry
+
+ASPHALT, MARKING, KERB, PAVEMENT, GRASS, EARTH = (
+    (66, 68, 74),
+    (235, 235, 228),
+    (150, 150, 146),
+    (176, 172, 164),
+    (84, 122, 64),
+    (72, 96, 58),
+)
+TRUNK, CROWN, POLE, LAMP = (92, 66, 44), (60, 110, 52), (70, 74, 80), (250, 240, 200)
+FACADES = ((196, 178, 152), (172, 150, 130), (214, 204, 186), (160, 150, 140), (190, 156, 128), (150, 160, 172))
+PAINT = {"red": (196, 32, 38), "green": (28, 140, 64), "blue": (32, 78, 190), "": (140, 140, 140)}
+GLASS, TYRE, HEADLIGHT, TAILLIGHT = (34, 44, 56), (24, 24, 26), (255, 250, 225), (200, 20, 20)
+SKY = (176, 206, 232)
+ROAD_FROM, ROAD_TO = -200.0, 400.0  # [m] along x
+
+
+def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, np.ndarray]:
+    """Every box of the street — ground, road, markings, kerbs, pavements and, with
+    ``scenery``, buildings, lamp posts and tree trunks — as centres, sizes [m] and colors
+    (one batched mesh)."""
+    rng = np.random.default_rng(seed)
+    k, cw = g.kerb, g.crosswalk_edge
+    rows: list[tuple[tuple[float, float, float], tuple[float, float, float], tuple[int, int, int]]] = []
+
+    def box(x0, x1, y0, y1, z0, z1, color):
+        rows.append((((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2), (x1 - x0, abs(y1 - y0), z1 - z0), color))
+
+    pave, verge = 4.5, 8.0  # [m] pavement and verge widths beyond the kerb
+    # depth buffers of software renderers resolve a few centimetres at best: surfaces that lie
+    # on one another are kept apart by more than that
+    box(ROAD_FROM - 400, ROAD_TO + 400, -400, 400, -0.5, -0.3, EARTH)  # the land to the horizon
+    box(ROAD_FROM, ROAD_TO, -k, k, -0.02, 0.0, ASPHALT)
+    for side in (1, -1):
+        box(ROAD_FROM, ROAD_TO, side * k, side * (k + 0.15), 0.0, 0.16, KERB)
+        box(ROAD_FROM, ROAD_TO, side * (k + 0.15), side * (k + pave), 0.0, 0.12, PAVEMENT)
+        box(ROAD_FROM, ROAD_TO, side * (k + pave), side * (k + pave + verge), -0.2, 0.04, GRASS)
+        edge = side * (k - 0.25)  # solid edge lines, broken by the crosswalk
+        box(cw + 0.5, ROAD_TO, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
+        box(ROAD_FROM, -cw - 0.5, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
+    stripes = max(1, round(g.lane_width))  # zebra bars 0.5 m wide, 0.5 m apart, along the traffic
+    for i in range(stripes):
+        y = -k + (i + 0.5) * g.lane_width / stripes
+        box(-cw, cw, y - 0.25, y + 0.25, 0.0, 0.025, MARKING)
+    box(g.stop_line, g.stop_line + 0.3, -k, k, 0.0, 0.025, MARKING)  # where a yielding car's front rests
+    if not scenery:
+        return _arrays(rows)
+    for x in np.arange(math.floor(ROAD_FROM / 25) * 25 + 12.5, ROAD_TO, 25.0):  # lamp posts, both sides
+        for side in (1, -1):
+            y = side * (k + 0.6)
+            box(x - 0.08, x + 0.08, y - 0.08, y + 0.08, 0.12, 5.5, POLE)
+            box(x - 0.3, x + 0.3, y - side * 0.9 - 0.12, y - side * 0.9 + 0.12, 5.4, 5.55, LAMP)
+            box(x - 0.05, x + 0.05, y, y - side * 0.9, 5.5, 5.58, POLE)
+    for x in np.arange(ROAD_FROM + 5.0, ROAD_TO, 15.0):  # tree trunks in the verges
+        for side in (1, -1):
+            if abs(x) < 8:  # keep the crossing open to view
+                continue
+            y = side * (k + pave + 2.5)
+            box(x - 0.15, x + 0.15, y - 0.15, y + 0.15, 0.0, 2.6, TRUNK)
+    for side in (1, -1):  # buildings set back behind the verges, varied widths and heights
+        x = ROAD_FROM
+        while x < ROAD_TO:
+            w = float(rng.uniform(8.0, 22.0))
+            gap = float(rng.uniform(1.0, 6.0))
+            h = float(rng.uniform(6.0, 24.0))
+            depth = float(rng.uniform(10.0, 16.0))
+            y0 = side * (k + pave + verge + float(rng.uniform(0.5, 3.0)))
+            box(x, x + w, y0, y0 + side * depth, 0.0, h, FACADES[int(rng.integers(len(FACADES)))])
+            x += w + gap
+    return _arrays(rows)
+
+
+def _arrays(rows: list) -> dict[str, np.ndarray]:
+    centres, sizes, colors = (np.array([r[i] for r in rows], dtype=float) for i in range(3))
+    return {"centres": centres, "sizes": sizes, "colors": colors.astype(np.uint8)}
+
+
+def street_crowns(g: Geometry) -> dict[str, np.ndarray]:
+    """The trees' crowns (one batched mesh of spheres): centres and radii [m]."""
+    out = []
+    pave = 4.5
+    for x in np.arange(ROAD_FROM + 5.0, ROAD_TO, 15.0):
+        for side in (1, -1):
+            if abs(x) >= 8:
+                out.append((x, side * (g.kerb + pave + 2.5), 3.6))
+    c = np.array(out, dtype=float)
+    return {"centres": c, "radii": np.full(len(c), 1.7)}
+
+
+def street_meshes(g: Geometry, scenery: bool = True) -> dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray]]:
+    """The whole static street as one mesh per colour (vertices, faces): a few draw calls,
+    and none of the per-instance culling that batched meshes do."""
+    boxes = street_boxes(g, scenery=scenery)
+    unit = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    parts = [
+        (unit.vertices * size + centre, unit.faces, tuple(int(c) for c in color))
+        for centre, size, color in zip(boxes["centres"], boxes["sizes"], boxes["colors"])
+    ]
+    if scenery:
+        ball = trimesh.creation.icosphere(subdivisions=1, radius=1.0)
+        crowns = street_crowns(g)
+        parts += [(ball.vertices * r + c, ball.faces, CROWN) for c, r in zip(crowns["centres"], crowns["radii"])]
+    out: dict = {}
+    for v, f, color in parts:
+        vs, fs = out.setdefault(color, ([], []))
+        fs.append(f + sum(len(x) for x in vs))
+        vs.append(v)
+    return {c: (np.vstack(vs), np.vstack(fs)) for c, (vs, fs) in out.items()}
+
+
+def add_street(scene, g: Geometry, name: str = "/street", scenery: bool = True) -> None:
+    """The static street, one mesh per colour (the sky is the page's background)."""
+    for i, (color, (v, f)) in enumerate(sorted(street_meshes(g, scenery).items())):
+        scene.add_mesh_simple(
+            f"{name}/part{i}", v, f, color=color, flat_shading=True, cast_shadow=False, receive_shadow=False
+        )
+
+
+def add_lights(scene) -> None:
+    """A hemisphere light above the scene (at the origin it renders black with z up) and a
+    low sun; viser's default lights and environment map are off."""
+    scene.configure_default_lights(False)
+    scene.configure_environment_map(None)
+    scene.add_light_hemisphere(
+        "/light/sky", sky_color=SKY, ground_color=(90, 84, 70), intensity=2.4, position=(0, 0, 100)
+    )
+    scene.add_light_ambient("/light/ambient", color=(255, 255, 255), intensity=1.0)  # no black faces
+    scene.add_light_directional(
+        "/light/sun", color=(255, 246, 230), intensity=2.4, wxyz=_look_down(0.9, 0.5), cast_shadow=False
+    )
+
+
+def _look_down(pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """A rotation tilting the light's axis down by ``pitch`` and round by ``yaw`` [rad]."""
+    a = trimesh.transformations.euler_matrix(0.0, pitch, yaw)
+    q = trimesh.transformations.quaternion_from_matrix(a)
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+# -- the car -------------------------------------------------------------------------------
+
+AXLE = (1.0, 0.0, 0.0)  # wheels turn about y: a cylinder's z axis rotated onto y
+WHEEL_WXYZ = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
+
+
+@dataclass
+class Car:
+    """Handles of the car's parts; the car's frame has its origin at the front bumper on the
+    lane centre, and the body extends along +x (it drives towards −x)."""
+
+    frame: object
+    paint: list
+    strips: list
+    length: float
+
+    def place(self, x_veh: float) -> None:
+        self.frame.position = (x_veh, 0.0, 0.0)
+
+    def repaint(self, color: str) -> None:
+        for part in self.paint:
+            part.color = PAINT.get(color, PAINT[""])
+
+    def light(self, state: int, t: float) -> None:
+        """The light strip: dark when off, steady turquoise while cruising, slow pulses while
+        yielding, quick flashes when about to go (turquoise: SAE J3134's ADS marker colour)."""
+        if state == Ehmi.OFF:
+            level = 0.0
+        elif state == Ehmi.CRUISING:
+            level = 0.45
+        elif state == Ehmi.YIELDING:
+            level = 0.55 + 0.45 * math.sin(2 * math.pi * 0.8 * t)
+        else:
+            level = 1.0 if (t * 3.0) % 1.0 < 0.5 else 0.1
+        color = tuple(int(24 + level * (c - 24)) for c in (0, 235, 220))
+        for s in self.strips:
+            s.color = color
+
+
+def add_car(scene, g: Geometry, name: str = "/car") -> Car:
+    """A car of the protocol's length from boxes and cylinders (about 400 faces)."""
+    L = g.vehicle_length
+    frame = scene.add_frame(name, show_axes=False, position=(g.veh_start, 0.0, 0.0))
+    body = scene.add_box(f"{name}/body", dimensions=(L, 1.8, 0.72), position=(L / 2, 0, 0.66), color=PAINT[""])
+    roof = scene.add_box(
+        f"{name}/roof", dimensions=(0.44 * L, 1.56, 0.06), position=(0.55 * L, 0, 1.62), color=PAINT[""]
+    )
+    scene.add_box(f"{name}/cabin", dimensions=(0.5 * L, 1.6, 0.6), position=(0.55 * L, 0, 1.31), color=GLASS)
+    scene.add_box(f"{name}/bumper", dimensions=(0.08, 1.84, 0.22), position=(0.0, 0, 0.38), color=(40, 40, 44))
+    scene.add_box(f"{name}/rear_bumper", dimensions=(0.08, 1.84, 0.22), position=(L, 0, 0.38), color=(40, 40, 44))
+    for side in (1, -1):
+        scene.add_box(
+            f"{name}/head{side}", dimensions=(0.04, 0.36, 0.14), position=(-0.01, side * 0.62, 0.8), color=HEADLIGHT
+        )
+        scene.add_box(
+            f"{name}/tail{side}", dimensions=(0.04, 0.3, 0.12), position=(L + 0.01, side * 0.66, 0.84), color=TAILLIGHT
+        )
+        for i, x in enumerate((0.2 * L, 0.8 * L)):
+            scene.add_cylinder(
+                f"{name}/wheel{side}{i}",
+                radius=0.33,
+                height=0.24,
+                color=TYRE,
+                wxyz=WHEEL_WXYZ,
+                position=(x, side * 0.82, 0.33),
+                radial_segments=16,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+    strips = [  # the eHMI: a band above the windscreen and one across the grille
+        scene.add_box(
+            f"{name}/ehmi_roof", dimensions=(0.06, 1.4, 0.07), position=(0.33 * L, 0, 1.66), color=(24, 24, 24)
+        ),
+        scene.add_box(f"{name}/ehmi_front", dimensions=(0.04, 1.2, 0.06), position=(-0.02, 0, 0.6), color=(24, 24, 24)),
+    ]
+    return Car(frame, [body, roof], strips, L)

@@ -1,0 +1,107 @@
+"""`experiment demo`, the main job, with a headless Chromium on both pages: the whole pilot
+session runs, the loop misses no deadline, and nothing the participant's page receives
+names an algorithm, a decision status or a parameter."""
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from experiment.core.algorithms import PARAMS
+from experiment.wire import bus
+
+from .conftest import capture, decode_frame, shot, strings, wait_for
+
+ROOT = Path(__file__).resolve().parents[2]
+ALGORITHMS = ("iampdm", "rbdm", "nia")
+STATUS = re.compile(r"^(mpc|fallback|rule|nia|velocity_control|conflict|watchdog)", re.I)
+
+
+def forbidden_words() -> set[str]:
+    """What would tell a participant which algorithm drives: names, parameters, statuses. (The
+    parameters' short generic names — c, dt, tol, solver — are left out: they are words of
+    any page; the algorithms' own ones, like w_safe or tau_rb, are not.)"""
+    words = set(ALGORITHMS) | {a.upper() for a in ALGORITHMS}
+    for params in PARAMS.values():
+        words |= {f for f in params.__dataclass_fields__ if "_" in f}
+    return words
+
+
+def stolen_jiffies() -> int:
+    """CPU time the hypervisor took from this virtual machine [1/100 s], /proc/stat's steal."""
+    with open("/proc/stat") as f:
+        return int(f.readline().split()[8])
+
+
+def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path):
+    pport, mport = bus.free_port(), bus.free_port()
+    stolen = stolen_jiffies()
+    demo = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "experiment",
+            "demo",
+            "--json",
+            "--data",
+            str(tmp_path / "data"),
+            "--participant-port",
+            str(pport),
+            "--monitor-port",
+            str(mport),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        participant = browser.new_page()
+        frames = capture(participant)
+        monitor = browser.new_page()
+        monitor.set_viewport_size({"width": 1280, "height": 720})
+
+        def up(page, port):
+            try:
+                page.goto(f"http://127.0.0.1:{port}", timeout=2000)
+                return True
+            except Exception:
+                return False
+
+        wait_for(lambda: up(participant, pport) and up(monitor, mport), timeout=60, what="both pages")
+        participant.get_by_text("Next: trial").first.wait_for(timeout=60000)
+        shot(participant, "demo-instruction")
+        monitor.get_by_text(re.compile(r"\d s · running")).first.wait_for(timeout=60000)
+        time.sleep(6)
+        shot(participant, "demo-participant")
+        shot(monitor, "demo-monitor")
+        participant.get_by_text("How safe did you feel").first.wait_for(timeout=300000)
+        shot(participant, "demo-questionnaire")
+        out, err = demo.communicate(timeout=300)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode == 0, f"exit {demo.returncode}: " + err[-2000:]
+    result = json.loads(out.strip().splitlines()[-1])
+    assert result["trials"] == 6 and result["participant_url"] == f"http://127.0.0.1:{pport}"
+    # Rendering must cost the loop no deadline. A virtual machine's vCPU can still be taken away
+    # by its host (steal time): each missed deadline must be matched by stolen time.
+    stolen = stolen_jiffies() - stolen
+    assert result["deadline_misses"] <= stolen, f"{result}, {stolen} jiffies stolen " + err[-1000:]
+    assert Path(result["data"]).is_dir()
+    # blinding: every text in every frame the participant's page received
+    forbidden = forbidden_words()
+    texts = [t for f in frames if f for m in decode_frame(f) for t in strings(m)]
+    assert len(frames) > 500 and any("How safe did you feel" in t for t in texts)
+    leaks = {t for t in texts for w in re.findall(r"[A-Za-z_]+", t) if w in forbidden or STATUS.match(w)}
+    assert not leaks, sorted(leaks)[:10]
+
+
+@pytest.mark.parametrize("flag", ["--participant-port", "--monitor-port"])
+def test_the_demo_refuses_a_bad_port_plainly(cli, flag):
+    r = cli("demo", flag, "http", check=False)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "is not allowed; expected a TCP port" in r.stderr

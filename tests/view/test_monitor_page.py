@@ -1,0 +1,93 @@
+"""The experimenter's monitor in a real browser shows the running trial, the loop's health,
+and the algorithm only when the session unblinds it."""
+
+import math
+import time
+
+from experiment.view.monitor import run_monitor_view
+from experiment.wire import bus
+from experiment.wire.messages import VehicleMessage, encode_json, encode_vehicle
+
+from .conftest import running, shot
+
+
+def test_the_monitor_shows_the_running_trial(hub, browser):
+    s, ep, rig = hub
+    keys = bus.Keys(rig)
+    vehicle, state = s.declare_publisher(keys.vehicle), s.declare_publisher(keys.session_state)
+    health, secret = s.declare_publisher(keys.health("loop")), s.declare_publisher(keys.session_unblinded)
+    trial = {
+        "trial_id": "P01-t002a1",
+        "block": 1,
+        "scenario": "crossing",
+        "color": "blue",
+        "attempt": 1,
+        "number": 3,
+        "total": 6,
+    }
+    port = bus.free_port()
+    with running(run_monitor_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
+        page = browser.new_page()
+        page.set_viewport_size({"width": 1280, "height": 720})  # a desk monitor: the panel beside the scene
+        page.goto(f"http://127.0.0.1:{port}")
+        page.get_by_text("no trial running").wait_for(timeout=30000)
+        for k in range(1, 200):
+            x = 60.0 - 8.0 * k / 90
+            vehicle.put(
+                encode_vehicle(
+                    VehicleMessage(
+                        k,
+                        time.monotonic(),
+                        k,
+                        "running",
+                        "blue",
+                        k / 90,
+                        x,
+                        8.0,
+                        -0.5,
+                        2.4,
+                        0.0,
+                        0.2,
+                        1.0,
+                        math.nan,
+                        1.0,
+                    )
+                )
+            )
+            if k % 30 == 1:
+                state.put(
+                    encode_json(
+                        {
+                            "seq": k,
+                            "phase": "trial",
+                            "study": "pilot",
+                            "participant": "P01",
+                            "trial": trial,
+                            "elapsed": 65.0,
+                            "scene": {},
+                        }
+                    )
+                )
+                health.put(
+                    encode_json(
+                        {
+                            "node": "loop",
+                            "ticks": 9000 + k,
+                            "deadline_misses": 0,
+                            "watchdog": "ok",
+                            "scheduling": "fifo:20",
+                            "inputs": {"tracker": {"accepted": 90 * k, "device": "vive"}},
+                        }
+                    )
+                )
+            time.sleep(1 / 90)
+        page.get_by_text("3 of 6").wait_for(timeout=10000)
+        text = page.inner_text("body")
+        assert "crossing" in text and "P01" in text and "running" in text and "blue" in text
+        assert "deadline misses" in text and "fifo:20" in text and "vive" in text
+        assert "RBDM" not in text  # blinded: colors only
+        shot(page, "monitor")
+        for k in range(3):
+            secret.put(encode_json({"seq": k, "color": "blue", "algorithm": "rbdm"}))
+            time.sleep(0.2)
+        page.get_by_text("RBDM").wait_for(timeout=10000)  # unblinded by the session, for the experimenter

@@ -1,0 +1,135 @@
+"""The participant's page in a real browser: the street and the approaching car, a camera
+only the tracker moves, and the exact off-axis projection."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from experiment.view.participant import run_participant_view
+from experiment.view.projection import Screen, project
+from experiment.wire import bus
+from experiment.wire.messages import TrackerMessage, VehicleMessage, encode_tracker, encode_vehicle
+
+from .conftest import VIEWPORT, running, shot, wait_for
+
+
+def vehicle(seq: int, x: float, color: str = "red", state: str = "running") -> bytes:
+    return encode_vehicle(
+        VehicleMessage(seq, time.monotonic(), seq, state, color, seq / 90, x, 8.0, 0.0, 4.0, 0.0, 0.0, 0.0, math.nan)
+    )
+
+
+def tracker(seq: int, x: float, y: float, z: float = 1.0) -> bytes:
+    return encode_tracker(TrackerMessage(seq, time.monotonic(), x, y, z, 1.0, 0.0, 0.0, 0.0))
+
+
+def open_page(browser, port: int):
+    page = browser.new_page()
+    page.goto(f"http://127.0.0.1:{port}")
+    page.wait_for_function("window.__hil && window.__hil.configure && window.__hil.frames", timeout=30000)
+    return page
+
+
+def red_pixels(img) -> int:
+    """Pixels of the red car's paint, however it is lit."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((r > 70) & (r > 2.5 * g) & (r > 2.5 * b)))
+
+
+def test_the_page_shows_the_street_and_the_car_coming_closer(hub, browser):
+    s, ep, rig = hub
+    port = bus.free_port()
+    keys = bus.Keys(rig)
+    pub = s.declare_publisher(keys.vehicle)
+    with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
+        page = open_page(browser, port)
+        for seq in range(1, 20):
+            pub.put(vehicle(seq, 70.0))
+            time.sleep(0.02)
+        time.sleep(1.5)
+        far = shot(page, "participant-far")
+        for seq in range(20, 40):
+            pub.put(vehicle(seq, 10.0))
+            time.sleep(0.02)
+        time.sleep(1.5)
+        near = shot(page, "participant")
+    assert far.std() > 20 and len(np.unique(far.reshape(-1, 3) // 16, axis=0)) > 20  # a scene, not a blank page
+    assert np.abs(far - near).mean() > 0.3  # the car moved
+    assert red_pixels(near) > 4 * max(red_pixels(far), 1) and red_pixels(near) > 500  # and grew as it came
+
+
+def test_no_mouse_wheel_touch_or_key_moves_the_camera(hub, browser):
+    _s, ep, rig = hub
+    port = bus.free_port()
+    with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
+        page = open_page(browser, port)
+        time.sleep(1.0)
+        before = shot(page, "locked-before")
+        matrix = page.evaluate("() => window.__viserMutable.camera.matrixWorld.elements.slice()")
+        page.mouse.move(320, 180)
+        page.mouse.down()
+        page.mouse.move(100, 60, steps=10)
+        page.mouse.up()
+        page.mouse.down(button="right")
+        page.mouse.move(500, 300, steps=10)
+        page.mouse.up(button="right")
+        page.mouse.wheel(0, 800)
+        for key in ("w", "a", "s", "d", "ArrowUp", "ArrowLeft", "q", "e"):
+            page.keyboard.press(key)
+        time.sleep(1.0)
+        after = shot(page, "locked-after")
+        assert page.evaluate("() => window.__viserMutable.camera.matrixWorld.elements.slice()") == pytest.approx(matrix)
+    assert np.abs(before - after).mean() < 0.5
+
+
+MARKERS = {  # scene positions [m] and a color nothing else in the street has
+    "magenta": ((5.0, 0.5, 1.4), (255, 0, 255)),
+    "cyan": ((8.0, -2.0, 2.6), (0, 255, 255)),
+    "yellow": ((4.0, 3.0, 0.9), (255, 255, 0)),
+}
+
+
+def centroid(img, rgb) -> tuple[float, float]:
+    top = img.max(axis=2).astype(float)
+    # a lit marker keeps its hue: its full channels near the brightest, its empty ones far below
+    score = top > 50
+    for i, w in enumerate(rgb):
+        score &= img[..., i] > 0.6 * top if w else img[..., i] < 0.55 * top
+    blobs, n = ndimage.label(score)
+    assert n, f"marker {rgb} not found"
+    largest = 1 + int(np.argmax(ndimage.sum(score, blobs, range(1, n + 1))))  # the marker, not a stray pixel
+    ys, xs = np.nonzero(blobs == largest)
+    assert len(xs) > 10, f"marker {rgb} not found"
+    return float(xs.mean()) + 0.5, float(ys.mean()) + 0.5  # pixel centres
+
+
+@pytest.mark.parametrize("eye_y", [0.75, 2.75, -1.25])  # the screen's centre line, and 2 m to either side
+def test_markers_land_within_a_pixel_of_the_analytic_off_axis_projection(hub, browser, eye_y):
+    s, ep, rig = hub
+    port = bus.free_port()
+    screen = Screen(pixels=(VIEWPORT["width"], VIEWPORT["height"]))
+    pub = s.declare_publisher(bus.Keys(rig).tracker("vive"))
+    endpoints = bus.Endpoints.node([ep])
+    with running(run_participant_view, rig=rig, endpoints=endpoints, host="127.0.0.1", port=port, screen=screen) as v:
+        for name, (pos, rgb) in MARKERS.items():
+            # a thin square parallel to the screen: its image is a square centred on its centre's image
+            v.server.scene.add_box(f"/marker/{name}", dimensions=(0.01, 0.3, 0.3), color=rgb, position=pos)
+        page = open_page(browser, port)
+        tracked = (0.0, eye_y, 1.0)
+        for seq in range(1, 30):
+            pub.put(tracker(seq, *tracked))
+            time.sleep(0.01)
+        wait_for(lambda: page.evaluate("() => window.__hil.shown") >= 29, what="the eye to be applied")
+        time.sleep(0.5)
+        img = shot(page, f"projection-{eye_y:+.2f}")
+    eye = (tracked[0], tracked[1], tracked[2] + screen.eye_offset[2])
+    errors = {}
+    for name, (pos, rgb) in MARKERS.items():
+        u, v_ = project(eye, pos, screen)
+        cu, cv = centroid(img, rgb)
+        errors[name] = math.hypot(cu - u, cv - v_)
+        assert errors[name] <= 1.0, (name, (cu, cv), (u, v_))
+    print(f"eye y {eye_y:+.2f} m: marker errors " + ", ".join(f"{k} {v:.2f} px" for k, v in errors.items()))
