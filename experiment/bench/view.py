@@ -58,7 +58,8 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
     ] + (["--screen", screen] if screen else [])
     sent: dict[int, float] = {}
     with bus.session(bus.Endpoints.hub([ep]), say=lambda m: None) as s:
-        view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        log = open(Path(profile) / "view.log", "w+")
+        view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
         try:
             pub = s.declare_publisher(bus.Keys(rig).tracker("bench"), express=True)
             with sync_playwright() as pw:
@@ -73,12 +74,15 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
                 deadline = time.monotonic() + 60
                 while True:
                     try:
-                        page.goto(f"http://127.0.0.1:{port}", timeout=2000)
-                        page.wait_for_function("window.__hil && window.__hil.configure", timeout=20000)
+                        page.goto(f"http://127.0.0.1:{port}", timeout=15000)
+                        page.wait_for_function("window.__hil && window.__hil.configure && window.__hil.frames", timeout=30000)
                         break
-                    except Exception:
+                    except Exception as e:
+                        why = str(e).splitlines()[0]
                         if time.monotonic() > deadline:
-                            raise RuntimeError("the participant's view did not come up") from None
+                            log.seek(0)
+                            said = log.read().strip().splitlines()[-3:]
+                            raise RuntimeError(f"the participant's page did not come up ({why}); the view said: {' / '.join(said)}") from None
                         time.sleep(0.5)
                 bus.wait_matching(pub, 10.0)
                 clock, k = MonotonicClock(), 0
@@ -102,6 +106,7 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
                 view.wait(10)
             except subprocess.TimeoutExpired:
                 view.kill()
+            log.close()
             shutil.rmtree(profile, ignore_errors=True)
     lat = np.array([ms / 1e3 - sent[seq] for seq, ms in frames if seq in sent]) * 1e3
     if lat.size == 0:
