@@ -445,6 +445,8 @@ def main(argv: list[str] | None = None) -> int:
         argv.insert(1, "store")  # `experiment analyze DATA_DIR --out DIR`
     args = parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)  # a service manager's stop ends a node as cleanly as Ctrl-C
+    # and so does SIGINT, even for a node a script started in the background (which inherits it ignored)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     module, _, name = args.func.partition(":")  # the command's module is imported only when it runs
     try:
         return getattr(importlib.import_module(f"experiment.{module}"), name)(args)

@@ -31,6 +31,7 @@ FLAGS = [
     "--no-first-run",
 ]
 ROOT = Path(__file__).resolve().parents[2]
+READY = "window.__hil && window.__hil.configure && window.__hil.frames"  # web/participant.js installed
 
 
 def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int, int] = (640, 360)) -> dict:
@@ -58,8 +59,9 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
     ] + (["--screen", screen] if screen else [])
     sent: dict[int, float] = {}
     with bus.session(bus.Endpoints.hub([ep]), say=lambda m: None) as s:
-        log = open(Path(profile) / "view.log", "w+")
-        view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+        log = Path(profile) / "view.log"
+        with open(log, "w") as out:
+            view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
         try:
             pub = s.declare_publisher(bus.Keys(rig).tracker("bench"), express=True)
             with sync_playwright() as pw:
@@ -75,14 +77,14 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
                 while True:
                     try:
                         page.goto(f"http://127.0.0.1:{port}", timeout=15000)
-                        page.wait_for_function("window.__hil && window.__hil.configure && window.__hil.frames", timeout=30000)
+                        page.wait_for_function(READY, timeout=30000)
                         break
                     except Exception as e:
                         why = str(e).splitlines()[0]
                         if time.monotonic() > deadline:
-                            log.seek(0)
-                            said = log.read().strip().splitlines()[-3:]
-                            raise RuntimeError(f"the participant's page did not come up ({why}); the view said: {' / '.join(said)}") from None
+                            said = " / ".join(log.read_text().strip().splitlines()[-3:])
+                            why = f"the participant's page did not come up ({why}); the view said: {said}"
+                            raise RuntimeError(why) from None
                         time.sleep(0.5)
                 bus.wait_matching(pub, 10.0)
                 clock, k = MonotonicClock(), 0
@@ -106,7 +108,6 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
                 view.wait(10)
             except subprocess.TimeoutExpired:
                 view.kill()
-            log.close()
             shutil.rmtree(profile, ignore_errors=True)
     lat = np.array([ms / 1e3 - sent[seq] for seq, ms in frames if seq in sent]) * 1e3
     if lat.size == 0:
