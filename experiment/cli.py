@@ -35,6 +35,7 @@ def count(lowest: int):
 
 
 seconds = _type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
+answer_delay = _type(float, lambda x: 0 <= x <= 60, "0-60 seconds")
 port = _type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
 rig_name = _type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
 
@@ -193,10 +194,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--duration", type=seconds, help="stop after this many seconds (default: until interrupted)")
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
     sp.add_argument(
-        "--answer-delay",
-        type=_type(float, lambda x: 0 <= x < 60, "seconds, 0-60"),
-        default=1.0,
-        help="seconds the person takes per questionnaire answer (1.0)",
+        "--answer-delay", type=answer_delay, default=1.0, help="seconds the person takes per questionnaire answer (1.0)"
     )
     _add_bus_flags(sp, hub=False)
     _add_realtime_flag(sp)
@@ -237,9 +235,7 @@ def parser() -> argparse.ArgumentParser:
         "participant", help="the street and the car as the participant sees them, and the questionnaires"
     )
     vp.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
-    vp.add_argument(
-        "--port", type=port, default=8080, help="port of the page (default 8080; the next free one if busy)"
-    )
+    vp.add_argument("--port", type=port, default=8080, help="port of the page (default 8080)")
     vp.add_argument(
         "--screen", help="the rig's wall screen (YAML, e.g. protocols/screen.yaml): head-coupled projection"
     )
