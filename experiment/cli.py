@@ -5,69 +5,13 @@ from __future__ import annotations
 import argparse
 import errno
 import importlib
-import math
 import os
 import signal
 import sqlite3
 import sys
 
 from .core.params import ConfigError
-from .wire.messages import RIG_PATTERN
-
-
-def _type(parse, ok, expected: str):
-    """An argparse type: ``parse(text)`` where ``ok`` accepts it, else an error saying what is expected."""
-
-    def convert(text: str):
-        try:
-            value = parse(text)
-        except ValueError:
-            value = None
-        if value is None or not ok(value):
-            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected {expected}")
-        return value
-
-    return convert
-
-
-def count(lowest: int):
-    return _type(int, lambda n: n >= lowest, f"a whole number >= {lowest}")
-
-
-seconds = _type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
-answer_delay = _type(float, lambda x: 0 <= x <= 60, "0-60 seconds")
-port = _type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
-rig_name = _type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
-
-
-def _add_realtime_flag(p) -> None:
-    p.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
-
-
-def _add_bus_flags(p, hub: bool) -> None:
-    p.add_argument("--rig", default="lab", type=rig_name, help="rig name in the keys hil/<rig>/... (default lab)")
-    p.add_argument(
-        "--listen",
-        action="append",
-        metavar="ENDPOINT",
-        help="Zenoh endpoint to listen on" + (" (default tcp/127.0.0.1:7447)" if hub else ""),
-    )
-    p.add_argument(
-        "--connect",
-        action="append",
-        metavar="ENDPOINT",
-        help="Zenoh endpoint to connect to" + ("" if hub else " (default tcp/127.0.0.1:7447)"),
-    )
-    p.add_argument(
-        "--mode", choices=("peer", "client", "router"), help=f"Zenoh mode (default {'peer' if hub else 'client'})"
-    )
-    p.add_argument("--lab", metavar="FILE", help="lab file (YAML): this machine's TLS files and the lab's roles")
-    p.add_argument("--tls-ca", metavar="FILE", help="the lab's CA certificate (mutual TLS; see experiment lab-certs)")
-    p.add_argument("--tls-cert", metavar="FILE", help="this node's certificate (its common name is its role)")
-    p.add_argument("--tls-key", metavar="FILE", help="this node's private key")
-    p.add_argument(
-        "--insecure", action="store_true", help="allow plain TCP beyond loopback (anyone there can start trials)"
-    )
+from .wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, port, seconds
 
 
 def _add_engine_flags(p) -> None:
@@ -173,13 +117,13 @@ def parser() -> argparse.ArgumentParser:
     bt.set_defaults(func="bench.commands:bench_throughput")
 
     lp = sub.add_parser("loop", help="the real-time decision loop node (the rig's Zenoh hub)")
-    _add_bus_flags(lp, hub=True)
+    add_bus_flags(lp, hub=True)
     lp.add_argument("--tracker-device", help="take the tracker only from this device (default: the first heard)")
     lp.add_argument("--joystick-device", help="take the joystick only from this device")
     lp.add_argument("--tracker-timeout", type=seconds, default=0.1, help="watchdog: tracker silence [s] (0.1)")
     lp.add_argument("--joystick-timeout", type=seconds, default=0.5, help="watchdog: joystick silence [s] (0.5)")
     lp.add_argument("--no-preload", action="store_true", help="build the solvers at the first trial, not now")
-    _add_realtime_flag(lp)
+    add_realtime_flag(lp)
     lp.set_defaults(func="lab.commands:loop")
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
@@ -196,8 +140,8 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument(
         "--answer-delay", type=answer_delay, default=1.0, help="seconds the person takes per questionnaire answer (1.0)"
     )
-    _add_bus_flags(sp, hub=False)
-    _add_realtime_flag(sp)
+    add_bus_flags(sp, hub=False)
+    add_realtime_flag(sp)
     sp.set_defaults(func="lab.commands:sim_participant")
 
     br = sub.add_parser("bridge", help="publish a real device: a gamepad trigger or a Vive tracker")
@@ -212,21 +156,21 @@ def parser() -> argparse.ArgumentParser:
     gp.add_argument("--calibrate", type=seconds, metavar="SECONDS", help="print the raw range seen, then exit")
     gp.add_argument("--device", default="gamepad")
     gp.add_argument("--duration", type=seconds)
-    _add_bus_flags(gp, hub=False)
-    _add_realtime_flag(gp)
+    add_bus_flags(gp, hub=False)
+    add_realtime_flag(gp)
     gp.set_defaults(func="lab.commands:bridge")
     vv = brs.add_parser("vive", help="a Vive tracker's pose through OpenVR (SteamVR must run)")
     vv.add_argument("--serial", help="the tracker's serial number (default: the first tracker)")
     vv.add_argument("--device", default="vive")
     vv.add_argument("--duration", type=seconds)
-    _add_bus_flags(vv, hub=False)
-    _add_realtime_flag(vv)
+    add_bus_flags(vv, hub=False)
+    add_realtime_flag(vv)
     vv.set_defaults(func="lab.commands:bridge")
 
     rc = sub.add_parser("record", help="store every tick and event of a rig's trials in a store file")
     rc.add_argument("--out", required=True, help="SQLite store file (created if missing)")
     rc.add_argument("--duration", type=seconds, help="stop after this many seconds")
-    _add_bus_flags(rc, hub=False)
+    add_bus_flags(rc, hub=False)
     rc.set_defaults(func="study.commands:record")
 
     vw = sub.add_parser("view", help="the browser views: the participant's page and the experimenter's monitor")
@@ -239,12 +183,12 @@ def parser() -> argparse.ArgumentParser:
     vp.add_argument(
         "--screen", help="the rig's wall screen (YAML, e.g. protocols/screen.yaml): head-coupled projection"
     )
-    _add_bus_flags(vp, hub=False)
+    add_bus_flags(vp, hub=False)
     vp.set_defaults(func="view.commands:participant")
     vm = vws.add_parser("monitor", help="the experimenter's monitor: bird's-eye view, live plots, timing, controls")
     vm.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
     vm.add_argument("--port", type=port, default=8081, help="port of the page (default 8081)")
-    _add_bus_flags(vm, hub=False)
+    add_bus_flags(vm, hub=False)
     vm.set_defaults(func="view.commands:monitor")
 
     tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial, or prepare its solver")
@@ -255,7 +199,7 @@ def parser() -> argparse.ArgumentParser:
     tr.add_argument("--trial-id")
     tr.add_argument("--param", action="append", metavar="KEY=VALUE")
     tr.add_argument("--timeout", type=seconds, default=10.0)
-    _add_bus_flags(tr, hub=False)
+    add_bus_flags(tr, hub=False)
     tr.set_defaults(func="lab.commands:trial")
 
     lc = sub.add_parser("lab-certs", help="a lab's certificate authority and a TLS certificate per role (openssl)")
@@ -338,7 +282,7 @@ def parser() -> argparse.ArgumentParser:
     )
     ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
     ru.add_argument("--data", default="participants")
-    _add_bus_flags(ru, hub=False)
+    add_bus_flags(ru, hub=False)
     ru.set_defaults(func="study.commands:run")
 
     ex = sub.add_parser("export", help="write a participant's data as tidy tables, or each trial as an MCAP file")

@@ -40,9 +40,10 @@ ROLES: dict[str, dict[str, list[str]]] = {
     "device": {  # a tracker or gamepad bridge: it only publishes
         "put": ["tracker/*", "joystick/*"],
     },
-    "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm)
-        "put": ["tracker/*", "joystick/*"],
-        "subscribe": ["vehicle", "trial/events"],
+    "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm);
+        "put": ["tracker/*", "joystick/*"],  # it answers the questionnaires its page would show, as a view does
+        "subscribe": ["vehicle", "trial/events", "session/state", "session/questionnaire"],
+        "query": ["session/answer"],
     },
     "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
         "subscribe": ["vehicle", "tracker/*", "session/state", "session/questionnaire"],

@@ -1,0 +1,65 @@
+"""The command-line flags of the wire (endpoints, TLS, the rig's name, real-time scheduling)
+and the argparse types every command's numbers go through: one place says what is allowed."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable
+
+from .messages import RIG_PATTERN
+
+
+def flag_type(parse: Callable, ok: Callable, expected: str) -> Callable[[str], object]:
+    """An argparse type: ``parse(text)`` where ``ok`` accepts it, else an error saying what is expected."""
+
+    def convert(text: str):
+        try:
+            value = parse(text)
+        except ValueError:
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"{text!r} is not allowed; expected {expected}")
+        return value
+
+    return convert
+
+
+def count(lowest: int) -> Callable[[str], object]:
+    return flag_type(int, lambda n: n >= lowest, f"a whole number >= {lowest}")
+
+
+seconds = flag_type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
+answer_delay = flag_type(float, lambda x: 0 <= x <= 60, "0-60 seconds")
+port = flag_type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
+rig_name = flag_type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
+
+
+def add_realtime_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
+
+
+def add_bus_flags(p: argparse.ArgumentParser, hub: bool) -> None:
+    p.add_argument("--rig", default="lab", type=rig_name, help="rig name in the keys hil/<rig>/... (default lab)")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on" + (" (default tcp/127.0.0.1:7447)" if hub else ""),
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to" + ("" if hub else " (default tcp/127.0.0.1:7447)"),
+    )
+    p.add_argument(
+        "--mode", choices=("peer", "client", "router"), help=f"Zenoh mode (default {'peer' if hub else 'client'})"
+    )
+    p.add_argument("--lab", metavar="FILE", help="lab file (YAML): this machine's TLS files and the lab's roles")
+    p.add_argument("--tls-ca", metavar="FILE", help="the lab's CA certificate (mutual TLS; see experiment lab-certs)")
+    p.add_argument("--tls-cert", metavar="FILE", help="this node's certificate (its common name is its role)")
+    p.add_argument("--tls-key", metavar="FILE", help="this node's private key")
+    p.add_argument(
+        "--insecure", action="store_true", help="allow plain TCP beyond loopback (anyone there can start trials)"
+    )
