@@ -28,7 +28,7 @@ def test_only_the_session_may_use_trial_control_and_only_the_loop_publish_trial_
     assert readers == {"session"}  # tick batches name the algorithm's decisions
     views = {"hil/*/vehicle", "hil/*/tracker/*", "hil/*/session/state", "hil/*/session/questionnaire"}
     assert _allowed(acl, "view", "put", "egress") == views  # the participant's page: never the unblinded key
-    assert _allowed(acl, "view", "query", "ingress") == {"hil/*/session/answer"}
+    assert {r for r in ROLES if "hil/*/session/answer" in _allowed(acl, r, "query", "ingress")} == {"view", "simulated"}
     assert _allowed(acl, "monitor", "query", "ingress") == {"hil/*/session/command"}
     assert {r for r in ROLES if "hil/*/session/unblinded" in _allowed(acl, r, "put", "egress")} == {"monitor"}
     assert {r for r in ROLES if _allowed(acl, r, "declare_queryable", "ingress")} == {"loop", "session"}
