@@ -10,6 +10,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -45,6 +46,33 @@ def _flags(t: Tls) -> list[str]:
     return ["--tls-ca", t.ca, "--tls-cert", t.cert, "--tls-key", t.key]
 
 
+def _node(args: list[str], log: Path) -> subprocess.Popen:
+    """A node in its own process. SIGINT is reset to its default: a shell's background job
+    starts its children with SIGINT ignored, and the node would not hear the Ctrl-C below."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "experiment", *args],
+        cwd=ROOT,
+        env=ENV,
+        stdout=open(log, "w"),
+        stderr=subprocess.STDOUT,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
+
+
+def _stop(procs: list[subprocess.Popen]) -> list[int]:
+    """Ctrl-C to each node, and their exit codes; a node that does not end is killed, never left behind."""
+    for p in reversed(procs):
+        p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(15))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append(p.wait())
+    return codes
+
+
 def _drain(sub) -> list[bytes]:
     out = []
     while (s := sub.try_recv()) is not None:
@@ -62,13 +90,7 @@ def _keys(sub) -> list[str]:
 def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path):
     rig, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(rig)
-    spawn = lambda args, log: subprocess.Popen(  # noqa: E731
-        [sys.executable, "-m", "experiment", *args, "--rig", rig],
-        cwd=ROOT,
-        env=ENV,
-        stdout=open(tmp_path / log, "w"),
-        stderr=subprocess.STDOUT,
-    )
+    spawn = lambda args, log: _node([*args, "--rig", rig], tmp_path / log)  # noqa: E731
     procs = [
         spawn(["loop", "--listen", endpoint, *_flags(tls(certs, "loop"))], "loop.log"),
         spawn(
@@ -143,9 +165,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
             ticks = store.ticks("T1")
             rejected = sum(rec.rejected.values())
     finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGINT)
-        codes = [p.wait(15) for p in procs]
+        codes = _stop(procs)
     assert codes == [0, 0], (tmp_path / "loop.log").read_text()
     assert ended is not None and ended["end"] == "complete" and ended["ticks"] == len(ticks) > 100
     assert [r.tick for r in ticks] == list(range(len(ticks))) and max(r.x_veh for r in ticks) <= 80.0
@@ -219,13 +239,7 @@ def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cl
     cli("participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data"))
     sim = ["sim-participant", "--scenario", "follow", "--connect", endpoint, *_flags(tls(certs, "simulated"))]
     procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "experiment", *args, "--rig", rig],
-            cwd=ROOT,
-            env=ENV,
-            stdout=open(tmp_path / log, "w"),
-            stderr=subprocess.STDOUT,
-        )
+        _node([*args, "--rig", rig], tmp_path / log)
         for args, log in (
             (["loop", "--listen", endpoint, "--lab", str(tmp_path / "loop.yaml")], "loop.log"),
             (sim, "sim.log"),
@@ -235,8 +249,85 @@ def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cl
         run = ["run", "W1", "--inputs", "sim", "--no-view", "--data", str(tmp_path / "data"), "--rig", rig]
         out = cli(*run, "--connect", endpoint, "--lab", str(tmp_path / "session.yaml"), timeout=300).stdout
     finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGINT)
-        codes = [p.wait(15) for p in procs]
+        codes = _stop(procs)
     assert "session complete: 3 of 3 trials" in out, out
     assert codes == [0, 0], (tmp_path / "loop.log").read_text()
+
+
+def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page_never_the_key(certs):
+    """The browser views' roles: the participant's page hears the vehicle and the session's
+    state and questionnaire and answers, never the unblinded key, even when it asks; the
+    monitor hears the key the session unblinds and sends its buttons, and answers nothing;
+    neither can pose as the session."""
+    from experiment.study.panel import SessionPanel
+    from experiment.study.protocol import load_protocol
+    from experiment.view.feed import MONITOR, PARTICIPANT, Feed
+    from experiment.wire.messages import VehicleMessage, decode_json, encode_json, encode_vehicle
+
+    rig, endpoint = f"v{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    keys, pilot = bus.Keys(rig), load_protocol(ROOT / "protocols" / "pilot.yaml")
+    safe = pilot.questionnaires["quick"].items[0]
+    node = lambda role: bus.session(  # noqa: E731
+        bus.Endpoints.node([endpoint], tls=tls(certs, role)), wait=30.0, say=lambda m: None
+    )
+    with (
+        bus.session(bus.Endpoints.hub([endpoint], tls=tls(certs, "loop")), say=lambda m: None) as hub,
+        node("session") as s,
+        node("view") as v,
+        node("monitor") as m,
+    ):
+        panel = SessionPanel(s, rig, pilot, "P01", unblind={"red": "iampdm", "green": "rbdm", "blue": "nia"})
+        page = Feed(v, rig, (*PARTICIPANT, "unblinded", "health"))  # the page asks for the key and the loop's health
+        monitor, states = Feed(m, rig, MONITOR), m.declare_subscriber(keys.session_state, bus.fifo(1024))
+        pose = {"state": v.declare_publisher(keys.session_state), "command": v.declare_queryable(keys.session_command)}
+        time.sleep(0.5)  # declarations reach the hub (or are refused there)
+        trial = {"trial_id": "P01-t000a1", "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
+        panel.state("trial", trial, "Cross when you want to.", number=1, total=3)
+        vehicle = hub.declare_publisher(keys.vehicle)
+        hub.put(keys.health("loop"), encode_json({"node": "loop", "deadline_misses": 0}))
+        for k in range(30):
+            pose["state"].put(b'{"v": 1, "phase": "done"}')  # the page poses as the session
+            vehicle.put(encode_vehicle(VehicleMessage(k, time.monotonic(), k, "running", "red", *[1.0] * 9)))
+            time.sleep(0.02)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and not (page.vehicle and page.state and monitor.unblinded):
+            page.poll(time.monotonic())
+            monitor.poll(time.monotonic())
+            time.sleep(0.05)
+        time.sleep(1.2)  # one more republication: the key would have reached the page by now
+        page.poll(time.monotonic())
+        monitor.poll(time.monotonic())
+        # the buttons are the monitor's, and only the session answers them (no second reply from the page)
+        assert bus.request(m, keys.session_command, {"command": "pause"}, timeout=3.0, who="the session")["ok"]
+        assert panel.commands.get(timeout=1.0) == "pause"
+        with pytest.raises(ConnectionError, match="no reply"):
+            bus.request(v, keys.session_command, {"command": "quit"}, timeout=2.0, who="the session")
+        got = {}
+        asking = threading.Thread(
+            target=lambda: got.update(value=panel.ask("quick", "After the block", 1, safe, "red", "Safe?", 1, 3))
+        )
+        asking.start()
+        answer = {"v": 1, "questionnaire": "quick", "block": 1, "item": "safe", "color": "red"}
+        with pytest.raises(ConnectionError, match="no reply"):  # the monitor cannot answer for the participant
+            bus.request(m, keys.session_answer, {**answer, "value": 15}, timeout=2.0, who="the session")
+        replies = []
+        answering = threading.Thread(
+            target=lambda: replies.append(
+                bus.request(v, keys.session_answer, {**answer, "value": 4}, 5.0, "the session")
+            )
+        )
+        answering.start()
+        asking.join(5.0)
+        panel.stored("safe:red")
+        answering.join(5.0)
+        panel.close()
+        heard_states = [decode_json(x.payload.to_bytes())["phase"] for x in iter(states.try_recv, None)]
+        page_heard = [q.payload.to_bytes() for q in iter(pose["command"].try_recv, None)]
+    assert got == {"value": 4} and replies and replies[0]["ok"]
+    assert page.vehicle is not None and monitor.vehicle is not None
+    assert heard_states and set(heard_states) == {"trial"}  # the page's forged state reached no one
+    assert not any(b"pause" in q for q in page_heard)  # the monitor's button never reached the page's queryable
+    assert page.state["trial"]["color"] == "red" and "algorithm" not in str(page.state)
+    assert page.unblinded == {} and monitor.unblinded["algorithm"] == "iampdm"
+    assert page.health == {} and monitor.health["node"] == "loop"  # the loop's health is the monitor's
+    assert not page.rejected and not monitor.rejected, (page.rejected, monitor.rejected)
