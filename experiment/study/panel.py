@@ -223,12 +223,7 @@ class SessionPanel:
     def _reply(self, q, reply: dict) -> None:
         try:
             q.reply(q.key_expr, encode_json(reply))
-        except Exception:
-            import sys
-
-            print(
-                "DBG reply failed", reply, file=sys.stderr
-            )  # the asker gave up (timeout); it will see the state and ask again
+        except Exception:  # the asker gave up (a timeout): it sees the state and asks again
             pass
         finally:
             q.drop()
