@@ -11,7 +11,7 @@ import sqlite3
 import sys
 
 from .core.params import ConfigError
-from .wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, port, seconds
+from .wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, playback_speed, port, seconds, trial_time
 
 
 def _add_engine_flags(p) -> None:
@@ -80,6 +80,13 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--param", action="append", metavar="KEY=VALUE", help="counterfactual: override one parameter")
     rp.add_argument("--data", default="participants", help="data directory (default participants/)")
     rp.add_argument("--json", action="store_true")
+    rp.add_argument("--view", action="store_true", help="play the trial into the participant's view and the monitor")
+    rp.add_argument("--speed", type=playback_speed, default=1.0, help="--view: playback speed, 0.25 to 4 (default 1)")
+    rp.add_argument("--start", type=trial_time, default=0.0, help="--view: trial time to start at [s] (default 0)")
+    rp.add_argument("--participant-port", type=port, default=8080, help="--view: the participant's page (8080)")
+    rp.add_argument("--monitor-port", type=port, default=8081, help="--view: the experimenter's monitor (8081)")
+    rp.add_argument("--host", default="127.0.0.1", help="--view: address the pages are served on (127.0.0.1)")
+    rp.add_argument("--screen", help="--view: the participant's page head-coupled on this wall screen (YAML)")
     rp.set_defaults(func="results.replay_commands:replay")
 
     sh = sub.add_parser("show", help="a recorded trial's timeline: states, intention, zones, decisions, T_end")

@@ -14,6 +14,8 @@ def replay(args) -> int:
     from ..study.store import open_participant, participants
     from .recordings import from_store
 
+    if args.view:
+        _check_view(args)
     data = Path(args.data)
     if args.all:
         ids = [args.id] if args.id else participants(data)
@@ -24,9 +26,26 @@ def replay(args) -> int:
         raise ValueError("replay: name a participant and a trial (ID --trial N), or replay everything with --all")
     with open_participant(data, args.id, readonly=True) as st:
         rec = from_store(st, args.trial)
-        if args.algorithm or args.params or args.param:
+        if args.view:  # what the views show of the session; the store is closed before playing
+            rec = rec._replace(info={**(rec.info or {}), "total": len(st.meta("plan") or [])})
+            study = (st.meta("protocol") or {}).get("study", "")
+        elif args.algorithm or args.params or args.param:
             return _counterfactual(st, rec, args)
+    if args.view:
+        from .replay_view import play
+
+        play(rec, args.participant_port, args.monitor_port, args.host, args.screen, args.speed, args.start, study)
+        return 0
     return _replay_one(rec, args)
+
+
+def _check_view(args) -> None:
+    if args.all or args.algorithm or args.params or args.param or args.json:
+        raise ValueError(
+            "replay --view plays one recorded trial as it was: not with --all, --algorithm, --params, --json"
+        )
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"warning: the pages listen on {args.host}: other machines on this network reach them", file=sys.stderr)
 
 
 def _replay_one(rec, args) -> int:

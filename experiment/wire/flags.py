@@ -32,6 +32,8 @@ def count(lowest: int) -> Callable[[str], object]:
 seconds = flag_type(float, lambda x: math.isfinite(x) and x > 0, "a positive number of seconds")
 answer_delay = flag_type(float, lambda x: 0 <= x <= 60, "0-60 seconds")
 port = flag_type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
+playback_speed = flag_type(float, lambda x: 0.25 <= x <= 4.0, "a playback speed from 0.25 to 4")
+trial_time = flag_type(float, lambda x: math.isfinite(x) and x >= 0, "a trial time >= 0 s")
 rig_name = flag_type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
 
 

@@ -1,0 +1,362 @@
+"""Replay in the browser: a recorded trial played into the participant's view and the
+experimenter's monitor, at 0.25×–4×, with pause and seek, for debriefing.
+
+The views are the live ones, unchanged, in processes of their own: they hear the vehicle,
+the tracker and the session's state on a private rig on loopback, which this player
+publishes from the recorded ticks as the loop node and the session would. The monitor
+shows colors only, as in a session; nothing here reads the color key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import queue
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..core.metrics import trial_metrics
+from ..core.params import build
+from ..core.scene import Calibration, Geometry
+from ..wire import bus
+from ..wire.messages import (
+    TrackerMessage,
+    VehicleMessage,
+    WireError,
+    decode_json,
+    encode_json,
+    encode_tracker,
+    encode_vehicle,
+)
+from .replay import Recording
+
+SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0)  # playback speeds, slowest to fastest
+FRAME_RATE = 90.0  # [Hz] frames published: the participant's view draws at the tracker's 90 Hz
+STEP = 1.0  # [s] of trial time a '<' or '>' moves
+REPUBLISH = 1.0  # [s] the session's state again, for a page that (re)connects
+EYE_HEIGHT = 1.0  # [m] the tracker's z: the recording keeps the head's room position, not its height
+HELP = (
+    "controls (type, then Enter): Enter pause/play · + faster · - slower · > ahead 1 s · < back 1 s · "
+    "a number: go to that time [s] · x0.5: that speed · r restart · q quit"
+)
+
+
+@dataclass
+class Playback:
+    """Where a replay stands in its trial: time, speed, paused. No clock: ``advance`` is told
+    how much wall time passed."""
+
+    duration: float  # [s] of the recording
+    position: float = 0.0  # [s] trial time shown
+    speed: float = 1.0
+    paused: bool = False
+
+    def advance(self, wall: float) -> None:
+        """Move on by ``wall`` seconds of wall time; stop (paused) at the recording's end."""
+        if not self.paused:
+            self.seek(self.position + wall * self.speed)
+            if self.position >= self.duration:
+                self.paused = True
+
+    def seek(self, t: float) -> None:
+        self.position = min(max(t, 0.0), self.duration)
+
+    def set_speed(self, speed: float) -> None:
+        if not SPEEDS[0] <= speed <= SPEEDS[-1]:
+            raise ValueError(f"speed {speed:g}× is not allowed; allowed: {SPEEDS[0]:g}× to {SPEEDS[-1]:g}×")
+        self.speed = speed
+
+    def faster(self, steps: int = 1) -> None:
+        i = min(range(len(SPEEDS)), key=lambda k: abs(SPEEDS[k] - self.speed))
+        self.speed = SPEEDS[min(max(i + steps, 0), len(SPEEDS) - 1)]
+
+    def toggle(self) -> None:
+        if self.paused and self.position >= self.duration:
+            self.position = 0.0  # play again from the start
+        self.paused = not self.paused
+
+    def describe(self) -> str:
+        state = "paused" if self.paused else "playing"
+        return f"t {self.position:5.1f} of {self.duration:.1f} s · {self.speed:g}× · {state}"
+
+
+def command(p: Playback, line: str) -> bool:
+    """Apply one typed command (``HELP``); False to quit. A command not understood raises
+    ValueError saying what is allowed."""
+    text = line.strip().lower()
+    if text in ("", "p", " "):
+        p.toggle()
+    elif text == "q":
+        return False
+    elif text == "r":
+        p.seek(0.0)
+        p.paused = False
+    elif text.startswith(("x", "speed")):
+        p.set_speed(_number(text.removeprefix("speed").removeprefix("x").strip().rstrip("×"), line))
+    elif set(text) <= set("+-<> "):
+        for c in text.replace(" ", ""):
+            if c in "+-":
+                p.faster(1 if c == "+" else -1)
+            else:
+                p.seek(p.position + (STEP if c == ">" else -STEP))
+    else:
+        p.seek(_number(text.removeprefix("t").strip(), line))
+    return True
+
+
+def _number(text: str, line: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"{line.strip()!r} is not a command; {HELP}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{line.strip()!r}: expected a finite number")
+    return value
+
+
+# -- what the views hear ----------------------------------------------------------------------------
+
+
+class Frames:
+    """The messages of a recorded trial, as the loop node and the session would send them."""
+
+    def __init__(self, rec: Recording, rate: float):
+        self.rec, self.rate = rec, rate
+        info = rec.info or {}
+        self.color = str(rec.request.get("color") or info.get("color") or "")
+        g = build(Geometry, rec.request.get("geometry"), "start.geometry")
+        cal = build(Calibration, rec.request.get("calibration"), "start.calibration")
+        cols = {f: [getattr(r, f) for r in rec.ticks] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+        self.t_end = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)["T_end"]
+        self.scene = {
+            "geometry": _plain(g),
+            "calibration": _plain(cal),
+            "ehmi": bool((rec.request.get("trial") or {}).get("ehmi", False)),
+        }
+        self.trial = {k: info[k] for k in ("trial_id", "block", "scenario", "attempt", "total") if k in info}
+        self.trial.update(trial_id=rec.trial_id, color=self.color)
+        if "idx" in info:
+            self.trial["number"] = info["idx"] + 1
+
+    def tick_at(self, t: float) -> int:
+        return min(int(t * self.rate + 1e-9), len(self.rec.ticks) - 1)
+
+    def vehicle(self, k: int, seq: int, now: float) -> VehicleMessage:
+        r = self.rec.ticks[k]
+        state = "minimal_risk" if r.stale or r.status.startswith("watchdog:") else "running"
+        t_end = self.t_end if r.t >= self.t_end else math.nan
+        return VehicleMessage(
+            seq, now, r.tick, state, self.color, r.t, r.x_veh, r.v_veh, r.a_veh, r.y_ped, r.v_ped, r.x_ped,
+            r.intention, t_end, float(r.ehmi),
+        )  # fmt: skip
+
+    def tracker(self, k: int, seq: int, now: float) -> TrackerMessage | None:
+        r = self.rec.ticks[k]
+        if r.tracker_x != r.tracker_x:  # no sample yet
+            return None
+        return TrackerMessage(seq, now, r.tracker_x, r.tracker_y, EYE_HEIGHT, 1.0, 0.0, 0.0, 0.0)
+
+    def state(self, p: Playback, study: str) -> dict:
+        return {
+            "phase": "trial",
+            "study": study,
+            "participant": f"{self.rec.participant} (replay)",
+            "trial": self.trial,
+            "instruction": "",
+            "scene": self.scene,
+            "elapsed": p.position,
+            "replay": {"t": p.position, "duration": p.duration, "speed": p.speed, "paused": p.paused},
+        }
+
+
+BUTTONS = {"start": "r", "repeat": "r", "pause": "pause", "resume": "play", "quit": "q"}
+
+
+def _button(p: Playback, q) -> bool:
+    """The monitor's session buttons, for a replay: Start and Repeat last play from the start,
+    Pause and Resume pause and play, Quit ends the replay (False)."""
+    try:
+        cmd = decode_json(q.payload.to_bytes() if q.payload is not None else b"").get("command")
+    except WireError as e:
+        q.reply(q.key_expr, encode_json({"ok": False, "error": f"not a valid message: {e}"}))
+        return True
+    if cmd not in BUTTONS:
+        q.reply(
+            q.key_expr, encode_json({"ok": False, "error": f"unknown command {cmd!r}; allowed: {', '.join(BUTTONS)}"})
+        )
+        return True
+    q.reply(q.key_expr, encode_json({"ok": True, "command": cmd}))
+    if BUTTONS[cmd] in ("pause", "play"):
+        p.paused = BUTTONS[cmd] == "pause"
+        return True
+    return command(p, BUTTONS[cmd])
+
+
+def _plain(obj) -> dict:
+    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+
+
+def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, study: str = "", say=print, alive=None):
+    """Publish the recording frame by frame until a command quits (``commands`` holds typed
+    lines; None: the terminal closed, play on) or ``alive()`` turns false. Every tick a frame
+    passes is sent, in order, so the monitor's plots are whole; a slow-motion frame repeats
+    the tick it shows, so the participant's view never extrapolates the car far."""
+    keys = bus.Keys(rig)
+    frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
+    pub_vehicle = s.declare_publisher(keys.vehicle)
+    pub_tracker = s.declare_publisher(keys.tracker("replay"))
+    pub_state = s.declare_publisher(keys.session_state)
+    buttons = s.declare_queryable(keys.session_command, bus.fifo(16))  # the monitor's session buttons
+    seq, shown, mode, last_state, last_told, said = 0, -1, None, -math.inf, -math.inf, ""
+    dt = 1.0 / FRAME_RATE
+    t0, k = time.monotonic(), 0
+    reading = True
+    while alive is None or alive():
+        while reading:
+            try:
+                line = commands.get_nowait()
+            except queue.Empty:
+                break
+            if line is None:
+                reading = False
+                break
+            try:
+                if not command(p, line):
+                    return
+            except ValueError as e:
+                say(str(e))
+        while (q := buttons.try_recv()) is not None:
+            if not _button(p, q):
+                return
+        k += 1
+        now = time.monotonic()
+        if t0 + k * dt > now:
+            time.sleep(t0 + k * dt - now)
+        elif now - (t0 + k * dt) > 0.5:  # a stalled machine: go on from here
+            t0, k = now, 0
+        p.advance(dt)
+        now = time.monotonic()
+        target = frames.tick_at(p.position)
+        if not (p.paused and target == shown):
+            ahead = 0 <= shown < target <= shown + 8  # played on (a seek jumps)
+            for i in range(shown + 1, target + 1) if ahead else (target,):
+                seq += 1
+                pub_vehicle.put(encode_vehicle(frames.vehicle(i, seq, now)))
+                m = frames.tracker(i, seq, now)
+                if m is not None:
+                    pub_tracker.put(encode_tracker(m))
+            shown = target
+        if (p.speed, p.paused) != mode or now - last_state >= REPUBLISH:
+            pub_state.put(encode_json({**frames.state(p, study), "seq": seq}))
+            mode, last_state = (p.speed, p.paused), now
+            last_told = -math.inf
+        if now - last_told >= 0.2 and (told := p.describe()) != said:
+            print(f"\r{told}   ", end="" if sys.stderr.isatty() else "\n", file=sys.stderr, flush=True)
+            said, last_told = told, now
+
+
+# -- the command ------------------------------------------------------------------------------------
+
+
+def play(
+    rec: Recording,
+    participant_port: int = 8080,
+    monitor_port: int = 8081,
+    host: str = "127.0.0.1",
+    screen: str | None = None,
+    speed: float = 1.0,
+    start: float = 0.0,
+    study: str = "",
+    commands: queue.Queue | None = None,
+    say: Callable[[str], None] = print,
+    on_ready: Callable[[dict], None] | None = None,
+) -> None:
+    """``experiment replay ID --trial N --view``: the views in processes of their own on a
+    private rig on loopback, the recording published into them until 'q' (or ``commands``
+    ends). ``on_ready`` is told the pages' addresses once the views are up."""
+    from ..study.demo import free_port_from
+
+    if not rec.ticks:
+        raise ValueError(f"{rec.trial_id}: no ticks to replay")
+    rate = float((rec.request.get("trial") or {}).get("rate", 90.0))
+    p = Playback(duration=(len(rec.ticks) - 1) / rate)
+    p.set_speed(speed)
+    if not 0.0 <= start <= p.duration:
+        raise ValueError(f"--start {start:g}: expected a time from 0 to {p.duration:.2f} s (the recording)")
+    p.seek(start)
+    rig, endpoint = f"replay{os.getpid()}", f"tcp/127.0.0.1:{bus.free_port()}"
+    pport = free_port_from(participant_port, host)
+    mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    urls = {"participant": f"http://{shown}:{pport}", "monitor": f"http://{shown}:{mport}"}
+    logs = Path(tempfile.mkdtemp(prefix="hil-replay-view-"))
+    procs = []
+    with bus.session(bus.Endpoints.hub([endpoint]), say=say) as s:
+        try:
+            views = (("participant", pport, ["--screen", screen] if screen else []), ("monitor", mport, []))
+            for name, port, extra in views:
+                cmd = ["view", name, "--host", host, "--port", str(port), *extra, "--rig", rig, "--connect", endpoint]
+                with open(logs / f"{name}.log", "a") as log:  # the child keeps its own descriptor
+                    procs.append(subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log))
+            _wait_listening(shown, (pport, mport), procs, logs)
+            say(f"replay of {rec.trial_id} ({rec.ticks[-1].t:.1f} s) in the browser, rig '{rig}' (logs: {logs})")
+            say(f"  participant's view      {urls['participant']}")
+            say(f"  experimenter's monitor  {urls['monitor']}")
+            say(f"  {HELP}")
+            if on_ready is not None:
+                on_ready(urls)
+            typed = commands if commands is not None else _terminal()
+            publish(s, rig, rec, typed, p, study, say, _alive(procs, logs, say))
+        except KeyboardInterrupt:
+            pass
+        finally:
+            print(file=sys.stderr)
+            for proc in procs:
+                proc.send_signal(signal.SIGTERM)
+            for proc in procs:
+                try:
+                    proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+
+
+def _wait_listening(host: str, ports, procs, logs: Path, timeout: float = 60.0) -> None:
+    """Until every view's page answers (viser takes seconds to start), or say why not."""
+    import urllib.error
+    import urllib.request
+
+    deadline = time.monotonic() + timeout
+    for port in ports:
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://{host}:{port}/", timeout=1.0):
+                    break
+            except (urllib.error.URLError, OSError):
+                pass
+            if any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline:
+                raise ConnectionError(f"the views did not start (port {port}); see their logs in {logs}")
+            time.sleep(0.1)
+
+
+def _alive(procs, logs: Path, say):
+    def alive() -> bool:
+        for proc in procs:
+            if proc.poll() is not None:
+                say(f"a view ended (exit {proc.returncode}); see {logs}")
+                return False
+        return True
+
+    return alive
+
+
+def _terminal() -> queue.Queue:
+    from ..study.panel import LineReader
+
+    return LineReader().lines
