@@ -11,18 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from experiment.bench.view import CHROMIUM, FLAGS  # Debian's Chromium and the flags every browser here gets
 from experiment.wire import bus
 
-CHROMIUM = "/usr/bin/chromium"
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 VIEWPORT = {"width": 640, "height": 360}
 SHOTS = os.environ.get("HIL_SCREENSHOTS")  # e.g. docs/images: the README's pictures
 
