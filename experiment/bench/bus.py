@@ -13,6 +13,7 @@ import sys
 import time
 
 from ..lab.runtime import Runner, realtime_priority, realtime_process
+from ..lab.witness import Witness, unexplained
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import TrackerMessage, encode_tracker
@@ -30,6 +31,7 @@ def _stolen_ms() -> float:
 
 def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict:
     """Stream for ``seconds``; latency, loss, the loop's period jitter and deadline misses."""
+    witness = Witness()  # first: its process must not inherit this one's real-time policy
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     rig = f"bench{os.getpid()}"
@@ -48,7 +50,7 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
             if not bus.wait_matching(pub, 30.0):
                 raise RuntimeError("the loop node never subscribed")
             before = ask(s, keys, {"command": "stats", "reset": True})
-            runner, sent, stolen = Runner(rate, keep=1), [0], _stolen_ms()
+            runner, sent, stolen, t_start = Runner(rate, keep=1), [0], _stolen_ms(), time.monotonic()
 
             def tick(k: int, now: float) -> None:
                 pub.put(encode_tracker(TrackerMessage(k + 1, now, 0.0, 4.25, 1.0, 1.0, 0.0, 0.0, 0.0)))
@@ -61,12 +63,15 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
             st = ask(s, keys, {"command": "stats"})
             stolen = _stolen_ms() - stolen
     finally:
+        witness.close()
         loop.send_signal(signal.SIGINT)
         try:
             loop.wait(10)
         except subprocess.TimeoutExpired:
             loop.kill()
     received = st["inputs"]["tracker"]["accepted"]
+    pauses = witness.pauses(since=t_start)
+    misses = [tuple(w) for w in st["miss_windows"]]
     return {
         "latency_ms": {k: st["latency_ms"][k] for k in ("median", "p99", "max")},
         "samples": sent[0],
@@ -74,7 +79,13 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
         "publisher_missed": runner.timing.missed,  # deadlines the publisher skipped (not sent, not lost)
         "period_jitter_ms": {k: st["period_jitter_ms"][k] for k in ("median", "p99", "max")},
         "deadline_misses": st["deadline_misses"] - before["deadline_misses"],
+        "misses_outside_pauses": len(unexplained(misses, pauses, 1.0 / rate)),
+        "machine_pauses": {
+            "n": len(pauses),
+            "longest_ms": max((b - a for a, b in pauses), default=0.0) * 1e3,
+            "total_ms": sum(b - a for a, b in pauses) * 1e3,
+        },
         "loop_ticks": st["ticks"],
-        "stolen_ms": stolen,  # a virtual machine's vCPUs descheduled by the host: stalls no process can avoid
+        "stolen_ms": stolen,  # a virtual machine's vCPUs descheduled by the host, as far as its kernel knows
         "load": os.getloadavg()[0],
     }

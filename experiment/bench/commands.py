@@ -44,7 +44,17 @@ def bench_bus(args) -> int:
 
     r = bench_bus(args.seconds)
     if args.json:
-        keys = ("latency_ms", "samples", "lost", "publisher_missed", "period_jitter_ms", "deadline_misses", "stolen_ms")
+        keys = (
+            "latency_ms",
+            "samples",
+            "lost",
+            "publisher_missed",
+            "period_jitter_ms",
+            "deadline_misses",
+            "misses_outside_pauses",
+            "machine_pauses",
+            "stolen_ms",
+        )
         print(json.dumps({k: r[k] for k in keys}))
     else:
         lat, jit = r["latency_ms"], r["period_jitter_ms"]
@@ -60,9 +70,12 @@ def bench_bus(args) -> int:
             f"period jitter ms  median {jit['median']:.3f}   p99 {jit['p99']:.3f}   max {jit['max']:.3f}"
             f"   over {r['loop_ticks']} loop ticks"
         )
-        print(f"deadline misses   {r['deadline_misses']}")
+        mp = r["machine_pauses"]
+        print(f"deadline misses   {r['deadline_misses']}, {r['misses_outside_pauses']} outside the machine's pauses")
         print(
-            f"machine           load {r['load']:.2f}; {r['stolen_ms']:.0f} ms stolen by the hypervisor during the run"
+            f"machine           {mp['n']} pauses of all its CPUs (longest {mp['longest_ms']:.0f} ms,"
+            f" {mp['total_ms']:.0f} ms in all); load {r['load']:.2f};"
+            f" {r['stolen_ms']:.0f} ms of steal time"
         )
     return 0
 

@@ -251,7 +251,7 @@ class LoopNode:
         if self.world is not None:
             stale = self.cfg.watchdog.stale(self.tracker, self.joystick, now)
             if stale != self.stale:
-                self._event("watchdog" if stale else "watchdog_recovered", input=stale or self.stale)
+                self._watchdog_event(stale, now)
                 self.stale = stale
             inputs = inputs_of(self.tracker, self.joystick, stale)
             behind = k - self._k0 - self.world.tick  # deadlines skipped during this trial
@@ -292,6 +292,14 @@ class LoopNode:
                 },
             )
             (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
+
+    def _watchdog_event(self, stale: str, now: float) -> None:
+        if not stale:
+            self._event("watchdog_recovered", input=self.stale)
+            return
+        silent = max(slot.silent_for(now) for slot in (self.tracker, self.joystick) if slot.kind in stale.split("+"))
+        # when on the loop's clock, and for how long: to tell a silent device from a stopped machine
+        self._event("watchdog", input=stale, silent_s=silent if math.isfinite(silent) else None, monotonic=now)
 
     def _advance(self, inputs) -> TickRecord:
         """One step of the trial, its record kept and batched for the store."""
@@ -361,6 +369,7 @@ class LoopNode:
             "lateness_ms": summary(tm.lateness_ms.values()),
             "tracker_last_seq": self.tracker.last_seq,
             "slowest_ticks": [e[2] for e in sorted(self.slow, reverse=True)[:10]],
+            "miss_windows": [list(w) for w in tm.miss_windows],  # monotonic [s]: to compare with machine pauses
         }
 
     def run(self, max_ticks: int | None = None) -> None:

@@ -16,7 +16,7 @@ import queue
 import sys
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -226,9 +226,11 @@ class TickTiming:
     lateness_ms: Series = field(init=False)
     compute_ms: Series = field(init=False)
     starts: Series = field(init=False)  # [s] clock time at which each tick started
+    miss_windows: deque = field(init=False)  # (from, to) [s] of the latest misses: late starts, long ticks
 
     def __post_init__(self) -> None:
         self.lateness_ms, self.compute_ms, self.starts = Series(self.keep), Series(self.keep), Series(self.keep)
+        self.miss_windows = deque(maxlen=1000)
 
     @property
     def deadline_misses(self) -> int:
@@ -238,6 +240,7 @@ class TickTiming:
         """Start the timing statistics afresh (the counts of ticks and misses stay)."""
         for series in (self.lateness_ms, self.compute_ms, self.starts):
             series.clear()
+        self.miss_windows.clear()
 
 
 class Runner:
@@ -264,6 +267,7 @@ class Runner:
             late = start - deadline
             if late >= period:  # skip what was missed; never burst to catch up
                 skipped = int(late // period)
+                tm.miss_windows.append((deadline, start))
                 k += skipped
                 tm.missed += skipped
                 late -= skipped * period
@@ -271,6 +275,7 @@ class Runner:
             compute = c.now() - start
             if compute > period:
                 tm.overruns += 1
+                tm.miss_windows.append((start, start + compute))
             tm.ticks += 1
             tm.lateness_ms.add(late * 1e3)
             tm.compute_ms.add(compute * 1e3)

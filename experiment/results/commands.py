@@ -79,7 +79,14 @@ def _live_demo(args) -> int:
         out=sys.stderr if args.json else sys.stdout,
     )
     if args.json:
-        print(json.dumps({k: out[k] for k in ("trials", "deadline_misses", "participant_url", "monitor_url", "data")}))
+        print(
+            json.dumps(
+                {
+                    k: out[k]
+                    for k in ("trials", "deadline_misses", "miss_windows", "participant_url", "monitor_url", "data")
+                }
+            )
+        )
     return 0 if out["result"] in ("done", "quit") else 1
 
 

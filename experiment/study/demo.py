@@ -88,6 +88,7 @@ def run_demo(
     return {
         "trials": complete,
         "deadline_misses": out["deadline_misses"],
+        "miss_windows": out["miss_windows"],  # monotonic [s], to tell the loop's misses from the machine's pauses
         **urls,
         "data": str(data),
         "result": out["result"],

@@ -276,12 +276,16 @@ def live_session(store, protocol, live: Live) -> dict:
                     s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel
                 ):
                     say("pre-flight checks failed: fix what is marked ✗ and run again")
-                    return {"result": "preflight", "deadline_misses": None}
+                    return {"result": "preflight", "deadline_misses": None, "miss_windows": []}
                 ex = BusExecutor(protocol, s, rig, rec, say=say)
                 result = run_session(store, protocol, ex, ui, say=say)
-                misses = ask(s, bus.Keys(rig), {"command": "status"}).get("deadline_misses")
+                st = ask(s, bus.Keys(rig), {"command": "stats"})
                 time.sleep(0.3)  # the views show the final state
-                return {"result": result, "deadline_misses": misses}
+                return {
+                    "result": result,
+                    "deadline_misses": st.get("deadline_misses"),
+                    "miss_windows": st.get("miss_windows", []),
+                }
             finally:
                 panel.close()
                 rec.close()

@@ -158,7 +158,11 @@ def trial_event() -> dict:
             "scenario": {"type": "string"},
             "monotonic": {"type": "number", "description": "[s] the loop's CLOCK_MONOTONIC at tick 0"},
         },
-        "watchdog": {"input": {"enum": ["tracker", "joystick", "tracker+joystick"]}},
+        "watchdog": {
+            "input": {"enum": ["tracker", "joystick", "tracker+joystick"]},
+            "silent_s": {"type": ["number", "null"], "description": "[s] the input's silence; null: never heard"},
+            "monotonic": {"type": "number", "description": "[s] the loop's CLOCK_MONOTONIC when it fired"},
+        },
         "watchdog_recovered": {"input": {"enum": ["tracker", "joystick", "tracker+joystick"]}},
         "conflict": {"action": {"enum": ["brake", "clear"]}, "x_veh": NUM, "v_veh": NUM, "y_ped": NUM},
         "ticks_simulated": {"first": {"type": "integer"}, "count": {"type": "integer", "minimum": 1}},

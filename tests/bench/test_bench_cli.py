@@ -50,7 +50,10 @@ def test_bench_bus_json(cli):
         "publisher_missed",
         "period_jitter_ms",
         "deadline_misses",
+        "misses_outside_pauses",
+        "machine_pauses",
         "stolen_ms",
     }
+    assert out["misses_outside_pauses"] == 0 and out["deadline_misses"] >= 0
     assert out["samples"] == 180 and 0 <= out["lost"] < 180  # what was sent, and what never arrived
     assert 0 < out["latency_ms"]["median"] < 5.0 and out["period_jitter_ms"]["median"] < 1.0

@@ -13,6 +13,7 @@ import pytest
 
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
+from tests.conftest import own_misses
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -42,9 +43,9 @@ def hub(tmp_path):
     assert [p.wait(15) for p in procs] == [0, 0]
 
 
-def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_without_a_missed_deadline(hub):
+def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_without_a_missed_deadline(hub, witness):
     s, keys = hub
-    before = ask(s, keys, {"command": "status"}, timeout=60.0)
+    before = ask(s, keys, {"command": "stats", "reset": True}, timeout=60.0)
     start = {"command": "start", "trial_id": "X1", "scenario": "crossing", "color": "red"}
     cases = [
         ({"algorithm": "rbdm", "trial": {"mrm_decel": 5.0}}, "start.trial.mrm_decel: 5.0 is out of range"),
@@ -66,9 +67,9 @@ def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_witho
     r = ask(s, keys, {"command": "stats", "reset": "yes"})
     assert not r["ok"] and "stats.reset" in r["error"]
     assert time.monotonic() - t0 < 5.0  # refused at once: nothing was built
-    after = ask(s, keys, {"command": "status"})
+    after = ask(s, keys, {"command": "stats"})
     assert after["trial"] is None and after["ticks"] > before["ticks"]
-    assert after["deadline_misses"] == before["deadline_misses"] == 0
+    assert own_misses(after, witness) == [], after["miss_windows"]
     ok = ask(s, keys, {**start, "algorithm": "iampdm", "trial": {"timeout": 5.0}})  # the default solver is built
     assert ok["ok"], ok
     assert ask(s, keys, {"command": "stop", "reason": "test"})["ok"]

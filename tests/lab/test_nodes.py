@@ -18,6 +18,7 @@ from experiment.study.store import Store
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick, encode_tracker
+from tests.conftest import own_misses
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -110,7 +111,7 @@ def wait_event(rec: Recorder, name: str, timeout: float, seen: list) -> dict:
     raise AssertionError(f"no '{name}' event within {timeout} s; saw {[e['event'] for e in seen]}")
 
 
-def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
+def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path, witness):
     rig.participant("crossing", 1)
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
         vehicle = s.declare_subscriber(bus.Keys(rig.name).vehicle, bus.fifo(100_000))
@@ -131,8 +132,8 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path):
         running = [m for m in states if m.state == "running"]
         assert len(running) >= 0.95 * len(ticks) and {m.color for m in running} == {"green"}
         assert all(m.seq > p.seq for p, m in itertools.pairwise(states))
-        health = ask(s, bus.Keys(rig.name), {"command": "status"})
-        assert health["inputs"]["tracker"]["device"] == "sim" and health["deadline_misses"] == 0
+        stats = ask(s, bus.Keys(rig.name), {"command": "stats"})
+        assert stats["inputs"]["tracker"]["device"] == "sim" and own_misses(stats, witness) == []
 
 
 def test_a_stopped_loop_process_catches_up_so_trial_time_stays_wall_time(rig):
@@ -224,14 +225,14 @@ def _garbage(rng: random.Random, k: int, kind: str) -> bytes:
     return b"HILT" + bytes(rng.getrandbits(8) for _ in range(len(good) - 4))
 
 
-def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig):
+def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig, witness):
     rig.participant("crossing", 3)
     n = 10_000
     with rig.session() as s:
         keys = bus.Keys(rig.name)
         start(s, rig, trial_id="T3", algorithm="iampdm", scenario="crossing")
         time.sleep(1.0)
-        before = ask(s, keys, {"command": "status"})
+        before = ask(s, keys, {"command": "stats", "reset": True})
         pubs = {kind: s.declare_publisher(getattr(keys, kind)("sim")) for kind in ("tracker", "joystick")}
         rng = random.Random(0)
         for k in range(n):
@@ -240,11 +241,11 @@ def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig):
             if k % 500 == 499:
                 time.sleep(0.01)
         time.sleep(1.0)
-        after = ask(s, keys, {"command": "status"})
+        after = ask(s, keys, {"command": "stats"})
         assert after["trial"] == "T3", "the trial must still be running"
         for kind in ("tracker", "joystick"):
             assert after["rejected"][kind] - before["rejected"][kind] == n, after["inputs"][kind]
-        assert after["deadline_misses"] == before["deadline_misses"] == 0
+        assert own_misses(after, witness) == [], after["miss_windows"]
         assert after["inputs"]["tracker"]["accepted"] > before["inputs"]["tracker"]["accepted"] + 45
 
 
@@ -289,7 +290,7 @@ def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
 
 
 @pytest.mark.slow
-def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
+def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig, witness):
     rig.participant("delayed_crossing", 10)
     with rig.session() as s:
         keys = bus.Keys(rig.name)
@@ -303,7 +304,7 @@ def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig):
             time.sleep(0.5)
         st = ask(s, keys, {"command": "stats"}, timeout=30.0)
     print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run", "slowest_ticks")})
-    assert st["ticks"] >= 600 * 90 * 0.99 and st["deadline_misses"] == 0 and st["trials_run"] >= 20
+    assert st["ticks"] >= 600 * 90 * 0.99 and own_misses(st, witness) == [] and st["trials_run"] >= 20
 
 
 @pytest.mark.slow

@@ -13,6 +13,7 @@ import pytest
 
 from experiment.core.algorithms import PARAMS
 from experiment.wire import bus
+from tests.conftest import own_misses
 
 from .conftest import capture, decode_frame, shot, strings, wait_for
 
@@ -31,15 +32,8 @@ def forbidden_words() -> set[str]:
     return words
 
 
-def stolen_jiffies() -> int:
-    """CPU time the hypervisor took from this virtual machine [1/100 s], /proc/stat's steal."""
-    with open("/proc/stat") as f:
-        return int(f.readline().split()[8])
-
-
-def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path):
+def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path, witness):
     pport, mport = bus.free_port(), bus.free_port()
-    stolen = stolen_jiffies()
     demo = subprocess.Popen(
         [
             sys.executable,
@@ -88,10 +82,8 @@ def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path
     assert demo.returncode == 0, f"exit {demo.returncode}: " + err[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
     assert result["trials"] == 6 and result["participant_url"] == f"http://127.0.0.1:{pport}"
-    # Rendering must cost the loop no deadline. A virtual machine's vCPU can still be taken away
-    # by its host (steal time): each missed deadline must be matched by stolen time.
-    stolen = stolen_jiffies() - stolen
-    assert result["deadline_misses"] <= stolen, f"{result}, {stolen} jiffies stolen " + err[-1000:]
+    # Rendering must cost the loop no deadline; only a pause of the whole machine may.
+    assert own_misses(result, witness) == [], f"{result}, machine pauses {witness.pauses()} " + err[-1000:]
     assert Path(result["data"]).is_dir()
     # blinding: every text in every frame the participant's page received
     forbidden = forbidden_words()

@@ -1,0 +1,121 @@
+"""A witness of machine pauses: a separate process that wakes every 2 ms at a real-time
+priority above the loop's and reports each wake-up that came late.
+
+A virtual machine's host can freeze all of its vCPUs at once. On this project's 2-core
+rig that happens every one to two minutes for 15–80 ms, with timer interrupts delivered
+only afterwards and nothing in /proc/stat's steal time (traced with ftrace: both CPUs
+show no event at all for the whole window). No process inside can tick through it. A
+deadline the loop missed inside such a window is the machine's; one outside it is the
+loop's own. :func:`unexplained` tells them apart, so that benchmarks and tests hold
+the loop to zero misses of its own on a machine that is not real-time.
+
+Run alone, ``python -m experiment.lab.witness`` prints ``start end`` (monotonic
+seconds) for every pause until interrupted.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterable
+
+STEP = 0.002  # [s] between wake-ups: the resolution of a pause's start
+LATE = 0.003  # [s] a wake-up later than this is a pause
+PRIORITY = 30  # SCHED_FIFO above the loop's (20), so the loop's own load never looks like a pause
+
+Window = tuple[float, float]  # (start, end), monotonic seconds
+
+
+def watch(report, stop: threading.Event | None = None) -> None:
+    """Wake at absolute deadlines every STEP; ``report(start, end)`` for each late one."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY))
+    except (AttributeError, PermissionError, OSError):
+        pass  # without it, a busy machine reports pauses that are not the host's: see unexplained()
+    k, t0 = 0, time.monotonic()
+    while stop is None or not stop.is_set():
+        deadline = t0 + k * STEP
+        left = deadline - time.monotonic()
+        if left > 0:
+            time.sleep(left)
+        woke = time.monotonic()
+        if woke - deadline > LATE:
+            report(deadline - STEP, woke)  # the machine may have stopped right after the last wake-up
+        k = max(k + 1, int((woke - t0) / STEP) + 1)
+
+
+class Witness:
+    """The witness in its own process for the life of a ``with`` block."""
+
+    def __init__(self):
+        self.windows: list[Window] = []
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "experiment.lab.witness"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+            start_new_session=True,  # a terminal's Ctrl-C goes to the parent; the parent ends it
+        )
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            a, b = line.split()
+            self.windows.append((float(a), float(b)))
+
+    def pauses(self, since: float = float("-inf")) -> list[Window]:
+        """The pauses seen so far that ended after ``since``."""
+        return [w for w in list(self.windows) if w[1] > since]
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._reader.join(5)
+
+    def __enter__(self) -> Witness:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def unexplained(windows: Iterable[Window], pauses: Iterable[Window], allowance: float) -> list[Window]:
+    """The windows (of lateness, of silence) that would still be at least ``allowance`` long
+    with the machine's pauses taken out of them."""
+    merged: list[list[float]] = []
+    for ps, pe in sorted(pauses):  # consecutive late wake-ups overlap by up to a step
+        if merged and ps <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], pe)
+        else:
+            merged.append([ps, pe])
+    out = []
+    for a, b in windows:
+        covered = sum(max(0.0, min(b, pe) - max(a, ps)) for ps, pe in merged)
+        if (b - a) - covered >= allowance:
+            out.append((a, b))
+    return out
+
+
+def main() -> None:
+    def report(a: float, b: float) -> None:
+        print(f"{a:.6f} {b:.6f}", flush=True)
+
+    try:
+        watch(report)
+    except (KeyboardInterrupt, BrokenPipeError):
+        pass
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,32 @@
+"""The witness of machine pauses: it sees a stop, and it explains only what it saw."""
+
+import os
+import signal
+import time
+
+from experiment.lab.witness import Witness, unexplained
+
+
+def test_a_stopped_witness_reports_the_pause_it_slept_through():
+    with Witness() as w:
+        time.sleep(0.5)  # started, prioritized, past its first wake-ups
+        before = time.monotonic()
+        os.kill(w.proc.pid, signal.SIGSTOP)  # as the host stops a virtual machine's CPUs
+        time.sleep(0.08)
+        os.kill(w.proc.pid, signal.SIGCONT)
+        after = time.monotonic()
+        time.sleep(0.2)
+        seen = w.pauses(since=before)
+    assert len(seen) == 1, seen
+    a, b = seen[0]
+    assert before - 0.005 <= a <= before + 0.005 and after - 0.005 <= b <= after + 0.02
+
+
+def test_only_lateness_inside_a_pause_is_explained():
+    period = 1 / 90
+    pauses = [(10.0, 10.05), (10.049, 10.06), (20.0, 20.004)]  # the first two overlap: one pause
+    assert unexplained([(10.01, 10.061)], pauses, period) == []  # late through the pause
+    assert unexplained([(20.0, 20.02)], pauses, period) == [(20.0, 20.02)]  # 16 ms late, 4 ms of them paused
+    assert unexplained([(30.0, 30.012)], pauses, period) == [(30.0, 30.012)]  # no pause at all
+    assert unexplained([(9.99, 10.06)], pauses, period) == []  # 10 ms of its own: under a period
+    assert unexplained([(9.98, 10.06)], pauses, period) == [(9.98, 10.06)]  # 20 ms of its own
