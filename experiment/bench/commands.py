@@ -23,7 +23,20 @@ def bench_loop(args) -> int:
     if args.json:
         print(
             json.dumps(
-                {k: r[k] for k in ("algorithm", "ticks", "tick_ms", "deadline_misses", "solver_failures", "fallbacks")}
+                {
+                    k: r[k]
+                    for k in (
+                        "algorithm",
+                        "ticks",
+                        "tick_ms",
+                        "deadline_misses",
+                        "own_max_ms",
+                        "own_deadline_misses",
+                        "machine_pauses",
+                        "solver_failures",
+                        "fallbacks",
+                    )
+                }
             )
         )
     else:
@@ -32,6 +45,10 @@ def bench_loop(args) -> int:
         print(f"ticks            {r['ticks']}  ({r['interacting_ticks']} inside an interaction, {r['trials']} trials)")
         print(f"tick compute ms  median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
         print(f"deadline misses  {r['deadline_misses']}  (compute > {1000 / 90:.1f} ms)")
+        print(
+            f"machine pauses   {r['machine_pauses']}; without them max {r['own_max_ms']:.3f} ms,"
+            f" {r['own_deadline_misses']} deadline misses"
+        )
         print(f"solver failures  {r['solver_failures']}")
         print(f"fallbacks        {r['fallbacks']}  ({100 * r['fallbacks'] / r['ticks']:.3f} % of ticks)")
         slowest = (f"{e['ms']:.2f} ms {e['status']} ({e['iterations']} it)" for e in r["slowest"])

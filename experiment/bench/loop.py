@@ -2,7 +2,9 @@
 
 The closed loop runs headless through the four scenarios with simulated
 pedestrians; only the :func:`experiment.core.loop.step` call of each tick is timed
-(the simulated person is the outside world, not the loop).
+(the simulated person is the outside world, not the loop). A witness process marks the
+machine's pauses (experiment/lab/witness.py): what a tick took with them taken out is
+its own time.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ..core.algorithms import make
 from ..core.loop import Inputs, Trial, initial_world, step
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
 from ..core.scene import pedestrian_passed, vehicle_passed
+from ..lab.witness import Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
 
@@ -28,12 +31,13 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
     helper = ThreadPoolExecutor(1, "solver")  # as the loop node runs IAMPDM: its second class beside the first
     trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
-    times = np.empty(ticks)
+    times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock
     slowest: list[tuple[float, str, int]] = []  # (ms, status, iterations) of the 5 slowest ticks
     done = interacting = failures = fallbacks = trials = 0
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.disable()  # as the real-time runner does during a trial: no collector pauses inside ticks
+    witness = Witness()
     try:
         while done < ticks:
             scenario = SCENARIOS[trials % len(SCENARIOS)]
@@ -46,9 +50,10 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                     person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
                 )
                 inputs = Inputs(tracker, joystick)
-                t0 = time.perf_counter_ns()
+                t0 = time.monotonic_ns()
                 world, _, rec = step(world, inputs, trial)
-                times[done] = ms = (time.perf_counter_ns() - t0) * 1e-6
+                times[done] = ms = (time.monotonic_ns() - t0) * 1e-6
+                starts[done] = t0 * 1e-9
                 done += 1
                 if len(slowest) < 5 or ms > slowest[-1][0]:
                     slowest = sorted([*slowest, (ms, rec.status, rec.iterations)], reverse=True)[:5]
@@ -59,9 +64,14 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                     failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
             gc.collect(0)
     finally:
+        witness.close()
         helper.shutdown()
         if gc_was_enabled:
             gc.enable()
+    pauses = merged(witness.pauses())
+    own = times.copy()
+    for i in np.flatnonzero(times > 1.0):  # only a tick over a millisecond can hold a pause worth taking out
+        own[i] -= 1e3 * paused(starts[i], starts[i] + times[i] * 1e-3, pauses)
     return {
         "algorithm": algorithm,
         "ticks": ticks,
@@ -71,6 +81,9 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
             "max": float(times.max()),
         },
         "deadline_misses": int(np.sum(times > DEADLINE_MS)),
+        "own_max_ms": float(own.max()),  # the slowest tick with the machine's pauses taken out
+        "own_deadline_misses": int(np.sum(own > DEADLINE_MS)),
+        "machine_pauses": len(pauses),
         "solver_failures": int(failures),
         "fallbacks": int(fallbacks),
         "interacting_ticks": int(interacting),

@@ -90,21 +90,27 @@ class Witness:
         self.close()
 
 
+def merged(pauses: Iterable[Window]) -> list[Window]:
+    """Pauses sorted and joined where they overlap (consecutive late wake-ups overlap by up to a step)."""
+    out: list[list[float]] = []
+    for ps, pe in sorted(pauses):
+        if out and ps <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], pe)
+        else:
+            out.append([ps, pe])
+    return [(ps, pe) for ps, pe in out]
+
+
+def paused(a: float, b: float, pauses: list[Window]) -> float:
+    """How much of the window from ``a`` to ``b`` the (merged) pauses cover [s]."""
+    return sum(max(0.0, min(b, pe) - max(a, ps)) for ps, pe in pauses)
+
+
 def unexplained(windows: Iterable[Window], pauses: Iterable[Window], allowance: float) -> list[Window]:
     """The windows (of lateness, of silence) that would still be at least ``allowance`` long
     with the machine's pauses taken out of them."""
-    merged: list[list[float]] = []
-    for ps, pe in sorted(pauses):  # consecutive late wake-ups overlap by up to a step
-        if merged and ps <= merged[-1][1]:
-            merged[-1][1] = max(merged[-1][1], pe)
-        else:
-            merged.append([ps, pe])
-    out = []
-    for a, b in windows:
-        covered = sum(max(0.0, min(b, pe) - max(a, ps)) for ps, pe in merged)
-        if (b - a) - covered >= allowance:
-            out.append((a, b))
-    return out
+    joined = merged(pauses)
+    return [(a, b) for a, b in windows if (b - a) - paused(a, b, joined) >= allowance]
 
 
 def main() -> None:

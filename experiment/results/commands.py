@@ -83,7 +83,15 @@ def _live_demo(args) -> int:
             json.dumps(
                 {
                     k: out[k]
-                    for k in ("trials", "deadline_misses", "miss_windows", "participant_url", "monitor_url", "data")
+                    for k in (
+                        "trials",
+                        "deadline_misses",
+                        "miss_windows",
+                        "slowest_ticks",
+                        "participant_url",
+                        "monitor_url",
+                        "data",
+                    )
                 }
             )
         )

@@ -89,6 +89,7 @@ def run_demo(
         "trials": complete,
         "deadline_misses": out["deadline_misses"],
         "miss_windows": out["miss_windows"],  # monotonic [s], to tell the loop's misses from the machine's pauses
+        "slowest_ticks": out["slowest_ticks"],
         **urls,
         "data": str(data),
         "result": out["result"],

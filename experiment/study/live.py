@@ -276,15 +276,14 @@ def live_session(store, protocol, live: Live) -> dict:
                     s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel
                 ):
                     say("pre-flight checks failed: fix what is marked ✗ and run again")
-                    return {"result": "preflight", "deadline_misses": None, "miss_windows": []}
+                    return {"result": "preflight", "deadline_misses": None, "miss_windows": [], "slowest_ticks": []}
                 ex = BusExecutor(protocol, s, rig, rec, say=say)
                 result = run_session(store, protocol, ex, ui, say=say)
                 st = ask(s, bus.Keys(rig), {"command": "stats"})
                 time.sleep(0.3)  # the views show the final state
                 return {
                     "result": result,
-                    "deadline_misses": st.get("deadline_misses"),
-                    "miss_windows": st.get("miss_windows", []),
+                    **{k: st.get(k) for k in ("deadline_misses", "miss_windows", "slowest_ticks")},
                 }
             finally:
                 panel.close()

@@ -3,9 +3,20 @@ import json
 
 def test_bench_loop_json(cli):
     out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--json").stdout)
-    assert set(out) == {"algorithm", "ticks", "tick_ms", "deadline_misses", "solver_failures", "fallbacks"}
+    assert set(out) == {
+        "algorithm",
+        "ticks",
+        "tick_ms",
+        "deadline_misses",
+        "own_max_ms",
+        "own_deadline_misses",
+        "machine_pauses",
+        "solver_failures",
+        "fallbacks",
+    }
     assert out["ticks"] == 2000 and set(out["tick_ms"]) == {"median", "p99", "max"}
     assert 0 < out["tick_ms"]["median"] <= out["tick_ms"]["p99"] <= out["tick_ms"]["max"]
+    assert 0 < out["own_max_ms"] <= out["tick_ms"]["max"] and out["own_deadline_misses"] == 0
 
 
 def test_bench_loop_iampdm_text(cli):

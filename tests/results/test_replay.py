@@ -17,6 +17,7 @@ from experiment.study.recorder import Recorder
 from experiment.study.store import Store, open_participant
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
+from tests.conftest import own_flags
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP = ("--stop-tracker-after", "6.0")  # the tracker falls silent 6 s into the trial
@@ -78,22 +79,29 @@ def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli
     assert "OPEN LOOP" in text and "T_end" in text
 
 
-def test_a_live_session_over_zenoh_replays_identically_for_every_algorithm(tmp_path, cli):
-    """Real time, the embedded loop node, the simulated participant in its own process; IAMPDM's
-    solver capped so hard that it falls back."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+def test_a_live_session_is_stored_whole_and_replays_identically_for_every_algorithm(tmp_path, cli, witness):
+    """Real time: the embedded loop node, the simulated participant in its own process, the
+    recorder; every trial complete and unflagged, every tick and answer stored, and each trial
+    replays bit-exactly (solver fallbacks replay too: the next test)."""
+    text = (ROOT / "protocols" / "pilot.yaml").read_text()
     text = text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    text = text.replace("  iampdm: {}", "  iampdm: {parameters: {max_iter: 4, restart_max_iter: 3}}")
     data = _session(tmp_path, cli, "L1", text)
     out = cli("run", "L1", "--inputs", "sim", "--no-view", "--data", str(data), timeout=300).stdout
     assert "session complete: 3 of 3 trials" in out, out
     with open_participant(data, "L1", readonly=True) as st:
-        results = [replay(from_store(st, t)) for t in st.trials() if t["status"] == "complete"]
+        trials = [t for t in st.trials() if t["status"] == "complete"]
+        assert len(trials) == 3 and all(own_flags(st, t, witness) == [] for t in trials), [
+            (t["trial_id"], t["flags"]) for t in trials
+        ]
+        for t in trials:
+            ticks = st.ticks(t["trial_id"])
+            assert len(ticks) == t["ticks"] and ticks[-1].tick == len(ticks) - 1  # every tick stored
+            assert all(r.stale == "" for r in ticks) or t["flags"] != own_flags(st, t, witness)
+        assert len(st.answers()) == 3 + 4
+        results = [replay(from_store(st, t)) for t in trials]
     assert {r.algorithm for r in results} == {"iampdm", "rbdm", "nia"}
     for r in results:
         assert r.identical, (r.trial, r.first, r.differing_fields)
-    mpc = next(r for r in results if r.algorithm == "iampdm")
-    assert any(x.fallback and x.decided for x in mpc.records), "the capped solver never fell back"
 
 
 def test_a_live_trial_with_solver_fallbacks_and_watchdog_braking_replays_identically(tmp_path):

@@ -15,7 +15,6 @@ from experiment.core.blinding import DECISION_FIELDS
 from experiment.study.protocol import load_protocol
 from experiment.study.session import active_trials, next_step, recover, repeat, retry
 from experiment.study.store import create_participant, open_participant
-from tests.conftest import own_flags
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -221,24 +220,6 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
     for out in exports:  # every earlier file is still readable
         for name in ("trials", "ticks", "answers", "events"):
             pd.read_parquet(out / f"{name}.parquet")
-
-
-def test_a_live_session_over_zenoh_with_a_simulated_participant(tmp_path, cli, witness):
-    """Real time: the embedded loop node, one simulated participant process, the recorder."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text()
-    text = text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    (tmp_path / "tiny.yaml").write_text(text)
-    cli("participant", "new", "--protocol", str(tmp_path / "tiny.yaml"), "--id", "L1", "--data", str(tmp_path))
-    out = cli("run", "L1", "--inputs", "sim", "--no-view", "--data", str(tmp_path), timeout=300).stdout
-    assert "session complete: 3 of 3 trials" in out, out
-    with open_participant(tmp_path, "L1") as st:
-        trials = [t for t in st.trials() if t["status"] == "complete"]
-        assert len(trials) == 3 and all(own_flags(st, t, witness) == [] for t in trials), trials
-        for t in trials:
-            ticks = st.ticks(t["trial_id"])
-            assert len(ticks) == t["ticks"] and ticks[-1].tick == len(ticks) - 1  # every tick stored
-            assert all(r.stale == "" for r in ticks) or t["flags"] != own_flags(st, t, witness)
-        assert len(st.answers()) == 3 + 4
 
 
 def test_a_rehearsal_has_the_prompts_the_trigger_check_and_the_browser_questionnaires(tmp_path):

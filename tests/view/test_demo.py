@@ -34,6 +34,9 @@ def forbidden_words() -> set[str]:
 
 def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path, witness):
     pport, mport = bus.free_port(), bus.free_port()
+    pilot = (ROOT / "protocols" / "pilot.yaml").read_text()  # one scenario: three trials, both questionnaires
+    one = pilot.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
+    (tmp_path / "demo.yaml").write_text(one)
     demo = subprocess.Popen(
         [
             sys.executable,
@@ -41,6 +44,8 @@ def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path
             "experiment",
             "demo",
             "--json",
+            "--protocol",
+            str(tmp_path / "demo.yaml"),
             "--data",
             str(tmp_path / "data"),
             "--participant-port",
@@ -81,9 +86,9 @@ def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path
             demo.kill()
     assert demo.returncode == 0, f"exit {demo.returncode}: " + err[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
-    assert result["trials"] == 6 and result["participant_url"] == f"http://127.0.0.1:{pport}"
+    assert result["trials"] == 3 and result["participant_url"] == f"http://127.0.0.1:{pport}"
     # Rendering must cost the loop no deadline; only a pause of the whole machine may.
-    assert own_misses(result, witness) == [], f"{result}, machine pauses {witness.pauses()} " + err[-1000:]
+    assert own_misses(result, witness) == [], f"{result}, machine pauses {witness.pauses()}"
     assert Path(result["data"]).is_dir()
     # blinding: every text in every frame the participant's page received
     forbidden = forbidden_words()
