@@ -13,7 +13,7 @@ import sys
 import time
 
 from ..lab.runtime import Runner, realtime_priority, realtime_process
-from ..lab.witness import Witness, unexplained
+from ..lab.witness import Witness, merged, unexplained
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import TrackerMessage, encode_tracker
@@ -70,7 +70,7 @@ def bench_bus(seconds: float, rate: float = 90.0, realtime: bool = True) -> dict
         except subprocess.TimeoutExpired:
             loop.kill()
     received = st["inputs"]["tracker"]["accepted"]
-    pauses = witness.pauses(since=t_start)
+    pauses = merged(witness.pauses(since=t_start))
     misses = [tuple(w) for w in st["miss_windows"]]
     return {
         "latency_ms": {k: st["latency_ms"][k] for k in ("median", "p99", "max")},

@@ -2,7 +2,8 @@
 
 The closed loop runs headless through the four scenarios with simulated
 pedestrians; only the :func:`experiment.core.loop.step` call of each tick is timed
-(the simulated person is the outside world, not the loop). A witness process marks the
+(the simulated person is the outside world, not the loop), at the loop node's real-time
+priority when allowed. A witness process marks the
 machine's pauses (experiment/lab/witness.py): what a tick took with them taken out is
 its own time.
 """
@@ -10,6 +11,7 @@ its own time.
 from __future__ import annotations
 
 import gc
+import os
 import time
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -21,6 +23,7 @@ from ..core.algorithms import make
 from ..core.loop import Inputs, Trial, initial_world, step
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
 from ..core.scene import pedestrian_passed, vehicle_passed
+from ..lab.runtime import realtime_priority
 from ..lab.witness import Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
@@ -28,11 +31,14 @@ DEADLINE_MS = 1e3 / 90.0
 
 def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0) -> dict:
     """Run ``ticks`` loop ticks in closed loop and summarise their compute times."""
-    helper = ThreadPoolExecutor(1, "solver")  # as the loop node runs IAMPDM: its second class beside the first
+    # as the loop node runs IAMPDM: its second class on a helper thread, both at the loop's real-time priority
+    helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority)
+    policy = os.sched_getscheduler(0), os.sched_getparam(0)
+    realtime_priority()
     trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
     times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock
-    slowest: list[tuple[float, str, int]] = []  # (ms, status, iterations) of the 5 slowest ticks
+    slowest: list[tuple[float, str, int, int]] = []  # (ms, status, iterations, tick) of the 5 slowest ticks
     done = interacting = failures = fallbacks = trials = 0
     gc_was_enabled = gc.isenabled()
     gc.collect()
@@ -56,7 +62,7 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                 starts[done] = t0 * 1e-9
                 done += 1
                 if len(slowest) < 5 or ms > slowest[-1][0]:
-                    slowest = sorted([*slowest, (ms, rec.status, rec.iterations)], reverse=True)[:5]
+                    slowest = sorted([*slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
                 if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
                     interacting += 1
                 if rec.decided:
@@ -64,6 +70,7 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                     failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
             gc.collect(0)
     finally:
+        os.sched_setscheduler(0, policy[0], policy[1])  # a caller's thread gets its own policy back
         witness.close()
         helper.shutdown()
         if gc_was_enabled:
@@ -88,5 +95,5 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
         "fallbacks": int(fallbacks),
         "interacting_ticks": int(interacting),
         "trials": trials,
-        "slowest": [{"ms": round(ms, 3), "status": st, "iterations": it} for ms, st, it in slowest],
+        "slowest": [{"ms": round(ms, 3), "status": st, "iterations": it, "tick": k} for ms, st, it, k in slowest],
     }

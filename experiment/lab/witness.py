@@ -24,7 +24,7 @@ import time
 from collections.abc import Iterable
 
 STEP = 0.002  # [s] between wake-ups: the resolution of a pause's start
-LATE = 0.003  # [s] a wake-up later than this is a pause
+LATE = 0.001  # [s] a wake-up later than this is a pause (a wake-up is normally ~0.1 ms late)
 PRIORITY = 30  # SCHED_FIFO above the loop's (20), so the loop's own load never looks like a pause
 
 Window = tuple[float, float]  # (start, end), monotonic seconds
