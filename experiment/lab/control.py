@@ -15,8 +15,9 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 from ..core.algorithms import Algorithm, build_key, make, parameters
-from ..core.loop import START_KEYS
+from ..core.loop import START_KEYS, Inputs, Trial, initial_world, step
 from ..core.params import ConfigError
+from ..core.people import initial_state, make_person, person_step
 from ..core.scene import Geometry
 from ..wire.messages import STOP_REASON
 from .runtime import realtime_priority
@@ -51,6 +52,23 @@ def check_command(req: Any) -> str:
     return cmd
 
 
+def warm_up(algorithm: Algorithm, max_ticks: int = 3000) -> None:
+    """Drive a new build through one headless Crossing trial with a simulated pedestrian.
+    A solver's first calls pay one-off costs — the helper thread's start, the rival class's
+    first solve on it, first allocations: 33 ms in one tick of a first live trial, measured
+    in the demo — which must fall here and not in a participant's trial. Decisions do not
+    depend on it: each trial gets its own instance, and FATROP's results on any thread are
+    bit-identical (the replay tests check live trials against headless ones)."""
+    trial = Trial(algorithm)
+    dt = 1.0 / trial.rate
+    person = make_person("crossing", 0, trial.geometry)
+    world, s = initial_world(trial), initial_state(person)
+    while not world.end and world.tick < max_ticks:
+        v = world.vehicle
+        s, tracker, joystick = person_step(person, s, world.tick, world.tick * dt, dt, v.x, v.v, v.a)
+        world, _, _ = step(world, Inputs(tracker, joystick), trial)
+
+
 def _describe(key: tuple) -> str:
     return ", ".join(f"{k}={v}" for k, v in key)
 
@@ -70,7 +88,7 @@ class Solvers:
         """Build every named algorithm's default parameter set now (at start-up)."""
         for name in names:
             p = parameters(name)
-            make(name, p)
+            warm_up(make(name, p, helper=self.helper))
             self.ready.add((name, build_key(name, p)))
 
     def algorithm_of(self, name: str, params: Any, geometry: Geometry) -> Algorithm:
@@ -112,7 +130,7 @@ class Solvers:
     def _build(self, key: tuple, name: str, params: Any) -> None:
         t0 = time.monotonic()
         try:
-            make(name, params)
+            warm_up(make(name, params, helper=self.helper))
             self.built_s[key] = round(time.monotonic() - t0, 3)
             self.ready.add(key)
         except Exception as e:  # reported to the next prepare of these parameters

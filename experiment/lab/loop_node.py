@@ -3,7 +3,7 @@
 The loop node takes tracker and joystick samples, runs trials started over its
 queryable, publishes the vehicle every tick, tick batches and events for the
 store, and its health once per second. Nothing that can block (publishing ticks,
-events, health) runs on the loop's thread. When the runner had to skip deadlines (the
+events, health, replies) runs on the loop's thread. When the runner had to skip deadlines (the
 machine stalled the process), the trial is stepped once for each skipped tick with the
 latest inputs, so trial time stays equal to wall time and the simulated vehicle never
 falls behind the real pedestrian.
@@ -142,7 +142,9 @@ class LoopNode:
                 reply = {"ok": False, "error": str(e)}
             except Exception as e:  # a bad request must never stop the loop
                 reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
-            self._reply(q, reply)
+            # a reply can wait for room on a congested link: never on the loop's thread (in order
+            # with the events the outbox already holds, so a start's key follows its trial_started)
+            self.outbox.call(lambda q=q, reply=reply: self._reply(q, reply))
 
     def _reply(self, q, reply: dict) -> None:
         try:

@@ -32,11 +32,19 @@ def forbidden_words() -> set[str]:
     return words
 
 
-def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path, witness):
+@pytest.mark.parametrize(
+    "scenarios,trials",
+    [
+        ("[crossing]", 3),  # one scenario: three trials and both questionnaires, in the default run
+        pytest.param("[crossing, delayed_remaining]", 6, marks=pytest.mark.slow),  # the whole pilot session
+    ],
+)
+def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path, witness, scenarios, trials):
     pport, mport = bus.free_port(), bus.free_port()
-    pilot = (ROOT / "protocols" / "pilot.yaml").read_text()  # one scenario: three trials, both questionnaires
-    one = pilot.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    (tmp_path / "demo.yaml").write_text(one)
+    pilot = (ROOT / "protocols" / "pilot.yaml").read_text()
+    (tmp_path / "demo.yaml").write_text(
+        pilot.replace("scenarios: [crossing, delayed_remaining]", f"scenarios: {scenarios}")
+    )
     demo = subprocess.Popen(
         [
             sys.executable,
@@ -86,7 +94,7 @@ def test_the_demo_in_a_browser_is_blind_and_misses_no_deadline(browser, tmp_path
             demo.kill()
     assert demo.returncode == 0, f"exit {demo.returncode}: " + err[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
-    assert result["trials"] == 3 and result["participant_url"] == f"http://127.0.0.1:{pport}"
+    assert result["trials"] == trials and result["participant_url"] == f"http://127.0.0.1:{pport}"
     # Rendering must cost the loop no deadline; only a pause of the whole machine may.
     assert own_misses(result, witness) == [], f"{result}, machine pauses {witness.pauses()}"
     assert Path(result["data"]).is_dir()
