@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -87,6 +88,15 @@ def _keys(sub) -> list[str]:
     return out
 
 
+def unanswered(session, keys, req: dict, timeout: float = 2.0) -> bool:
+    """The request got no reply at all (a refused query is dropped at the hub, never answered)."""
+    try:
+        ask(session, keys, req, timeout)
+    except ConnectionError as e:
+        return "no reply" in str(e)
+    return False
+
+
 def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path):
     rig, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(rig)
@@ -133,22 +143,26 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
             rogue_start = encode_json(
                 {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}
             )
-            for r in rogues.values():  # commands from a rogue get no answer at all, on any key
-                with pytest.raises(ConnectionError, match="no reply"):
-                    ask(
-                        r, keys, {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}, 2.0
-                    )
-                for wildcard in (f"hil/{rig}/**", f"hil/{rig}/trial/*", "**"):
-                    assert bus.query(r, wildcard, rogue_start, timeout=1.0) == []
+            start_req = {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}
+            wildcards = (f"hil/{rig}/**", f"hil/{rig}/trial/*", "**")
+
+            def probe(r):  # commands from a rogue get no answer at all, on any key
+                return unanswered(r, keys, start_req), [bus.query(r, w, rogue_start, timeout=1.0) for w in wildcards]
+
+            with ThreadPoolExecutor(len(rogues)) as pool:  # each probe waits out its timeout: all rogues at once
+                probes = dict(zip(rogues, pool.map(probe, rogues.values()), strict=True))
+            assert all(quiet and replies == [[]] * 3 for quiet, replies in probes.values()), probes
             deadline = time.monotonic() + 30
             while not (reply := ask(s, keys, {"command": "start", "trial_id": "T1", "algorithm": "rbdm",
                                                   "scenario": "crossing", "color": "red"}))["ok"]:  # fmt: skip
                 assert time.monotonic() < deadline, reply
                 time.sleep(0.1)
             time.sleep(1.0)
+            stop_req = {"command": "stop", "reason": "rogue"}
+            with ThreadPoolExecutor(len(rogues)) as pool:
+                stopped = list(pool.map(lambda r: unanswered(r, keys, stop_req), rogues.values()))
+            assert all(stopped), dict(zip(rogues, stopped, strict=True))
             for r in rogues.values():
-                with pytest.raises(ConnectionError, match="no reply"):
-                    ask(r, keys, {"command": "stop", "reason": "rogue"}, 2.0)
                 for _ in range(20):
                     r.put(keys.trial_ticks, forged_batch)
                     r.put(keys.trial_events, forged_end)

@@ -225,7 +225,7 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
 def test_a_rehearsal_has_the_prompts_the_trigger_check_and_the_browser_questionnaires(tmp_path):
     """--rehearse: the experimenter's prompts and checks as with a person; the simulated person
     presses the trigger when asked and answers on the participant's keys (docs/WIRE.md)."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text()
+    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
     (tmp_path / "tiny.yaml").write_text(
         text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     )
