@@ -56,7 +56,7 @@ class SimClock:
 
 LOOP_PRIORITY = 20  # SCHED_FIFO priority of a node's deadline thread
 HELPER_PRIORITY = 10  # ... of every other thread of a real-time node (Zenoh's, the outbox)
-SWITCH_INTERVAL = 0.0005  # [s] longest a running thread keeps the GIL from a waiting one (Python: 5 ms)
+SWITCH_INTERVAL = 0.0001  # [s] longest a running thread keeps the GIL from a waiting one (Python: 5 ms)
 
 
 def realtime_priority(priority: int = LOOP_PRIORITY) -> str:
