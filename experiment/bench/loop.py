@@ -23,7 +23,7 @@ from ..core.algorithms import make
 from ..core.loop import Inputs, Trial, initial_world, step
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
 from ..core.scene import pedestrian_passed, vehicle_passed
-from ..lab.runtime import realtime_priority
+from ..lab.runtime import fast_wakeups, realtime_priority
 from ..lab.witness import Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
@@ -35,6 +35,7 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
     helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority)
     policy = os.sched_getscheduler(0), os.sched_getparam(0)
     realtime_priority()
+    fast_wakeups()  # as the loop node: the helper's hand-overs wake an idle CPU
     trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
     times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock

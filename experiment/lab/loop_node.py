@@ -400,7 +400,7 @@ def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=N
         node = LoopNode(cfg, s, solvers=solvers)
         node.scheduling = f"{realtime_priority()}, helpers {helpers}" if realtime else "normal"
         say(
-            f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz ({node.scheduling} scheduling), listening on "
+            f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz (scheduling: {node.scheduling}), listening on "
             f"{', '.join(endpoints.listen) or '-'}"
             f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}"
         )

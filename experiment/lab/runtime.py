@@ -80,9 +80,32 @@ def realtime_process() -> str:
     inversion: the 17–38 ms stalls of ``bench bus`` on a loaded machine). New threads
     inherit the policy of the thread that starts them, so this gives Zenoh's threads and
     the outbox SCHED_FIFO below the loop's; a short GIL switch interval bounds how long a
-    running helper keeps the loop waiting."""
+    running helper keeps the loop waiting. It also asks for fast wake-ups."""
     sys.setswitchinterval(SWITCH_INTERVAL)
-    return realtime_priority(HELPER_PRIORITY)
+    priority = realtime_priority(HELPER_PRIORITY)
+    return f"{priority}, idle cpus poll" if fast_wakeups() else priority
+
+
+_wakeup_request: int | None = None  # a file descriptor held for the process's life: closing it ends the request
+
+
+def fast_wakeups() -> bool:
+    """Keep idle CPUs polling instead of halting while this process lives (a PM QoS
+    request of 0 µs on /dev/cpu_dma_latency, as cyclictest makes); False if not allowed.
+
+    Every sample crosses several sleeping threads (the sender's network task, the
+    receiver's, the callback); a halted virtual CPU takes a trip through the host to
+    wake. Measured with ``bench bus`` here: latency median 0.31 → 0.13 ms, p99 0.65 →
+    0.38 ms. Idle CPUs then burn power, which a lab's control PC can afford."""
+    global _wakeup_request
+    if _wakeup_request is None:
+        try:
+            fd = os.open("/dev/cpu_dma_latency", os.O_WRONLY)
+            os.write(fd, (0).to_bytes(4, sys.byteorder))
+            _wakeup_request = fd
+        except OSError:
+            return False
+    return True
 
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers
@@ -329,6 +352,7 @@ __all__ = [
     "Series",
     "SimClock",
     "Watchdog",
+    "fast_wakeups",
     "inputs_of",
     "new_slots",
     "realtime_priority",

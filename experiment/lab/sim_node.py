@@ -195,8 +195,8 @@ def run_sim_participant(
         answerer = Answerer(s, keys, seed, answer_delay, say)
         answerer.experienced = me.experienced
         runner = Runner(rate, keep=1)
-        scheduling = realtime_priority() if realtime else scheduling
-        say(f"sim-participant: {scenario}, seed {seed}, {rate:g} Hz ({scheduling} scheduling)")
+        scheduling = f"{realtime_priority()}, helpers {scheduling}" if realtime else scheduling
+        say(f"sim-participant: {scenario}, seed {seed}, {rate:g} Hz (scheduling: {scheduling})")
         base = time.time_ns() // 1000  # sequence numbers keep increasing across restarts of this node
         t0, last = runner.clock.now(), [-1]
 
