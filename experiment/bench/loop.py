@@ -23,7 +23,7 @@ from ..core.algorithms import make
 from ..core.loop import Inputs, Trial, initial_world, step
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
 from ..core.scene import pedestrian_passed, vehicle_passed
-from ..lab.runtime import fast_wakeups, realtime_priority
+from ..lab.runtime import realtime_priority
 from ..lab.witness import Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
@@ -34,8 +34,9 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
     # as the loop node runs IAMPDM: its second class on a helper thread, both at the loop's real-time priority
     helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority)
     policy = os.sched_getscheduler(0), os.sched_getparam(0)
+    # Not the node's polling idle CPUs (fast_wakeups): back-to-back ticks keep this CPU busy, and a
+    # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
-    fast_wakeups()  # as the loop node: the helper's hand-overs wake an idle CPU
     trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
     times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock

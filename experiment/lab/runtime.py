@@ -95,8 +95,10 @@ def fast_wakeups() -> bool:
 
     Every sample crosses several sleeping threads (the sender's network task, the
     receiver's, the callback); a halted virtual CPU takes a trip through the host to
-    wake. Measured with ``bench bus`` here: latency median 0.31 → 0.13 ms, p99 0.65 →
-    0.38 ms. Idle CPUs then burn power, which a lab's control PC can afford."""
+    wake. Measured here: ``bench bus`` latency median 0.31 → 0.13 ms, p99 0.65 → 0.38 ms;
+    the demo's slowest IAMPDM tick with Chromium on both pages 5.1–9.4 → 4.5 ms, and its
+    deadline misses (all in machine pauses) 7 → 0. Idle CPUs then burn power, which a
+    lab's control PC can afford."""
     global _wakeup_request
     if _wakeup_request is None:
         try:
