@@ -18,13 +18,13 @@ from collections.abc import Callable
 from typing import Any
 
 from ..wire import bus
-from ..wire.messages import WireError, decode_json, encode_json
+from ..wire.messages import MAX_ANSWER_TEXT, SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
 from .console import TerminalUI, parse_answer
 from .protocol import Item, Protocol
 
-COMMANDS = ("start", "repeat", "pause", "resume", "quit")
+COMMANDS = SESSION_COMMANDS
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
-MAX_TEXT = 2000  # [characters] of a free-text answer
+MAX_TEXT = MAX_ANSWER_TEXT
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
 
 
@@ -87,6 +87,7 @@ class SessionPanel:
     def state(self, phase: str, trial: dict | None = None, instruction: str = "", **extra) -> None:
         """The session's phase: idle, preflight, joystick_check, instruction, trial, after_trial,
         paused, questionnaire or done; with the trial as the participant may know it."""
+        assert phase in SESSION_PHASES, phase  # docs/schemas/session.schema.json lists them for the views
         p = self.protocol
         shown = None
         if trial is not None:

@@ -11,7 +11,7 @@ from typing import Any
 from ..core.algorithms import NAMES, parameters
 from ..core.params import ConfigError, build, param
 from ..core.scene import COLORS, Calibration, Geometry
-from ..wire.messages import RIG_PATTERN
+from ..wire.messages import ITEM_TYPES, RIG_PATTERN
 from .yamlfile import load_yaml
 
 
@@ -52,7 +52,6 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
 
 PROTOCOLS = Path(__file__).resolve().parents[2] / "protocols"  # the repository's study protocols
 SCENARIO_NAMES = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
-ITEM_TYPES = ("scale", "choice", "text")
 
 
 @dataclass(frozen=True)

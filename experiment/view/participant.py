@@ -20,7 +20,7 @@ from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
 from ..lab.runtime import MonotonicClock
 from ..wire import bus
-from ..wire.messages import WireError
+from ..wire.messages import SESSION_PHASES, WireError
 from .feed import PARTICIPANT, Feed
 from .projection import Screen
 from .street import SKY, add_car, add_lights, add_street
@@ -29,7 +29,7 @@ WEB = Path(__file__).resolve().parents[2] / "web"
 RATE = 90.0  # [Hz] frames, the tracker's rate
 EXTRAPOLATE = 0.05  # [s] at most, of the car's motion since its last message
 MONITOR_HEADING = (1.0, -0.3, -0.07)  # a desk monitor looks along the street, towards the car
-DARK = ("idle", "preflight", "joystick_check", "instruction", "after_trial", "paused", "questionnaire", "done")
+DARK = tuple(p for p in SESSION_PHASES if p != "trial")  # the street shows only during a trial
 PHASE_TEXT = {
     "joystick_check": ("Please press the button", "Press the button fully, then release it."),
     "paused": ("Short break", "The experiment continues in a moment."),

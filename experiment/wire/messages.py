@@ -31,6 +31,21 @@ COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
 RIG_PATTERN = re.compile(r"^[A-Za-z0-9_-]{1,32}\Z")  # one chunk of the keys hil/<rig>/...
 STOP_REASON = re.compile(r"^[A-Za-z0-9_ .:-]{1,64}\Z")  # a stop request's reason, kept in the end reason
+# between the session and the browser views (docs/WIRE.md, "Session")
+SESSION_PHASES = (
+    "idle",
+    "preflight",
+    "joystick_check",
+    "instruction",
+    "trial",
+    "after_trial",
+    "paused",
+    "questionnaire",
+    "done",
+)
+SESSION_COMMANDS = ("start", "repeat", "pause", "resume", "quit")  # the monitor's buttons, as the terminal's prompt
+ITEM_TYPES = ("scale", "choice", "text")  # a questionnaire item's input
+MAX_ANSWER_TEXT = 2000  # [characters] of a free-text answer
 
 
 class WireError(ValueError):

@@ -92,3 +92,71 @@ def test_monitor_commands_answer_the_terminal_prompts(rig):
     panel.close()
     assert actions == ["start"]
     assert not refused["ok"] and "allowed: start, repeat, pause, resume, quit" in refused["error"]
+
+
+def test_every_message_of_a_session_is_what_its_schema_says(rig):
+    """docs/schemas/session.schema.json, against what a panel publishes and replies in every
+    phase: the contract a game engine standing in for the page would be written from."""
+    import json
+
+    import jsonschema
+
+    hub, page, name = rig
+    keys = bus.Keys(name)
+    schema = json.loads((ROOT / "docs" / "schemas" / "session.schema.json").read_text())
+
+    def check(kind: str, msg: dict) -> None:
+        jsonschema.validate(msg, {**schema, "$ref": f"#/$defs/{kind}"})
+
+    kinds = ("state", "questionnaire", "unblinded")
+    subs = {k: page.declare_subscriber(getattr(keys, f"session_{k}"), bus.fifo(256)) for k in kinds}
+    panel = SessionPanel(hub, name, PILOT, "S1", unblind={"red": "rbdm"})
+    ui = PanelUI(PILOT, panel, auto_start=True, out=open("/dev/null", "w"))
+    trial = {"trial_id": "S1-t000a1", "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
+    time.sleep(0.3)  # the subscribers are matched
+    for phase in ("preflight", "joystick_check"):
+        panel.state(phase)
+    assert ui.before_trial(trial, 0, 6, "You want to cross.", 0.0) == "start"
+    ui.paused(trial, True)
+    ui.paused(trial, False)
+    ui.after_trial(trial, {"end": "both_passed", "metrics": {"T_end": 9.1}, "flags": [], "ticks": 820})
+    quick = PILOT.questionnaires["quick"]
+    ui.questionnaire_start(quick, 1, len(quick.items))
+    got = {}
+    t = threading.Thread(target=lambda: got.update(value=ui.answer(SAFE, "red", "How safe … red?", 1)))
+    t.start()
+    answer = {"v": 1, "questionnaire": "quick", "block": 1, "item": SAFE.id, "color": "red", "value": 99}
+    replies = [bus.request(page, keys.session_answer, answer, who="the session")]
+    command = {"v": 1, "command": "pause"}
+    replies_c = [bus.request(page, keys.session_command, command, who="the session")]
+    replies_c.append(bus.request(page, keys.session_command, {"v": 1, "command": "launch"}, who="the session"))
+    check("answer", answer)
+    check("command", command)
+    answer["value"] = 6
+    ask = threading.Thread(target=lambda: replies.append(bus.request(page, keys.session_answer, answer, who="x")))
+    ask.start()
+    t.join(5)
+    ui.answered(SAFE, "red", got["value"])
+    ask.join(5)
+    ui.finished("done")
+    time.sleep(1.2)  # one republish
+    panel.close()
+    for reply in replies:
+        check("answer_reply", reply)
+    for reply in replies_c:
+        check("command_reply", reply)
+    assert [r["ok"] for r in replies] == [False, True] and [r["ok"] for r in replies_c] == [True, False]
+    seen: dict[str, list] = {k: [] for k in subs}
+    for kind, sub in subs.items():
+        while (s := sub.try_recv()) is not None:
+            msg = decode_json(s.payload.to_bytes())
+            check(kind, msg)
+            seen[kind].append(msg)
+    phases = {m["phase"] for m in seen["state"]}
+    assert {"idle", "preflight", "joystick_check", "instruction", "trial", "paused", "after_trial"} <= phases
+    assert {"questionnaire", "done"} <= phases
+    assert any(m["item"] for m in seen["questionnaire"]) and any(not m["item"] for m in seen["questionnaire"])
+    assert seen["unblinded"] and all(m["algorithm"] == "rbdm" for m in seen["unblinded"])
+    for bad in ({**seen["state"][0], "phase": "rest"}, {**seen["state"][0], "algorithm": "rbdm"}):
+        with pytest.raises(jsonschema.ValidationError):
+            check("state", bad)
