@@ -37,8 +37,8 @@ def forbidden_words() -> set[str]:
     [
         # one scenario: three trials and both questionnaires, in the default run; blind, and every miss reported
         ("[crossing]", 3, False),
-        # the whole pilot session, and issue #9's "rendering never costs the loop a deadline": not met yet
-        # (about one run in seven has a tick of IAMPDM's over 11.1 ms while Chromium renders both pages)
+        # the whole pilot session, and issue #9's "rendering never costs the loop a deadline" (of its own:
+        # 9 of 9 runs since the nodes keep idle CPUs polling; about one in seven missed one before)
         pytest.param("[crossing, delayed_remaining]", 6, True, marks=pytest.mark.slow),
     ],
 )
