@@ -6,54 +6,17 @@ that the schemas and the code accept and refuse the same messages."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any
 
 from ..core.algorithms import NAMES, PARAMS
 from ..core.loop import TRIAL_ID, Trial
-from ..core.people import SCENARIOS
 from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from . import messages as m
-
-DRAFT = "https://json-schema.org/draft/2020-12/schema"
-BASE = "https://hil-experiment.example/schemas/"  # identifiers only; nothing is fetched
-
-
-def _number(f: dataclasses.Field, hint: Any) -> dict:
-    meta = f.metadata
-    if hint is bool:
-        out: dict = {"type": "boolean"}
-    elif hint is str or meta.get("choices"):
-        out = {"type": "string", **({"enum": list(meta["choices"])} if meta.get("choices") else {})}
-    else:
-        out = {"type": "integer" if hint is int else "number"}
-        if meta.get("lo") is not None:
-            out["minimum"] = meta["lo"]
-        if meta.get("hi") is not None:
-            out["maximum"] = meta["hi"]
-    if meta.get("unit"):
-        out["description"] = f"[{meta['unit']}]"
-    out["default"] = f.default
-    return out
-
-
-def object_of(cls: type, params_only: bool = False) -> dict:
-    """The JSON Schema of a mapping the frozen dataclass ``cls`` is built from (core.params)."""
-    hints = get_type_hints(cls)
-    fields = [f for f in dataclasses.fields(cls) if not params_only or "lo" in f.metadata]
-    return {
-        "type": ["object", "null"],
-        "additionalProperties": False,
-        "properties": {f.name: _number(f, hints[f.name]) for f in fields},
-    }
-
-
-def _strict(pattern: str) -> str:
-    """A Python pattern written ``^...\\Z`` as JSON Schema's ``^...$`` (ECMA-262: end of text)."""
-    return pattern.replace("\\Z", "$")
+from .schema_parts import BASE, DRAFT, NUM, obj, object_of, strict
+from .session_schema import session
 
 
 def control_request() -> dict:
@@ -66,7 +29,7 @@ def control_request() -> dict:
         "properties": {
             **header,
             "command": {"const": "start"},
-            "trial_id": {"type": "string", "pattern": _strict(TRIAL_ID.pattern), "default": ""},
+            "trial_id": {"type": "string", "pattern": strict(TRIAL_ID.pattern), "default": ""},
             "algorithm": {"enum": list(NAMES)},
             "parameters": {"type": ["object", "null"], "description": "the algorithm's; see allOf"},
             "scenario": {"enum": ["", *BEHAVIOURS], "default": ""},
@@ -93,7 +56,7 @@ def control_request() -> dict:
             "properties": {**header, "command": {"const": cmd}, **props},
         }
 
-    reason = {"type": "string", "pattern": _strict(m.STOP_REASON.pattern), "default": "stop"}
+    reason = {"type": "string", "pattern": strict(m.STOP_REASON.pattern), "default": "stop"}
     prepare = simple("prepare", algorithm={"enum": list(NAMES)}, parameters={"type": ["object", "null"]})
     prepare["required"] = ["v", "command", "algorithm"]
     prepare["allOf"] = start["allOf"]
@@ -117,13 +80,6 @@ def control_request() -> dict:
     }
 
 
-def _object(required: list[str], props: dict, more: bool = True) -> dict:
-    return {"type": "object", "required": required, "properties": props, "additionalProperties": more}
-
-
-NUM = {"type": ["number", "null"]}  # NaN is sent as null
-
-
 def control_reply() -> dict:
     """The one JSON reply to each request."""
     return {
@@ -131,10 +87,8 @@ def control_reply() -> dict:
         "$id": BASE + "control-reply.schema.json",
         "title": "trial control reply",
         "oneOf": [
-            _object(
-                ["v", "ok", "error"], {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}}
-            ),
-            _object(
+            obj(["v", "ok", "error"], {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}}),
+            obj(
                 ["v", "ok"],
                 {
                     "v": {"const": m.VERSION},
@@ -171,7 +125,7 @@ def trial_event() -> dict:
             "end": {"type": "string"},
             "ticks": {"type": "integer", "minimum": 0},
             "batches": {"type": "integer", "minimum": 0},
-            "metrics": _object(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}),
+            "metrics": obj(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}),
             "flags": {"type": "array", "items": {"type": "string"}},
             "deadline_misses": {"type": "integer", "minimum": 0},
         },
@@ -181,7 +135,7 @@ def trial_event() -> dict:
         "$id": BASE + "trial-event.schema.json",
         "title": "trial event",
         "oneOf": [
-            _object(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props})
+            obj(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props})
             for name, props in events.items()
         ],
     }
@@ -193,7 +147,7 @@ def tick_batch() -> dict:
         "$schema": DRAFT,
         "$id": BASE + "tick-batch.schema.json",
         "title": "tick batch",
-        **_object(
+        **obj(
             ["v", "trial_id", "batch", "fields", "rows"],
             {
                 "v": {"const": m.VERSION},
@@ -211,14 +165,14 @@ def tick_batch() -> dict:
 
 def health() -> dict:
     """Health on ``hil/<rig>/health/loop``, once a second."""
-    slot = _object(
+    slot = obj(
         ["accepted", "rejected", "device"], {"accepted": {"type": "integer"}, "device": {"type": ["string", "null"]}}
     )
     return {
         "$schema": DRAFT,
         "$id": BASE + "health.schema.json",
         "title": "loop node health",
-        **_object(
+        **obj(
             ["v", "node", "ticks", "deadline_misses", "rejected", "inputs", "watchdog", "trial"],
             {
                 "v": {"const": m.VERSION},
@@ -226,153 +180,13 @@ def health() -> dict:
                 "ticks": {"type": "integer"},
                 "deadline_misses": {"type": "integer"},
                 "ticks_simulated": {"type": "integer"},
-                "rejected": _object(["tracker", "joystick"], {}),
-                "inputs": _object(["tracker", "joystick"], {"tracker": slot, "joystick": slot}),
+                "rejected": obj(["tracker", "joystick"], {}),
+                "inputs": obj(["tracker", "joystick"], {"tracker": slot, "joystick": slot}),
                 "watchdog": {"type": "string"},
                 "trial": {"type": ["string", "null"]},
             },
         ),
     }
-
-
-def session() -> dict:
-    """The keys between the session and the browser views (``hil/<rig>/session/*``): one
-    definition per message; a view validates each key's payload against its own."""
-    head = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
-    count = {"type": "integer", "minimum": 0}
-    color = {"enum": list(COLORS)}
-    shown_trial = _object(
-        ["trial_id", "block", "scenario", "color", "attempt"],
-        {
-            "trial_id": {"type": "string", "pattern": _strict(TRIAL_ID.pattern)},
-            "block": count,
-            "scenario": {"enum": list(SCENARIOS)},
-            "color": color,
-            "attempt": {"type": "integer", "minimum": 1},
-            "number": {**count, "description": "this trial's place in the session, from 1"},
-            "total": {**count, "description": "trials in the session"},
-        },
-        more=False,
-    )
-    item = _object(
-        ["key", "id", "color", "type", "text"],
-        {
-            "key": {"type": "string", "description": "id, or id:color for an item asked per color"},
-            "id": {"type": "string"},
-            "color": {"enum": ["", *COLORS]},
-            "type": {"enum": list(m.ITEM_TYPES)},
-            "text": {"type": "string"},
-            "min": {"type": "integer", "description": "scale"},
-            "max": {"type": "integer", "description": "scale"},
-            "labels": {
-                "type": "array",
-                "description": "scale: [from, to, label] rows of the protocol's answer table",
-                "items": {
-                    "type": "array",
-                    "prefixItems": [{"type": "integer"}, {"type": "integer"}, {"type": "string"}],
-                },
-            },
-            "options": {"type": "array", "items": {"type": "string"}, "description": "choice"},
-        },
-        more=False,
-    )
-    ok_reply = {"v": {"const": m.VERSION}, "ok": {"const": True}}
-    refused = _object(
-        ["v", "ok", "error"],
-        {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}},
-        more=False,
-    )
-    defs = {
-        "state": _object(
-            ["v", "seq", "phase", "study", "participant", "trial", "instruction", "scene", "elapsed"],
-            {
-                **head,
-                "phase": {"enum": list(m.SESSION_PHASES)},
-                "study": {"type": "string"},
-                "participant": {"type": "string"},
-                "trial": {"oneOf": [{"type": "null"}, shown_trial]},
-                "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
-                "scene": _object(
-                    ["geometry", "calibration", "ehmi"],
-                    {
-                        "geometry": object_of(Geometry),
-                        "calibration": object_of(Calibration),
-                        "ehmi": {"type": "boolean"},
-                    },
-                    more=False,
-                ),
-                "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
-                "end": {"type": "string", "description": "after_trial: how the trial ended"},
-                "questionnaire": {"type": "string", "description": "questionnaire: its id"},
-                "block": {**count, "description": "questionnaire: its block, 0 for the final one"},
-            },
-            more=False,
-        ),
-        "questionnaire": {
-            "oneOf": [
-                _object(["v", "seq", "item"], {**head, "item": {"type": "null"}}, more=False),
-                _object(
-                    ["v", "seq", "questionnaire", "title", "block", "item", "position", "count"],
-                    {
-                        **head,
-                        "questionnaire": {"type": "string"},
-                        "title": {"type": "string"},
-                        "block": count,
-                        "item": item,
-                        "position": {"type": "integer", "minimum": 1},
-                        "count": {"type": "integer", "minimum": 1},
-                    },
-                    more=False,
-                ),
-            ]
-        },
-        "answer": _object(
-            ["v", "questionnaire", "block", "item", "color", "value"],
-            {
-                "v": {"const": m.VERSION},
-                "questionnaire": {"type": "string"},
-                "block": count,
-                "item": {"type": "string", "description": "the item's id"},
-                "color": {"enum": ["", *COLORS]},
-                "value": {
-                    "type": ["integer", "string"],
-                    "description": "scale: a whole number from its min to its max; choice: one of its options; "
-                    f"text: at most {m.MAX_ANSWER_TEXT} characters",
-                },
-            },
-        ),
-        "answer_reply": {
-            "oneOf": [_object(["v", "ok", "stored"], {**ok_reply, "stored": {"type": "string"}}, more=False), refused]
-        },
-        "command": _object(
-            ["v", "command"], {"v": {"const": m.VERSION}, "command": {"enum": list(m.SESSION_COMMANDS)}}
-        ),
-        "command_reply": {
-            "oneOf": [
-                _object(
-                    ["v", "ok", "command"], {**ok_reply, "command": {"enum": list(m.SESSION_COMMANDS)}}, more=False
-                ),
-                refused,
-            ]
-        },
-        "unblinded": _object(
-            ["v", "seq", "color", "algorithm"],
-            {**head, "color": color, "algorithm": {"enum": ["", *NAMES]}},
-            more=False,
-        ),
-    }
-    keys = {
-        "state": "session/state",
-        "questionnaire": "session/questionnaire",
-        "answer": "session/answer (query)",
-        "answer_reply": "session/answer (reply)",
-        "command": "session/command (query)",
-        "command_reply": "session/command (reply)",
-        "unblinded": "session/unblinded",
-    }
-    for name, key in keys.items():
-        defs[name]["$comment"] = f"hil/<rig>/{key}"
-    return {"$schema": DRAFT, "$id": BASE + "session.schema.json", "title": "session and browser views", "$defs": defs}
 
 
 _TYPES = {"s": "char", "H": "uint16", "B": "uint8", "I": "uint32", "Q": "uint64", "d": "float64", "x": "pad"}

@@ -1,0 +1,51 @@
+"""The pieces the wire's JSON Schemas are built from (:mod:`experiment.wire.schemas`): a
+dataclass's fields as properties, with the code's ranges, units and defaults."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, get_type_hints
+
+DRAFT = "https://json-schema.org/draft/2020-12/schema"
+BASE = "https://hil-experiment.example/schemas/"  # identifiers only; nothing is fetched
+
+
+def field_schema(f: dataclasses.Field, hint: Any) -> dict:
+    meta = f.metadata
+    if hint is bool:
+        out: dict = {"type": "boolean"}
+    elif hint is str or meta.get("choices"):
+        out = {"type": "string", **({"enum": list(meta["choices"])} if meta.get("choices") else {})}
+    else:
+        out = {"type": "integer" if hint is int else "number"}
+        if meta.get("lo") is not None:
+            out["minimum"] = meta["lo"]
+        if meta.get("hi") is not None:
+            out["maximum"] = meta["hi"]
+    if meta.get("unit"):
+        out["description"] = f"[{meta['unit']}]"
+    out["default"] = f.default
+    return out
+
+
+def object_of(cls: type, params_only: bool = False) -> dict:
+    """The JSON Schema of a mapping the frozen dataclass ``cls`` is built from (core.params)."""
+    hints = get_type_hints(cls)
+    fields = [f for f in dataclasses.fields(cls) if not params_only or "lo" in f.metadata]
+    return {
+        "type": ["object", "null"],
+        "additionalProperties": False,
+        "properties": {f.name: field_schema(f, hints[f.name]) for f in fields},
+    }
+
+
+def strict(pattern: str) -> str:
+    """A Python pattern written ``^...\\Z`` as JSON Schema's ``^...$`` (ECMA-262: end of text)."""
+    return pattern.replace("\\Z", "$")
+
+
+def obj(required: list[str], props: dict, more: bool = True) -> dict:
+    return {"type": "object", "required": required, "properties": props, "additionalProperties": more}
+
+
+NUM = {"type": ["number", "null"]}  # NaN is sent as null

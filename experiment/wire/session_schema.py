@@ -1,0 +1,147 @@
+"""The JSON Schema of the keys between the session and the browser views
+(``hil/<rig>/session/*``, docs/WIRE.md "Session"), from the wire's own lists."""
+
+from __future__ import annotations
+
+from ..core.algorithms import NAMES
+from ..core.loop import TRIAL_ID
+from ..core.people import SCENARIOS
+from ..core.scene import COLORS, Calibration, Geometry
+from . import messages as m
+from .schema_parts import BASE, DRAFT, obj, object_of, strict
+
+
+def session() -> dict:
+    """The keys between the session and the browser views (``hil/<rig>/session/*``): one
+    definition per message; a view validates each key's payload against its own."""
+    head = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
+    count = {"type": "integer", "minimum": 0}
+    color = {"enum": list(COLORS)}
+    shown_trial = obj(
+        ["trial_id", "block", "scenario", "color", "attempt"],
+        {
+            "trial_id": {"type": "string", "pattern": strict(TRIAL_ID.pattern)},
+            "block": count,
+            "scenario": {"enum": list(SCENARIOS)},
+            "color": color,
+            "attempt": {"type": "integer", "minimum": 1},
+            "number": {**count, "description": "this trial's place in the session, from 1"},
+            "total": {**count, "description": "trials in the session"},
+        },
+        more=False,
+    )
+    item = obj(
+        ["key", "id", "color", "type", "text"],
+        {
+            "key": {"type": "string", "description": "id, or id:color for an item asked per color"},
+            "id": {"type": "string"},
+            "color": {"enum": ["", *COLORS]},
+            "type": {"enum": list(m.ITEM_TYPES)},
+            "text": {"type": "string"},
+            "min": {"type": "integer", "description": "scale"},
+            "max": {"type": "integer", "description": "scale"},
+            "labels": {
+                "type": "array",
+                "description": "scale: [from, to, label] rows of the protocol's answer table",
+                "items": {
+                    "type": "array",
+                    "prefixItems": [{"type": "integer"}, {"type": "integer"}, {"type": "string"}],
+                },
+            },
+            "options": {"type": "array", "items": {"type": "string"}, "description": "choice"},
+        },
+        more=False,
+    )
+    ok_reply = {"v": {"const": m.VERSION}, "ok": {"const": True}}
+    refused = obj(
+        ["v", "ok", "error"],
+        {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}},
+        more=False,
+    )
+    defs = {
+        "state": obj(
+            ["v", "seq", "phase", "study", "participant", "trial", "instruction", "scene", "elapsed"],
+            {
+                **head,
+                "phase": {"enum": list(m.SESSION_PHASES)},
+                "study": {"type": "string"},
+                "participant": {"type": "string"},
+                "trial": {"oneOf": [{"type": "null"}, shown_trial]},
+                "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
+                "scene": obj(
+                    ["geometry", "calibration", "ehmi"],
+                    {
+                        "geometry": object_of(Geometry),
+                        "calibration": object_of(Calibration),
+                        "ehmi": {"type": "boolean"},
+                    },
+                    more=False,
+                ),
+                "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
+                "end": {"type": "string", "description": "after_trial: how the trial ended"},
+                "questionnaire": {"type": "string", "description": "questionnaire: its id"},
+                "block": {**count, "description": "questionnaire: its block, 0 for the final one"},
+            },
+            more=False,
+        ),
+        "questionnaire": {
+            "oneOf": [
+                obj(["v", "seq", "item"], {**head, "item": {"type": "null"}}, more=False),
+                obj(
+                    ["v", "seq", "questionnaire", "title", "block", "item", "position", "count"],
+                    {
+                        **head,
+                        "questionnaire": {"type": "string"},
+                        "title": {"type": "string"},
+                        "block": count,
+                        "item": item,
+                        "position": {"type": "integer", "minimum": 1},
+                        "count": {"type": "integer", "minimum": 1},
+                    },
+                    more=False,
+                ),
+            ]
+        },
+        "answer": obj(
+            ["v", "questionnaire", "block", "item", "color", "value"],
+            {
+                "v": {"const": m.VERSION},
+                "questionnaire": {"type": "string"},
+                "block": count,
+                "item": {"type": "string", "description": "the item's id"},
+                "color": {"enum": ["", *COLORS]},
+                "value": {
+                    "type": ["integer", "string"],
+                    "description": "scale: a whole number from its min to its max; choice: one of its options; "
+                    f"text: at most {m.MAX_ANSWER_TEXT} characters",
+                },
+            },
+        ),
+        "answer_reply": {
+            "oneOf": [obj(["v", "ok", "stored"], {**ok_reply, "stored": {"type": "string"}}, more=False), refused]
+        },
+        "command": obj(["v", "command"], {"v": {"const": m.VERSION}, "command": {"enum": list(m.SESSION_COMMANDS)}}),
+        "command_reply": {
+            "oneOf": [
+                obj(["v", "ok", "command"], {**ok_reply, "command": {"enum": list(m.SESSION_COMMANDS)}}, more=False),
+                refused,
+            ]
+        },
+        "unblinded": obj(
+            ["v", "seq", "color", "algorithm"],
+            {**head, "color": color, "algorithm": {"enum": ["", *NAMES]}},
+            more=False,
+        ),
+    }
+    keys = {
+        "state": "session/state",
+        "questionnaire": "session/questionnaire",
+        "answer": "session/answer (query)",
+        "answer_reply": "session/answer (reply)",
+        "command": "session/command (query)",
+        "command_reply": "session/command (reply)",
+        "unblinded": "session/unblinded",
+    }
+    for name, key in keys.items():
+        defs[name]["$comment"] = f"hil/<rig>/{key}"
+    return {"$schema": DRAFT, "$id": BASE + "session.schema.json", "title": "session and browser views", "$defs": defs}
