@@ -1,4 +1,9 @@
 import math
+import os
+import subprocess
+import sys
+
+import pytest
 
 from experiment.lab.runtime import InputSlot, Runner, SimClock, Watchdog, inputs_of, new_slots
 from experiment.wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
@@ -150,3 +155,30 @@ def test_the_loop_node_tells_the_store_when_the_conflict_rule_acts():
     conflicts = [f for name, f in events if name == "conflict"]
     assert len(conflicts) == 1 and conflicts[0]["action"] == "clear" and conflicts[0]["x_veh"] < 5.0
     assert [r.status for r in node.records].count("conflict_clear") > 30
+
+
+QOS = "/dev/cpu_dma_latency"
+
+
+def _wakeup_latency_us() -> int:
+    with open(QOS, "rb") as f:
+        return int.from_bytes(f.read(4), sys.byteorder)
+
+
+def test_a_real_time_process_keeps_idle_cpus_polling_while_it_lives():
+    """The PM QoS request is held for the process's life and ends with it, even on SIGKILL."""
+    if not os.access(QOS, os.W_OK):
+        pytest.skip(f"{QOS} is not writable here: the nodes run without fast wake-ups")
+    before = _wakeup_latency_us()
+    if before == 0:
+        pytest.skip("another process already keeps idle CPUs polling")
+    code = "from experiment.lab.runtime import realtime_process as r; print(r(), flush=True); input()"
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        said = p.stdout.readline()
+        held = _wakeup_latency_us()
+    finally:
+        p.kill()
+        p.wait(10)
+    assert "idle cpus poll" in said and held == 0
+    assert _wakeup_latency_us() == before
