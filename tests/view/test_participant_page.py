@@ -106,30 +106,32 @@ def centroid(img, rgb) -> tuple[float, float]:
     return float(xs.mean()) + 0.5, float(ys.mean()) + 0.5  # pixel centres
 
 
-@pytest.mark.parametrize("eye_y", [0.75, 2.75, -1.25])  # the screen's centre line, and 2 m to either side
-def test_markers_land_within_a_pixel_of_the_analytic_off_axis_projection(hub, browser, eye_y):
+def test_markers_land_within_a_pixel_of_the_analytic_off_axis_projection(hub, browser):
     s, ep, rig = hub
     port = bus.free_port()
     screen = Screen(pixels=(VIEWPORT["width"], VIEWPORT["height"]))
     pub = s.declare_publisher(bus.Keys(rig).tracker("vive"))
     endpoints = bus.Endpoints.node([ep])
+    shots, seq = {}, 0
     with running(run_participant_view, rig=rig, endpoints=endpoints, host="127.0.0.1", port=port, screen=screen) as v:
         for name, (pos, rgb) in MARKERS.items():
             # a thin square parallel to the screen: its image is a square centred on its centre's image
             v.server.scene.add_box(f"/marker/{name}", dimensions=(0.01, 0.3, 0.3), color=rgb, position=pos)
         page = open_page(browser, port)
-        tracked = (0.0, eye_y, 1.0)
-        for seq in range(1, 30):
-            pub.put(tracker(seq, *tracked))
-            time.sleep(0.01)
-        wait_for(lambda: page.evaluate("() => window.__hil.shown") >= 29, what="the eye to be applied")
-        time.sleep(0.5)
-        img = shot(page, f"projection-{eye_y:+.2f}")
-    eye = (tracked[0], tracked[1], tracked[2] + screen.eye_offset[2])
-    errors = {}
-    for name, (pos, rgb) in MARKERS.items():
-        u, v_ = project(eye, pos, screen)
-        cu, cv = centroid(img, rgb)
-        errors[name] = math.hypot(cu - u, cv - v_)
-        assert errors[name] <= 1.0, (name, (cu, cv), (u, v_))
-    print(f"eye y {eye_y:+.2f} m: marker errors " + ", ".join(f"{k} {v:.2f} px" for k, v in errors.items()))
+        for eye_y in (0.75, 2.75, -1.25):  # the screen's centre line, and 2 m to either side
+            for _ in range(29):
+                seq += 1
+                pub.put(tracker(seq, 0.0, eye_y, 1.0))
+                time.sleep(0.01)
+            wait_for(lambda n=seq: page.evaluate("() => window.__hil.shown") >= n, what="the eye to be applied")
+            time.sleep(0.5)
+            shots[eye_y] = shot(page, f"projection-{eye_y:+.2f}")
+    for eye_y, img in shots.items():
+        eye = (0.0, eye_y, 1.0 + screen.eye_offset[2])
+        errors = {}
+        for name, (pos, rgb) in MARKERS.items():
+            u, v_ = project(eye, pos, screen)
+            cu, cv = centroid(img, rgb)
+            errors[name] = math.hypot(cu - u, cv - v_)
+            assert errors[name] <= 1.0, (eye_y, name, (cu, cv), (u, v_))
+        print(f"eye y {eye_y:+.2f} m: marker errors " + ", ".join(f"{k} {v:.2f} px" for k, v in errors.items()))
