@@ -22,9 +22,7 @@ from ..wire.messages import MAX_ANSWER_TEXT, SESSION_COMMANDS, SESSION_PHASES, W
 from .console import TerminalUI, parse_answer
 from .protocol import Item, Protocol
 
-COMMANDS = SESSION_COMMANDS
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
-MAX_TEXT = MAX_ANSWER_TEXT
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
 
 
@@ -52,8 +50,8 @@ def check_answer(item: Item, value: Any):
         if value not in item.options:
             raise ValueError(f"expected one of {', '.join(item.options)}")
         return value
-    if not isinstance(value, str) or len(value) > MAX_TEXT:
-        raise ValueError(f"expected a text of at most {MAX_TEXT} characters")
+    if not isinstance(value, str) or len(value) > MAX_ANSWER_TEXT:
+        raise ValueError(f"expected a text of at most {MAX_ANSWER_TEXT} characters")
     return value.strip()
 
 
@@ -198,8 +196,9 @@ class SessionPanel:
                 if msg is None:
                     continue
                 cmd = msg.get("command")
-                if cmd not in COMMANDS:
-                    self._reply(q, {"ok": False, "error": f"unknown command {cmd!r}; allowed: {', '.join(COMMANDS)}"})
+                if cmd not in SESSION_COMMANDS:
+                    allowed = ", ".join(SESSION_COMMANDS)
+                    self._reply(q, {"ok": False, "error": f"unknown command {cmd!r}; allowed: {allowed}"})
                     continue
                 self.commands.put(cmd)
                 self._reply(q, {"ok": True, "command": cmd})
