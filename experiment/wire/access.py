@@ -21,7 +21,8 @@ import yaml
 
 from ..core.params import ConfigError
 
-KINDS = ("put", "subscribe", "query", "serve")  # what a role may do with a key expression
+KINDS = ("put", "subscribe", "query", "serve", "announce", "watch")  # what a role may do with a key expression
+# announce: declare a readiness token (Zenoh liveliness); watch: hear the tokens (a liveliness subscriber or query)
 
 # The built-in roles; key expressions are relative to hil/<rig>/ (any rig of this hub). Only
 # the session and the loop see what names an algorithm: start requests, tick batches.
@@ -30,28 +31,34 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "put": ["vehicle", "trial/ticks", "trial/events", "health/*"],
         "subscribe": ["tracker/*", "joystick/*"],
         "serve": ["trial/control"],
+        "announce": ["ready/loop"],
     },
     "session": {  # the session manager: the only one that starts and stops trials and stores their data
         "query": ["trial/control"],
         "subscribe": ["trial/ticks", "trial/events", "health/*", "vehicle", "tracker/*", "joystick/*"],
         "put": ["session/state", "session/questionnaire", "session/unblinded"],
         "serve": ["session/answer", "session/command"],
+        "watch": ["ready/*"],
     },
     "device": {  # a tracker or gamepad bridge: it only publishes
         "put": ["tracker/*", "joystick/*"],
+        "announce": ["ready/bridge-$*"],
     },
     "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm);
         "put": ["tracker/*", "joystick/*"],  # it answers the questionnaires its page would show, as a view does
         "subscribe": ["vehicle", "trial/events", "session/state", "session/questionnaire"],
         "query": ["session/answer"],
+        "announce": ["ready/sim-$*"],
     },
     "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
         "subscribe": ["vehicle", "tracker/*", "session/state", "session/questionnaire"],
         "query": ["session/answer"],
+        "announce": ["ready/view-participant"],
     },
     "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
         "subscribe": ["vehicle", "health/*", "session/state", "session/unblinded"],
         "query": ["session/command"],
+        "announce": ["ready/view-monitor"],
     },
 }
 
@@ -61,6 +68,8 @@ _MESSAGES = {
     "subscribe": (("ingress", ["declare_subscriber"]), ("egress", ["put"])),
     "query": (("ingress", ["query"]), ("egress", ["declare_queryable", "reply"])),
     "serve": (("ingress", ["declare_queryable", "reply"]), ("egress", ["query"])),
+    "announce": (("ingress", ["liveliness_token"]), ("egress", ["declare_liveliness_subscriber", "liveliness_query"])),
+    "watch": (("ingress", ["declare_liveliness_subscriber", "liveliness_query"]), ("egress", ["liveliness_token"])),
 }
 
 

@@ -16,7 +16,7 @@ import json
 import socket
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -62,6 +62,11 @@ class Keys:
 
     def health(self, node: str = "*") -> str:
         return f"hil/{self.rig}/health/{node}"
+
+    def ready(self, node: str = "*") -> str:
+        """A node's liveliness token once it serves: the loop with its solvers warm, a view
+        with its page answering, a bridge with its device open (docs/WIRE.md, "Readiness")."""
+        return f"hil/{self.rig}/ready/{node}"
 
     @property
     def session_state(self) -> str:
@@ -144,9 +149,10 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
 
 
 @contextmanager
-def session(ep: Endpoints, wait: float = 10.0, say=None):
+def session(ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], str | None] | None = None):
     """An open Zenoh session, closed on exit; a client waits up to ``wait`` seconds
-    for the hub to appear (start order of the nodes does not matter)."""
+    for the hub to appear (start order of the nodes does not matter), or until
+    ``give_up`` says why waiting is vain (the hub's process it started has died)."""
     say = say or (lambda msg: print(msg, file=sys.stderr))
     for warning in access.check_endpoints(ep.listen, ep.connect, ep.tls, ep.insecure):
         say(warning)
@@ -157,6 +163,9 @@ def session(ep: Endpoints, wait: float = 10.0, say=None):
             s = zenoh.open(zenoh_config(ep))
             break
         except zenoh.ZError as e:
+            why = give_up() if give_up is not None else None
+            if why:
+                raise ConnectionError(why) from e
             if time.monotonic() >= deadline:
                 raise ConnectionError(f"cannot reach {', '.join(ep.connect) or 'anything'}: {e}") from e
             if not told:
@@ -167,6 +176,25 @@ def session(ep: Endpoints, wait: float = 10.0, say=None):
         yield s
     finally:
         s.close()
+
+
+def announce(s, keys: Keys, node: str):
+    """Say on the bus that ``node`` is ready, for as long as this session lives: a liveliness
+    token, which Zenoh withdraws when the process ends, however it ends."""
+    return s.liveliness().declare_token(keys.ready(node))
+
+
+def readiness(s, keys: Keys):
+    """A subscriber to the rig's readiness tokens, those declared before it included."""
+    return s.liveliness().declare_subscriber(keys.ready("*"), fifo(256), history=True)
+
+
+def ready_changes(sub) -> list[tuple[str, bool]]:
+    """What a ``readiness`` subscriber heard since last asked: (node, ready) in order."""
+    out = []
+    while (sample := sub.try_recv()) is not None:
+        out.append((str(sample.key_expr).rsplit("/", 1)[-1], sample.kind == zenoh.SampleKind.PUT))
+    return out
 
 
 def fifo(capacity: int = 1024):

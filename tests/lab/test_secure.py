@@ -345,3 +345,38 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
     assert page.unblinded == {} and monitor.unblinded["algorithm"] == "iampdm"
     assert page.health == {} and monitor.health["node"] == "loop"  # the loop's health is the monitor's
     assert not page.rejected and not monitor.rejected, (page.rejected, monitor.rejected)
+
+
+def test_on_a_secure_rig_each_role_announces_only_its_own_readiness_and_the_session_hears_it(certs):
+    """Readiness tokens pass the hub's access control like any message: the session hears the
+    loop's, a view's and a device's, and none that a role may not give (a view posing as the loop)."""
+    rig, endpoint = f"r{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    keys = bus.Keys(rig)
+    node = lambda role: bus.session(  # noqa: E731
+        bus.Endpoints.node([endpoint], tls=tls(certs, role)), wait=30.0, say=lambda m: None
+    )
+    with (
+        bus.session(bus.Endpoints.hub([endpoint], tls=tls(certs, "loop")), say=lambda m: None) as hub,
+        node("session") as s,
+        node("view") as v,
+        node("device") as d,
+        node("monitor") as m,
+        node("view") as page,
+    ):
+        heard = bus.readiness(s, keys)
+        spy = bus.readiness(page, keys)  # a participant's page may not watch the rig's processes
+        tokens = [bus.announce(hub, keys, "loop"), bus.announce(v, keys, "view-participant")]
+        tokens += [bus.announce(d, keys, "bridge-vive"), bus.announce(m, keys, "view-monitor")]
+        tokens += [bus.announce(v, keys, "loop-forged"), bus.announce(d, keys, "view-monitor")]
+        tokens += [bus.announce(m, keys, "loop")]  # a monitor posing as the loop: refused, so one token of 'loop'
+        time.sleep(1.0)
+        changes = bus.ready_changes(heard)
+        assert sorted(changes) == [
+            ("bridge-vive", True),
+            ("loop", True),
+            ("view-monitor", True),
+            ("view-participant", True),
+        ]
+        assert bus.ready_changes(spy) == []
+        for t in tokens:
+            t.undeclare()
