@@ -175,15 +175,20 @@ def pump(
 
 
 @contextmanager
-def _bridge_session(endpoints: bus.Endpoints, realtime: bool):
-    """A session that waits for the hub (and outlives it); with ``realtime``, every thread of
+def _bridge_session(endpoints: bus.Endpoints, realtime: bool, rig: str, device: str):
+    """A session that waits for the hub (and outlives it), announcing the bridge ready
+    (``ready/bridge-<device>``: its device is open); with ``realtime``, every thread of
     the bridge runs with SCHED_FIFO when allowed, as the loop node's do."""
     if realtime:
         realtime_process()
     with bus.session(endpoints, wait=math.inf, say=lambda m: print(m, file=sys.stderr)) as s:
         if realtime:
             realtime_priority()
-        yield s
+        ready = bus.announce(s, bus.Keys(rig), f"bridge-{device}")
+        try:
+            yield s
+        finally:
+            ready.undeclare()
 
 
 def run_gamepad_bridge(
@@ -195,7 +200,7 @@ def run_gamepad_bridge(
     realtime: bool = False,
     **kw,
 ) -> dict:
-    with _bridge_session(endpoints, realtime) as s:
+    with _bridge_session(endpoints, realtime, rig, device) as s:
         pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True, priority=bus.Priority.REAL_TIME)
         return pump(
             read,
@@ -212,6 +217,6 @@ def run_vive_bridge(
     realtime: bool = False,
     **kw,
 ) -> dict:
-    with _bridge_session(endpoints, realtime) as s:
+    with _bridge_session(endpoints, realtime, rig, device) as s:
         pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True, priority=bus.Priority.REAL_TIME)
         return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

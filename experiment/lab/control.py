@@ -84,12 +84,18 @@ class Solvers:
         self.failed: dict[tuple, str] = {}
         self.built_s: dict[tuple, float] = {}
 
-    def preload(self, names) -> None:
+    def preload(self, names, say=lambda m: None) -> None:
         """Build every named algorithm's default parameter set now (at start-up)."""
         for name in names:
+            t0 = time.monotonic()
             p = parameters(name)
+            key = build_key(name, p)
+            if key:
+                say(f"loop: building the {name} solver ({_describe(key)}) …")
             warm_up(make(name, p, helper=self.helper))
-            self.ready.add((name, build_key(name, p)))
+            self.ready.add((name, key))
+            self.built_s[(name, key)] = round(time.monotonic() - t0, 3)
+            say(f"loop: {name} ready in {time.monotonic() - t0:.1f} s")
 
     def algorithm_of(self, name: str, params: Any, geometry: Geometry) -> Algorithm:
         """The algorithm for a start request; ConfigError if its solver was never built here."""

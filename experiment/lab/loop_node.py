@@ -43,6 +43,7 @@ from .runtime import (
     Watchdog,
     inputs_of,
     new_slots,
+    normal_priority,
     realtime_priority,
     realtime_process,
     summary,
@@ -387,24 +388,30 @@ class LoopNode:
 
 
 def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:
-    """``experiment loop``: until interrupted."""
+    """``experiment loop``: until interrupted. The hub listens at once, so that every other
+    node connects while the solvers are built; the node announces itself ready
+    (``hil/<rig>/ready/loop``) once they are warm and trials can start."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
     access.check_endpoints(endpoints.listen, endpoints.connect, endpoints.tls, endpoints.insecure)  # before the builds
     solvers = Solvers(realtime)
-    solvers.preload(preload)  # build solvers now, so that a trial starts without delay
-    gc.collect()
-    gc.freeze()  # what exists now is never scanned again
-    gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
     helpers = realtime_process() if realtime else "normal"  # before Zenoh's threads and the outbox start
     with bus.session(endpoints, say=say) as s:
+        say(
+            f"loop: rig '{cfg.rig}', listening on {', '.join(endpoints.listen) or '-'}"
+            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}; building the solvers"
+        )
+        with normal_priority():  # a build is seconds of CPU: shared with the machine, not taken from it
+            solvers.preload(preload, say)  # built now, so that a trial starts without delay
+        gc.collect()
+        gc.freeze()  # what exists now is never scanned again
+        gc.disable()  # no collector pause inside a tick; the node collects young objects when idle
         node = LoopNode(cfg, s, solvers=solvers)
         node.scheduling = f"{realtime_priority()}, helpers {helpers}" if realtime else "normal"
-        say(
-            f"loop: rig '{cfg.rig}' at {cfg.rate:g} Hz (scheduling: {node.scheduling}), listening on "
-            f"{', '.join(endpoints.listen) or '-'}"
-            f"{', connected to ' + ', '.join(endpoints.connect) if endpoints.connect else ''}"
-        )
+        ready = bus.announce(s, node.keys, "loop")
+        say(f"loop: ready — rig '{cfg.rig}' at {cfg.rate:g} Hz (scheduling: {node.scheduling})")
         try:
             node.run()
         except KeyboardInterrupt:
             node.runner.stop.set()
+        finally:
+            ready.undeclare()

@@ -18,6 +18,7 @@ import threading
 import time
 from collections import Counter, deque
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -68,6 +69,24 @@ def realtime_priority(priority: int = LOOP_PRIORITY) -> str:
         return f"fifo:{priority}"
     except (AttributeError, PermissionError, OSError):
         return "normal"
+
+
+@contextmanager
+def normal_priority():
+    """The calling thread at normal priority for a while — a solver build holds a CPU for
+    seconds and must share it with the machine — and its policy back after."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass
+    try:
+        yield
+    finally:
+        try:
+            os.sched_setscheduler(0, policy, param)
+        except OSError:
+            pass
 
 
 def realtime_process() -> str:
@@ -357,6 +376,7 @@ __all__ = [
     "fast_wakeups",
     "inputs_of",
     "new_slots",
+    "normal_priority",
     "realtime_priority",
     "realtime_process",
     "step",

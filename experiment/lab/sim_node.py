@@ -232,10 +232,13 @@ def run_sim_participant(
             joystick.put(encode_joystick(JoystickMessage(base + k, now, value)))
             counts["joystick"] += 1
 
+        ready = bus.announce(s, keys, f"sim-{device}")  # its streams start with the runner, at once
         try:
             runner.run(tick)
         except KeyboardInterrupt:
             pass
+        finally:
+            ready.undeclare()
         counts.update(trials=me.trials, missed_deadlines=runner.timing.missed, answers=answerer.answered)
     return counts
 
