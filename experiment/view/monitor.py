@@ -8,7 +8,6 @@ session was started with ``--unblind-monitor`` (a key the participant's page nev
 from __future__ import annotations
 
 import math
-import threading
 from collections import deque
 
 import numpy as np
@@ -17,10 +16,10 @@ from ..core.ehmi import Ehmi
 from ..core.metrics import ttc
 from ..core.params import ConfigError, build
 from ..core.scene import Geometry, zone
-from ..lab.runtime import MonotonicClock
 from ..wire import bus
 from ..wire.messages import WireError
 from .feed import MONITOR, Feed
+from .server import serve_view
 from .street import add_car, add_lights, add_street
 
 RATE = 30.0  # [Hz] the scene; the panel and the plots at a sixth of it
@@ -282,26 +281,16 @@ def run_monitor_view(
     rig: str, endpoints: bus.Endpoints, host: str, port: int, say=print, stop=None, on_ready=None
 ) -> None:
     """``experiment view monitor``: until interrupted (or ``stop`` is set)."""
-    import viser
-
-    stop = stop or threading.Event()
-    with bus.session(endpoints, wait=30.0, say=say) as s:
-        server = viser.ViserServer(host=host, port=port, verbose=False)
-        try:
-            view = MonitorView(server, s, rig, say)
-            if on_ready is not None:
-                on_ready(view)
-            say(f"monitor: http://{host}:{server.get_port()}  (rig '{rig}')")
-            clock, dt = MonotonicClock(), 1.0 / RATE
-            t0, k = clock.now(), 0
-            while not stop.is_set():
-                k += 1
-                clock.sleep_until(t0 + k * dt)
-                if clock.now() - (t0 + k * dt) > 0.5:
-                    t0, k = clock.now(), 0
-                view.frame(clock.now())
-            view.close()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+    serve_view(
+        lambda server, s: MonitorView(server, s, rig, say),
+        "view-monitor",
+        rig,
+        endpoints,
+        host,
+        port,
+        RATE,
+        lambda url: f"monitor: {url}  (rig '{rig}')",
+        say,
+        stop,
+        on_ready,
+    )

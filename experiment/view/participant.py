@@ -18,11 +18,11 @@ from viser import _messages
 
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
-from ..lab.runtime import MonotonicClock
 from ..wire import bus
 from ..wire.messages import SESSION_PHASES, WireError
 from .feed import PARTICIPANT, Feed
 from .projection import Screen
+from .server import serve_view
 from .street import SKY, add_car, add_lights, add_street
 
 WEB = Path(__file__).resolve().parents[2] / "web"
@@ -264,30 +264,17 @@ def run_participant_view(
     on_ready=None,
 ) -> None:
     """``experiment view participant``: until interrupted (or ``stop`` is set)."""
-    import viser
-
-    stop = stop or threading.Event()
-    with bus.session(endpoints, wait=30.0, say=say) as s:
-        server = viser.ViserServer(host=host, port=port, verbose=False)
-        try:
-            view = ParticipantView(server, s, rig, screen, say)
-            if on_ready is not None:
-                on_ready(view)
-            say(
-                f"participant view: http://{host}:{server.get_port()}  (rig '{rig}', "
-                f"{'wall screen ' + str(screen.pixels) if screen else 'monitor camera'})"
-            )
-            clock, dt = MonotonicClock(), 1.0 / RATE
-            t0, k = clock.now(), 0
-            while not stop.is_set():
-                k += 1
-                clock.sleep_until(t0 + k * dt)
-                now = clock.now()
-                if now - (t0 + k * dt) > 0.5:  # fell far behind (a stalled machine): catch up
-                    t0, k = now, 0
-                view.frame(now)
-            view.close()
-        except KeyboardInterrupt:
-            pass
-        finally:
-            server.stop()
+    camera = f"wall screen {screen.pixels}" if screen else "monitor camera"
+    serve_view(
+        lambda server, s: ParticipantView(server, s, rig, screen, say),
+        "view-participant",
+        rig,
+        endpoints,
+        host,
+        port,
+        RATE,
+        lambda url: f"participant view: {url}  (rig '{rig}', {camera})",
+        say,
+        stop,
+        on_ready,
+    )
