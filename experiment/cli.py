@@ -6,11 +6,11 @@ import argparse
 import errno
 import importlib
 import os
-import signal
 import sqlite3
 import sys
 
 from .core.params import ConfigError
+from .lab.children import Terminated, install_signal_handlers
 from .wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, playback_speed, port, seconds, trial_time
 
 
@@ -267,7 +267,16 @@ def parser() -> argparse.ArgumentParser:
         default="real",
         help="real time (default), or as fast as possible (needs --inputs sim)",
     )
-    ru.add_argument("--no-view", action="store_true", help=argparse.SUPPRESS)  # views run apart: experiment view
+    ru.add_argument(
+        "--no-views",
+        "--no-view",
+        dest="no_views",
+        action="store_true",
+        help="--rehearse: do not start the views here; print the commands that start them",
+    )
+    ru.add_argument("--participant-port", type=port, default=8080, help="--rehearse: the participant's page (8080)")
+    ru.add_argument("--monitor-port", type=port, default=8081, help="--rehearse: the experimenter's monitor (8081)")
+    ru.add_argument("--screen", help="--rehearse: the participant's page head-coupled on this wall screen (YAML)")
     ru.add_argument(
         "--answers",
         choices=("browser", "terminal"),
@@ -277,7 +286,8 @@ def parser() -> argparse.ArgumentParser:
     ru.add_argument(
         "--rehearse",
         action="store_true",
-        help="with --inputs sim: the prompts, checks and questionnaires as with a person, a simulated one answering",
+        help="with --inputs sim: the prompts, checks and questionnaires as with a person, a simulated one "
+        "answering on the participant's page; starts both views here (--no-views: prints their commands)",
     )
     ru.add_argument(
         "--unblind-monitor",
@@ -382,18 +392,12 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) >= 2 and argv[0] == "analyze" and argv[1] not in ("ratings", "trials", "store", "-h", "--help"):
         argv.insert(1, "store")  # `experiment analyze DATA_DIR --out DIR`
     args = parser().parse_args(argv)
-    signal.signal(signal.SIGTERM, _interrupt)  # a service manager's stop ends a node as cleanly as Ctrl-C
-    # and so does SIGINT, even for a node a script started in the background (which inherits it ignored)
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    install_signal_handlers()
     module, _, name = args.func.partition(":")  # the command's module is imported only when it runs
     try:
         return getattr(importlib.import_module(f"experiment.{module}"), name)(args)
@@ -405,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError, RuntimeError) as e:
         print(f"experiment: error: {e}", file=sys.stderr)
         return 2
+    except Terminated:  # SIGTERM: what was committed stays
+        print("\nexperiment: terminated; run the same command again to resume", file=sys.stderr)
+        return 143
     except (KeyboardInterrupt, EOFError):  # Ctrl-C or a closed terminal: what was committed stays
         print("\nexperiment: interrupted; run the same command again to resume", file=sys.stderr)
         return 130

@@ -108,8 +108,12 @@ def run(args) -> int:
             return 0 if run_session(store, protocol, SimExecutor(protocol), ui, say=ui.say) in ("done", "quit") else 1
         if args.rehearse and not sim:
             raise ConfigError("--rehearse needs --inputs sim: a rehearsal has a simulated participant")
+        from .demo import browser_views
         from .live import Live, live_session
 
+        views = []
+        if args.rehearse and not args.no_views:
+            views = browser_views(args.participant_port, args.monitor_port, "127.0.0.1", args.screen)
         live = Live(
             rig=args.rig,
             endpoints=Endpoints.from_flags(args, hub=False),
@@ -119,6 +123,8 @@ def run(args) -> int:
             answers=args.answers,
             auto_start=args.yes or (sim and not args.rehearse),
             unblind_monitor=args.unblind_monitor,
+            views=views,
+            view_commands=args.rehearse and args.no_views,
         )
         return 0 if live_session(store, protocol, live)["result"] in ("done", "quit") else 1
 

@@ -33,6 +33,19 @@ def parse_answer(item: Item, raw: str):
     return raw
 
 
+RERUN_PROMPT = "   trial aborted — [Enter] re-run   q: quit (resume later) > "
+
+
+def rerun_or_quit(input_fn: Callable[[str], str]) -> str:
+    """Ask whether to run an aborted trial again: "rerun" or "quit"."""
+    while True:
+        a = input_fn(RERUN_PROMPT).strip().lower()
+        if a in ("", "s", "start", "r", "rerun"):
+            return "rerun"
+        if a in ("q", "quit"):
+            return "quit"
+
+
 class TerminalUI:
     """Prompts on a terminal: Enter to start a trial, r to repeat the last, q to quit."""
 
@@ -74,6 +87,14 @@ class TerminalUI:
 
     def paused(self, t: dict, on: bool) -> None:
         """The session pauses before trial ``t`` (or goes on)."""
+
+    def after_abort(self, t: dict) -> str:
+        """Ctrl-C aborted trial ``t``: "rerun" (its next attempt comes next) or "quit". Trials that
+        wait for Enter ask at their own prompt; trials that start by themselves ask here, so
+        that an abort never starts the next attempt unasked."""
+        if not self.auto_start:
+            return "rerun"
+        return rerun_or_quit(self.input)
 
     def answered(self, item: Item, color: str, value) -> None:
         """The answer to ``item`` is committed to the store."""
@@ -132,6 +153,9 @@ class AutoUI(TerminalUI):
     def after_trial(self, t, result) -> None:
         if not self.quiet:
             super().after_trial(t, result)
+
+    def after_abort(self, t) -> str:
+        return "quit"  # no one at a prompt: stop, and resume later
 
     def answer(self, item: Item, color: str, text: str, block: int):
         from ..core.people import questionnaire_answer

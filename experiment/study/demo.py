@@ -11,7 +11,7 @@ from pathlib import Path
 import yaml
 
 from ..core.params import ConfigError
-from .live import Live, live_session
+from .live import Live, View, live_session
 from .protocol import load_protocol
 from .store import create_participant, open_participant
 
@@ -43,6 +43,22 @@ def free_port_from(port: int, host: str) -> int:
     raise OSError(f"no free port in {port}..{port + 99} on {host}")
 
 
+def browser_views(participant_port: int, monitor_port: int, host: str, screen: str | None = None) -> list[View]:
+    """The participant's page and the monitor on free ports from the ones asked for."""
+    pport = free_port_from(participant_port, host)
+    mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
+    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+    return [
+        View(
+            "participant",
+            ("--host", host, "--port", str(pport), *(("--screen", screen) if screen else ())),
+            f"http://{shown}:{pport}",
+            "participant's view",
+        ),
+        View("monitor", ("--host", host, "--port", str(mport)), f"http://{shown}:{mport}", "experimenter's monitor"),
+    ]
+
+
 def run_demo(
     protocol: Path,
     data: Path | None,
@@ -63,15 +79,11 @@ def run_demo(
         protocol = with_parameters(Path(protocol), Path(params), data)
     p = load_protocol(protocol)
     pid = create_participant(data, p, None, None, None, {"kind": "simulated participant (demo)"})
-    pport = free_port_from(participant_port, host)
-    mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
-    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    urls = {"participant_url": f"http://{shown}:{pport}", "monitor_url": f"http://{shown}:{mport}"}
-    say(f"demo: {p.title} — {p.n_trials} trials with a simulated participant ({pid}, data in {data})")
-    say(f"  participant's view  {urls['participant_url']}")
-    say(f"  experimenter's monitor  {urls['monitor_url']}")
-    say("  (open both in a browser; Ctrl-C stops the demo and every process it started)")
-    participant = ["participant", "--host", host, "--port", str(pport)] + (["--screen", screen] if screen else [])
+    views = browser_views(participant_port, monitor_port, host, screen)
+    urls = {"participant_url": views[0].url, "monitor_url": views[1].url}
+    say(f"demo: {p.title} — {p.n_trials} trials with a simulated participant ({pid})")
+    say("  the addresses follow once their pages answer; open both in a browser.")
+    say("  Ctrl-C aborts the running trial (then Enter runs it again, q stops); twice stops the demo")
     with open_participant(data, pid) as store:
         live = Live(
             rig="demo",
@@ -79,12 +91,17 @@ def run_demo(
             auto_start=True,
             instruction_time=instruction_time,
             answer_delay=answer_delay,
-            views=[participant, ["monitor", "--host", host, "--port", str(mport)]],
+            views=views,
             say=say,
             out=out,
         )
         out = live_session(store, p, live)
         complete = sum(t["status"] == "complete" for t in store.trials())
+    if out["result"] != "preflight":
+        say(
+            f"demo {out['result']}: {complete} of {p.n_trials} trials complete; the data are in {data / pid} "
+            f"(experiment export {pid} --data {data} --out DIR)"
+        )
     return {
         "trials": complete,
         "deadline_misses": out["deadline_misses"],

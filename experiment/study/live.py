@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import signal
-import subprocess
 import sys
 import time
 from collections import Counter
@@ -16,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.metrics import metrics_of
+from ..lab.children import Child, Children, Terminated, ready_within
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.messages import WireError, decode_joystick
@@ -23,25 +22,30 @@ from .panel import LineReader, PanelUI, SessionPanel
 from .recorder import Recorder
 from .session import run_session, trial_request
 
-
-def _spawn(args: list[str], log: Path) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "experiment", *args], stdout=open(log, "a"), stderr=subprocess.STDOUT, env={**os.environ}
-    )
-
-
 PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
 
 
-def preflight(s, rig: str, sim: bool, say, ask_person=None, check_range: bool | None = None, panel=None) -> bool:
+def _silent_device(kind: str, rig: str, sim: bool, children: Children | None) -> str:
+    """Where to look when a device sends nothing: the simulated participant's log, or the bridge to start."""
+    if sim:
+        person = next((c for c in children.started if c.node.startswith("sim-")), None) if children else None
+        where = person.where() if person is not None else " (start it: experiment sim-participant --scenario follow)"
+        return f"  — the simulated participant sends nothing{where}"
+    bridge = "vive" if kind == "tracker" else "gamepad"
+    return f"  — is the {bridge} bridge running? (experiment bridge {bridge} --rig {rig})"
+
+
+def preflight(
+    s, rig: str, sim: bool, say, ask_person=None, check_range: bool | None = None, panel=None, children=None
+) -> bool:
     """Tracker at about 90 Hz, joystick present, and (with a person, or in a rehearsal) moving
     over its full range when the participant is asked to press and release it."""
     keys = bus.Keys(rig)
     a = ask(s, keys, {"command": "status"}, timeout=30.0)
-    if sim:  # the simulated participant's process may still be starting
-        deadline = time.monotonic() + 20.0
+    if sim:  # announced ready, the simulated participant's first samples are on their way to the loop
+        deadline = time.monotonic() + 10.0
         while not a["inputs"]["tracker"]["accepted"] and time.monotonic() < deadline:
-            time.sleep(0.2)
+            time.sleep(0.1)
             a = ask(s, keys, {"command": "status"})
     t0 = time.monotonic()
     time.sleep(PREFLIGHT_WINDOW)  # long enough that one stall of the machine does not fail a device
@@ -53,14 +57,7 @@ def preflight(s, rig: str, sim: bool, say, ask_person=None, check_range: bool | 
         good = rate >= lo
         ok &= good
         device = b["inputs"][kind]["device"]
-        hint = (
-            ""
-            if good
-            else (
-                f"  — is the {'Vive' if kind == 'tracker' else 'gamepad'} bridge running? "
-                f"(experiment bridge {'vive' if kind == 'tracker' else 'gamepad'} --rig {rig})"
-            )
-        )
+        hint = "" if good else _silent_device(kind, rig, sim, children)
         say(
             f"{'✓' if good else '✗'} {kind}: {rate} samples/s from {device or 'no device'}"
             f"{' (expected ~90)' if kind == 'tracker' else ''}{hint}"
@@ -134,10 +131,11 @@ class BusExecutor:
     trial. A trial is complete only with every tick batch that node announced, and its
     metrics are computed from the ticks as stored."""
 
-    def __init__(self, protocol, session, rig: str, recorder, say=print, timeout_margin: float = 30.0):
+    def __init__(self, protocol, session, rig: str, recorder, say=print, timeout_margin: float = 30.0, children=None):
         self.protocol, self.s, self.rig, self.recorder = protocol, session, rig, recorder
         self.say = say
         self.margin = timeout_margin
+        self.children = children  # the session's processes: one that ends, ends the wait
 
     def run(self, store, key: dict[str, str], t: dict) -> dict:
         keys = bus.Keys(self.rig)
@@ -158,10 +156,13 @@ class BusExecutor:
                 for e in self.recorder.poll():
                     if e["event"] == "trial_ended" and e["trial_id"] == t["trial_id"]:
                         return self._as_stored(store, t["trial_id"], e, rejected)
+                if self.children is not None and (why := self.children.failure()):
+                    raise RuntimeError(f"trial {t['trial_id']} cannot end: {why}")
                 time.sleep(0.05)
-        except KeyboardInterrupt:  # the experimenter aborts: stop the loop's trial, then say so
-            ask(self.s, keys, {"command": "stop", "reason": "experimenter"})
-            time.sleep(0.2)
+        except KeyboardInterrupt as e:  # Ctrl-C aborts the trial, SIGTERM the session: the loop's trial stops
+            reason = "session_ended" if isinstance(e, Terminated) else "experimenter"
+            ask(self.s, keys, {"command": "stop", "reason": reason})
+            time.sleep(0.2)  # its last tick batches, stored as the aborted attempt's
             self.recorder.poll()
             raise
         raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
@@ -186,6 +187,16 @@ class BusExecutor:
         return {**result, "metrics": metrics_of(ticks, self.protocol.geometry)}
 
 
+@dataclass(frozen=True)
+class View:
+    """A browser view the session starts: ``experiment view KIND ARGS``, served at ``url``."""
+
+    kind: str  # participant or monitor
+    args: tuple[str, ...]  # --host, --port, --screen ...
+    url: str
+    label: str  # in words, as the terminal names it
+
+
 @dataclass
 class Live:
     """How a live session runs (``experiment run`` and ``experiment demo`` fill it)."""
@@ -200,9 +211,8 @@ class Live:
     instruction_time: float = 0.0  # [s] the instruction shows before an automatic start
     answer_delay: float = 0.3  # [s] a simulated participant's time per answer
     unblind_monitor: bool = False  # the monitor may show the algorithm behind each color
-    views: list[list[str]] = field(
-        default_factory=list
-    )  # view commands to start, e.g. ["participant", "--port", "8080"]
+    views: list[View] = field(default_factory=list)  # views to start, each when the hub listens
+    view_commands: bool = False  # print the commands that start the views elsewhere (run --no-views)
     say: object = print
     out: object = None  # where the terminal UI writes (default stdout)
 
@@ -212,11 +222,12 @@ def live_session(store, protocol, live: Live) -> dict:
     one embedded now), which the device bridges reach without flags. Simulated inputs: a
     private hub on a free port, so rehearsals never meet a lab's devices. On a secure rig
     (TLS) the loop node runs on the hub with its own certificate, and the views with theirs:
-    neither is started here. Returns the session's result and the loop's deadline misses."""
+    neither is started here. Every process started here is waited for until it announces
+    itself ready, and ends with the session. Returns the session's result and the loop's
+    deadline misses."""
     say = live.say
     rig = live.rig
     logs = Path(store.path).parent
-    procs = []
     endpoints = live.endpoints or bus.Endpoints.node()
     given = live.connect
     secure = endpoints.tls is not None
@@ -229,70 +240,85 @@ def live_session(store, protocol, live: Live) -> dict:
             "(experiment sim-participant --scenario follow --lab FILE)"
         )
     endpoint = endpoints.connect[0]
-    if given or (not live.sim and _hub_running(endpoints)):
-        say(f"using the loop node at {endpoint} (rig '{rig}')")
-    elif secure:
-        raise ConnectionError(
-            f"no loop node answers at {endpoint}: on a secure rig, start it on the hub first "
-            "(experiment loop --lab FILE, with the loop's certificate)"
-        )
-    else:
-        tm = protocol.timing
-        loop = ["loop", "--rig", rig, "--listen", endpoint, "--tracker-timeout", str(tm.tracker_timeout)]
-        procs.append(_spawn([*loop, "--joystick-timeout", str(tm.joystick_timeout)], logs / "loop.log"))
-        say(f"loop node started on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
-    if live.sim and not secure:  # one simulated person for the session, told each trial's scenario like a participant
-        p = store.meta("participant")
-        seed = str(p["seed"] * 1009 + p["index"])
-        sim = ["sim-participant", "--scenario", "follow", "--seed", seed, "--rig", rig, "--connect", endpoint]
-        procs.append(_spawn([*sim, "--answer-delay", str(live.answer_delay)], logs / "sim-participant.log"))
-    if secure and live.views:
-        say("a secure rig: start the views on their machines with their certificates (experiment view ... --lab FILE)")
-    for view in [] if secure else live.views:
-        procs.append(_spawn(["view", *view, "--rig", rig, "--connect", endpoint], logs / f"view-{view[0]}.log"))
+    keys = bus.Keys(rig)
+    with Children(say) as children:
+        if given or (not live.sim and _hub_running(endpoints)):
+            loop = Child("loop", f"the loop node at {endpoint}")
+            say(f"using the loop node at {endpoint} (rig '{rig}')")
+        elif secure:
+            raise ConnectionError(
+                f"no loop node answers at {endpoint}: on a secure rig, start it on the hub first "
+                "(experiment loop --lab FILE, with the loop's certificate)"
+            )
+        else:
+            tm = protocol.timing
+            args = ["loop", "--rig", rig, "--listen", endpoint, "--tracker-timeout", str(tm.tracker_timeout)]
+            args += ["--joystick-timeout", str(tm.joystick_timeout)]
+            within = ready_within(builds=len(protocol.algorithms))
+            loop = children.start("loop", "the loop node", args, logs / "loop.log", within)
+            say(f"loop node starting on {endpoint}, rig '{rig}' (log: {logs / 'loop.log'})")
+        # the hub listens before it builds its solvers: the others start once it does, and connect at once
+        with bus.session(endpoints, wait=loop.within, say=say, give_up=loop.failure) as s:
+            waiting = [loop]
+            if live.sim and not secure:  # one simulated person for the session, told each trial's scenario
+                p = store.meta("participant")
+                seed = str(p["seed"] * 1009 + p["index"])
+                args = ["sim-participant", "--scenario", "follow", "--seed", seed, "--rig", rig, "--connect", endpoint]
+                args += ["--answer-delay", str(live.answer_delay)]
+                log = logs / "sim-participant.log"
+                waiting.append(children.start("sim-sim", "the simulated participant", args, log))
+            views = [] if secure else live.views
+            if secure and live.views:
+                say("a secure rig: start the views on their machines with their certificates (view … --lab FILE)")
+            for v in views:
+                args = ["view", v.kind, *v.args, "--rig", rig, "--connect", endpoint]
+                waiting.append(children.start(f"view-{v.kind}", v.label, args, logs / f"view-{v.kind}.log"))
+            if live.view_commands and not secure:
+                say("start the views (on this machine, or on another one with --connect there):")
+                for kind in ("participant", "monitor"):
+                    say(f"  experiment view {kind} --rig {rig} --connect {endpoint}")
+            urls = {f"view-{v.kind}": v for v in views}
+
+            def ready(c: Child) -> None:
+                v = urls.get(c.node)
+                say(f"  {v.label:24s}{v.url}" if v else f"✓ {c.what} ready ({time.monotonic() - c.started:.1f} s)")
+
+            children.wait_ready(s, keys, waiting, on_ready=ready)
+            return _session(s, store, protocol, live, rig, children)
+
+
+def _session(s, store, protocol, live: Live, rig: str, children: Children) -> dict:
+    say = live.say
+    rec = Recorder(s, rig, store)
     pid = store.meta("participant")["id"]
+    panel = SessionPanel(s, rig, protocol, pid, unblind=store.color_key() if live.unblind_monitor else None)
     try:
-        with bus.session(endpoints, wait=30.0, say=say) as s:
-            rec = Recorder(s, rig, store)
-            panel = SessionPanel(s, rig, protocol, pid, unblind=store.color_key() if live.unblind_monitor else None)
-            try:
-                terminal = LineReader() if not live.sim or live.rehearse or live.answers == "terminal" else None
-                ui = PanelUI(
-                    protocol,
-                    panel,
-                    live.answers,
-                    live.auto_start,
-                    live.instruction_time,
-                    reader=terminal,
-                    out=live.out or sys.stdout,
-                )
-                panel.state("preflight")
-                check = not live.sim or live.rehearse
+        terminal = LineReader() if not live.sim or live.rehearse or live.answers == "terminal" else None
+        ui = PanelUI(
+            protocol,
+            panel,
+            live.answers,
+            live.auto_start,
+            live.instruction_time,
+            reader=terminal,
+            out=live.out or sys.stdout,
+        )
+        panel.state("preflight")
+        check = not live.sim or live.rehearse
 
-                def ask_person(m: str) -> str:
-                    return ui.input(f"{m} > ")
+        def ask_person(m: str) -> str:
+            return ui.input(f"{m} > ")
 
-                if not prepare_solvers(s, rig, protocol, say) or not preflight(
-                    s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel
-                ):
-                    say("pre-flight checks failed: fix what is marked ✗ and run again")
-                    return {"result": "preflight", "deadline_misses": None, "miss_windows": [], "slowest_ticks": []}
-                ex = BusExecutor(protocol, s, rig, rec, say=say)
-                result = run_session(store, protocol, ex, ui, say=say)
-                st = ask(s, bus.Keys(rig), {"command": "stats"})
-                time.sleep(0.3)  # the views show the final state
-                return {
-                    "result": result,
-                    **{k: st.get(k) for k in ("deadline_misses", "miss_windows", "slowest_ticks")},
-                }
-            finally:
-                panel.close()
-                rec.close()
+        if not prepare_solvers(s, rig, protocol, say) or not preflight(
+            s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel, children=children
+        ):
+            say("pre-flight checks failed: fix what is marked ✗ and run again")
+            return {"result": "preflight", "deadline_misses": None, "miss_windows": [], "slowest_ticks": []}
+        ex = BusExecutor(protocol, s, rig, rec, say=say, children=children)
+        result = run_session(store, protocol, ex, ui, say=say)
+        st = ask(s, bus.Keys(rig), {"command": "stats"})
+        time.sleep(0.3)  # the views show the final state
+        return {"result": result, **{k: st.get(k) for k in ("deadline_misses", "miss_windows", "slowest_ticks")}}
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGTERM)  # as Ctrl-C; SIGINT is ignored by nodes started in the background
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        panel.close()
+        rec.close()

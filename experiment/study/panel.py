@@ -19,7 +19,7 @@ from typing import Any
 
 from ..wire import bus
 from ..wire.messages import MAX_ANSWER_TEXT, SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
-from .console import TerminalUI, parse_answer
+from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
@@ -327,6 +327,13 @@ class PanelUI(TerminalUI):
         if action == "start":
             self.panel.state("trial", trial=t, number=done + 1, total=total)
         return action
+
+    def after_abort(self, t: dict) -> str:
+        if not (self.auto or self.auto_start):
+            return "rerun"  # the next attempt's own prompt asks
+        if self.reader is None:  # a session that never asked before asks now (the monitor may answer too)
+            self.reader = LineReader()
+        return rerun_or_quit(self._next_input)
 
     def paused(self, t: dict, on: bool) -> None:
         n = self._trial or {}

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from ..lab.children import Terminated
 from .protocol import Protocol
 from .store import TICK_FIELDS, Store, trial_id
 
@@ -230,6 +231,11 @@ class SimExecutor:
         return result
 
 
+def aborted(reason: str) -> dict:
+    """The result of an attempt that was stopped before its end."""
+    return {"end": f"aborted:{reason}", "metrics": {}, "flags": [], "ticks": 0}
+
+
 def finish_trial(store: Store, t: dict, result: dict) -> None:
     """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
     m = result["metrics"]
@@ -298,8 +304,16 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
         store.set_request(t["trial_id"], trial_request(protocol, key, t))  # what replay rebuilds the trial from
         try:
             result = executor.run(store, key, t)
-        except KeyboardInterrupt:
-            result = {"end": "aborted:experimenter", "metrics": {}, "flags": [], "ticks": 0}
-            say(f"trial {t['trial_id']} aborted; it will be run again")
+        except Terminated:  # SIGTERM ends the session; the attempt is stored as aborted, to run again
+            finish_trial(store, t, aborted("session_ended"))
+            raise
+        except KeyboardInterrupt:  # Ctrl-C aborts this attempt, and the experimenter says what next
+            finish_trial(store, t, aborted("experimenter"))
+            ui.after_trial(t, aborted("experimenter"))
+            if ui.after_abort(t) == "quit":
+                say("stopped; run the same command again to resume here")
+                ui.finished("quit")
+                return "quit"
+            continue
         finish_trial(store, t, result)
         ui.after_trial(t, result)

@@ -336,8 +336,126 @@ def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path
     finally:
         device.send_signal(signal.SIGINT)
         device.wait(15)
-    assert "loop node started on tcp/127.0.0.1:7447, rig 'lab'" in r.stdout, r.stdout + r.stderr
+    assert "loop node starting on tcp/127.0.0.1:7447, rig 'lab'" in r.stdout, r.stdout + r.stderr
     rate = int(r.stdout.split("✓ tracker: ")[1].split(" ")[0])
     assert 80 <= rate <= 100 and "from sim" in r.stdout
     assert "✓ joystick range: 0.00 .. 1.00" in r.stdout and r.returncode == 0, r.stdout + r.stderr
     assert "Traceback" not in r.stderr
+
+
+def _tiny(tmp_path) -> Path:
+    """The pilot's first scenario only, with 45 m trials: a live session in seconds."""
+    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    (tmp_path / "tiny.yaml").write_text(
+        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
+    )
+    return tmp_path / "tiny.yaml"
+
+
+class Running:
+    """``experiment ARGS`` with its terminal in a pipe, everything it prints kept as it comes."""
+
+    def __init__(self, *args: str):
+        import threading
+
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "experiment", *args],
+            cwd=ROOT,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
+        self.lines: list[str] = []
+        # by character: a prompt ends without a newline
+        threading.Thread(target=lambda: self.lines.extend(iter(lambda: self.p.stdout.read(1), "")), daemon=True).start()
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for(self, what: str, timeout: float = 120.0, count: int = 1) -> None:
+        deadline = time.monotonic() + timeout
+        while self.text().count(what) < count:
+            assert self.p.poll() is None or self.text().count(what) >= count, f"ended; printed:\n{self.text()}"
+            assert time.monotonic() < deadline, f"no {what!r} after {timeout} s; printed:\n{self.text()}"
+            time.sleep(0.05)
+
+    def type(self, line: str) -> None:
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def children(self) -> list[int]:
+        """The pids whose parent this process is."""
+        out = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == self.p.pid:
+                out.append(int(stat.parent.name))
+        return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_processes(tmp_path):
+    """Ctrl-C during a trial that started by itself aborts it and waits at a prompt (never
+    a next attempt unasked); SIGTERM ends the session cleanly, the attempt stored as aborted,
+    and every process the session started with it."""
+    create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "C1")
+    run = Running("run", "C1", "--inputs", "sim", "--data", str(tmp_path))
+    try:
+        run.wait_for("── trial 1 of 3")
+        kids = run.children()
+        assert len(kids) == 2  # the loop node and the simulated participant
+        time.sleep(2.0)
+        run.p.send_signal(signal.SIGINT)
+        run.wait_for("trial aborted — [Enter] re-run   q: quit")
+        time.sleep(3.0)
+        assert "attempt 2" not in run.text() and run.p.poll() is None  # it waits for the experimenter
+        run.type("")
+        run.wait_for("attempt 2")
+        time.sleep(1.5)
+        run.p.send_signal(signal.SIGTERM)
+        assert run.p.wait(30) == 143, run.text()
+    finally:
+        if run.p.poll() is None:
+            run.p.kill()
+    assert "experiment: terminated; run the same command again to resume" in run.text()
+    deadline = time.monotonic() + 2.0
+    while any(_alive(k) for k in kids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(k) for k in kids)
+    with open_participant(tmp_path, "C1", readonly=True) as st:
+        first = [t for t in st.trials() if t["idx"] == 0]
+    assert [(t["attempt"], t["status"], t["end_reason"]) for t in first] == [
+        (1, "aborted", "aborted:experimenter"),
+        (2, "aborted", "aborted:session_ended"),
+    ]
+
+
+def test_the_processes_of_a_session_killed_with_sigkill_die_with_it(tmp_path):
+    create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "K1")
+    run = Running("run", "K1", "--inputs", "sim", "--data", str(tmp_path))
+    try:
+        run.wait_for("── trial 1 of 3")
+        kids = run.children()
+        assert len(kids) == 2 and all(_alive(k) for k in kids)
+        run.p.kill()
+        run.p.wait(10)
+        deadline = time.monotonic() + 2.0
+        while any(_alive(k) for k in kids) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not [k for k in kids if _alive(k)], "orphans left at real-time priority"
+    finally:
+        if run.p.poll() is None:
+            run.p.kill()
