@@ -73,7 +73,9 @@ def parser() -> argparse.ArgumentParser:
         "and compares every decision and state with the recording (exit 1 if any trial differs).",
     )
     rp.add_argument("id", nargs="?", help="participant id (with --all: only this participant)")
-    rp.add_argument("--trial", help="plan index as `experiment plan` prints it, or a trial id (P01-t003a1)")
+    rp.add_argument(
+        "--trial", help="trial number as `experiment plan` and the terminal print it (plan index + 1), or a trial id"
+    )
     rp.add_argument("--all", action="store_true", help="every recorded trial of the participant, or of --data")
     rp.add_argument("--algorithm", choices=NAMES, help="counterfactual: drive the recorded pedestrian with this one")
     rp.add_argument("--params", help="counterfactual: YAML parameter file for the algorithm")
@@ -91,7 +93,9 @@ def parser() -> argparse.ArgumentParser:
 
     sh = sub.add_parser("show", help="a recorded trial's timeline: states, intention, zones, decisions, T_end")
     sh.add_argument("id", help="participant id")
-    sh.add_argument("--trial", required=True, help="plan index as `experiment plan` prints it, or a trial id")
+    sh.add_argument(
+        "--trial", required=True, help="trial number as `experiment plan` prints it (plan index + 1), or a trial id"
+    )
     sh.add_argument("--out", help="FILE.png or FILE.html (default TRIAL_ID.png here)")
     sh.add_argument("--algorithm", choices=NAMES, help="also draw this algorithm's open-loop counterfactual")
     sh.add_argument("--params", help="... with this YAML parameter file")

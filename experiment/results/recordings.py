@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.loop import TickRecord
+from ..study.store import trial_number
 from ..wire.messages import json_safe
 from .replay import FIELDS, Recording
 
@@ -23,21 +24,22 @@ GOLDEN_COMMAND = ".venv/bin/python tests/data/make_golden.py"  # the only way go
 
 
 def pick_trial(store, which: str) -> dict:
-    """The trial ``which`` names: a trial id (P01-t003a2), or a plan index as ``experiment plan``
-    prints it (its latest attempt that has ticks)."""
+    """The trial ``which`` names: a trial number as ``experiment plan`` and the terminal print it
+    (plan index + 1; its latest attempt that has ticks), or a trial id (P01-t003a2)."""
     trials = store.trials()
     for t in trials:
         if t["trial_id"] == which:
             return t
     if which.isdigit():
-        attempts = [t for t in trials if t["idx"] == int(which)]
+        attempts = [t for t in trials if trial_number(t["idx"]) == int(which)]
         recorded = [t for t in attempts if t["ticks"] or t["status"] in ("complete", "aborted")]
         if recorded or attempts:
             return max(recorded or attempts, key=lambda t: t["attempt"])
     pid = (store.meta("participant") or {}).get("id", "")
     some = ", ".join(t["trial_id"] for t in trials[:3])
+    numbers = [trial_number(t["idx"]) for t in trials] or [0]
     raise ValueError(
-        f"--trial {which}: no such trial of {pid or store.path}; give a plan index 0..{len(trials) - 1} "
+        f"--trial {which}: no such trial of {pid or store.path}; give a trial number {min(numbers)}..{max(numbers)} "
         f"(see experiment plan {pid}) or a trial id, e.g. {some}"
     )
 

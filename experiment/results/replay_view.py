@@ -25,6 +25,7 @@ from pathlib import Path
 from ..core.metrics import trial_metrics
 from ..core.params import build
 from ..core.scene import Calibration, Geometry
+from ..study.store import trial_number
 from ..wire import bus
 from ..wire.messages import (
     TrackerMessage,
@@ -143,7 +144,7 @@ class Frames:
         self.trial = {k: info[k] for k in ("trial_id", "block", "scenario", "attempt", "total") if k in info}
         self.trial.update(trial_id=rec.trial_id, color=self.color)
         if "idx" in info:
-            self.trial["number"] = info["idx"] + 1
+            self.trial["number"] = trial_number(info["idx"])
 
     def tick_at(self, t: float) -> int:
         return min(int(t * self.rate + 1e-9), len(self.rec.ticks) - 1)

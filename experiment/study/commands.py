@@ -67,8 +67,9 @@ def plan(args) -> int:
         print(json.dumps(obj, indent=2))
         return 0
     print(f"plan of {p['id']} (index {p['index']}, seed {p['seed']}){' — UNBLINDED' if key else ''}")
+    print(f"  {'trial':>5s}  {'block':>5s}  {'scenario':18s} {'color':6s}{'algorithm' if key else ''}")
     for t in obj["trials"]:
-        print(f"  {t['index']:3d}  block {t['block']}  {t['scenario']:18s} {t['color']:6s}{t.get('algorithm', '')}")
+        print(f"  {t['trial']:5d}  {t['block']:5d}  {t['scenario']:18s} {t['color']:6s}{t.get('algorithm', '')}")
     return 0
 
 

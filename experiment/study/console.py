@@ -10,6 +10,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .protocol import Item, Protocol, Questionnaire
+from .store import trial_number
 
 
 def parse_answer(item: Item, raw: str):
@@ -60,8 +61,8 @@ class TerminalUI:
     def _header(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> None:
         m, s = divmod(int(elapsed), 60)
         self.say(
-            f"\n── trial {done + 1} of {total} · block {t['block']} · {t['scenario']} · color "
-            f"{t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}"
+            f"\n── trial {trial_number(t['idx'])} · {done} of {total} done · block {t['block']} · {t['scenario']} · "
+            f"color {t['color'].upper()} · attempt {t['attempt']} · elapsed {m:02d}:{s:02d}"
         )
         self.say(f"   read out: “{instruction}”")
 
@@ -145,8 +146,8 @@ class AutoUI(TerminalUI):
 
     def before_trial(self, t, done, total, instruction, elapsed) -> str:
         self.say(
-            f"trial {done + 1:2d}/{total} · block {t['block']} · {t['scenario']:17s} · {t['color']:5s}"
-            f" · attempt {t['attempt']}"
+            f"trial {trial_number(t['idx']):2d} · {done:2d}/{total} done · block {t['block']} · "
+            f"{t['scenario']:17s} · {t['color']:5s} · attempt {t['attempt']}"
         )
         return "start"
 

@@ -23,12 +23,16 @@ def _c(name: str, type_: str, unit: str, meaning: str, unblinded_only: bool = Fa
 
 UTC = "ISO 8601 UTC"
 PARTICIPANT = _c("participant", "text", "–", "participant id (P01, ...)")
-TRIAL = "trial id <participant>-t<plan index, 3 digits>a<attempt>, e.g. P01-t004a2"
+TRIAL = (
+    "trial id <participant>-t<trial number = plan index + 1, 3 digits>a<attempt>, e.g. P01-t004a2"
+    " (stores made before 2026-12-18: plan index)"
+)
 
 TABLES: dict[str, tuple[Column, ...]] = {
     "trials": (
         PARTICIPANT,
         _c("plan_index", "integer", "–", "the trial's place in the participant's plan, from 0"),
+        _c("trial_number", "integer", "–", "the trial's number for people: plan index + 1 (terminal, plan, replay)"),
         _c("attempt", "integer", "–", "attempt of this plan entry, from 1 (a repeated trial gets the next)"),
         _c("trial_id", "text", "–", TRIAL),
         _c("block", "integer", "–", "block of the protocol, from 1"),

@@ -23,6 +23,7 @@ from .store import TICK_FIELDS, Store
 TRIAL_COLUMNS = [
     "participant",
     "plan_index",
+    "trial_number",
     "attempt",
     "trial_id",
     "block",
@@ -47,7 +48,16 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     pid = store.meta("participant")["id"]
     key = store.color_key() if unblind else {}
     trials = pd.DataFrame(
-        [{**t, "participant": pid, "plan_index": t["idx"], "flags": ";".join(t["flags"])} for t in store.trials()],
+        [
+            {
+                **t,
+                "participant": pid,
+                "plan_index": t["idx"],
+                "trial_number": t["idx"] + 1,
+                "flags": ";".join(t["flags"]),
+            }
+            for t in store.trials()
+        ],
         columns=[*TRIAL_COLUMNS, "idx", "run_order"],
     )
     trials = trials[TRIAL_COLUMNS]

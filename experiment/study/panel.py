@@ -21,6 +21,7 @@ from ..wire import bus
 from ..wire.messages import MAX_ANSWER_TEXT, SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
+from .store import trial_number
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
@@ -90,7 +91,9 @@ class SessionPanel:
         shown = None
         if trial is not None:
             shown = {k: trial[k] for k in ("trial_id", "block", "scenario", "color", "attempt") if k in trial}
-            shown.update({k: extra.pop(k) for k in ("number", "total") if k in extra})
+            if "idx" in trial:
+                shown["number"] = trial_number(trial["idx"])
+            shown.update({k: extra.pop(k) for k in ("done", "total") if k in extra})
         with self._lock:
             self._state = {
                 "phase": phase,
@@ -305,8 +308,8 @@ class PanelUI(TerminalUI):
                 return line
 
     def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
-        self._trial = {**t, "number": done + 1, "total": total}
-        self.panel.state("instruction", trial=t, instruction=instruction, number=done + 1, total=total)
+        self._trial = {**t, "done": done, "total": total}
+        self.panel.state("instruction", trial=t, instruction=instruction, done=done, total=total)
         if self.auto:
             self._header(t, done, total, instruction, elapsed)
             deadline = time.monotonic() + self.instruction_time
@@ -318,14 +321,14 @@ class PanelUI(TerminalUI):
                 if cmd in ("repeat", "quit"):
                     return cmd
                 if cmd == "pause":
-                    self.panel.state("paused", trial=t, number=done + 1, total=total)
+                    self.panel.state("paused", trial=t, done=done, total=total)
                     while self.panel.commands.get() not in ("resume", "start"):
                         pass
             action = "start"
         else:
             action = super().before_trial(t, done, total, instruction, elapsed)
         if action == "start":
-            self.panel.state("trial", trial=t, number=done + 1, total=total)
+            self.panel.state("trial", trial=t, done=done, total=total)
         return action
 
     def after_abort(self, t: dict) -> str:
@@ -336,18 +339,20 @@ class PanelUI(TerminalUI):
         return rerun_or_quit(self._next_input)
 
     def paused(self, t: dict, on: bool) -> None:
-        n = self._trial or {}
-        self.panel.state("paused" if on else "instruction", trial=t, number=n.get("number", 0), total=n.get("total", 0))
+        self.panel.state("paused" if on else "instruction", trial=t, **self._counts())
 
     def after_trial(self, t: dict, result: dict) -> None:
         super().after_trial(t, result)
         self.panel.state(
             "after_trial",
             trial=t,
-            number=self._trial["number"] if self._trial else 0,
-            total=self._trial["total"] if self._trial else 0,
+            **self._counts(not result["end"].startswith("aborted")),
             end=result["end"],
         )
+
+    def _counts(self, plus: int = 0) -> dict:
+        n = self._trial or {}
+        return {"done": n.get("done", 0) + plus, "total": n.get("total", 0)}
 
     def questionnaire_start(self, q, block: int, n: int) -> None:
         super().questionnaire_start(q, block, n)

@@ -65,10 +65,11 @@ def make_plan(protocol: Protocol, index: int, seed: int) -> tuple[list[PlannedTr
 
 
 def plan_json(participant: str, seed: int, trials: list[PlannedTrial], key: dict[str, str] | None = None) -> dict:
-    """The plan as `experiment plan --json` prints it; algorithms only when unblinded."""
+    """The plan as `experiment plan --json` prints it: each trial's number (plan index + 1, as
+    the terminal, the monitor, replay and show name it) and place; algorithms only when unblinded."""
     rows = []
     for t in trials:
-        row = {"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color}
+        row = {"trial": t.index + 1, "index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color}
         if key is not None:
             row["algorithm"] = key[t.color]
         rows.append(row)

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..lab.children import Terminated
 from .protocol import Protocol
-from .store import TICK_FIELDS, Store, trial_id
+from .store import TICK_FIELDS, Store, trial_number
 
 
 @dataclass(frozen=True)
@@ -84,21 +84,19 @@ def recover(store: Store) -> list[str]:
 
 def retry(store: Store, t: dict) -> dict:
     """A new attempt of an aborted trial, in the same place of the session."""
-    pid = store.meta("participant")["id"]
     attempt = max(x["attempt"] for x in store.trials() if x["idx"] == t["idx"]) + 1
-    tid = trial_id(pid, t["idx"], attempt)
+    tid = store.new_trial_id(t["idx"], attempt)
     store.add_trial(tid, t["idx"], attempt, t["block"], t["scenario"], t["color"], t["run_order"])
     return store.trial(tid)
 
 
 def repeat(store: Store, t: dict, reason: str = "repeat") -> dict:
     """Mark a completed trial invalid and append a new one to the end of its scenario."""
-    pid = store.meta("participant")["id"]
     store.set_trial(t["trial_id"], "invalid", end_reason=reason)
     same = [x for x in store.trials() if x["block"] == t["block"] and x["scenario"] == t["scenario"]]
     idx = max(x["idx"] for x in store.trials()) + 1
     order = max(x["run_order"] for x in same) + 1e-3
-    tid = trial_id(pid, idx, 1)
+    tid = store.new_trial_id(idx, 1)
     store.add_trial(tid, idx, 1, t["block"], t["scenario"], t["color"], order)
     store.add_event("trial_repeated", t["trial_id"], replaced_by=tid, reason=reason)
     return store.trial(tid)
@@ -298,7 +296,8 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
             done = [x for x in active_trials(store) if x["status"] == "complete"]
             if done:
                 new = repeat(store, done[-1], "experimenter")
-                say(f"trial {done[-1]['trial_id']} marked invalid; {new['trial_id']} appended to its scenario")
+                was, now = trial_number(done[-1]["idx"]), trial_number(new["idx"])
+                say(f"trial {was} ({done[-1]['trial_id']}) marked invalid; its repeat, trial {now}, ends its scenario")
             continue
         store.set_trial(t["trial_id"], "running", started_at=time.time())
         store.set_request(t["trial_id"], trial_request(protocol, key, t))  # what replay rebuilds the trial from

@@ -132,6 +132,12 @@ class Store:
         cols = [d[0] for d in cur.description]
         return [{**dict(zip(cols, r)), "flags": json.loads(r[cols.index("flags")])} for r in cur]
 
+    def new_trial_id(self, idx: int, attempt: int) -> str:
+        """The id of a new attempt: numbered as the store's first trials were (stores made
+        before trial numbers began at 1 keep their 0-based ids, so one store never mixes both)."""
+        pid, first = self.meta("participant")["id"], self.meta("first_trial_number", 0)
+        return trial_id(pid, idx, attempt, first)
+
     def trial(self, trial_id: str) -> dict:
         for t in self.trials():
             if t["trial_id"] == trial_id:
@@ -352,6 +358,7 @@ def _create(data: Path, protocol, pid, seed, index, demographics) -> str:
     try:
         with Store(tmp / STORE_FILE, create=True) as st:
             st.set_meta("participant", {"id": pid, "index": index, "seed": seed, "created_at": time.time()})
+            st.set_meta("first_trial_number", 1)
             st.set_meta(
                 "protocol",
                 {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path, "text": protocol.text},
@@ -362,7 +369,7 @@ def _create(data: Path, protocol, pid, seed, index, demographics) -> str:
             with st.con:
                 st.con.executemany("INSERT INTO color_key VALUES (?, ?)", list(key.items()))
             for t in trials:
-                st.add_trial(trial_id(pid, t.index, 1), t.index, 1, t.block, t.scenario, t.color, float(t.index))
+                st.add_trial(st.new_trial_id(t.index, 1), t.index, 1, t.block, t.scenario, t.color, float(t.index))
         if demographics:
             (tmp / DEMOGRAPHICS_FILE).write_text(json.dumps(demographics, indent=2))
         for leftover in tmp.glob(f"{STORE_FILE}-*"):  # WAL side files of a closed store
@@ -374,5 +381,11 @@ def _create(data: Path, protocol, pid, seed, index, demographics) -> str:
     return pid
 
 
-def trial_id(pid: str, idx: int, attempt: int) -> str:
-    return f"{pid}-t{idx:03d}a{attempt}"
+def trial_number(idx: int) -> int:
+    """A trial's number for people — terminal, monitor, plan, replay, show: plan index + 1."""
+    return idx + 1
+
+
+def trial_id(pid: str, idx: int, attempt: int, first: int = 1) -> str:
+    """<participant>-t<trial number, 3 digits>a<attempt>, e.g. P01-t001a1 for plan index 0."""
+    return f"{pid}-t{idx + first:03d}a{attempt}"

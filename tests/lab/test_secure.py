@@ -295,7 +295,7 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
         monitor, states = Feed(m, rig, MONITOR), m.declare_subscriber(keys.session_state, bus.fifo(1024))
         pose = {"state": v.declare_publisher(keys.session_state), "command": v.declare_queryable(keys.session_command)}
         time.sleep(0.5)  # declarations reach the hub (or are refused there)
-        trial = {"trial_id": "P01-t000a1", "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
+        trial = {"trial_id": "P01-t001a1", "idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
         panel.state("trial", trial, "Cross when you want to.", number=1, total=3)
         vehicle = hub.declare_publisher(keys.vehicle)
         hub.put(keys.health("loop"), encode_json({"node": "loop", "deadline_misses": 0}))

@@ -37,9 +37,11 @@ def test_a_headless_session_replays_identically_and_its_summary_says_so(tmp_path
     assert {t["algorithm"] for t in out["trials"]} == {"iampdm", "rbdm", "nia"}
     for t in out["trials"]:
         assert t["identical"] and t["max_abs_diff"] == 0.0 and t["first_diff_tick"] is None and t["speedup"] > 1
-    one = json.loads(cli("replay", "H1", "--trial", "0", "--data", str(data), "--json").stdout)
+    one = json.loads(cli("replay", "H1", "--trial", "1", "--data", str(data), "--json").stdout)
     assert set(one) >= {"participant", "trial", "ticks", "identical", "max_abs_diff", "first_diff_tick", "speedup"}
-    assert one["participant"] == "H1" and one["trial"] == "H1-t000a1" and one["identical"]
+    assert one["participant"] == "H1" and one["trial"] == "H1-t001a1" and one["identical"]  # trial 1: plan index 0
+    gone = cli("replay", "H1", "--trial", "0", "--data", str(data), check=False)
+    assert gone.returncode != 0 and "give a trial number 1..6" in gone.stderr
 
 
 def test_a_tampered_tick_is_named_by_tick_and_field_and_fails_the_command(tmp_path, cli):

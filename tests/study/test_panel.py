@@ -81,7 +81,7 @@ def test_monitor_commands_answer_the_terminal_prompts(rig):
     keys = bus.Keys(name)
     panel = SessionPanel(hub, name, PILOT, "M1")
     ui = PanelUI(PILOT, panel, auto_start=False, out=open("/dev/null", "w"))
-    trial = {"trial_id": "M1-t000a1", "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
+    trial = {"trial_id": "M1-t001a1", "idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
     actions = []
     t = threading.Thread(target=lambda: actions.append(ui.before_trial(trial, 0, 6, "Go.", 0.0)))
     t.start()
@@ -112,7 +112,7 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     subs = {k: page.declare_subscriber(getattr(keys, f"session_{k}"), bus.fifo(256)) for k in kinds}
     panel = SessionPanel(hub, name, PILOT, "S1", unblind={"red": "rbdm"})
     ui = PanelUI(PILOT, panel, auto_start=True, out=open("/dev/null", "w"))
-    trial = {"trial_id": "S1-t000a1", "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
+    trial = {"trial_id": "S1-t001a1", "idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
     time.sleep(0.3)  # the subscribers are matched
     for phase in ("preflight", "joystick_check"):
         panel.state(phase)

@@ -58,12 +58,27 @@ def test_plan_is_blind_unless_asked(tmp_path, cli):
     create_participant(tmp_path, PILOT, "B1")
     blind = json.loads(cli("plan", "B1", "--json", "--data", str(tmp_path)).stdout)
     assert set(blind) == {"participant", "seed", "trials"}
-    assert all(set(t) == {"index", "block", "scenario", "color"} for t in blind["trials"])
+    assert all(set(t) == {"trial", "index", "block", "scenario", "color"} for t in blind["trials"])
     assert "iampdm" not in cli("plan", "B1", "--data", str(tmp_path)).stdout
     unblind = json.loads(cli("plan", "B1", "--json", "--unblind", "--data", str(tmp_path)).stdout)
     assert all(t["algorithm"] in ("iampdm", "rbdm", "nia") for t in unblind["trials"])
     with open_participant(tmp_path, "B1") as st:
         assert "algorithm" not in json.dumps(st.meta("plan"))  # the key is kept apart from the plan
+
+
+def test_trials_are_numbered_from_1_and_stores_made_before_keep_their_ids(tmp_path, cli):
+    create_participant(tmp_path, PILOT, "N1")
+    plan = cli("plan", "N1", "--data", str(tmp_path)).stdout.splitlines()
+    first = json.loads(cli("plan", "N1", "--json", "--data", str(tmp_path)).stdout)["trials"][0]
+    assert plan[2].split()[:2] == ["1", "1"] and first["trial"] == 1 and first["index"] == 0
+    with open_participant(tmp_path, "N1") as st:
+        assert [t["trial_id"] for t in st.trials()][:2] == ["N1-t001a1", "N1-t002a1"]
+        t = st.trials()[0]
+        st.set_trial(t["trial_id"], "aborted")
+        assert retry(st, t)["trial_id"] == "N1-t001a2"
+        st.con.execute("DELETE FROM meta WHERE key = 'first_trial_number'")  # as a store made before 2026-12-18
+        st.con.commit()
+        assert retry(st, t)["trial_id"] == "N1-t000a3"  # its own numbering, never a mix
 
 
 def test_state_machine_resume_abort_and_repeat(tmp_path):
@@ -276,7 +291,8 @@ def test_terminal_questionnaire_validates_every_answer():
     assert out.getvalue().count("✗") == 2  # told twice what is allowed
     typed = iter(["x", "p", "", ""])
     assert (
-        ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 36, "go", 0) == "start"
+        ui.before_trial({"idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 36, "go", 0)
+        == "start"
     )
 
 
@@ -305,7 +321,10 @@ def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
     p = load_protocol(ROOT / "protocols" / "pilot.yaml")
     typed = iter(["7"])
     ui = TerminalUI(p, input_fn=lambda prompt: next(typed), auto_start=True, out=open(os.devnull, "w"))
-    assert ui.before_trial({"block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 6, "go", 0) == "start"
+    assert (
+        ui.before_trial({"idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}, 0, 6, "go", 0)
+        == "start"
+    )
     item = p.questionnaires["quick"].items[0]
     assert ui.answer(item, "red", item.text, 1) == 7  # typed, not simulated
 
@@ -414,7 +433,7 @@ def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_process
     create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "C1")
     run = Running("run", "C1", "--inputs", "sim", "--data", str(tmp_path))
     try:
-        run.wait_for("── trial 1 of 3")
+        run.wait_for("── trial 1 · 0 of 3 done")
         kids = run.children()
         assert len(kids) == 2  # the loop node and the simulated participant
         time.sleep(2.0)
@@ -447,7 +466,7 @@ def test_the_processes_of_a_session_killed_with_sigkill_die_with_it(tmp_path):
     create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "K1")
     run = Running("run", "K1", "--inputs", "sim", "--data", str(tmp_path))
     try:
-        run.wait_for("── trial 1 of 3")
+        run.wait_for("── trial 1 · 0 of 3 done")
         kids = run.children()
         assert len(kids) == 2 and all(_alive(k) for k in kids)
         run.p.kill()
