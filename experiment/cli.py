@@ -294,6 +294,13 @@ def parser() -> argparse.ArgumentParser:
         "answering on the participant's page; starts both views here (--no-views: prints their commands)",
     )
     ru.add_argument(
+        "--answer-delay",
+        type=answer_delay,
+        default=0.3,
+        help="--inputs sim: seconds the simulated participant takes per answer (0.3); "
+        "a long one leaves the page to a person",
+    )
+    ru.add_argument(
         "--unblind-monitor",
         action="store_true",
         help="let the experimenter's monitor show the algorithm behind each color (never the participant's page)",

@@ -1,5 +1,8 @@
 import os
+import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -53,3 +56,65 @@ def own_flags(store, trial: dict, witness, rate: float = 90.0) -> list[str]:
     silences = [(e["monotonic"] - e["silent_s"], e["monotonic"]) for e in watchdogs if e["silent_s"] is not None]
     machine = len(silences) == len(watchdogs) and not unexplained(silences, witness.pauses(), 2.0 / rate)
     return [f for f in trial["flags"] if not (machine and f.startswith("watchdog:"))]
+
+
+def tiny_protocol(tmp_path) -> Path:
+    """The pilot's first scenario only, with 45 m trials: a live session in seconds."""
+    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    (tmp_path / "tiny.yaml").write_text(
+        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
+    )
+    return tmp_path / "tiny.yaml"
+
+
+class Running:
+    """``experiment ARGS`` with its terminal in a pipe, everything it prints kept as it comes."""
+
+    def __init__(self, *args: str):
+        env = {**os.environ, "PYTHONPATH": str(ROOT)}
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "experiment", *args],
+            cwd=ROOT,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
+        self.lines: list[str] = []
+        # by character: a prompt ends without a newline
+        threading.Thread(target=lambda: self.lines.extend(iter(lambda: self.p.stdout.read(1), "")), daemon=True).start()
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+    def wait_for(self, what: str, timeout: float = 120.0, count: int = 1) -> None:
+        deadline = time.monotonic() + timeout
+        while self.text().count(what) < count:
+            assert self.p.poll() is None or self.text().count(what) >= count, f"ended; printed:\n{self.text()}"
+            assert time.monotonic() < deadline, f"no {what!r} after {timeout} s; printed:\n{self.text()}"
+            time.sleep(0.05)
+
+    def type(self, line: str) -> None:
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def children(self) -> list[int]:
+        """The pids whose parent this process is."""
+        out = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == self.p.pid:
+                out.append(int(stat.parent.name))
+        return out
+
+
+def alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False

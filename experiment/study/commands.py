@@ -126,6 +126,7 @@ def run(args) -> int:
             unblind_monitor=args.unblind_monitor,
             views=views,
             view_commands=args.rehearse and args.no_views,
+            answer_delay=args.answer_delay,
         )
         return 0 if live_session(store, protocol, live)["result"] in ("done", "quit") else 1
 

@@ -15,6 +15,7 @@ from experiment.core.blinding import DECISION_FIELDS
 from experiment.study.protocol import load_protocol
 from experiment.study.session import active_trials, next_step, recover, repeat, retry
 from experiment.study.store import create_participant, open_participant
+from tests.conftest import Running, alive, tiny_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -237,35 +238,6 @@ def test_kill_9_at_random_moments_loses_nothing(tmp_path):
             pd.read_parquet(out / f"{name}.parquet")
 
 
-def test_a_rehearsal_has_the_prompts_the_trigger_check_and_the_browser_questionnaires(tmp_path):
-    """--rehearse: the experimenter's prompts and checks as with a person; the simulated person
-    presses the trigger when asked and answers on the participant's keys (docs/WIRE.md)."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
-    (tmp_path / "tiny.yaml").write_text(
-        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    )
-    create_participant(tmp_path, load_protocol(tmp_path / "tiny.yaml"), "R1")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "experiment", "run", "R1", "--inputs", "sim", "--rehearse", "--data", str(tmp_path)]
-    p = subprocess.Popen(
-        cmd, cwd=ROOT, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
-    p.stdin.write("\n" * 4)  # Enter after the trigger check and before each of the 3 trials; the terminal stays open
-    p.stdin.flush()
-    try:
-        p.wait(timeout=240)  # not communicate(): it would close the terminal
-        out, err = p.stdout.read(), p.stderr.read()
-    finally:
-        if p.poll() is None:
-            p.kill()
-        p.stdin.close()
-    assert p.returncode == 0, out + err
-    assert "✓ joystick range: 0.00 .. 1.00" in out and out.count("[Enter] start") == 3
-    assert out.count("the participant answers in the browser") == 7 and "session complete: 3 of 3 trials" in out
-    with open_participant(tmp_path, "R1", readonly=True) as st:
-        assert len(st.answers()) == 7
-
-
 def test_terminal_questionnaire_validates_every_answer():
     from experiment.study.console import TerminalUI, parse_answer
 
@@ -362,75 +334,11 @@ def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path
     assert "Traceback" not in r.stderr
 
 
-def _tiny(tmp_path) -> Path:
-    """The pilot's first scenario only, with 45 m trials: a live session in seconds."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
-    (tmp_path / "tiny.yaml").write_text(
-        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    )
-    return tmp_path / "tiny.yaml"
-
-
-class Running:
-    """``experiment ARGS`` with its terminal in a pipe, everything it prints kept as it comes."""
-
-    def __init__(self, *args: str):
-        import threading
-
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        self.p = subprocess.Popen(
-            [sys.executable, "-m", "experiment", *args],
-            cwd=ROOT,
-            env=env,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            text=True,
-            bufsize=1,
-        )
-        self.lines: list[str] = []
-        # by character: a prompt ends without a newline
-        threading.Thread(target=lambda: self.lines.extend(iter(lambda: self.p.stdout.read(1), "")), daemon=True).start()
-
-    def text(self) -> str:
-        return "".join(self.lines)
-
-    def wait_for(self, what: str, timeout: float = 120.0, count: int = 1) -> None:
-        deadline = time.monotonic() + timeout
-        while self.text().count(what) < count:
-            assert self.p.poll() is None or self.text().count(what) >= count, f"ended; printed:\n{self.text()}"
-            assert time.monotonic() < deadline, f"no {what!r} after {timeout} s; printed:\n{self.text()}"
-            time.sleep(0.05)
-
-    def type(self, line: str) -> None:
-        self.p.stdin.write(line + "\n")
-        self.p.stdin.flush()
-
-    def children(self) -> list[int]:
-        """The pids whose parent this process is."""
-        out = []
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            try:
-                fields = stat.read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[1]) == self.p.pid:
-                out.append(int(stat.parent.name))
-        return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
-
-
 def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_processes(tmp_path):
     """Ctrl-C during a trial that started by itself aborts it and waits at a prompt (never
     a next attempt unasked); SIGTERM ends the session cleanly, the attempt stored as aborted,
     and every process the session started with it."""
-    create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "C1")
+    create_participant(tmp_path, load_protocol(tiny_protocol(tmp_path)), "C1")
     run = Running("run", "C1", "--inputs", "sim", "--data", str(tmp_path))
     try:
         run.wait_for("── trial 1 · 0 of 3 done")
@@ -451,9 +359,9 @@ def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_process
             run.p.kill()
     assert "experiment: terminated; run the same command again to resume" in run.text()
     deadline = time.monotonic() + 2.0
-    while any(_alive(k) for k in kids) and time.monotonic() < deadline:
+    while any(alive(k) for k in kids) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not any(_alive(k) for k in kids)
+    assert not any(alive(k) for k in kids)
     with open_participant(tmp_path, "C1", readonly=True) as st:
         first = [t for t in st.trials() if t["idx"] == 0]
     assert [(t["attempt"], t["status"], t["end_reason"]) for t in first] == [
@@ -463,18 +371,18 @@ def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_process
 
 
 def test_the_processes_of_a_session_killed_with_sigkill_die_with_it(tmp_path):
-    create_participant(tmp_path, load_protocol(_tiny(tmp_path)), "K1")
+    create_participant(tmp_path, load_protocol(tiny_protocol(tmp_path)), "K1")
     run = Running("run", "K1", "--inputs", "sim", "--data", str(tmp_path))
     try:
         run.wait_for("── trial 1 · 0 of 3 done")
         kids = run.children()
-        assert len(kids) == 2 and all(_alive(k) for k in kids)
+        assert len(kids) == 2 and all(alive(k) for k in kids)
         run.p.kill()
         run.p.wait(10)
         deadline = time.monotonic() + 2.0
-        while any(_alive(k) for k in kids) and time.monotonic() < deadline:
+        while any(alive(k) for k in kids) and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert not [k for k in kids if _alive(k)], "orphans left at real-time priority"
+        assert not [k for k in kids if alive(k)], "orphans left at real-time priority"
     finally:
         if run.p.poll() is None:
             run.p.kill()
