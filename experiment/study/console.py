@@ -103,6 +103,9 @@ class TerminalUI:
     def finished(self, result: str) -> None:
         """The session ends: "done" or "quit"."""
 
+    def trials_done(self, trials: list[dict]) -> None:
+        """The attempts that ended so far (the monitor lists them; the terminal printed each)."""
+
     def after_trial(self, t: dict, result: dict) -> None:
         te = result["metrics"].get("T_end")
         flags = f", flags: {', '.join(result['flags'])}" if result["flags"] else ""

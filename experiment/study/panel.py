@@ -66,6 +66,7 @@ class SessionPanel:
         self._s = s
         self._state_pub = s.declare_publisher(self.keys.session_state)
         self._q_pub = s.declare_publisher(self.keys.session_questionnaire)
+        self._progress_pub = s.declare_publisher(self.keys.session_progress)
         self._unblind_pub = s.declare_publisher(self.keys.session_unblinded) if unblind else None
         self._answers_in = s.declare_queryable(self.keys.session_answer, bus.fifo(64))
         self._commands_in = s.declare_queryable(self.keys.session_command, bus.fifo(64))
@@ -75,6 +76,7 @@ class SessionPanel:
         self._seq = 0
         self._state: dict[str, Any] = {"phase": "idle"}
         self._questionnaire: dict[str, Any] = {"item": None}
+        self._progress: dict[str, Any] = {"trials": [], "questionnaire": None}
         self._pending = None  # the page's query for the answer being stored
         self._t0 = time.monotonic()
         self._stop = threading.Event()
@@ -117,14 +119,23 @@ class SessionPanel:
             self._seq += 1
             state = {**self._state, "seq": self._seq, "elapsed": time.monotonic() - self._t0}
             q = {**self._questionnaire, "seq": self._seq}
+            progress = {**self._progress, "seq": self._seq}
             trial = state.get("trial")
             secret = None
             if self._unblind_pub is not None and trial:
                 secret = {"seq": self._seq, "color": trial["color"], "algorithm": self.unblind.get(trial["color"], "")}
         self._state_pub.put(encode_json(state))
         self._q_pub.put(encode_json(q))
+        self._progress_pub.put(encode_json(progress))
         if secret is not None:
             self._unblind_pub.put(encode_json(secret))
+
+    def progress(self, **what) -> None:
+        """For the monitor: ``trials`` (those done, as :func:`session.trials_done` lists them) and
+        ``questionnaire`` (its title, block, answered and count; None between questionnaires)."""
+        with self._lock:
+            self._progress.update(what)
+        self._publish()
 
     # -- answers from the page ----------------------------------------------------------------
     def ask(
@@ -354,10 +365,14 @@ class PanelUI(TerminalUI):
         n = self._trial or {}
         return {"done": n.get("done", 0) + plus, "total": n.get("total", 0)}
 
+    def trials_done(self, trials: list[dict]) -> None:
+        self.panel.progress(trials=trials, questionnaire=None)
+
     def questionnaire_start(self, q, block: int, n: int) -> None:
         super().questionnaire_start(q, block, n)
         self._q = (q.id, q.title, block, 0, n)
         self.panel.state("questionnaire", questionnaire=q.id, block=block)
+        self.panel.progress(questionnaire={"title": q.title, "block": block, "answered": 0, "count": n})
 
     def answer(self, item: Item, color: str, text: str, block: int):
         qid, title, b, done, n = self._q
@@ -373,6 +388,8 @@ class PanelUI(TerminalUI):
 
     def answered(self, item: Item, color: str, value) -> None:
         self.panel.stored(item_key(item, color))
+        _, title, block, done, n = self._q
+        self.panel.progress(questionnaire={"title": title, "block": block, "answered": done, "count": n})
 
     def finished(self, result: str) -> None:
         self.panel.state("done" if result == "done" else "idle")

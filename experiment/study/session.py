@@ -107,6 +107,24 @@ def progress(store: Store, protocol: Protocol) -> tuple[int, int]:
     return sum(t["status"] == "complete" for t in trials), len(trials)
 
 
+def trials_done(store: Store) -> list[dict]:
+    """Every attempt that ended, in session order: what the experimenter's monitor lists."""
+    return [
+        {
+            "number": trial_number(t["idx"]),
+            "attempt": t["attempt"],
+            "scenario": t["scenario"],
+            "color": t["color"],
+            "status": t["status"],
+            "end": t["end_reason"] or "",
+            "T_end": t["T_end"] if t["T_end"] is not None and math.isfinite(t["T_end"]) else None,
+            "flags": t["flags"],
+        }
+        for t in store.trials()
+        if t["status"] in ("complete", "aborted", "invalid")
+    ]
+
+
 def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters)."""
     algorithm = key[t["color"]]
@@ -269,6 +287,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
     t0 = time.monotonic()
     while True:
         step = next_step(store, protocol)
+        ui.trials_done(trials_done(store))
         if step.kind == "done":
             k, n = progress(store, protocol)
             say(f"session complete: {k} of {n} trials, all questionnaires answered")

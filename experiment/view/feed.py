@@ -1,6 +1,6 @@
 """What a view hears on the bus: the latest vehicle state, the tracked participant, the
-session's state and questionnaire, and (for the monitor only) the loop's health and an
-unblinded color. Drained once per frame; invalid messages are counted and dropped."""
+session's state and questionnaire, and (for the monitor only) the session's progress, the
+loop's health and an unblinded color. Drained once per frame; invalid messages are counted and dropped."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from ..wire import bus
 from ..wire.messages import VehicleMessage, WireError, decode_json, decode_tracker, decode_vehicle
 
 PARTICIPANT = ("vehicle", "tracker", "state", "questionnaire")  # never the unblinded key
-MONITOR = ("vehicle", "state", "health", "unblinded")
+MONITOR = ("vehicle", "state", "progress", "health", "unblinded")
 
 
 class Feed:
@@ -24,6 +24,7 @@ class Feed:
             "tracker": k.tracker(tracker_device or "*"),
             "state": k.session_state,
             "questionnaire": k.session_questionnaire,
+            "progress": k.session_progress,
             "health": k.health("loop"),
             "unblinded": k.session_unblinded,
         }
@@ -33,6 +34,7 @@ class Feed:
         self.vehicle_rx = 0.0  # [s] monotonic arrival of the latest vehicle message
         self.state: dict = {}
         self.questionnaire: dict = {}
+        self.progress: dict = {}
         self.health: dict = {}
         self.unblinded: dict = {}
         self.rejected: Counter[str] = Counter()

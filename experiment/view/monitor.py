@@ -1,7 +1,9 @@
 """The experimenter's monitor: the crossing from above (lane, crosswalk, zones, collision
-zone, vehicle, pedestrian), live plots of the running trial, where the session stands,
-the loop's timing and input health, and start/repeat/pause buttons that mirror the
-terminal. It shows colors only; the algorithm behind a color appears only when the
+zone, vehicle, pedestrian), the camera following the vehicle from its start; where the
+session stands, the instruction to read out, the questionnaire's progress and the loop's
+timing and input health, all above the fold of a 1280×720 screen; start/repeat/pause
+buttons that mirror the terminal; the trials done, and live plots of the running trial.
+It shows colors only; the algorithm behind a color appears only when the
 session was started with ``--unblind-monitor`` (a key the participant's page never hears).
 """
 
@@ -22,7 +24,10 @@ from .feed import MONITOR, Feed
 from .server import serve_view
 from .street import add_car, add_lights, add_street
 
-RATE = 30.0  # [Hz] the scene; the panel and the plots at a sixth of it
+RATE = 30.0  # [Hz] the scene; the panel, the plots and the camera at a sixth of it
+FOV = math.radians(40.0)  # the camera's vertical field of view
+PANEL_SHARE = 0.32  # of the page's width, covered by the panel on the right
+DONE_SHOWN = 12  # the latest trials the list shows
 HISTORY = 90 * 120  # samples of the running trial kept for the plots (2 min at 90 Hz)
 ZONE_NAMES = ("safe zone", "near zone", "crossing zone", "passed")
 SWATCH = {"red": "#e03131", "green": "#2f9e44", "blue": "#1c7ed6"}
@@ -32,12 +37,25 @@ MONITOR_CSS = (
     ".mantine-Notifications-root{display:none!important}"
     "table.hil{width:100%;border-collapse:collapse;font-size:0.85em}"
     "table.hil td{padding:1px 4px;vertical-align:top}table.hil td:first-child{color:#909296;white-space:nowrap}"
+    "p.hil-read{margin:2px 4px;padding:4px 6px;border-left:3px solid #ffd43b;font-size:0.95em}"
 )
 TIME_AXIS = {"x": {"time": False}}
 
 
 def _table(rows) -> str:
     return '<table class="hil">' + "".join(f"<tr><td>{k}</td><td>{v}</td></tr>" for k, v in rows) + "</table>"
+
+
+def bird_eye(g: Geometry, x_veh: float, aspect: float) -> tuple[tuple, tuple]:
+    """Camera position and target that show the crossing (zones and labels) and the vehicle
+    at ``x_veh`` left of the panel, as close as both allow: from the trial's start at 80 m
+    to the vehicle at the crosswalk."""
+    x0 = -(g.crosswalk_edge + 12.0)  # the zones' labels
+    x1 = max(x_veh + g.vehicle_length + 4.0, g.stop_line + 22.0)
+    width = (x1 - x0) / (1.0 - PANEL_SHARE)  # the whole canvas, panel included
+    height = width / 2.0 / (math.tan(FOV / 2.0) * max(aspect, 0.5))
+    x = x0 + width / 2.0  # the canvas's middle: the crossing and the car land left of the panel
+    return (x, -0.3 * height, 0.95 * height), (x, 0.0, 0.0)
 
 
 class MonitorView:
@@ -52,6 +70,7 @@ class MonitorView:
         self.rates: dict[str, float] = {}
         self._last_health: tuple[float, dict] | None = None
         self._k = 0
+        self._read_out = ("", "")  # (trial id, instruction) of the trial about to run or running
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False, control_width="large")
         gui.add_html(f"<style>{MONITOR_CSS}</style>")
@@ -60,9 +79,14 @@ class MonitorView:
         server.on_client_connect(self._connect)
         with gui.add_folder("Session"):
             self.session_md = gui.add_html("<p>waiting for the session …</p>")
+            self.read_md = gui.add_html("")
             buttons = gui.add_button_group("Control", ("Start", "Repeat last", "Pause", "Resume", "Quit"))
             buttons.on_click(lambda ev: self._command(ev.target.value))
-            self.command_md = gui.add_markdown(" ")
+            self.command_md = gui.add_html("")
+            self.loop_md = gui.add_html("<p>no health from the loop node yet</p>")
+            self.follow = gui.add_checkbox("Camera follows the car", True)
+        with gui.add_folder("Trials done"):
+            self.done_md = gui.add_html("<p>none yet</p>")
         with gui.add_folder("Trial"):
             self.trial_md = gui.add_html("<p>no trial running</p>")
             empty = (np.zeros(1), np.zeros(1))
@@ -98,8 +122,6 @@ class MonitorView:
                 aspect=2.4,
                 scales={**TIME_AXIS, "y": {"auto": False, "range": [0, 1.05]}},
             )
-        with gui.add_folder("Loop and inputs"):
-            self.loop_md = gui.add_html("<p>no health from the loop node yet</p>")
 
     # -- scene --------------------------------------------------------------------------------
     def _build(self, g: Geometry) -> None:
@@ -145,10 +167,20 @@ class MonitorView:
 
     def _connect(self, client) -> None:
         client.camera.up_direction = (0.0, 0.0, 1.0)
-        # from above the far side: the road across the picture, the car coming from the right,
-        # the crossing left of the panel
-        client.camera.position = (10.0, -13.0, 19.0)
-        client.camera.look_at = (10.0, 1.5, 0.0)
+        client.camera.fov = FOV
+        self._aim(client, self.geometry.veh_start)
+
+    def _aim(self, client, x_veh: float) -> None:
+        """The road across the picture, the car coming from the right, all left of the panel."""
+        position, target = bird_eye(self.geometry, x_veh, client.camera.aspect or 16 / 9)
+        client.camera.position, client.camera.look_at = position, target
+
+    def _follow(self, vm) -> None:
+        if not self.follow.value:
+            return
+        x = vm.x_veh if vm is not None and vm.state in ("running", "minimal_risk") else self.geometry.veh_start
+        for client in self.server.get_clients().values():
+            self._aim(client, x)
 
     def _command(self, label: str) -> None:
         cmd = {"Start": "start", "Repeat last": "repeat", "Pause": "pause", "Resume": "resume", "Quit": "quit"}[label]
@@ -186,6 +218,7 @@ class MonitorView:
         self._k += 1
         if self._k % 6 == 0:
             self._panel(vm)
+            self._follow(vm)
         self.server.flush()
 
     def _scene_of(self, st: dict) -> None:
@@ -208,28 +241,44 @@ class MonitorView:
         self._last_health = (now, h)
 
     def _panel(self, vm) -> None:
-        st, h = self.feed.state, self.feed.health
+        st, h, progress = self.feed.state, self.feed.health, self.feed.progress
         trial = st.get("trial") or {}
         color = trial.get("color", "")
         secret = self.feed.unblinded
         shown = secret.get("algorithm", "").upper() if color and secret.get("color") == color else ""
+        m, sec = divmod(int(st.get("elapsed", 0)), 60)
         rows = [
-            ("study", st.get("study", "—")),
-            ("participant", st.get("participant", "—")),
-            ("phase", st.get("phase", "—")),
+            ("participant", f"{st.get('participant', '—')} · {st.get('study', '—')} · {m:02d}:{sec:02d}"),
+            ("phase", f"<b>{st.get('phase', '—')}</b>"),
         ]
         if trial:
             dot = f'<span style="color:{SWATCH.get(color, "#aaa")}">●</span>'
             rows += [
-                ("trial", f"{trial.get('number', '?')} of {trial.get('total', '?')} · block {trial.get('block')}"),
-                ("scenario", trial.get("scenario", "")),
-                ("color", f"{dot} {color}" + (f" — <b>{shown}</b> (unblinded)" if shown else "")),
-                ("attempt", trial.get("attempt", "")),
+                (
+                    "trial",
+                    f"<b>{trial.get('number', '?')}</b> · {trial.get('done', 0)} of {trial.get('total', '?')} done"
+                    f" · block {trial.get('block')} · attempt {trial.get('attempt', '')}",
+                ),
+                (
+                    "scenario",
+                    f"{trial.get('scenario', '')} · {dot} {color}"
+                    + (f" — <b>{shown}</b> (unblinded)" if shown else ""),
+                ),
             ]
-        if st:
-            m, sec = divmod(int(st.get("elapsed", 0)), 60)
-            rows.append(("session time", f"{m:02d}:{sec:02d}"))
         self.session_md.content = _table(rows)
+        if st.get("instruction"):
+            self._read_out = (trial.get("trial_id", ""), st["instruction"])
+        q = progress.get("questionnaire")
+        if st.get("phase") == "questionnaire" and q:
+            self.read_md.content = (
+                f'<p class="hil-read">{q["title"]}: <b>{q["answered"]} of {q["count"]}</b> answered '
+                "on the participant's page</p>"
+            )
+        elif trial and self._read_out[0] == trial.get("trial_id") and st.get("phase") != "after_trial":
+            self.read_md.content = f'<p class="hil-read">read out: “{self._read_out[1]}”</p>'
+        else:
+            self.read_md.content = ""
+        self._done(progress.get("trials") or [])
         if vm is not None and vm.state in ("running", "minimal_risk"):
             z = ZONE_NAMES[int(zone(vm.y_ped, self.geometry))]
             te = "—" if math.isnan(vm.t_end) else f"{vm.t_end:.2f} s"
@@ -265,13 +314,30 @@ class MonitorView:
             warn = ' <span style="color:#ff6b6b">⚠</span>' if misses else ""
             self.loop_md.content = _table(
                 [
-                    ("ticks", f"{h.get('ticks', 0)} · deadline misses <b>{misses}</b>{warn}"),
-                    ("scheduling", h.get("scheduling", "?")),
-                    ("watchdog", f"<b>{h.get('watchdog', '?')}</b> · trials run {h.get('trials_run', 0)}"),
+                    (
+                        "loop",
+                        f"deadline misses <b>{misses}</b>{warn} · watchdog <b>{h.get('watchdog', '?')}</b>"
+                        f" · {h.get('scheduling', '?')}",
+                    ),
                     ("tracker", line("tracker")),
                     ("joystick", line("joystick")),
                 ]
             )
+
+    def _done(self, trials: list[dict]) -> None:
+        """The trials done: the latest first, each with its end, T_end and flags."""
+        if not trials:
+            self.done_md.content = "<p>none yet</p>"
+            return
+        rows = []
+        for t in reversed(trials[-DONE_SHOWN:]):
+            te = "—" if t.get("T_end") is None else f"{t['T_end']:.1f} s"
+            dot = f'<span style="color:{SWATCH.get(t["color"], "#aaa")}">●</span>'
+            flags = f' · <span style="color:#ffa94d">{", ".join(t["flags"])}</span>' if t.get("flags") else ""
+            end = t["end"] if t["status"] != "invalid" else f"{t['end']} (invalid)"
+            rows.append((f"{t['number']}.{t['attempt']}", f"{dot} {t['scenario']} · {end} · T_end {te}{flags}"))
+        more = f"<p>… and {len(trials) - DONE_SHOWN} before</p>" if len(trials) > DONE_SHOWN else ""
+        self.done_md.content = _table(rows) + more
 
     def close(self) -> None:
         self.feed.close()

@@ -36,7 +36,7 @@ ROLES: dict[str, dict[str, list[str]]] = {
     "session": {  # the session manager: the only one that starts and stops trials and stores their data
         "query": ["trial/control"],
         "subscribe": ["trial/ticks", "trial/events", "health/*", "vehicle", "tracker/*", "joystick/*"],
-        "put": ["session/state", "session/questionnaire", "session/unblinded"],
+        "put": ["session/state", "session/questionnaire", "session/progress", "session/unblinded"],
         "serve": ["session/answer", "session/command"],
         "watch": ["ready/*"],
     },
@@ -56,7 +56,7 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "announce": ["ready/view-participant"],
     },
     "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
-        "subscribe": ["vehicle", "health/*", "session/state", "session/unblinded"],
+        "subscribe": ["vehicle", "health/*", "session/state", "session/progress", "session/unblinded"],
         "query": ["session/command"],
         "announce": ["ready/view-monitor"],
     },

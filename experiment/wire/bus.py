@@ -89,6 +89,11 @@ class Keys:
         return f"hil/{self.rig}/session/command"
 
     @property
+    def session_progress(self) -> str:
+        """For the experimenter's monitor only: the trials done so far and the questionnaire's progress."""
+        return f"hil/{self.rig}/session/progress"
+
+    @property
     def session_unblinded(self) -> str:
         """The algorithm behind the running trial's color: published only when the experimenter unblinds."""
         return f"hil/{self.rig}/session/unblinded"

@@ -128,6 +128,42 @@ def session() -> dict:
                 refused,
             ]
         },
+        "progress": obj(
+            ["v", "seq", "trials", "questionnaire"],
+            {
+                **head,
+                "trials": {
+                    "type": "array",
+                    "description": "every attempt that ended, in session order",
+                    "items": obj(
+                        ["number", "attempt", "scenario", "color", "status", "end", "T_end", "flags"],
+                        {
+                            "number": {"type": "integer", "minimum": 1, "description": "plan index + 1"},
+                            "attempt": {"type": "integer", "minimum": 1},
+                            "scenario": {"enum": list(SCENARIOS)},
+                            "color": color,
+                            "status": {"enum": ["complete", "aborted", "invalid"]},
+                            "end": {"type": "string", "description": "how it ended (docs/DATA.md end_reason)"},
+                            "T_end": {"type": ["number", "null"], "description": "[s]; null when undefined"},
+                            "flags": {"type": "array", "items": {"type": "string"}},
+                        },
+                        more=False,
+                    ),
+                },
+                "questionnaire": {
+                    "oneOf": [
+                        {"type": "null"},
+                        obj(
+                            ["title", "block", "answered", "count"],
+                            {"title": {"type": "string"}, "block": count, "answered": count, "count": count},
+                            more=False,
+                        ),
+                    ],
+                    "description": "the questionnaire being answered, or null",
+                },
+            },
+            more=False,
+        ),
         "unblinded": obj(
             ["v", "seq", "color", "algorithm"],
             {**head, "color": color, "algorithm": {"enum": ["", *NAMES]}},
@@ -141,6 +177,7 @@ def session() -> dict:
         "answer_reply": "session/answer (reply)",
         "command": "session/command (query)",
         "command_reply": "session/command (reply)",
+        "progress": "session/progress",
         "unblinded": "session/unblinded",
     }
     for name, key in keys.items():

@@ -108,7 +108,7 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     def check(kind: str, msg: dict) -> None:
         jsonschema.validate(msg, {**schema, "$ref": f"#/$defs/{kind}"})
 
-    kinds = ("state", "questionnaire", "unblinded")
+    kinds = ("state", "questionnaire", "progress", "unblinded")
     subs = {k: page.declare_subscriber(getattr(keys, f"session_{k}"), bus.fifo(256)) for k in kinds}
     panel = SessionPanel(hub, name, PILOT, "S1", unblind={"red": "rbdm"})
     ui = PanelUI(PILOT, panel, auto_start=True, out=open("/dev/null", "w"))
@@ -120,6 +120,8 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     ui.paused(trial, True)
     ui.paused(trial, False)
     ui.after_trial(trial, {"end": "both_passed", "metrics": {"T_end": 9.1}, "flags": [], "ticks": 820})
+    done = {"number": 1, "attempt": 1, "scenario": "crossing", "color": "red", "status": "complete"}
+    ui.trials_done([{**done, "end": "both_passed", "T_end": 9.1, "flags": ["conflict"]}])
     quick = PILOT.questionnaires["quick"]
     ui.questionnaire_start(quick, 1, len(quick.items))
     got = {}
@@ -157,6 +159,8 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     assert {"questionnaire", "done"} <= phases
     assert any(m["item"] for m in seen["questionnaire"]) and any(not m["item"] for m in seen["questionnaire"])
     assert seen["unblinded"] and all(m["algorithm"] == "rbdm" for m in seen["unblinded"])
+    assert any(m["trials"] for m in seen["progress"]) and any(m["questionnaire"] for m in seen["progress"])
+    assert seen["progress"][-1]["questionnaire"] == {"title": "After the block", "block": 1, "answered": 1, "count": 1}
     for bad in ({**seen["state"][0], "phase": "rest"}, {**seen["state"][0], "algorithm": "rbdm"}):
         with pytest.raises(jsonschema.ValidationError):
             check("state", bad)
