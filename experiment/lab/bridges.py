@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from ..core.params import param
 from ..wire import bus
-from ..wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
+from ..wire.messages import JoystickMessage, PadMessage, TrackerMessage, encode_joystick, encode_pad, encode_tracker
 from .runtime import MonotonicClock, Runner, realtime_priority, realtime_process
 
 
@@ -46,8 +46,9 @@ def intention_from_raw(raw: float, m: TriggerMapping) -> float:
     return 0.0 if v < m.dead_zone else (v - m.dead_zone) / (1.0 - m.dead_zone)
 
 
-def pygame_reader(joystick: int, m: TriggerMapping) -> Callable[[], float]:
-    """The raw value of one axis or button of SDL joystick ``joystick``."""
+def pygame_reader(joystick: int, m: TriggerMapping) -> tuple[Callable[[], float], Callable[[], tuple[float, float]]]:
+    """Readers of SDL joystick ``joystick``: the raw value of the trigger's axis or button,
+    and where its d-pad or left stick points."""
     import os
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -64,7 +65,17 @@ def pygame_reader(joystick: int, m: TriggerMapping) -> Callable[[], float]:
         pygame.event.pump()
         return float(js.get_axis(m.index) if m.source == "axis" else js.get_button(m.index))
 
-    return read
+    def stick() -> tuple[float, float]:
+        """The d-pad if pressed, else the left stick: (right, up), for answering at the wall."""
+        hat = js.get_hat(0) if js.get_numhats() else (0, 0)
+        if hat != (0, 0):
+            return float(hat[0]), float(hat[1])
+        if js.get_numaxes() < 2:
+            return 0.0, 0.0
+        clip = lambda v: min(max(float(v), -1.0), 1.0)  # noqa: E731
+        return clip(js.get_axis(0)), clip(-js.get_axis(1))  # SDL's y points down
+
+    return read, stick
 
 
 _VR_TO_ROOM = ((1, 0, 0), (0, 0, -1), (0, 1, 0))  # OpenVR (x right, y up, z back) -> room (x, y floor, z up)
@@ -198,15 +209,22 @@ def run_gamepad_bridge(
     endpoints: bus.Endpoints,
     device: str = "gamepad",
     realtime: bool = False,
+    stick: Callable[[], tuple[float, float]] | None = None,
     **kw,
 ) -> dict:
+    """The trigger as the crossing intention on ``joystick/<device>``; with ``stick`` (a
+    reader of (right, up)), the stick or d-pad on ``pad/<device>`` too, for the questionnaires."""
     with _bridge_session(endpoints, realtime, rig, device) as s:
-        pub = s.declare_publisher(bus.Keys(rig).joystick(device), express=True, priority=bus.Priority.REAL_TIME)
-        return pump(
-            read,
-            lambda seq, t, raw: pub.put(encode_joystick(JoystickMessage(seq, t, intention_from_raw(raw, mapping)))),
-            **kw,
-        )
+        keys = bus.Keys(rig)
+        pub = s.declare_publisher(keys.joystick(device), express=True, priority=bus.Priority.REAL_TIME)
+        pad = s.declare_publisher(keys.pad(device)) if stick is not None else None
+
+        def publish(seq: int, t: float, raw: float) -> None:
+            pub.put(encode_joystick(JoystickMessage(seq, t, intention_from_raw(raw, mapping))))
+            if pad is not None:
+                pad.put(encode_pad(PadMessage(seq, t, *stick())))
+
+        return pump(read, publish, **kw)
 
 
 def run_vive_bridge(

@@ -93,14 +93,14 @@ def bridge(args) -> int:
             },
             "bridge gamepad",
         )
-        read = bridges.pygame_reader(args.joystick, mapping)
+        read, stick = bridges.pygame_reader(args.joystick, mapping)
         if args.calibrate:
             print(f"press and release the {mapping.source} {mapping.index} fully for {args.calibrate:g} s ...")
             lo, hi, released, pressed = bridges.calibrate(read, args.calibrate)
             print(f"raw range {lo:.3f} .. {hi:.3f}: use --released {released:.3f} --pressed {pressed:.3f}")
             return 0
         counts = bridges.run_gamepad_bridge(
-            read, mapping, args.rig, ep, args.device, realtime=not args.no_realtime, duration=args.duration
+            read, mapping, args.rig, ep, args.device, not args.no_realtime, stick, duration=args.duration
         )
     else:
         counts = bridges.run_vive_bridge(

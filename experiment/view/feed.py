@@ -8,9 +8,20 @@ from collections import Counter
 
 from ..lab.runtime import InputSlot
 from ..wire import bus
-from ..wire.messages import VehicleMessage, WireError, decode_json, decode_tracker, decode_vehicle
+from ..wire.messages import (
+    JoystickMessage,
+    PadMessage,
+    VehicleMessage,
+    WireError,
+    decode_joystick,
+    decode_json,
+    decode_pad,
+    decode_tracker,
+    decode_vehicle,
+)
 
-PARTICIPANT = ("vehicle", "tracker", "state", "questionnaire")  # never the unblinded key
+PARTICIPANT = ("vehicle", "tracker", "joystick", "pad", "state", "questionnaire")  # never the unblinded key
+DECODE = {"vehicle": decode_vehicle, "joystick": decode_joystick, "pad": decode_pad}
 MONITOR = ("vehicle", "state", "progress", "health", "unblinded")
 
 
@@ -22,6 +33,8 @@ class Feed:
         keys = {
             "vehicle": k.vehicle,
             "tracker": k.tracker(tracker_device or "*"),
+            "joystick": k.joystick(),
+            "pad": k.pad(),
             "state": k.session_state,
             "questionnaire": k.session_questionnaire,
             "progress": k.session_progress,
@@ -32,6 +45,8 @@ class Feed:
         self.tracker = InputSlot("tracker", decode_tracker, tracker_device)
         self.vehicle: VehicleMessage | None = None
         self.vehicle_rx = 0.0  # [s] monotonic arrival of the latest vehicle message
+        self.joystick: JoystickMessage | None = None  # the trigger, and the stick, for answering at the wall
+        self.pad: PadMessage | None = None
         self.state: dict = {}
         self.questionnaire: dict = {}
         self.progress: dict = {}
@@ -50,8 +65,9 @@ class Feed:
                         if self.tracker.offer(str(sample.key_expr).rsplit("/", 1)[-1], payload, now):
                             changed.add(what)
                         continue
-                    if what == "vehicle":
-                        self.vehicle, self.vehicle_rx = decode_vehicle(payload), now
+                    if what in DECODE:
+                        setattr(self, what, DECODE[what](payload))
+                        self.vehicle_rx = now if what == "vehicle" else self.vehicle_rx
                     else:
                         setattr(self, what, decode_json(payload))
                     changed.add(what)

@@ -21,6 +21,7 @@ from ..core.scene import Calibration, Geometry
 from ..wire import bus
 from ..wire.messages import SESSION_PHASES, WireError
 from .feed import PARTICIPANT, Feed
+from .gamepad import PadChooser
 from .projection import Screen
 from .server import serve_view
 from .street import SKY, add_car, add_lights, add_street
@@ -66,6 +67,10 @@ class ParticipantView:
         self.dark = False
         self._eye_seq = -1
         self._lock = threading.Lock()
+        self.chooser: PadChooser | None = None  # the gamepad's cursor over the item shown
+        self._pad_html = None
+        self._pad_shown: tuple = ()
+        self._send = None
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False)
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
@@ -131,7 +136,22 @@ class ParticipantView:
             self.car.frame.visible = showing
         if "tracker" in changed:
             self._eye()
+        self._gamepad(now)
         self.server.flush()
+
+    def _gamepad(self, now: float) -> None:
+        """The stick moves the cursor, the trigger held chooses (experiment/view/gamepad.py)."""
+        chooser, pad, js = self.chooser, self.feed.pad, self.feed.joystick
+        if chooser is None or self._pad_html is None:
+            return
+        right, up = (pad.right, pad.up) if pad is not None else (0.0, 0.0)
+        value = chooser.step(now, right, up, js.value if js is not None else 0.0)
+        shown = (chooser.cursor, round(chooser.hold(now), 1))
+        if shown != self._pad_shown:
+            self._pad_shown = shown
+            self._pad_html.content = pad_row(chooser, shown[1])
+        if value is not None and self._send is not None:
+            threading.Thread(target=self._send, args=(value,), daemon=True).start()  # never on the frame's thread
 
     def _eye(self) -> None:
         tm = self.feed.tracker.latest
@@ -192,6 +212,7 @@ class ParticipantView:
             if self.modal is not None:
                 self.modal.close()
             self.modal, self.shown = None, None
+            self.chooser = self._pad_html = self._send = None
 
     def _modal(self, key, title: str, paragraphs: list[str], item=None) -> None:
         with self._lock:
@@ -199,6 +220,7 @@ class ParticipantView:
                 return
             if self.modal is not None:
                 self.modal.close()
+            self.chooser = self._pad_html = self._send = None
             gui = self.server.gui
             with gui.add_modal(title or " ") as modal:
                 for p in paragraphs:
@@ -247,10 +269,27 @@ class ParticipantView:
             text = gui.add_text(" ", initial_value="", multiline=True)
             done = gui.add_button("Done")
             done.on_click(lambda ev: send(text.value))
+        chooser = PadChooser.for_item(item)
+        if chooser is not None:  # the same item answered with the gamepad
+            self._pad_shown = (chooser.cursor, 0.0)
+            self._pad_html = gui.add_html(pad_row(chooser, 0.0))
+            self.chooser, self._send = chooser, send
         status = gui.add_markdown(" ")
 
     def close(self) -> None:
         self.feed.close()
+
+
+def pad_row(chooser: PadChooser, hold: float) -> str:
+    """The gamepad's cursor on one of the item's buttons, and the hold's progress under them."""
+    return (
+        "<style>.mantine-Modal-body .mantine-Flex-root:has(> button) > button:nth-of-type("
+        f"{chooser.cursor + 1}){{background:#ffd43b!important;border-color:#ffd43b!important}}"
+        f".mantine-Modal-body .mantine-Flex-root:has(> button) > button:nth-of-type({chooser.cursor + 1}) *"
+        "{color:#111!important}</style>"
+        f'<div class="hil-pad-hold" data-cursor="{chooser.cursor}"><div style="width:{100 * hold:.0f}%"></div></div>'
+        '<p class="hil-pad-hint">stick or d-pad: move · hold the trigger: choose</p>'
+    )
 
 
 def run_participant_view(

@@ -41,17 +41,21 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "watch": ["ready/*"],
     },
     "device": {  # a tracker or gamepad bridge: it only publishes
-        "put": ["tracker/*", "joystick/*"],
+        "put": ["tracker/*", "joystick/*", "pad/*"],
         "announce": ["ready/bridge-$*"],
     },
     "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm);
-        "put": ["tracker/*", "joystick/*"],  # it answers the questionnaires its page would show, as a view does
+        "put": [
+            "tracker/*",
+            "joystick/*",
+            "pad/*",
+        ],  # it answers the questionnaires its page would show, as a view does
         "subscribe": ["vehicle", "trial/events", "session/state", "session/questionnaire"],
         "query": ["session/answer"],
         "announce": ["ready/sim-$*"],
     },
     "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
-        "subscribe": ["vehicle", "tracker/*", "session/state", "session/questionnaire"],
+        "subscribe": ["vehicle", "tracker/*", "joystick/*", "pad/*", "session/state", "session/questionnaire"],
         "query": ["session/answer"],
         "announce": ["ready/view-participant"],
     },

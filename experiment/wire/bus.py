@@ -44,6 +44,10 @@ class Keys:
     def joystick(self, device: str = "*") -> str:
         return f"hil/{self.rig}/joystick/{device}"
 
+    def pad(self, device: str = "*") -> str:
+        """A gamepad's stick or d-pad, for answering the questionnaires at the wall."""
+        return f"hil/{self.rig}/pad/{device}"
+
     @property
     def vehicle(self) -> str:
         return f"hil/{self.rig}/vehicle"

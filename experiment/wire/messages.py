@@ -24,8 +24,9 @@ VERSION = 1
 
 _TRACKER = struct.Struct("<4sHxxQd3d4d")  # magic, version, seq, t_src, position xyz, orientation wxyz
 _JOYSTICK = struct.Struct("<4sHxxQdd")  # magic, version, seq, t_src, value
+_PAD = struct.Struct("<4sHxxQddd")  # magic, version, seq, t_src, right, up: a gamepad's stick or d-pad
 _VEHICLE = struct.Struct("<4sHBBQdI10d")  # magic, version, state, color, seq, t_src, tick, 10 doubles
-TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC = b"HILT", b"HILJ", b"HILV"
+TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC, PAD_MAGIC = b"HILT", b"HILJ", b"HILV", b"HILP"
 MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
 COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
@@ -72,6 +73,15 @@ class JoystickMessage(NamedTuple):
     seq: int
     t_src: float  # [s]
     value: float  # crossing intention in [0, 1]
+
+
+class PadMessage(NamedTuple):
+    """Where a gamepad's stick or d-pad points, for answering at the wall (never the loop's input)."""
+
+    seq: int
+    t_src: float  # [s]
+    right: float  # [-1, 1] the stick or d-pad to the right (positive) or left
+    up: float  # [-1, 1] up (positive) or down
 
 
 class VehicleMessage(NamedTuple):
@@ -126,6 +136,20 @@ def decode_tracker(payload: bytes) -> TrackerMessage:
 
 def encode_joystick(m: JoystickMessage) -> bytes:
     return _JOYSTICK.pack(JOYSTICK_MAGIC, VERSION, m.seq, m.t_src, m.value)
+
+
+def encode_pad(m: PadMessage) -> bytes:
+    return _PAD.pack(PAD_MAGIC, VERSION, m.seq, m.t_src, m.right, m.up)
+
+
+def decode_pad(payload: bytes) -> PadMessage:
+    f = _check_header(payload, _PAD, PAD_MAGIC)
+    m = PadMessage(*f[2:])
+    if not (math.isfinite(m.t_src) and math.isfinite(m.right) and math.isfinite(m.up)):
+        raise WireError("nonfinite")
+    if not (-1.0 <= m.right <= 1.0 and -1.0 <= m.up <= 1.0):
+        raise WireError("range", f"pad ({m.right}, {m.up})")
+    return m
 
 
 def decode_joystick(payload: bytes) -> JoystickMessage:

@@ -202,6 +202,7 @@ def binary() -> dict:
             "hil/<rig>/tracker/<device>",
         ),
         "joystick": ("magic version _ seq t_src value", m._JOYSTICK, m.JOYSTICK_MAGIC, "hil/<rig>/joystick/<device>"),
+        "pad": ("magic version _ seq t_src right up", m._PAD, m.PAD_MAGIC, "hil/<rig>/pad/<device>"),
         "vehicle": (
             "magic version state color seq t_src tick t x_veh v_veh a_veh y_ped v_ped x_ped intention t_end ehmi",
             m._VEHICLE,
@@ -254,6 +255,9 @@ def binary() -> dict:
     t["limits"] = {"position_abs_max": m.MAX_POSITION, "quaternion_norm": [0.9, 1.1]}
     j["refused"] = {"nonfinite": "t_src or value NaN or infinite", "range": "value outside [0, 1]"}
     j["limits"] = {"value": [0.0, 1.0]}
+    p = out["messages"]["pad"]
+    p["refused"] = {"nonfinite": "any float64 field NaN or infinite", "range": "right or up outside [-1, 1]"}
+    p["limits"] = {"right": [-1.0, 1.0], "up": [-1.0, 1.0]}
     v["codes"] = {
         "state": list(m.VEHICLE_STATES),
         "color": ["none", *COLORS],

@@ -5,7 +5,7 @@ from experiment.lab.bridges import TriggerMapping, intention_from_raw, pose_from
 from experiment.lab.runtime import SimClock
 from experiment.wire import bus
 from experiment.wire.bus import free_port
-from experiment.wire.messages import decode_joystick
+from experiment.wire.messages import decode_joystick, decode_pad
 
 
 def test_trigger_scaling_with_calibration_and_dead_zone():
@@ -46,18 +46,23 @@ def test_gamepad_bridge_publishes_the_scaled_intention_over_zenoh():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with bus.session(bus.Endpoints.hub([endpoint])) as hub:
         sub = hub.declare_subscriber(bus.Keys("br").joystick("pad"), bus.fifo(1000))
+        sticks = hub.declare_subscriber(bus.Keys("br").pad("pad"), bus.fifo(1000))
         raw = iter([-1.0] * 30 + [1.0] * 1000)
         t = threading.Thread(
             target=run_gamepad_bridge,
             args=(lambda: next(raw), TriggerMapping(), "br", bus.Endpoints.node([endpoint]), "pad"),
-            kwargs={"duration": 1.5},
+            kwargs={"duration": 1.5, "stick": lambda: (-1.0, 0.5)},
         )
         t.start()
         t.join(10)
         values = []
         while (s := sub.try_recv()) is not None:
             values.append(decode_joystick(s.payload.to_bytes()).value)
+        pads = []
+        while (s := sticks.try_recv()) is not None:
+            pads.append(decode_pad(s.payload.to_bytes())[2:])
     assert values and values[-1] == 1.0 and 0.0 in values
+    assert pads and set(pads) == {(-1.0, 0.5)}  # the stick beside the trigger, for answering at the wall
     assert 45 <= len(values) <= 140  # about 90 Hz for 1.5 s, minus the connection time (and any matching delay)
 
 

@@ -27,7 +27,11 @@ def test_only_the_session_may_use_trial_control_and_only_the_loop_publish_trial_
     readers = {r for r in ROLES if "hil/*/trial/ticks" in _allowed(acl, r, "put", "egress")}
     assert readers == {"session"}  # tick batches name the algorithm's decisions
     views = {"hil/*/vehicle", "hil/*/tracker/*", "hil/*/session/state", "hil/*/session/questionnaire"}
+    views |= {"hil/*/joystick/*", "hil/*/pad/*"}  # the gamepad, to answer at the wall
     assert _allowed(acl, "view", "put", "egress") == views  # the participant's page: never the unblinded key
+    monitor_only = ("session/progress", "session/unblinded")
+    for key in monitor_only:
+        assert {r for r in ROLES if f"hil/*/{key}" in _allowed(acl, r, "put", "egress")} == {"monitor"}
     assert {r for r in ROLES if "hil/*/session/answer" in _allowed(acl, r, "query", "ingress")} == {"view", "simulated"}
     assert _allowed(acl, "monitor", "query", "ingress") == {"hil/*/session/command"}
     assert {r for r in ROLES if "hil/*/session/unblinded" in _allowed(acl, r, "put", "egress")} == {"monitor"}
