@@ -184,6 +184,29 @@ def parser() -> argparse.ArgumentParser:
     add_bus_flags(rc, hub=False)
     rc.set_defaults(func="study.commands:record")
 
+    ca = sub.add_parser(
+        "calibrate", help="set a rig up with its tracker: the room->scene transform, the wall's corners"
+    )
+    cas = ca.add_subparsers(dest="what", required=True)
+    ct = cas.add_parser("tracker", help="the room->scene transform, from the tracker held on marks taped on the floor")
+    ct.add_argument(
+        "--protocol", help="the study's protocol: its geometry places the default marks (default: SPEC's geometry)"
+    )
+    ct.add_argument("--marks", help="YAML 'marks: {name: [x, y]}' in scene coordinates [m], three or more")
+    ct.add_argument("--write", metavar="FILE", help="put the result into this protocol's calibration: (else printed)")
+    cs = cas.add_parser("screen", help="the wall's four corners measured with the tracker, and an alignment page")
+    cs.add_argument("--screen", required=True, help="the screen file to write (YAML, like protocols/screen.yaml)")
+    cs.add_argument("--pixels", type=count(16), nargs=2, default=(1920, 1080), help="a new file: the projector's image")
+    cs.add_argument("--host", default="127.0.0.1", help="address of the alignment page (default 127.0.0.1)")
+    cs.add_argument("--port", type=port, default=8080, help="port of the alignment page (default 8080)")
+    cs.add_argument("--no-page", action="store_true", help="measure only; do not start the alignment page")
+    cs.add_argument("--protocol", help="the alignment page: the study's protocol, for its geometry and calibration")
+    for c in (ct, cs):
+        c.add_argument("--device", help="the tracker's device name (default: the first one heard)")
+        c.add_argument("--seconds", type=seconds, default=1.5, help="samples averaged per point (default 1.5)")
+        add_bus_flags(c, hub=False)
+        c.set_defaults(func="lab.commands:calibrate")
+
     vw = sub.add_parser("view", help="the browser views: the participant's page and the experimenter's monitor")
     vws = vw.add_subparsers(dest="view", required=True)
     vp = vws.add_parser(
@@ -194,6 +217,10 @@ def parser() -> argparse.ArgumentParser:
     vp.add_argument(
         "--screen", help="the rig's wall screen (YAML, e.g. protocols/screen.yaml): head-coupled projection"
     )
+    vp.add_argument(
+        "--align", action="store_true", help="the alignment page: floor grid, crosswalk, 1 m ticks, the wall's frame"
+    )
+    vp.add_argument("--protocol", help="--align: the study's protocol, for its geometry and calibration")
     add_bus_flags(vp, hub=False)
     vp.set_defaults(func="view.commands:participant")
     vm = vws.add_parser("monitor", help="the experimenter's monitor: bird's-eye view, live plots, timing, controls")

@@ -26,8 +26,30 @@ def participant(args) -> int:
         args.port,
         screen,
         say=lambda m: print(m, file=sys.stderr, flush=True),
+        align=alignment(args.protocol) if args.align else None,
     )
     return 0
+
+
+def alignment(protocol: str | None):
+    """The alignment page's floor marks and room→scene calibration: the protocol's
+    ``geometry`` and ``calibration`` (SPEC's defaults without one)."""
+    import yaml
+
+    from ..core.params import ConfigError, build
+    from ..core.scene import Calibration, Geometry
+    from .participant import Alignment
+
+    if protocol is None:
+        return Alignment()
+    try:
+        data = yaml.safe_load(Path(protocol).read_text()) or {}
+    except (OSError, yaml.YAMLError) as e:
+        raise ConfigError(f"{protocol}: cannot read it as YAML ({e})") from None
+    return Alignment(
+        build(Geometry, data.get("geometry") or {}, f"{protocol}: geometry"),
+        build(Calibration, data.get("calibration") or {}, f"{protocol}: calibration"),
+    )
 
 
 def monitor(args) -> int:

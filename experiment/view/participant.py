@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import json
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from viser import _messages
 
 from ..core.params import ConfigError, build
@@ -54,11 +56,12 @@ def run_js(client, source: str) -> None:
 class ParticipantView:
     """One viser server drawing what the participant sees, fed by ``Feed``."""
 
-    def __init__(self, server, s, rig: str, screen: Screen | None = None, say=print):
+    def __init__(self, server, s, rig: str, screen: Screen | None = None, say=print, align: Alignment | None = None):
         self.server, self.s, self.keys, self.say = server, s, bus.Keys(rig), say
         self.screen = screen
         self.feed = Feed(s, rig, PARTICIPANT)
-        self.geometry, self.calibration = Geometry(), Calibration()
+        self.align = align
+        self.geometry, self.calibration = Geometry(), align.calibration if align else Calibration()
         self.js = web_file("participant.js")
         self.phase = ""
         self.color = None
@@ -76,14 +79,19 @@ class ParticipantView:
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
         add_lights(server.scene)
         server.scene.configure_fog(80.0, 450.0, color=SKY)
-        self._build(Geometry())
+        self._build(align.geometry if align else Geometry())
         server.on_client_connect(self._connect)
         self._background(dark=False)
+        self.dark = align is not None  # a black sky behind the pattern
+        self._eye_label = None
+        if align is not None:
+            self._eye_label = add_alignment(server.scene, self.geometry, self._wall())
 
     # -- scene ------------------------------------------------------------------------------------
     def _build(self, g: Geometry) -> None:
         self.geometry = g
-        add_street(self.server.scene, g)
+        if self.align is None:  # the alignment page: its pattern alone, nothing in front of the wall
+            add_street(self.server.scene, g)
         self.car = add_car(self.server.scene, g)
         self.car.frame.visible = False
 
@@ -161,12 +169,16 @@ class ParticipantView:
         x, y = self.calibration.to_scene(tm.x, tm.y)
         off = self._wall().eye_offset if self.screen is not None else (0.0, 0.0, 0.65)
         e = f"{tm.seq},{x + off[0]:.5f},{y + off[1]:.5f},{tm.z + off[2]:.5f}"
+        if self._eye_label is not None:
+            self._eye_label.text = f"eye at x {x + off[0]:.2f}, y {y + off[1]:.2f}, z {tm.z + off[2]:.2f} m (scene)"
         js = f"window.__hil&&window.__hil.setEye&&window.__hil.setEye({e})"
         for client in self.server.get_clients().values():
             run_js(client, js)
 
     # -- the session: phases and the questionnaire -------------------------------------------------
     def _session(self, st: dict) -> None:
+        if self.align is not None:  # the alignment page shows the rig, whatever a session does
+            return
         scene = st.get("scene") or {}
         try:
             g = build(Geometry, scene.get("geometry"), "scene.geometry")
@@ -280,6 +292,51 @@ class ParticipantView:
         self.feed.close()
 
 
+@dataclass(frozen=True)
+class Alignment:
+    """The alignment page's rig: where the floor marks are (geometry) and how the room maps
+    into the scene (calibration), as the study's protocol says."""
+
+    geometry: Geometry = Geometry()
+    calibration: Calibration = Calibration()
+
+
+ALIGN = (255, 212, 59)  # the overlay's yellow
+
+
+def add_alignment(scene, g: Geometry, wall: Screen | None):
+    """What a lab checks its rig against: a 1 m grid on the floor, the crosswalk's outline
+    and the kerbs with a tick and its distance every metre (lined up with the marks taped on
+    the floor when the calibration is right), and the wall's own frame with its centre cross
+    (on the image's edges when the screen file is right). The label for the eye's position."""
+    e, k = g.crosswalk_edge, g.kerb
+    scene.add_grid("/align/grid", 40.0, 20.0, cell_size=1.0, section_size=5.0, position=(0.0, 0.0, 0.012))
+    seg = [((-e, -k), (e, -k)), ((e, -k), (e, k)), ((e, k), (-e, k)), ((-e, k), (-e, -k))]
+    for side in (k, -k):
+        seg.append(((-20.0, side), (20.0, side)))
+        seg += [((x, side - 0.25), (x, side + 0.25)) for x in range(-20, 21)]
+    pts = np.array([[(a[0], a[1], 0.02), (b[0], b[1], 0.02)] for a, b in seg])
+    scene.add_line_segments("/align/floor", pts, ALIGN, thickness=0.04)
+    for x in range(-6, 7, 2):
+        scene.add_label(f"/align/tick{x}", f"{x} m", position=(float(x), k + 0.35, 0.02), anchor="center-center")
+    label_at = (0.0, g.ped_start, 0.02)
+    if wall is not None:
+        ll, lr, ul = (np.asarray(v, dtype=float) for v in (wall.lower_left, wall.lower_right, wall.upper_left))
+        ex, ey = (lr - ll) / wall.width, (ul - ll) / wall.height
+        inset = 0.02 * (ex + ey)  # 2 cm inside the edges: the bottom line clear of the floor it touches
+        ll, lr, ul = ll + inset, lr - 0.02 * ex + 0.02 * ey, ul + 0.02 * ex - 0.02 * ey
+        ur, centre = lr + (ul - ll), (lr + ul) / 2
+        inward = np.cross(ex, ey)
+        inward = -0.01 * inward / np.linalg.norm(inward)  # 1 cm off the plane, towards the room
+        right, up = ex * wall.width / 20, ey * wall.height / 20
+        frame = [(ll, lr), (lr, ur), (ur, ul), (ul, ll), (centre - right, centre + right), (centre - up, centre + up)]
+        scene.add_line_segments(
+            "/align/wall", np.array([[a + inward, b + inward] for a, b in frame]), ALIGN, thickness=0.03
+        )
+        label_at = tuple(centre + up * 2 + inward)
+    return scene.add_label("/align/eye", "eye: no tracker yet", position=label_at, anchor="center-center")
+
+
 def pad_row(chooser: PadChooser, hold: float) -> str:
     """The gamepad's cursor on one of the item's buttons, and the hold's progress under them."""
     return (
@@ -301,11 +358,13 @@ def run_participant_view(
     say=print,
     stop=None,
     on_ready=None,
+    align: Alignment | None = None,
 ) -> None:
-    """``experiment view participant``: until interrupted (or ``stop`` is set)."""
+    """``experiment view participant``: until interrupted (or ``stop`` is set); with
+    ``align``, the alignment page instead of a session's."""
     camera = f"wall screen {screen.pixels}" if screen else "monitor camera"
     serve_view(
-        lambda server, s: ParticipantView(server, s, rig, screen, say),
+        lambda server, s: ParticipantView(server, s, rig, screen, say, align),
         "view-participant",
         rig,
         endpoints,
