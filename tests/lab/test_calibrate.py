@@ -17,6 +17,7 @@ from experiment.wire import bus
 from experiment.wire.messages import TrackerMessage, encode_tracker
 from tests.conftest import ROOT, Running
 
+FAST = ("--seconds", "0.5")  # samples averaged per point: 45 of 90 Hz, not 1.5 s of them
 TRUE = Calibration(yaw=0.31, offset_x=1.27, offset_y=-0.64)  # the rig's unknown room→scene transform
 WALL = {  # the rig's unknown wall, room frame [m]: 7.9 m × 4.4 m, not quite along an axis
     "lower left": (2.05, 4.70, 0.02),
@@ -85,7 +86,7 @@ def test_calibrate_tracker_writes_the_transform_into_the_protocol_within_1_cm(ri
     text = (ROOT / "protocols" / "pilot.yaml").read_text() + "calibration: {yaw: 0.0, offset_x: 0.0, offset_y: 0.0}\n"
     protocol.write_text(text)
     marks = floor_marks(Geometry())
-    run = Running("calibrate", "tracker", "--rig", name, "--connect", endpoint, "--write", str(protocol))
+    run = Running("calibrate", "tracker", "--rig", name, "--connect", endpoint, "--write", str(protocol), *FAST)
     try:
         follow_prompts(run, tracker, {n: (*TRUE.to_room(*p), 0.05) for n, p in marks.items()})
         assert run.p.wait(30) == 0, run.text()
@@ -103,7 +104,7 @@ def test_calibrate_screen_writes_the_wall_within_1_cm_and_a_moving_tracker_is_as
     name, endpoint, tracker = rig
     screen = tmp_path / "screen.yaml"
     run = Running(
-        "calibrate", "screen", "--screen", str(screen), "--no-page", "--rig", name, "--connect", endpoint
+        "calibrate", "screen", "--screen", str(screen), "--no-page", "--rig", name, "--connect", endpoint, *FAST
     )  # fmt: skip
     try:
         run.wait_for("[1/4] put the tracker on the lower left corner", timeout=60)

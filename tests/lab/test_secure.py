@@ -237,6 +237,7 @@ def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_
     assert r.returncode == 2 and "no cert, key" in r.stderr
 
 
+@pytest.mark.slow  # 45 s; the roles' permissions, TLS refusals and the views on a secure rig stay in the default run
 def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cli):
     """The lab's recipe on loopback: the loop node and the session with lab files, the simulated
     participant with flags, each with its role's certificate; every trial stored complete."""

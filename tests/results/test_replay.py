@@ -85,7 +85,7 @@ def test_a_live_session_is_stored_whole_and_replays_identically_for_every_algori
     """Real time: the embedded loop node, the simulated participant in its own process, the
     recorder; every trial complete and unflagged, every tick and answer stored, and each trial
     replays bit-exactly (solver fallbacks replay too: the next test)."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text()
+    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
     text = text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     data = _session(tmp_path, cli, "L1", text)
     out = cli("run", "L1", "--inputs", "sim", "--no-view", "--data", str(data), timeout=300).stdout

@@ -344,14 +344,14 @@ def test_ctrl_c_aborts_a_trial_and_asks_sigterm_ends_the_session_and_its_process
         run.wait_for("── trial 1 · 0 of 3 done")
         kids = run.children()
         assert len(kids) == 2  # the loop node and the simulated participant
-        time.sleep(2.0)
+        time.sleep(1.5)
         run.p.send_signal(signal.SIGINT)
         run.wait_for("trial aborted — [Enter] re-run   q: quit")
-        time.sleep(3.0)
+        time.sleep(2.0)
         assert "attempt 2" not in run.text() and run.p.poll() is None  # it waits for the experimenter
         run.type("")
         run.wait_for("attempt 2")
-        time.sleep(1.5)
+        time.sleep(1.0)
         run.p.send_signal(signal.SIGTERM)
         assert run.p.wait(30) == 143, run.text()
     finally:

@@ -85,9 +85,9 @@ def test_a_whole_questionnaire_answered_with_the_gamepad_alone(hub, browser, tmp
     def answer(expect: str, steps: int, page, n: int, name: str = "") -> None:
         page.get_by_text(expect).first.wait_for(timeout=60000)
         hold(0.3, 0.0, 0.0)
-        for _ in range(abs(steps)):
-            hold(0.12, 1.0 if steps > 0 else -1.0, 0.0)
-            hold(0.12, 0.0, 0.0)
+        for _ in range(abs(steps)):  # a nudge each: shorter than the stick's repeat
+            hold(0.07, 1.0 if steps > 0 else -1.0, 0.0)
+            hold(0.07, 0.0, 0.0)
         hold(0.5, 0.0, 1.0)
         if name:
             page.locator(".hil-pad-hold").wait_for(timeout=5000)

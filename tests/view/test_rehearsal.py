@@ -83,7 +83,9 @@ def rehearse_with_the_browser(tmp_path, browser, protocol: Path, trials: int, ti
 
 
 def test_a_rehearsal_starts_the_views_and_its_questionnaires_are_answered_on_the_page(tmp_path, browser):
-    rehearse_with_the_browser(tmp_path, browser, tiny_protocol(tmp_path), trials=3, timeout=120)
+    short = tiny_protocol(tmp_path)
+    short.write_text(short.read_text().replace("veh_start: 45.0", "veh_start: 30.0"))  # 7 s trials
+    rehearse_with_the_browser(tmp_path, browser, short, trials=3, timeout=120)
 
 
 @pytest.mark.slow
