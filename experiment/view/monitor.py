@@ -9,6 +9,7 @@ session was started with ``--unblind-monitor`` (a key the participant's page nev
 
 from __future__ import annotations
 
+import html
 import math
 from collections import deque
 
@@ -40,6 +41,11 @@ MONITOR_CSS = (
     "p.hil-read{margin:2px 4px;padding:4px 6px;border-left:3px solid #ffd43b;font-size:0.95em}"
 )
 TIME_AXIS = {"x": {"time": False}}
+
+
+def esc(value) -> str:
+    """Any text from the bus, as text: a device named ``<img onerror=…>`` shows its name, runs nothing."""
+    return html.escape(str(value), quote=True)
 
 
 def _table(rows) -> str:
@@ -217,7 +223,10 @@ class MonitorView:
             self._health(self.feed.health, now)
         self._k += 1
         if self._k % 6 == 0:
-            self._panel(vm)
+            try:
+                self._panel(vm)
+            except (TypeError, ValueError, KeyError, AttributeError) as e:  # a message of the wrong shape: counted
+                self.feed.rejected[f"panel:{type(e).__name__}"] += 1
             self._follow(vm)
         self.server.flush()
 
@@ -248,21 +257,22 @@ class MonitorView:
         shown = secret.get("algorithm", "").upper() if color and secret.get("color") == color else ""
         m, sec = divmod(int(st.get("elapsed", 0)), 60)
         rows = [
-            ("participant", f"{st.get('participant', '—')} · {st.get('study', '—')} · {m:02d}:{sec:02d}"),
-            ("phase", f"<b>{st.get('phase', '—')}</b>"),
+            ("participant", f"{esc(st.get('participant', '—'))} · {esc(st.get('study', '—'))} · {m:02d}:{sec:02d}"),
+            ("phase", f"<b>{esc(st.get('phase', '—'))}</b>"),
         ]
         if trial:
             dot = f'<span style="color:{SWATCH.get(color, "#aaa")}">●</span>'
             rows += [
                 (
                     "trial",
-                    f"<b>{trial.get('number', '?')}</b> · {trial.get('done', 0)} of {trial.get('total', '?')} done"
-                    f" · block {trial.get('block')} · attempt {trial.get('attempt', '')}",
+                    f"<b>{esc(trial.get('number', '?'))}</b> · {esc(trial.get('done', 0))} of "
+                    f"{esc(trial.get('total', '?'))} done · block {esc(trial.get('block'))} · "
+                    f"attempt {esc(trial.get('attempt', ''))}",
                 ),
                 (
                     "scenario",
-                    f"{trial.get('scenario', '')} · {dot} {color}"
-                    + (f" — <b>{shown}</b> (unblinded)" if shown else ""),
+                    f"{esc(trial.get('scenario', ''))} · {dot} {esc(color)}"
+                    + (f" — <b>{esc(shown)}</b> (unblinded)" if shown else ""),
                 ),
             ]
         self.session_md.content = _table(rows)
@@ -271,11 +281,11 @@ class MonitorView:
         q = progress.get("questionnaire")
         if st.get("phase") == "questionnaire" and q:
             self.read_md.content = (
-                f'<p class="hil-read">{q["title"]}: <b>{q["answered"]} of {q["count"]}</b> answered '
+                f'<p class="hil-read">{esc(q["title"])}: <b>{esc(q["answered"])} of {esc(q["count"])}</b> answered '
                 "on the participant's page</p>"
             )
         elif trial and self._read_out[0] == trial.get("trial_id") and st.get("phase") != "after_trial":
-            self.read_md.content = f'<p class="hil-read">read out: “{self._read_out[1]}”</p>'
+            self.read_md.content = f'<p class="hil-read">read out: “{esc(self._read_out[1])}”</p>'
         else:
             self.read_md.content = ""
         self._done(progress.get("trials") or [])
@@ -308,7 +318,7 @@ class MonitorView:
             def line(kind: str) -> str:
                 d = inputs.get(kind) or {}
                 device = d.get("device") or "no device"
-                return f"{self.rates.get(kind, 0):.0f}/s from {device} · rejected {rej.get(kind, 0)}"
+                return f"{self.rates.get(kind, 0):.0f}/s from {esc(device)} · rejected {esc(rej.get(kind, 0))}"
 
             misses = h.get("deadline_misses", 0)
             warn = ' <span style="color:#ff6b6b">⚠</span>' if misses else ""
@@ -316,8 +326,8 @@ class MonitorView:
                 [
                     (
                         "loop",
-                        f"deadline misses <b>{misses}</b>{warn} · watchdog <b>{h.get('watchdog', '?')}</b>"
-                        f" · {h.get('scheduling', '?')}",
+                        f"deadline misses <b>{esc(misses)}</b>{warn} · watchdog <b>{esc(h.get('watchdog', '?'))}</b>"
+                        f" · {esc(h.get('scheduling', '?'))}",
                     ),
                     ("tracker", line("tracker")),
                     ("joystick", line("joystick")),
@@ -331,11 +341,13 @@ class MonitorView:
             return
         rows = []
         for t in reversed(trials[-DONE_SHOWN:]):
-            te = "—" if t.get("T_end") is None else f"{t['T_end']:.1f} s"
-            dot = f'<span style="color:{SWATCH.get(t["color"], "#aaa")}">●</span>'
-            flags = f' · <span style="color:#ffa94d">{", ".join(t["flags"])}</span>' if t.get("flags") else ""
-            end = t["end"] if t["status"] != "invalid" else f"{t['end']} (invalid)"
-            rows.append((f"{t['number']}.{t['attempt']}", f"{dot} {t['scenario']} · {end} · T_end {te}{flags}"))
+            te = f"{t['T_end']:.1f} s" if isinstance(t.get("T_end"), (int, float)) else "—"
+            dot = f'<span style="color:{SWATCH.get(t.get("color"), "#aaa")}">●</span>'
+            flags = ", ".join(esc(f) for f in t.get("flags") or [])
+            flags = f' · <span style="color:#ffa94d">{flags}</span>' if flags else ""
+            end = esc(t.get("end", "")) + (" (invalid)" if t.get("status") == "invalid" else "")
+            row = f"{dot} {esc(t.get('scenario', ''))} · {end} · T_end {te}{flags}"
+            rows.append((f"{esc(t.get('number', '?'))}.{esc(t.get('attempt', '?'))}", row))
         more = f"<p>… and {len(trials) - DONE_SHOWN} before</p>" if len(trials) > DONE_SHOWN else ""
         self.done_md.content = _table(rows) + more
 

@@ -10,6 +10,8 @@ from experiment.wire.messages import VehicleMessage, encode_json, encode_vehicle
 
 from .conftest import running, shot
 
+ROGUE = 'vive<img src=x onerror="window.__pwned=1">'  # a device's name is whatever its bridge says
+
 
 def test_the_monitor_shows_the_running_trial(hub, browser):
     s, ep, rig = hub
@@ -88,7 +90,7 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
                             "deadline_misses": 0,
                             "watchdog": "ok",
                             "scheduling": "fifo:20",
-                            "inputs": {"tracker": {"accepted": 90 * k, "device": "vive"}},
+                            "inputs": {"tracker": {"accepted": 90 * k, "device": ROGUE}},
                         }
                     )
                 )
@@ -100,6 +102,7 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
         assert "read out: “You want to cross in front of the vehicle.”" in text  # kept while its trial runs
         assert "watchdog:tracker, timeout" in text and "aborted:experimenter" in text and "T_end 8.3 s" in text
         assert "RBDM" not in text  # blinded: colors only
+        assert ROGUE in text and page.evaluate("() => window.__pwned === undefined")  # shown as text, never run
         for above in ("2 of 6 done", "read out:", "deadline misses", "joystick"):  # above the fold at 1280×720
             box = page.get_by_text(above).first.bounding_box()
             assert box is not None and box["y"] + box["height"] <= 720, (above, box)
