@@ -78,6 +78,7 @@ class SessionPanel:
         self._questionnaire: dict[str, Any] = {"item": None}
         self._progress: dict[str, Any] = {"trials": [], "questionnaire": None}
         self._pending = None  # the page's query for the answer being stored
+        self._listening: frozenset[str] = frozenset()  # the commands a prompt waits for now
         self._t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="session-panel", daemon=True)
@@ -214,6 +215,15 @@ class SessionPanel:
                     allowed = ", ".join(SESSION_COMMANDS)
                     self._reply(q, {"ok": False, "error": f"unknown command {cmd!r}; allowed: {allowed}"})
                     continue
+                with self._lock:  # one press, one action: a second one finds nobody listening
+                    listening, taken = self._listening, cmd in self._listening
+                    if taken:
+                        self._listening = frozenset()
+                if not taken:
+                    waits = ", ".join(c for c in SESSION_COMMANDS if c in listening) or "no command"
+                    phase = self._state.get("phase", "")
+                    self._reply(q, {"ok": False, "error": f"{cmd}: not now; the session ({phase}) waits for {waits}"})
+                    continue
                 self.commands.put(cmd)
                 self._reply(q, {"ok": True, "command": cmd})
             while (q := self._answers_in.try_recv()) is not None:
@@ -226,6 +236,11 @@ class SessionPanel:
                 self._publish()
             if not busy:
                 time.sleep(0.01)
+
+    def listen(self, commands=()) -> None:
+        """The monitor's commands the session waits for now; any other (or a second press) is refused."""
+        with self._lock:
+            self._listening = frozenset(commands)
 
     def _decode(self, q) -> dict | None:
         try:
@@ -308,15 +323,19 @@ class PanelUI(TerminalUI):
     def _next_input(self, prompt: str) -> str:
         """A line from the terminal or a command from the monitor, whichever comes first."""
         print(prompt, end="", file=self.out, flush=True)
-        while True:
-            try:
-                cmd = self.panel.commands.get(timeout=0.05)
-                print(f"[monitor: {cmd}]", file=self.out, flush=True)
-                return AS_TYPED[cmd]
-            except queue.Empty:
-                pass
-            if self.reader is not None and (line := self.reader.poll()) is not None:
-                return line
+        self.panel.listen(SESSION_COMMANDS)
+        try:
+            while True:
+                try:
+                    cmd = self.panel.commands.get(timeout=0.05)
+                    print(f"[monitor: {cmd}]", file=self.out, flush=True)
+                    return AS_TYPED[cmd]
+                except queue.Empty:
+                    pass
+                if self.reader is not None and (line := self.reader.poll()) is not None:
+                    return line
+        finally:
+            self.panel.listen()
 
     def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
         self._trial = {**t, "done": done, "total": total}
@@ -324,17 +343,21 @@ class PanelUI(TerminalUI):
         if self.auto:
             self._header(t, done, total, instruction, elapsed)
             deadline = time.monotonic() + self.instruction_time
-            while time.monotonic() < deadline:  # the monitor may still pause, repeat or quit
-                try:
-                    cmd = self.panel.commands.get(timeout=0.05)
-                except queue.Empty:
-                    continue
-                if cmd in ("repeat", "quit"):
-                    return cmd
-                if cmd == "pause":
-                    self.panel.state("paused", trial=t, done=done, total=total)
-                    while self.panel.commands.get() not in ("resume", "start"):
-                        pass
+            try:
+                while time.monotonic() < deadline:  # the monitor may still pause, repeat or quit
+                    self.panel.listen(("pause", "repeat", "quit"))
+                    try:
+                        cmd = self.panel.commands.get(timeout=0.05)
+                    except queue.Empty:
+                        continue
+                    if cmd in ("repeat", "quit"):
+                        return cmd
+                    if cmd == "pause":
+                        self.panel.state("paused", trial=t, done=done, total=total)
+                        self.panel.listen(("resume", "start"))
+                        self.panel.commands.get()
+            finally:
+                self.panel.listen()
             action = "start"
         else:
             action = super().before_trial(t, done, total, instruction, elapsed)

@@ -297,7 +297,7 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
         pose = {"state": v.declare_publisher(keys.session_state), "command": v.declare_queryable(keys.session_command)}
         time.sleep(0.5)  # declarations reach the hub (or are refused there)
         trial = {"trial_id": "P01-t001a1", "idx": 0, "block": 1, "scenario": "crossing", "color": "red", "attempt": 1}
-        panel.state("trial", trial, "Cross when you want to.", number=1, total=3)
+        panel.state("trial", trial, "Cross when you want to.", done=0, total=3)
         vehicle = hub.declare_publisher(keys.vehicle)
         hub.put(keys.health("loop"), encode_json({"node": "loop", "deadline_misses": 0}))
         for k in range(30):
@@ -313,6 +313,7 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
         page.poll(time.monotonic())
         monitor.poll(time.monotonic())
         # the buttons are the monitor's, and only the session answers them (no second reply from the page)
+        panel.listen(("pause",))  # as a prompt of the session does
         assert bus.request(m, keys.session_command, {"command": "pause"}, timeout=3.0, who="the session")["ok"]
         assert panel.commands.get(timeout=1.0) == "pause"
         with pytest.raises(ConnectionError, match="no reply"):

@@ -87,10 +87,13 @@ def test_monitor_commands_answer_the_terminal_prompts(rig):
     t.start()
     time.sleep(0.3)
     assert bus.request(page, keys.session_command, {"command": "start"}, who="the session")["ok"]
+    again = bus.request(page, keys.session_command, {"command": "start"}, who="the session")  # pressed twice
     t.join(5)
     refused = bus.request(page, keys.session_command, {"command": "launch"}, who="the session")
+    later = bus.request(page, keys.session_command, {"command": "repeat"}, who="the session")  # nobody asks
     panel.close()
-    assert actions == ["start"]
+    assert actions == ["start"] and not again["ok"] and not later["ok"] and panel.commands.empty()
+    assert "not now" in again["error"] and "not now" in later["error"]
     assert not refused["ok"] and "allowed: start, repeat, pause, resume, quit" in refused["error"]
 
 
@@ -147,7 +150,8 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
         check("answer_reply", reply)
     for reply in replies_c:
         check("command_reply", reply)
-    assert [r["ok"] for r in replies] == [False, True] and [r["ok"] for r in replies_c] == [True, False]
+    assert [r["ok"] for r in replies] == [False, True] and [r["ok"] for r in replies_c] == [False, False]
+    assert "pause: not now; the session (questionnaire) waits for no command" in replies_c[0]["error"]
     seen: dict[str, list] = {k: [] for k in subs}
     for kind, sub in subs.items():
         while (s := sub.try_recv()) is not None:
