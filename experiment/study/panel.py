@@ -79,6 +79,7 @@ class SessionPanel:
         self._progress: dict[str, Any] = {"trials": [], "questionnaire": None}
         self._pending = None  # the page's query for the answer being stored
         self._listening: frozenset[str] = frozenset()  # the commands a prompt waits for now
+        self._asked: dict | None = None  # the item the page is asked now; an answer to any other is refused
         self._t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="session-panel", daemon=True)
@@ -155,6 +156,7 @@ class SessionPanel:
         typed in the terminal); invalid answers are refused with what is allowed."""
         want = {"questionnaire": qid, "block": block, "item": item.id, "color": color}
         with self._lock:
+            self._asked = want
             self._questionnaire = {
                 "questionnaire": qid,
                 "title": title,
@@ -184,6 +186,8 @@ class SessionPanel:
             except ValueError as e:
                 self._reply(q, {"ok": False, "error": str(e)})
                 continue
+            with self._lock:
+                self._asked = None  # taken: a second answer to it is refused, never stored later
             self._pending = q
             return value
 
@@ -229,8 +233,15 @@ class SessionPanel:
             while (q := self._answers_in.try_recv()) is not None:
                 busy = True
                 msg = self._decode(q)
-                if msg is not None:
-                    self.answers.put((msg, q))
+                if msg is None:
+                    continue
+                with self._lock:
+                    asked = self._asked
+                if asked is None or {k: msg.get(k) for k in asked} != asked:  # out of its phase: refused now
+                    shows = f"the page should show {asked}" if asked else "no item is asked now"
+                    self._reply(q, {"ok": False, "error": f"this item is not asked now; {shows}"})
+                    continue
+                self.answers.put((msg, q))
             if time.monotonic() - last >= REPUBLISH:
                 last = time.monotonic()
                 self._publish()

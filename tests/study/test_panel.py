@@ -168,3 +168,34 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     for bad in ({**seen["state"][0], "phase": "rest"}, {**seen["state"][0], "algorithm": "rbdm"}):
         with pytest.raises(jsonschema.ValidationError):
             check("state", bad)
+
+
+def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(rig):
+    hub, page, name = rig
+    keys = bus.Keys(name)
+    panel = SessionPanel(hub, name, PILOT, "O1")
+    ui = PanelUI(PILOT, panel, auto_start=True, out=open("/dev/null", "w"))
+    time.sleep(0.3)
+    early = {"v": 1, "questionnaire": "quick", "block": 1, "item": SAFE.id, "color": "red", "value": 3}
+    before = bus.request(page, keys.session_answer, early, timeout=3.0, who="the session")  # during a trial
+    assert not before["ok"] and "no item is asked now" in before["error"]
+    quick = PILOT.questionnaires["quick"]
+    ui.questionnaire_start(quick, 1, len(quick.items))
+    got = {}
+    t = threading.Thread(target=lambda: got.update(value=ui.answer(SAFE, "red", "How safe … red?", 1)))
+    t.start()
+    time.sleep(0.5)
+    assert not got  # the early answer was not kept for the item asked now
+    replies: list = []
+    send = lambda value: replies.append(  # noqa: E731
+        bus.request(page, keys.session_answer, {**early, "value": value}, timeout=3.0, who="the session")
+    )
+    asking = threading.Thread(target=send, args=(9,))
+    asking.start()
+    t.join(5)
+    ui.answered(SAFE, "red", got["value"])  # stored: only now does the page hear "saved"
+    asking.join(5)
+    send(10)  # the same item again
+    panel.close()
+    assert got["value"] == 9 and replies[0] == {"v": 1, "ok": True, "stored": "safe:red"}
+    assert not replies[1]["ok"] and "no item is asked now" in replies[1]["error"]

@@ -50,7 +50,8 @@ def rehearse_with_the_browser(tmp_path, browser, protocol: Path, trials: int, ti
     stop = threading.Event()
     threading.Thread(target=press_enter_at_each_prompt, args=(run, stop), daemon=True).start()
     try:
-        run.wait_for("experimenter's monitor", timeout=180)
+        run.wait_for("  experimenter's monitor  http", timeout=180)  # in the order the pages answer
+        run.wait_for("  participant's view      http", timeout=180)
         urls = dict(re.findall(r"^  (participant's view|experimenter's monitor)\s+(http://\S+)$", run.text(), re.M))
         assert set(urls) == {"participant's view", "experimenter's monitor"}, run.text()
         for url in urls.values():  # each answers the moment it is printed
