@@ -75,10 +75,6 @@ def measure(
     return out
 
 
-def tracker_fit(marks: dict[str, tuple[float, float]], measured: list[np.ndarray]) -> Fit:
-    return fit_calibration([(float(p[0]), float(p[1])) for p in measured], list(marks.values()))
-
-
 def report(fit: Fit, names: list[str], say: Callable[[str], None]) -> None:
     for name, r in zip(names, fit.residuals):
         say(f"   {name:42s} residual {100 * r:5.2f} cm")
@@ -136,18 +132,6 @@ def _replace(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def open_tracker(s, rig: str, device: str | None):
-    return s.declare_subscriber(bus.Keys(rig).tracker(device or "*"), bus.fifo(4096))
-
-
-def wall_fit(measured: list[np.ndarray]) -> Fit:
-    return fit_wall(*[tuple(float(v) for v in p) for p in measured])
-
-
-def yaw_degrees(cal: Calibration) -> float:
-    return math.degrees(cal.yaw)
-
-
 def marks_of(marks_file: str | None, protocol_file: str | None) -> dict[str, tuple[float, float]]:
     """The floor marks to measure: a marks file's, or the defaults placed by the protocol's
     geometry (SPEC's without one). Errors name the file, the key and what is allowed."""
@@ -184,6 +168,27 @@ def _yaml_file(path: Path):
         raise ConfigError(f"{path}: not valid YAML ({e})") from None
 
 
+def tracker_session(args, s, sub, say: Callable[[str], None]) -> int:
+    """``experiment calibrate tracker``: the floor marks measured, the transform fitted and
+    reported, and written into the protocol (or printed)."""
+    marks = marks_of(args.marks, args.protocol)
+    say(f"{len(marks)} marks on the floor, in scene coordinates [m] (x along the road, y across it):")
+    for name, (x, y) in marks.items():
+        say(f"   {name:42s} ({x:6.2f}, {y:6.2f})")
+    measured = measure(list(marks), sub, input, say, args.seconds)
+    fit = fit_calibration([p[:2] for p in measured], list(marks.values()))
+    c = fit.value
+    say(f"room → scene: yaw {math.degrees(c.yaw):.2f}°, offset ({c.offset_x:.3f}, {c.offset_y:.3f}) m")
+    report(fit, list(marks), say)
+    if args.write:
+        write_calibration(Path(args.write), c, fit)
+        say(f"written to {args.write} (calibration:); participants created from now on use it")
+    else:
+        say(calibration_yaml(c, fit))
+        say("put this line into the study's protocol, or run again with --write PROTOCOL")
+    return 0
+
+
 def screen_session(args, s, sub, say: Callable[[str], None]) -> int:
     """``experiment calibrate screen``: the alignment page on the wall (once a screen file
     exists), the four corners measured, the file written, and the page shown again with it."""
@@ -213,7 +218,7 @@ def screen_session(args, s, sub, say: Callable[[str], None]) -> int:
 
         page()
         say("the four corners of the projected image, as the participant sees them; the tracker's centre on each:")
-        fit = wall_fit(measure([f"{c} corner" for c in CORNERS], sub, input, say, args.seconds))
+        fit = fit_wall(*measure([f"{c} corner" for c in CORNERS], sub, input, say, args.seconds))
         ll, lr, ul = fit.value  # type: ignore[misc]
         width, height = math.dist(ll, lr), math.dist(ll, ul)
         say(f"the wall: {width:.3f} m × {height:.3f} m, lower left at ({ll[0]:.3f}, {ll[1]:.3f}, {ll[2]:.3f}) m")

@@ -50,31 +50,14 @@ def sim_participant(args) -> int:
 
 def calibrate(args) -> int:
     """``experiment calibrate tracker|screen``: measure with the tracker, fit, report, write."""
-    from pathlib import Path
-
     from ..wire import bus
     from . import calibrate as cal
 
     say = print
     with bus.session(Endpoints.from_flags(args, hub=False), wait=30.0, say=say) as s:
-        sub = cal.open_tracker(s, args.rig, args.device)
-        if args.what == "tracker":
-            marks = cal.marks_of(args.marks, args.protocol)
-            say(f"{len(marks)} marks on the floor, in scene coordinates [m] (x along the road, y across it):")
-            for name, (x, y) in marks.items():
-                say(f"   {name:42s} ({x:6.2f}, {y:6.2f})")
-            fit = cal.tracker_fit(marks, cal.measure(list(marks), sub, input, say, args.seconds))
-            c = fit.value
-            say(f"room → scene: yaw {cal.yaw_degrees(c):.2f}°, offset ({c.offset_x:.3f}, {c.offset_y:.3f}) m")
-            cal.report(fit, list(marks), say)
-            if args.write:
-                cal.write_calibration(Path(args.write), c, fit)
-                say(f"written to {args.write} (calibration:); participants created from now on use it")
-            else:
-                say(cal.calibration_yaml(c, fit))
-                say("put this line into the study's protocol, or run again with --write PROTOCOL")
-            return 0
-        return cal.screen_session(args, s, sub, say)
+        sub = s.declare_subscriber(bus.Keys(args.rig).tracker(args.device or "*"), bus.fifo(4096))
+        session = cal.tracker_session if args.what == "tracker" else cal.screen_session
+        return session(args, s, sub, say)
 
 
 def trial(args) -> int:

@@ -312,27 +312,31 @@ class MonitorView:
         elif vm is not None:
             self.trial_md.content = _table([("vehicle", f"{vm.state} — no trial running")])
         if h:
-            inputs = h.get("inputs") or {}
-            rej = h.get("rejected") or {}
+            self.loop_md.content = self._loop_health(h)
 
-            def line(kind: str) -> str:
-                d = inputs.get(kind) or {}
-                device = d.get("device") or "no device"
-                return f"{self.rates.get(kind, 0):.0f}/s from {esc(device)} · rejected {esc(rej.get(kind, 0))}"
+    def _loop_health(self, h: dict) -> str:
+        """The loop's misses, watchdog and scheduling, and each input's rate, device and rejections."""
+        inputs = h.get("inputs") or {}
+        rej = h.get("rejected") or {}
 
-            misses = h.get("deadline_misses", 0)
-            warn = ' <span style="color:#ff6b6b">⚠</span>' if misses else ""
-            self.loop_md.content = _table(
-                [
-                    (
-                        "loop",
-                        f"deadline misses <b>{esc(misses)}</b>{warn} · watchdog <b>{esc(h.get('watchdog', '?'))}</b>"
-                        f" · {esc(h.get('scheduling', '?'))}",
-                    ),
-                    ("tracker", line("tracker")),
-                    ("joystick", line("joystick")),
-                ]
-            )
+        def line(kind: str) -> str:
+            d = inputs.get(kind) or {}
+            device = d.get("device") or "no device"
+            return f"{self.rates.get(kind, 0):.0f}/s from {esc(device)} · rejected {esc(rej.get(kind, 0))}"
+
+        misses = h.get("deadline_misses", 0)
+        warn = ' <span style="color:#ff6b6b">⚠</span>' if misses else ""
+        return _table(
+            [
+                (
+                    "loop",
+                    f"deadline misses <b>{esc(misses)}</b>{warn} · watchdog <b>{esc(h.get('watchdog', '?'))}</b>"
+                    f" · {esc(h.get('scheduling', '?'))}",
+                ),
+                ("tracker", line("tracker")),
+                ("joystick", line("joystick")),
+            ]
+        )
 
     def _done(self, trials: list[dict]) -> None:
         """The trials done: the latest first, each with its end, T_end and flags."""
