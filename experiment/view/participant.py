@@ -248,8 +248,14 @@ class ParticipantView:
         gui.add_markdown(f"## {item.get('text', '')}")
         status = None
 
+        def show(text: str) -> None:
+            try:
+                status.content = text
+            except RuntimeError:  # the session has moved on to the next item: this one's modal is gone
+                pass
+
         def send(value) -> None:
-            status.content = "Saving …"
+            show("Saving …")
             msg = {
                 "questionnaire": q.get("questionnaire"),
                 "block": q.get("block"),
@@ -260,9 +266,9 @@ class ParticipantView:
             try:
                 reply = bus.request(self.s, self.keys.session_answer, msg, timeout=5.0, who="the session")
             except (ConnectionError, WireError):
-                status.content = "Not saved: the session does not answer. Please tell the experimenter."
+                show("Not saved: the session does not answer. Please tell the experimenter.")
                 return
-            status.content = "✓ Saved" if reply.get("ok") else f"Not saved: {reply.get('error', '')}"
+            show("✓ Saved" if reply.get("ok") else f"Not saved: {reply.get('error', '')}")
 
         kind = item.get("type")
         if kind == "scale":
