@@ -44,7 +44,7 @@ STEP = 1.0  # [s] of trial time a '<' or '>' moves
 REPUBLISH = 1.0  # [s] the session's state again, for a page that (re)connects
 EYE_HEIGHT = 1.0  # [m] the tracker's z: the recording keeps the head's room position, not its height
 HELP = (
-    "controls (type, then Enter): Enter pause/play · + faster · - slower · > ahead 1 s · < back 1 s · "
+    "controls (type, then Enter): Enter pause/play (or play, pause) · + faster · - slower · > ahead 1 s · < back 1 s · "
     "a number: go to that time [s] · x0.5: that speed · r restart · q quit"
 )
 
@@ -94,6 +94,10 @@ def command(p: Playback, line: str) -> bool:
     text = line.strip().lower()
     if text in ("", "p", " "):
         p.toggle()
+    elif text in ("play", "pause"):
+        if text == "play" and p.position >= p.duration:
+            p.position = 0.0  # play again from the start
+        p.paused = text == "pause"
     elif text == "q":
         return False
     elif text == "r":

@@ -49,6 +49,11 @@ def test_playback_seeks_pauses_and_keeps_its_speed_within_a_quarter_and_four_tim
     command(p, "x1")
     p.advance(20.0)
     assert p.position == 10.0 and p.paused  # stops at the end
+    command(p, "play")
+    assert p.position == 0.0 and not p.paused  # play says what it wants, at the end too
+    command(p, "pause")
+    command(p, "pause")
+    assert p.paused  # twice paused is paused, where Enter would toggle
     for bad, says in (("x8", "0.25× to 4×"), ("fast", "not a command"), ("x0", "0.25× to 4×")):
         with pytest.raises(ValueError, match=says):
             command(p, bad)
@@ -108,6 +113,7 @@ def test_a_recorded_trial_plays_into_both_views_with_seek_pause_and_speed(browse
         assert 2.5 < (t2 - t1) / (w2 - w1) < 5.5, (t1, t2)  # four times real time, give or take the panel's 5 Hz
         commands.put("x0.25")
         commands.put("3")
+        commands.put("play")  # at 4× the end may have come (and paused) before the seek
         wait_for(lambda: 3.0 <= _shown(monitor)[0] < 3.2, 20, "the seek to 3 s")
         t1, w1 = _shown(monitor)[0], time.monotonic()
         time.sleep(2.0)
