@@ -44,6 +44,7 @@ def parser() -> argparse.ArgumentParser:
     d.add_argument("--participant-port", type=port, default=8080, help="port of the participant's page (8080)")
     d.add_argument("--monitor-port", type=port, default=8081, help="port of the experimenter's monitor (8081)")
     d.add_argument("--host", default="127.0.0.1", help="address the pages are served on (default 127.0.0.1)")
+    d.add_argument("--insecure", action="store_true", help="allow --host beyond loopback: plain HTTP pages")
     d.add_argument("--screen", help="show the participant's page head-coupled on this wall screen (YAML)")
     d.add_argument("--data", help="data directory (default: a fresh temporary one)")
     d.add_argument("--headless", action="store_true", help="no session: every algorithm in every scenario, a table")
@@ -83,12 +84,14 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--param", action="append", metavar="KEY=VALUE", help="counterfactual: override one parameter")
     rp.add_argument("--data", default="participants", help="data directory (default participants/)")
     rp.add_argument("--json", action="store_true")
+    rp.add_argument("--unblind", action="store_true", help="name the algorithm behind each color (colors only without)")
     rp.add_argument("--view", action="store_true", help="play the trial into the participant's view and the monitor")
     rp.add_argument("--speed", type=playback_speed, default=1.0, help="--view: playback speed, 0.25 to 4 (default 1)")
     rp.add_argument("--start", type=trial_time, default=0.0, help="--view: trial time to start at [s] (default 0)")
     rp.add_argument("--participant-port", type=port, default=8080, help="--view: the participant's page (8080)")
     rp.add_argument("--monitor-port", type=port, default=8081, help="--view: the experimenter's monitor (8081)")
     rp.add_argument("--host", default="127.0.0.1", help="--view: address the pages are served on (127.0.0.1)")
+    rp.add_argument("--insecure", action="store_true", help="--view: allow --host beyond loopback (plain HTTP)")
     rp.add_argument("--screen", help="--view: the participant's page head-coupled on this wall screen (YAML)")
     rp.set_defaults(func="results.replay_commands:replay")
 
@@ -102,6 +105,9 @@ def parser() -> argparse.ArgumentParser:
     sh.add_argument("--params", help="... with this YAML parameter file")
     sh.add_argument("--param", action="append", metavar="KEY=VALUE", help="... with this parameter (repeatable)")
     sh.add_argument("--data", default="participants", help="data directory (default participants/)")
+    sh.add_argument(
+        "--unblind", action="store_true", help="name the algorithm and draw its own decisions (I*, a_cmd, statuses)"
+    )
     sh.set_defaults(func="results.replay_commands:show")
 
     b = sub.add_parser("bench", help="benchmarks")

@@ -118,3 +118,25 @@ def alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except OSError:
         return False
+
+
+def heard_nonce(session, keys, item: str, timeout: float = 5.0) -> str:
+    """The nonce of questionnaire item ``item`` (its key, e.g. safe:red) as the participant's
+    page hears it: an answer must carry it (the session republishes the item every second)."""
+    import time
+
+    from experiment.wire import bus
+    from experiment.wire.messages import decode_json
+
+    sub = session.declare_subscriber(keys.session_questionnaire, bus.fifo(64))
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            while (s := sub.try_recv()) is not None:
+                msg = decode_json(s.payload.to_bytes())
+                if (msg.get("item") or {}).get("key") == item:
+                    return msg["nonce"]
+            time.sleep(0.02)
+    finally:
+        sub.undeclare()
+    raise AssertionError(f"no questionnaire item {item} heard in {timeout} s")

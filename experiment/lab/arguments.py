@@ -5,8 +5,24 @@ work is in :mod:`experiment.lab.commands`."""
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import re
 
-from ..wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, port, seconds
+from ..wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, flag_type, port, seconds
+
+_DNS = re.compile(
+    r"^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$"
+)
+
+
+def _host_name(text: str) -> str | None:
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        return text if _DNS.match(text) else None
+
+
+host_name = flag_type(_host_name, bool, "a DNS name (letters, digits, '-' and dots) or an IP address")
 
 
 def add_lab_commands(sub) -> None:
@@ -105,11 +121,17 @@ def add_lab_commands(sub) -> None:
         action="append",
         help="a role to make a certificate for (repeatable; default: loop, session, device, simulated, view, monitor)",
     )
-    lc.add_argument("--host", action="append", default=[], help="a name or address the hub is reached at (repeatable)")
+    lc.add_argument(
+        "--host",
+        type=host_name,
+        action="append",
+        default=[],
+        help="a name or address the hub is reached at (repeatable)",
+    )
     lc.add_argument(
         "--hub",
         action="append",
         help="the role whose certificate serves TLS at --host (repeatable; default: loop, the rig's hub)",
     )
-    lc.add_argument("--days", type=int, default=825, help="validity (default 825 days)")
+    lc.add_argument("--days", type=count(1), default=825, help="validity (default 825 days)")
     lc.set_defaults(func="lab.commands:lab_certs")

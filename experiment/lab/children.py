@@ -118,9 +118,12 @@ class Children:
         self.say = say
         self.started: list[Child] = []
 
-    def start(self, node: str, what: str, args: list[str], log: Path, within: float = READY_BASE) -> Child:
-        """``experiment ARGS`` in a process of its own, writing to ``log``."""
-        env = {**os.environ, PARENT_ENV: str(os.getpid())}
+    def start(
+        self, node: str, what: str, args: list[str], log: Path, within: float = READY_BASE, env: dict | None = None
+    ) -> Child:
+        """``experiment ARGS`` in a process of its own, writing to ``log``; ``env`` added to its
+        environment (a secret that must not show in ``ps``)."""
+        env = {**os.environ, **(env or {}), PARENT_ENV: str(os.getpid())}
         with open(log, "a") as out:  # the child keeps its own descriptor
             proc = subprocess.Popen(
                 [sys.executable, "-m", "experiment", *args],

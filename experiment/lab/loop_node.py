@@ -103,6 +103,7 @@ class LoopNode:
         self._now = 0.0  # [s] the loop clock at this tick
         self._next_health = 0
         self.simulated = 0  # ticks of trials stepped for skipped deadlines
+        self._outgoing: bytes | None = None  # this tick's vehicle message, sent at the next deadline
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -244,6 +245,9 @@ class LoopNode:
 
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:
+        if self._outgoing is not None:  # the last tick's vehicle, sent at this tick's deadline (blinding)
+            self._vehicle.put(self._outgoing)
+            self._outgoing = None
         t0 = time.perf_counter()
         self._k, self._now = k, now
         arrivals = len(self._arrivals)
@@ -339,7 +343,10 @@ class LoopNode:
                 w.t_end,
                 float(w.ehmi),
             )
-        self._vehicle.put(encode_vehicle(m))
+        # Sent at the start of the next tick, not now: a message sent as its tick's computation
+        # ends would arrive later on IAMPDM's decision ticks than on others, and a listener's
+        # stopwatch would tell the algorithm behind a color (WIRE.md: the vehicle message).
+        self._outgoing = encode_vehicle(m)
 
     # -- reporting ----------------------------------------------------------------------
     def health(self) -> dict:

@@ -136,6 +136,7 @@ class Answerer:
             )
             value = questionnaire_answer(item, it.get("color", ""), int(q.get("block", 0)), self.experienced, self.seed)
             msg = {
+                "nonce": q.get("nonce"),
                 "questionnaire": q["questionnaire"],
                 "block": q["block"],
                 "item": it["id"],

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ..core.params import ConfigError
+from ..wire.flags import page_host
 from ..wire.messages import json_safe
 
 
@@ -64,8 +65,7 @@ def _live_demo(args) -> int:
     from ..study.demo import run_demo
     from ..study.protocol import PROTOCOLS
 
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: the demo's pages listen on {args.host}: reachable from other machines", file=sys.stderr)
+    page_host(args.host, args.insecure, "demo's pages")
     say = (lambda m: print(m, file=sys.stderr, flush=True)) if args.json else (lambda m: print(m, flush=True))
     out = run_demo(
         Path(args.protocol) if args.protocol else PROTOCOLS / "pilot.yaml",

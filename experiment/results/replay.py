@@ -71,6 +71,7 @@ class ReplayResult:
     participant: str
     trial: str
     algorithm: str
+    color: str
     ticks: int
     identical: bool
     max_abs_diff: float  # largest difference of a numeric field (inf where only one side is NaN)
@@ -86,8 +87,8 @@ class ReplayResult:
         """Recorded duration over the replay's wall time."""
         return self.recorded_s / self.wall_s if self.wall_s > 0 else math.inf
 
-    def summary(self) -> dict[str, Any]:
-        """The replay as JSON data (``experiment replay --json``)."""
+    def summary(self, unblind: bool = False) -> dict[str, Any]:
+        """The replay as JSON data (``experiment replay --json``); the algorithm only unblinded."""
         return {
             "participant": self.participant,
             "trial": self.trial,
@@ -96,7 +97,8 @@ class ReplayResult:
             "max_abs_diff": self.max_abs_diff,
             "first_diff_tick": self.first.tick if self.first else None,
             "speedup": self.speedup,
-            "algorithm": self.algorithm,
+            "color": self.color,
+            **({"algorithm": self.algorithm} if unblind else {}),
             "first_diff_field": self.first.field if self.first else None,
             "differing_ticks": self.differing_ticks,
             "recorded_s": self.recorded_s,
@@ -159,6 +161,7 @@ def replay(rec: Recording, trial: Trial | None = None) -> ReplayResult:
         rec.participant,
         rec.trial_id,
         rec.algorithm,
+        str(rec.request.get("color") or (rec.info or {}).get("color") or ""),
         len(recorded),
         first is None,
         worst,
@@ -203,9 +206,11 @@ def _numeric(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def describe(result: ReplayResult) -> str:
-    """One line for a person: identical, or where and how the replay departs."""
-    head = f"{result.trial} ({result.algorithm}, {result.ticks} ticks, {result.recorded_s:.1f} s)"
+def describe(result: ReplayResult, unblind: bool = False) -> str:
+    """One line for a person: identical, or where and how the replay departs; the color, and
+    the algorithm behind it only ``unblind``."""
+    who = f"color {result.color or '-'}" + (f" = {result.algorithm}" if unblind else "")
+    head = f"{result.trial} ({who}, {result.ticks} ticks, {result.recorded_s:.1f} s)"
     if result.identical:
         return f"{head}: identical, replayed {result.speedup:.0f}× real time"
     d = result.first

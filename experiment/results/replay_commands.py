@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from ..wire.flags import page_host
 from ..wire.messages import json_safe
 
 
@@ -16,6 +17,7 @@ def replay(args) -> int:
 
     if args.view:
         _check_view(args)
+    _needs_unblind(args, "replay")
     data = Path(args.data)
     if args.all:
         ids = [args.id] if args.id else participants(data)
@@ -39,13 +41,22 @@ def replay(args) -> int:
     return _replay_one(rec, args)
 
 
+def _needs_unblind(args, command: str) -> None:
+    """A counterfactual names the recorded algorithm (its parameters, the trial it takes them
+    from): only unblinded."""
+    if (args.algorithm or args.params or args.param) and not args.unblind:
+        raise ValueError(
+            f"{command} --algorithm/--params/--param compares algorithms and names the one behind the recorded "
+            "color: add --unblind (after the study is unblinded)"
+        )
+
+
 def _check_view(args) -> None:
     if args.all or args.algorithm or args.params or args.param or args.json:
         raise ValueError(
             "replay --view plays one recorded trial as it was: not with --all, --algorithm, --params, --json"
         )
-    if args.host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: the pages listen on {args.host}: other machines on this network reach them", file=sys.stderr)
+    page_host(args.host, args.insecure, "replay's pages")
 
 
 def _replay_one(rec, args) -> int:
@@ -54,24 +65,28 @@ def _replay_one(rec, args) -> int:
 
     result = run(rec)
     if args.json:
-        print(json.dumps(json_safe(result.summary())))
+        print(json.dumps(json_safe(result.summary(args.unblind))))
     else:
-        print(describe(result))
+        print(describe(result, args.unblind))
     return 0 if result.identical else 1
 
 
 def _replay_all(data: Path, ids: list[str], args) -> int:
     import numpy as np
 
-    from ..study.store import open_participant
+    from ..study.store import StoreError, open_participant
     from .recordings import from_store, recorded_trials
     from .replay import describe
     from .replay import replay as run
 
-    todo = []
+    todo, skipped = [], []
     for pid in ids:
-        with open_participant(data, pid, readonly=True) as st:
-            todo += [(pid, t) for t in recorded_trials(st)]
+        try:
+            with open_participant(data, pid, readonly=True) as st:
+                todo += [(pid, t) for t in recorded_trials(st)]
+        except StoreError as e:  # one damaged store never hides the others
+            skipped.append(pid)
+            print(f"experiment: error: skipped {pid}: {e}", file=sys.stderr)
     results = []
     for i, (pid, t) in enumerate(todo, 1):
         with open_participant(data, pid, readonly=True) as st:
@@ -79,15 +94,16 @@ def _replay_all(data: Path, ids: list[str], args) -> int:
         r = run(rec)
         results.append(r)
         if not r.identical:
-            print(("\n" if sys.stderr.isatty() else "") + describe(r), file=sys.stderr)
+            print(("\n" if sys.stderr.isatty() else "") + describe(r, args.unblind), file=sys.stderr)
         bar = "#" * round(30 * i / len(todo))
         print(f"\rreplay [{bar:30s}] {i}/{len(todo)} {t['trial_id']:16s}", end="", file=sys.stderr, flush=True)
     print(file=sys.stderr)
-    by_algorithm = {}
-    for name in sorted({r.algorithm for r in results}):
-        mine = [r for r in results if r.algorithm == name]
+    by = (lambda r: r.algorithm) if args.unblind else (lambda r: r.color)
+    groups = {}
+    for name in sorted({by(r) for r in results}):
+        mine = [r for r in results if by(r) == name]
         speed = [r.speedup for r in mine]
-        by_algorithm[name] = {
+        groups[name] = {
             "trials": len(mine),
             "identical": sum(r.identical for r in mine),
             "speedup_median": float(np.median(speed)),
@@ -99,21 +115,21 @@ def _replay_all(data: Path, ids: list[str], args) -> int:
         "ticks": sum(r.ticks for r in results),
         "recorded_s": sum(r.recorded_s for r in results),
         "wall_s": sum(r.wall_s for r in results),
-        "by_algorithm": by_algorithm,
+        "by_algorithm" if args.unblind else "by_color": groups,
     }
     if args.json:
-        print(json.dumps(json_safe({"trials": [r.summary() for r in results], "summary": summary})))
+        print(json.dumps(json_safe({"trials": [r.summary(args.unblind) for r in results], "summary": summary})))
     else:
         print(
             f"{summary['identical']} of {summary['trials']} trials identical ({summary['ticks']} ticks, "
             f"{summary['recorded_s']:.0f} s recorded, replayed in {summary['wall_s']:.2f} s)"
         )
-        for name, a in by_algorithm.items():
+        for name, a in groups.items():
             print(
                 f"  {name:7s} {a['identical']:>3d}/{a['trials']:<3d} identical   speedup median "
                 f"{a['speedup_median']:.0f}×, slowest {a['speedup_min']:.0f}×"
             )
-    return 0 if summary["identical"] == summary["trials"] else 1
+    return 0 if summary["identical"] == summary["trials"] and not skipped else 1
 
 
 def _counterfactual(store, rec, args) -> int:
@@ -205,6 +221,7 @@ def show(args) -> int:
     from .recordings import from_store
     from .timeline import write
 
+    _needs_unblind(args, "show")
     with open_participant(Path(args.data), args.id, readonly=True) as st:
         rec = from_store(st, args.trial)
         other = None
@@ -213,6 +230,6 @@ def show(args) -> int:
 
             params, source = _counterfactual_parameters(st, rec, args.algorithm, args)
             other = (f"{args.algorithm} ({source}), open loop", counterfactual(rec, args.algorithm, params)[0])
-    out = write(rec, Path(args.out or f"{rec.trial_id}.png"), other)
+    out = write(rec, Path(args.out or f"{rec.trial_id}.png"), other, args.unblind)
     print(out)
     return 0

@@ -13,6 +13,7 @@ import dataclasses
 import math
 import os
 import queue
+import secrets
 import signal
 import subprocess
 import sys
@@ -27,6 +28,7 @@ from ..core.params import build
 from ..core.scene import Calibration, Geometry
 from ..study.store import trial_number
 from ..wire import bus
+from ..wire.flags import LOOPBACK
 from ..wire.messages import (
     TrackerMessage,
     VehicleMessage,
@@ -145,8 +147,8 @@ class Frames:
             "calibration": _plain(cal),
             "ehmi": bool((rec.request.get("trial") or {}).get("ehmi", False)),
         }
-        self.trial = {k: info[k] for k in ("trial_id", "block", "scenario", "attempt", "total") if k in info}
-        self.trial.update(trial_id=rec.trial_id, color=self.color)
+        self.trial = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
+        self.trial.update(color=self.color)
         if "idx" in info:
             self.trial["number"] = trial_number(info["idx"])
 
@@ -172,7 +174,6 @@ class Frames:
         return {
             "phase": "trial",
             "study": study,
-            "participant": f"{self.rec.participant} (replay)",
             "trial": self.trial,
             "instruction": "",
             "scene": self.scene,
@@ -218,6 +219,7 @@ def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, stu
     pub_vehicle = s.declare_publisher(keys.vehicle)
     pub_tracker = s.declare_publisher(keys.tracker("replay"))
     pub_state = s.declare_publisher(keys.session_state)
+    pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
     buttons = s.declare_queryable(keys.session_command, bus.fifo(16))  # the monitor's session buttons
     seq, shown, mode, last_state, last_told, said = 0, -1, None, -math.inf, -math.inf, ""
     dt = 1.0 / FRAME_RATE
@@ -260,6 +262,8 @@ def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, stu
             shown = target
         if (p.speed, p.paused) != mode or now - last_state >= REPUBLISH:
             pub_state.put(encode_json({**frames.state(p, study), "seq": seq}))
+            progress = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
+            pub_progress.put(encode_json({**progress, "seq": seq}))
             mode, last_state = (p.speed, p.paused), now
             last_told = -math.inf
         if now - last_told >= 0.2 and (told := p.describe()) != said:
@@ -300,7 +304,8 @@ def play(
     pport = free_port_from(participant_port, host)
     mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    urls = {"participant": f"http://{shown}:{pport}", "monitor": f"http://{shown}:{mport}"}
+    tokens = {"participant": secrets.token_urlsafe(18), "monitor": secrets.token_urlsafe(18)}
+    urls = {name: f"http://{shown}:{p}/{tokens[name]}/" for name, p in (("participant", pport), ("monitor", mport))}
     logs = Path(tempfile.mkdtemp(prefix="hil-replay-view-"))
     procs = []
     with bus.session(bus.Endpoints.hub([endpoint]), say=say) as s:
@@ -308,9 +313,13 @@ def play(
             views = (("participant", pport, ["--screen", screen] if screen else []), ("monitor", mport, []))
             for name, port, extra in views:
                 cmd = ["view", name, "--host", host, "--port", str(port), *extra, "--rig", rig, "--connect", endpoint]
+                cmd += [] if host in LOOPBACK else ["--insecure"]  # replay --view --insecure said so
+                env = {**os.environ, "HIL_VIEW_TOKEN": tokens[name]}  # in the environment: never in ps
                 with open(logs / f"{name}.log", "a") as log:  # the child keeps its own descriptor
-                    procs.append(subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log))
-            _wait_listening(shown, (pport, mport), procs, logs)
+                    procs.append(
+                        subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log, env=env)
+                    )
+            _wait_listening(list(urls.values()), procs, logs)
             say(f"replay of {rec.trial_id} ({rec.ticks[-1].t:.1f} s) in the browser, rig '{rig}' (logs: {logs})")
             say(f"  participant's view      {urls['participant']}")
             say(f"  experimenter's monitor  {urls['monitor']}")
@@ -332,21 +341,21 @@ def play(
                     proc.kill()
 
 
-def _wait_listening(host: str, ports, procs, logs: Path, timeout: float = 60.0) -> None:
+def _wait_listening(urls: list[str], procs, logs: Path, timeout: float = 60.0) -> None:
     """Until every view's page answers (viser takes seconds to start), or say why not."""
     import urllib.error
     import urllib.request
 
     deadline = time.monotonic() + timeout
-    for port in ports:
+    for url in urls:
         while True:
             try:
-                with urllib.request.urlopen(f"http://{host}:{port}/", timeout=1.0):
+                with urllib.request.urlopen(url, timeout=1.0):
                     break
             except (urllib.error.URLError, OSError):
                 pass
             if any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline:
-                raise ConnectionError(f"the views did not start (port {port}); see their logs in {logs}")
+                raise ConnectionError(f"the views did not start ({url.rsplit('/', 2)[0]}); see their logs in {logs}")
             time.sleep(0.1)
 
 

@@ -2,7 +2,9 @@
 against the zones, the intention I and I*, and the decision in force, on one time axis with T_end.
 
 ``experiment show`` draws it as PNG, or as a self-contained HTML page with the trial's facts
-and events beside the figure.
+and events beside the figure. Blinded (without ``--unblind``) it shows what a blinded export
+holds: the color, never the algorithm; what the vehicle did (core.blinding's neutral codes)
+instead of the algorithm's own statuses; no commanded acceleration, I* or solver fallbacks.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.blinding import neutral_status
 from ..core.params import build
 from ..core.scene import Geometry
 from .replay import Recording, metrics_of
@@ -29,9 +32,9 @@ X_SHOWN = 40.0  # [m] the x_veh panel's top
 PALETTE = ("#4e79a7", "#f28e2b", "#59a14f", "#b07aa1", "#76b7b2", "#edc948", "#9c755f", "#bab0ac", "#ff9da7")
 
 
-def figure(rec: Recording, other: tuple[str, list] | None = None):
+def figure(rec: Recording, other: tuple[str, list] | None = None, unblind: bool = False):
     """The timeline of one recorded trial (a matplotlib Figure); ``other`` = (label, tick records)
-    of a counterfactual to draw dashed over the vehicle's panels."""
+    of a counterfactual to draw dashed over the vehicle's panels (unblinded only)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,7 +46,7 @@ def figure(rec: Recording, other: tuple[str, list] | None = None):
     fig, ax = plt.subplots(
         6, 1, figsize=(11, 12.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 3, 2, 1.4]}, dpi=110
     )
-    fig.suptitle(_title(rec), fontsize=12, x=0.01, ha="left")
+    fig.suptitle(_title(rec, unblind), fontsize=12, x=0.01, ha="left")
     alt = _columns(other[1]) if other else None
 
     a = ax[0]  # the vehicle's distance to the conflict point, with the collision zone
@@ -68,7 +71,8 @@ def figure(rec: Recording, other: tuple[str, list] | None = None):
     a.legend(loc="upper right", fontsize=8)
 
     a = ax[2]
-    a.step(t, col["a_cmd"], where="post", color="#4e79a7", lw=1.0, label="a_cmd (commanded)")
+    if unblind:  # the commanded acceleration is the algorithm's decision
+        a.step(t, col["a_cmd"], where="post", color="#4e79a7", lw=1.0, label="a_cmd (commanded)")
     a.plot(t, col["a_veh"], color="k", lw=1.2, label="a_veh (actual)")
     if alt:
         a.step(alt["t"], alt["a_cmd"], where="post", color="#c0392b", lw=1.0, ls="--", label=f"a_cmd ({other[0]})")
@@ -89,12 +93,13 @@ def figure(rec: Recording, other: tuple[str, list] | None = None):
 
     a = ax[4]
     a.plot(t, col["intention"], color="#4e79a7", lw=1.2, label="I (joystick)")
-    a.plot(t, col["intention_star"], color="#f28e2b", lw=1.4, ls="--", label="I* (discounted, eq. 10)")
+    if unblind:  # I* is IAMPDM's alone
+        a.plot(t, col["intention_star"], color="#f28e2b", lw=1.4, ls="--", label="I* (discounted, eq. 10)")
     a.set_ylim(-0.05, 1.08)
     a.set_ylabel("intention")
     a.legend(loc="upper right", fontsize=8)
 
-    _decisions(ax[5], rec.ticks, t)
+    _decisions(ax[5], rec.ticks, t, unblind)
     te = _t_end(rec)
     for a in ax:
         a.grid(alpha=0.25)
@@ -113,9 +118,13 @@ def _columns(ticks) -> dict[str, np.ndarray]:
     return {f: np.array([getattr(r, f) for r in ticks], dtype=float) for f in names}
 
 
-def _decisions(a, ticks, t) -> None:
-    """The decision in force as coloured spans (one row), fallbacks and watchdog braking marked."""
-    statuses = [r.status.split(":")[0] for r in ticks]
+def _decisions(a, ticks, t, unblind: bool) -> None:
+    """The decision in force as coloured spans (one row), fallbacks and watchdog braking marked;
+    blinded, what the vehicle did instead."""
+    if unblind:
+        statuses = [r.status.split(":")[0] for r in ticks]
+    else:
+        statuses = [neutral_status(r.status, r.a_veh) for r in ticks]
     names = list(dict.fromkeys(statuses))
     colour = {n: PALETTE[i % len(PALETTE)] for i, n in enumerate(names)}
     dt = (t[1] - t[0]) if len(t) > 1 else 1 / 90
@@ -124,7 +133,7 @@ def _decisions(a, ticks, t) -> None:
         if k == len(statuses) or statuses[k] != statuses[start]:
             a.broken_barh([(t[start], t[k - 1] - t[start] + dt)], (0.3, 0.45), color=colour[statuses[start]])
             start = k
-    fall = [r.t for r in ticks if r.fallback and r.decided]
+    fall = [r.t for r in ticks if r.fallback and r.decided] if unblind else []
     if fall:
         a.plot(fall, [0.18] * len(fall), "|", color="#c0392b", ms=9, label="solver fell back")
     stale = [r.t for r in ticks if r.stale]
@@ -135,7 +144,7 @@ def _decisions(a, ticks, t) -> None:
     a.legend(handles=handles + extra, loc="upper center", bbox_to_anchor=(0.5, -0.55), ncol=5, fontsize=8)
     a.set_ylim(0, 1)
     a.set_yticks([])
-    a.set_ylabel("decision")
+    a.set_ylabel("decision" if unblind else "vehicle")
 
 
 def matplotlib_patch(colour: str, label: str):
@@ -148,13 +157,13 @@ def _t_end(rec: Recording) -> float:
     return metrics_of(rec.ticks, rec.request)["T_end"]
 
 
-def _title(rec: Recording) -> str:
+def _title(rec: Recording, unblind: bool) -> str:
     info = rec.info or {}
     m = metrics_of(rec.ticks, rec.request)
     parts = [
         rec.trial_id,
         str(info.get("scenario", rec.request.get("scenario", ""))).replace("_", " "),
-        f"color {info.get('color') or rec.request.get('color') or '-'} = {rec.algorithm}",
+        f"color {info.get('color') or rec.request.get('color') or '-'}" + (f" = {rec.algorithm}" if unblind else ""),
         f"ended: {rec.end or '?'}",
     ]
     flags = info.get("flags") or []
@@ -166,14 +175,14 @@ def _fmt(v: float) -> str:
     return "n/a" if v is None or math.isnan(v) else f"{v:.2f}"
 
 
-def write(rec: Recording, out: Path, other: tuple[str, list] | None = None) -> Path:
+def write(rec: Recording, out: Path, other: tuple[str, list] | None = None, unblind: bool = False) -> Path:
     """Draw the timeline into ``out`` (.png or .html) and return the path."""
     import matplotlib.pyplot as plt
 
     out = Path(out)
     if out.suffix.lower() not in (".png", ".html"):
         raise ValueError(f"--out {out}: unknown file type '{out.suffix}'; allowed: .png, .html")
-    fig = figure(rec, other)
+    fig = figure(rec, other, unblind)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     plt.close(fig)
@@ -181,11 +190,11 @@ def write(rec: Recording, out: Path, other: tuple[str, list] | None = None) -> P
     if out.suffix.lower() == ".png":
         out.write_bytes(buf.getvalue())
     else:
-        out.write_text(_page(rec, buf.getvalue()))
+        out.write_text(_page(rec, buf.getvalue(), unblind))
     return out
 
 
-def _page(rec: Recording, png: bytes) -> str:
+def _page(rec: Recording, png: bytes, unblind: bool) -> str:
     esc = html.escape
     info = rec.info or {}
     m = metrics_of(rec.ticks, rec.request)
@@ -193,12 +202,13 @@ def _page(rec: Recording, png: bytes) -> str:
         "participant": rec.participant,
         "trial": rec.trial_id,
         "scenario": info.get("scenario", ""),
-        "color / algorithm": f"{info.get('color', '')} / {rec.algorithm}",
+        **({"color / algorithm": f"{info.get('color', '')} / {rec.algorithm}"} if unblind else {}),
+        **({} if unblind else {"color": info.get("color", "")}),
         "ended": rec.end,
         "ticks": len(rec.ticks),
         "flags": ", ".join(info.get("flags") or []) or "none",
         **{k: _fmt(m[k]) for k in ("T_end", "TTC_avg", "DST_avg", "min_distance")},
-        "solver fallbacks": m["fallbacks"],
+        **({"solver fallbacks": m["fallbacks"]} if unblind else {}),
     }
     rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(str(v))}</td></tr>" for k, v in facts.items())
     events = "".join(

@@ -33,7 +33,8 @@ def participant_id(index: int, n: int) -> str:
 def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple[object, list[str]]:
     """The protocol, and the ids of the N participants, created where missing."""
     from ..study.protocol import load_protocol
-    from ..study.store import create_participant, participants
+    from ..study.registry import create_participant
+    from ..study.store import participants
 
     if n < 1:
         raise ConfigError(f"--participants {n}: expected at least 1")
@@ -62,7 +63,7 @@ def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple
     for i in range(n):
         pid = participant_id(i, n)
         if pid not in existing:
-            create_participant(data, protocol, pid, seed, i)
+            create_participant(data, protocol, pid, seed, i, simulated="virtual")
         ids.append(pid)
     return protocol, ids
 

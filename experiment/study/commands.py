@@ -12,8 +12,9 @@ from ..wire.bus import Endpoints
 
 def participant(args) -> int:
     from .protocol import load_protocol
+    from .registry import create_participant
     from .session import standing
-    from .store import StoreError, create_participant, open_participant, participants
+    from .store import StoreError, open_participant, participants
 
     data = Path(args.data)
     if args.action == "new":

@@ -4,6 +4,7 @@ page and the experimenter's monitor in processes of their own — into a fresh d
 
 from __future__ import annotations
 
+import secrets
 import socket
 import tempfile
 from pathlib import Path
@@ -12,8 +13,10 @@ import yaml
 
 from ..core.params import ConfigError
 from .live import Live, View, live_session
+from .locks import session_lock
 from .protocol import load_protocol
-from .store import create_participant, open_participant
+from .registry import create_participant
+from .store import StoreError, open_participant, participants
 
 
 def with_parameters(protocol: Path, params: Path, data: Path) -> Path:
@@ -30,6 +33,21 @@ def with_parameters(protocol: Path, params: Path, data: Path) -> Path:
     return out
 
 
+def _only_demos(data: Path) -> None:
+    """A demo never goes beside a person's data (nor a virtual study's)."""
+    for pid in participants(data):
+        try:
+            with open_participant(data, pid, readonly=True) as st:
+                kind = (st.meta("participant") or {}).get("simulated", "")
+        except StoreError:
+            kind = "damaged"
+        if kind != "demo":
+            raise ConfigError(
+                f"--data {data} holds participant {pid}, not a demo's ({kind or 'a person'}); "
+                "a demo writes only into an empty directory or one of earlier demos: choose another --data"
+            )
+
+
 def free_port_from(port: int, host: str) -> int:
     """``port`` if nothing listens there, else the next free one (viser would silently move on,
     and the printed address would be wrong)."""
@@ -44,19 +62,23 @@ def free_port_from(port: int, host: str) -> int:
 
 
 def browser_views(participant_port: int, monitor_port: int, host: str, screen: str | None = None) -> list[View]:
-    """The participant's page and the monitor on free ports from the ones asked for."""
+    """The participant's page and the monitor on free ports from the ones asked for, each
+    with a token of its own (in its address; the page refuses any other)."""
+    from ..wire.flags import LOOPBACK
+
     pport = free_port_from(participant_port, host)
     mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    return [
-        View(
-            "participant",
-            ("--host", host, "--port", str(pport), *(("--screen", screen) if screen else ())),
-            f"http://{shown}:{pport}",
-            "participant's view",
-        ),
-        View("monitor", ("--host", host, "--port", str(mport)), f"http://{shown}:{mport}", "experimenter's monitor"),
-    ]
+    beyond = () if host in LOOPBACK else ("--insecure",)  # the command that asked for it checked --insecure
+    views = []
+    for kind, port, extra, label in (
+        ("participant", pport, ("--screen", screen) if screen else (), "participant's view"),
+        ("monitor", mport, (), "experimenter's monitor"),
+    ):
+        token = secrets.token_urlsafe(18)
+        args = ("--host", host, "--port", str(port), *beyond, *extra)
+        views.append(View(kind, args, f"http://{shown}:{port}/{token}/", label, token))
+    return views
 
 
 def run_demo(
@@ -75,16 +97,17 @@ def run_demo(
     """The demo session; what ``--json`` prints. With ``params`` (a parameter file, e.g. from
     ``experiment tune``) every algorithm of the protocol runs with that file's sets."""
     data = Path(data) if data is not None else Path(tempfile.mkdtemp(prefix="hil-demo-"))
+    _only_demos(data)
     if params is not None:
         protocol = with_parameters(Path(protocol), Path(params), data)
     p = load_protocol(protocol)
-    pid = create_participant(data, p, None, None, None, {"kind": "simulated participant (demo)"})
+    pid = create_participant(data, p, None, None, None, {"kind": "simulated participant (demo)"}, simulated="demo")
     views = browser_views(participant_port, monitor_port, host, screen)
     urls = {"participant_url": views[0].url, "monitor_url": views[1].url}
     say(f"demo: {p.title} — {p.n_trials} trials with a simulated participant ({pid})")
     say("  the addresses follow once their pages answer; open both in a browser.")
     say("  Ctrl-C aborts the running trial (then Enter runs it again, q stops); twice stops the demo")
-    with open_participant(data, pid) as store:
+    with open_participant(data, pid) as store, session_lock(data, pid):
         live = Live(
             rig="demo",
             sim=True,

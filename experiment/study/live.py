@@ -193,8 +193,9 @@ class View:
 
     kind: str  # participant or monitor
     args: tuple[str, ...]  # --host, --port, --screen ...
-    url: str
+    url: str  # with the page's token
     label: str  # in words, as the terminal names it
+    token: str = ""  # the page's token (view/server.py), given to the view in its environment
 
 
 @dataclass
@@ -272,7 +273,8 @@ def live_session(store, protocol, live: Live) -> dict:
                 say("a secure rig: start the views on their machines with their certificates (view … --lab FILE)")
             for v in views:
                 args = ["view", v.kind, *v.args, "--rig", rig, "--connect", endpoint]
-                waiting.append(children.start(f"view-{v.kind}", v.label, args, logs / f"view-{v.kind}.log"))
+                env = {"HIL_VIEW_TOKEN": v.token} if v.token else {}
+                waiting.append(children.start(f"view-{v.kind}", v.label, args, logs / f"view-{v.kind}.log", env=env))
             if live.view_commands and not secure:
                 say("start the views (on this machine, or on another one with --connect there):")
                 for kind in ("participant", "monitor"):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import queue
+import secrets
 import sys
 import threading
 import time
@@ -76,7 +77,7 @@ class SessionPanel:
         self._seq = 0
         self._state: dict[str, Any] = {"phase": "idle"}
         self._questionnaire: dict[str, Any] = {"item": None}
-        self._progress: dict[str, Any] = {"trials": [], "questionnaire": None}
+        self._progress: dict[str, Any] = {"participant": participant, "trials": [], "questionnaire": None}
         self._pending = None  # the page's query for the answer being stored
         self._listening: frozenset[str] = frozenset()  # the commands a prompt waits for now
         self._asked: dict | None = None  # the item the page is asked now; an answer to any other is refused
@@ -94,15 +95,16 @@ class SessionPanel:
         p = self.protocol
         shown = None
         if trial is not None:
-            shown = {k: trial[k] for k in ("trial_id", "block", "scenario", "color", "attempt") if k in trial}
+            shown = {
+                k: trial[k] for k in ("block", "scenario", "color", "attempt") if k in trial
+            }  # no id: it names the participant
             if "idx" in trial:
                 shown["number"] = trial_number(trial["idx"])
             shown.update({k: extra.pop(k) for k in ("done", "total") if k in extra})
         with self._lock:
             self._state = {
                 "phase": phase,
-                "study": p.study,
-                "participant": self.participant,
+                "study": p.study,  # never the participant's id: the page hears this (the monitor: progress)
                 "trial": shown,
                 "instruction": instruction,
                 "scene": {
@@ -154,10 +156,13 @@ class SessionPanel:
     ):
         """Show one item on the page and wait for its answer (or, with ``typed``, a line
         typed in the terminal); invalid answers are refused with what is allowed."""
-        want = {"questionnaire": qid, "block": block, "item": item.id, "color": color}
+        # the nonce binds an answer to this asking of this item in this session: only who hears
+        # the questionnaire (the participant's page) can answer it, and never a later one
+        want = {"questionnaire": qid, "block": block, "item": item.id, "color": color, "nonce": secrets.token_hex(8)}
         with self._lock:
             self._asked = want
             self._questionnaire = {
+                "nonce": want["nonce"],
                 "questionnaire": qid,
                 "title": title,
                 "block": block,
@@ -177,9 +182,8 @@ class SessionPanel:
                 msg, q = self.answers.get(timeout=0.05)
             except queue.Empty:
                 continue
-            got = {k: msg.get(k) for k in want}
-            if got != want:
-                self._reply(q, {"ok": False, "error": f"this item is not asked now; the page should show {want}"})
+            if (refused := _not_asked(want, msg)) is not None:
+                self._reply(q, {"ok": False, "error": refused})
                 continue
             try:
                 value = check_answer(item, msg.get("value"))
@@ -237,9 +241,8 @@ class SessionPanel:
                     continue
                 with self._lock:
                     asked = self._asked
-                if asked is None or {k: msg.get(k) for k in asked} != asked:  # out of its phase: refused now
-                    shows = f"the page should show {asked}" if asked else "no item is asked now"
-                    self._reply(q, {"ok": False, "error": f"this item is not asked now; {shows}"})
+                if (refused := _not_asked(asked, msg)) is not None:  # out of its phase: refused now
+                    self._reply(q, {"ok": False, "error": refused})
                     continue
                 self.answers.put((msg, q))
             if time.monotonic() - last >= REPUBLISH:
@@ -427,3 +430,16 @@ class PanelUI(TerminalUI):
 
     def finished(self, result: str) -> None:
         self.panel.state("done" if result == "done" else "idle")
+
+
+def _not_asked(asked: dict | None, msg: dict) -> str | None:
+    """Why an answer is not one to the item asked now (None: it is). The reason names the item
+    asked, never its nonce: only the questionnaire's listeners may learn that."""
+    if asked is None:
+        return "this item is not asked now; no item is asked now"
+    shown = {k: v for k, v in asked.items() if k != "nonce"}
+    if {k: msg.get(k) for k in shown} != shown:
+        return f"this item is not asked now; the page should show {shown}"
+    if msg.get("nonce") != asked["nonce"]:
+        return "this answer's nonce is not the one of the item asked now (answer the questionnaire message you heard)"
+    return None

@@ -1,8 +1,11 @@
 """The plan of one participant: a pure function of (protocol, participant index, seed).
 
 Counterbalancing across participants (SPEC §8):
-- the color key cycles through the 6 permutations of the three algorithms, so any
-  6·k consecutive participants see each key k times;
+- the color key: participants come in groups of 6 consecutive indices, and each group
+  gets the 6 permutations of the three algorithms in an order drawn from the study's
+  secret (study.registry), so every group sees each key once, yet nobody without the
+  secret can tell a participant's key from the protocol, the seed and the trials they saw.
+  Without a secret (virtual cohorts, who blind nobody) the permutations come in turn;
 - each block's scenario order cycles through its orders, with a period that is a
   multiple of 6, so it is balanced across participants *and* within every color key;
 - within a scenario, each algorithm's repetitions come in an order drawn from a
@@ -14,6 +17,8 @@ names colors only, so it can be shown without unblinding anyone.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import itertools
 from dataclasses import dataclass
 
@@ -30,11 +35,16 @@ class PlannedTrial:
     color: str
 
 
-def color_key(protocol: Protocol, index: int) -> dict[str, str]:
-    """color → algorithm for participant ``index``: the permutations in turn."""
+def color_key(protocol: Protocol, index: int, secret: bytes | None = None) -> dict[str, str]:
+    """color → algorithm for participant ``index``: with ``secret``, the permutation at its
+    place in its group's secret order; without, the permutations in turn."""
     perms = list(itertools.permutations(sorted(protocol.algorithms)))
-    perm = perms[index % len(perms)]
-    return dict(zip(protocol.colors, perm))
+    group, place = divmod(index, len(perms))
+    if secret is not None:
+        digest = hmac.new(secret, f"color-key/{protocol.study}/{group}".encode(), hashlib.sha256).digest()
+        order = np.random.default_rng(int.from_bytes(digest, "big")).permutation(len(perms))
+        place = int(order[place])
+    return dict(zip(protocol.colors, perms[place]))
 
 
 def scenario_order(protocol: Protocol, index: int, block: int) -> tuple[str, ...]:
@@ -48,11 +58,14 @@ def scenario_order(protocol: Protocol, index: int, block: int) -> tuple[str, ...
     return orders[(index // period) % len(orders)] if len(orders) > 1 else orders[0]
 
 
-def make_plan(protocol: Protocol, index: int, seed: int) -> tuple[list[PlannedTrial], dict[str, str]]:
-    """The trials of participant ``index`` in session order, and their color key."""
+def make_plan(
+    protocol: Protocol, index: int, seed: int, secret: bytes | None = None
+) -> tuple[list[PlannedTrial], dict[str, str]]:
+    """The trials of participant ``index`` in session order, and their color key (drawn
+    from the study's ``secret``; None: the public order of virtual cohorts)."""
     if index < 0:
         raise ValueError("participant index must be >= 0")
-    key = color_key(protocol, index)
+    key = color_key(protocol, index, secret)
     colors = list(protocol.colors)
     trials: list[PlannedTrial] = []
     for b, block in enumerate(protocol.blocks, start=1):

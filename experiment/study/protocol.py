@@ -11,8 +11,8 @@ from typing import Any
 from ..core.algorithms import NAMES, parameters
 from ..core.params import ConfigError, build, param
 from ..core.scene import COLORS, Calibration, Geometry
-from ..wire.messages import ITEM_TYPES, RIG_PATTERN
-from .yamlfile import load_yaml
+from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
+from ..wire.yamlfile import load_yaml
 
 
 def load_geometry(path: Path) -> Geometry:
@@ -318,8 +318,12 @@ def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
         if per_color and "{color}" not in body:
             fail(f"{ik}.text", "a per_color item must say {color} in its text")
         lo, hi = it.get("min", 0), it.get("max", 15)
-        if typ == "scale" and not (_integer(lo) and _integer(hi) and lo < hi):
-            fail(f"{ik}.min", f"min {lo!r}, max {hi!r} are not allowed; expected integers min < max")
+        if typ == "scale" and not (_integer(lo) and _integer(hi) and lo < hi and hi - lo <= MAX_SCALE_STEPS):
+            fail(
+                f"{ik}.min",
+                f"min {lo!r}, max {hi!r} are not allowed; expected integers min < max, at most "
+                f"{MAX_SCALE_STEPS} apart (the page shows one button per value)",
+            )
         options = it.get("options", [])
         if options == "colors":
             options = list(colors)

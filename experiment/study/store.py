@@ -12,11 +12,8 @@ half-written trial because a trial's status changes only after its ticks are in.
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
 import sqlite3
-import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -64,6 +61,10 @@ CREATE TABLE IF NOT EXISTS answers (
 """
 
 
+# every store has these; a missing one is damage (``requests`` came later: older stores lack it)
+TABLES = tuple(t for t in re.findall(r"CREATE TABLE IF NOT EXISTS (\w+)", SCHEMA) if t != "requests")
+
+
 class Store:
     """One participant's store file."""
 
@@ -80,15 +81,16 @@ class Store:
             tables = {r[0] for r in self.con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if tables and "meta" not in tables:  # someone else's database: never add our tables to it
                 raise damaged(self.path, f"an SQLite database, but not a store: tables {', '.join(sorted(tables))}")
+            if not tables and not (create and not readonly):
+                raise damaged(self.path, "empty: no tables")
+            missing = [t for t in TABLES if t not in tables]
+            if tables and missing:  # never recreated empty: that would hide what was lost
+                raise damaged(self.path, f"its table{'s' * (len(missing) > 1)} {', '.join(missing)} missing")
             if not readonly:
                 with self.con:
                     self.con.executescript(SCHEMA)
                     self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
                     self._add_tick_columns()
-            elif "trials" not in tables:
-                raise damaged(self.path, "empty: no tables")
-            if not create and not tables:
-                raise damaged(self.path, "empty: no tables")
             self._tick_columns = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
         except sqlite3.Error as e:
             self.con.close()
@@ -116,6 +118,13 @@ class Store:
         if isinstance(e, sqlite3.Error) and not isinstance(e, sqlite3.IntegrityError):
             raise store_error(self.path, e) from e  # damage or a full disk found mid-way: say which store
 
+    def _json(self, text: str, what: str) -> Any:
+        """A stored JSON text; one that does not parse makes the store damaged, named."""
+        try:
+            return json.loads(text)
+        except (TypeError, ValueError) as e:
+            raise damaged(self.path, f"{what} is not JSON ({e})") from e
+
     # -- meta --------------------------------------------------------------------------
     def set_meta(self, key: str, value: Any) -> None:
         with self.con:
@@ -123,14 +132,15 @@ class Store:
 
     def meta(self, key: str, default: Any = None) -> Any:
         row = self.con.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return json.loads(row[0]) if row else default
+        return self._json(row[0], f"meta {key!r}") if row else default
 
     # -- trials ------------------------------------------------------------------------
     def trials(self) -> list[dict]:
         """Every attempt of every trial, in session order."""
         cur = self.con.execute("SELECT * FROM trials ORDER BY run_order, attempt")
         cols = [d[0] for d in cur.description]
-        return [{**dict(zip(cols, r)), "flags": json.loads(r[cols.index("flags")])} for r in cur]
+        flags = cols.index("flags")
+        return [{**dict(zip(cols, r)), "flags": self._json(r[flags], f"trial {r[0]}'s flags")} for r in cur]
 
     def new_trial_id(self, idx: int, attempt: int) -> str:
         """The id of a new attempt: numbered as the store's first trials were (stores made
@@ -187,7 +197,7 @@ class Store:
                 "block": r[1],
                 "item": r[2],
                 "color": r[3],
-                "value": json.loads(r[4]),
+                "value": self._json(r[4], f"answer {r[2]}:{r[3]} of {r[0]}"),
                 "answered_at": r[5],
             }
             for r in cur
@@ -220,7 +230,7 @@ class Store:
             row = self.con.execute("SELECT request FROM requests WHERE trial_id = ?", (trial_id,)).fetchone()
         except sqlite3.OperationalError:  # an older store opened read-only: no such table
             return None
-        return json.loads(row[0]) if row else None
+        return self._json(row[0], f"trial {trial_id}'s request") if row else None
 
     # -- ticks and events (written by the recorder) --------------------------------------
     def add_ticks(self, trial_id: str, fields: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
@@ -249,7 +259,7 @@ class Store:
         if trial_id is not None:
             q, args = q + " WHERE trial_id = ?", (trial_id,)
         return [
-            {"trial_id": r[0], "t": r[1], "wall": r[2], "event": r[3], **json.loads(r[4])}
+            {"trial_id": r[0], "t": r[1], "wall": r[2], "event": r[3], **self._json(r[4], f"event {r[3]}")}
             for r in self.con.execute(q + " ORDER BY id", args)
         ]
 
@@ -315,70 +325,29 @@ def open_participant(data: Path, pid: str, readonly: bool = False) -> Store:
         raise FileNotFoundError(f"no participant '{pid}' in {data}" + (f"; known: {', '.join(known)}" if known else ""))
     store = Store(path, readonly=readonly)
     try:
-        if not isinstance(store.meta("participant"), dict):
-            raise damaged(path, "it has no participant record")
+        if (why := _incomplete(store)) is not None:
+            raise damaged(path, why)
     except (sqlite3.Error, ValueError) as e:  # ValueError: a record that is not JSON
         store.close()
         raise e if isinstance(e, StoreError) else damaged(path, e) from e
     return store
 
 
-def create_participant(
-    data: Path,
-    protocol,
-    pid: str | None = None,
-    seed: int | None = None,
-    index: int | None = None,
-    demographics: dict | None = None,
-) -> str:
-    """Create a participant: record, protocol and hash, plan, color key (apart), trials.
-
-    Built in a temporary directory and renamed into place, so a participant exists
-    either completely or not at all; an existing participant is never overwritten."""
-    from .locks import create_lock
-
-    with create_lock(data):  # the next index and id are taken under the lock: never shared
-        return _create(Path(data), protocol, pid, seed, index, demographics)
+def _incomplete(store: Store) -> str | None:
+    """What a participant's store lacks of what every command reads, or None."""
+    p, plan, protocol = store.meta("participant"), store.meta("plan"), store.meta("protocol")
+    if not isinstance(p, dict):
+        return "it has no participant record"
+    if missing := [k for k in ("id", "index", "seed") if k not in p]:
+        return f"its participant record has no {', '.join(missing)}"
+    if not isinstance(plan, list) or not all(isinstance(t, dict) and set(t) >= PLAN_KEYS for t in plan):
+        return f"its meta 'plan' is missing or not a list of trials with {', '.join(sorted(PLAN_KEYS))}"
+    if not isinstance(protocol, dict) or not isinstance(protocol.get("text"), str):
+        return "its meta 'protocol' is missing or has no text"
+    return None
 
 
-def _create(data: Path, protocol, pid, seed, index, demographics) -> str:
-    from .plan import make_plan
-
-    existing = participants(data)
-    index = len(existing) if index is None else index
-    if pid is None:
-        pid = next(f"P{n:02d}" for n in range(1, 10_000) if f"P{n:02d}" not in existing)
-    check_id(pid)
-    final = data / pid
-    if final.exists():
-        raise FileExistsError(f"participant '{pid}' already exists in {data}; choose another --id")
-    seed = protocol.seed if seed is None else seed
-    trials, key = make_plan(protocol, index, seed)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{pid}-", dir=data))
-    try:
-        with Store(tmp / STORE_FILE, create=True) as st:
-            st.set_meta("participant", {"id": pid, "index": index, "seed": seed, "created_at": time.time()})
-            st.set_meta("first_trial_number", 1)
-            st.set_meta(
-                "protocol",
-                {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path, "text": protocol.text},
-            )
-            st.set_meta(
-                "plan", [{"index": t.index, "block": t.block, "scenario": t.scenario, "color": t.color} for t in trials]
-            )
-            with st.con:
-                st.con.executemany("INSERT INTO color_key VALUES (?, ?)", list(key.items()))
-            for t in trials:
-                st.add_trial(st.new_trial_id(t.index, 1), t.index, 1, t.block, t.scenario, t.color, float(t.index))
-        if demographics:
-            (tmp / DEMOGRAPHICS_FILE).write_text(json.dumps(demographics, indent=2))
-        for leftover in tmp.glob(f"{STORE_FILE}-*"):  # WAL side files of a closed store
-            leftover.unlink()
-        os.rename(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return pid
+PLAN_KEYS = frozenset({"index", "block", "scenario", "color"})
 
 
 def trial_number(idx: int) -> int:

@@ -6,11 +6,7 @@ import sys
 from pathlib import Path
 
 from ..wire.bus import Endpoints
-
-
-def warn_exposed(host: str, what: str) -> None:
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"warning: the {what} listens on {host}: reachable from other machines on this network", file=sys.stderr)
+from ..wire.flags import page_host
 
 
 def participant(args) -> int:
@@ -18,7 +14,7 @@ def participant(args) -> int:
     from .projection import load_screen
 
     screen = load_screen(Path(args.screen)) if args.screen else None
-    warn_exposed(args.host, "participant's view")
+    page_host(args.host, args.insecure, "participant's view")
     run_participant_view(
         args.rig,
         Endpoints.from_flags(args, hub=False),
@@ -55,7 +51,7 @@ def alignment(protocol: str | None):
 def monitor(args) -> int:
     from .monitor import run_monitor_view
 
-    warn_exposed(args.host, "experimenter's monitor")
+    page_host(args.host, args.insecure, "experimenter's monitor")
     run_monitor_view(
         args.rig,
         Endpoints.from_flags(args, hub=False),

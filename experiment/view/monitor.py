@@ -257,7 +257,10 @@ class MonitorView:
         shown = secret.get("algorithm", "").upper() if color and secret.get("color") == color else ""
         m, sec = divmod(int(st.get("elapsed", 0)), 60)
         rows = [
-            ("participant", f"{esc(st.get('participant', '—'))} · {esc(st.get('study', '—'))} · {m:02d}:{sec:02d}"),
+            (
+                "participant",
+                f"{esc(progress.get('participant', '—'))} · {esc(st.get('study', '—'))} · {m:02d}:{sec:02d}",
+            ),
             ("phase", f"<b>{esc(st.get('phase', '—'))}</b>"),
         ]
         if trial:
@@ -277,14 +280,18 @@ class MonitorView:
             ]
         self.session_md.content = _table(rows)
         if st.get("instruction"):
-            self._read_out = (trial.get("trial_id", ""), st["instruction"])
+            self._read_out = ((trial.get("number"), trial.get("attempt")), st["instruction"])
         q = progress.get("questionnaire")
         if st.get("phase") == "questionnaire" and q:
             self.read_md.content = (
                 f'<p class="hil-read">{esc(q["title"])}: <b>{esc(q["answered"])} of {esc(q["count"])}</b> answered '
                 "on the participant's page</p>"
             )
-        elif trial and self._read_out[0] == trial.get("trial_id") and st.get("phase") != "after_trial":
+        elif (
+            trial
+            and self._read_out[0] == (trial.get("number"), trial.get("attempt"))
+            and st.get("phase") != "after_trial"
+        ):
             self.read_md.content = f'<p class="hil-read">read out: “{esc(self._read_out[1])}”</p>'
         else:
             self.read_md.content = ""

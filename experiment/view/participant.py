@@ -21,7 +21,7 @@ from viser import _messages
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
 from ..wire import bus
-from ..wire.messages import SESSION_PHASES, WireError
+from ..wire.messages import MAX_SCALE_STEPS, SESSION_PHASES, WireError
 from .feed import PARTICIPANT, Feed
 from .gamepad import PadChooser
 from .projection import Screen
@@ -257,6 +257,7 @@ class ParticipantView:
         def send(value) -> None:
             show("Saving …")
             msg = {
+                "nonce": q.get("nonce"),
                 "questionnaire": q.get("questionnaire"),
                 "block": q.get("block"),
                 "item": item.get("id"),
@@ -272,9 +273,22 @@ class ParticipantView:
 
         kind = item.get("type")
         if kind == "scale":
-            lo, hi = int(item.get("min", 0)), int(item.get("max", 15))
+            lo, hi = item.get("min", 0), item.get("max", 15)
+            if not (isinstance(lo, int) and isinstance(hi, int) and 0 < hi - lo <= MAX_SCALE_STEPS):
+                gui.add_markdown(
+                    f"## This question cannot be shown (a scale {lo!r} to {hi!r}): please tell the experimenter."
+                )
+                return
             buttons = gui.add_button_group(" ", [str(v) for v in range(lo, hi + 1)])
-            buttons.on_click(lambda ev: send(int(ev.target.value)))
+
+            def scale(ev) -> None:  # a value the buttons never offered comes only from a forged frame
+                value = str(ev.target.value)
+                if value.lstrip("-").isdigit() and lo <= int(value) <= hi:
+                    send(int(value))
+                else:
+                    show(f"Not saved: {value[:20]!r} is not a value of this scale")
+
+            buttons.on_click(scale)
             labels = [
                 f"**{a}**" + (f"–**{b}**" if b != a else "") + f" {label}" for a, b, label in item.get("labels", [])
             ]
@@ -282,7 +296,7 @@ class ParticipantView:
                 gui.add_markdown(" · ".join(labels))
         elif kind == "choice":
             buttons = gui.add_button_group(" ", [str(o) for o in item.get("options", [])])
-            buttons.on_click(lambda ev: send(str(ev.target.value)))
+            buttons.on_click(lambda ev: send(str(ev.target.value)))  # the session checks it is an option
         else:
             text = gui.add_text(" ", initial_value="", multiline=True)
             done = gui.add_button("Done")

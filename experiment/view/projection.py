@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ..core.params import ConfigError
 from ..core.scene import Calibration
+from ..wire.yamlfile import load_yaml
 
 Vec = tuple[float, float, float]
 
@@ -116,11 +116,9 @@ def load_screen(path: Path) -> Screen:
     what is allowed."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data, _ = load_yaml(path)  # strict: a key given twice is an error, not the second one
     except OSError as e:
         raise ConfigError(f"{path}: cannot read the screen file ({e.strerror})") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: not valid YAML ({e})") from None
     if not isinstance(data, dict) or set(data) - {"screen", "eye_offset"} or "screen" not in data:
         raise ConfigError(f"{path}: expected the keys screen (and optionally eye_offset)")
     s = data["screen"]

@@ -37,6 +37,27 @@ trial_time = flag_type(float, lambda x: math.isfinite(x) and x >= 0, "a trial ti
 rig_name = flag_type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
 
 
+LOOPBACK = frozenset({"127.0.0.1", "localhost", "::1"})
+
+
+def page_host(host: str, insecure: bool, what: str) -> bool:
+    """Whether the browser pages are served beyond this machine (said on stderr); refused
+    without ``--insecure``: they are plain HTTP, as plain TCP is on the bus."""
+    import sys
+
+    from ..core.params import ConfigError
+
+    if host in LOOPBACK:
+        return False
+    if not insecure:
+        raise ConfigError(
+            f"--host {host}: the {what} would be plain HTTP beyond this machine; serve it on 127.0.0.1 "
+            "behind a TLS reverse proxy (README: the pages on another machine), or add --insecure"
+        )
+    print(f"warning: the {what} listens on {host}: reachable from other machines on this network", file=sys.stderr)
+    return True
+
+
 def add_realtime_flag(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-realtime", action="store_true", help="do not ask for real-time (SCHED_FIFO) scheduling")
 

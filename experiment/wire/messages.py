@@ -47,6 +47,7 @@ SESSION_PHASES = (
 SESSION_COMMANDS = ("start", "repeat", "pause", "resume", "quit")  # the monitor's buttons, as the terminal's prompt
 ITEM_TYPES = ("scale", "choice", "text")  # a questionnaire item's input
 MAX_ANSWER_TEXT = 2000  # [characters] of a free-text answer
+MAX_SCALE_STEPS = 100  # a scale item spans at most this many values: the page shows one button per value
 
 
 class WireError(ValueError):

@@ -4,11 +4,10 @@
 from __future__ import annotations
 
 from ..core.algorithms import NAMES
-from ..core.loop import TRIAL_ID
 from ..core.people import SCENARIOS
 from ..core.scene import COLORS, Calibration, Geometry
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj, object_of, strict
+from .schema_parts import BASE, DRAFT, obj, object_of
 
 
 def session() -> dict:
@@ -17,10 +16,10 @@ def session() -> dict:
     head = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
     count = {"type": "integer", "minimum": 0}
     color = {"enum": list(COLORS)}
+    nonce = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
     shown_trial = obj(
-        ["trial_id", "block", "scenario", "color", "attempt"],
+        ["block", "scenario", "color", "attempt"],
         {
-            "trial_id": {"type": "string", "pattern": strict(TRIAL_ID.pattern)},
             "block": count,
             "scenario": {"enum": list(SCENARIOS)},
             "color": color,
@@ -61,12 +60,11 @@ def session() -> dict:
     )
     defs = {
         "state": obj(
-            ["v", "seq", "phase", "study", "participant", "trial", "instruction", "scene", "elapsed"],
+            ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],
             {
                 **head,
                 "phase": {"enum": list(m.SESSION_PHASES)},
                 "study": {"type": "string"},
-                "participant": {"type": "string"},
                 "trial": {"oneOf": [{"type": "null"}, shown_trial]},
                 "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
                 "scene": obj(
@@ -89,9 +87,10 @@ def session() -> dict:
             "oneOf": [
                 obj(["v", "seq", "item"], {**head, "item": {"type": "null"}}, more=False),
                 obj(
-                    ["v", "seq", "questionnaire", "title", "block", "item", "position", "count"],
+                    ["v", "seq", "nonce", "questionnaire", "title", "block", "item", "position", "count"],
                     {
                         **head,
+                        "nonce": nonce,
                         "questionnaire": {"type": "string"},
                         "title": {"type": "string"},
                         "block": count,
@@ -104,9 +103,10 @@ def session() -> dict:
             ]
         },
         "answer": obj(
-            ["v", "questionnaire", "block", "item", "color", "value"],
+            ["v", "nonce", "questionnaire", "block", "item", "color", "value"],
             {
                 "v": {"const": m.VERSION},
+                "nonce": nonce,
                 "questionnaire": {"type": "string"},
                 "block": count,
                 "item": {"type": "string", "description": "the item's id"},
@@ -129,9 +129,10 @@ def session() -> dict:
             ]
         },
         "progress": obj(
-            ["v", "seq", "trials", "questionnaire"],
+            ["v", "seq", "participant", "trials", "questionnaire"],
             {
                 **head,
+                "participant": {"type": "string", "description": "the participant's id (monitor only)"},
                 "trials": {
                     "type": "array",
                     "description": "every attempt that ended, in session order",

@@ -155,6 +155,8 @@ def test_a_full_disk_mid_run_is_said_plainly_and_the_session_resumes(study, caps
         (("participant", "new", "--protocol", "/nonexistent.yaml"), "No such file"),
         (("participant", "new"), "--protocol FILE is required"),
         (("metrics", "/nonexistent.csv"), "/nonexistent.csv: no such file"),
+        (("lab-certs", "--host", "bad host!"), "--host: 'bad host!' is not allowed; expected a DNS name"),
+        (("lab-certs", "--days", "-5"), "--days: '-5' is not allowed; expected a whole number >= 1"),
     ],
 )
 def test_bad_flags_name_the_flag_and_what_is_allowed(capsys, tmp_path, argv, message):
@@ -213,3 +215,52 @@ def test_an_unexpected_error_is_one_line_not_a_traceback(capsys, monkeypatch):
     monkeypatch.setattr(commands, "plan", lambda args: {}["bug"])
     rc, _, err = run(capsys, "plan", "P01")
     assert rc == 3 and "internal error (KeyError: 'bug'); what was committed is safe" in err
+
+
+def test_a_demo_never_writes_beside_a_persons_data(study, capsys):
+    before = sorted(p.name for p in study.iterdir())
+    rc, _, err = run(capsys, "demo", "--protocol", str(PILOT), "--data", str(study))
+    assert rc == 2 and f"--data {study} holds participant P01, not a demo's (a person)" in err, err
+    assert sorted(p.name for p in study.iterdir()) == before  # nothing created, nothing started
+
+
+def test_a_store_missing_a_table_or_holding_a_bad_row_is_damaged_never_repaired(study, capsys, tmp_path):
+    d = tmp_path / "data"
+    shutil.copytree(study, d)
+    for pid, sql in (
+        ("P02", "DROP TABLE trials"),
+        ("P03", "DROP TABLE ticks"),
+        ("P04", "INSERT INTO answers VALUES ('quick', 1, 'safe', 'red', 'not json{', 0.0)"),
+    ):
+        con = sqlite3.connect(d / pid / "store.sqlite")
+        with con:
+            con.execute(sql)
+        con.close()
+    rc, out, err = run(capsys, "run", "P02", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(d))
+    assert rc == 2 and f"{d / 'P02' / 'store.sqlite'}: not a readable store (its table trials missing)" in err
+    rc, out, err = run(capsys, "run", "P03", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(d))
+    assert rc == 2 and "(its table ticks missing)" in err
+    con = sqlite3.connect(d / "P02" / "store.sqlite")
+    assert "trials" not in {r[0] for r in con.execute("SELECT name FROM sqlite_master")}  # not recreated
+    con.close()
+    rc, out, err = run(capsys, "export", "P04", "--out", str(tmp_path / "x"), "--data", str(d), "--unblind")
+    assert rc == 2 and f"{d / 'P04' / 'store.sqlite'}: not a readable store (answer safe:red of quick" in err
+    assert "is not JSON" in err
+    rc, out, err = run(capsys, "participant", "list", "--data", str(d))
+    assert rc == 1 and "P01            0 pilot" in out  # the others skipped, each named
+    for pid in ("P02", "P03", "P04"):
+        assert f"skipped {pid}: {d / pid / 'store.sqlite'}" in err, err
+
+
+@pytest.mark.parametrize("key", ["plan", "protocol", "participant"])
+def test_a_store_missing_a_record_is_named_by_plan_and_analyze(study, capsys, tmp_path, key):
+    d = tmp_path / "data"
+    shutil.copytree(study, d)
+    con = sqlite3.connect(d / "P02" / "store.sqlite")
+    with con:
+        con.execute("DELETE FROM meta WHERE key = ?", (key,))
+    con.close()
+    rc, _, err = run(capsys, "plan", "P02", "--data", str(d))
+    assert rc == 2 and f"{d / 'P02' / 'store.sqlite'}: not a readable store (it" in err and "internal" not in err
+    _, _, err = run(capsys, "analyze", str(d), "--out", str(tmp_path / "report"))
+    assert "skipped P02" in err and "internal" not in err

@@ -184,3 +184,18 @@ def test_a_control_character_names_its_line(tmp_path):
     f = write(tmp_path, "study: pilot\ntitle: a\x00b\n")
     with pytest.raises(ConfigError, match=rf"{f}:2: not YAML text: character #x0000"):
         load_protocol(f)
+
+
+def test_a_screen_file_with_a_key_twice_or_a_scale_too_wide_is_refused(tmp_path):
+    from experiment.view.projection import load_screen
+
+    text = (ROOT / "protocols" / "screen.yaml").read_text()
+    bad = tmp_path / "screen.yaml"
+    bad.write_text(text.replace("  pixels:", "  pixels: [10, 10]\n  pixels:", 1))
+    with pytest.raises(ConfigError, match=r"screen.yaml.*pixels.*twice"):
+        load_screen(bad)
+    pilot = (ROOT / "protocols" / "pilot.yaml").read_text()
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(pilot.replace("max: 15", "max: 1000000000000", 1))
+    with pytest.raises(ConfigError, match="at most 100 apart"):
+        load_protocol(wide)

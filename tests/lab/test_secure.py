@@ -24,23 +24,11 @@ from experiment.wire import bus
 from experiment.wire.access import Tls
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json
+from tests.conftest import heard_nonce
+from tests.lab.conftest import tls
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-
-@pytest.fixture(scope="module")
-def certs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("certs")
-    run = lambda *a: subprocess.run([sys.executable, "-m", "experiment", *a], cwd=ROOT, env=ENV, check=True)  # noqa: E731
-    run("lab-certs", "--out", str(d / "lab"))
-    run("lab-certs", "--out", str(d / "lab"), "--role", "stranger")  # the lab's CA, but no role of the lab
-    run("lab-certs", "--out", str(d / "other"), "--role", "session")  # a session certificate of another CA
-    return d
-
-
-def tls(certs: Path, role: str, lab: str = "lab") -> Tls:
-    return Tls(str(certs / "lab" / "ca.pem"), str(certs / lab / f"{role}.pem"), str(certs / lab / f"{role}.key"))
 
 
 def _flags(t: Tls) -> list[str]:
@@ -324,6 +312,7 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
         )
         asking.start()
         answer = {"v": 1, "questionnaire": "quick", "block": 1, "item": "safe", "color": "red"}
+        answer["nonce"] = heard_nonce(v, keys, "safe:red")  # what the page hears, and the monitor cannot
         with pytest.raises(ConnectionError, match="no reply"):  # the monitor cannot answer for the participant
             bus.request(m, keys.session_answer, {**answer, "value": 15}, timeout=2.0, who="the session")
         replies = []
@@ -344,6 +333,7 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
     assert heard_states and set(heard_states) == {"trial"}  # the page's forged state reached no one
     assert not any(b"pause" in q for q in page_heard)  # the monitor's button never reached the page's queryable
     assert page.state["trial"]["color"] == "red" and "algorithm" not in str(page.state)
+    assert "P01" not in str(page.state) and monitor.progress["participant"] == "P01"  # the id is the monitor's
     assert page.unblinded == {} and monitor.unblinded["algorithm"] == "iampdm"
     assert page.health == {} and monitor.health["node"] == "loop"  # the loop's health is the monitor's
     assert not page.rejected and not monitor.rejected, (page.rejected, monitor.rejected)

@@ -34,7 +34,11 @@ def test_a_headless_session_replays_identically_and_its_summary_says_so(tmp_path
     cli("run", "H1", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
     out = json.loads(cli("replay", "--all", "--data", str(data), "--json").stdout)
     assert out["summary"]["trials"] == out["summary"]["identical"] == 6
-    assert {t["algorithm"] for t in out["trials"]} == {"iampdm", "rbdm", "nia"}
+    assert "algorithm" not in str(out) and set(out["summary"]["by_color"]) == {"red", "green", "blue"}  # blinded
+    text = cli("replay", "--all", "--data", str(data)).stdout
+    assert not any(a in text for a in ("iampdm", "rbdm", "nia")) and "  red " in text, text
+    out = json.loads(cli("replay", "--all", "--data", str(data), "--json", "--unblind").stdout)
+    assert {t["algorithm"] for t in out["trials"]} == {"iampdm", "rbdm", "nia"} and out["summary"]["by_algorithm"]
     for t in out["trials"]:
         assert t["identical"] and t["max_abs_diff"] == 0.0 and t["first_diff_tick"] is None and t["speedup"] > 1
     one = json.loads(cli("replay", "H1", "--trial", "1", "--data", str(data), "--json").stdout)
@@ -58,7 +62,9 @@ def test_a_tampered_tick_is_named_by_tick_and_field_and_fails_the_command(tmp_pa
     assert p.returncode == 1 and not r["identical"]
     assert r["first_diff_tick"] == 300 and r["first_diff_field"] == "v_veh" and 0 < r["max_abs_diff"] < 2e-7
     p = cli("replay", "H2", "--trial", tid, "--data", str(data), check=False)
-    assert "DIFFERS from tick 300" in p.stdout and "field v_veh" in p.stdout
+    assert "DIFFERS from tick 300" in p.stdout and "field v_veh" in p.stdout and "rbdm" not in p.stdout
+    p = cli("replay", "H2", "--trial", tid, "--data", str(data), "--unblind", check=False)
+    assert "= rbdm, " in p.stdout
     bad = cli("replay", "H2", "--trial", "99", "--data", str(data), check=False)
     assert bad.returncode == 2 and "no such trial" in bad.stderr and "Traceback" not in bad.stderr
 
@@ -74,10 +80,13 @@ def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli
     ticks, _ = counterfactual(rec, other)
     assert {r.status.split("_")[0] for r in ticks if r.decided} != {r.status.split("_")[0] for r in rec.ticks}
     assert [r.tracker_y for r in ticks] == [r.tracker_y for r in rec.ticks[: len(ticks)]]  # the same person
-    out = json.loads(cli("replay", "H3", "--trial", "1", "--algorithm", other, "--data", str(data), "--json").stdout)
+    blind = cli("replay", "H3", "--trial", "1", "--algorithm", other, "--data", str(data), check=False)
+    assert blind.returncode == 2 and "add --unblind" in blind.stderr and rec.algorithm not in blind.stdout
+    unblind = ("--data", str(data), "--unblind")
+    out = json.loads(cli("replay", "H3", "--trial", "1", "--algorithm", other, *unblind, "--json").stdout)
     assert out["open_loop"] and out["counterfactual"]["algorithm"] == other
     assert out["recorded"]["algorithm"] == rec.algorithm and "T_end" in out["counterfactual"]
-    text = cli("replay", "H3", "--trial", "1", "--algorithm", other, "--data", str(data)).stdout
+    text = cli("replay", "H3", "--trial", "1", "--algorithm", other, *unblind).stdout
     assert "OPEN LOOP" in text and "T_end" in text
 
 

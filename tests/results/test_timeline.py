@@ -19,7 +19,9 @@ def session(tmp_path, cli):
 
 def test_show_draws_a_png_and_a_self_contained_html_page(session, cli):
     png = session / "t.png"
-    out = cli("show", "S1", "--trial", "1", "--out", str(png), "--algorithm", "iampdm", "--data", str(session))
+    out = cli(
+        "show", "S1", "--trial", "1", "--out", str(png), "--algorithm", "iampdm", "--data", str(session), "--unblind"
+    )
     assert out.stdout.strip() == str(png)
     data = png.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 50_000
@@ -27,6 +29,11 @@ def test_show_draws_a_png_and_a_self_contained_html_page(session, cli):
     cli("show", "S1", "--trial", "S1-t002a1", "--out", str(page), "--data", str(session))
     text = page.read_text()
     assert "S1-t002a1" in text and "data:image/png;base64," in text and "T_end" in text and "trial_stored" in text
+    assert not any(a in text for a in ("iampdm", "rbdm", "nia", "algorithm", "fallbacks"))  # blinded by default
+    cli("show", "S1", "--trial", "S1-t002a1", "--out", str(page), "--data", str(session), "--unblind")
+    assert "color / algorithm" in page.read_text()
+    blind = cli("show", "S1", "--trial", "1", "--algorithm", "rbdm", "--data", str(session), check=False)
+    assert blind.returncode == 2 and "add --unblind" in blind.stderr
     bad = cli("show", "S1", "--trial", "1", "--out", str(session / "t.pdf"), "--data", str(session), check=False)
     assert bad.returncode == 2 and "allowed: .png, .html" in bad.stderr and "Traceback" not in bad.stderr
 
@@ -37,7 +44,7 @@ def test_metrics_of_one_trial_of_an_export_holding_many(session, cli):
     assert many.returncode == 2 and "holds 6 trials; choose one with --trial" in many.stderr
     m = json.loads(cli("metrics", str(ticks), "--trial", "S1-t001a1", "--json").stdout)
     stored = json.loads(
-        cli("replay", "S1", "--trial", "1", "--algorithm", "rbdm", "--json", "--data", str(session)).stdout
+        cli("replay", "S1", "--trial", "1", "--algorithm", "rbdm", "--json", "--data", str(session), "--unblind").stdout
     )
     assert m["T_end"] == pytest.approx(stored["recorded"]["T_end"], abs=1e-9)
     gone = cli("metrics", str(ticks), "--trial", "S1-t099a1", check=False)

@@ -12,7 +12,8 @@ import pytest
 
 from experiment.study.locks import Busy, session_lock
 from experiment.study.protocol import load_protocol
-from experiment.study.store import create_participant, open_participant, participants
+from experiment.study.registry import create_participant, given
+from experiment.study.store import open_participant, participants
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = ROOT / "protocols" / "pilot.yaml"
@@ -46,7 +47,9 @@ def test_twenty_concurrent_participant_new_get_twenty_distinct_indices(tmp_path)
             keys.add(tuple(sorted(st.color_key().items())))
     assert sorted(indices) == list(range(20))
     assert len(keys) == 6  # every color-key permutation is used: counterbalancing holds
-    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(ids)  # no lock file left in the data directory
+    # no lock file left in the data directory: the participants, the study's secret and its registry
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([*ids, "registry.jsonl", "study.secret"])
+    assert [row["index"] for row in given(tmp_path)] == sorted(indices)  # each index remembered once
 
 
 def test_a_second_run_of_the_same_participant_is_refused_and_a_crash_leaves_no_lock(tmp_path):

@@ -9,9 +9,11 @@ import pytest
 
 from experiment.study.panel import PanelUI, SessionPanel, check_answer, item_json
 from experiment.study.protocol import load_protocol
-from experiment.study.store import create_participant, open_participant
+from experiment.study.registry import create_participant
+from experiment.study.store import open_participant
 from experiment.wire import bus
 from experiment.wire.messages import decode_json
+from tests.conftest import heard_nonce
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -58,6 +60,12 @@ def test_a_page_hears_stored_only_after_the_commit_and_bad_answers_are_refused(r
     t = threading.Thread(target=session)
     t.start()
     msg = {"questionnaire": "quick", "block": 1, "item": "safe", "color": "red"}
+    nonce = heard_nonce(page, keys, "safe:red")  # the item is asked
+    unheard = bus.request(page, keys.session_answer, {**msg, "value": 4}, who="the session")
+    forged = bus.request(page, keys.session_answer, {**msg, "nonce": "0" * 16, "value": 4}, who="the session")
+    assert not unheard["ok"] and not forged["ok"] and "nonce" in unheard["error"] + forged["error"]
+    assert nonce not in str(unheard) + str(forged)  # a refusal never tells the nonce
+    msg["nonce"] = nonce
     bad = bus.request(page, keys.session_answer, {**msg, "value": 99}, who="the session")
     assert not bad["ok"] and "0 to 15" in bad["error"]
     wrong = bus.request(page, keys.session_answer, {**msg, "color": "blue", "value": 3}, who="the session")
@@ -131,6 +139,7 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     t = threading.Thread(target=lambda: got.update(value=ui.answer(SAFE, "red", "How safe … red?", 1)))
     t.start()
     answer = {"v": 1, "questionnaire": "quick", "block": 1, "item": SAFE.id, "color": "red", "value": 99}
+    answer["nonce"] = heard_nonce(page, keys, "safe:red")
     replies = [bus.request(page, keys.session_answer, answer, who="the session")]
     command = {"v": 1, "command": "pause"}
     replies_c = [bus.request(page, keys.session_command, command, who="the session")]
@@ -186,6 +195,7 @@ def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(ri
     t.start()
     time.sleep(0.5)
     assert not got  # the early answer was not kept for the item asked now
+    early["nonce"] = heard_nonce(page, keys, "safe:red")
     replies: list = []
     send = lambda value: replies.append(  # noqa: E731
         bus.request(page, keys.session_answer, {**early, "value": value}, timeout=3.0, who="the session")

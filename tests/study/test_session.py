@@ -13,8 +13,9 @@ import pytest
 
 from experiment.core.blinding import DECISION_FIELDS
 from experiment.study.protocol import load_protocol
+from experiment.study.registry import create_participant
 from experiment.study.session import active_trials, next_step, recover, repeat, retry
-from experiment.study.store import create_participant, open_participant
+from experiment.study.store import open_participant
 from tests.conftest import Running, alive, tiny_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -52,7 +53,7 @@ def test_ids_are_validated_and_never_overwritten(tmp_path, cli):
         check=False,
     )
     assert r.returncode == 2 and "not allowed" in r.stderr
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["S1"]  # nothing half-made left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["S1", "registry.jsonl", "study.secret"]  # nothing half-made
 
 
 def test_plan_is_blind_unless_asked(tmp_path, cli):

@@ -15,6 +15,15 @@ from experiment.bench.view import CHROMIUM, FLAGS  # Debian's Chromium and the f
 from experiment.wire import bus
 
 VIEWPORT = {"width": 640, "height": 360}
+TOKEN = "test-page-token-0123456789"  # the views these tests run in-process serve their pages under it
+os.environ["HIL_VIEW_TOKEN"] = TOKEN
+
+
+def address(port: int) -> str:
+    """The address of an in-process view's page, with its token."""
+    return f"http://127.0.0.1:{port}/{TOKEN}/"
+
+
 SHOTS = os.environ.get("HIL_SCREENSHOTS")  # e.g. docs/images: the README's pictures
 
 

@@ -6,6 +6,7 @@ import json
 import re
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -71,20 +72,18 @@ def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
         stderr=subprocess.PIPE,
         text=True,
     )
+    said: list[str] = []  # the demo's words, as they come: the pages' addresses carry their tokens
+    reader = threading.Thread(target=lambda: said.extend(iter(demo.stderr.readline, "")), daemon=True)
+    reader.start()
     try:
         participant = browser.new_page()
         frames = capture(participant)
         monitor = browser.new_page()
         monitor.set_viewport_size({"width": 1280, "height": 720})
-
-        def up(page, port):
-            try:
-                page.goto(f"http://127.0.0.1:{port}", timeout=2000)
-                return True
-            except Exception:
-                return False
-
-        wait_for(lambda: up(participant, pport) and up(monitor, mport), timeout=60, what="both pages")
+        urls = wait_for(lambda: _addresses(said), timeout=120, what="both pages' addresses")
+        assert urls["participant's view"].startswith(f"http://127.0.0.1:{pport}/")
+        participant.goto(urls["participant's view"])
+        monitor.goto(urls["experimenter's monitor"])
         participant.get_by_text("Next: trial").first.wait_for(timeout=60000)
         shot(participant, "demo-instruction")
         monitor.get_by_text(re.compile(r"\d s · running")).first.wait_for(timeout=60000)
@@ -93,13 +92,15 @@ def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
         shot(monitor, "demo-monitor")
         participant.get_by_text("How safe did you feel").first.wait_for(timeout=300000)
         shot(participant, "demo-questionnaire")
-        out, err = demo.communicate(timeout=300)
+        out = demo.stdout.read()
+        demo.wait(timeout=300)
+        reader.join(10)
     finally:
         if demo.poll() is None:
             demo.kill()
-    assert demo.returncode == 0, f"exit {demo.returncode}: " + err[-2000:]
+    assert demo.returncode == 0, f"exit {demo.returncode}: " + "".join(said)[-2000:]
     result = json.loads(out.strip().splitlines()[-1])
-    assert result["trials"] == trials and result["participant_url"] == f"http://127.0.0.1:{pport}"
+    assert result["trials"] == trials and result["participant_url"] == urls["participant's view"]
     # Rendering must cost the loop no deadline; only a pause of the whole machine may.
     own = own_misses(result, witness)
     print(
@@ -114,6 +115,15 @@ def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
     assert len(frames) > 500 and any("How safe did you feel" in t for t in texts)
     leaks = {t for t in texts for w in re.findall(r"[A-Za-z_]+", t) if w in forbidden or STATUS.match(w)}
     assert not leaks, sorted(leaks)[:10]
+
+
+def _addresses(said: list[str]) -> dict[str, str]:
+    found = {}
+    for line in list(said):
+        for label in ("participant's view", "experimenter's monitor"):
+            if line.strip().startswith(label) and "http://" in line:
+                found[label] = line.split()[-1]
+    return found if len(found) == 2 else {}
 
 
 @pytest.mark.parametrize("flag", ["--participant-port", "--monitor-port"])

@@ -9,14 +9,15 @@ import pytest
 
 from experiment.study.panel import PanelUI, SessionPanel
 from experiment.study.protocol import load_protocol
+from experiment.study.registry import create_participant
 from experiment.study.session import SimExecutor, run_session
-from experiment.study.store import create_participant, open_participant
+from experiment.study.store import open_participant
 from experiment.view.gamepad import HOLD, PadChooser
 from experiment.view.participant import run_participant_view
 from experiment.wire import bus
 from experiment.wire.messages import JoystickMessage, PadMessage, WireError, decode_pad, encode_joystick, encode_pad
 
-from .conftest import running, shot, wait_for
+from .conftest import address, running, shot, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -99,7 +100,7 @@ def test_a_whole_questionnaire_answered_with_the_gamepad_alone(hub, browser, tmp
     port = bus.free_port()
     with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
         page = browser.new_page()
-        page.goto(f"http://127.0.0.1:{port}")
+        page.goto(address(port))
         threading.Thread(target=session, daemon=True).start()
         answer("How safe did you feel with the red vehicle?", 0, page, 1, "questionnaire-gamepad")  # 7
         answer("How safe did you feel with the green vehicle?", +3, page, 2)  # 10

@@ -8,7 +8,7 @@ from experiment.view.monitor import run_monitor_view
 from experiment.wire import bus
 from experiment.wire.messages import VehicleMessage, encode_json, encode_vehicle
 
-from .conftest import running, shot
+from .conftest import address, running, shot
 
 ROGUE = 'vive<img src=x onerror="window.__pwned=1">'  # a device's name is whatever its bridge says
 
@@ -28,7 +28,6 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
     ]  # fmt: skip
     health, secret = s.declare_publisher(keys.health("loop")), s.declare_publisher(keys.session_unblinded)
     trial = {
-        "trial_id": "P01-t002a1",
         "block": 1,
         "scenario": "crossing",
         "color": "blue",
@@ -41,7 +40,7 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
     with running(run_monitor_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
         page = browser.new_page()
         page.set_viewport_size({"width": 1280, "height": 720})  # a desk monitor: the panel beside the scene
-        page.goto(f"http://127.0.0.1:{port}")
+        page.goto(address(port))
         page.get_by_text("no trial running").wait_for(timeout=30000)
         for k in range(1, 200):
             x = 78.0 - 8.0 * k / 90
@@ -73,7 +72,6 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
                             "seq": k,
                             "phase": "trial",
                             "study": "pilot",
-                            "participant": "P01",
                             "trial": trial,
                             "instruction": "You want to cross in front of the vehicle." if k < 100 else "",
                             "elapsed": 65.0,
@@ -81,7 +79,7 @@ def test_the_monitor_shows_the_running_trial(hub, browser):
                         }
                     )
                 )
-                progress.put(encode_json({"seq": k, "trials": done, "questionnaire": None}))
+                progress.put(encode_json({"seq": k, "participant": "P01", "trials": done, "questionnaire": None}))
                 health.put(
                     encode_json(
                         {

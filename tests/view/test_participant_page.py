@@ -13,7 +13,7 @@ from experiment.view.projection import Screen, project
 from experiment.wire import bus
 from experiment.wire.messages import TrackerMessage, VehicleMessage, encode_tracker, encode_vehicle
 
-from .conftest import VIEWPORT, running, shot, wait_for
+from .conftest import VIEWPORT, address, running, shot, wait_for
 
 
 def vehicle(seq: int, x: float, color: str = "red", state: str = "running") -> bytes:
@@ -28,7 +28,7 @@ def tracker(seq: int, x: float, y: float, z: float = 1.0) -> bytes:
 
 def open_page(browser, port: int):
     page = browser.new_page()
-    page.goto(f"http://127.0.0.1:{port}")
+    page.goto(address(port))
     page.wait_for_function("window.__hil && window.__hil.configure && window.__hil.frames", timeout=30000)
     return page
 

@@ -7,12 +7,13 @@ from pathlib import Path
 
 from experiment.study.panel import PanelUI, SessionPanel
 from experiment.study.protocol import load_protocol
+from experiment.study.registry import create_participant
 from experiment.study.session import SimExecutor, run_session
-from experiment.study.store import create_participant, open_participant
+from experiment.study.store import open_participant
 from experiment.view.participant import run_participant_view
 from experiment.wire import bus
 
-from .conftest import running, shot, wait_for
+from .conftest import address, running, shot, wait_for
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -37,7 +38,7 @@ def test_clicked_answers_are_stored_and_a_reload_resumes_at_the_first_unanswered
     port = bus.free_port()
     with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
         page = browser.new_page()
-        page.goto(f"http://127.0.0.1:{port}")
+        page.goto(address(port))
         threading.Thread(target=session, daemon=True).start()
 
         def click(label: str, expect: str) -> None:

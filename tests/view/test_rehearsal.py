@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from experiment.study.protocol import load_protocol
-from experiment.study.store import create_participant, open_participant
+from experiment.study.registry import create_participant
+from experiment.study.store import open_participant
 from experiment.wire import bus
 from tests.conftest import ROOT, Running, tiny_protocol
 

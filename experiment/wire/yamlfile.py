@@ -47,9 +47,9 @@ def load_yaml(path: Path) -> tuple[Any, dict[str, int]]:
         raise ConfigError(f"{path}:{line}: not YAML text: character {ch} (only printable text is allowed)") from e
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
+        at = f":{mark.line + 1}" if mark is not None else ""
         why = ", ".join(filter(None, (getattr(e, "context", None), getattr(e, "problem", None)))) or str(e)
-        raise ConfigError(f"{path}{line}: not valid YAML: {why}") from e
+        raise ConfigError(f"{path}{at}: not valid YAML: {why}") from e
     except RecursionError as e:  # a recursive alias, or thousands of nested brackets
         raise ConfigError(f"{path}: nested too deeply (or an alias that contains itself)") from e
     finally:
