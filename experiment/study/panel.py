@@ -232,6 +232,11 @@ class SessionPanel:
                     phase = self._state.get("phase", "")
                     self._reply(q, {"ok": False, "error": f"{cmd}: not now; the session ({phase}) waits for {waits}"})
                     continue
+                if cmd == "repeat" and (wrong := self._not_the_last(msg.get("trial"))):
+                    with self._lock:
+                        self._listening = listening  # refused: the prompt still waits
+                    self._reply(q, {"ok": False, "error": wrong})
+                    continue
                 self.commands.put(cmd)
                 self._reply(q, {"ok": True, "command": cmd})
             while (q := self._answers_in.try_recv()) is not None:
@@ -250,6 +255,15 @@ class SessionPanel:
                 self._publish()
             if not busy:
                 time.sleep(0.01)
+
+    def _not_the_last(self, trial) -> str:
+        """Why a repeat does not name the trial it would repeat (the last that ended), or ''."""
+        with self._lock:
+            done = self._progress.get("trials") or []
+        last = done[-1]["number"] if done else None
+        if trial is not None and trial == last:
+            return ""
+        return f"repeat: name the trial it repeats (\"trial\": {last}, the last that ended); this one names {trial!r}"
 
     def listen(self, commands=()) -> None:
         """The monitor's commands the session waits for now; any other (or a second press) is refused."""

@@ -191,7 +191,11 @@ class MonitorView:
     def _command(self, label: str) -> None:
         cmd = {"Start": "start", "Repeat last": "repeat", "Pause": "pause", "Resume": "resume", "Quit": "quit"}[label]
         try:
-            reply = bus.request(self.s, self.keys.session_command, {"command": cmd}, timeout=3.0, who="the session")
+            msg: dict = {"command": cmd}
+            if cmd == "repeat":  # it names the trial it repeats: the last that ended, as this page lists it
+                done = self.feed.progress.get("trials") or []
+                msg["trial"] = done[-1].get("number") if done else None
+            reply = bus.request(self.s, self.keys.session_command, msg, timeout=3.0, who="the session")
             self.command_md.content = f"sent: {cmd}" if reply.get("ok") else f"refused: {reply.get('error')}"
         except (ConnectionError, WireError):
             self.command_md.content = "no session answers (is `experiment run` running?)"

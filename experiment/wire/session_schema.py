@@ -121,7 +121,17 @@ def session() -> dict:
         "answer_reply": {
             "oneOf": [obj(["v", "ok", "stored"], {**ok_reply, "stored": {"type": "string"}}, more=False), refused]
         },
-        "command": obj(["v", "command"], {"v": {"const": m.VERSION}, "command": {"enum": list(m.SESSION_COMMANDS)}}),
+        "command": obj(
+            ["v", "command"],
+            {
+                "v": {"const": m.VERSION},
+                "command": {"enum": list(m.SESSION_COMMANDS)},
+                "trial": {
+                    "type": ["integer", "null"],
+                    "description": "repeat: the number of the trial it repeats (the last that ended); required",
+                },
+            },
+        ),
         "command_reply": {
             "oneOf": [
                 obj(["v", "ok", "command"], {**ok_reply, "command": {"enum": list(m.SESSION_COMMANDS)}}, more=False),

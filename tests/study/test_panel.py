@@ -209,3 +209,22 @@ def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(ri
     panel.close()
     assert got["value"] == 9 and replies[0] == {"v": 1, "ok": True, "stored": "safe:red"}
     assert not replies[1]["ok"] and "no item is asked now" in replies[1]["error"]
+
+
+def test_a_repeat_names_the_trial_it_repeats_and_counts_once(rig):
+    hub, page, name = rig
+    keys = bus.Keys(name)
+    panel = SessionPanel(hub, name, PILOT, "R1")
+    done = {"attempt": 1, "scenario": "crossing", "color": "red", "status": "complete", "end": "both_passed"}
+    panel.progress(
+        trials=[{**done, "number": 2, "T_end": 8.0, "flags": []}, {**done, "number": 3, "T_end": 9.0, "flags": []}]
+    )
+    panel.listen(("repeat", "start"))
+    ask = lambda msg: bus.request(page, keys.session_command, msg, who="the session")  # noqa: E731
+    unnamed, stale = ask({"command": "repeat"}), ask({"command": "repeat", "trial": 2})
+    right = ask({"command": "repeat", "trial": 3})
+    again = ask({"command": "repeat", "trial": 3})
+    panel.close()
+    assert not unnamed["ok"] and not stale["ok"] and '"trial": 3, the last that ended' in stale["error"]
+    assert right == {"v": 1, "ok": True, "command": "repeat"} and not again["ok"] and "not now" in again["error"]
+    assert panel.commands.get_nowait() == "repeat" and panel.commands.empty()  # one repeat, one trial marked
