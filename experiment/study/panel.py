@@ -19,42 +19,14 @@ from collections.abc import Callable
 from typing import Any
 
 from ..wire import bus
-from ..wire.messages import MAX_ANSWER_TEXT, SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
+from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
+from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
 from .store import trial_number
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
-
-
-def item_key(item: Item, color: str) -> str:
-    return f"{item.id}:{color}" if color else item.id
-
-
-def item_json(item: Item, color: str, text: str, answer_table) -> dict:
-    """An item as the page shows it: its text as asked, the input it takes, its labels."""
-    out: dict[str, Any] = {"key": item_key(item, color), "id": item.id, "color": color, "type": item.type, "text": text}
-    if item.type == "scale":
-        out.update(min=item.min, max=item.max, labels=[list(r) for r in answer_table])
-    elif item.type == "choice":
-        out["options"] = list(item.options)
-    return out
-
-
-def check_answer(item: Item, value: Any):
-    """A page's answer as stored, or ValueError saying what is allowed (typed values, not text)."""
-    if item.type == "scale":
-        if isinstance(value, bool) or not isinstance(value, int) or not item.min <= value <= item.max:
-            raise ValueError(f"expected a whole number from {item.min} to {item.max}")
-        return value
-    if item.type == "choice":
-        if value not in item.options:
-            raise ValueError(f"expected one of {', '.join(item.options)}")
-        return value
-    if not isinstance(value, str) or len(value) > MAX_ANSWER_TEXT:
-        raise ValueError(f"expected a text of at most {MAX_ANSWER_TEXT} characters")
-    return value.strip()
 
 
 class SessionPanel:
@@ -182,7 +154,7 @@ class SessionPanel:
                 msg, q = self.answers.get(timeout=0.05)
             except queue.Empty:
                 continue
-            if (refused := _not_asked(want, msg)) is not None:
+            if (refused := not_asked(want, msg)) is not None:
                 self._reply(q, {"ok": False, "error": refused})
                 continue
             try:
@@ -246,7 +218,7 @@ class SessionPanel:
                     continue
                 with self._lock:
                     asked = self._asked
-                if (refused := _not_asked(asked, msg)) is not None:  # out of its phase: refused now
+                if (refused := not_asked(asked, msg)) is not None:  # out of its phase: refused now
                     self._reply(q, {"ok": False, "error": refused})
                     continue
                 self.answers.put((msg, q))
@@ -263,7 +235,7 @@ class SessionPanel:
         last = done[-1]["number"] if done else None
         if trial is not None and trial == last:
             return ""
-        return f"repeat: name the trial it repeats (\"trial\": {last}, the last that ended); this one names {trial!r}"
+        return f'repeat: name the trial it repeats ("trial": {last}, the last that ended); this one names {trial!r}'
 
     def listen(self, commands=()) -> None:
         """The monitor's commands the session waits for now; any other (or a second press) is refused."""
@@ -444,16 +416,3 @@ class PanelUI(TerminalUI):
 
     def finished(self, result: str) -> None:
         self.panel.state("done" if result == "done" else "idle")
-
-
-def _not_asked(asked: dict | None, msg: dict) -> str | None:
-    """Why an answer is not one to the item asked now (None: it is). The reason names the item
-    asked, never its nonce: only the questionnaire's listeners may learn that."""
-    if asked is None:
-        return "this item is not asked now; no item is asked now"
-    shown = {k: v for k, v in asked.items() if k != "nonce"}
-    if {k: msg.get(k) for k in shown} != shown:
-        return f"this item is not asked now; the page should show {shown}"
-    if msg.get("nonce") != asked["nonce"]:
-        return "this answer's nonce is not the one of the item asked now (answer the questionnaire message you heard)"
-    return None

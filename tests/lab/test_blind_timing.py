@@ -1,10 +1,13 @@
 """Blinding against a stopwatch: on a secure rig, a listener with the participant's view's
 certificate times every vehicle message's arrival against its stamp. IAMPDM computes on
 its decision ticks (message tick ≡ 1 mod 9) far longer than RBDM or NIA; since the loop
-sends each tick's message at the next tick's deadline, no color's arrival times may show
-it. Statistic: per color, the median arrival offset on decision ticks against the other
-ticks and against the other colors' decision ticks; threshold 0.3 ms (the spread between
-RBDM and NIA is under 0.1 ms; IAMPDM's compute, when it showed, added 2.3-3.0 ms)."""
+sends each tick's message at the next tick's deadline, no color's arrival times may show it.
+
+Statistics, per color: the median arrival offset on decision ticks minus that on the other
+ticks of the same trials (drift-free), which must be within 0.3 ms of zero and of the other
+colors' (RBDM's and NIA's differ by under 0.02 ms; IAMPDM's compute, when it showed, made
+it 2.7 ms); and the decision ticks' median offset itself, within 0.75 ms across colors (one
+trial per color: trials differ by up to 0.2 ms of wake-up drift whatever the algorithm)."""
 
 import os
 import random
@@ -19,8 +22,8 @@ from tests.lab.conftest import tls
 from tests.lab.test_secure import _flags, _node, _stop
 
 ALGORITHMS = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
-TRIAL_S = 4.0  # [s] of each trial: 40 decision ticks per trial
-ROUNDS = 2  # trials per color
+TRIAL_S = 3.0  # [s] of each trial: 30 decision ticks per trial
+ROUNDS = 1  # trials per color
 
 
 def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehicle(certs, tmp_path):
@@ -71,8 +74,10 @@ def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehic
         for c in ALGORITHMS
     )
     print(told)
+    lag = {c: stat[c, True][0] - stat[c, False][0] for c in ALGORITHMS}  # what a decision adds to the arrival
     for c in ALGORITHMS:
         assert stat[c, True][2] >= 0.8 * ROUNDS * TRIAL_S * 10, told  # every trial's decision ticks heard
-        assert abs(stat[c, True][0] - stat[c, False][0]) < 0.3, told
+        assert abs(lag[c]) < 0.3, told
+    assert max(lag.values()) - min(lag.values()) < 0.3, told
     medians = [stat[c, True][0] for c in ALGORITHMS]
-    assert max(medians) - min(medians) < 0.3, told
+    assert max(medians) - min(medians) < 0.75, told

@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from experiment.results.recordings import from_store
 from experiment.results.replay import Recording, counterfactual, replay
 from experiment.study.recorder import Recorder
@@ -90,6 +92,7 @@ def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli
     assert "OPEN LOOP" in text and "T_end" in text
 
 
+@pytest.mark.slow  # 41 s; a live trial replaying bit-exactly stays in the default run (the next test, and the demo's)
 def test_a_live_session_is_stored_whole_and_replays_identically_for_every_algorithm(tmp_path, cli, witness):
     """Real time: the embedded loop node, the simulated participant in its own process, the
     recorder; every trial complete and unflagged, every tick and answer stored, and each trial

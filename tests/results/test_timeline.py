@@ -1,6 +1,7 @@
 """A trial's timeline (experiment show) and one trial's metrics out of a many-trial export."""
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -29,7 +30,8 @@ def test_show_draws_a_png_and_a_self_contained_html_page(session, cli):
     cli("show", "S1", "--trial", "S1-t002a1", "--out", str(page), "--data", str(session))
     text = page.read_text()
     assert "S1-t002a1" in text and "data:image/png;base64," in text and "T_end" in text and "trial_stored" in text
-    assert not any(a in text for a in ("iampdm", "rbdm", "nia", "algorithm", "fallbacks"))  # blinded by default
+    words = re.sub(r"base64,[A-Za-z0-9+/=]*", "", text)  # the picture's bytes may spell anything
+    assert not any(a in words for a in ("iampdm", "rbdm", "nia", "algorithm", "fallbacks"))  # blinded by default
     cli("show", "S1", "--trial", "S1-t002a1", "--out", str(page), "--data", str(session), "--unblind")
     assert "color / algorithm" in page.read_text()
     blind = cli("show", "S1", "--trial", "1", "--algorithm", "rbdm", "--data", str(session), check=False)

@@ -48,6 +48,7 @@ def test_participants_differ_and_keep_their_traits(tmp_path):
     assert t_end["P01"] != t_end["P02"]
 
 
+@pytest.mark.slow  # 20 s; a session's own crash safety stays in the default run (tests/study/test_session.py)
 def test_a_rerun_after_kill_9_finishes_without_redoing_finished_participants(tmp_path):
     data = tmp_path / "v"
     cmd = [sys.executable, "-m", "experiment", "simulate-study", "--protocol", str(VARGA)]
