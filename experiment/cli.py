@@ -123,6 +123,14 @@ def parser() -> argparse.ArgumentParser:
         help="override one parameter, e.g. --param solver=ipopt (repeatable)",
     )
     bl.add_argument("--seed", type=count(0), default=0)
+    bl.add_argument(
+        "--load",
+        type=count(0),
+        nargs="?",
+        const=os.cpu_count() or 1,
+        default=0,
+        help="N busy processes at normal priority beside the loop (without N: one per core)",
+    )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func="bench.commands:bench_loop")
 

@@ -19,7 +19,9 @@ def bench_loop(args) -> int:
 
         values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
     values.update(key_values(args.param, "--param"))
-    r = bench_loop(args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed)
+    r = bench_loop(
+        args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed, load=args.load
+    )
     if args.json:
         print(
             json.dumps(
@@ -28,7 +30,11 @@ def bench_loop(args) -> int:
                     for k in (
                         "algorithm",
                         "ticks",
+                        "load",
                         "tick_ms",
+                        "cpu_ms",
+                        "own_ms",
+                        "stopped",
                         "deadline_misses",
                         "own_max_ms",
                         "own_deadline_misses",
@@ -43,12 +49,18 @@ def bench_loop(args) -> int:
         t = r["tick_ms"]
         print(f"algorithm        {r['algorithm']}")
         print(f"ticks            {r['ticks']}  ({r['interacting_ticks']} inside an interaction, {r['trials']} trials)")
-        print(f"tick compute ms  median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
-        print(f"deadline misses  {r['deadline_misses']}  (compute > {1000 / 90:.1f} ms)")
+        c, o, st = r["cpu_ms"], r["own_ms"], r["stopped"]
+        print(f"load             {r['load']} busy processes at normal priority beside the loop")
+        print(f"tick wall ms     median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
         print(
-            f"machine pauses   {r['machine_pauses']}; without them max {r['own_max_ms']:.3f} ms,"
-            f" {r['own_deadline_misses']} deadline misses"
+            f"tick CPU ms      median {c['median']:.3f}   p99 {c['p99']:.3f}   max {c['max']:.3f}  (the loop's thread)"
         )
+        print(f"tick own ms      median {o['median']:.3f}   p99 {o['p99']:.3f}   max {o['max']:.3f}  (wall less stops)")
+        print(
+            f"stopped          by the kernel {st['by_kernel']} ticks ({st['by_kernel_ms']:.1f} ms waiting runnable), "
+            f"by the host {st['by_host']} ticks ({st['by_host_ms']:.1f} ms; {r['machine_pauses']} machine pauses)"
+        )
+        print(f"deadline misses  {r['deadline_misses']} (wall > {1000 / 90:.1f} ms); own {r['own_deadline_misses']}")
         print(f"solver failures  {r['solver_failures']}")
         print(f"fallbacks        {r['fallbacks']}  ({100 * r['fallbacks'] / r['ticks']:.3f} % of ticks)")
         slowest = (f"{e['ms']:.2f} ms {e['status']} ({e['iterations']} it)" for e in r["slowest"])

@@ -3,15 +3,25 @@
 The closed loop runs headless through the four scenarios with simulated
 pedestrians; only the :func:`experiment.core.loop.step` call of each tick is timed
 (the simulated person is the outside world, not the loop), at the loop node's real-time
-priority when allowed. A witness process marks the
-machine's pauses (experiment/lab/witness.py): what a tick took with them taken out is
-its own time.
+priority when allowed.
+
+Ticks are paced, not run back to back: after each, the loop sleeps as long as it worked
+(at least 0.2 ms), so the CPU is idle half the time, as the loop node's is between
+deadlines. Back to back at SCHED_FIFO, the kernel's fair-class server would stop the
+benchmark ~50 ms of every second for waiting normal tasks — a number of the kernel, not of
+the loop. Each tick's wall time is reported beside its CPU time and the time its thread
+waited runnable on a run queue (``/proc/thread-self/schedstat``: other tasks, the kernel's
+server); a witness process marks the host's pauses of the whole machine
+(experiment/lab/witness.py). A tick's *own* time is its wall time less both.
+``load`` busy processes at normal priority share the machine meanwhile (``--load``).
 """
 
 from __future__ import annotations
 
 import gc
 import os
+import subprocess
+import sys
 import time
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -27,19 +37,41 @@ from ..lab.runtime import realtime_priority
 from ..lab.witness import Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
+STOPPED_MS = 0.5  # a tick that waited this long on a run queue, or in a pause of the host, was stopped
+SCHEDSTAT = "/proc/thread-self/schedstat"  # on-CPU ns, run-queue wait ns, timeslices (of this thread)
 
 
-def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0) -> dict:
-    """Run ``ticks`` loop ticks in closed loop and summarise their compute times."""
+def _waited() -> int:
+    """ns the calling thread has waited runnable on a run queue so far (0 without schedstat)."""
+    try:
+        with open(SCHEDSTAT, "rb") as f:
+            return int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return 0
+
+
+def busy_processes(n: int) -> list[subprocess.Popen]:
+    """``n`` processes that spin at normal priority: a busy machine, on purpose."""
+    spin = "while True: pass"
+    return [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(n)]
+
+
+def bench_loop(
+    algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0, load: int = 0
+) -> dict:
+    """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it,
+    and summarise their wall, CPU and stopped times."""
     # as the loop node runs IAMPDM: its second class on a helper thread, both at the loop's real-time priority
     helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority)
     policy = os.sched_getscheduler(0), os.sched_getparam(0)
+    spinners = busy_processes(load)  # before this thread turns real-time: they must not inherit it
     # Not the node's polling idle CPUs (fast_wakeups): back-to-back ticks keep this CPU busy, and a
     # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
     trial = Trial(make(algorithm, params, helper=helper))
     g, dt = trial.geometry, 1.0 / trial.rate
     times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock
+    cpu, waited = np.empty(ticks), np.empty(ticks)  # [ms] on a CPU, and runnable but waiting, per tick
     slowest: list[tuple[float, str, int, int]] = []  # (ms, status, iterations, tick) of the 5 slowest ticks
     done = interacting = failures = fallbacks = trials = 0
     gc_was_enabled = gc.isenabled()
@@ -58,11 +90,15 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                     person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
                 )
                 inputs = Inputs(tracker, joystick)
-                t0 = time.monotonic_ns()
+                wait0 = _waited()
+                c0, t0 = time.thread_time_ns(), time.monotonic_ns()
                 world, _, rec = step(world, inputs, trial)
-                times[done] = ms = (time.monotonic_ns() - t0) * 1e-6
+                t1, c1 = time.monotonic_ns(), time.thread_time_ns()
+                times[done] = ms = (t1 - t0) * 1e-6
+                cpu[done], waited[done] = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
                 starts[done] = t0 * 1e-9
                 done += 1
+                time.sleep(max(ms * 1e-3, 2e-4))  # idle as long as it worked: the CPU is the machine's half the time
                 if len(slowest) < 5 or ms > slowest[-1][0]:
                     slowest = sorted([*slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
                 if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
@@ -72,22 +108,35 @@ def bench_loop(algorithm: str, ticks: int, params: Mapping[str, Any] | None = No
                     failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
             gc.collect(0)
     finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
         os.sched_setscheduler(0, policy[0], policy[1])  # a caller's thread gets its own policy back
         witness.close()
         helper.shutdown()
         if gc_was_enabled:
             gc.enable()
     pauses = merged(witness.pauses())
-    own = times.copy()
+    host = np.zeros(ticks)  # [ms] of each tick inside a pause of the whole machine
     for i in np.flatnonzero(times > 1.0):  # only a tick over a millisecond can hold a pause worth taking out
-        own[i] -= 1e3 * paused(starts[i], starts[i] + times[i] * 1e-3, pauses)
+        host[i] = 1e3 * paused(starts[i], starts[i] + times[i] * 1e-3, pauses)
+    own = np.maximum(times - host - waited, 0.0)
+
+    def spread(x: np.ndarray) -> dict:
+        return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
+
     return {
         "algorithm": algorithm,
         "ticks": ticks,
-        "tick_ms": {
-            "median": float(np.median(times)),
-            "p99": float(np.percentile(times, 99)),
-            "max": float(times.max()),
+        "load": load,
+        "tick_ms": spread(times),
+        "cpu_ms": spread(cpu),  # the loop thread's own CPU time (IAMPDM's helper thread not counted)
+        "own_ms": spread(own),
+        "stopped": {  # ticks stopped from outside, and for how long in all
+            "by_kernel": int(np.sum(waited > STOPPED_MS)),  # runnable, but another task or the kernel's server ran
+            "by_kernel_ms": float(waited.sum()),
+            "by_host": int(np.sum(host > STOPPED_MS)),  # the whole machine paused (the witness saw it)
+            "by_host_ms": float(host.sum()),
         },
         "deadline_misses": int(np.sum(times > DEADLINE_MS)),
         "own_max_ms": float(own.max()),  # the slowest tick with the machine's pauses taken out

@@ -6,7 +6,11 @@ def test_bench_loop_json(cli):
     assert set(out) == {
         "algorithm",
         "ticks",
+        "load",
         "tick_ms",
+        "cpu_ms",
+        "own_ms",
+        "stopped",
         "deadline_misses",
         "own_max_ms",
         "own_deadline_misses",
@@ -17,6 +21,16 @@ def test_bench_loop_json(cli):
     assert out["ticks"] == 2000 and set(out["tick_ms"]) == {"median", "p99", "max"}
     assert 0 < out["tick_ms"]["median"] <= out["tick_ms"]["p99"] <= out["tick_ms"]["max"]
     assert 0 < out["own_max_ms"] <= out["tick_ms"]["max"] and out["own_deadline_misses"] == 0
+    assert 0 < out["cpu_ms"]["median"] <= out["tick_ms"]["median"] + 0.01 and out["load"] == 0  # clocks: µs apart
+    assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
+
+
+def test_bench_loop_under_load_sees_the_kernel_stop_it(cli):
+    """With one busy process per core at normal priority, the benchmark still runs at real-time
+    priority; what waiting it sees is counted as the kernel's, never as the loop's own."""
+    out = json.loads(cli("bench", "loop", "--algorithm", "nia", "--ticks", "3000", "--load", "--json").stdout)
+    assert out["load"] >= 1 and out["own_deadline_misses"] == 0
+    assert out["own_ms"]["max"] <= out["tick_ms"]["max"]
 
 
 def test_bench_loop_iampdm_text(cli):
