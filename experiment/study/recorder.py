@@ -2,7 +2,10 @@
 
 A session's recorder stores only what the loop node that accepted the trial sealed
 with that trial's key (the key came back in the start reply, which Zenoh routes to the
-requester alone): a forged batch or event is rejected and counted, never stored.
+requester alone): a forged batch or event is rejected and counted, never stored. The
+reply and the trial's first messages travel different paths, and ``trial_started`` often
+arrives first: a message of a trial without a key yet is held (``HOLD``) and verified
+when the key comes.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ from ..wire import bus
 from ..wire.messages import WireError, authentic, decode_json
 from .store import Store
 
+HOLD = 5.0  # [s] a sealed message waits for its trial's key (the start reply) before it is rejected
+MAX_HELD = 20_000  # messages held at most: a flood of unknown trials is rejected at once beyond
+
 
 class Recorder:
     """Writes the loop's tick batches and events of one rig into a store.
@@ -26,51 +32,67 @@ class Recorder:
     and only messages that carry their seal; ``experiment record`` is a capture tool
     that cannot know the keys and stores what it hears (``verify=False``)."""
 
-    def __init__(self, session, rig: str, store, verify: bool = True):
+    def __init__(self, session, rig: str, store, verify: bool = True, hold: float = HOLD):
         keys = bus.Keys(rig)
-        self.store, self.verify = store, verify
+        self.store, self.verify, self.hold = store, verify, hold
         self._ticks = session.declare_subscriber(keys.trial_ticks, bus.fifo(4096))
         self._events = session.declare_subscriber(keys.trial_events, bus.fifo(1024))
         self.keys: dict[str, bytes] = {}  # trial id -> the key its loop node sealed it with
         self.rejected: Counter[str] = Counter()  # malformed, unknown_trial, forged (counted, never raised)
         self.batches: defaultdict[str, set] = defaultdict(set)  # batch numbers stored, per trial
+        # messages of a trial whose key has not come yet, (arrival, payload, seal), per subscriber, in order
+        self._held: dict[str, list[tuple[float, bytes, bytes | None]]] = {"ticks": [], "events": []}
 
     def expect(self, trial_id: str, key_hex: str) -> None:
         """Accept the trial's messages sealed with this key (from the loop's start reply)."""
         self.keys[trial_id] = bytes.fromhex(key_hex)
 
-    def _accepted(self, sample) -> dict | None:
-        payload = sample.payload.to_bytes()
+    def _arrived(self, kind: str, sub) -> list[dict]:
+        """The messages of ``sub`` to store now, in arrival order. One of a trial without a
+        key yet is held up to ``hold`` seconds (its start reply travels another path and may
+        come after it; a trial's messages keep their order), then rejected as unknown."""
+        now, held = time.monotonic(), self._held[kind]
+        while (sample := sub.try_recv()) is not None:
+            payload = sample.payload.to_bytes()
+            tag = sample.attachment.to_bytes() if sample.attachment is not None else None
+            if (m := self._decoded(payload)) is not None:
+                held.append((now, payload, tag, m))
+        out, keep = [], []
+        for item in held:
+            arrival, payload, tag, m = item
+            tid = m["trial_id"]
+            if self.verify and tid not in self.keys:
+                if now - arrival < self.hold and len(keep) < MAX_HELD:
+                    keep.append(item)
+                else:
+                    self.rejected["unknown_trial"] += 1
+            elif self.verify and not authentic(self.keys[tid], payload, tag):
+                self.rejected["forged"] += 1
+            else:
+                out.append(m)
+        self._held[kind] = keep
+        return out
+
+    def _decoded(self, payload: bytes) -> dict | None:
         try:
             m = decode_json(payload)
-            tid = m["trial_id"]
-            if not isinstance(tid, str):
+            if not isinstance(m["trial_id"], str):
                 raise TypeError("trial_id")
+            return m
         except (WireError, KeyError, TypeError):
             self.rejected["malformed"] += 1
             return None
-        if self.verify:
-            key = self.keys.get(tid)
-            tag = sample.attachment.to_bytes() if sample.attachment is not None else None
-            if key is None or not authentic(key, payload, tag):
-                self.rejected["unknown_trial" if key is None else "forged"] += 1
-                return None
-        return m
 
     def poll(self) -> list[dict]:
         """Store what has arrived; the events, for the caller to act on."""
-        while (sample := self._ticks.try_recv()) is not None:
-            if (m := self._accepted(sample)) is None:
-                continue
+        for m in self._arrived("ticks", self._ticks):
             try:
                 self.store.add_ticks(m["trial_id"], m["fields"], m["rows"])
                 self.batches[m["trial_id"]].add(m.get("batch"))
             except (KeyError, ValueError, TypeError):
                 self.rejected["malformed"] += 1
         events = []
-        while (sample := self._events.try_recv()) is not None:
-            if (m := self._accepted(sample)) is None:
-                continue
+        for m in self._arrived("events", self._events):
             try:
                 m.pop("v", None)
                 name, trial_id, t = m.pop("event"), m.pop("trial_id"), m.pop("t", None)

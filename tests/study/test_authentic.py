@@ -107,3 +107,37 @@ def test_a_second_node_answering_trial_control_is_an_impostor_and_is_not_trusted
         time.sleep(0.3)
         with pytest.raises(ConnectionError, match="2 nodes answer on"):
             ask(session, keys, {"command": "status"})
+
+
+def test_a_sealed_event_that_comes_before_its_key_is_held_then_verified_and_an_unknown_one_rejected(tmp_path):
+    """The start reply (with the key) and the trial's first events travel different paths;
+    trial_started often comes first. The recorder holds it until the key comes (or HOLD
+    passes), so nothing sealed is lost to the order of arrival and nothing unsealed is kept."""
+    from experiment.study.recorder import Recorder
+    from experiment.study.store import Store
+
+    ep, keys = f"tcp/127.0.0.1:{free_port()}", bus.Keys(f"h{os.getpid()}")
+    key = secrets.token_bytes(32)
+    quiet = {"say": lambda m: None}
+    with (
+        bus.session(bus.Endpoints.hub([ep]), **quiet) as loop,
+        bus.session(bus.Endpoints.node([ep]), **quiet) as s,
+        Store(tmp_path / "store.sqlite", create=True) as store,
+    ):
+        rec = Recorder(s, keys.rig, store, hold=0.5)
+        time.sleep(0.3)  # the subscribers are matched
+        for tid in ("T1", "T2"):  # T1's key will come, T2's never
+            started = encode_json({"event": "trial_started", "trial_id": tid, "t": 0.0, "fields": [], "scenario": "x"})
+            loop.put(keys.trial_events, started, attachment=seal(key, started))
+        time.sleep(0.2)
+        before = rec.poll()  # both held: no key yet
+        held = dict(rec.rejected)
+        rec.expect("T1", key.hex())
+        after = rec.poll()
+        time.sleep(0.6)
+        rec.poll()  # T2's hold is over
+        stored = [e["trial_id"] for e in store.events()]
+        rec.close()
+    assert before == [] and held == {}
+    assert [e["trial_id"] for e in after] == ["T1"] and stored == ["T1"]
+    assert rec.rejected == {"unknown_trial": 1}
