@@ -18,8 +18,7 @@ import numpy as np
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import decode_vehicle
-from tests.lab.conftest import tls
-from tests.lab.test_secure import _flags, _node, _stop
+from tests.lab.conftest import _stop, loop_and_participant, tls
 
 ALGORITHMS = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
 TRIAL_S = 3.0  # [s] of each trial: 30 decision ticks per trial
@@ -29,14 +28,7 @@ ROUNDS = 1  # trials per color
 def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehicle(certs, tmp_path):
     rig, endpoint = f"t{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(rig)
-    spawn = lambda args, log: _node([*args, "--rig", rig], tmp_path / log)  # noqa: E731
-    procs = [
-        spawn(["loop", "--listen", endpoint, *_flags(tls(certs, "loop"))], "loop.log"),
-        spawn(
-            ["sim-participant", "--scenario", "crossing", "--connect", endpoint, *_flags(tls(certs, "simulated"))],
-            "sim.log",
-        ),
-    ]
+    procs = loop_and_participant(certs, tmp_path, rig, endpoint)
     node = lambda role: bus.session(  # noqa: E731
         bus.Endpoints.node([endpoint], tls=tls(certs, role)), wait=30.0, say=lambda m: None
     )

@@ -7,9 +7,6 @@ and the simulated participant work as usual."""
 
 import os
 import random
-import signal
-import subprocess
-import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -21,45 +18,13 @@ from experiment.core.loop import TickRecord
 from experiment.study.recorder import Recorder
 from experiment.study.store import Store
 from experiment.wire import bus
-from experiment.wire.access import Tls
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json
 from tests.conftest import heard_nonce
-from tests.lab.conftest import tls
+from tests.lab.conftest import _flags, _node, _stop, loop_and_participant, tls
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-
-def _flags(t: Tls) -> list[str]:
-    return ["--tls-ca", t.ca, "--tls-cert", t.cert, "--tls-key", t.key]
-
-
-def _node(args: list[str], log: Path) -> subprocess.Popen:
-    """A node in its own process. SIGINT is reset to its default: a shell's background job
-    starts its children with SIGINT ignored, and the node would not hear the Ctrl-C below."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "experiment", *args],
-        cwd=ROOT,
-        env=ENV,
-        stdout=open(log, "w"),
-        stderr=subprocess.STDOUT,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-    )
-
-
-def _stop(procs: list[subprocess.Popen]) -> list[int]:
-    """Ctrl-C to each node, and their exit codes; a node that does not end is killed, never left behind."""
-    for p in reversed(procs):
-        p.send_signal(signal.SIGINT)
-    codes = []
-    for p in procs:
-        try:
-            codes.append(p.wait(15))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            codes.append(p.wait())
-    return codes
 
 
 def _drain(sub) -> list[bytes]:
@@ -88,14 +53,7 @@ def unanswered(session, keys, req: dict, timeout: float = 2.0) -> bool:
 def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path):
     rig, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(rig)
-    spawn = lambda args, log: _node([*args, "--rig", rig], tmp_path / log)  # noqa: E731
-    procs = [
-        spawn(["loop", "--listen", endpoint, *_flags(tls(certs, "loop"))], "loop.log"),
-        spawn(
-            ["sim-participant", "--scenario", "crossing", "--connect", endpoint, *_flags(tls(certs, "simulated"))],
-            "sim.log",
-        ),
-    ]
+    procs = loop_and_participant(certs, tmp_path, rig, endpoint)
     node = lambda role, lab="lab": bus.session(  # noqa: E731
         bus.Endpoints.node([endpoint], tls=tls(certs, role, lab)), wait=30.0, say=lambda m: None
     )
