@@ -19,7 +19,7 @@ from ..core.loop import START_KEYS, Inputs, Trial, initial_world, step
 from ..core.params import ConfigError
 from ..core.people import initial_state, make_person, person_step
 from ..core.scene import Geometry
-from ..wire.messages import STOP_REASON
+from ..wire.messages import STOP_REASON, refused
 from .runtime import realtime_priority
 
 COMMANDS: dict[str, set[str]] = {
@@ -120,15 +120,15 @@ class Solvers:
         if key in self.ready:
             return {"ok": True, "ready": True, "built_s": self.built_s.get(key, 0.0)}
         if key in self.failed:
-            return {"ok": False, "error": f"prepare: building the {name} solver failed: {self.failed.pop(key)}"}
+            return refused("solver_failed", f"prepare: building the {name} solver failed: {self.failed.pop(key)}")
         if self.building == key:
             return {"ok": True, "ready": False, "building": _describe(key[1])}
         if self.building is not None:
-            return {"ok": False, "error": f"prepare: busy building the solver for {_describe(self.building[1])}"}
+            return refused("busy", f"prepare: busy building the solver for {_describe(self.building[1])}")
         if trial_running:
-            return {"ok": False, "error": "prepare: a trial is running; solvers are built between trials"}
+            return refused("busy", "prepare: a trial is running; solvers are built between trials")
         if len([k for k in self.ready if k[1]]) >= MAX_BUILDS:
-            return {"ok": False, "error": f"prepare: this loop node holds {MAX_BUILDS} solver builds; restart it"}
+            return refused("busy", f"prepare: this loop node holds {MAX_BUILDS} solver builds; restart it")
         self.building = key
         threading.Thread(target=self._build, args=(key, name, params), name="prepare", daemon=True).start()
         return {"ok": True, "ready": False, "building": _describe(key[1])}

@@ -29,9 +29,11 @@ from ..core.params import ConfigError
 from ..wire import access, bus
 from ..wire.messages import (
     VehicleMessage,
+    WireError,
     decode_json,
     encode_json,
     encode_vehicle,
+    refused,
     seal,
 )
 from .control import Solvers, check_command
@@ -140,10 +142,12 @@ class LoopNode:
                     self.outbox.call(lambda q=q: self._reply(q, {"ok": True, **self.stats()}))
                     continue
                 reply = self._handle(req)
+            except WireError as e:
+                reply = refused("malformed", f"not a valid request: {e}")
             except ConfigError as e:  # names the field and what is allowed
-                reply = {"ok": False, "error": str(e)}
+                reply = refused("unknown_command" if str(e).startswith("command:") else "bad_request", str(e))
             except Exception as e:  # a bad request must never stop the loop
-                reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
+                reply = refused("internal", f"the loop node could not handle this request ({e})")
             # a reply can wait for room on a congested link: never on the loop's thread (in order
             # with the events the outbox already holds, so a start's key follows its trial_started)
             self.outbox.call(lambda q=q, reply=reply: self._reply(q, reply))
@@ -158,28 +162,28 @@ class LoopNode:
         cmd = req.get("command")
         if cmd == "start":
             if self.world is not None:
-                return {"ok": False, "error": f"busy: trial {self.info.get('trial_id')!r} is running"}
+                return refused("busy", f"busy: trial {self.info.get('trial_id')!r} is running")
             if self.solvers.building:  # a build would take the loop's interpreter from the trial
-                return {"ok": False, "error": "busy: a solver is being built (prepare); start when it is ready"}
+                return refused("busy", "busy: a solver is being built (prepare); start when it is ready")
             trial, info = trial_from_request(req, self.solvers.algorithm_of)
             if abs(trial.rate - self.cfg.rate) > 1e-9:
-                return {
-                    "ok": False,
-                    "error": f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at {self.cfg.rate:g} Hz",
-                }
+                return refused(
+                    "bad_request",
+                    f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at {self.cfg.rate:g} Hz",
+                )
             stale = self.cfg.watchdog.stale(self.tracker, self.joystick, self.clock.now())
             if stale and req.get("require_inputs", True):
-                return {
-                    "ok": False,
-                    "error": f"inputs silent: {stale} (no valid samples within the watchdog "
+                return refused(
+                    "inputs_silent",
+                    f"inputs silent: {stale} (no valid samples within the watchdog "
                     "timeout); is the participant's device publishing?",
-                    "stale": stale,
-                }
+                    stale=stale,
+                )
             self._start(trial, info)  # the key goes only to the requester: a reply is routed to it alone
             return {"ok": True, "trial_id": info["trial_id"], "key": self.trial_key.hex()}
         if cmd == "stop":
             if self.world is None:
-                return {"ok": False, "error": "no trial is running"}
+                return refused("not_running", "no trial is running")
             tid = self.info.get("trial_id")
             self._finish(f"aborted:{req.get('reason', 'stop')}")
             return {"ok": True, "trial_id": tid}

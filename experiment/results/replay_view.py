@@ -37,6 +37,7 @@ from ..wire.messages import (
     encode_json,
     encode_tracker,
     encode_vehicle,
+    refused,
 )
 from .replay import Recording
 
@@ -191,11 +192,12 @@ def _button(p: Playback, q) -> bool:
     try:
         cmd = decode_json(q.payload.to_bytes() if q.payload is not None else b"").get("command")
     except WireError as e:
-        q.reply(q.key_expr, encode_json({"ok": False, "error": f"not a valid message: {e}"}))
+        q.reply(q.key_expr, encode_json(refused("malformed", f"not a valid message: {e}")))
         return True
     if cmd not in BUTTONS:
         q.reply(
-            q.key_expr, encode_json({"ok": False, "error": f"unknown command {cmd!r}; allowed: {', '.join(BUTTONS)}"})
+            q.key_expr,
+            encode_json(refused("unknown_command", f"unknown command {cmd!r}; allowed: {', '.join(BUTTONS)}")),
         )
         return True
     q.reply(q.key_expr, encode_json({"ok": True, "command": cmd}))

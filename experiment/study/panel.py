@@ -19,7 +19,7 @@ from collections.abc import Callable
 from typing import Any
 
 from ..wire import bus
-from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json
+from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json, refused
 from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
@@ -154,13 +154,13 @@ class SessionPanel:
                 msg, q = self.answers.get(timeout=0.05)
             except queue.Empty:
                 continue
-            if (refused := not_asked(want, msg)) is not None:
-                self._reply(q, {"ok": False, "error": refused})
+            if (why := not_asked(want, msg)) is not None:
+                self._reply(q, refused("not_asked", why))
                 continue
             try:
                 value = check_answer(item, msg.get("value"))
             except ValueError as e:
-                self._reply(q, {"ok": False, "error": str(e)})
+                self._reply(q, refused("invalid_answer", str(e)))
                 continue
             with self._lock:
                 self._asked = None  # taken: a second answer to it is refused, never stored later
@@ -193,7 +193,7 @@ class SessionPanel:
                 cmd = msg.get("command")
                 if cmd not in SESSION_COMMANDS:
                     allowed = ", ".join(SESSION_COMMANDS)
-                    self._reply(q, {"ok": False, "error": f"unknown command {cmd!r}; allowed: {allowed}"})
+                    self._reply(q, refused("unknown_command", f"unknown command {cmd!r}; allowed: {allowed}"))
                     continue
                 with self._lock:  # one press, one action: a second one finds nobody listening
                     listening, taken = self._listening, cmd in self._listening
@@ -202,12 +202,12 @@ class SessionPanel:
                 if not taken:
                     waits = ", ".join(c for c in SESSION_COMMANDS if c in listening) or "no command"
                     phase = self._state.get("phase", "")
-                    self._reply(q, {"ok": False, "error": f"{cmd}: not now; the session ({phase}) waits for {waits}"})
+                    self._reply(q, refused("not_now", f"{cmd}: not now; the session ({phase}) waits for {waits}"))
                     continue
                 if cmd == "repeat" and (wrong := self._not_the_last(msg.get("trial"))):
                     with self._lock:
                         self._listening = listening  # refused: the prompt still waits
-                    self._reply(q, {"ok": False, "error": wrong})
+                    self._reply(q, refused("wrong_trial", wrong))
                     continue
                 self.commands.put(cmd)
                 self._reply(q, {"ok": True, "command": cmd})
@@ -218,8 +218,8 @@ class SessionPanel:
                     continue
                 with self._lock:
                     asked = self._asked
-                if (refused := not_asked(asked, msg)) is not None:  # out of its phase: refused now
-                    self._reply(q, {"ok": False, "error": refused})
+                if (why := not_asked(asked, msg)) is not None:  # out of its phase: refused now
+                    self._reply(q, refused("not_asked", why))
                     continue
                 self.answers.put((msg, q))
             if time.monotonic() - last >= REPUBLISH:
@@ -246,7 +246,7 @@ class SessionPanel:
         try:
             return decode_json(q.payload.to_bytes() if q.payload is not None else b"")
         except WireError as e:
-            self._reply(q, {"ok": False, "error": f"not a valid message: {e}"})
+            self._reply(q, refused("malformed", f"not a valid message: {e}"))
             return None
 
     def _reply(self, q, reply: dict) -> None:

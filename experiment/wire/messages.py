@@ -58,6 +58,31 @@ class WireError(ValueError):
         self.reason = reason
 
 
+# Why a request or an answer is refused: the ``code`` beside the ``error`` text of every
+# ``{"ok": false}`` reply (docs/WIRE.md). A client decides on the code; the text is for people.
+REFUSALS = {
+    "malformed": "not a valid message (JSON, an object, v = 1)",
+    "bad_request": "a field's value is not allowed; the text names the field and what is",
+    "unknown_command": "no such command; the text lists the allowed ones",
+    "busy": "the loop node cannot do it now (a trial runs, a solver is being built, too many builds)",
+    "not_running": "stop: no trial is running",
+    "inputs_silent": "start: the participant's devices are silent (the reply's stale names which)",
+    "solver_failed": "prepare: building the solver failed",
+    "not_now": "the session does not wait for this command now; the text says what it waits for",
+    "wrong_trial": "repeat: it names another trial than the last that ended",
+    "not_asked": "an answer to an item not asked now, or with another nonce",
+    "invalid_answer": "the value is not one the item takes; the text says which are",
+    "internal": "the node failed to handle a valid request (a bug: its log says more)",
+}
+
+
+def refused(code: str, error: str, **extra: Any) -> dict[str, Any]:
+    """A refusal reply's fields, with its stable code."""
+    if code not in REFUSALS:
+        raise ValueError(f"refusal code {code!r} is not one of {', '.join(REFUSALS)}")
+    return {"ok": False, "code": code, "error": error, **extra}
+
+
 class TrackerMessage(NamedTuple):
     seq: int
     t_src: float  # [s] sender's clock

@@ -49,3 +49,21 @@ def obj(required: list[str], props: dict, more: bool = True) -> dict:
 
 
 NUM = {"type": ["number", "null"]}  # NaN is sent as null
+
+
+def refusal(**extra: dict) -> dict:
+    """A ``{"ok": false}`` reply: its stable code (messages.REFUSALS) and the text for people."""
+    from . import messages as m
+
+    codes = "; ".join(f"{k}: {v}" for k, v in m.REFUSALS.items())
+    return obj(
+        ["v", "ok", "code", "error"],
+        {
+            "v": {"const": m.VERSION},
+            "ok": {"const": False},
+            "code": {"enum": list(m.REFUSALS), "description": codes},
+            "error": {"type": "string", "description": "what is wrong and what is allowed, for people"},
+            **extra,
+        },
+        more=False,
+    )

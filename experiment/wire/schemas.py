@@ -15,7 +15,7 @@ from ..core.algorithms import NAMES, PARAMS
 from ..core.loop import TRIAL_ID, Trial
 from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from . import messages as m
-from .schema_parts import BASE, DRAFT, NUM, obj, object_of, strict
+from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, strict
 from .session_schema import session
 
 
@@ -60,18 +60,26 @@ def control_request() -> dict:
     prepare = simple("prepare", algorithm={"enum": list(NAMES)}, parameters={"type": ["object", "null"]})
     prepare["required"] = ["v", "command", "algorithm"]
     prepare["allOf"] = start["allOf"]
-    return {
+    variants = {
+        "start": start,
+        "stop": simple("stop", reason=reason),
+        "status": simple("status"),
+        "stats": simple("stats", reset={"type": "boolean", "default": False}),
+        "prepare": prepare,
+    }
+    return {  # discriminated on command: a checker names the field that is wrong, not "none of oneOf"
         "$schema": DRAFT,
         "$id": BASE + "control-request.schema.json",
         "title": "trial control request",
-        "oneOf": [
-            start,
-            simple("stop", reason=reason),
-            simple("status"),
-            simple("stats", reset={"type": "boolean", "default": False}),
-            prepare,
+        "type": "object",
+        "required": ["v", "command"],
+        "properties": {"command": {"enum": list(variants)}},
+        "allOf": [
+            {"if": {"properties": {"command": {"const": c}}}, "then": {"$ref": f"#/$defs/{c}_request"}}
+            for c in variants
         ],
         "$defs": {
+            **{f"{c}_request": v for c, v in variants.items()},
             "geometry": object_of(Geometry),
             "calibration": object_of(Calibration),
             "trial": object_of(Trial, params_only=True),
@@ -87,7 +95,9 @@ def control_reply() -> dict:
         "$id": BASE + "control-reply.schema.json",
         "title": "trial control reply",
         "oneOf": [
-            obj(["v", "ok", "error"], {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}}),
+            refusal(
+                stale={"type": "string", "description": "inputs_silent: the silent inputs, as the watchdog names them"}
+            ),
             obj(
                 ["v", "ok"],
                 {

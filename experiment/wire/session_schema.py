@@ -7,7 +7,7 @@ from ..core.algorithms import NAMES
 from ..core.people import SCENARIOS
 from ..core.scene import COLORS, Calibration, Geometry
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj, object_of
+from .schema_parts import BASE, DRAFT, obj, object_of, refusal
 
 
 def session() -> dict:
@@ -53,11 +53,7 @@ def session() -> dict:
         more=False,
     )
     ok_reply = {"v": {"const": m.VERSION}, "ok": {"const": True}}
-    refused = obj(
-        ["v", "ok", "error"],
-        {"v": {"const": m.VERSION}, "ok": {"const": False}, "error": {"type": "string"}},
-        more=False,
-    )
+    refused = refusal()
     defs = {
         "state": obj(
             ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],

@@ -17,7 +17,15 @@ from experiment.study.recorder import Recorder
 from experiment.study.store import Store
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
-from experiment.wire.messages import JoystickMessage, TrackerMessage, decode_vehicle, encode_joystick, encode_tracker
+from experiment.wire.messages import (
+    JoystickMessage,
+    TrackerMessage,
+    decode_json,
+    decode_vehicle,
+    encode_joystick,
+    encode_json,
+    encode_tracker,
+)
 from tests.conftest import own_misses
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -283,8 +291,14 @@ def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
         assert not r["ok"] and "tau_rb" in r["error"]
         r = ask(s, keys, {"command": "start", "algorithm": "nia", "trial": {"rate": 120}, "require_inputs": False})
         assert not r["ok"] and "120 Hz, but this loop node runs at 90 Hz" in r["error"]
+        assert r["code"] == "bad_request"
         r = ask(s, keys, {"command": "dance"})
-        assert not r["ok"] and "allowed: start, stop, status" in r["error"]
+        assert not r["ok"] and "allowed: start, stop, status" in r["error"] and r["code"] == "unknown_command"
+        r = ask(s, keys, {"command": "stop"})
+        assert (r["ok"], r["code"]) == (False, "not_running")
+        raw = bus.query(s, keys.trial_control, encode_json({"command": "status"})[:-1] + b', "v": true}', 5.0)
+        assert raw and decode_json(raw[0])["code"] == "malformed"  # v: true is not version 1
+        assert "Error" not in decode_json(raw[0])["error"]  # no Python in what a client reads
         assert bus.query(s, keys.trial_control, b"\xff\x00not json", 5.0)
         assert ask(s, keys, {"command": "status"})["ok"]
 

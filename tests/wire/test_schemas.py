@@ -202,3 +202,26 @@ def test_a_decoder_from_the_layouts_agrees_with_the_loops():
             same = {k: ours[k] for k in theirs}
             assert all(same[k] == theirs[k] or (same[k] != same[k] and theirs[k] != theirs[k]) for k in theirs)
     assert sum(decode_from_layout(k, p) is not None for k, p in cases) >= 5
+
+
+def test_a_bad_request_is_named_by_the_schema_not_none_of_oneof_and_refusals_carry_a_code():
+    validator = jsonschema.Draft202012Validator(REQUEST)
+    for bad, says in (
+        ({"v": 1, "command": "launch"}, "'launch' is not one of"),
+        ({"v": 1, "command": "stop", "reason": "x" * 500}, "reason"),
+        ({"v": 1, "command": "start", "algorithm": "mpc"}, "'mpc' is not one of"),
+    ):
+        errors = [e.message + " " + ".".join(map(str, e.absolute_path)) for e in validator.iter_errors(bad)]
+        assert errors and any(says in e for e in errors), errors
+        assert not any("is not valid under any of the given schemas" in e for e in errors), errors
+    reply = json.loads((DOCS / "control-reply.schema.json").read_text())
+    session = json.loads((DOCS / "session.schema.json").read_text())
+    for code in m.REFUSALS:
+        jsonschema.validate({"v": 1, **m.refused(code, "why")}, reply)
+        jsonschema.validate({"v": 1, **m.refused(code, "why")}, {**session, "$ref": "#/$defs/command_reply"})
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({"v": 1, "ok": False, "error": "no code"}, reply)
+    with pytest.raises(ValueError, match="not one of"):
+        m.refused("nope", "why")
+    wire = (DOCS.parent / "WIRE.md").read_text()
+    assert all(f"| `{code}` |" in wire for code in m.REFUSALS)  # every code documented
