@@ -174,27 +174,76 @@ def tick_batch() -> dict:
 
 
 def health() -> dict:
-    """Health on ``hil/<rig>/health/loop``, once a second."""
+    """Health on ``hil/<rig>/health/loop``, once a second: every field, typed and described."""
+    count = {"type": "integer", "minimum": 0}
+    reasons = ["type", "size", "magic", "version", "nonfinite", "range", "duplicate", "order"]
     slot = obj(
-        ["accepted", "rejected", "device"], {"accepted": {"type": "integer"}, "device": {"type": ["string", "null"]}}
+        ["accepted", "rejected", "by_reason", "ignored", "device", "switches", "resyncs"],
+        {
+            "accepted": {**count, "description": "valid samples taken"},
+            "rejected": {**count, "description": "samples dropped: the sum of by_reason"},
+            "by_reason": {
+                "type": "object",
+                "propertyNames": {"enum": reasons},
+                "additionalProperties": count,
+                "description": "dropped samples per reason: a bad payload (type, size, magic, version, "
+                "nonfinite, range) or a sequence number not above the last (duplicate, order)",
+            },
+            "ignored": {
+                "type": "object",
+                "additionalProperties": count,
+                "description": "samples of devices other than the one followed, per device name",
+            },
+            "device": {"type": ["string", "null"], "description": "the device followed (null: none heard yet)"},
+            "switches": {**count, "description": "times the slot followed another device (the first silent > 1 s)"},
+            "resyncs": {**count, "description": "times a restarted sender's lower sequence numbers were taken up"},
+        },
+        more=False,
     )
     return {
         "$schema": DRAFT,
         "$id": BASE + "health.schema.json",
         "title": "loop node health",
         **obj(
-            ["v", "node", "ticks", "deadline_misses", "rejected", "inputs", "watchdog", "trial"],
+            [
+                "v",
+                "node",
+                "ticks",
+                "deadline_misses",
+                "ticks_simulated",
+                "rejected",
+                "inputs",
+                "watchdog",
+                "trial",
+                "trials_run",
+                "outbox_dropped",
+                "scheduling",
+            ],
             {
                 "v": {"const": m.VERSION},
-                "node": {"const": "loop"},
-                "ticks": {"type": "integer"},
-                "deadline_misses": {"type": "integer"},
-                "ticks_simulated": {"type": "integer"},
-                "rejected": obj(["tracker", "joystick"], {}),
-                "inputs": obj(["tracker", "joystick"], {"tracker": slot, "joystick": slot}),
-                "watchdog": {"type": "string"},
-                "trial": {"type": ["string", "null"]},
+                "node": {"const": "loop", "description": "the only node that publishes health"},
+                "ticks": {**count, "description": "ticks run since the node started"},
+                "deadline_misses": {**count, "description": "ticks that started or ended past their deadline"},
+                "ticks_simulated": {**count, "description": "trial ticks stepped for deadlines a stall skipped"},
+                "rejected": obj(
+                    ["tracker", "joystick"],
+                    {"tracker": count, "joystick": count},
+                    more=False,
+                ),
+                "inputs": obj(["tracker", "joystick"], {"tracker": slot, "joystick": slot}, more=False),
+                "watchdog": {
+                    "enum": ["ok", "tracker", "joystick", "tracker+joystick"],
+                    "description": "ok, or the inputs silent past their timeout during the trial",
+                },
+                "trial": {"type": ["string", "null"], "description": "the running trial's id, null between trials"},
+                "trials_run": {**count, "description": "trials started since the node started"},
+                "outbox_dropped": {**count, "description": "messages the outbox could not send (a dead link)"},
+                "scheduling": {
+                    "type": "string",
+                    "description": "how the node runs, e.g. 'fifo:20, helpers fifo:10, idle cpus poll' or 'normal'",
+                },
             },
+            more=False,
         ),
     }
 

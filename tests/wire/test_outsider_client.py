@@ -147,7 +147,7 @@ def test_a_client_from_the_documents_alone_runs_a_full_trial(tmp_path):
 
 
 def _run_trial(s, rig: str) -> None:
-    heard: dict[str, list] = {"events": [], "ticks": [], "vehicle": []}
+    heard: dict[str, list] = {"events": [], "ticks": [], "vehicle": [], "health": []}
     lock = threading.Lock()
 
     def keep(kind):
@@ -160,6 +160,7 @@ def _run_trial(s, rig: str) -> None:
 
     subs = [s.declare_subscriber(f"hil/{rig}/trial/{k}", keep(k)) for k in ("events", "ticks")]
     subs.append(s.declare_subscriber(f"hil/{rig}/vehicle", keep("vehicle")))
+    subs.append(s.declare_subscriber(f"hil/{rig}/health/loop", keep("health")))
     person = Pedestrian(s, rig)
     person.start()
     try:
@@ -170,6 +171,7 @@ def _run_trial(s, rig: str) -> None:
             time.sleep(0.2)
             refused = request(s, rig, {"v": 1, "command": "start", "algorithm": "nia", "trial": "fast"})
         assert refused["ok"] is False and refused["error"].startswith("start.trial:")
+        assert refused["code"] == "bad_request"  # what a client decides on; the text is for people
         start = {
             "v": 1,
             "command": "start",
@@ -210,6 +212,10 @@ def _run_trial(s, rig: str) -> None:
     events = [json.loads(p) for p, _ in heard["events"]]
     for e in events:
         schema("trial-event").validate(e)
+    health = [json.loads(p) for p, _ in heard["health"]]
+    for h in health:  # every field typed and documented: an unknown one fails here
+        schema("health").validate(h)
+    assert health and any(h["trial"] == "outsider-1" for h in health)
     assert events[0]["event"] == "trial_started" and events[0]["trial_id"] == "outsider-1"
     batches = [json.loads(p) for p, _ in heard["ticks"]]
     for b in batches:
