@@ -95,7 +95,20 @@
     }, true);
   }
 
+  // the sky is the scene's background, in the fog's colour (a dome of big triangles is
+  // rasterized wrongly under a wide off-axis frustum); black between trials. It waits for the
+  // fog: a page that connects mid-trial hears its sky before viser has sent the fog.
+  function applySky() {
+    if (!("sky" in H) || !m.scene.fog || H.skyShown === H.sky) return;
+    const s = H.sky;
+    m.scene.background = s ? m.scene.fog.color.clone().setRGB(s[0] / 255, s[1] / 255, s[2] / 255)
+                           : m.scene.fog.color.clone().setRGB(0, 0, 0);
+    H.skyShown = H.sky;
+    m.requestRender();
+  }
+
   m.scene.onAfterRender = function () {
+    applySky();
     if (H.seq !== H.shown) {
       H.shown = H.seq;
       H.frames.push([H.seq, performance.timeOrigin + performance.now()]);
@@ -105,12 +118,7 @@
 
   H.configure = function (c) {
     Object.assign(H, c);
-    if ("sky" in c && m.scene.fog) {
-      // the sky is the scene's background, in the fog's colour (a dome of big triangles is
-      // rasterized wrongly under a wide off-axis frustum); black between trials
-      m.scene.background = c.sky ? m.scene.fog.color.clone().setRGB(c.sky[0] / 255, c.sky[1] / 255, c.sky[2] / 255)
-                                 : m.scene.fog.color.clone().setRGB(0, 0, 0);
-    }
+    applySky();
     m.requestRender();
   };
   H.setEye = function (seq, x, y, z) {

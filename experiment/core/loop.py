@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
 
@@ -162,6 +162,17 @@ def trial_from_request(req: dict[str, Any], algorithm_of: Callable[..., Algorith
     algorithm = algorithm_of(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
     trial = Trial(algorithm, geometry, calibration, **options)
     return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
+
+
+def scene_message(trial: Trial | None, info: dict | None = None) -> dict:
+    """``trial/scene``: the running trial's street as a view draws it — its geometry,
+    calibration and eHMI, color and scenario; between trials ``running`` false and no scene.
+    Never the algorithm, nor the trial's id (it names the participant)."""
+    if trial is None:
+        return {"running": False, "color": "", "scenario": "", "scene": None}
+    scene = {"geometry": asdict(trial.geometry), "calibration": asdict(trial.calibration), "ehmi": trial.ehmi}
+    info = info or {}
+    return {"running": True, "color": info.get("color", ""), "scenario": info.get("scenario", ""), "scene": scene}
 
 
 START_KEYS = {"v", "command", "trial_id", "algorithm", "parameters", "scenario", "color", "geometry", "calibration"}

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..core.algorithms import NAMES
-from ..core.loop import TickRecord, Trial, initial_world, step, trial_from_request
+from ..core.loop import TickRecord, Trial, initial_world, scene_message, step, trial_from_request
 from ..core.metrics import trial_metrics
 from ..core.params import ConfigError
 from ..wire import access, bus
@@ -79,6 +79,8 @@ class LoopNode:
             session.declare_subscriber(k.joystick(cfg.joystick_device or "*"), self._on("joystick")),
         ]
         self._control = session.declare_queryable(k.trial_control, bus.fifo(64))
+        self._scene_q = session.declare_queryable(k.trial_scene, bus.fifo(64))
+        self._scene = encode_json(scene_message(None))  # what a view that joins now is told
         self._vehicle = session.declare_publisher(
             k.vehicle, congestion_control=bus.CongestionControl.DROP, express=True
         )
@@ -127,6 +129,11 @@ class LoopNode:
 
     # -- control ------------------------------------------------------------------------
     def _serve(self) -> None:
+        for _ in range(4):  # the scene, to views that joined: the same bytes for every one
+            q = self._scene_q.try_recv()
+            if q is None:
+                break
+            self.outbox.call(lambda q=q, p=self._scene: self._answer(q, self.keys.trial_scene, p))
         for _ in range(4):
             q = self._control.try_recv()
             if q is None:
@@ -153,10 +160,18 @@ class LoopNode:
             self.outbox.call(lambda q=q, reply=reply: self._reply(q, reply))
 
     def _reply(self, q, reply: dict) -> None:
+        self._answer(q, self.keys.trial_control, encode_json(reply))
+
+    @staticmethod
+    def _answer(q, key: str, payload: bytes) -> None:
         try:
-            q.reply(self.keys.trial_control, encode_json(reply))
+            q.reply(key, payload)
         finally:
             q.drop()
+
+    def _publish_scene(self, trial: Trial | None, info: dict) -> None:
+        self._scene = payload = encode_json(scene_message(trial, info))
+        self.outbox.call(lambda: self.outbox.send(self.keys.trial_scene, payload))
 
     def _handle(self, req: dict) -> dict:
         cmd = req.get("command")
@@ -200,6 +215,7 @@ class LoopNode:
         self.trial_misses = self.runner.timing.deadline_misses
         # monotonic: the loop's clock at tick 0, so a source time on the same clock is trial time t_src - monotonic
         self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"], monotonic=self._now)
+        self._publish_scene(trial, info)
 
     def _finish(self, end: str) -> None:
         """End the trial on this tick; its metrics and the event are made off the loop's thread."""
@@ -223,6 +239,7 @@ class LoopNode:
             self._send_sealed(self.keys.trial_events, {**ended, "deadline_misses": misses}, key)
 
         self.outbox.call(publish)
+        self._publish_scene(None, {})
         self.trials_run += 1
         self.world = self.trial = None
 

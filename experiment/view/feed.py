@@ -1,10 +1,12 @@
 """What a view hears on the bus: the latest vehicle state, the tracked participant, the
+running trial's scene (from the loop node: a view that joins mid-trial asks for it), the
 session's state and questionnaire, and (for the monitor only) the session's progress, the
 loop's health and an unblinded color. Drained once per frame; invalid messages are counted and dropped."""
 
 from __future__ import annotations
 
-from collections import Counter
+import time
+from collections import Counter, deque
 
 from ..lab.runtime import InputSlot
 from ..wire import bus
@@ -20,9 +22,10 @@ from ..wire.messages import (
     decode_vehicle,
 )
 
-PARTICIPANT = ("vehicle", "tracker", "joystick", "pad", "state", "questionnaire")  # never the unblinded key
+PARTICIPANT = ("vehicle", "scene", "tracker", "joystick", "pad", "state", "questionnaire")  # never the unblinded key
 DECODE = {"vehicle": decode_vehicle, "joystick": decode_joystick, "pad": decode_pad}
-MONITOR = ("vehicle", "state", "progress", "health", "unblinded")
+MONITOR = ("vehicle", "scene", "state", "progress", "health", "unblinded")
+ASK_EVERY = 1.0  # [s] a view without the running trial's scene asks the loop node for it
 
 
 class Feed:
@@ -32,6 +35,7 @@ class Feed:
         k = bus.Keys(rig)
         keys = {
             "vehicle": k.vehicle,
+            "scene": k.trial_scene,
             "tracker": k.tracker(tracker_device or "*"),
             "joystick": k.joystick(),
             "pad": k.pad(),
@@ -42,11 +46,14 @@ class Feed:
             "unblinded": k.session_unblinded,
         }
         self._subs = {w: s.declare_subscriber(keys[w], bus.fifo(1024)) for w in wants}
+        self._s, self._scene_key, self._asked = s, keys["scene"], -ASK_EVERY
+        self._answers: deque = deque(maxlen=16)  # replies to the scene query, from Zenoh's thread
         self.tracker = InputSlot("tracker", decode_tracker, tracker_device)
         self.vehicle: VehicleMessage | None = None
         self.vehicle_rx = 0.0  # [s] monotonic arrival of the latest vehicle message
         self.joystick: JoystickMessage | None = None  # the trigger, and the stick, for answering at the wall
         self.pad: PadMessage | None = None
+        self.scene: dict = {}  # the loop's trial/scene message (empty: none heard)
         self.state: dict = {}
         self.questionnaire: dict = {}
         self.progress: dict = {}
@@ -57,6 +64,14 @@ class Feed:
     def poll(self, now: float) -> set[str]:
         """Take in what arrived; the names of what changed."""
         changed = set()
+        if "scene" in self._subs:
+            self._ask_scene()
+            while self._answers:
+                try:
+                    self.scene = decode_json(self._answers.popleft())
+                    changed.add("scene")
+                except WireError as e:
+                    self.rejected[f"scene:{e.reason}"] += 1
         for what, sub in self._subs.items():
             while (sample := sub.try_recv()) is not None:
                 payload = sample.payload.to_bytes()
@@ -74,6 +89,21 @@ class Feed:
                 except WireError as e:
                     self.rejected[f"{what}:{e.reason}"] += 1
         return changed
+
+    def _ask_scene(self) -> None:
+        """Ask the loop node for the running trial's scene while a trial runs that this view
+        has no scene of (it joined mid-trial); never waits: the reply comes on Zenoh's thread."""
+        running = self.vehicle is not None and self.vehicle.state != "idle"
+        t = time.monotonic()
+        if self.scene.get("running") or not running or t - self._asked < ASK_EVERY:
+            return
+        self._asked = t
+
+        def reply(r) -> None:
+            if r.ok is not None:
+                self._answers.append(r.ok.payload.to_bytes())
+
+        self._s.get(self._scene_key, handler=reply, timeout=2.0)
 
     def close(self) -> None:
         for sub in self._subs.values():

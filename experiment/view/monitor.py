@@ -205,6 +205,8 @@ class MonitorView:
         changed = self.feed.poll(now)
         if "state" in changed:
             self._scene_of(self.feed.state)
+        if "scene" in changed and not self.feed.state and self.feed.scene.get("scene"):
+            self._scene_of(self.feed.scene)  # no session: the loop node's scene (same shape)
         vm = self.feed.vehicle
         if "vehicle" in changed and vm is not None and vm.state in ("running", "minimal_risk"):
             if vm.tick < self.trial_tick:  # a new trial

@@ -94,6 +94,7 @@ class ParticipantView:
             add_street(self.server.scene, g)
         self.car = add_car(self.server.scene, g)
         self.car.frame.visible = False
+        self.color = None  # a new car: painted in the trial's color at its next frame
 
     def _background(self, dark: bool) -> None:
         self.server.scene.set_global_visibility(not dark)
@@ -128,6 +129,8 @@ class ParticipantView:
         changed = self.feed.poll(now)
         if "state" in changed:
             self._session(self.feed.state)
+        if "scene" in changed and not self.feed.state and self.align is None and self.feed.scene.get("scene"):
+            self._scene(self.feed.scene["scene"], "the loop node's")  # no session: a loop-only rig
         if "questionnaire" in changed or "state" in changed:
             self._questionnaire(self.feed.questionnaire)
         vm = self.feed.vehicle
@@ -179,20 +182,7 @@ class ParticipantView:
     def _session(self, st: dict) -> None:
         if self.align is not None:  # the alignment page shows the rig, whatever a session does
             return
-        scene = st.get("scene") or {}
-        try:
-            g = build(Geometry, scene.get("geometry"), "scene.geometry")
-            cal = build(Calibration, scene.get("calibration"), "scene.calibration")
-        except ConfigError as e:
-            self.say(f"view: ignoring the session's scene ({e})")
-            g, cal = self.geometry, self.calibration
-        if g != self.geometry:
-            self._build(g)
-        if cal != self.calibration:
-            self.calibration = cal
-            cfg = json.dumps(self._camera_config())
-            for client in self.server.get_clients().values():
-                run_js(client, f"window.__hil&&window.__hil.configure({cfg})")
+        self._scene(st.get("scene") or {}, "the session's")
         phase = str(st.get("phase", ""))
         if phase != self.phase:
             self._background(dark=phase in DARK)
@@ -206,6 +196,22 @@ class ParticipantView:
             self._modal(phase, title, [text])
         elif phase != "questionnaire":
             self._close()
+
+    def _scene(self, scene: dict, whose: str) -> None:
+        """Draw the street at a scene's scale: the session's, or the loop node's when no session speaks."""
+        try:
+            g = build(Geometry, scene.get("geometry"), "scene.geometry")
+            cal = build(Calibration, scene.get("calibration"), "scene.calibration")
+        except ConfigError as e:
+            self.say(f"view: ignoring {whose} scene ({e})")
+            return
+        if g != self.geometry:
+            self._build(g)
+        if cal != self.calibration:
+            self.calibration = cal
+            cfg = json.dumps(self._camera_config())
+            for client in self.server.get_clients().values():
+                run_js(client, f"window.__hil&&window.__hil.configure({cfg})")
 
     def _questionnaire(self, q: dict) -> None:
         item = q.get("item") if self.phase == "questionnaire" else None

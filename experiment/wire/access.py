@@ -28,14 +28,14 @@ KINDS = ("put", "subscribe", "query", "serve", "announce", "watch")  # what a ro
 # the session and the loop see what names an algorithm: start requests, tick batches.
 ROLES: dict[str, dict[str, list[str]]] = {
     "loop": {  # the decision loop, when it is not itself the hub
-        "put": ["vehicle", "trial/ticks", "trial/events", "health/*"],
+        "put": ["vehicle", "trial/ticks", "trial/events", "trial/scene", "health/*"],
         "subscribe": ["tracker/*", "joystick/*"],
-        "serve": ["trial/control"],
+        "serve": ["trial/control", "trial/scene"],
         "announce": ["ready/loop"],
     },
     "session": {  # the session manager: the only one that starts and stops trials and stores their data
-        "query": ["trial/control"],
-        "subscribe": ["trial/ticks", "trial/events", "health/*", "vehicle", "tracker/*", "joystick/*"],
+        "query": ["trial/control", "trial/scene"],
+        "subscribe": ["trial/ticks", "trial/events", "trial/scene", "health/*", "vehicle", "tracker/*", "joystick/*"],
         "put": ["session/state", "session/questionnaire", "session/progress", "session/unblinded"],
         "serve": ["session/answer", "session/command"],
         "watch": ["ready/*"],
@@ -50,18 +50,26 @@ ROLES: dict[str, dict[str, list[str]]] = {
             "joystick/*",
             "pad/*",
         ],  # it answers the questionnaires its page would show, as a view does
-        "subscribe": ["vehicle", "trial/events", "session/state", "session/questionnaire"],
-        "query": ["session/answer"],
+        "subscribe": ["vehicle", "trial/events", "trial/scene", "session/state", "session/questionnaire"],
+        "query": ["session/answer", "trial/scene"],
         "announce": ["ready/sim-$*"],
     },
     "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
-        "subscribe": ["vehicle", "tracker/*", "joystick/*", "pad/*", "session/state", "session/questionnaire"],
-        "query": ["session/answer"],
+        "subscribe": [
+            "vehicle",
+            "trial/scene",
+            "tracker/*",
+            "joystick/*",
+            "pad/*",
+            "session/state",
+            "session/questionnaire",
+        ],
+        "query": ["session/answer", "trial/scene"],
         "announce": ["ready/view-participant"],
     },
     "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
-        "subscribe": ["vehicle", "health/*", "session/state", "session/progress", "session/unblinded"],
-        "query": ["session/command"],
+        "subscribe": ["vehicle", "trial/scene", "health/*", "session/state", "session/progress", "session/unblinded"],
+        "query": ["session/command", "trial/scene"],
         "announce": ["ready/view-monitor"],
     },
 }

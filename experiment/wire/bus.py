@@ -61,6 +61,12 @@ class Keys:
         return f"hil/{self.rig}/trial/events"
 
     @property
+    def trial_scene(self) -> str:
+        """The running trial's street, as a view draws it: published at each start, and
+        served to a view that joins later (never the algorithm, nor an id)."""
+        return f"hil/{self.rig}/trial/scene"
+
+    @property
     def trial_ticks(self) -> str:
         return f"hil/{self.rig}/trial/ticks"
 

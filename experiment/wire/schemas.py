@@ -332,8 +332,35 @@ def binary() -> dict:
     return {"$comment": "byte layouts of the binary messages of docs/WIRE.md", **out}
 
 
+def trial_scene() -> dict:
+    """The running trial's street on ``hil/<rig>/trial/scene``: put at each start and end,
+    and the reply to a query (a view that joins mid-trial)."""
+    scene = obj(
+        ["geometry", "calibration", "ehmi"],
+        {"geometry": object_of(Geometry), "calibration": object_of(Calibration), "ehmi": {"type": "boolean"}},
+        more=False,
+    )
+    return {
+        "$schema": DRAFT,
+        "$id": BASE + "trial-scene.schema.json",
+        "title": "the running trial's scene",
+        **obj(
+            ["v", "running", "color", "scenario", "scene"],
+            {
+                "v": {"const": m.VERSION},
+                "running": {"type": "boolean", "description": "a trial runs (false: between trials, scene null)"},
+                "color": {"enum": ["", *COLORS]},
+                "scenario": {"type": "string", "description": "the running trial's scenario ('' between trials)"},
+                "scene": {"oneOf": [{"type": "null"}, scene]},
+            },
+            more=False,
+        ),
+    }
+
+
 SCHEMAS = {
     "control-request.schema.json": control_request,
+    "trial-scene.schema.json": trial_scene,
     "control-reply.schema.json": control_reply,
     "trial-event.schema.json": trial_event,
     "tick-batch.schema.json": tick_batch,

@@ -135,3 +135,48 @@ def test_markers_land_within_a_pixel_of_the_analytic_off_axis_projection(hub, br
             errors[name] = math.hypot(cu - u, cv - v_)
             assert errors[name] <= 1.0, (eye_y, name, (cu, cv), (u, v_))
         print(f"eye y {eye_y:+.2f} m: marker errors " + ", ".join(f"{k} {v:.2f} px" for k, v in errors.items()))
+
+
+def test_a_view_that_joins_mid_trial_on_a_loop_only_rig_draws_that_trials_street(browser, tmp_path):
+    """No session speaks: the view asks the loop node for the running trial's scene
+    (trial/scene) and draws the street at its scale, the car in its color."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    import jsonschema
+
+    from tests.conftest import ROOT
+
+    rig, ep = f"j{os.getpid()}x{time.monotonic_ns() % 100000}", f"tcp/127.0.0.1:{bus.free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", ep, "--no-preload", "--no-realtime"]
+    loop = subprocess.Popen(cmd, env=env, stdout=open(tmp_path / "loop.log", "w"), stderr=subprocess.STDOUT)
+    port, keys = bus.free_port(), bus.Keys(rig)
+    start = {"command": "start", "algorithm": "nia", "color": "blue", "scenario": "crossing", "require_inputs": False}
+    start |= {"geometry": {"lane_width": 6.0, "veh_start": 40.0}, "trial": {"timeout": 60}}
+    try:
+        with bus.session(bus.Endpoints.node([ep]), wait=30.0, say=lambda m: None) as s:
+            bus.ask(s, keys, {"command": "status"}, timeout=60.0)
+            assert bus.ask(s, keys, start)["ok"]
+            time.sleep(0.5)  # the trial runs; only now does the view start
+            kw = {"rig": rig, "endpoints": bus.Endpoints.node([ep]), "host": "127.0.0.1", "port": port}
+            with running(run_participant_view, **kw) as view:
+                page = open_page(browser, port)
+                wait_for(lambda: view.geometry.lane_width == 6.0, 20, "the trial's street")
+                time.sleep(1.0)
+                img = shot(page, "participant-joined-mid-trial")
+                scene = dict(view.feed.scene)
+            bus.ask(s, keys, {"command": "stop", "reason": "seen"})
+    finally:
+        loop.send_signal(signal.SIGINT)
+        loop.wait(15)
+    schema = json.loads((ROOT / "docs" / "schemas" / "trial-scene.schema.json").read_text())
+    jsonschema.validate(scene, schema)
+    assert scene["running"] and scene["color"] == "blue" and scene["scene"]["geometry"]["lane_width"] == 6.0
+    assert "nia" not in json.dumps(scene) and "trial_id" not in scene  # never the algorithm, nor an id
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    assert int(np.sum((b > 90) & (b > 2 * r) & (b > 1.3 * g))) > 50  # the blue car, drawn
+    assert img[:15, 280:360].mean() > 150  # under a daylight sky, not the black of a page without one

@@ -28,12 +28,13 @@ def test_only_the_session_may_use_trial_control_and_only_the_loop_publish_trial_
     assert readers == {"session"}  # tick batches name the algorithm's decisions
     views = {"hil/*/vehicle", "hil/*/tracker/*", "hil/*/session/state", "hil/*/session/questionnaire"}
     views |= {"hil/*/joystick/*", "hil/*/pad/*"}  # the gamepad, to answer at the wall
+    views |= {"hil/*/trial/scene"}  # the street of the running trial: geometry, calibration, eHMI, color
     assert _allowed(acl, "view", "put", "egress") == views  # the participant's page: never the unblinded key
     monitor_only = ("session/progress", "session/unblinded")
     for key in monitor_only:
         assert {r for r in ROLES if f"hil/*/{key}" in _allowed(acl, r, "put", "egress")} == {"monitor"}
     assert {r for r in ROLES if "hil/*/session/answer" in _allowed(acl, r, "query", "ingress")} == {"view", "simulated"}
-    assert _allowed(acl, "monitor", "query", "ingress") == {"hil/*/session/command"}
+    assert _allowed(acl, "monitor", "query", "ingress") == {"hil/*/session/command", "hil/*/trial/scene"}
     assert {r for r in ROLES if "hil/*/session/unblinded" in _allowed(acl, r, "put", "egress")} == {"monitor"}
     assert {r for r in ROLES if _allowed(acl, r, "declare_queryable", "ingress")} == {"loop", "session"}
 
@@ -74,3 +75,26 @@ def test_endpoints_beyond_loopback_need_tls_or_insecure():
     assert "without TLS" in check_endpoints([], ["tcp/10.0.0.2:7447"], None, True)[0]
     with pytest.raises(ConfigError, match="needs --tls-ca"):
         check_endpoints(["tls/0.0.0.0:7447"], [], None, False)
+
+
+def test_wire_md_lists_every_key_and_every_roles_permissions_as_the_code_has_them():
+    """A key the code publishes, or a permission of a role, that WIRE.md does not state fails here."""
+    import re
+    from pathlib import Path
+
+    from experiment.wire import bus
+
+    wire = (Path(__file__).resolve().parents[2] / "docs" / "WIRE.md").read_text()
+    keys = bus.Keys("<rig>")
+    exprs = {getattr(keys, name) for name in dir(bus.Keys) if isinstance(getattr(bus.Keys, name), property)}
+    exprs |= {keys.tracker("<device>"), keys.joystick("<device>"), keys.pad("<device>"), keys.health("<node>")}
+    table = {m.group(1) for m in re.finditer(r"^\| `(hil/<rig>/[^`]+)` \|", wire, re.M)}
+    assert exprs - {"hil/<rig>/ready/*"} <= table | {"hil/<rig>/ready/<node>"}, sorted(exprs - table)
+    for role, allowed in ROLES.items():
+        row = re.search(rf"^\| `{role}`[^|]*\|(.*)\|$", wire, re.M)
+        assert row, f"WIRE.md has no row for the role {role}"
+        put, subscribe, query, serve, last = (c.strip() for c in row.group(1).split("|"))
+        listed = lambda cell: re.findall(r"`([^`]+)`", cell)  # noqa: E731
+        for kind, cell in (("put", put), ("subscribe", subscribe), ("query", query), ("serve", serve)):
+            assert listed(cell) == allowed.get(kind, []), (role, kind, listed(cell))
+        assert listed(last) == allowed.get("announce", []) + allowed.get("watch", []), (role, last)
