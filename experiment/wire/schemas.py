@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES, PARAMS
-from ..core.loop import TRIAL_ID, Trial
+from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from . import messages as m
 from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, strict
@@ -135,7 +135,9 @@ def trial_event() -> dict:
             "end": {"type": "string"},
             "ticks": {"type": "integer", "minimum": 0},
             "batches": {"type": "integer", "minimum": 0},
-            "metrics": obj(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}),
+            "metrics": obj(
+                ["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}, more=False
+            ),
             "flags": {"type": "array", "items": {"type": "string"}},
             "deadline_misses": {"type": "integer", "minimum": 0},
         },
@@ -145,7 +147,8 @@ def trial_event() -> dict:
         "$id": BASE + "trial-event.schema.json",
         "title": "trial event",
         "oneOf": [
-            obj(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props})
+            # closed: a field the loop sends and this list lacks fails the outsider client's check
+            obj(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props}, more=False)
             for name, props in events.items()
         ],
     }
@@ -163,12 +166,21 @@ def tick_batch() -> dict:
                 "v": {"const": m.VERSION},
                 "trial_id": {"type": "string"},
                 "batch": {"type": "integer", "minimum": 0},
-                "fields": {"type": "array", "items": {"type": "string"}, "minItems": 1},
+                "fields": {
+                    "const": list(TickRecord._fields),
+                    "description": "the tick record's fields, each documented in DATA.md's ticks table",
+                },
                 "rows": {
                     "type": "array",
-                    "items": {"type": "array", "items": {"type": ["number", "string", "boolean", "null"]}},
+                    "items": {
+                        "type": "array",
+                        "items": {"type": ["number", "string", "boolean", "null"]},
+                        "minItems": len(TickRecord._fields),
+                        "maxItems": len(TickRecord._fields),
+                    },
                 },
             },
+            more=False,
         ),
     }
 
