@@ -246,7 +246,7 @@ def decode_json(payload: bytes) -> dict[str, Any]:
     if not isinstance(obj, dict):
         raise WireError("json", "not an object")
     if obj.get("v") != VERSION or isinstance(obj.get("v"), bool):  # true == 1 in Python, not in JSON
-        raise WireError("version", f"{obj.get('v')!r}, expected {VERSION}")
+        raise WireError("version", f"{json.dumps(obj.get('v'))}, expected {VERSION}")  # JSON's words, not Python's
     return obj
 
 

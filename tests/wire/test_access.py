@@ -98,3 +98,22 @@ def test_wire_md_lists_every_key_and_every_roles_permissions_as_the_code_has_the
         for kind, cell in (("put", put), ("subscribe", subscribe), ("query", query), ("serve", serve)):
             assert listed(cell) == allowed.get(kind, []), (role, kind, listed(cell))
         assert listed(last) == allowed.get("announce", []) + allowed.get("watch", []), (role, last)
+
+
+def test_wire_md_names_every_field_of_the_json_messages_the_schemas_close():
+    """Health, the trial's scene and every trial event: each field is written in WIRE.md."""
+    import json
+    import re
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    wire = (docs / "WIRE.md").read_text()
+    named = set(re.findall(r"`([a-z_]+)`", wire)) | set(re.findall(r'"([a-z_]+)":', wire))
+    fields = set()
+    for name in ("health", "trial-scene", "trial-event"):
+        schema = json.loads((docs / "schemas" / f"{name}.schema.json").read_text())
+        for part in [schema, *schema.get("oneOf", [])]:
+            fields |= set(part.get("properties", {}))
+            fields |= {p.get("const") for p in part.get("properties", {}).values() if isinstance(p.get("const"), str)}
+    fields -= {"v", "loop"}
+    assert not fields - named, sorted(fields - named)
