@@ -135,9 +135,7 @@ def trial_event() -> dict:
             "end": {"type": "string"},
             "ticks": {"type": "integer", "minimum": 0},
             "batches": {"type": "integer", "minimum": 0},
-            "metrics": obj(
-                ["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}, more=False
-            ),
+            "metrics": obj(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}, more=False),
             "flags": {"type": "array", "items": {"type": "string"}},
             "deadline_misses": {"type": "integer", "minimum": 0},
         },
