@@ -66,7 +66,13 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("a_veh", "number", "m/s²", "vehicle's actual acceleration (braking < 0)"),
         _c("a_cmd", "number", "m/s²", "acceleration the decision commanded", True),
         _c("y_ped", "number", "m", "pedestrian's distance still to walk to the lane centre (< 0: past it)"),
-        _c("v_ped", "number", "m/s", "pedestrian's speed towards the lane centre (estimated)"),
+        _c(
+            "v_ped",
+            "number",
+            "m/s",
+            "pedestrian's speed in the crossing direction (estimated): positive while walking from the near kerb "
+            "towards and across the lane (also past its centre, where y_ped < 0), negative when stepping back",
+        ),
         _c("x_ped", "number", "m", "pedestrian's position along the road, on x_veh's axis (0: crosswalk centre line)"),
         _c("zone", "integer", "–", "pedestrian's zone: 0 safe, 1 near, 2 crossing zone, 3 passed"),
         _c("intention", "number", "–", "joystick crossing intention I in [0, 1] as consumed"),
