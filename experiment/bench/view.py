@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import secrets
 import shutil
 import signal
 import subprocess
@@ -19,6 +18,7 @@ import numpy as np
 
 from ..lab.runtime import MonotonicClock
 from ..wire import bus
+from ..wire.flags import TOKEN_ENV, page_token, page_url
 from ..wire.messages import TrackerMessage, encode_tracker
 
 CHROMIUM = "/usr/bin/chromium"
@@ -62,8 +62,8 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
     with bus.session(bus.Endpoints.hub([ep]), say=lambda m: None) as s:
         log = Path(profile) / "view.log"
         with open(log, "w") as out:
-            token = secrets.token_urlsafe(18)  # the page's, as a session gives it to the views it starts
-            env = {**os.environ, "HIL_VIEW_TOKEN": token}
+            token = page_token()  # the page's, as a session gives it to the views it starts
+            env = {**os.environ, TOKEN_ENV: token}
             view = subprocess.Popen(view_cmd, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, env=env)
         try:
             pub = s.declare_publisher(bus.Keys(rig).tracker("bench"), express=True)
@@ -79,7 +79,7 @@ def bench_view(seconds: float = 20.0, screen: str | None = None, size: tuple[int
                 deadline = time.monotonic() + 60
                 while True:
                     try:
-                        page.goto(f"http://127.0.0.1:{port}/{token}/", timeout=15000)
+                        page.goto(page_url("127.0.0.1", port, token), timeout=15000)
                         page.wait_for_function(READY, timeout=30000)
                         break
                     except Exception as e:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, NamedTuple
 
@@ -20,7 +20,17 @@ from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
-from .scene import BEHAVIOURS, COLORS, CROSSING, Calibration, Geometry, pedestrian_passed, vehicle_passed, zone
+from .scene import (
+    BEHAVIOURS,
+    COLORS,
+    CROSSING,
+    Calibration,
+    Geometry,
+    pedestrian_passed,
+    scene_json,
+    vehicle_passed,
+    zone,
+)
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 
@@ -170,7 +180,7 @@ def scene_message(trial: Trial | None, info: dict | None = None) -> dict:
     Never the algorithm, nor the trial's id (it names the participant)."""
     if trial is None:
         return {"running": False, "color": "", "scenario": "", "scene": None}
-    scene = {"geometry": asdict(trial.geometry), "calibration": asdict(trial.calibration), "ehmi": trial.ehmi}
+    scene = scene_json(trial.geometry, trial.calibration, trial.ehmi)
     info = info or {}
     return {"running": True, "color": info.get("color", ""), "scenario": info.get("scenario", ""), "scene": scene}
 

@@ -9,7 +9,7 @@ approaching and negative once past.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from enum import IntEnum
 from functools import cached_property
 
@@ -130,3 +130,9 @@ class Calibration:
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         dx, dy = scene_x - self.offset_x, scene_y - self.offset_y
         return (c * dx + s * dy, -s * dx + c * dy)
+
+
+def scene_json(g: Geometry, cal: Calibration, ehmi: bool) -> dict:
+    """The street as a view draws it — the ``scene`` of the session's state and of the loop
+    node's ``trial/scene`` (docs/WIRE.md): geometry, calibration, eHMI on or off."""
+    return {"geometry": asdict(g), "calibration": asdict(cal), "ehmi": bool(ehmi)}

@@ -133,7 +133,8 @@ class LoopNode:
             q = self._scene_q.try_recv()
             if q is None:
                 break
-            self.outbox.call(lambda q=q, p=self._scene: self._answer(q, self.keys.trial_scene, p))
+            # the scene as it stands when the outbox gets to it: after any start or end queued before
+            self.outbox.call(lambda q=q: self._answer(q, self.keys.trial_scene, self._scene))
         for _ in range(4):
             q = self._control.try_recv()
             if q is None:
@@ -170,8 +171,11 @@ class LoopNode:
             q.drop()
 
     def _publish_scene(self, trial: Trial | None, info: dict) -> None:
-        self._scene = payload = encode_json(scene_message(trial, info))
-        self.outbox.call(lambda: self.outbox.send(self.keys.trial_scene, payload))
+        def publish() -> None:  # on the outbox thread: encoding is no work for the tick
+            self._scene = encode_json(scene_message(trial, info))
+            self.outbox.send(self.keys.trial_scene, self._scene)
+
+        self.outbox.call(publish)
 
     def _handle(self, req: dict) -> dict:
         cmd = req.get("command")

@@ -9,11 +9,9 @@ shows colors only, as in a session; nothing here reads the color key.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import queue
-import secrets
 import signal
 import subprocess
 import sys
@@ -25,10 +23,11 @@ from pathlib import Path
 
 from ..core.metrics import trial_metrics
 from ..core.params import build
-from ..core.scene import Calibration, Geometry
+from ..core.scene import Calibration, Geometry, scene_json
+from ..lab.children import PARENT_ENV
 from ..study.store import trial_number
 from ..wire import bus
-from ..wire.flags import LOOPBACK
+from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 from ..wire.messages import (
     TrackerMessage,
     VehicleMessage,
@@ -143,11 +142,7 @@ class Frames:
         cal = build(Calibration, rec.request.get("calibration"), "start.calibration")
         cols = {f: [getattr(r, f) for r in rec.ticks] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
         self.t_end = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)["T_end"]
-        self.scene = {
-            "geometry": _plain(g),
-            "calibration": _plain(cal),
-            "ehmi": bool((rec.request.get("trial") or {}).get("ehmi", False)),
-        }
+        self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False))
         self.trial = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
         self.trial.update(color=self.color)
         if "idx" in info:
@@ -205,10 +200,6 @@ def _button(p: Playback, q) -> bool:
         p.paused = BUTTONS[cmd] == "pause"
         return True
     return command(p, BUTTONS[cmd])
-
-
-def _plain(obj) -> dict:
-    return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
 
 
 def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, study: str = "", say=print, alive=None):
@@ -305,9 +296,8 @@ def play(
     rig, endpoint = f"replay{os.getpid()}", f"tcp/127.0.0.1:{bus.free_port()}"
     pport = free_port_from(participant_port, host)
     mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
-    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    tokens = {"participant": secrets.token_urlsafe(18), "monitor": secrets.token_urlsafe(18)}
-    urls = {name: f"http://{shown}:{p}/{tokens[name]}/" for name, p in (("participant", pport), ("monitor", mport))}
+    tokens = {"participant": page_token(), "monitor": page_token()}
+    urls = {name: page_url(host, p, tokens[name]) for name, p in (("participant", pport), ("monitor", mport))}
     logs = Path(tempfile.mkdtemp(prefix="hil-replay-view-"))
     procs = []
     with bus.session(bus.Endpoints.hub([endpoint]), say=say) as s:
@@ -316,7 +306,8 @@ def play(
             for name, port, extra in views:
                 cmd = ["view", name, "--host", host, "--port", str(port), *extra, "--rig", rig, "--connect", endpoint]
                 cmd += [] if host in LOOPBACK else ["--insecure"]  # replay --view --insecure said so
-                env = {**os.environ, "HIL_VIEW_TOKEN": tokens[name]}  # in the environment: never in ps
+                # the token in the environment (never in ps); PARENT_ENV: the view dies with this process
+                env = {**os.environ, TOKEN_ENV: tokens[name], PARENT_ENV: str(os.getpid())}
                 with open(logs / f"{name}.log", "a") as log:  # the child keeps its own descriptor
                     procs.append(
                         subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log, env=env)

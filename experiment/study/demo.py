@@ -4,7 +4,6 @@ page and the experimenter's monitor in processes of their own — into a fresh d
 
 from __future__ import annotations
 
-import secrets
 import socket
 import tempfile
 from pathlib import Path
@@ -64,20 +63,19 @@ def free_port_from(port: int, host: str) -> int:
 def browser_views(participant_port: int, monitor_port: int, host: str, screen: str | None = None) -> list[View]:
     """The participant's page and the monitor on free ports from the ones asked for, each
     with a token of its own (in its address; the page refuses any other)."""
-    from ..wire.flags import LOOPBACK
+    from ..wire.flags import LOOPBACK, page_token, page_url
 
     pport = free_port_from(participant_port, host)
     mport = free_port_from(monitor_port if monitor_port != pport else pport + 1, host)
-    shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
     beyond = () if host in LOOPBACK else ("--insecure",)  # the command that asked for it checked --insecure
     views = []
     for kind, port, extra, label in (
         ("participant", pport, ("--screen", screen) if screen else (), "participant's view"),
         ("monitor", mport, (), "experimenter's monitor"),
     ):
-        token = secrets.token_urlsafe(18)
+        token = page_token()
         args = ("--host", host, "--port", str(port), *beyond, *extra)
-        views.append(View(kind, args, f"http://{shown}:{port}/{token}/", label, token))
+        views.append(View(kind, args, page_url(host, port, token), label, token))
     return views
 
 

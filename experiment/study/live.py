@@ -17,6 +17,7 @@ from ..core.metrics import metrics_of
 from ..lab.children import Child, Children, Terminated, ready_within
 from ..wire import bus
 from ..wire.bus import ask, free_port
+from ..wire.flags import TOKEN_ENV
 from ..wire.messages import WireError, decode_joystick
 from .panel import LineReader, PanelUI, SessionPanel
 from .recorder import Recorder
@@ -273,7 +274,7 @@ def live_session(store, protocol, live: Live) -> dict:
                 say("a secure rig: start the views on their machines with their certificates (view … --lab FILE)")
             for v in views:
                 args = ["view", v.kind, *v.args, "--rig", rig, "--connect", endpoint]
-                env = {"HIL_VIEW_TOKEN": v.token} if v.token else {}
+                env = {TOKEN_ENV: v.token} if v.token else {}
                 waiting.append(children.start(f"view-{v.kind}", v.label, args, logs / f"view-{v.kind}.log", env=env))
             if live.view_commands and not secure:
                 say("start the views (on this machine, or on another one with --connect there):")

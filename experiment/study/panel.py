@@ -9,7 +9,6 @@ prompts and read-outs, answers taken from the page (or typed), commands from eit
 
 from __future__ import annotations
 
-import dataclasses
 import queue
 import secrets
 import sys
@@ -18,6 +17,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from ..core.scene import scene_json
 from ..wire import bus
 from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json, refused
 from .answers import check_answer, item_json, item_key, not_asked
@@ -79,11 +79,7 @@ class SessionPanel:
                 "study": p.study,  # never the participant's id: the page hears this (the monitor: progress)
                 "trial": shown,
                 "instruction": instruction,
-                "scene": {
-                    "geometry": _plain(p.geometry),
-                    "calibration": _plain(p.calibration),
-                    "ehmi": p.ehmi,
-                },
+                "scene": scene_json(p.geometry, p.calibration, p.ehmi),
                 **extra,
             }
             if phase != "questionnaire":
@@ -262,10 +258,6 @@ class SessionPanel:
         self._thread.join(2.0)
         for q in (self._answers_in, self._commands_in):
             q.undeclare()
-
-
-def _plain(obj) -> dict:
-    return dataclasses.asdict(obj)
 
 
 # -- the terminal, with the panel beside it --------------------------------------------------------

@@ -40,8 +40,9 @@ class Recorder:
         self.keys: dict[str, bytes] = {}  # trial id -> the key its loop node sealed it with
         self.rejected: Counter[str] = Counter()  # malformed, unknown_trial, forged (counted, never raised)
         self.batches: defaultdict[str, set] = defaultdict(set)  # batch numbers stored, per trial
-        # messages of a trial whose key has not come yet, (arrival, payload, seal), per subscriber, in order
-        self._held: dict[str, list[tuple[float, bytes, bytes | None]]] = {"ticks": [], "events": []}
+        # messages not yet stored, (arrival, payload, seal, decoded), per subscriber, in order: those of a
+        # trial whose key has not come yet stay (up to ``hold``)
+        self._held: dict[str, list[tuple[float, bytes, bytes | None, dict]]] = {"ticks": [], "events": []}
 
     def expect(self, trial_id: str, key_hex: str) -> None:
         """Accept the trial's messages sealed with this key (from the loop's start reply)."""

@@ -15,7 +15,6 @@ import dataclasses
 import math
 import os
 import re
-import secrets
 import threading
 import time
 import urllib.error
@@ -26,10 +25,9 @@ from collections.abc import Callable
 from ..core.params import ConfigError
 from ..lab.runtime import MonotonicClock
 from ..wire import bus
-from ..wire.flags import LOOPBACK
+from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 
 CATCH_UP = 0.5  # [s] behind its deadlines (a stalled machine), a view starts its frames anew
-TOKEN_ENV = "HIL_VIEW_TOKEN"  # the page's token, from whoever starts the view (else a fresh one)
 TOKEN = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
 _serve_lock = threading.Lock()
 
@@ -37,16 +35,10 @@ _serve_lock = threading.Lock()
 def view_token() -> str:
     """The token of this view's page: ``HIL_VIEW_TOKEN`` when set (the session that starts the
     view prints the address), else a new one (printed in the view's address)."""
-    token = os.environ.get(TOKEN_ENV) or secrets.token_urlsafe(18)
+    token = os.environ.get(TOKEN_ENV) or page_token()
     if not TOKEN.match(token):
         raise ConfigError(f"{TOKEN_ENV}: not a page token; expected 16 to 64 letters, digits, '-' or '_'")
     return token
-
-
-def page_url(host: str, port: int, token: str = "") -> str:
-    """The address a browser on this machine opens (a wildcard host is reached on loopback)."""
-    shown = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "[::1]"}.get(host, host)
-    return f"http://{shown}:{port}" + (f"/{token}/" if token else "")
 
 
 def gate(token: str, host: str):

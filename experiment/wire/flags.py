@@ -38,6 +38,20 @@ rig_name = flag_type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (
 
 
 LOOPBACK = frozenset({"127.0.0.1", "localhost", "::1"})
+TOKEN_ENV = "HIL_VIEW_TOKEN"  # a browser view's page token, given by whoever starts the view
+
+
+def page_token() -> str:
+    """A new token for a browser view's page (its address carries it: view/server.py)."""
+    import secrets
+
+    return secrets.token_urlsafe(18)
+
+
+def page_url(host: str, port: int, token: str = "") -> str:
+    """The address a browser on this machine opens (a wildcard host is reached on loopback)."""
+    shown = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "[::1]"}.get(host, host)
+    return f"http://{shown}:{port}" + (f"/{token}/" if token else "")
 
 
 def page_host(host: str, insecure: bool, what: str) -> bool:

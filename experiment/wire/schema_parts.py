@@ -67,3 +67,14 @@ def refusal(**extra: dict) -> dict:
         },
         more=False,
     )
+
+
+def scene_schema() -> dict:
+    """The street as a view draws it (core.scene.scene_json): in the session's state and on trial/scene."""
+    from ..core.scene import Calibration, Geometry
+
+    return obj(
+        ["geometry", "calibration", "ehmi"],
+        {"geometry": object_of(Geometry), "calibration": object_of(Calibration), "ehmi": {"type": "boolean"}},
+        more=False,
+    )

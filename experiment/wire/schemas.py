@@ -15,7 +15,7 @@ from ..core.algorithms import NAMES, PARAMS
 from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from . import messages as m
-from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, strict
+from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, scene_schema, strict
 from .session_schema import session
 
 
@@ -345,11 +345,6 @@ def binary() -> dict:
 def trial_scene() -> dict:
     """The running trial's street on ``hil/<rig>/trial/scene``: put at each start and end,
     and the reply to a query (a view that joins mid-trial)."""
-    scene = obj(
-        ["geometry", "calibration", "ehmi"],
-        {"geometry": object_of(Geometry), "calibration": object_of(Calibration), "ehmi": {"type": "boolean"}},
-        more=False,
-    )
     return {
         "$schema": DRAFT,
         "$id": BASE + "trial-scene.schema.json",
@@ -361,7 +356,7 @@ def trial_scene() -> dict:
                 "running": {"type": "boolean", "description": "a trial runs (false: between trials, scene null)"},
                 "color": {"enum": ["", *COLORS]},
                 "scenario": {"type": "string", "description": "the running trial's scenario ('' between trials)"},
-                "scene": {"oneOf": [{"type": "null"}, scene]},
+                "scene": {"oneOf": [{"type": "null"}, scene_schema()]},
             },
             more=False,
         ),

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from ..core.algorithms import NAMES
 from ..core.people import SCENARIOS
-from ..core.scene import COLORS, Calibration, Geometry
+from ..core.scene import COLORS
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj, object_of, refusal
+from .schema_parts import BASE, DRAFT, obj, refusal, scene_schema
 
 
 def session() -> dict:
@@ -63,15 +63,7 @@ def session() -> dict:
                 "study": {"type": "string"},
                 "trial": {"oneOf": [{"type": "null"}, shown_trial]},
                 "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
-                "scene": obj(
-                    ["geometry", "calibration", "ehmi"],
-                    {
-                        "geometry": object_of(Geometry),
-                        "calibration": object_of(Calibration),
-                        "ehmi": {"type": "boolean"},
-                    },
-                    more=False,
-                ),
+                "scene": scene_schema(),
                 "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
                 "end": {"type": "string", "description": "after_trial: how the trial ended"},
                 "questionnaire": {"type": "string", "description": "questionnaire: its id"},
