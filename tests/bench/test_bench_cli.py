@@ -1,4 +1,5 @@
 import json
+import os
 
 
 def test_bench_loop_json(cli):
@@ -25,12 +26,13 @@ def test_bench_loop_json(cli):
     assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
 
 
-def test_bench_loop_under_load_sees_the_kernel_stop_it(cli):
+def test_bench_loop_under_load_keeps_its_deadlines_and_reports_its_threads_cpu_time(cli):
     """With one busy process per core at normal priority, the benchmark still runs at real-time
-    priority; what waiting it sees is counted as the kernel's, never as the loop's own."""
+    priority: no deadline of its own is missed, and a tick's CPU time (the loop thread's) is
+    never more than its wall time (a process-wide clock would count the spinners' too)."""
     out = json.loads(cli("bench", "loop", "--algorithm", "nia", "--ticks", "3000", "--load", "--json").stdout)
-    assert out["load"] >= 1 and out["own_deadline_misses"] == 0
-    assert out["own_ms"]["max"] <= out["tick_ms"]["max"]
+    assert out["load"] == (os.cpu_count() or 1) and out["own_deadline_misses"] == 0
+    assert out["cpu_ms"]["max"] <= out["tick_ms"]["max"] + 0.01
 
 
 def test_bench_loop_iampdm_text(cli):

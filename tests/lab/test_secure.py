@@ -251,7 +251,9 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
             vehicle.put(encode_vehicle(VehicleMessage(k, time.monotonic(), k, "running", "red", *[1.0] * 9)))
             time.sleep(0.02)
         deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and not (page.vehicle and page.state and monitor.unblinded):
+        while time.monotonic() < deadline and not (
+            page.vehicle and page.state and monitor.unblinded and monitor.progress
+        ):
             page.poll(time.monotonic())
             monitor.poll(time.monotonic())
             time.sleep(0.05)
@@ -288,7 +290,8 @@ def test_the_views_hear_what_they_need_on_a_secure_rig_and_the_participants_page
         page_heard = [q.payload.to_bytes() for q in iter(pose["command"].try_recv, None)]
     assert got == {"value": 4} and replies and replies[0]["ok"]
     assert page.vehicle is not None and monitor.vehicle is not None
-    assert heard_states and set(heard_states) == {"trial"}  # the page's forged state reached no one
+    # the page's forged "done" reached no one (an "idle" the panel republished before its trial state may)
+    assert "trial" in heard_states and set(heard_states) <= {"idle", "trial"}
     assert not any(b"pause" in q for q in page_heard)  # the monitor's button never reached the page's queryable
     assert page.state["trial"]["color"] == "red" and "algorithm" not in str(page.state)
     assert "P01" not in str(page.state) and monitor.progress["participant"] == "P01"  # the id is the monitor's
