@@ -59,14 +59,14 @@ def parser() -> argparse.ArgumentParser:
         help="--headless: leave out the rows of the paper's own forms (iampdm safety_cost: paper, rbdm rules: paper)",
     )
     d.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    d.set_defaults(func="results.commands:demo")
+    d.set_defaults(func="sim.commands:demo")
 
     m = sub.add_parser("metrics", help="T_end, TTC_avg and DST_avg of one trial's ticks (CSV or Parquet)")
     m.add_argument("file", help="ticks with at least the columns t, x_veh, v_veh, y_ped, v_ped")
     m.add_argument("--protocol", help="protocol YAML whose geometry to use (SPEC defaults without)")
     m.add_argument("--trial", help="the trial's rows of an export holding many (its 'trial' column)")
     m.add_argument("--json", action="store_true", help="one JSON object with T_end, TTC_avg, DST_avg")
-    m.set_defaults(func="results.commands:metrics")
+    m.set_defaults(func="analysis.commands:metrics")
 
     rp = sub.add_parser(
         "replay",
@@ -93,7 +93,7 @@ def parser() -> argparse.ArgumentParser:
     rp.add_argument("--host", default="127.0.0.1", help="--view: address the pages are served on (127.0.0.1)")
     rp.add_argument("--insecure", action="store_true", help="--view: allow --host beyond loopback (plain HTTP)")
     rp.add_argument("--screen", help="--view: the participant's page head-coupled on this wall screen (YAML)")
-    rp.set_defaults(func="results.replay_commands:replay")
+    rp.set_defaults(func="replay.commands:replay")
 
     sh = sub.add_parser("show", help="a recorded trial's timeline: states, intention, zones, decisions, T_end")
     sh.add_argument("id", help="participant id")
@@ -108,7 +108,7 @@ def parser() -> argparse.ArgumentParser:
     sh.add_argument(
         "--unblind", action="store_true", help="name the algorithm and draw its own decisions (I*, a_cmd, statuses)"
     )
-    sh.set_defaults(func="results.replay_commands:show")
+    sh.set_defaults(func="replay.commands:show")
 
     b = sub.add_parser("bench", help="benchmarks")
     bsub = b.add_subparsers(dest="bench", required=True)
@@ -284,7 +284,7 @@ def parser() -> argparse.ArgumentParser:
     vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
     vs.add_argument("--seed", type=count(0), help="the participants' seed: plans and traits (default: the protocol's)")
     _add_engine_flags(vs)
-    vs.set_defaults(func="results.commands:simulate_study")
+    vs.set_defaults(func="sim.commands:simulate_study")
 
     tu = sub.add_parser("tune", help="the paper's tuning loop: minimise J_glob over θ with simulated pedestrians")
     tu.add_argument("--algorithm", choices=NAMES, required=True)
@@ -310,7 +310,7 @@ def parser() -> argparse.ArgumentParser:
     tu.add_argument("--restart", action="store_true", help="discard the checkpoint of an earlier --out and start anew")
     tu.add_argument("--json", action="store_true")
     _add_engine_flags(tu)
-    tu.set_defaults(func="results.commands:tune")
+    tu.set_defaults(func="sim.commands:tune")
 
     pw = sub.add_parser("power", help="probability of detecting each effect per cohort size, from virtual studies")
     pw.add_argument("--protocol", required=True, help="study protocol YAML")
@@ -319,7 +319,7 @@ def parser() -> argparse.ArgumentParser:
     pw.add_argument("--seed", type=count(0), help="first virtual study's seed (default: the protocol's)")
     pw.add_argument("--json", action="store_true")
     _add_engine_flags(pw)
-    pw.set_defaults(func="results.commands:power")
+    pw.set_defaults(func="sim.commands:power")
 
     a = sub.add_parser("analyze", help="statistics of the paper (SPEC §11): from the store, or from a CSV")
     asub = a.add_subparsers(dest="analysis", required=True)
@@ -330,19 +330,19 @@ def parser() -> argparse.ArgumentParser:
     )
     ad.add_argument("data_dir", help="participant data directory (e.g. participants/)")
     ad.add_argument("--out", required=True, help="directory for tables, plots, summary.json and report.html")
-    ad.set_defaults(func="results.commands:analyze_store")
+    ad.set_defaults(func="analysis.commands:analyze_store")
     ar = asub.add_parser("ratings", help="ratings per algorithm: CSV with participant, algorithm, score")
     ar.add_argument("file")
     ar.add_argument("--scale", default="0:15", metavar="LO:HI", help="the rating scale; scores outside it are errors")
     ar.add_argument("--json", action="store_true")
-    ar.set_defaults(func="results.commands:analyze_ratings")
+    ar.set_defaults(func="analysis.commands:analyze_ratings")
     at = asub.add_parser(
         "trials", help="objective metrics: CSV with participant, scenario, algorithm, T_end, TTC_avg, DST_avg"
     )
     at.add_argument("file")
     at.add_argument("--per-participant", action="store_true", help="analyse participant means, not trials")
     at.add_argument("--json", action="store_true")
-    at.set_defaults(func="results.commands:analyze_trials")
+    at.set_defaults(func="analysis.commands:analyze_trials")
     return p
 
 

@@ -58,7 +58,8 @@ def test_a_forbidden_import_fails_and_is_named(tree: Path, module: str, line: st
 
 def test_top_level_holds_only_the_command_and_the_parts():
     top = {p.name for p in (ROOT / "experiment").iterdir() if p.name != "__pycache__"}
-    assert top == {"__init__.py", "__main__.py", "cli.py", "core", "wire", "lab", "study", "results", "view", "bench"}
+    parts = {"core", "wire", "lab", "study", "analysis", "replay", "sim", "view", "bench"}
+    assert top == {"__init__.py", "__main__.py", "cli.py", *parts}
 
 
 def test_no_module_is_much_over_400_lines():

@@ -12,7 +12,8 @@ import subprocess
 import sys
 import time
 
-from ..lab.runtime import Runner, realtime_priority, realtime_process
+from ..lab.clock import Runner
+from ..lab.runtime import realtime_priority, realtime_process
 from ..lab.witness import Witness, merged, unexplained
 from ..wire import bus
 from ..wire.bus import ask, free_port

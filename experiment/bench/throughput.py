@@ -19,7 +19,7 @@ def bench_throughput(
     workers: list[int], participants: int, protocol: Path = PROTOCOL, seed: int | None = None, engine: str = "local"
 ) -> dict:
     """One virtual study per worker count; trials per minute and the speed-up over the first."""
-    from ..results.virtual import simulate_study
+    from ..sim.virtual import simulate_study
 
     runs = []
     for k in workers:

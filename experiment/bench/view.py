@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..lab.runtime import MonotonicClock
+from ..lab.clock import MonotonicClock
 from ..wire import bus
 from ..wire.flags import TOKEN_ENV, page_token, page_url
 from ..wire.messages import TrackerMessage, encode_tracker

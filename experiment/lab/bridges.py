@@ -19,7 +19,8 @@ from dataclasses import dataclass
 from ..core.params import param
 from ..wire import bus
 from ..wire.messages import JoystickMessage, PadMessage, TrackerMessage, encode_joystick, encode_pad, encode_tracker
-from .runtime import MonotonicClock, Runner, realtime_priority, realtime_process
+from .clock import MonotonicClock, Runner
+from .runtime import realtime_priority, realtime_process
 
 
 @dataclass(frozen=True)

@@ -12,8 +12,8 @@ from ..wire.bus import Endpoints
 
 def loop(args) -> int:
     from ..core.algorithms import NAMES
+    from ..wire.inputs import Watchdog
     from .loop_node import LoopConfig, run_loop_node
-    from .runtime import Watchdog
 
     cfg = LoopConfig(
         rig=args.rig,

@@ -27,6 +27,7 @@ from ..core.loop import TickRecord, Trial, initial_world, scene_message, step, t
 from ..core.metrics import trial_metrics
 from ..core.params import ConfigError
 from ..wire import access, bus
+from ..wire.inputs import Watchdog, inputs_of, new_slots
 from ..wire.messages import (
     VehicleMessage,
     WireError,
@@ -36,20 +37,9 @@ from ..wire.messages import (
     refused,
     seal,
 )
+from .clock import MonotonicClock, Runner, Series, summary
 from .control import Solvers, check_command
-from .runtime import (
-    MonotonicClock,
-    Outbox,
-    Runner,
-    Series,
-    Watchdog,
-    inputs_of,
-    new_slots,
-    normal_priority,
-    realtime_priority,
-    realtime_process,
-    summary,
-)
+from .runtime import Outbox, normal_priority, realtime_priority, realtime_process
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
 

@@ -26,7 +26,8 @@ from ..wire.messages import (
     encode_joystick,
     encode_tracker,
 )
-from .runtime import Runner, realtime_priority, realtime_process
+from .clock import Runner
+from .runtime import realtime_priority, realtime_process
 
 
 class SimParticipant:

@@ -9,8 +9,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..wire.messages import trial_number
 from .protocol import Item, Protocol, Questionnaire
-from .store import trial_number
 
 
 def parse_answer(item: Item, raw: str):

@@ -4,13 +4,13 @@ page and the experimenter's monitor in processes of their own — into a fresh d
 
 from __future__ import annotations
 
-import socket
 import tempfile
 from pathlib import Path
 
 import yaml
 
 from ..core.params import ConfigError
+from ..wire.flags import free_port_from
 from .live import Live, View, live_session
 from .locks import session_lock
 from .protocol import load_protocol
@@ -45,19 +45,6 @@ def _only_demos(data: Path) -> None:
                 f"--data {data} holds participant {pid}, not a demo's ({kind or 'a person'}); "
                 "a demo writes only into an empty directory or one of earlier demos: choose another --data"
             )
-
-
-def free_port_from(port: int, host: str) -> int:
-    """``port`` if nothing listens there, else the next free one (viser would silently move on,
-    and the printed address would be wrong)."""
-    for p in range(port, port + 100):
-        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-            try:
-                sock.bind((host if host not in ("0.0.0.0", "") else "127.0.0.1", p))
-                return p
-            except OSError:
-                continue
-    raise OSError(f"no free port in {port}..{port + 99} on {host}")
 
 
 def browser_views(participant_port: int, monitor_port: int, host: str, screen: str | None = None) -> list[View]:

@@ -15,11 +15,12 @@ from pathlib import Path
 
 from ..core.metrics import metrics_of
 from ..lab.children import Child, Children, Terminated, ready_within
+from ..lab.terminal import LineReader
 from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.flags import TOKEN_ENV
 from ..wire.messages import WireError, decode_joystick
-from .panel import LineReader, PanelUI, SessionPanel
+from .panel import PanelUI, SessionPanel
 from .recorder import Recorder
 from .session import run_session, trial_request
 

@@ -18,12 +18,12 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.scene import scene_json
+from ..lab.terminal import LineReader
 from ..wire import bus
-from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json, refused
+from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json, refused, trial_number
 from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
-from .store import trial_number
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
@@ -261,30 +261,6 @@ class SessionPanel:
 
 
 # -- the terminal, with the panel beside it --------------------------------------------------------
-
-
-class LineReader:
-    """Lines typed in the terminal, read by one background thread, so that a prompt can also
-    be answered from the monitor; None once the terminal is closed."""
-
-    def __init__(self, stream=None):
-        self.lines: queue.Queue = queue.Queue()
-        self._stream = stream or sys.stdin
-        threading.Thread(target=self._read, name="terminal", daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self._stream:
-            self.lines.put(line.rstrip("\n"))
-        self.lines.put(None)
-
-    def poll(self) -> str | None:
-        try:
-            line = self.lines.get_nowait()
-        except queue.Empty:
-            return None
-        if line is None:
-            raise EOFError("the terminal was closed")
-        return line
 
 
 class PanelUI(TerminalUI):

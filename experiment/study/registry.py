@@ -90,7 +90,7 @@ def create_participant(
     either completely or not at all; an existing participant is never overwritten, and
     no id or index is given twice (study.registry). ``simulated``: "demo" or "virtual"
     for a simulated person; a virtual cohort's keys come in their public order, so that a
-    virtual study is a pure function of its protocol and seed (results.power)."""
+    virtual study is a pure function of its protocol and seed (sim.power)."""
     from .locks import create_lock
 
     with create_lock(data):  # the next index and id are taken under the lock: never shared

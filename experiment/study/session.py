@@ -21,8 +21,9 @@ from typing import Any
 import numpy as np
 
 from ..lab.children import Terminated
+from ..wire.messages import trial_number
 from .protocol import Protocol
-from .store import TICK_FIELDS, Store, trial_number
+from .store import TICK_FIELDS, Store
 
 
 @dataclass(frozen=True)

@@ -350,11 +350,6 @@ def _incomplete(store: Store) -> str | None:
 PLAN_KEYS = frozenset({"index", "block", "scenario", "color"})
 
 
-def trial_number(idx: int) -> int:
-    """A trial's number for people — terminal, monitor, plan, replay, show: plan index + 1."""
-    return idx + 1
-
-
 def trial_id(pid: str, idx: int, attempt: int, first: int = 1) -> str:
     """<participant>-t<trial number, 3 digits>a<attempt>, e.g. P01-t001a1 for plan index 0."""
     return f"{pid}-t{idx + first:03d}a{attempt}"

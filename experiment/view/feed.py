@@ -8,8 +8,8 @@ from __future__ import annotations
 import time
 from collections import Counter, deque
 
-from ..lab.runtime import InputSlot
 from ..wire import bus
+from ..wire.inputs import InputSlot
 from ..wire.messages import (
     JoystickMessage,
     PadMessage,

@@ -23,7 +23,7 @@ import urllib.request
 from collections.abc import Callable
 
 from ..core.params import ConfigError
-from ..lab.runtime import MonotonicClock
+from ..lab.clock import MonotonicClock
 from ..wire import bus
 from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 

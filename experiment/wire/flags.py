@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import socket
 from collections.abc import Callable
 
 from .messages import RIG_PATTERN
@@ -70,6 +71,19 @@ def page_host(host: str, insecure: bool, what: str) -> bool:
         )
     print(f"warning: the {what} listens on {host}: reachable from other machines on this network", file=sys.stderr)
     return True
+
+
+def free_port_from(port: int, host: str) -> int:
+    """``port`` if nothing listens there, else the next free one (viser would silently move on,
+    and the printed address would be wrong)."""
+    for p in range(port, port + 100):
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind((host if host not in ("0.0.0.0", "") else "127.0.0.1", p))
+                return p
+            except OSError:
+                continue
+    raise OSError(f"no free port in {port}..{port + 99} on {host}")
 
 
 def add_realtime_flag(p: argparse.ArgumentParser) -> None:

@@ -260,3 +260,8 @@ def seal(key: bytes, payload: bytes) -> bytes:
 def authentic(key: bytes, payload: bytes, tag: bytes | None) -> bool:
     """Whether ``tag`` seals ``payload`` under ``key`` (compared in constant time)."""
     return tag is not None and hmac.compare_digest(seal(key, payload), tag)
+
+
+def trial_number(idx: int) -> int:
+    """A trial's number for people — terminal, monitor, plan, replay, show: plan index + 1."""
+    return idx + 1

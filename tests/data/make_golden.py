@@ -4,7 +4,7 @@
 
 Each is a short trial recorded in closed loop with a seeded simulated participant, through
 the same step and the same start request as a session (so the files change only when the
-loop, an algorithm or the simulated people change). tests/results/test_golden.py replays
+loop, an algorithm or the simulated people change). tests/replay/test_golden.py replays
 them on every test run; when a change of an algorithm is intended, run this command and
 commit the new files with the change.
 """
@@ -19,8 +19,8 @@ sys.path.insert(0, str(ROOT))
 
 from experiment.core.loop import Inputs, initial_world, step, trial_from_request  # noqa: E402
 from experiment.core.people import initial_state, make_person, person_step  # noqa: E402
-from experiment.results.recordings import save_golden  # noqa: E402
-from experiment.results.replay import Recording  # noqa: E402
+from experiment.replay.recordings import save_golden  # noqa: E402
+from experiment.replay.replay import Recording  # noqa: E402
 
 OUT = ROOT / "tests" / "data" / "golden"
 SHORT = {"veh_start": 45.0}  # the vehicle starts 45 m out: the encounter, without the long approach

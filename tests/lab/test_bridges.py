@@ -2,7 +2,7 @@ import math
 import threading
 
 from experiment.lab.bridges import TriggerMapping, intention_from_raw, pose_from_matrix, pump, run_gamepad_bridge
-from experiment.lab.runtime import SimClock
+from experiment.lab.clock import SimClock
 from experiment.wire import bus
 from experiment.wire.bus import free_port
 from experiment.wire.messages import decode_joystick, decode_pad

@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-from experiment.lab.runtime import InputSlot, Runner, SimClock, Watchdog, inputs_of, new_slots
+from experiment.lab.clock import Runner, SimClock
+from experiment.wire.inputs import InputSlot, Watchdog, inputs_of, new_slots
 from experiment.wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_tracker
 
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from experiment.results.recordings import load_golden
-from experiment.results.replay_view import Playback, command, play
+from experiment.replay.recordings import load_golden
+from experiment.view.replay_view import Playback, command, play
 from experiment.wire import bus
 
 from .conftest import shot, wait_for

@@ -11,9 +11,9 @@ import pytest
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
 
-from experiment.results import report, within
-from experiment.results.analysis import ALGORITHMS, METRICS
-from experiment.results.virtual import simulate_study
+from experiment.analysis import report, within
+from experiment.analysis.analysis import ALGORITHMS, METRICS
+from experiment.sim.virtual import simulate_study
 from tests.conftest import ROOT
 
 

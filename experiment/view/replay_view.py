@@ -20,12 +20,12 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..core.metrics import trial_metrics
 from ..core.params import build
 from ..core.scene import Calibration, Geometry, scene_json
 from ..lab.children import PARENT_ENV
-from ..study.store import trial_number
 from ..wire import bus
 from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 from ..wire.messages import (
@@ -37,8 +37,8 @@ from ..wire.messages import (
     encode_tracker,
     encode_vehicle,
     refused,
+    trial_number,
 )
-from .replay import Recording
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0)  # playback speeds, slowest to fastest
 FRAME_RATE = 90.0  # [Hz] frames published: the participant's view draws at the tracker's 90 Hz
@@ -49,6 +49,9 @@ HELP = (
     "controls (type, then Enter): Enter pause/play (or play, pause) · + faster · - slower · > ahead 1 s · < back 1 s · "
     "a number: go to that time [s] · x0.5: that speed · r restart · q quit"
 )
+
+if TYPE_CHECKING:  # the recording is handed in by the replay command; the view only reads it
+    from ..replay.replay import Recording
 
 
 @dataclass
@@ -283,7 +286,7 @@ def play(
     """``experiment replay ID --trial N --view``: the views in processes of their own on a
     private rig on loopback, the recording published into them until 'q' (or ``commands``
     ends). ``on_ready`` is told the pages' addresses once the views are up."""
-    from ..study.demo import free_port_from
+    from ..wire.flags import free_port_from
 
     if not rec.ticks:
         raise ValueError(f"{rec.trial_id}: no ticks to replay")
@@ -364,6 +367,6 @@ def _alive(procs, logs: Path, say):
 
 
 def _terminal() -> queue.Queue:
-    from ..study.panel import LineReader
+    from ..lab.terminal import LineReader
 
     return LineReader().lines

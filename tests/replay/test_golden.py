@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from experiment.results.recordings import golden_failure, load_golden
-from experiment.results.replay import replay
+from experiment.replay.recordings import golden_failure, load_golden
+from experiment.replay.replay import replay
 
 GOLDEN = Path(__file__).resolve().parents[1] / "data" / "golden"
 FILES = sorted(GOLDEN.glob("*.json.gz"))

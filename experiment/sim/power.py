@@ -22,8 +22,8 @@ from typing import IO
 import numpy as np
 import pandas as pd
 
-from . import within
-from .analysis import ALPHA, METRICS, compare
+from ..analysis import within
+from ..analysis.analysis import ALPHA, METRICS, compare
 from .engine import Progress, executor, run_jobs
 
 DELAYED = ("delayed_crossing", "delayed_remaining")  # the objective scenarios (SPEC §8)
@@ -48,7 +48,7 @@ def participant_trials(protocol, seed: int, index: int) -> list[dict]:
 
 def detections(trials: pd.DataFrame, scenarios) -> dict[tuple[str, str, str], bool]:
     """Which tests of one virtual study reject, per (scenario, metric, test)."""
-    from .report import objective_values
+    from ..analysis.report import objective_values
 
     out = {}
     for sc in scenarios:

@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from experiment.results.virtual import simulate_study
+from experiment.sim.virtual import simulate_study
 from experiment.study.session import active_trials
 from experiment.study.store import open_participant, participants
 from tests.conftest import ROOT

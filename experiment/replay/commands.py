@@ -34,7 +34,7 @@ def replay(args) -> int:
         elif args.algorithm or args.params or args.param:
             return _counterfactual(st, rec, args)
     if args.view:
-        from .replay_view import play
+        from ..view.replay_view import play
 
         play(rec, args.participant_port, args.monitor_port, args.host, args.screen, args.speed, args.start, study)
         return 0

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from experiment.results.recordings import from_store
-from experiment.results.replay import Recording, counterfactual, replay
+from experiment.replay.recordings import from_store
+from experiment.replay.replay import Recording, counterfactual, replay
 from experiment.study.recorder import Recorder
 from experiment.study.store import Store, open_participant
 from experiment.wire import bus

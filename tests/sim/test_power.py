@@ -5,8 +5,8 @@ import json
 
 import pytest
 
-from experiment.results.power import TESTS, participant_trials, power
-from experiment.results.virtual import simulate_study
+from experiment.sim.power import TESTS, participant_trials, power
+from experiment.sim.virtual import simulate_study
 from experiment.study.protocol import load_protocol
 from experiment.study.session import active_trials
 from experiment.study.store import open_participant

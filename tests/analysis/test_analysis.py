@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from experiment.results.analysis import (
+from experiment.analysis.analysis import (
     AnalysisError,
     compare,
     format_ratings,

@@ -12,9 +12,9 @@ import yaml
 
 from experiment.core.algorithms import PARAMS, parameters
 from experiment.core.params import ConfigError
-from experiment.results.jglob import evaluate, j_glob
-from experiment.results.search import SPACE, ParticleSwarm, space
-from experiment.results.tuning import tune
+from experiment.sim.jglob import evaluate, j_glob
+from experiment.sim.search import SPACE, ParticleSwarm, space
+from experiment.sim.tuning import tune
 from experiment.study.protocol import load_parameter_file, load_protocol
 from tests.conftest import ROOT
 

@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.loop import TickRecord
-from ..study.store import trial_number
-from ..wire.messages import json_safe
+from ..wire.messages import json_safe, trial_number
 from .replay import FIELDS, Recording
 
 GOLDEN_FORMAT = "hil-golden/1"

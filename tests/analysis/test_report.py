@@ -19,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from experiment.results import analysis, report
+from experiment.analysis import analysis, report
 from experiment.study.store import open_participant
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -1,0 +1,1 @@
+"""The paper's analysis (SPEC §11): statistics, tables, the report and its page."""

@@ -1,1 +1,0 @@
-"""Results: the paper's statistics, the report, the headless demo table, tick files."""

@@ -1,0 +1,1 @@
+"""Simulated studies: the closed-loop table, virtual cohorts, the paper's tuning loop, power by simulation."""
