@@ -4,9 +4,46 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 from ..core.params import key_values
+from ..wire.flags import count, seconds
+
+
+def add_bench(sub) -> None:
+    b = sub.add_parser("bench", help="benchmarks")
+    bsub = b.add_subparsers(dest="bench", required=True)
+    _add_loop(bsub)
+    _add_throughput(bsub)
+    _add_bus(bsub)
+    _add_view(bsub)
+
+
+def _add_loop(bsub) -> None:
+    from ..core.algorithms import NAMES
+
+    bl = bsub.add_parser("loop", help="time the decision loop's ticks in closed loop, headless")
+    bl.add_argument("--algorithm", choices=NAMES, required=True)
+    bl.add_argument("--ticks", type=count(1), default=54000, help="ticks to run (default 54000 = 10 min at 90 Hz)")
+    bl.add_argument("--params", help="YAML parameter file for the algorithm")
+    bl.add_argument(
+        "--param",
+        action="append",
+        metavar="KEY=VALUE",
+        help="override one parameter, e.g. --param solver=ipopt (repeatable)",
+    )
+    bl.add_argument("--seed", type=count(0), default=0)
+    bl.add_argument(
+        "--load",
+        type=count(0),
+        nargs="?",
+        const=os.cpu_count() or 1,
+        default=0,
+        help="N busy processes at normal priority beside the loop (without N: one per core)",
+    )
+    bl.add_argument("--json", action="store_true")
+    bl.set_defaults(func=bench_loop)
 
 
 def bench_loop(args) -> int:
@@ -68,6 +105,13 @@ def bench_loop(args) -> int:
     return 0
 
 
+def _add_bus(bsub) -> None:
+    bb = bsub.add_parser("bus", help="90 Hz tracker stream into a loop node in another process, over Zenoh")
+    bb.add_argument("--seconds", type=seconds, default=60.0)
+    bb.add_argument("--json", action="store_true")
+    bb.set_defaults(func=bench_bus)
+
+
 def bench_bus(args) -> int:
     from .bus import bench_bus
 
@@ -109,6 +153,16 @@ def bench_bus(args) -> int:
     return 0
 
 
+def _add_throughput(bsub) -> None:
+    bt = bsub.add_parser("throughput", help="closed-loop trials per minute of a virtual study with 1, 2, ... workers")
+    bt.add_argument("--workers", default="1,2", help="worker counts to compare (default 1,2)")
+    bt.add_argument("--participants", type=count(1), default=8, help="simulated participants per run (default 8)")
+    bt.add_argument("--protocol", help="study protocol (default protocols/varga2026.yaml)")
+    bt.add_argument("--seed", type=count(0))
+    bt.add_argument("--json", action="store_true")
+    bt.set_defaults(func=bench_throughput)
+
+
 def bench_throughput(args) -> int:
     from .throughput import PROTOCOL, bench_throughput
 
@@ -131,6 +185,14 @@ def bench_throughput(args) -> int:
             f"{run['trials_per_min']:7.0f} trials/min   ×{run['speedup']:.2f}"
         )
     return 0
+
+
+def _add_view(bsub) -> None:
+    bv = bsub.add_parser("view", help="tracker sample to the frame that shows it, in a headless Chromium")
+    bv.add_argument("--seconds", type=seconds, default=20.0, help="how long the tracker streams (default 20)")
+    bv.add_argument("--screen", help="a wall screen file: measure the head-coupled camera (default: monitor camera)")
+    bv.add_argument("--json", action="store_true")
+    bv.set_defaults(func=bench_view)
 
 
 def bench_view(args) -> int:

@@ -7,8 +7,39 @@ import math
 import sys
 from pathlib import Path
 
-from ..wire.flags import page_host
+from ..wire.flags import page_host, playback_speed, port, trial_time
 from ..wire.messages import json_safe
+
+
+def add_replay(sub) -> None:
+    from ..core.algorithms import NAMES
+
+    rp = sub.add_parser(
+        "replay",
+        help="replay recorded trials through the loop and compare every tick (or try another algorithm on them)",
+        description="Feeds the inputs the loop consumed at each recorded tick through the same step, headless, "
+        "and compares every decision and state with the recording (exit 1 if any trial differs).",
+    )
+    rp.add_argument("id", nargs="?", help="participant id (with --all: only this participant)")
+    rp.add_argument(
+        "--trial", help="trial number as `experiment plan` and the terminal print it (plan index + 1), or a trial id"
+    )
+    rp.add_argument("--all", action="store_true", help="every recorded trial of the participant, or of --data")
+    rp.add_argument("--algorithm", choices=NAMES, help="counterfactual: drive the recorded pedestrian with this one")
+    rp.add_argument("--params", help="counterfactual: YAML parameter file for the algorithm")
+    rp.add_argument("--param", action="append", metavar="KEY=VALUE", help="counterfactual: override one parameter")
+    rp.add_argument("--data", default="participants", help="data directory (default participants/)")
+    rp.add_argument("--json", action="store_true")
+    rp.add_argument("--unblind", action="store_true", help="name the algorithm behind each color (colors only without)")
+    rp.add_argument("--view", action="store_true", help="play the trial into the participant's view and the monitor")
+    rp.add_argument("--speed", type=playback_speed, default=1.0, help="--view: playback speed, 0.25 to 4 (default 1)")
+    rp.add_argument("--start", type=trial_time, default=0.0, help="--view: trial time to start at [s] (default 0)")
+    rp.add_argument("--participant-port", type=port, default=8080, help="--view: the participant's page (8080)")
+    rp.add_argument("--monitor-port", type=port, default=8081, help="--view: the experimenter's monitor (8081)")
+    rp.add_argument("--host", default="127.0.0.1", help="--view: address the pages are served on (127.0.0.1)")
+    rp.add_argument("--insecure", action="store_true", help="--view: allow --host beyond loopback (plain HTTP)")
+    rp.add_argument("--screen", help="--view: the participant's page head-coupled on this wall screen (YAML)")
+    rp.set_defaults(func=replay)
 
 
 def replay(args) -> int:
@@ -214,6 +245,25 @@ def _num(v) -> str:
     if isinstance(v, int):
         return str(v)
     return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3f}"
+
+
+def add_show(sub) -> None:
+    from ..core.algorithms import NAMES
+
+    sh = sub.add_parser("show", help="a recorded trial's timeline: states, intention, zones, decisions, T_end")
+    sh.add_argument("id", help="participant id")
+    sh.add_argument(
+        "--trial", required=True, help="trial number as `experiment plan` prints it (plan index + 1), or a trial id"
+    )
+    sh.add_argument("--out", help="FILE.png or FILE.html (default TRIAL_ID.png here)")
+    sh.add_argument("--algorithm", choices=NAMES, help="also draw this algorithm's open-loop counterfactual")
+    sh.add_argument("--params", help="... with this YAML parameter file")
+    sh.add_argument("--param", action="append", metavar="KEY=VALUE", help="... with this parameter (repeatable)")
+    sh.add_argument("--data", default="participants", help="data directory (default participants/)")
+    sh.add_argument(
+        "--unblind", action="store_true", help="name the algorithm and draw its own decisions (I*, a_cmd, statuses)"
+    )
+    sh.set_defaults(func=show)
 
 
 def show(args) -> int:

@@ -10,7 +10,37 @@ from pathlib import Path
 
 from ..analysis.commands import print_json
 from ..core.params import ConfigError
-from ..wire.flags import page_host
+from ..wire.flags import count, page_host, port
+
+
+def add_demo(sub) -> None:
+    from ..core.algorithms import NAMES
+    from ..core.scene import SCENARIOS
+
+    d = sub.add_parser(
+        "demo",
+        help="a live session with a simulated participant, both browser views; --headless: the closed-loop table",
+    )
+    d.add_argument("--protocol", help="study protocol (default protocols/pilot.yaml)")
+    d.add_argument("--participant-port", type=port, default=8080, help="port of the participant's page (8080)")
+    d.add_argument("--monitor-port", type=port, default=8081, help="port of the experimenter's monitor (8081)")
+    d.add_argument("--host", default="127.0.0.1", help="address the pages are served on (default 127.0.0.1)")
+    d.add_argument("--insecure", action="store_true", help="allow --host beyond loopback: plain HTTP pages")
+    d.add_argument("--screen", help="show the participant's page head-coupled on this wall screen (YAML)")
+    d.add_argument("--data", help="data directory (default: a fresh temporary one)")
+    d.add_argument("--headless", action="store_true", help="no session: every algorithm in every scenario, a table")
+    d.add_argument("--runs", type=count(1), help="--headless: pedestrians per algorithm × scenario (30)")
+    d.add_argument("--algorithm", action="append", choices=NAMES, help="--headless: only this algorithm (repeatable)")
+    d.add_argument("--scenario", action="append", choices=SCENARIOS, help="--headless: only this scenario (repeatable)")
+    d.add_argument("--seed", type=count(0), help="--headless: first simulated person's seed (0)")
+    d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
+    d.add_argument(
+        "--defaults-only",
+        action="store_true",
+        help="--headless: leave out the rows of the paper's own forms (iampdm safety_cost: paper, rbdm rules: paper)",
+    )
+    d.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    d.set_defaults(func=demo)
 
 
 def demo(args) -> int:
@@ -94,12 +124,35 @@ def _live_demo(args) -> int:
     return 0 if out["result"] in ("done", "quit") else 1
 
 
+def _add_engine_flags(p) -> None:
+    p.add_argument("--workers", type=count(1), default=2, help="worker processes (default 2)")
+    p.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="local process pool (default), or Dask: a local cluster, or --scheduler's",
+    )
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler to use, e.g. tcp://10.0.0.5:8786")
+
+
 def _engine(args) -> dict:
     if args.workers < 1:
         raise ValueError(f"--workers {args.workers}: expected at least 1")
     if args.scheduler and args.engine != "dask":
         raise ValueError("--scheduler needs --engine dask")
     return {"workers": args.workers, "engine": args.engine, "scheduler": args.scheduler}
+
+
+def add_simulate_study(sub) -> None:
+    vs = sub.add_parser(
+        "simulate-study", help="a virtual study: N simulated participants through the session, into normal stores"
+    )
+    vs.add_argument("--protocol", required=True, help="study protocol YAML")
+    vs.add_argument("--participants", type=count(1), required=True, metavar="N", help="how many simulated participants")
+    vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
+    vs.add_argument("--seed", type=count(0), help="the participants' seed: plans and traits (default: the protocol's)")
+    _add_engine_flags(vs)
+    vs.set_defaults(func=simulate_study)
 
 
 def simulate_study(args) -> int:
@@ -117,6 +170,37 @@ def simulate_study(args) -> int:
     )
     print(f"next: experiment analyze {r['data']} --out {Path(r['data']) / 'report'}")
     return 0
+
+
+def add_tune(sub) -> None:
+    from ..core.algorithms import NAMES
+    from ..core.scene import SCENARIOS
+
+    tu = sub.add_parser("tune", help="the paper's tuning loop: minimise J_glob over θ with simulated pedestrians")
+    tu.add_argument("--algorithm", choices=NAMES, required=True)
+    tu.add_argument(
+        "--k", required=True, metavar="K1,K2,K3,K4", help="weights of J_glob (eq. 12): time, a², d_min, 1/TTC"
+    )
+    tu.add_argument("--scenarios", metavar="S1,S2", help=f"scenarios to tune on (default all: {','.join(SCENARIOS)})")
+    tu.add_argument("--budget", type=count(1), default=200, metavar="EVALS", help="candidate evaluations (default 200)")
+    tu.add_argument("--seed", type=count(0), default=0)
+    tu.add_argument(
+        "--out", required=True, metavar="PARAMS.yaml", help="the tuned parameter file (with a journal beside)"
+    )
+    tu.add_argument("--optimizer", choices=("cmaes", "pso"), default="cmaes", help="CMA-ES (default) or particle swarm")
+    tu.add_argument(
+        "--people", type=count(1), default=2, help="simulated pedestrians per scenario and candidate (default 2)"
+    )
+    tu.add_argument(
+        "--held-out", type=count(1), default=10, help="held-out pedestrians per scenario for the report (10)"
+    )
+    tu.add_argument("--params", help="start from this parameter file (default: the defaults)")
+    tu.add_argument("--range", action="append", metavar="KEY=LO:HI", help="search box of one parameter (repeatable)")
+    tu.add_argument("--population", type=count(2), help="candidates per generation (default: the optimiser's)")
+    tu.add_argument("--restart", action="store_true", help="discard the checkpoint of an earlier --out and start anew")
+    tu.add_argument("--json", action="store_true")
+    _add_engine_flags(tu)
+    tu.set_defaults(func=tune)
 
 
 def tune(args) -> int:
@@ -188,6 +272,17 @@ def format_tuning(r: dict) -> str:
     lines += [f"  {s:18s} {b[s]['J']:10.4g} → {a[s]['J']:.4g}" for s in b if s != "all"]
     lines += ["", f"wrote {r['out']} (journal {r['journal']}); use it with --params or parameter_file: in a protocol"]
     return "\n".join(lines)
+
+
+def add_power(sub) -> None:
+    pw = sub.add_parser("power", help="probability of detecting each effect per cohort size, from virtual studies")
+    pw.add_argument("--protocol", required=True, help="study protocol YAML")
+    pw.add_argument("--participants", default="12,18,24,30", metavar="N1,N2", help="cohort sizes (default 12,18,24,30)")
+    pw.add_argument("--runs", type=count(1), default=100, help="virtual studies per cohort size (default 100)")
+    pw.add_argument("--seed", type=count(0), help="first virtual study's seed (default: the protocol's)")
+    pw.add_argument("--json", action="store_true")
+    _add_engine_flags(pw)
+    pw.set_defaults(func=power)
 
 
 def power(args) -> int:

@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
 
 from ..core.params import ConfigError, key_values
 from ..wire.bus import Endpoints
+from ..wire.flags import add_bus_flags, answer_delay, count, port, seconds
+
+
+def add_participant(sub) -> None:
+    pa = sub.add_parser("participant", help="create or list participants")
+    pa.add_argument("action", choices=("new", "list"))
+    pa.add_argument("--protocol", help="study protocol YAML (new)")
+    pa.add_argument("--id", help="participant id (default: the next free P01, P02, ...)")
+    pa.add_argument("--seed", type=count(0), help="plan seed (default: the protocol's)")
+    pa.add_argument("--index", type=count(0), help="counterbalancing index (default: participants so far)")
+    pa.add_argument("--demographic", action="append", metavar="KEY=VALUE", help="kept apart from the data")
+    pa.add_argument("--data", default="participants", help="data directory (default participants/)")
+    pa.set_defaults(func=participant)
 
 
 def participant(args) -> int:
@@ -55,6 +69,15 @@ def participant(args) -> int:
     return 1 if damaged else 0
 
 
+def add_plan(sub) -> None:
+    pl = sub.add_parser("plan", help="show a participant's plan (colors only unless --unblind)")
+    pl.add_argument("id")
+    pl.add_argument("--json", action="store_true")
+    pl.add_argument("--unblind", action="store_true", help="also show which algorithm each color hides")
+    pl.add_argument("--data", default="participants")
+    pl.set_defaults(func=plan)
+
+
 def plan(args) -> int:
     from .plan import PlannedTrial, plan_json
     from .store import open_participant
@@ -74,6 +97,21 @@ def plan(args) -> int:
     return 0
 
 
+def add_export(sub) -> None:
+    ex = sub.add_parser("export", help="write a participant's data as tidy tables, or each trial as an MCAP file")
+    ex.add_argument("id")
+    ex.add_argument(
+        "--format",
+        choices=("csv", "parquet", "mcap"),
+        default="csv",
+        help="csv, parquet: trials, ticks, answers, events tables; mcap: TRIAL_ID.mcap per trial (opens in Foxglove)",
+    )
+    ex.add_argument("--out", required=True)
+    ex.add_argument("--unblind", action="store_true", help="add the algorithm behind each color")
+    ex.add_argument("--data", default="participants")
+    ex.set_defaults(func=export)
+
+
 def export(args) -> int:
     from .export import export
     from .export_mcap import write_mcap
@@ -87,6 +125,64 @@ def export(args) -> int:
         for path in written:
             print(path)
     return 0
+
+
+def add_run(sub) -> None:
+    ru = sub.add_parser("run", help="run (or resume) a participant's session")
+    ru.add_argument("id")
+    ru.add_argument(
+        "--inputs",
+        choices=("zenoh", "sim"),
+        default="zenoh",
+        help="devices over Zenoh (default), or a simulated participant",
+    )
+    ru.add_argument(
+        "--clock",
+        choices=("real", "sim"),
+        default="real",
+        help="real time (default), or as fast as possible (needs --inputs sim)",
+    )
+    ru.add_argument(
+        "--no-views",
+        "--no-view",
+        dest="no_views",
+        action="store_true",
+        help="--rehearse: do not start the views here; print the commands that start them",
+    )
+    ru.add_argument("--participant-port", type=port, default=8080, help="--rehearse: the participant's page (8080)")
+    ru.add_argument("--monitor-port", type=port, default=8081, help="--rehearse: the experimenter's monitor (8081)")
+    ru.add_argument("--screen", help="--rehearse: the participant's page head-coupled on this wall screen (YAML)")
+    ru.add_argument(
+        "--answers",
+        choices=("browser", "terminal"),
+        default="browser",
+        help="questionnaires on the participant's page (default; typing them here still works) or typed here",
+    )
+    ru.add_argument(
+        "--rehearse",
+        action="store_true",
+        help="with --inputs sim: the prompts, checks and questionnaires as with a person, a simulated one "
+        "answering on the participant's page; starts both views here (--no-views: prints their commands)",
+    )
+    ru.add_argument(
+        "--answer-delay",
+        type=answer_delay,
+        default=0.3,
+        help="--inputs sim: seconds the simulated participant takes per answer (0.3); "
+        "a long one leaves the page to a person",
+    )
+    ru.add_argument(
+        "--unblind-monitor",
+        action="store_true",
+        help="let the experimenter's monitor show the algorithm behind each color (never the participant's page)",
+    )
+    ru.add_argument(
+        "--yes", action="store_true", help="start each trial without waiting for Enter or the monitor's Start"
+    )
+    ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
+    ru.add_argument("--data", default="participants")
+    add_bus_flags(ru, hub=False)
+    ru.set_defaults(func=run)
 
 
 def run(args) -> int:
@@ -132,6 +228,15 @@ def run(args) -> int:
         return 0 if live_session(store, protocol, live)["result"] in ("done", "quit") else 1
 
 
+def add_exclude(sub) -> None:
+    xc = sub.add_parser("exclude", help="exclude a participant from the subjective analysis, with a reason")
+    xc.add_argument("id")
+    xc.add_argument("--reason", help="why (recorded), e.g. 'could not recall which color was which'")
+    xc.add_argument("--undo", action="store_true", help="remove the exclusion")
+    xc.add_argument("--data", default="participants")
+    xc.set_defaults(func=exclude)
+
+
 def exclude(args) -> int:
     from .store import open_participant
 
@@ -147,6 +252,14 @@ def exclude(args) -> int:
             st.set_exclusion(args.reason)
             print(f"{args.id}: excluded from the subjective analysis ({args.reason.strip()})")
     return 0
+
+
+def add_record(sub) -> None:
+    rc = sub.add_parser("record", help="store every tick and event of a rig's trials in a store file")
+    rc.add_argument("--out", required=True, help="SQLite store file (created if missing)")
+    rc.add_argument("--duration", type=seconds, help="stop after this many seconds")
+    add_bus_flags(rc, hub=False)
+    rc.set_defaults(func=record)
 
 
 def record(args) -> int:

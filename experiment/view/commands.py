@@ -6,7 +6,31 @@ import sys
 from pathlib import Path
 
 from ..wire.bus import Endpoints
-from ..wire.flags import page_host
+from ..wire.flags import add_bus_flags, page_host, port
+
+
+def add_view(sub) -> None:
+    vw = sub.add_parser("view", help="the browser views: the participant's page and the experimenter's monitor")
+    vws = vw.add_subparsers(dest="view", required=True)
+    _add_participant(vws)
+    _add_monitor(vws)
+
+
+def _add_participant(vws) -> None:
+    vp = vws.add_parser(
+        "participant", help="the street and the car as the participant sees them, and the questionnaires"
+    )
+    vp.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
+    vp.add_argument("--port", type=port, default=8080, help="port of the page (default 8080)")
+    vp.add_argument(
+        "--screen", help="the rig's wall screen (YAML, e.g. protocols/screen.yaml): head-coupled projection"
+    )
+    vp.add_argument(
+        "--align", action="store_true", help="the alignment page: floor grid, crosswalk, 1 m ticks, the wall's frame"
+    )
+    vp.add_argument("--protocol", help="--align: the study's protocol, for its geometry and calibration")
+    add_bus_flags(vp, hub=False)
+    vp.set_defaults(func=participant)
 
 
 def participant(args) -> int:
@@ -46,6 +70,14 @@ def alignment(protocol: str | None):
         build(Geometry, data.get("geometry") or {}, f"{protocol}: geometry"),
         build(Calibration, data.get("calibration") or {}, f"{protocol}: calibration"),
     )
+
+
+def _add_monitor(vws) -> None:
+    vm = vws.add_parser("monitor", help="the experimenter's monitor: bird's-eye view, live plots, timing, controls")
+    vm.add_argument("--host", default="127.0.0.1", help="address to serve the page on (default 127.0.0.1)")
+    vm.add_argument("--port", type=port, default=8081, help="port of the page (default 8081)")
+    add_bus_flags(vm, hub=False)
+    vm.set_defaults(func=monitor)
 
 
 def monitor(args) -> int:

@@ -4,7 +4,9 @@ and the argparse types every command's numbers go through: one place says what i
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import math
+import re
 import socket
 from collections.abc import Callable
 
@@ -36,6 +38,20 @@ port = flag_type(int, lambda n: 0 < n < 65536, "a TCP port, 1-65535")
 playback_speed = flag_type(float, lambda x: 0.25 <= x <= 4.0, "a playback speed from 0.25 to 4")
 trial_time = flag_type(float, lambda x: math.isfinite(x) and x >= 0, "a trial time >= 0 s")
 rig_name = flag_type(str, RIG_PATTERN.match, "1-32 letters, digits, '_' or '-' (one chunk of the keys hil/<rig>/...)")
+
+_DNS = re.compile(
+    r"^(?=.{1,253}$)([A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$"
+)
+
+
+def _host_name(text: str) -> str | None:
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        return text if _DNS.match(text) else None
+
+
+host_name = flag_type(_host_name, bool, "a DNS name (letters, digits, '-' and dots) or an IP address")
 
 
 LOOPBACK = frozenset({"127.0.0.1", "localhost", "::1"})
