@@ -9,7 +9,6 @@ import sys
 import time
 
 from ..core.params import key_values
-from ..wire.bus import Endpoints
 from ..wire.flags import add_bus_flags, add_realtime_flag, answer_delay, count, host_name, port, seconds
 
 
@@ -27,6 +26,7 @@ def add_loop(sub) -> None:
 
 def loop(args) -> int:
     from ..core.algorithms import NAMES
+    from ..wire.bus import Endpoints
     from ..wire.inputs import Watchdog
     from .loop_node import LoopConfig, run_loop_node
 
@@ -68,6 +68,7 @@ def add_sim_participant(sub) -> None:
 
 
 def sim_participant(args) -> int:
+    from ..wire.bus import Endpoints
     from .sim_node import run_sim_participant
 
     counts = run_sim_participant(
@@ -113,6 +114,7 @@ def add_calibrate(sub) -> None:
 def calibrate(args) -> int:
     """``experiment calibrate tracker|screen``: measure with the tracker, fit, report, write."""
     from ..wire import bus
+    from ..wire.bus import Endpoints
     from . import calibrate as cal
 
     say = print
@@ -140,7 +142,7 @@ def add_trial(sub) -> None:
 
 def trial(args) -> int:
     from ..wire import bus
-    from ..wire.bus import ask
+    from ..wire.bus import Endpoints, ask
 
     req: dict = {"command": args.action}
     if args.action == "start":
@@ -189,6 +191,7 @@ def add_bridge(sub) -> None:
 
 def bridge(args) -> int:
     from ..core.params import build
+    from ..wire.bus import Endpoints
     from . import bridges
 
     ep = Endpoints.from_flags(args, hub=False)

@@ -8,7 +8,6 @@ import sys
 from pathlib import Path
 
 from ..core.params import ConfigError, key_values
-from ..wire.bus import Endpoints
 from ..wire.flags import add_bus_flags, answer_delay, count, port, seconds
 
 
@@ -206,6 +205,7 @@ def run(args) -> int:
             return 0 if run_session(store, protocol, SimExecutor(protocol), ui, say=ui.say) in ("done", "quit") else 1
         if args.rehearse and not sim:
             raise ConfigError("--rehearse needs --inputs sim: a rehearsal has a simulated participant")
+        from ..wire.bus import Endpoints
         from .demo import browser_views
         from .live import Live, live_session
 
@@ -263,6 +263,7 @@ def add_record(sub) -> None:
 
 
 def record(args) -> int:
+    from ..wire.bus import Endpoints
     from .recorder import run_recorder
 
     run_recorder(args.rig, Endpoints.from_flags(args, hub=False), args.out, duration=args.duration)

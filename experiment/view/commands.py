@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..wire.bus import Endpoints
 from ..wire.flags import add_bus_flags, page_host, port
 
 
@@ -34,6 +33,7 @@ def _add_participant(vws) -> None:
 
 
 def participant(args) -> int:
+    from ..wire.bus import Endpoints
     from .participant import run_participant_view
     from .projection import load_screen
 
@@ -81,6 +81,7 @@ def _add_monitor(vws) -> None:
 
 
 def monitor(args) -> int:
+    from ..wire.bus import Endpoints
     from .monitor import run_monitor_view
 
     page_host(args.host, args.insecure, "experimenter's monitor")
