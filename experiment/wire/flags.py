@@ -1,5 +1,5 @@
 """The command-line flags of the wire (endpoints, TLS, the rig's name, real-time scheduling)
-and the argparse types every command's numbers go through: one place says what is allowed."""
+and the argparse types every command's numbers and host names go through: one place says what is allowed."""
 
 from __future__ import annotations
 
