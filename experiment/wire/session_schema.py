@@ -9,28 +9,73 @@ from ..core.scene import COLORS
 from . import messages as m
 from .schema_parts import BASE, DRAFT, obj, refusal, scene_schema
 
+HEAD = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
+COUNT = {"type": "integer", "minimum": 0}
+COLOR = {"enum": list(COLORS)}
+NONCE = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
+OK_REPLY = {"v": {"const": m.VERSION}, "ok": {"const": True}}
+KEYS = {  # each definition's key under hil/<rig>/
+    "state": "session/state",
+    "questionnaire": "session/questionnaire",
+    "answer": "session/answer (query)",
+    "answer_reply": "session/answer (reply)",
+    "command": "session/command (query)",
+    "command_reply": "session/command (reply)",
+    "progress": "session/progress",
+    "unblinded": "session/unblinded",
+}
+
 
 def session() -> dict:
     """The keys between the session and the browser views (``hil/<rig>/session/*``): one
     definition per message; a view validates each key's payload against its own."""
-    head = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
-    count = {"type": "integer", "minimum": 0}
-    color = {"enum": list(COLORS)}
-    nonce = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
-    shown_trial = obj(
+    refused = refusal()
+    defs = {
+        "state": state(),
+        "questionnaire": questionnaire(),
+        "answer": answer(),
+        "answer_reply": {
+            "oneOf": [obj(["v", "ok", "stored"], {**OK_REPLY, "stored": {"type": "string"}}, more=False), refused]
+        },
+        "command": command(),
+        "command_reply": {
+            "oneOf": [
+                obj(["v", "ok", "command"], {**OK_REPLY, "command": {"enum": list(m.SESSION_COMMANDS)}}, more=False),
+                refused,
+            ]
+        },
+        "progress": progress(),
+        "unblinded": obj(
+            ["v", "seq", "color", "algorithm"],
+            {**HEAD, "color": COLOR, "algorithm": {"enum": ["", *NAMES]}},
+            more=False,
+        ),
+    }
+    for name, key in KEYS.items():
+        defs[name]["$comment"] = f"hil/<rig>/{key}"
+    return {"$schema": DRAFT, "$id": BASE + "session.schema.json", "title": "session and browser views", "$defs": defs}
+
+
+def shown_trial() -> dict:
+    """The trial as the participant's view shows it: no algorithm, only its color."""
+    return obj(
         ["block", "scenario", "color", "attempt"],
         {
-            "block": count,
+            "block": COUNT,
             "scenario": {"enum": list(SCENARIOS)},
-            "color": color,
+            "color": COLOR,
             "attempt": {"type": "integer", "minimum": 1},
             "number": {"type": "integer", "minimum": 1, "description": "the trial's number: plan index + 1"},
-            "done": {**count, "description": "trials complete so far"},
-            "total": {**count, "description": "trials in the session"},
+            "done": {**COUNT, "description": "trials complete so far"},
+            "total": {**COUNT, "description": "trials in the session"},
         },
         more=False,
     )
-    item = obj(
+
+
+def item() -> dict:
+    """A questionnaire item as asked."""
+    return obj(
         ["key", "id", "color", "type", "text"],
         {
             "key": {"type": "string", "description": "id, or id:color for an item asked per color"},
@@ -52,133 +97,114 @@ def session() -> dict:
         },
         more=False,
     )
-    ok_reply = {"v": {"const": m.VERSION}, "ok": {"const": True}}
-    refused = refusal()
-    defs = {
-        "state": obj(
-            ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],
-            {
-                **head,
-                "phase": {"enum": list(m.SESSION_PHASES)},
-                "study": {"type": "string"},
-                "trial": {"oneOf": [{"type": "null"}, shown_trial]},
-                "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
-                "scene": scene_schema(),
-                "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
-                "end": {"type": "string", "description": "after_trial: how the trial ended"},
-                "questionnaire": {"type": "string", "description": "questionnaire: its id"},
-                "block": {**count, "description": "questionnaire: its block, 0 for the final one"},
-            },
-            more=False,
-        ),
-        "questionnaire": {
-            "oneOf": [
-                obj(["v", "seq", "item"], {**head, "item": {"type": "null"}}, more=False),
-                obj(
-                    ["v", "seq", "nonce", "questionnaire", "title", "block", "item", "position", "count"],
-                    {
-                        **head,
-                        "nonce": nonce,
-                        "questionnaire": {"type": "string"},
-                        "title": {"type": "string"},
-                        "block": count,
-                        "item": item,
-                        "position": {"type": "integer", "minimum": 1},
-                        "count": {"type": "integer", "minimum": 1},
-                    },
-                    more=False,
-                ),
-            ]
+
+
+def state() -> dict:
+    return obj(
+        ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],
+        {
+            **HEAD,
+            "phase": {"enum": list(m.SESSION_PHASES)},
+            "study": {"type": "string"},
+            "trial": {"oneOf": [{"type": "null"}, shown_trial()]},
+            "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
+            "scene": scene_schema(),
+            "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
+            "end": {"type": "string", "description": "after_trial: how the trial ended"},
+            "questionnaire": {"type": "string", "description": "questionnaire: its id"},
+            "block": {**COUNT, "description": "questionnaire: its block, 0 for the final one"},
         },
-        "answer": obj(
-            ["v", "nonce", "questionnaire", "block", "item", "color", "value"],
-            {
-                "v": {"const": m.VERSION},
-                "nonce": nonce,
-                "questionnaire": {"type": "string"},
-                "block": count,
-                "item": {"type": "string", "description": "the item's id"},
-                "color": {"enum": ["", *COLORS]},
-                "value": {
-                    "type": ["integer", "string"],
-                    "description": "scale: a whole number from its min to its max; choice: one of its options; "
-                    f"text: at most {m.MAX_ANSWER_TEXT} characters",
+        more=False,
+    )
+
+
+def questionnaire() -> dict:
+    """The item being asked, or none."""
+    return {
+        "oneOf": [
+            obj(["v", "seq", "item"], {**HEAD, "item": {"type": "null"}}, more=False),
+            obj(
+                ["v", "seq", "nonce", "questionnaire", "title", "block", "item", "position", "count"],
+                {
+                    **HEAD,
+                    "nonce": NONCE,
+                    "questionnaire": {"type": "string"},
+                    "title": {"type": "string"},
+                    "block": COUNT,
+                    "item": item(),
+                    "position": {"type": "integer", "minimum": 1},
+                    "count": {"type": "integer", "minimum": 1},
                 },
-            },
-        ),
-        "answer_reply": {
-            "oneOf": [obj(["v", "ok", "stored"], {**ok_reply, "stored": {"type": "string"}}, more=False), refused]
-        },
-        "command": obj(
-            ["v", "command"],
-            {
-                "v": {"const": m.VERSION},
-                "command": {"enum": list(m.SESSION_COMMANDS)},
-                "trial": {
-                    "type": ["integer", "null"],
-                    "description": "repeat: the number of the trial it repeats (the last that ended); required",
-                },
-            },
-        ),
-        "command_reply": {
-            "oneOf": [
-                obj(["v", "ok", "command"], {**ok_reply, "command": {"enum": list(m.SESSION_COMMANDS)}}, more=False),
-                refused,
-            ]
-        },
-        "progress": obj(
-            ["v", "seq", "participant", "trials", "questionnaire"],
-            {
-                **head,
-                "participant": {"type": "string", "description": "the participant's id (monitor only)"},
-                "trials": {
-                    "type": "array",
-                    "description": "every attempt that ended, in session order",
-                    "items": obj(
-                        ["number", "attempt", "scenario", "color", "status", "end", "T_end", "flags"],
-                        {
-                            "number": {"type": "integer", "minimum": 1, "description": "plan index + 1"},
-                            "attempt": {"type": "integer", "minimum": 1},
-                            "scenario": {"enum": list(SCENARIOS)},
-                            "color": color,
-                            "status": {"enum": ["complete", "aborted", "invalid"]},
-                            "end": {"type": "string", "description": "how it ended (docs/DATA.md end_reason)"},
-                            "T_end": {"type": ["number", "null"], "description": "[s]; null when undefined"},
-                            "flags": {"type": "array", "items": {"type": "string"}},
-                        },
-                        more=False,
-                    ),
-                },
-                "questionnaire": {
-                    "oneOf": [
-                        {"type": "null"},
-                        obj(
-                            ["title", "block", "answered", "count"],
-                            {"title": {"type": "string"}, "block": count, "answered": count, "count": count},
-                            more=False,
-                        ),
-                    ],
-                    "description": "the questionnaire being answered, or null",
-                },
-            },
-            more=False,
-        ),
-        "unblinded": obj(
-            ["v", "seq", "color", "algorithm"],
-            {**head, "color": color, "algorithm": {"enum": ["", *NAMES]}},
-            more=False,
-        ),
+                more=False,
+            ),
+        ]
     }
-    keys = {
-        "state": "session/state",
-        "questionnaire": "session/questionnaire",
-        "answer": "session/answer (query)",
-        "answer_reply": "session/answer (reply)",
-        "command": "session/command (query)",
-        "command_reply": "session/command (reply)",
-        "progress": "session/progress",
-        "unblinded": "session/unblinded",
-    }
-    for name, key in keys.items():
-        defs[name]["$comment"] = f"hil/<rig>/{key}"
-    return {"$schema": DRAFT, "$id": BASE + "session.schema.json", "title": "session and browser views", "$defs": defs}
+
+
+def answer() -> dict:
+    return obj(
+        ["v", "nonce", "questionnaire", "block", "item", "color", "value"],
+        {
+            "v": {"const": m.VERSION},
+            "nonce": NONCE,
+            "questionnaire": {"type": "string"},
+            "block": COUNT,
+            "item": {"type": "string", "description": "the item's id"},
+            "color": {"enum": ["", *COLORS]},
+            "value": {
+                "type": ["integer", "string"],
+                "description": "scale: a whole number from its min to its max; choice: one of its options; "
+                f"text: at most {m.MAX_ANSWER_TEXT} characters",
+            },
+        },
+    )
+
+
+def command() -> dict:
+    return obj(
+        ["v", "command"],
+        {
+            "v": {"const": m.VERSION},
+            "command": {"enum": list(m.SESSION_COMMANDS)},
+            "trial": {
+                "type": ["integer", "null"],
+                "description": "repeat: the number of the trial it repeats (the last that ended); required",
+            },
+        },
+    )
+
+
+def progress() -> dict:
+    """The monitor's list of the attempts that ended and the questionnaire under way."""
+    ended = obj(
+        ["number", "attempt", "scenario", "color", "status", "end", "T_end", "flags"],
+        {
+            "number": {"type": "integer", "minimum": 1, "description": "plan index + 1"},
+            "attempt": {"type": "integer", "minimum": 1},
+            "scenario": {"enum": list(SCENARIOS)},
+            "color": COLOR,
+            "status": {"enum": ["complete", "aborted", "invalid"]},
+            "end": {"type": "string", "description": "how it ended (docs/DATA.md end_reason)"},
+            "T_end": {"type": ["number", "null"], "description": "[s]; null when undefined"},
+            "flags": {"type": "array", "items": {"type": "string"}},
+        },
+        more=False,
+    )
+    answering = obj(
+        ["title", "block", "answered", "count"],
+        {"title": {"type": "string"}, "block": COUNT, "answered": COUNT, "count": COUNT},
+        more=False,
+    )
+    return obj(
+        ["v", "seq", "participant", "trials", "questionnaire"],
+        {
+            **HEAD,
+            "participant": {"type": "string", "description": "the participant's id (monitor only)"},
+            "trials": {"type": "array", "description": "every attempt that ended, in session order", "items": ended},
+            "questionnaire": {
+                "oneOf": [{"type": "null"}, answering],
+                "description": "the questionnaire being answered, or null",
+            },
+        },
+        more=False,
+    )
