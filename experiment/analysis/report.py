@@ -17,7 +17,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+import pandas as pd  # type: ignore[import-untyped]  # no pandas-stubs in the environment
 
 from ..wire.messages import json_safe
 from . import within
@@ -64,7 +64,9 @@ def collect(
     ids = participants(data_dir)
     if not ids:
         raise ReportError(f"no participants in {data_dir} (expected sub-directories with a {STORE_FILE})")
-    people, trials, answers = [], [], []
+    people: list[dict] = []
+    trials: list[dict] = []
+    answers: list[dict] = []
     for n, pid in enumerate(ids, 1):
         say(f"reading {pid} ({n}/{len(ids)})")
         n_trials, n_answers = len(trials), len(answers)
@@ -196,7 +198,7 @@ def subjective(answers: pd.DataFrame, included: set[str]) -> dict:
     a = answers[answers["participant"].isin(included)]
     q1 = a[(a["questionnaire"] == FINAL) & (a["item"] == Q1)]
     counts = Counter(q1["algorithm"])
-    inter = {}
+    inter: dict[str, dict] = {}
     items = a[(a["questionnaire"] != FINAL) & _is_scale(a["value"])][["questionnaire", "block", "item"]]
     for qid, block, item in sorted(set(items.itertuples(index=False, name=None))):
         inter.setdefault(f"{qid} block {block}", {})[item] = compare(scale_groups(a, qid, block, item))
@@ -271,65 +273,15 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     obj, left_out = objective(trials, present)
     subj = subjective(answers, {p["id"] for p in people} - excluded)
     ws = within.analyze(trials, answers, {p["id"] for p in people} - excluded, present)
-
-    warnings = [f"skipped {s}" for s in skipped]
-    warnings += [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
-    if len({p["sha256"] for p in people}) > 1:
-        warnings.append("participants ran different versions of the protocol file (different sha256)")
-    for sc, counts in left_out.items():
-        warnings += [f"{TITLE[sc]}: {n} trial(s) with {k[3:]} undefined left out" for k, n in counts.items() if n]
-    for sc, ms in obj.items():
-        warnings += [f"{TITLE[sc]} {m}: {w}" for m, r in ms.items() for w in r["warnings"]]
-    warnings += [f"Q2: {w}" for w in subj["q2"]["warnings"]]
-    warnings += [
-        f"{q} {item}: {w}"
-        for q, items in subj["intermediate"].items()
-        for item, r in items.items()
-        for w in r["warnings"]
-    ]
-    if subj["q1"]["n"] < subj["participants"]:
-        warnings.append(f"Q1: {subj['participants'] - subj['q1']['n']} included participant(s) did not answer")
-
-    # Figures: the values that entered compare() before outlier removal (the plot shows the fliers).
-    plots = []
-    for sc in present:
-        for m in METRICS:
-            plots.append(
-                (f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}", f"{m} [{UNIT[m]}]")
-            )
-    included = answers[~answers["participant"].isin(excluded)]
-    plots.append(
-        (
-            "box_q2.png",
-            scale_groups(included, FINAL, FINAL_BLOCK, Q2),
-            "Q2: imaginable in real traffic?",
-            "score (0–15)",
-        )
-    )
+    warnings = _warnings(people, skipped, obj, left_out, subj)
+    plots = _plots(trials, answers[~answers["participant"].isin(excluded)], present)
     out.mkdir(parents=True, exist_ok=True)
     figs = {}
     for n, (name, values, title, ylabel) in enumerate(plots, 1):
         say(f"plots {n}/{len(plots)}")
         figs[name] = box_plot(values, title, ylabel)
         write_atomic(out / name, figs[name])
-
-    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in present}
-    tables |= {
-        "kruskal": kruskal_table(obj),
-        "mannwhitney": mannwhitney_table(obj),
-        "q1": q1_table(subj),
-        "q2": score_table(subj["q2"]),
-        "intermediate": intermediate_table(subj["intermediate"]),
-        "within": within.table(ws),
-        "within_means": within.means_table(ws),
-    }
-    say("writing tables")
-    for name, df in tables.items():
-        write_atomic(out / f"{name}.csv", df.to_csv(index=False))
-        write_atomic(out / f"{name}.md", markdown(df) + within.legend(name))
-    for sc in present:
-        write_atomic(out / f"table_{sc}.tex", latex(tables[f"table_{sc}"], sc))
-
+    tables = _write_tables(out, obj, subj, ws, present, say)
     summary = json_safe(
         {
             "data_dir": str(data_dir),
@@ -349,7 +301,71 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         }
     )
     write_atomic(out / "summary.json", json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
-    sections = [
+    say("writing report.html")
+    sections = _sections(tables, figs, present)
+    write_atomic(out / "report.html", page({**summary, "people": people, "sections": sections}))
+    return summary
+
+
+def _warnings(people: list[dict], skipped: list[str], obj: dict, left_out: dict, subj: dict) -> list[str]:
+    """What the reader of the report should know: skipped stores, mixed protocols, left-out trials."""
+    warnings = [f"skipped {s}" for s in skipped]
+    warnings += [f"{p['id']}: no complete trials" for p in people if p["complete_trials"] == 0]
+    if len({p["sha256"] for p in people}) > 1:
+        warnings.append("participants ran different versions of the protocol file (different sha256)")
+    for sc, counts in left_out.items():
+        warnings += [f"{TITLE[sc]}: {n} trial(s) with {k[3:]} undefined left out" for k, n in counts.items() if n]
+    for sc, ms in obj.items():
+        warnings += [f"{TITLE[sc]} {m}: {w}" for m, r in ms.items() for w in r["warnings"]]
+    warnings += [f"Q2: {w}" for w in subj["q2"]["warnings"]]
+    warnings += [
+        f"{q} {item}: {w}"
+        for q, items in subj["intermediate"].items()
+        for item, r in items.items()
+        for w in r["warnings"]
+    ]
+    if subj["q1"]["n"] < subj["participants"]:
+        warnings.append(f"Q1: {subj['participants'] - subj['q1']['n']} included participant(s) did not answer")
+    return warnings
+
+
+def _plots(trials: pd.DataFrame, included: pd.DataFrame, present: list[str]) -> list[tuple[str, dict, str, str]]:
+    """(file, values per algorithm, title, y label) of each figure: the values that entered
+    compare() before outlier removal (the plot shows the fliers)."""
+    plots = [
+        (f"box_{sc}_{m}.png", objective_values(trials, sc, m), f"{TITLE[sc]}: {m}", f"{m} [{UNIT[m]}]")
+        for sc in present
+        for m in METRICS
+    ]
+    q2 = scale_groups(included, FINAL, FINAL_BLOCK, Q2)
+    return [*plots, ("box_q2.png", q2, "Q2: imaginable in real traffic?", "score (0–15)")]
+
+
+def _write_tables(out: Path, obj: dict, subj: dict, ws: dict, present: list[str], say) -> dict[str, pd.DataFrame]:
+    """The paper's tables as CSV and Markdown (and the scenario tables as LaTeX) in ``out``."""
+    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in present}
+    tables |= {
+        "kruskal": kruskal_table(obj),
+        "mannwhitney": mannwhitney_table(obj),
+        "q1": q1_table(subj),
+        "q2": score_table(subj["q2"]),
+        "intermediate": intermediate_table(subj["intermediate"]),
+        "within": within.table(ws),
+        "within_means": within.means_table(ws),
+    }
+    say("writing tables")
+    for name, df in tables.items():
+        write_atomic(out / f"{name}.csv", df.to_csv(index=False))
+        write_atomic(out / f"{name}.md", markdown(df) + within.legend(name))
+    for sc in present:
+        write_atomic(out / f"table_{sc}.tex", latex(tables[f"table_{sc}"], sc))
+    return tables
+
+
+def _sections(tables: dict, figs: dict, present: list[str]) -> list[tuple]:
+    """The report page's sections: heading, table, figures, then any notes (a sentence, or a
+    mapping of column → meaning)."""
+    sections: list[tuple] = [
         (
             f"{TITLE[sc]}: mean and SD of the objective metrics",
             tables[f"table_{sc}"],
@@ -366,6 +382,4 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         ("Within-subject analysis: means over participants", tables["within_means"], [], within.MEANS_NOTE),
         ("Within-subject analysis: tests", tables["within"], [], within.TESTS_NOTE, within.COLUMNS),
     ]
-    say("writing report.html")
-    write_atomic(out / "report.html", page({**summary, "people": people, "sections": sections}))
-    return summary
+    return sections
