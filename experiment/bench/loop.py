@@ -25,6 +25,7 @@ import sys
 import time
 from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,7 +35,7 @@ from ..core.loop import Inputs, Trial, initial_world, step
 from ..core.people import SCENARIOS, initial_state, make_person, person_step
 from ..core.scene import pedestrian_passed, vehicle_passed
 from ..lab.runtime import realtime_priority
-from ..lab.witness import Witness, merged, paused
+from ..lab.witness import Window, Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
 STOPPED_MS = 0.5  # a tick that waited this long on a run queue, or in a pause of the host, was stopped
@@ -56,6 +57,25 @@ def busy_processes(n: int) -> list[subprocess.Popen]:
     return [subprocess.Popen([sys.executable, "-c", spin]) for _ in range(n)]
 
 
+@dataclass
+class Ticks:
+    """What ``bench_loop`` measured: per tick [ms] (starts in [s] on the witness's clock), and counts."""
+
+    times: np.ndarray  # wall time of step()
+    starts: np.ndarray
+    cpu: np.ndarray  # on a CPU
+    waited: np.ndarray  # runnable but waiting
+    slowest: list[tuple[float, str, int, int]] = field(default_factory=list)  # (ms, status, iterations, tick), 5
+    interacting: int = 0
+    failures: int = 0
+    fallbacks: int = 0
+    trials: int = 0
+
+    @classmethod
+    def empty(cls, ticks: int) -> Ticks:
+        return cls(np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks))
+
+
 def bench_loop(
     algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0, load: int = 0
 ) -> dict:
@@ -69,44 +89,13 @@ def bench_loop(
     # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
     trial = Trial(make(algorithm, params, helper=helper))
-    g, dt = trial.geometry, 1.0 / trial.rate
-    times, starts = np.empty(ticks), np.empty(ticks)  # [ms], and [s] on the witness's clock
-    cpu, waited = np.empty(ticks), np.empty(ticks)  # [ms] on a CPU, and runnable but waiting, per tick
-    slowest: list[tuple[float, str, int, int]] = []  # (ms, status, iterations, tick) of the 5 slowest ticks
-    done = interacting = failures = fallbacks = trials = 0
+    m = Ticks.empty(ticks)
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.disable()  # as the real-time runner does during a trial: no collector pauses inside ticks
     witness = Witness()
     try:
-        while done < ticks:
-            scenario = SCENARIOS[trials % len(SCENARIOS)]
-            person = make_person(scenario, seed + trials, g)
-            world, s = initial_world(trial), initial_state(person)
-            trials += 1
-            while not world.end and done < ticks:
-                t = world.tick * dt
-                s, tracker, joystick = person_step(
-                    person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-                )
-                inputs = Inputs(tracker, joystick)
-                wait0 = _waited()
-                c0, t0 = time.thread_time_ns(), time.monotonic_ns()
-                world, _, rec = step(world, inputs, trial)
-                t1, c1 = time.monotonic_ns(), time.thread_time_ns()
-                times[done] = ms = (t1 - t0) * 1e-6
-                cpu[done], waited[done] = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
-                starts[done] = t0 * 1e-9
-                done += 1
-                time.sleep(max(ms * 1e-3, 2e-4))  # idle as long as it worked: the CPU is the machine's half the time
-                if len(slowest) < 5 or ms > slowest[-1][0]:
-                    slowest = sorted([*slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
-                if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
-                    interacting += 1
-                if rec.decided:
-                    fallbacks += rec.fallback
-                    failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
-            gc.collect(0)
+        measure(trial, m, seed)
     finally:
         for p in spinners:
             p.kill()
@@ -116,10 +105,49 @@ def bench_loop(
         helper.shutdown()
         if gc_was_enabled:
             gc.enable()
-    pauses = merged(witness.pauses())
-    host = np.zeros(ticks)  # [ms] of each tick inside a pause of the whole machine
+    return summary(algorithm, load, m, merged(witness.pauses()))
+
+
+def measure(trial: Trial, m: Ticks, seed: int) -> None:
+    """Fill ``m``: trials through the four scenarios in turn, each tick's step() timed, then paced."""
+    g, dt = trial.geometry, 1.0 / trial.rate
+    ticks, done = len(m.times), 0
+    while done < ticks:
+        scenario = SCENARIOS[m.trials % len(SCENARIOS)]
+        person = make_person(scenario, seed + m.trials, g)
+        world, s = initial_world(trial), initial_state(person)
+        m.trials += 1
+        while not world.end and done < ticks:
+            t = world.tick * dt
+            s, tracker, joystick = person_step(
+                person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
+            )
+            inputs = Inputs(tracker, joystick)
+            wait0 = _waited()
+            c0, t0 = time.thread_time_ns(), time.monotonic_ns()
+            world, _, rec = step(world, inputs, trial)
+            t1, c1 = time.monotonic_ns(), time.thread_time_ns()
+            m.times[done] = ms = (t1 - t0) * 1e-6
+            m.cpu[done], m.waited[done] = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
+            m.starts[done] = t0 * 1e-9
+            done += 1
+            time.sleep(max(ms * 1e-3, 2e-4))  # idle as long as it worked: the CPU is the machine's half the time
+            if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
+                m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
+            if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
+                m.interacting += 1
+            if rec.decided:
+                m.fallbacks += rec.fallback
+                m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
+        gc.collect(0)
+
+
+def summary(algorithm: str, load: int, m: Ticks, pauses: list[Window]) -> dict:
+    """The report of ``bench loop``: wall, CPU and own times, and the ticks stopped from outside."""
+    times, waited = m.times, m.waited
+    host = np.zeros(len(times))  # [ms] of each tick inside a pause of the whole machine
     for i in np.flatnonzero(times > 1.0):  # only a tick over a millisecond can hold a pause worth taking out
-        host[i] = 1e3 * paused(starts[i], starts[i] + times[i] * 1e-3, pauses)
+        host[i] = 1e3 * paused(m.starts[i], m.starts[i] + times[i] * 1e-3, pauses)
     own = np.maximum(times - host - waited, 0.0)
 
     def spread(x: np.ndarray) -> dict:
@@ -127,10 +155,10 @@ def bench_loop(
 
     return {
         "algorithm": algorithm,
-        "ticks": ticks,
+        "ticks": len(times),
         "load": load,
         "tick_ms": spread(times),
-        "cpu_ms": spread(cpu),  # the loop thread's own CPU time (IAMPDM's helper thread not counted)
+        "cpu_ms": spread(m.cpu),  # the loop thread's own CPU time (IAMPDM's helper thread not counted)
         "own_ms": spread(own),
         "stopped": {  # ticks stopped from outside, and for how long in all
             "by_kernel": int(np.sum(waited > STOPPED_MS)),  # runnable, but another task or the kernel's server ran
@@ -142,9 +170,9 @@ def bench_loop(
         "own_max_ms": float(own.max()),  # the slowest tick with the machine's pauses taken out
         "own_deadline_misses": int(np.sum(own > DEADLINE_MS)),
         "machine_pauses": len(pauses),
-        "solver_failures": int(failures),
-        "fallbacks": int(fallbacks),
-        "interacting_ticks": int(interacting),
-        "trials": trials,
-        "slowest": [{"ms": round(ms, 3), "status": st, "iterations": it, "tick": k} for ms, st, it, k in slowest],
+        "solver_failures": int(m.failures),
+        "fallbacks": int(m.fallbacks),
+        "interacting_ticks": int(m.interacting),
+        "trials": m.trials,
+        "slowest": [{"ms": round(ms, 3), "status": st, "iterations": it, "tick": k} for ms, st, it, k in m.slowest],
     }
