@@ -13,7 +13,15 @@ import time
 from types import SimpleNamespace
 
 from ..core.params import ConfigError, build
-from ..core.people import BEHAVIOURS, initial_state, make_person, person_step, questionnaire_answer
+from ..core.people import (
+    BEHAVIOURS,
+    Person,
+    PersonState,
+    initial_state,
+    make_person,
+    person_step,
+    questionnaire_answer,
+)
 from ..core.scene import Calibration, Geometry
 from ..wire import bus
 from ..wire.messages import (
@@ -40,7 +48,8 @@ class SimParticipant:
         self.checking_since: float | None = None  # the session checks the trigger's range
         self.experienced: list[dict] = []  # trials as the person saw them: color, block, T_end
         self._seen: dict | None = None
-        self.person = self.state = None
+        self.person: Person | None = None
+        self.state: PersonState | None = None
         self.trials = self.n = 0  # trials met so far; steps of the current person
         self.last_tick, self.t_trial = -1, 0.0
         self.veh = (g.veh_start, g.v_start, 0.0)
@@ -86,6 +95,7 @@ class SimParticipant:
             check = self.checking_since
             pressed = check is not None and 0.2 <= now - check < 1.0  # press fully, then release, as asked
             return self.calibration.to_room(0.0, self.g.ped_start), 1.0 if pressed else 0.0
+        assert self.state is not None  # drawn with the person (saw)
         for _ in range(steps if self.n else 1):
             self.state, ts, js = person_step(self.person, self.state, self.n, self.t_trial, self.dt, *self.veh)
             self.n += 1
@@ -211,20 +221,10 @@ def run_sim_participant(
             for m in _drain(questions):
                 answerer.offer(m, now)
             answerer.tick(now)
-            while events is not None and (sample := events.try_recv()) is not None:
-                try:
-                    e = decode_json(sample.payload.to_bytes())
-                except WireError:
-                    continue
+            for e in _drain(events) if events is not None else ():
                 if e.get("event") == "trial_started" and e.get("scenario") in BEHAVIOURS:
                     me.instructed(e["scenario"])
-            latest = None
-            while (sample := vehicle.try_recv()) is not None:
-                try:
-                    latest = decode_vehicle(sample.payload.to_bytes())
-                except WireError:
-                    continue
-            if latest is not None:
+            if (latest := _latest_vehicle(vehicle)) is not None:
                 me.saw(latest)
             room, value = me.step(k - last[0], now)
             last[0] = k
@@ -243,6 +243,17 @@ def run_sim_participant(
             ready.undeclare()
         counts.update(trials=me.trials, missed_deadlines=runner.timing.missed, answers=answerer.answered)
     return counts
+
+
+def _latest_vehicle(sub) -> VehicleMessage | None:
+    """The newest vehicle state received since the last tick (older ones are past)."""
+    latest = None
+    while (sample := sub.try_recv()) is not None:
+        try:
+            latest = decode_vehicle(sample.payload.to_bytes())
+        except WireError:
+            continue
+    return latest
 
 
 def _drain(sub) -> list[dict]:
