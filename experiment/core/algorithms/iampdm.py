@@ -1,6 +1,6 @@
 """IAMPDM: interaction-aware model predictive decision-making (SPEC §4, the paper's
 eq. 3–10 and Algorithm 1): the NLP of :mod:`.iampdm_nlp`, warm-started decision by
-decision.
+decision (:mod:`.iampdm_start`: the guesses and the shifted plans a solve starts from).
 
 Eq. (7) asks for the arg min, but the distance constraint splits the plans into two
 homotopy classes — the vehicle *yields* (the pedestrian passes the conflict point
@@ -23,12 +23,12 @@ from typing import NamedTuple
 import numpy as np
 
 from ..params import param
-from ..pedestrian import NO_DISCOUNT, Discount, crossing_speed, discounted_intention
+from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention
 from ..scene import Zone
 from .base import Decision, Observation, track_speed
 from .iampdm_nlp import NU, SAFETY_COSTS, bounds, build_solver, objective, state_size
+from .iampdm_start import braking, going, rollout, shifted, shifted_multipliers, with_slack
 
-V_FLOOR = 0.1  # [m/s] the speed floor of eq. (2) inside the NLP
 CLASSES = ("yield", "go")  # the homotopy classes, by index
 D_MIN_JUMP = 0.5  # [m] a change of d*_min between decisions that makes the last plan no warm start
 SAME_COST = 1e-3  # relative cost difference within which two plans are the same minimum
@@ -328,66 +328,22 @@ class Iampdm:
         )
 
     def _shift(self, start: Start, x0: np.ndarray) -> np.ndarray:
-        """The last solution shifted one stage (the last stage repeated), starting at x0."""
-        s = self._stride
-        z = np.concatenate([start.z[s:], start.z[-s:]])
-        z[: self.nx] = x0
-        return z
+        return shifted(start.z, self.nx, x0)
 
     def _shift_multipliers(self, lam_g: np.ndarray, lam_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """g is laid out [gap_0(nx), (gap_k(nx), dist_k) for k = 1..N−1]; stage k of the new
-        problem takes stage k+1 of the old one, and the last stage is repeated."""
-        nx, s = self.nx, self._stride
-        g = np.concatenate([lam_g[nx : 2 * nx], lam_g[2 * nx + 1 :], lam_g[-(nx + 1) :]])
-        return g, np.concatenate([lam_x[s:], lam_x[-s:]])
+        return shifted_multipliers(lam_g, lam_x, self.nx)
 
     def _with_slack(self, z: np.ndarray, d_sq: float) -> np.ndarray:
-        """Start each slack at the violation of the guess: an interior point that is
-        already feasible converges in far fewer iterations when d*_min jumps."""
-        s, nx = self._stride, self.nx
-        z = z.copy()
-        xs, ys = z[0::s][1:-1], z[2::s][1:-1]  # stages 1..N−1 carry the constraint
-        z[s + nx + 1 :: s] = np.maximum(d_sq - xs**2 - ys**2, 0.0) + 1e-3
-        return z
+        return with_slack(z, self.nx, d_sq)
 
     def rollout(self, x0: np.ndarray, accel: float) -> np.ndarray:
-        """An initial guess: the vehicle under constant acceleration (stopping at rest, never
-        reversing), the pedestrian as the model of eq. (1)–(2) predicts them."""
-        prm = self.params
-        n, dt, s, nx = prm.horizon, prm.dt, self._stride, self.nx
-        z = np.zeros(n * s + nx)
-        xv, v, y, yd = (float(c) for c in x0[:4])
-        total = 0.0
-        for k in range(n + 1):
-            z[k * s : k * s + 4] = (xv, v, y, yd)
-            if nx == 5:
-                z[k * s + 4] = total
-            a = min(max(accel, -v / dt), (prm.v_max - v) / dt)  # the speed stays in [0, v_max]
-            if k < n:
-                z[k * s + nx] = a
-            floor = 0.5 * (v + math.sqrt(v * v + 4 * V_FLOOR * V_FLOOR))  # as the NLP's smooth floor
-            ttc = xv / floor - y / prm.v_ped_ref
-            xv, v, y, yd = (
-                xv - v * dt - 0.5 * dt * dt * a,
-                v + dt * a,
-                y - yd * dt,
-                crossing_speed(ttc, prm.v_ped_ref, prm.c),
-            )
-            total += xv * xv + y * y
-        return z
+        return rollout(self.params, self.nx, x0, accel)
 
     def braking(self, x0: np.ndarray, d_min: float) -> float:
-        """The yielding guess: constant deceleration to rest 1 m outside the d*_min disc."""
-        x, v, y = float(x0[0]), float(x0[1]), float(x0[2])
-        stop = np.sqrt(max(d_min * d_min - y * y, 0.0)) + 1.0
-        if x <= stop:
-            return self.params.a_min
-        return max(-v * v / (2 * (x - stop)), self.params.a_min)
+        return braking(self.params, x0, d_min)
 
     def going(self, x0: np.ndarray) -> float:
-        """The going guess: the velocity controller's acceleration towards v_ref, held."""
-        prm = self.params
-        return track_speed(float(x0[1]), prm.v_ref_veh, prm.speed_gain, 0.0, prm.a_max)
+        return going(self.params, x0)
 
     def _fallback(
         self,
