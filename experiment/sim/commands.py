@@ -122,7 +122,7 @@ def simulate_study(args) -> int:
 def tune(args) -> int:
     from ..core.params import ConfigError, key_values
     from ..core.people import SCENARIOS
-    from .tuning import tune
+    from .tuning import Tuning, tune
 
     try:
         k = tuple(float(v) for v in args.k.split(","))
@@ -131,7 +131,7 @@ def tune(args) -> int:
     if len(k) != 4 or not all(math.isfinite(v) for v in k):
         raise ConfigError(f"--k {args.k!r}: expected four numbers K1,K2,K3,K4, e.g. --k 1,1,1,10")
     scenarios = tuple(args.scenarios.split(",")) if args.scenarios else SCENARIOS
-    r = tune(
+    settings = Tuning(
         args.algorithm,
         k,  # type: ignore[arg-type]
         Path(args.out),
@@ -145,9 +145,9 @@ def tune(args) -> int:
         ranges={k: str(v) for k, v in key_values(args.range, "--range", parse=False).items()},
         popsize=args.population,
         restart=args.restart,
-        progress=None if args.json else sys.stderr,
         **_engine(args),
     )
+    r = tune(settings, progress=None if args.json else sys.stderr)
     if args.json:
         print_json(r)
     else:

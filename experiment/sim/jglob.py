@@ -68,7 +68,8 @@ def evaluate(
     tr, _ = trial_from_request(request)
     g: Geometry = tr.geometry
     recs, world = closed_loop(tr, make_person(scenario, seed, g))
-    cols = {f: np.array([getattr(r, f) for r in recs]) for f in ("t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped")}
+    fields = ("t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped")
+    cols: dict[str, Any] = {f: np.array([getattr(r, f) for r in recs]) for f in fields}  # arrays, read as sequences
     m = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)
     v_ped_ref = float(parameters.get("v_ped_ref", V_PED_REF))
     j = j_glob(cols["t"], cols["x_veh"], cols["v_veh"], cols["a_veh"], cols["y_ped"], m["T_end"], k, tr.rate, v_ped_ref)

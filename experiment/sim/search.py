@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class Space:
         return np.array(u)
 
 
-def space(algorithm: str, ranges: dict[str, str] | None = None) -> Space:
+def space(algorithm: str, ranges: Mapping[str, str] | None = None) -> Space:
     """θ's box for ``algorithm``, with ``--range KEY=LO:HI`` overrides checked against the
     parameter definitions."""
     box = dict(SPACE[algorithm])
@@ -139,7 +140,7 @@ class ParticleSwarm:
 def optimizer(name: str, mean: np.ndarray, popsize: int | None, seed: int):
     if name == "pso":
         return ParticleSwarm(mean, popsize or 4 + int(3 * math.log(mean.size)), seed)
-    import cmaes
+    import cmaes  # type: ignore[import-untyped]  # it ships no type information
 
     bounds = np.array([[0.0, 1.0]] * mean.size)
     return cmaes.CMA(mean=np.clip(mean, 0, 1), sigma=SIGMA0, bounds=bounds, seed=seed, population_size=popsize)

@@ -23,6 +23,9 @@ import dataclasses
 import json
 import math
 import time
+from collections.abc import Mapping
+from concurrent.futures import Executor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
@@ -34,7 +37,7 @@ from ..core.params import ConfigError
 from ..core.people import SCENARIOS
 from .engine import Progress, executor, run_jobs
 from .jglob import TERMS, evaluate
-from .search import OPTIMIZERS, SPACE, optimizer, space
+from .search import OPTIMIZERS, SPACE, Space, optimizer, space
 
 INFEASIBLE = 1e6  # added per trial with vehicle and pedestrian in the collision zone at once
 
@@ -90,137 +93,97 @@ def _write_params(out: Path, algorithm: str, theta: dict, bases: dict, header: l
     tmp.replace(out)
 
 
-def tune(
-    algorithm: str,
-    k: tuple[float, float, float, float],
-    out: Path,
-    scenarios: tuple[str, ...] = SCENARIOS,
-    budget: int = 200,
-    workers: int = 2,
-    seed: int = 0,
-    method: str = "cmaes",
-    people: int = 2,
-    held_out: int = 10,
-    base_file: Path | None = None,
-    ranges: dict[str, str] | None = None,
-    popsize: int | None = None,
-    restart: bool = False,
-    engine: str = "local",
-    scheduler: str | None = None,
-    progress: IO[str] | None = None,
-) -> dict:
-    """Minimise J_glob over θ of ``algorithm``; write the parameter file ``out``; report
-    J_glob and the metrics of the start and the result on held-out pedestrians."""
-    from ..study.protocol import load_parameter_file
+@dataclass(frozen=True)
+class Tuning:
+    """The settings of one tuning (``experiment tune``'s options): θ of which algorithm, the
+    experimenter's k1..k4, the output file, the scenarios, and how hard and where to search."""
 
-    if algorithm not in SPACE:
-        raise ConfigError(f"--algorithm {algorithm!r}: allowed: {', '.join(SPACE)}")
-    if method not in OPTIMIZERS:
-        raise ConfigError(f"--optimizer {method!r}: allowed: {', '.join(OPTIMIZERS)}")
-    if budget < 1 or people < 1 or held_out < 1:
-        raise ConfigError("--budget, --people and --held-out must be at least 1")
-    bad = [s for s in scenarios if s not in SCENARIOS]
-    if bad or not scenarios:
-        raise ConfigError(f"--scenarios {','.join(scenarios)}: allowed: {', '.join(SCENARIOS)}")
-    bases = {
-        name: dataclasses.asdict(
-            load_parameter_file(base_file, name, required=False) if base_file else parameters(name)
-        )
-        for name in PARAMS
-    }
-    base = bases[algorithm]
-    sp = space(algorithm, ranges)
-    x0 = sp.encode(base)
-    opt = optimizer(method, x0, popsize, seed)
-    pop = opt.population_size
-    generations = max(1, math.ceil(budget / pop))
-    setup = {
-        "algorithm": algorithm,
-        "k": list(k),
-        "scenarios": list(scenarios),
-        "budget": budget,
-        "seed": seed,
-        "optimizer": method,
-        "population": pop,
-        "people": people,
-        "space": {n: [lo, hi, "log" if lg else "lin"] for n, lo, hi, lg in zip(sp.names, sp.lo, sp.hi, sp.log)},
-        "start": base,
-    }
-    out = Path(out)
-    journal_path = out.with_name(out.name + ".tuning.jsonl")
-    if restart:
-        journal_path.unlink(missing_ok=True)
-    recorded = _journal(journal_path, setup)
-    per_gen = pop * len(scenarios) * people
-    n_select = 2 * people * len(scenarios)
-    total = generations * per_gen + 4 * n_select + 2 * held_out * len(scenarios)
-    bar = Progress(total, f"tune {algorithm}", progress, "trials", done=min(len(recorded), generations) * per_gen)
-    history: list[tuple[float, list[float]]] = []
-    t0 = time.perf_counter()
+    algorithm: str
+    k: tuple[float, float, float, float]
+    out: Path
+    scenarios: tuple[str, ...] = SCENARIOS
+    budget: int = 200  # candidates evaluated, rounded up to whole generations
+    workers: int = 2
+    seed: int = 0
+    method: str = "cmaes"  # an optimiser of search.OPTIMIZERS
+    people: int = 2  # simulated pedestrians per scenario and candidate (4 × as many in selection)
+    held_out: int = 10  # simulated pedestrians per scenario of the final comparison
+    base_file: Path | None = None  # the starting θ (its defaults without it)
+    ranges: Mapping[str, str] | None = None  # parameter -> "LO:HI", narrowing θ's search box
+    popsize: int | None = None  # the optimiser's own without it
+    restart: bool = False  # forget the journal of an earlier run
+    engine: str = "local"
+    scheduler: str | None = None  # a Dask scheduler's address
 
-    def trials(values: dict, phase: int, n: int, tag: int = 0) -> list[tuple]:
+
+class _Trials:
+    """The trials a tuning evaluates, and the progress bar they advance as they finish."""
+
+    def __init__(self, t: Tuning, base: dict, bar: Progress):
+        self.t, self.base, self.bar, self.done = t, base, bar, bar.done
+
+    def jobs(self, values: dict, phase: int, n: int, tag: int = 0) -> list[tuple]:
+        """θ ``values`` over the scenarios with ``n`` pedestrians each of ``phase`` (person_seed)."""
+        t = self.t
         return [
-            (algorithm, {**base, **values}, sc, person_seed(seed, phase, tag, si, j), tuple(k))
-            for si, sc in enumerate(scenarios)
+            (t.algorithm, {**self.base, **values}, sc, person_seed(t.seed, phase, tag, si, j), tuple(t.k))
+            for si, sc in enumerate(t.scenarios)
             for j in range(n)
         ]
 
-    done = [bar.done]
-
-    def tick(note: str):
+    def tick(self, note: str):
         def on_done(i, r):
-            done[0] += 1
-            bar.update(done[0], note)
+            self.done += 1
+            self.bar.update(self.done, note)
 
         return on_done
 
-    with executor(workers, engine, scheduler) as pool:
-        for g in range(generations):
-            xs = [opt.ask() for _ in range(pop)]
-            if g < len(recorded):
-                rec = recorded[g]
-                if not np.allclose(np.array(rec["x"]), np.array(xs), rtol=0, atol=1e-12):
-                    raise ConfigError(f"{journal_path}: generation {g} does not replay (another cmaes version?)")
-                scores = rec["J"]
-            else:
-                cands = [sp.decode(x) for x in xs]
-                jobs = [job for c in cands for job in trials(c, 1, people, g)]
-                best = min((s for s, _ in history), default=math.nan)
-                res = run_jobs(
-                    pool, evaluate, jobs, on_done=tick(f"generation {g + 1}/{generations} · best J {best:.4g}")
-                )
-                n = len(scenarios) * people
-                scores = [score(res[i * n : (i + 1) * n]) for i in range(pop)]
-                with journal_path.open("a") as f:
-                    f.write(
-                        json.dumps({"generation": g, "x": [x.tolist() for x in xs], "theta": cands, "J": scores}) + "\n"
-                    )
-            history += list(zip(scores, [x.tolist() for x in xs]))
-            opt.tell(list(zip(xs, scores)))
-        # selection: the start, the optimiser's mean and the two best seen, on fresh pedestrians
-        ranked = [x for _, x in sorted(history)[:2]]
-        picks = {"start": dict(base)}
-        for name, x in (("mean", opt.mean), ("best", ranked[0]), ("second", ranked[-1])):
-            theta = sp.decode(x)
-            if theta not in picks.values():
-                picks[name] = theta
-        sel = run_jobs(
-            pool, evaluate, [j for v in picks.values() for j in trials(v, 2, 2 * people)], on_done=tick("selection")
+
+def tune(t: Tuning, progress: IO[str] | None = None) -> dict:
+    """Minimise J_glob over θ of ``t.algorithm``; write the parameter file ``t.out``; report
+    J_glob and the metrics of the start and the result on held-out pedestrians."""
+    from ..study.protocol import load_parameter_file
+
+    _check(t)
+    bases = {
+        name: dataclasses.asdict(
+            load_parameter_file(t.base_file, name, required=False) if t.base_file else parameters(name)
         )
-        sel_scores = {name: score(sel[i * n_select : (i + 1) * n_select]) for i, name in enumerate(picks)}
-        chosen = min(sel_scores, key=sel_scores.get)
-        theta = {n: picks[chosen][n] for n in sp.names}
-        m = held_out * len(scenarios)
+        for name in PARAMS
+    }
+    base = bases[t.algorithm]
+    sp = space(t.algorithm, t.ranges)
+    opt = optimizer(t.method, sp.encode(base), t.popsize, t.seed)
+    pop = opt.population_size
+    generations = max(1, math.ceil(t.budget / pop))
+    out = Path(t.out)
+    journal_path = out.with_name(out.name + ".tuning.jsonl")
+    if t.restart:
+        journal_path.unlink(missing_ok=True)
+    recorded = _journal(journal_path, _setup(t, sp, pop, base))
+    per_gen = pop * len(t.scenarios) * t.people
+    n_select = 2 * t.people * len(t.scenarios)
+    total = generations * per_gen + 4 * n_select + 2 * t.held_out * len(t.scenarios)
+    bar = Progress(total, f"tune {t.algorithm}", progress, "trials", done=min(len(recorded), generations) * per_gen)
+    t0 = time.perf_counter()
+    run = _Trials(t, base, bar)
+    with executor(t.workers, t.engine, t.scheduler) as pool:
+        history = _search(pool, run, opt, sp, generations, recorded, journal_path)
+        chosen, theta, sel_scores = _select(pool, run, opt, sp, history)
+        m = t.held_out * len(t.scenarios)
         test = run_jobs(
-            pool, evaluate, trials(base, 3, held_out) + trials(theta, 3, held_out), on_done=tick("held-out test")
+            pool,
+            evaluate,
+            run.jobs(base, 3, t.held_out) + run.jobs(theta, 3, t.held_out),
+            on_done=run.tick("held-out test"),
         )
     bar.update(total)
     bar.close()
     before, after = summary(test[:m]), summary(test[m:])
     report = {
-        "algorithm": algorithm,
-        "k": list(k),
-        "optimizer": method,
+        "algorithm": t.algorithm,
+        "k": list(t.k),
+        "optimizer": t.method,
         "generations": generations,
         "evaluations": generations * pop,
         "population": pop,
@@ -240,19 +203,96 @@ def tune(
             f"the tuned θ let vehicle and pedestrian share the collision zone in {after['all']['conflicts']} of {m} "
             f"held-out trials; {out} not written (journal kept: {journal_path})"
         )
-    stamp = time.strftime("%Y-%m-%d %H:%M")
-    _write_params(
-        out,
-        algorithm,
-        theta,
-        bases,
-        [
-            f"{algorithm} tuned by `experiment tune` ({method}, {generations * pop} evaluations, seed {seed})"
-            f" on {stamp}",
-            f"k = {', '.join(f'{v:g}' for v in k)}; scenarios: {', '.join(scenarios)}; result: {chosen}",
-            f"J_glob on {m} held-out simulated pedestrians: {before['all']['J']:.4g} before,"
-            f" {after['all']['J']:.4g} after",
-            f"journal of the run: {journal_path.name}; the other algorithms keep their starting values",
-        ],
-    )
+    _write_params(out, t.algorithm, theta, bases, _header(t, report))
     return report
+
+
+def _check(t: Tuning) -> None:
+    """The settings an experimenter can get wrong, named by their options."""
+    if t.algorithm not in SPACE:
+        raise ConfigError(f"--algorithm {t.algorithm!r}: allowed: {', '.join(SPACE)}")
+    if t.method not in OPTIMIZERS:
+        raise ConfigError(f"--optimizer {t.method!r}: allowed: {', '.join(OPTIMIZERS)}")
+    if t.budget < 1 or t.people < 1 or t.held_out < 1:
+        raise ConfigError("--budget, --people and --held-out must be at least 1")
+    bad = [s for s in t.scenarios if s not in SCENARIOS]
+    if bad or not t.scenarios:
+        raise ConfigError(f"--scenarios {','.join(t.scenarios)}: allowed: {', '.join(SCENARIOS)}")
+
+
+def _setup(t: Tuning, sp: Space, pop: int, base: dict) -> dict:
+    """What a journal is valid for: a re-run with another setup cannot continue it."""
+    return {
+        "algorithm": t.algorithm,
+        "k": list(t.k),
+        "scenarios": list(t.scenarios),
+        "budget": t.budget,
+        "seed": t.seed,
+        "optimizer": t.method,
+        "population": pop,
+        "people": t.people,
+        "space": {n: [lo, hi, "log" if lg else "lin"] for n, lo, hi, lg in zip(sp.names, sp.lo, sp.hi, sp.log)},
+        "start": base,
+    }
+
+
+def _search(
+    pool: Executor, run: _Trials, opt: Any, sp: Space, generations: int, recorded: list[dict], journal_path: Path
+) -> list[tuple[float, list[float]]]:
+    """The optimiser's generations, the recorded ones replayed from the journal and the rest
+    evaluated (and journalled); every candidate seen with its score."""
+    t, pop = run.t, opt.population_size
+    history: list[tuple[float, list[float]]] = []
+    for g in range(generations):
+        xs = [opt.ask() for _ in range(pop)]
+        if g < len(recorded):
+            rec = recorded[g]
+            if not np.allclose(np.array(rec["x"]), np.array(xs), rtol=0, atol=1e-12):
+                raise ConfigError(f"{journal_path}: generation {g} does not replay (another cmaes version?)")
+            scores = rec["J"]
+        else:
+            cands = [sp.decode(x) for x in xs]
+            jobs = [job for c in cands for job in run.jobs(c, 1, t.people, g)]
+            best = min((s for s, _ in history), default=math.nan)
+            res = run_jobs(
+                pool, evaluate, jobs, on_done=run.tick(f"generation {g + 1}/{generations} · best J {best:.4g}")
+            )
+            n = len(t.scenarios) * t.people
+            scores = [score(res[i * n : (i + 1) * n]) for i in range(pop)]
+            with journal_path.open("a") as f:
+                f.write(
+                    json.dumps({"generation": g, "x": [x.tolist() for x in xs], "theta": cands, "J": scores}) + "\n"
+                )
+        history += list(zip(scores, [x.tolist() for x in xs]))
+        opt.tell(list(zip(xs, scores)))
+    return history
+
+
+def _select(pool: Executor, run: _Trials, opt: Any, sp: Space, history: list) -> tuple[str, dict, dict[str, float]]:
+    """Selection: the start, the optimiser's mean and the two best seen, on fresh pedestrians;
+    (the one chosen, its θ, every pick's score)."""
+    ranked = [x for _, x in sorted(history)[:2]]
+    picks = {"start": dict(run.base)}
+    for name, x in (("mean", opt.mean), ("best", ranked[0]), ("second", ranked[-1])):
+        theta = sp.decode(x)
+        if theta not in picks.values():
+            picks[name] = theta
+    n_select = 2 * run.t.people * len(run.t.scenarios)
+    jobs = [j for v in picks.values() for j in run.jobs(v, 2, 2 * run.t.people)]
+    sel = run_jobs(pool, evaluate, jobs, on_done=run.tick("selection"))
+    sel_scores = {name: score(sel[i * n_select : (i + 1) * n_select]) for i, name in enumerate(picks)}
+    chosen = min(sel_scores, key=sel_scores.__getitem__)
+    return chosen, {n: picks[chosen][n] for n in sp.names}, sel_scores
+
+
+def _header(t: Tuning, r: dict) -> list[str]:
+    """The comment lines atop the written parameter file: how it was made, and how it did."""
+    stamp = time.strftime("%Y-%m-%d %H:%M")
+    return [
+        f"{t.algorithm} tuned by `experiment tune` ({t.method}, {r['evaluations']} evaluations, seed {t.seed})"
+        f" on {stamp}",
+        f"k = {', '.join(f'{v:g}' for v in t.k)}; scenarios: {', '.join(t.scenarios)}; result: {r['chosen']}",
+        f"J_glob on {r['held_out']} held-out simulated pedestrians: {r['before']['all']['J']:.4g} before,"
+        f" {r['after']['all']['J']:.4g} after",
+        f"journal of the run: {Path(r['journal']).name}; the other algorithms keep their starting values",
+    ]

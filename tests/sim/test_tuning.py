@@ -14,7 +14,7 @@ from experiment.core.algorithms import PARAMS, parameters
 from experiment.core.params import ConfigError
 from experiment.sim.jglob import evaluate, j_glob
 from experiment.sim.search import SPACE, ParticleSwarm, space
-from experiment.sim.tuning import tune
+from experiment.sim.tuning import Tuning, tune
 from experiment.study.protocol import load_parameter_file, load_protocol
 from tests.conftest import ROOT
 
@@ -100,16 +100,16 @@ def test_tuning_writes_a_file_protocols_demo_and_bench_accept(tmp_path, cli):
 
 
 def test_an_interrupted_tuning_resumes_from_its_journal_to_the_same_result(tmp_path):
-    whole = tune("rbdm", (1, 1, 1, 10), tmp_path / "a.yaml", **SMALL)
+    whole = tune(Tuning("rbdm", (1, 1, 1, 10), tmp_path / "a.yaml", **SMALL))
     journal = tmp_path / "a.yaml.tuning.jsonl"
     lines = journal.read_text().splitlines()
     assert len(lines) == 1 + whole["generations"]
     (tmp_path / "b.yaml.tuning.jsonl").write_text("\n".join(lines[:2]) + "\n")  # stopped after one generation
-    resumed = tune("rbdm", (1, 1, 1, 10), tmp_path / "b.yaml", **SMALL)
+    resumed = tune(Tuning("rbdm", (1, 1, 1, 10), tmp_path / "b.yaml", **SMALL))
     assert resumed["theta"] == whole["theta"] and resumed["after"] == whole["after"]
     assert (tmp_path / "b.yaml.tuning.jsonl").read_text().splitlines()[1:] == lines[1:]
     with pytest.raises(ConfigError, match=r"checkpoint was made with k = \[1, 1, 1, 10\]"):
-        tune("rbdm", (1, 1, 1, 5), tmp_path / "a.yaml", **SMALL)
+        tune(Tuning("rbdm", (1, 1, 1, 5), tmp_path / "a.yaml", **SMALL))
 
 
 def test_bad_k_and_scenarios_are_clear_errors(tmp_path, cli):
@@ -126,7 +126,7 @@ def test_bad_k_and_scenarios_are_clear_errors(tmp_path, cli):
 @pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["rbdm", "iampdm"])
 def test_tuning_from_the_defaults_lowers_j_glob_on_held_out_pedestrians_safely(algorithm, tmp_path):
-    r = tune(algorithm, (1, 1, 1, 10), tmp_path / "t.yaml", budget=60, people=1, held_out=10, seed=0)
+    r = tune(Tuning(algorithm, (1, 1, 1, 10), tmp_path / "t.yaml", budget=60, people=1, held_out=10, seed=0))
     print(f"\n{algorithm}: J_glob {r['before']['all']['J']:.1f} -> {r['after']['all']['J']:.1f}, {r['seconds']:.0f} s")
     assert r["after"]["all"]["J"] < r["before"]["all"]["J"]
     assert r["after"]["all"]["conflicts"] == 0 and r["chosen"] != "start"
