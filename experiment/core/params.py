@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
-from typing import Any, TypeVar, get_type_hints
+from collections import ChainMap
+from collections.abc import Callable, Mapping
+from typing import Any, NamedTuple, NoReturn, TypeVar, get_origin, get_type_hints
 
 import yaml
 
@@ -17,6 +18,28 @@ class ConfigError(ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range."""
 
 
+REQUIRED: Any = dataclasses.MISSING  # a param() without a default
+
+
+class Rule(NamedTuple):
+    """A test of a setting, and what to say when it fails. Both see the value and ``ctx``:
+    the values of its mapping (those checked before it as checked), then what the file
+    defined before the mapping (see :func:`walk`)."""
+
+    test: Callable[[Any, Mapping[str, Any]], bool]
+    says: Callable[[Any, Mapping[str, Any]], str]
+
+
+def refused(test: Callable[[Any, Mapping[str, Any]], bool], expected: str | Callable[..., str]) -> Rule:
+    """A rule whose failure says ``<value> is not allowed; <expected>`` (``expected(ctx)``
+    when it names what the file defined)."""
+
+    def says(value: Any, ctx: Mapping[str, Any]) -> str:
+        return f"{value!r} is not allowed; {expected(ctx) if callable(expected) else expected}"
+
+    return Rule(test, says)
+
+
 def param(
     default: Any,
     *,
@@ -24,9 +47,24 @@ def param(
     hi: float | None = None,
     choices: tuple[str, ...] | None = None,
     unit: str = "",
+    rules: tuple[Rule, ...] | None = None,
+    read: Callable[[Any, str, Source, Mapping[str, Any]], Any] | None = None,
 ) -> Any:
-    """A dataclass field with its allowed range or choices, for :func:`build`."""
-    return dataclasses.field(default=default, metadata={"lo": lo, "hi": hi, "choices": choices, "unit": unit})
+    """A dataclass field with its allowed range or choices, for :func:`build`.
+
+    For :func:`walk`, ``rules`` replace the checks of type, range and choices (``()``: no
+    check), and ``read`` reads a section of its own: ``read(value, key, source, ctx)``."""
+    meta: dict[str, Any] = {"lo": lo, "hi": hi, "choices": choices, "unit": unit}
+    if rules is not None:
+        meta["rules"] = rules
+    if read is not None:
+        meta["read"] = read
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def declared(cls: type) -> list[dataclasses.Field]:
+    """The fields of the dataclass ``cls`` declared with :func:`param`, in their order."""
+    return [f for f in dataclasses.fields(cls) if "lo" in f.metadata]
 
 
 def allowed(f: dataclasses.Field) -> str:
@@ -105,6 +143,60 @@ def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
     return value
+
+
+class Source(NamedTuple):
+    """A file being read: its name and the line of every key path (wire.yamlfile.load_yaml)."""
+
+    name: str
+    lines: Mapping[str, int]
+
+    def at(self, key: str) -> str:
+        """``file:line: key``, or ``file: key`` for a key the file does not give."""
+        line = self.lines.get(key)
+        return f"{self.name}:{line}: {key}" if line else f"{self.name}: {key}"
+
+    def fail(self, key: str, msg: str) -> NoReturn:
+        raise ConfigError(f"{self.at(key)}: {msg}")
+
+
+def obey(rules: tuple[Rule, ...], value: Any, where: str, ctx: Mapping[str, Any]) -> Any:
+    """``value`` if it passes every rule, in order; else the first failure's ConfigError."""
+    for rule in rules:
+        if not rule.test(value, ctx):
+            raise ConfigError(f"{where}: {rule.says(value, ctx)}")
+    return value
+
+
+def walk(
+    cls: type,
+    data: Mapping[str, Any],
+    key: str,
+    source: Source,
+    outer: Mapping[str, Any] | None = None,
+    defaults: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The :func:`param` fields of ``cls`` read from the mapping ``data`` at ``key``, in the
+    order they are declared (the order of the checks, so of the errors): each value, or its
+    default (from ``defaults``, else the field's, else None), through the field's ``read``
+    and ``rules`` (else the checks of :func:`build`); a tuple field's value made a tuple.
+
+    The ``ctx`` of rules and reads: the values checked so far, then the mapping's, then
+    ``outer`` (what the file defined before the mapping). Unknown keys are the caller's."""
+    fields, hints = declared(cls), get_type_hints(cls)
+    given = dict(defaults or {})
+    raw = {f.name: data.get(f.name, given.get(f.name, None if f.default is REQUIRED else f.default)) for f in fields}
+    out: dict[str, Any] = {}
+    ctx = ChainMap(out, raw, dict(outer or {}))
+    for f in fields:
+        k, m = f"{key}.{f.name}" if key else f.name, f.metadata
+        value = m["read"](raw[f.name], k, source, ctx) if "read" in m else raw[f.name]
+        if "rules" in m:
+            value = obey(m["rules"], value, source.at(k), ctx)
+        elif "read" not in m:
+            value = _check(value, hints[f.name], f, source.at(k))
+        out[f.name] = tuple(value) if get_origin(hints[f.name]) is tuple else value  # settings are frozen
+    return out
 
 
 def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:
