@@ -4,12 +4,13 @@ geometry, parameter files, and the study protocol (SPEC §8)."""
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES, parameters
-from ..core.params import ConfigError, build, param
+from ..core.params import REQUIRED, ConfigError, Rule, Source, build, declared, obey, param, refused, walk
 from ..core.scene import COLORS, Calibration, Geometry
 from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
 from ..wire.yamlfile import load_yaml
@@ -49,9 +50,69 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
 
 
 # -- the study protocol (SPEC §8) ------------------------------------------------------------
+# Each part of a protocol is a frozen dataclass whose fields declare what the file may give:
+# their defaults and the rules a value must pass, in the order they are checked. load_protocol
+# walks them (core.params.walk); a rule sees what was read before it, as the names it refers to.
 
 PROTOCOLS = Path(__file__).resolve().parents[2] / "protocols"  # the repository's study protocols
 SCENARIO_NAMES = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
+
+
+def _integer(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)  # YAML's true is not 1
+
+
+def _is_text(v, ctx) -> bool:
+    return isinstance(v, str) and bool(v.strip())
+
+
+def _scale_range(lo, ctx) -> bool:
+    hi = ctx["max"]
+    return ctx["type"] != "scale" or (_integer(lo) and _integer(hi) and lo < hi and hi - lo <= MAX_SCALE_STEPS)
+
+
+def _choice_options(v, ctx) -> bool:
+    return ctx["type"] != "choice" or (isinstance(v, list) and len(v) >= 2 and all(isinstance(o, str) for o in v))
+
+
+def _scenario_names(v, ctx) -> bool:
+    names = ctx["scenario_names"]
+    return (
+        isinstance(v, list) and bool(v) and all(isinstance(n, str) and n in names for n in v) and len(set(v)) == len(v)
+    )
+
+
+# The rules, by what they ask of a value (ctx: what was read before it; core.params.Rule).
+TEXT = refused(_is_text, "expected a non-empty text")
+ONCE = Rule(lambda v, ctx: v not in ctx["ids"], lambda v, ctx: f"{v!r} is used twice")  # ids: of the items before
+ITEM_TYPE = refused(lambda v, ctx: isinstance(v, str) and v in ITEM_TYPES, f"allowed: {', '.join(ITEM_TYPES)}")
+SAYS_COLOR = Rule(
+    lambda v, ctx: not ctx["per_color"] or "{color}" in v,
+    lambda v, ctx: "a per_color item must say {color} in its text",
+)
+SCALE = Rule(
+    _scale_range,
+    lambda lo, ctx: (
+        f"min {lo!r}, max {ctx['max']!r} are not allowed; expected integers min < max, at most "
+        f"{MAX_SCALE_STEPS} apart (the page shows one button per value)"
+    ),
+)
+CHOICE = Rule(_choice_options, lambda v, ctx: "a choice item needs a list of at least two options, or 'colors'")
+SCENARIOS = refused(_scenario_names, lambda ctx: f"expected distinct names of: {', '.join(ctx['scenario_names'])}")
+REPETITIONS = refused(lambda v, ctx: _integer(v) and 1 <= v <= 20, "expected an integer in [1, 20]")
+QUESTIONNAIRE = refused(
+    lambda v, ctx: v is None or (isinstance(v, str) and v in ctx["questionnaires"]),
+    lambda ctx: f"defined questionnaires: {', '.join(ctx['questionnaires'])}",
+)
+SEED = refused(lambda v, ctx: _integer(v) and v >= 0, "expected a non-negative integer")
+THREE_COLORS = refused(
+    lambda v, ctx: isinstance(v, (list, tuple)) and sorted(map(str, v)) == sorted(COLORS),
+    f"expected a list of the three colors {', '.join(COLORS)}",
+)
+RIG = refused(
+    lambda v, ctx: isinstance(v, str) and bool(RIG_PATTERN.match(v)),
+    "expected a name of 1-32 letters, digits, '_' or '-' (keys hil/<rig>/...)",
+)
 
 
 @dataclass(frozen=True)
@@ -67,17 +128,21 @@ class Timing:
     on_recovery: str = param("resume", choices=("resume", "hold", "abort"))
 
 
-@dataclass(frozen=True)
+def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):
+    return list(ctx["colors"]) if value == "colors" else value  # "colors": the study's, in its order
+
+
+@dataclass(frozen=True, kw_only=True)
 class Item:
     """One questionnaire item; ``per_color`` items are asked once per color ({color} expands)."""
 
-    id: str
-    type: str
-    text: str
-    per_color: bool = False
-    min: int = 0
-    max: int = 15
-    options: tuple[str, ...] = ()  # for choice items; "colors" in YAML means the study's colors
+    id: str = param(REQUIRED, rules=(TEXT, ONCE))
+    type: str = param(REQUIRED, rules=(ITEM_TYPE,))
+    per_color: bool = param(False)
+    text: str = param(REQUIRED, rules=(TEXT, SAYS_COLOR))
+    min: int = param(0, rules=(SCALE,))  # min and max are checked together, for a scale item
+    max: int = param(15, rules=())
+    options: tuple[str, ...] = param((), read=_options, rules=(CHOICE,))  # for choice items
 
     def texts(self, colors: tuple[str, ...]) -> list[tuple[str, str]]:
         """(color, text) pairs as asked; color is "" for an item not asked per color."""
@@ -86,39 +151,160 @@ class Item:
         return [("", self.text)]
 
 
-@dataclass(frozen=True)
+def _items(value: list, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[Item, ...]:
+    keys = [f.name for f in declared(Item)]
+    items: list[Item] = []
+    ids: set[str] = set()
+    for i, it in enumerate(value):
+        k = f"{key}[{i}]"
+        if not isinstance(it, dict) or set(it) - set(keys):
+            source.fail(k, f"allowed keys: {', '.join(sorted(keys))}")
+        items.append(Item(**walk(Item, it, k, source, {"ids": ids, "colors": ctx["colors"]})))
+        ids.add(items[-1].id)
+    return tuple(items)
+
+
+@dataclass(frozen=True, kw_only=True)
 class Questionnaire:
-    id: str
-    title: str
-    items: tuple[Item, ...]
+    id: str  # its key under questionnaires
+    title: str = param("", rules=(TEXT,))  # the id when omitted
+    items: tuple[Item, ...] = param(REQUIRED, read=_items)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario as the file gives it; the protocol keeps its instruction (read before its trials)."""
+
+    instruction: str = param(REQUIRED, rules=(TEXT,))
 
 
 @dataclass(frozen=True)
 class Block:
-    scenarios: tuple[str, ...]
-    repetitions: int  # trials per algorithm per scenario
-    questionnaire: str | None  # asked after the block
+    scenarios: tuple[str, ...] = param(REQUIRED, rules=(SCENARIOS,))
+    repetitions: int = param(3, rules=(REPETITIONS,))  # trials per algorithm per scenario
+    questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))  # asked after the block
 
 
-@dataclass(frozen=True)
+def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict:
+    """name -> parameter set, each from its ``parameters`` or its ``parameter_file``."""
+    if not isinstance(value, dict) or not value:
+        source.fail(key, "expected a mapping of algorithm names to their settings")
+    algorithms = {}
+    for name, spec in value.items():
+        k = f"{key}.{name}"
+        if name not in NAMES:
+            source.fail(k, f"unknown algorithm; allowed: {', '.join(NAMES)}")
+        spec = spec or {}
+        if not isinstance(spec, dict) or set(spec) - {"parameters", "parameter_file"} or len(spec) > 1:
+            source.fail(k, "expected {} or one of the keys parameters, parameter_file")
+        if "parameter_file" in spec:
+            given = obey((TEXT,), spec["parameter_file"], source.at(f"{k}.parameter_file"), ctx)
+            pf = (Path(source.name).parent / given).resolve()
+            if not pf.is_file():
+                source.fail(f"{k}.parameter_file", f"no such file: {pf}")
+            algorithms[name] = load_parameter_file(pf, name)
+            ctx["parameter_files"].append(pf)  # a changed parameter file changes the study too
+        else:
+            algorithms[name] = parameters(name, spec.get("parameters"), f"{k}.parameters", source.lines, source.name)
+    colors = ctx["colors"]
+    if len(algorithms) != len(colors):
+        source.fail(key, f"{len(algorithms)} algorithms for {len(colors)} colors; each color hides one algorithm")
+    return algorithms
+
+
+def _scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, str]:
+    """name -> instruction text."""
+    if not isinstance(value, dict) or not value:
+        source.fail(key, "expected a mapping of scenario names to {instruction: ...}")
+    scenarios = {}
+    for name, spec in value.items():
+        k = f"{key}.{name}"
+        if name not in SCENARIO_NAMES:
+            source.fail(k, f"unknown scenario; allowed: {', '.join(SCENARIO_NAMES)}")
+        if not isinstance(spec, dict) or set(spec) - {f.name for f in declared(Scenario)}:
+            source.fail(k, "allowed keys: instruction")
+        scenarios[name] = Scenario(**walk(Scenario, spec, k, source)).instruction
+    return scenarios
+
+
+def _questionnaires(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Questionnaire]:
+    qs = value or {}
+    if not isinstance(qs, dict):
+        source.fail(key, "expected a mapping of questionnaire ids to {title, items}")
+    keys = {f.name for f in declared(Questionnaire)}
+    out = {}
+    for qid, q in qs.items():
+        k = f"{key}.{qid}"
+        if not isinstance(q, dict) or set(q) - keys or not isinstance(q.get("items"), list):
+            source.fail(k, "expected {title: text, items: [...]}")
+        got = walk(Questionnaire, q, k, source, {"colors": ctx["colors"]}, defaults={"title": str(qid)})
+        out[qid] = Questionnaire(id=qid, **got)
+    return out
+
+
+def _blocks(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[Block, ...]:
+    if not isinstance(value, list) or not value:
+        source.fail(key, "expected a list of blocks")
+    allowed = [f.name for f in declared(Block)]
+    defined = {"scenario_names": tuple(ctx["scenarios"]), "questionnaires": ctx["questionnaires"]}
+    blocks = []
+    for i, b in enumerate(value):
+        k = f"{key}[{i}]"
+        if not isinstance(b, dict):
+            source.fail(k, f"allowed keys: {', '.join(allowed)}")
+        for name in b:
+            if name not in allowed:
+                source.fail(f"{k}.{name}", f"unknown key '{name}'; allowed keys: {', '.join(allowed)}")
+        blocks.append(Block(**walk(Block, b, k, source, defined)))
+    return tuple(blocks)
+
+
+def _is_row(row) -> bool:
+    return (
+        isinstance(row, dict)
+        and set(row) == {"from", "to", "label"}
+        and _integer(row["from"])
+        and _integer(row["to"])
+        and row["from"] <= row["to"]
+        and isinstance(row["label"], str)
+    )
+
+
+def _answer_table(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[tuple[int, int, str], ...]:
+    rows = value or []
+    if not isinstance(rows, list):
+        source.fail(key, f"{rows!r} is not allowed; expected a list of {{from: int, to: int, label: text}}")
+    for i, row in enumerate(rows):
+        if not _is_row(row):
+            source.fail(f"{key}[{i}]", "expected {from: int, to: int, label: text} with from <= to")
+    return tuple((row["from"], row["to"], row["label"]) for row in rows)
+
+
+def _section(cls: type):
+    """A part the file may omit (None: its defaults), built from its parameters (core.params.build)."""
+    return lambda value, key, source, ctx: build(cls, value, key, source.lines, source.name)
+
+
+@dataclass(frozen=True, kw_only=True)
 class Protocol:
-    """A study, frozen and validated; ``text`` and ``sha256`` are what was loaded."""
+    """A study, frozen and validated; ``text`` and ``sha256`` are what was loaded. The
+    fields a file gives, in the order they are read: the first error is reported."""
 
-    study: str
-    title: str
-    seed: int
-    rig: str
-    colors: tuple[str, ...]
-    algorithms: dict  # name -> parameter set (frozen dataclass)
-    scenarios: dict  # name -> instruction text
-    blocks: tuple[Block, ...]
-    final_questionnaire: str | None
-    questionnaires: dict  # id -> Questionnaire
-    answer_table: tuple[tuple[int, int, str], ...]
-    geometry: Geometry = field(default_factory=Geometry)
-    calibration: Calibration = field(default_factory=Calibration)
-    timing: Timing = field(default_factory=Timing)
-    ehmi: bool = False  # the vehicle shows its light strip in every trial (core.ehmi)
+    study: str = param(REQUIRED, rules=(TEXT,))
+    seed: int = param(0, rules=(SEED,))
+    colors: tuple[str, ...] = param(COLORS, rules=(THREE_COLORS,))
+    title: str = param("", rules=(TEXT,))  # the study's name when omitted
+    rig: str = param("lab", rules=(RIG,))
+    algorithms: dict = param(REQUIRED, read=_algorithms)  # name -> parameter set (frozen dataclass)
+    scenarios: dict = param(REQUIRED, read=_scenarios)  # name -> instruction text
+    questionnaires: dict = param(None, read=_questionnaires)  # id -> Questionnaire
+    blocks: tuple[Block, ...] = param(REQUIRED, read=_blocks)
+    final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))
+    answer_table: tuple[tuple[int, int, str], ...] = param((), read=_answer_table)
+    ehmi: bool = param(False)  # the vehicle shows its light strip in every trial (core.ehmi)
+    geometry: Geometry = param(None, read=_section(Geometry))
+    calibration: Calibration = param(None, read=_section(Calibration))
+    timing: Timing = param(None, read=_section(Timing))
     text: str = ""
     sha256: str = ""
     path: str = ""
@@ -132,208 +318,20 @@ def load_protocol(path: Path) -> Protocol:
     """Read and validate a study protocol; every error names file, line, key and what is allowed."""
     path = Path(path)
     data, lines = load_yaml(path)
-    src = str(path)
-
-    def fail(key: str, msg: str):
-        line = lines.get(key)
-        raise ConfigError(f"{src}:{line}: {key}: {msg}" if line else f"{src}: {key}: {msg}")
-
+    source = Source(str(path), lines)
     if not isinstance(data, dict):
-        raise ConfigError(f"{src}: expected a mapping at the top level")
-    known = {
-        "study",
-        "title",
-        "seed",
-        "rig",
-        "colors",
-        "algorithms",
-        "scenarios",
-        "blocks",
-        "questionnaires",
-        "final_questionnaire",
-        "answer_table",
-        "geometry",
-        "calibration",
-        "timing",
-        "ehmi",
-    }
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    known = sorted(f.name for f in declared(Protocol))
     for k in data:
         if k not in known:
-            fail(k, f"unknown key; allowed keys: {', '.join(sorted(known))}")
-    for k in ("study", "algorithms", "scenarios", "blocks"):
-        if k not in data:
-            raise ConfigError(f"{src}: missing key '{k}'")
-
-    def text(key: str, value, allow_empty=False) -> str:
-        if not isinstance(value, str) or (not value.strip() and not allow_empty):
-            fail(key, f"{value!r} is not allowed; expected a non-empty text")
-        return value
-
-    study = text("study", data["study"])
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        fail("seed", f"{seed!r} is not allowed; expected a non-negative integer")
-    colors_data = data.get("colors", list(COLORS))
-    if not isinstance(colors_data, list) or sorted(map(str, colors_data)) != sorted(COLORS):
-        fail("colors", f"{colors_data!r} is not allowed; expected a list of the three colors {', '.join(COLORS)}")
-    colors = tuple(colors_data)
-    title = text("title", data.get("title", study))
-    rig = data.get("rig", "lab")
-    if not isinstance(rig, str) or not RIG_PATTERN.match(rig):
-        fail("rig", f"{rig!r} is not allowed; expected a name of 1-32 letters, digits, '_' or '-' (keys hil/<rig>/...)")
-
-    algs = data["algorithms"]
-    if not isinstance(algs, dict) or not algs:
-        fail("algorithms", "expected a mapping of algorithm names to their settings")
-    algorithms = {}
-    referenced: list[Path] = []
-    for name, spec in algs.items():
-        if name not in NAMES:
-            fail(f"algorithms.{name}", f"unknown algorithm; allowed: {', '.join(NAMES)}")
-        spec = spec or {}
-        if not isinstance(spec, dict) or set(spec) - {"parameters", "parameter_file"} or len(spec) > 1:
-            fail(f"algorithms.{name}", "expected {} or one of the keys parameters, parameter_file")
-        if "parameter_file" in spec:
-            pf = (path.parent / text(f"algorithms.{name}.parameter_file", spec["parameter_file"])).resolve()
-            if not pf.is_file():
-                fail(f"algorithms.{name}.parameter_file", f"no such file: {pf}")
-            algorithms[name] = load_parameter_file(pf, name)
-            referenced.append(pf)
-        else:
-            algorithms[name] = parameters(name, spec.get("parameters"), f"algorithms.{name}.parameters", lines, src)
-    if len(algorithms) != len(colors):
-        fail("algorithms", f"{len(algorithms)} algorithms for {len(colors)} colors; each color hides one algorithm")
-
-    scen = data["scenarios"]
-    if not isinstance(scen, dict) or not scen:
-        fail("scenarios", "expected a mapping of scenario names to {instruction: ...}")
-    scenarios = {}
-    for name, spec in scen.items():
-        if name not in SCENARIO_NAMES:
-            fail(f"scenarios.{name}", f"unknown scenario; allowed: {', '.join(SCENARIO_NAMES)}")
-        if not isinstance(spec, dict) or set(spec) - {"instruction"}:
-            fail(f"scenarios.{name}", "allowed keys: instruction")
-        scenarios[name] = text(f"scenarios.{name}.instruction", spec.get("instruction"))
-
-    qs = data.get("questionnaires") or {}
-    if not isinstance(qs, dict):
-        fail("questionnaires", "expected a mapping of questionnaire ids to {title, items}")
-    questionnaires = {qid: _questionnaire(qid, q, colors, fail, text) for qid, q in qs.items()}
-
-    blocks_data = data["blocks"]
-    if not isinstance(blocks_data, list) or not blocks_data:
-        fail("blocks", "expected a list of blocks")
-    blocks = []
-    for i, b in enumerate(blocks_data):
-        key = f"blocks[{i}]"
-        if not isinstance(b, dict) or set(b) - {"scenarios", "repetitions", "questionnaire"}:
-            fail(key, "allowed keys: scenarios, repetitions, questionnaire")
-        names = b.get("scenarios")
-        if (
-            not isinstance(names, list)
-            or not names
-            or any(not isinstance(n, str) or n not in scenarios for n in names)
-            or len(set(names)) != len(names)
-        ):
-            fail(f"{key}.scenarios", f"{names!r} is not allowed; expected distinct names of: {', '.join(scenarios)}")
-        reps = b.get("repetitions", 3)
-        if isinstance(reps, bool) or not isinstance(reps, int) or not 1 <= reps <= 20:
-            fail(f"{key}.repetitions", f"{reps!r} is not allowed; expected an integer in [1, 20]")
-        qn = b.get("questionnaire")
-        if qn is not None and (not isinstance(qn, str) or qn not in questionnaires):
-            fail(f"{key}.questionnaire", f"{qn!r} is not allowed; defined questionnaires: {', '.join(questionnaires)}")
-        blocks.append(Block(tuple(names), reps, qn))
-    final = data.get("final_questionnaire")
-    if final is not None and (not isinstance(final, str) or final not in questionnaires):
-        fail("final_questionnaire", f"{final!r} is not allowed; defined questionnaires: {', '.join(questionnaires)}")
-
-    table = []
-    rows = data.get("answer_table") or []
-    if not isinstance(rows, list):
-        fail("answer_table", f"{rows!r} is not allowed; expected a list of {{from: int, to: int, label: text}}")
-    for i, row in enumerate(rows):
-        if not (
-            isinstance(row, dict)
-            and set(row) == {"from", "to", "label"}
-            and _integer(row["from"])
-            and _integer(row["to"])
-            and row["from"] <= row["to"]
-            and isinstance(row["label"], str)
-        ):
-            fail(f"answer_table[{i}]", "expected {from: int, to: int, label: text} with from <= to")
-        table.append((row["from"], row["to"], row["label"]))
-
-    ehmi = data.get("ehmi", False)
-    if not isinstance(ehmi, bool):
-        fail("ehmi", f"{ehmi!r} is not allowed; expected true or false")
-
+            source.fail(k, f"unknown key; allowed keys: {', '.join(known)}")
+    for f in declared(Protocol):
+        if f.default is REQUIRED and f.name not in data:
+            raise ConfigError(f"{path}: missing key '{f.name}'")
+    files: list[Path] = []
+    got = walk(Protocol, data, "", source, {"parameter_files": files}, defaults={"title": data["study"]})
     raw = path.read_bytes()
     digest = hashlib.sha256(raw)
-    for pf in sorted(set(referenced)):  # a changed parameter file changes the study too
+    for pf in sorted(set(files)):
         digest.update(pf.read_bytes())
-    return Protocol(
-        study=study,
-        title=title,
-        seed=seed,
-        rig=rig,
-        colors=colors,
-        algorithms=algorithms,
-        scenarios=scenarios,
-        blocks=tuple(blocks),
-        final_questionnaire=final,
-        questionnaires=questionnaires,
-        answer_table=tuple(table),
-        geometry=build(Geometry, data.get("geometry"), "geometry", lines, src),
-        calibration=build(Calibration, data.get("calibration"), "calibration", lines, src),
-        timing=build(Timing, data.get("timing"), "timing", lines, src),
-        ehmi=ehmi,
-        text=raw.decode("utf-8"),
-        sha256=digest.hexdigest(),
-        path=str(path.resolve()),
-    )
-
-
-def _questionnaire(qid, q, colors, fail, text) -> Questionnaire:
-    key = f"questionnaires.{qid}"
-    if not isinstance(q, dict) or set(q) - {"title", "items"} or not isinstance(q.get("items"), list):
-        fail(key, "expected {title: text, items: [...]}")
-    title = text(f"{key}.title", q.get("title", str(qid)))
-    items, seen = [], set()
-    for i, it in enumerate(q["items"]):
-        ik = f"{key}.items[{i}]"
-        allowed = {"id", "type", "text", "per_color", "min", "max", "options"}
-        if not isinstance(it, dict) or set(it) - allowed:
-            fail(ik, f"allowed keys: {', '.join(sorted(allowed))}")
-        iid = text(f"{ik}.id", it.get("id"))
-        if iid in seen:
-            fail(f"{ik}.id", f"{iid!r} is used twice")
-        seen.add(iid)
-        typ = it.get("type")
-        if not isinstance(typ, str) or typ not in ITEM_TYPES:
-            fail(f"{ik}.type", f"{typ!r} is not allowed; allowed: {', '.join(ITEM_TYPES)}")
-        per_color = it.get("per_color", False)
-        if not isinstance(per_color, bool):
-            fail(f"{ik}.per_color", f"{per_color!r} is not allowed; expected true or false")
-        body = text(f"{ik}.text", it.get("text"))
-        if per_color and "{color}" not in body:
-            fail(f"{ik}.text", "a per_color item must say {color} in its text")
-        lo, hi = it.get("min", 0), it.get("max", 15)
-        if typ == "scale" and not (_integer(lo) and _integer(hi) and lo < hi and hi - lo <= MAX_SCALE_STEPS):
-            fail(
-                f"{ik}.min",
-                f"min {lo!r}, max {hi!r} are not allowed; expected integers min < max, at most "
-                f"{MAX_SCALE_STEPS} apart (the page shows one button per value)",
-            )
-        options = it.get("options", [])
-        if options == "colors":
-            options = list(colors)
-        if typ == "choice" and (
-            not isinstance(options, list) or len(options) < 2 or not all(isinstance(o, str) for o in options)
-        ):
-            fail(f"{ik}.options", "a choice item needs a list of at least two options, or 'colors'")
-        items.append(Item(iid, typ, body, per_color, lo, hi, tuple(options)))
-    return Questionnaire(qid, title, tuple(items))
-
-
-def _integer(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)  # YAML's true is not 1
+    return Protocol(**got, text=raw.decode("utf-8"), sha256=digest.hexdigest(), path=str(path.resolve()))

@@ -81,6 +81,21 @@ def test_malformed_protocols_name_file_line_key_and_allowed_values(tmp_path, old
     assert str(f) in str(e.value)
 
 
+def test_an_unknown_key_in_a_block_is_named_with_its_line_and_the_keys_allowed(tmp_path):
+    f = tmp_path / "study.yaml"
+    f.write_text(VARGA.replace("    repetitions: 3  # per", "    repeats: 3  # per", 1))  # a typo
+    (tmp_path / "parameters.yaml").write_text((ROOT / "protocols" / "parameters.yaml").read_text())
+    with pytest.raises(ConfigError) as e:
+        load_protocol(f)
+    assert str(e.value) == (
+        f"{f}:47: blocks[0].repeats: unknown key 'repeats'; allowed keys: scenarios, repetitions, questionnaire"
+    )
+    first = VARGA[VARGA.index("  - scenarios: [crossing") : VARGA.index("  - scenarios: [delayed")]
+    f.write_text(VARGA.replace(first, "  - crossing\n", 1))
+    with pytest.raises(ConfigError, match=r":46: blocks\[0\]: allowed keys: scenarios, repetitions, questionnaire$"):
+        load_protocol(f)  # a block that is no mapping at all
+
+
 def test_yaml_syntax_errors_give_the_line(tmp_path):
     f = tmp_path / "bad.yaml"
     f.write_text("study: x\nblocks: [\n")
