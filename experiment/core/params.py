@@ -83,7 +83,7 @@ def build(
     """Build the frozen dataclass ``cls`` from ``data``, defaults for what is omitted.
 
     ``where`` is the key path of ``data``; with ``source`` (a file) and ``lines`` (line
-    numbers by key path, from :func:`experiment.protocol.load_yaml`) every error
+    numbers by key path, from :func:`experiment.wire.yamlfile.load_yaml`) every error
     starts with ``file:line:``.
     """
     return cls(**checked(cls, data, where, lines, source))
