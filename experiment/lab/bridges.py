@@ -15,12 +15,15 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TypeVar
 
 from ..core.params import param
 from ..wire import bus
 from ..wire.messages import JoystickMessage, PadMessage, TrackerMessage, encode_joystick, encode_pad, encode_tracker
-from .clock import MonotonicClock, Runner
+from .clock import Clock, MonotonicClock, Runner
 from .runtime import realtime_priority, realtime_process
+
+Reading = TypeVar("Reading")  # what a device's reader gives: a trigger's raw value, a tracker's pose
 
 
 @dataclass(frozen=True)
@@ -98,11 +101,14 @@ def quaternion(r) -> tuple[float, float, float, float]:
     return ((r[1][0] - r[0][1]) / s, (r[0][2] + r[2][0]) / s, (r[1][2] + r[2][1]) / s, 0.25 * s)
 
 
-def calibrate(read: Callable[[], float], seconds: float, clock=None) -> tuple[float, float, float, float]:
+def calibrate(
+    read: Callable[[], float], seconds: float, clock: Clock | None = None
+) -> tuple[float, float, float, float]:
     """Watch a trigger pressed and released for ``seconds``: (min, max, released, pressed),
     taking the first reading as the released end."""
     clock = clock or MonotonicClock()
-    t0, seen = clock.now(), []
+    t0 = clock.now()
+    seen: list[float] = []
     while clock.now() - t0 < seconds:
         seen.append(read())
         clock.sleep_until(clock.now() + 0.01)
@@ -147,19 +153,20 @@ def openvr_reader(serial: str | None = None) -> Callable[[], tuple[float, ...] |
 
 
 def pump(
-    read: Callable[[], object],
-    publish: Callable[[int, float, object], None],
+    read: Callable[[], Reading | None],
+    publish: Callable[[int, float, Reading], None],
     rate: float = 90.0,
-    clock=None,
+    clock: Clock | None = None,
     ticks: int | None = None,
     duration: float | None = None,
-) -> dict:
+) -> dict[str, int | str]:
     """Read the device at absolute deadlines and publish each reading (None: skipped,
     so that the loop's watchdog sees a lost device instead of a frozen one). A deadline
     the process missed is skipped and counted, never made up by a burst of readings."""
     runner = Runner(rate, clock, keep=1)
     base = time.time_ns() // 1000 if isinstance(runner.clock, MonotonicClock) else 0  # increasing across restarts
     counts = {"published": 0, "skipped": 0, "errors": 0, "missed_deadlines": 0}
+    last_error: dict[str, str] = {}  # the latest failure's words, reported after the counts
     t0 = runner.clock.now()
 
     def tick(k: int, now: float) -> None:
@@ -170,7 +177,7 @@ def pump(
             value = read()
         except (OSError, RuntimeError, ValueError) as e:  # a flaky device must not end the bridge
             counts["errors"] += 1
-            counts["last_error"] = str(e)
+            last_error["last_error"] = str(e)
             return
         if value is None:
             counts["skipped"] += 1
@@ -183,7 +190,7 @@ def pump(
     except KeyboardInterrupt:
         pass
     counts["missed_deadlines"] = runner.timing.missed
-    return counts
+    return {**counts, **last_error}
 
 
 @contextmanager
@@ -212,7 +219,7 @@ def run_gamepad_bridge(
     realtime: bool = False,
     stick: Callable[[], tuple[float, float]] | None = None,
     **kw,
-) -> dict:
+) -> dict[str, int | str]:
     """The trigger as the crossing intention on ``joystick/<device>``; with ``stick`` (a
     reader of (right, up)), the stick or d-pad on ``pad/<device>`` too, for the questionnaires."""
     with _bridge_session(endpoints, realtime, rig, device) as s:
@@ -222,7 +229,7 @@ def run_gamepad_bridge(
 
         def publish(seq: int, t: float, raw: float) -> None:
             pub.put(encode_joystick(JoystickMessage(seq, t, intention_from_raw(raw, mapping))))
-            if pad is not None:
+            if pad is not None and stick is not None:  # both or neither
                 pad.put(encode_pad(PadMessage(seq, t, *stick())))
 
         return pump(read, publish, **kw)
@@ -235,7 +242,7 @@ def run_vive_bridge(
     device: str = "vive",
     realtime: bool = False,
     **kw,
-) -> dict:
+) -> dict[str, int | str]:
     with _bridge_session(endpoints, realtime, rig, device) as s:
         pub = s.declare_publisher(bus.Keys(rig).tracker(device), express=True, priority=bus.Priority.REAL_TIME)
         return pump(read, lambda seq, t, pose: pub.put(encode_tracker(TrackerMessage(seq, t, *pose))), **kw)

@@ -15,8 +15,18 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+
+class Clock(Protocol):
+    """What a loop needs of a clock: the time [s], and sleeping to an absolute deadline."""
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, deadline: float) -> None: ...
 
 
 class MonotonicClock:
@@ -73,7 +83,7 @@ class Series:
         return min(self.n, self._a.size)
 
 
-def summary(values) -> dict:
+def summary(values: ArrayLike) -> dict:
     """Median, p99, max and count of a series of measurements."""
     a = np.asarray(values, dtype=float)
     if a.size == 0:
@@ -92,7 +102,8 @@ class TickTiming:
     lateness_ms: Series = field(init=False)
     compute_ms: Series = field(init=False)
     starts: Series = field(init=False)  # [s] clock time at which each tick started
-    miss_windows: deque = field(init=False)  # (from, to) [s] of the latest misses: late starts, long ticks
+    # (from, to) [s] of the latest misses: late starts, long ticks
+    miss_windows: deque[tuple[float, float]] = field(init=False)
 
     def __post_init__(self) -> None:
         self.lateness_ms, self.compute_ms, self.starts = Series(self.keep), Series(self.keep), Series(self.keep)
@@ -116,9 +127,9 @@ class Runner:
     is the index of the deadline being served, so ``k`` minus the ticks run so far is what
     was skipped."""
 
-    def __init__(self, rate: float, clock=None, keep: int = 200_000):
+    def __init__(self, rate: float, clock: Clock | None = None, keep: int = 200_000):
         self.period = 1.0 / rate
-        self.clock = clock or MonotonicClock()
+        self.clock: Clock = clock or MonotonicClock()
         self.timing = TickTiming(keep=keep)
         self.stop = threading.Event()
 
