@@ -11,6 +11,7 @@ import re
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -22,6 +23,7 @@ from ..wire.messages import WireError, decode_tracker
 
 HOLD_STILL = 0.01  # [m] the samples' spread (standard deviation, per axis) a mark may have
 CORNERS = ("lower left", "lower right", "upper right", "upper left")  # of the projected image, as seen
+Corner = tuple[float, float, float]  # [m] a point of the wall, in room axes
 
 
 def still_position(sub, seconds: float, spread: float = HOLD_STILL, timeout: float = 10.0) -> np.ndarray:
@@ -106,7 +108,7 @@ def write_calibration(path: Path, cal: Calibration, fit: Fit) -> None:
 def write_screen(path: Path, fit: Fit, pixels: tuple[int, int] = (1920, 1080)) -> None:
     """Put the fitted corners into a screen file (keeping its pixels, eye offset and comments),
     or make one."""
-    ll, lr, ul = fit.value  # type: ignore[misc]
+    ll, lr, ul = wall_corners(fit)
     stamp = f"experiment calibrate screen, {time.strftime('%Y-%m-%d')}: rms {100 * fit.rms:.2f} cm"
     if not path.exists():
         _replace(
@@ -117,12 +119,17 @@ def write_screen(path: Path, fit: Fit, pixels: tuple[int, int] = (1920, 1080)) -
         return
     text = path.read_text()
     for key, value in (("lower_left", ll), ("lower_right", lr), ("upper_left", ul)):
-        pattern = re.compile(rf"^(\s+){key}:.*$", re.M)
-        if not pattern.search(text):
+        found = re.search(rf"^(\s+){key}:.*$", text, re.M)
+        if found is None:
             raise ValueError(f"{path}: screen.{key}: not found; expected a screen file (protocols/screen.yaml)")
-        text = pattern.sub(lambda m, k=key, v=value: f"{m.group(1)}{k}: {list(v)}   # {stamp}", text, count=1)
+        text = f"{text[: found.start()]}{found.group(1)}{key}: {list(value)}   # {stamp}{text[found.end() :]}"
     yaml.safe_load(text)  # still a YAML file
     _replace(path, text)
+
+
+def wall_corners(fit: Fit) -> tuple[Corner, Corner, Corner]:
+    """What :func:`fit_wall` fitted: the lower left, lower right and upper left corners."""
+    return cast("tuple[Corner, Corner, Corner]", fit.value)  # Fit.value, typed object, holds either fit's result
 
 
 def _replace(path: Path, text: str) -> None:
@@ -140,15 +147,18 @@ def marks_of(marks_file: str | None, protocol_file: str | None) -> dict[str, tup
     from ..core.scene import Geometry
 
     if marks_file is None:
-        geometry = {}
+        geometry: dict[str, Any] = {}
         if protocol_file is not None:
-            geometry = (_yaml_file(Path(protocol_file)) or {}).get("geometry") or {}
+            protocol = _yaml_file(Path(protocol_file)) or {}
+            if not isinstance(protocol, dict):
+                raise ConfigError(f"{protocol_file}: expected a mapping at the top level")
+            geometry = protocol.get("geometry") or {}
         return floor_marks(build(Geometry, geometry, f"{protocol_file}: geometry"))
     data = _yaml_file(Path(marks_file))
     marks = data.get("marks") if isinstance(data, dict) else None
     if not isinstance(marks, dict) or len(marks) < 3:
         raise ConfigError(f"{marks_file}: marks: expected three or more 'name: [x, y]' in scene coordinates [m]")
-    out = {}
+    out: dict[str, tuple[float, float]] = {}
     for name, xy in marks.items():
         ok = isinstance(xy, list) and len(xy) == 2
         if not ok or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) < 1000 for v in xy):
@@ -157,7 +167,8 @@ def marks_of(marks_file: str | None, protocol_file: str | None) -> dict[str, tup
     return out
 
 
-def _yaml_file(path: Path):
+def _yaml_file(path: Path) -> object:
+    """The file's YAML, whatever it holds; errors name the file."""
     from ..core.params import ConfigError
 
     try:
@@ -176,8 +187,9 @@ def tracker_session(args, s, sub, say: Callable[[str], None]) -> int:
     for name, (x, y) in marks.items():
         say(f"   {name:42s} ({x:6.2f}, {y:6.2f})")
     measured = measure(list(marks), sub, input, say, args.seconds)
-    fit = fit_calibration([p[:2] for p in measured], list(marks.values()))
+    fit = fit_calibration([(float(p[0]), float(p[1])) for p in measured], list(marks.values()))
     c = fit.value
+    assert isinstance(c, Calibration)  # Fit.value, typed object, holds either fit's result
     say(f"room → scene: yaw {math.degrees(c.yaw):.2f}°, offset ({c.offset_x:.3f}, {c.offset_y:.3f}) m")
     report(fit, list(marks), say)
     if args.write:
@@ -219,7 +231,7 @@ def screen_session(args, s, sub, say: Callable[[str], None]) -> int:
         page()
         say("the four corners of the projected image, as the participant sees them; the tracker's centre on each:")
         fit = fit_wall(*measure([f"{c} corner" for c in CORNERS], sub, input, say, args.seconds))
-        ll, lr, ul = fit.value  # type: ignore[misc]
+        ll, lr, ul = wall_corners(fit)
         width, height = math.dist(ll, lr), math.dist(ll, ul)
         say(f"the wall: {width:.3f} m × {height:.3f} m, lower left at ({ll[0]:.3f}, {ll[1]:.3f}, {ll[2]:.3f}) m")
         report(fit, [f"{c} corner" for c in CORNERS], say)

@@ -9,8 +9,10 @@ import time
 import numpy as np
 import pytest
 
+from experiment.core.params import ConfigError
 from experiment.core.rig_fit import fit_calibration, fit_wall, floor_marks
 from experiment.core.scene import Calibration, Geometry
+from experiment.lab.calibrate import marks_of
 from experiment.study.protocol import load_protocol
 from experiment.view.projection import load_screen
 from experiment.wire import bus
@@ -42,6 +44,15 @@ def test_the_fits_recover_a_known_transform_and_wall_from_noisy_points():
         assert math.dist(got_c, want) < 0.01
     with pytest.raises(ValueError, match="one line"):
         fit_calibration([(0, 0), (1, 0), (2, 0)], [(0, 0), (1, 0), (2, 0)])
+
+
+def test_the_marks_come_from_the_protocols_geometry_and_a_protocol_not_a_mapping_is_named(tmp_path):
+    protocol = tmp_path / "study.yaml"
+    protocol.write_text("geometry: {}\n")
+    assert marks_of(None, str(protocol)) == floor_marks(Geometry())
+    protocol.write_text("- geometry\n")  # a list: it used to end in an AttributeError's traceback
+    with pytest.raises(ConfigError, match=f"{protocol}: expected a mapping at the top level"):
+        marks_of(None, str(protocol))
 
 
 class Tracker:
