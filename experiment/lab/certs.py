@@ -78,7 +78,15 @@ def _extensions(hub: bool, hosts: Sequence[str]) -> str:
     return "\n".join([*lines, "extendedKeyUsage=clientAuth"])  # a client only: TLS refuses it as a server
 
 
-def _make(openssl: str, out: Path, roles: Sequence[str], hosts: Sequence[str], days: int, hubs, say) -> list[Path]:
+def _make(
+    openssl: str,
+    out: Path,
+    roles: Sequence[str],
+    hosts: Sequence[str],
+    days: int,
+    hubs: Sequence[str],
+    say: Callable[[str], None],
+) -> list[Path]:
     ca, ca_key = out / "ca.pem", out / "ca.key"
     made = []
     if not ca.exists():

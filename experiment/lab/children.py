@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import FrameType
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:  # the bus is imported where it is used: every command installs the signals, not all need Zenoh
@@ -40,7 +41,7 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM: a node ends as after Ctrl-C; a session ends as a whole (Ctrl-C aborts one trial)."""
 
 
-def _terminate(signum, frame) -> None:
+def _terminate(signum: int, frame: FrameType | None) -> None:
     raise Terminated
 
 

@@ -5,14 +5,15 @@ from __future__ import annotations
 import queue
 import sys
 import threading
+from collections.abc import Iterable
 
 
 class LineReader:
     """Lines typed in the terminal, read by one background thread, so that a prompt can also
     be answered from the monitor; None once the terminal is closed."""
 
-    def __init__(self, stream=None):
-        self.lines: queue.Queue = queue.Queue()
+    def __init__(self, stream: Iterable[str] | None = None):
+        self.lines: queue.Queue[str | None] = queue.Queue()
         self._stream = stream or sys.stdin
         threading.Thread(target=self._read, name="terminal", daemon=True).start()
 

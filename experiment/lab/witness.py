@@ -21,7 +21,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 STEP = 0.002  # [s] between wake-ups: the resolution of a pause's start
 LATE = 0.001  # [s] a wake-up later than this is a pause (a wake-up is normally ~0.1 ms late)
@@ -30,7 +30,7 @@ PRIORITY = 30  # SCHED_FIFO above the loop's (20), so the loop's own load never 
 Window = tuple[float, float]  # (start, end), monotonic seconds
 
 
-def watch(report, stop: threading.Event | None = None) -> None:
+def watch(report: Callable[[float, float], None], stop: threading.Event | None = None) -> None:
     """Wake at absolute deadlines every STEP; ``report(start, end)`` for each late one."""
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(PRIORITY))
