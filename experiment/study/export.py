@@ -62,7 +62,7 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     )
     trials = trials[TRIAL_COLUMNS]
     if unblind:
-        trials.insert(trials.columns.get_loc("color") + 1, "algorithm", trials["color"].map(key))
+        trials.insert(_position(trials, "color") + 1, "algorithm", trials["color"].map(key))
     _add_utc(trials, "started_at", "ended_at")
     rows = store.con.execute(f"SELECT trial_id, {store.tick_columns()} FROM ticks ORDER BY trial_id, tick")
     ticks = pd.DataFrame(rows.fetchall(), columns=["trial", *TICK_FIELDS])
@@ -79,13 +79,13 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     values = [a["value"] for a in given]  # a scale's number, or a choice's or text's words: one column each
     number = [float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else math.nan for v in values]
     text = [v if isinstance(v, str) else None if isinstance(v, (int, float)) else json.dumps(v) for v in values]
-    at = answers.columns.get_loc("answered_at")
+    at = _position(answers, "answered_at")
     answers.insert(at, "value_number", pd.Series(number, dtype="float64"))
     answers.insert(at + 1, "value_text", pd.Series(text, dtype="object"))
     if unblind:  # the color an item is about, and for a choice of color (Q1) the algorithm chosen
-        answers.insert(answers.columns.get_loc("color") + 1, "algorithm", answers["color"].map(key))
+        answers.insert(_position(answers, "color") + 1, "algorithm", answers["color"].map(key))
         chosen = [key.get(v) if isinstance(v, str) else None for v in values]
-        answers.insert(answers.columns.get_loc("value_text") + 1, "value_algorithm", pd.Series(chosen, dtype="object"))
+        answers.insert(_position(answers, "value_text") + 1, "value_algorithm", pd.Series(chosen, dtype="object"))
     _add_utc(answers, "answered_at")
     events = pd.DataFrame(
         [
@@ -105,12 +105,17 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     return {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
 
 
+def _position(df: pd.DataFrame, column: str) -> int:
+    """Where ``column`` is among the table's columns: one place, the names being distinct."""
+    return df.columns.tolist().index(column)
+
+
 def _add_utc(df: pd.DataFrame, *epoch_columns: str) -> None:
     """Beside each Unix-time column, the same moment as ISO 8601 UTC text (empty where none)."""
     for c in epoch_columns:
         stamps = pd.to_datetime(pd.to_numeric(df[c], errors="coerce"), unit="s", utc=True)
         text = stamps.map(lambda ts: ts.isoformat(timespec="milliseconds").replace("+00:00", "Z"), na_action="ignore")
-        df.insert(df.columns.get_loc(c) + 1, f"{c}_utc", text.astype("object"))
+        df.insert(_position(df, c) + 1, f"{c}_utc", text.astype("object"))
 
 
 def write_atomic(df: pd.DataFrame, path: Path, fmt: str, table: str | None = None) -> None:

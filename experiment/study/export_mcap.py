@@ -9,12 +9,14 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import pandas as pd
 
 from ..wire.messages import json_safe
 from .export import tables
+from .store import Store
 
 STREAMS = {  # channel topic: (schema name, the tick columns it may carry; blinded exports lack some)
     "/inputs": ("hil.Inputs", ("tracker_t", "tracker_x", "tracker_y", "joystick_t", "joystick", "stale")),
@@ -28,7 +30,7 @@ _FLAGS = {"decided", "fallback"}
 _INTS = {"zone", "iterations", "ehmi"}
 
 
-def schema(name: str, columns) -> bytes:
+def schema(name: str, columns: Iterable[str]) -> bytes:
     """The JSON schema of one stream's messages: tick, trial time and ``columns`` (null where a value is missing)."""
     props: dict = {"tick": {"type": "integer"}, "t": {"type": "number", "description": "trial time [s]"}}
     for c in columns:
@@ -37,7 +39,7 @@ def schema(name: str, columns) -> bytes:
     return json.dumps({"title": name, "type": "object", "properties": props}).encode()
 
 
-def write_mcap(store, out: Path, unblind: bool = False) -> list[Path]:
+def write_mcap(store: Store, out: Path, unblind: bool = False) -> list[Path]:
     """One ``TRIAL_ID.mcap`` per recorded trial in ``out``, each written under a temporary name and renamed."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -78,7 +80,7 @@ def _write_trial(f, trial: dict, ticks: pd.DataFrame, events: pd.DataFrame) -> N
     w.finish()
 
 
-def _write_atomic(path: Path, write, *args) -> None:
+def _write_atomic(path: Path, write: Callable[..., None], *args: object) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as f:
@@ -97,7 +99,7 @@ def _typed(column: str, v):
     return bool(v) if column in _FLAGS else int(v) if column in _INTS else v
 
 
-def _missing(v) -> bool:
+def _missing(v: object) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v))
 
 

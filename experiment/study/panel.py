@@ -94,12 +94,12 @@ class SessionPanel:
             progress = {**self._progress, "seq": self._seq}
             trial = state.get("trial")
             secret = None
-            if self._unblind_pub is not None and trial:
+            if self.unblind and trial:  # the unblinded key has a publisher exactly when the key is given
                 secret = {"seq": self._seq, "color": trial["color"], "algorithm": self.unblind.get(trial["color"], "")}
         self._state_pub.put(encode_json(state))
         self._q_pub.put(encode_json(q))
         self._progress_pub.put(encode_json(progress))
-        if secret is not None:
+        if secret is not None and self._unblind_pub is not None:
             self._unblind_pub.put(encode_json(secret))
 
     def progress(self, **what) -> None:

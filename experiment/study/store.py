@@ -278,7 +278,7 @@ class Store:
 
 def _tick_types(row: Sequence[Any]) -> tuple:
     """SQLite gives back 0/1 for booleans and None for NaN: restore the record's types."""
-    out = []
+    out: list[Any] = []  # the record's fields: numbers, text and flags
     for f, v in zip(TICK_FIELDS, row):
         if f in ("fallback", "decided"):
             out.append(bool(v))
