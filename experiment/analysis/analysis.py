@@ -17,9 +17,11 @@ from __future__ import annotations
 import csv
 import math
 from collections import defaultdict
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import stats
 
 ALGORITHMS = ("iampdm", "rbdm", "nia")
@@ -37,14 +39,14 @@ class AnalysisError(ValueError):
     """An input file or sample cannot be analysed; the message names file, row and column."""
 
 
-def iqr_fences(values) -> tuple[float, float]:
+def iqr_fences(values: ArrayLike) -> tuple[float, float]:
     """(Q1 − 1.5·IQR, Q3 + 1.5·IQR) with numpy's default (linear) percentiles."""
     q1, q3 = np.percentile(np.asarray(values, dtype=float), [25, 75])
     iqr = q3 - q1
     return float(q1 - 1.5 * iqr), float(q3 + 1.5 * iqr)
 
 
-def remove_outliers(values) -> tuple[list[float], list[float]]:
+def remove_outliers(values: Iterable[float]) -> tuple[list[float], list[float]]:
     """Split values into (kept, removed) by the IQR rule; both keep the input order.
 
     Values on a fence are kept (the interval is closed)."""
@@ -99,7 +101,13 @@ def compare(groups: dict) -> dict:
         small = [a for a in names if len(kept[a]) < MIN_N]
         return f"fewer than {MIN_N} values after outlier removal in: {', '.join(small)}" if small else None
 
-    kw = {"H": NAN, "p": NAN, "df": len(ALGORITHMS) - 1, "critical": CRITICAL_H, "reject": None}
+    kw: dict[str, float | bool | str | None] = {
+        "H": NAN,
+        "p": NAN,
+        "df": len(ALGORITHMS) - 1,
+        "critical": CRITICAL_H,
+        "reject": None,
+    }
     reason = too_small(ALGORITHMS)
     if not reason:
         with np.errstate(invalid="ignore"):  # scipy divides 0/0 when every value ties
@@ -125,8 +133,10 @@ def compare(groups: dict) -> dict:
 
 # ---- CSV reading -----------------------------------------------------------------------
 
+Row = dict[str, str]  # a data row: column -> stripped cell
 
-def _rows(path: Path, required: tuple[str, ...]):
+
+def _rows(path: Path, required: tuple[str, ...]) -> Iterator[tuple[int, int, Row]]:
     """Yield (row number, line number, {column: stripped cell}) for each non-blank data row.
 
     Row numbers count data rows from 1 below the header, as a user counts them in a
@@ -142,7 +152,7 @@ def _rows(path: Path, required: tuple[str, ...]):
             raise AnalysisError(f"{path}: not UTF-8 text (near line {reader.line_num + 1}, {e.reason})") from None
 
 
-def _read_rows(path: Path, reader, required: tuple[str, ...]):
+def _read_rows(path: Path, reader, required: tuple[str, ...]) -> Iterator[tuple[int, int, Row]]:
     header = [h.strip() for h in next(reader, [])]
     missing = [c for c in required if c not in header]
     if missing:
@@ -156,11 +166,11 @@ def _read_rows(path: Path, reader, required: tuple[str, ...]):
         yield row_no, reader.line_num, dict(zip(header, cells))
 
 
-def _where(path, row_no, line_no, column) -> str:
+def _where(path: Path, row_no: int, line_no: int, column: str) -> str:
     return f"{path}: row {row_no} (data rows counted from 1 below the header; file line {line_no}), column {column!r}"
 
 
-def _name(path, row_no, line_no, row, column, allowed) -> str:
+def _name(path: Path, row_no: int, line_no: int, row: Row, column: str, allowed: tuple[str, ...]) -> str:
     value = row[column].lower()  # the paper writes IAMPDM; accept any case
     if value not in allowed:
         raise AnalysisError(
@@ -169,7 +179,7 @@ def _name(path, row_no, line_no, row, column, allowed) -> str:
     return value
 
 
-def _number(path, row_no, line_no, row, column) -> float:
+def _number(path: Path, row_no: int, line_no: int, row: Row, column: str) -> float:
     text = row[column]
     where = _where(path, row_no, line_no, column)
     if text == "":
@@ -185,7 +195,7 @@ def _number(path, row_no, line_no, row, column) -> float:
     return value
 
 
-def _participant(path, row_no, line_no, row) -> str:
+def _participant(path: Path, row_no: int, line_no: int, row: Row) -> str:
     if row["participant"] == "":
         raise AnalysisError(f"{_where(path, row_no, line_no, 'participant')}: empty cell")
     return row["participant"]
@@ -226,7 +236,9 @@ def trials(path: Path, per_participant: bool = False) -> dict:
     """
     path = Path(path)
     # values[scenario][metric][algorithm][participant] -> that participant's trial values
-    values = defaultdict(lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list))))
+    values: dict[str, dict[str, dict[str, dict[str, list[float]]]]] = defaultdict(
+        lambda: defaultdict(lambda: defaultdict(lambda: defaultdict(list)))
+    )
     for row_no, line_no, row in _rows(path, ("participant", "scenario", "algorithm", *METRICS)):
         who = _participant(path, row_no, line_no, row)
         scenario = _name(path, row_no, line_no, row, "scenario", SCENARIOS)

@@ -120,7 +120,7 @@ def latex(df: pd.DataFrame, scenario: str) -> str:
         r"\hline",
     ]
     for row in df.itertuples(index=False):
-        sym, alg = row.row.split(" ")
+        sym, alg = str(row.row).split(" ")  # "μ IAMPDM": the cell is text; pandas types it as any scalar
         name = r"\mu" if sym == "μ" else r"\sigma"
         lines.append(
             f"${name}_{{\\mathrm{{{alg}}}}}$ & "

@@ -19,9 +19,11 @@ three algorithms enter a comparison (complete cases); how many were left out is 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 from scipy import stats
 
 from .analysis import ALGORITHMS, METRICS
@@ -33,7 +35,7 @@ BOOTSTRAP = 2000
 NAN = float("nan")
 
 
-def holm(pvalues) -> list[float]:
+def holm(pvalues: ArrayLike) -> list[float]:
     """Holm–Bonferroni adjusted p-values, in the input order; NaN stays NaN and is not counted."""
     p = np.asarray(pvalues, dtype=float)
     ok = np.flatnonzero(np.isfinite(p))
@@ -103,7 +105,9 @@ def _r_many(pairs: np.ndarray) -> np.ndarray:
         return (plus - minus) / (plus + minus)
 
 
-def _bootstrap(many, table: np.ndarray, rng: np.random.Generator, n_boot: int) -> list[float]:
+def _bootstrap(
+    many: Callable[[np.ndarray], np.ndarray], table: np.ndarray, rng: np.random.Generator, n_boot: int
+) -> list[float]:
     """Percentile interval of a statistic over participants resampled with replacement."""
     n = table.shape[0]
     values = many(table[rng.integers(0, n, (n_boot, n))])
@@ -177,7 +181,7 @@ def analyze(
     trials: pd.DataFrame,
     answers: pd.DataFrame | None,
     included: set[str],
-    scenarios,
+    scenarios: Iterable[str],
     seed: int = 0,
     n_boot: int = BOOTSTRAP,
 ) -> dict:
@@ -252,11 +256,11 @@ def means_table(result: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _num(v: float) -> str:
+def _num(v: float | None) -> str:
     return "–" if v is None or not math.isfinite(v) else f"{v:.3g}"
 
 
-def _interval(ci) -> str:
+def _interval(ci: Sequence[float]) -> str:
     return "–" if not all(math.isfinite(v) for v in ci) else f"[{ci[0]:.3g}, {ci[1]:.3g}]"
 
 

@@ -47,7 +47,7 @@ def figure(rec: Recording, other: tuple[str, list] | None = None, unblind: bool 
         6, 1, figsize=(11, 12.5), sharex=True, gridspec_kw={"height_ratios": [3, 2, 2, 3, 2, 1.4]}, dpi=110
     )
     fig.suptitle(_title(rec, unblind), fontsize=12, x=0.01, ha="left")
-    alt = _columns(other[1]) if other else None
+    label, alt = (other[0], _columns(other[1])) if other else ("", None)  # the counterfactual's name and columns
 
     a = ax[0]  # the vehicle's distance to the conflict point, with the collision zone
     a.axhspan(g.vehicle_clear, g.crosswalk_edge, color="#f8d7d7", label="vehicle in the collision zone")
@@ -55,7 +55,7 @@ def figure(rec: Recording, other: tuple[str, list] | None = None, unblind: bool 
     a.text(t[0], g.stop_line, " stop line", va="bottom", fontsize=8, color="#555")
     a.plot(t, col["x_veh"], color="k", lw=1.4, label="x_veh (recorded)")
     if alt:
-        a.plot(alt["t"], alt["x_veh"], color="#c0392b", lw=1.2, ls="--", label=f"x_veh ({other[0]})")
+        a.plot(alt["t"], alt["x_veh"], color="#c0392b", lw=1.2, ls="--", label=f"x_veh ({label})")
     a.set_ylabel("x_veh [m]\nto the crossing")
     if np.nanmax(col["x_veh"]) > X_SHOWN:  # the approach is a straight line: keep the metres that matter visible
         a.set_ylim(min(np.nanmin(col["x_veh"]), g.vehicle_clear) - 3, X_SHOWN)
@@ -65,7 +65,7 @@ def figure(rec: Recording, other: tuple[str, list] | None = None, unblind: bool 
     a = ax[1]
     a.plot(t, col["v_veh"], color="k", lw=1.4, label="v_veh")
     if alt:
-        a.plot(alt["t"], alt["v_veh"], color="#c0392b", lw=1.2, ls="--", label=f"v_veh ({other[0]})")
+        a.plot(alt["t"], alt["v_veh"], color="#c0392b", lw=1.2, ls="--", label=f"v_veh ({label})")
     a.set_ylabel("v_veh [m/s]")
     a.set_ylim(bottom=0)
     a.legend(loc="upper right", fontsize=8)
@@ -75,7 +75,7 @@ def figure(rec: Recording, other: tuple[str, list] | None = None, unblind: bool 
         a.step(t, col["a_cmd"], where="post", color="#4e79a7", lw=1.0, label="a_cmd (commanded)")
     a.plot(t, col["a_veh"], color="k", lw=1.2, label="a_veh (actual)")
     if alt:
-        a.step(alt["t"], alt["a_cmd"], where="post", color="#c0392b", lw=1.0, ls="--", label=f"a_cmd ({other[0]})")
+        a.step(alt["t"], alt["a_cmd"], where="post", color="#c0392b", lw=1.0, ls="--", label=f"a_cmd ({label})")
     a.axhline(0, color="#888", lw=0.6)
     a.set_ylabel("acceleration\n[m/s²]")
     a.legend(loc="lower right", fontsize=8, ncol=3)
