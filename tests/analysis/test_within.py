@@ -19,9 +19,20 @@ from tests.conftest import ROOT
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    """A virtual study of the paper's protocol (8 participants), analysed."""
+    """A virtual study of the paper's protocol (8 participants), analysed: its objective block
+    only, twice per algorithm (the statistics are the same computations on a third of the trials)."""
     d = tmp_path_factory.mktemp("within")
-    simulate_study(ROOT / "protocols" / "varga2026.yaml", 8, d / "data", workers=2)
+    text = (ROOT / "protocols" / "varga2026.yaml").read_text()
+    first = "  - scenarios: [crossing, remaining]\n    repetitions: 3  # per algorithm: 9 trials per scenario\n"
+    first += "    questionnaire: intermediate\n"
+    assert first in text
+    text = text.replace(first, "").replace("    repetitions: 3\n", "    repetitions: 2\n")
+    (d / "objective.yaml").write_text(
+        text.replace(
+            "parameter_file: parameters.yaml", "parameter_file: " + str(ROOT / "protocols" / "parameters.yaml")
+        )
+    )
+    simulate_study(d / "objective.yaml", 8, d / "data", workers=2)
     summary = report.analyze_store(d / "data", d / "out")
     return d, summary
 
