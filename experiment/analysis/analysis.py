@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from ..core.metrics import METRICS as METRICS  # where the other parts have found it
+
 ALGORITHMS = ("iampdm", "rbdm", "nia")
 SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
-METRICS = ("T_end", "TTC_avg", "DST_avg")
 MIN_N = 3  # fewer kept values than this: a group is reported but not tested
 ALPHA = 0.01
 # The paper compares H with the rounded χ²(df=2, α=0.01) = 9.21; rounding the exact

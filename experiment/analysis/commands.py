@@ -15,16 +15,15 @@ def print_json(obj) -> None:
 
 
 def metrics(args) -> int:
-    from ..core.metrics import trial_metrics
+    from ..core.metrics import METRICS, metrics_of_ticks
     from ..replay.trialfile import read_ticks
 
     geometry = _geometry(args.protocol)
-    df = read_ticks(Path(args.file), args.trial)
-    m = trial_metrics(df["t"], df["x_veh"], df["v_veh"], df["y_ped"], df["v_ped"], geometry)
+    m = metrics_of_ticks(read_ticks(Path(args.file), args.trial), geometry)
     if args.json:
         print(json.dumps(json_safe(m)))
     else:
-        for k in ("T_end", "TTC_avg", "DST_avg"):
+        for k in METRICS:
             v = m[k]
             print(f"{k:8s} {'n/a (no agent left the collision zone)' if math.isnan(v) else f'{v:.3f}'}")
     return 0

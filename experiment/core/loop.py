@@ -12,12 +12,13 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation, can_stop_before
 from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
+from .outcome import Flag, StepEnd
 from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
 from .scene import (
@@ -32,6 +33,23 @@ from .scene import (
     zone,
 )
 from .vehicle import VehicleParams, VehicleState, step_vehicle
+
+Stale = Literal["", "tracker", "joystick", "tracker+joystick"]  # the watchdog's verdict: the inputs silent too long
+Conflict = Literal["", "brake", "clear"]  # the conflict rule in force
+# the statuses the loop itself gives a tick (an algorithm's own are its own: "mpc_go", "rule_yield" ...)
+LoopStatus = Literal[
+    "start", "conflict_brake", "conflict_clear", "watchdog:hold",
+    "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick",
+]  # fmt: skip
+# looked up, not formatted, every tick: the same strings, typed
+WATCHDOG_FLAG: dict[Stale, Flag] = {
+    "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick"
+}  # fmt: skip
+WATCHDOG_STATUS: dict[Stale | Literal["hold"], LoopStatus] = {
+    "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick",
+    "hold": "watchdog:hold",
+}  # fmt: skip
+CONFLICT_STATUS: dict[Conflict, LoopStatus] = {"brake": "conflict_brake", "clear": "conflict_clear"}
 
 
 class TrackerSample(NamedTuple):
@@ -59,7 +77,7 @@ class Inputs(NamedTuple):
 
     tracker: TrackerSample | None
     joystick: JoystickSample | None
-    stale: str = ""
+    stale: Stale = ""
 
 
 RECOVERY = ("resume", "hold", "abort")
@@ -107,11 +125,11 @@ class World(NamedTuple):
     memory: Any  # the algorithm's memory
     decision: Decision  # the decision in force (held between the algorithm's decisions)
     t_end: float = math.nan  # [s] first time an agent left the collision zone
-    end: str = ""  # why the trial ended, "" while it runs
-    flags: tuple[str, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
+    end: StepEnd | Literal[""] = ""  # why the trial ended, "" while it runs
+    flags: tuple[Flag, ...] = ()  # what marks the trial's data, e.g. "watchdog:tracker"
     minimal_risk: bool = False  # the watchdog's braking is in force
     ehmi: int = 0  # the light strip's state (an ehmi.Ehmi)
-    conflict: str = ""  # the conflict rule in force: "brake", "clear" or ""
+    conflict: Conflict = ""  # the conflict rule in force
 
 
 class TickRecord(NamedTuple):
@@ -129,7 +147,7 @@ class TickRecord(NamedTuple):
     zone: int  # a scene.Zone
     intention: float
     intention_star: float
-    status: str
+    status: str  # the algorithm's, or a LoopStatus
     solve_ms: float
     iterations: int
     fallback: bool
@@ -139,7 +157,7 @@ class TickRecord(NamedTuple):
     tracker_x: float  # [m] raw room position of that sample (inputs as consumed, for replay)
     tracker_y: float
     joystick: float  # raw joystick value as consumed
-    stale: str  # the watchdog's verdict at this tick
+    stale: Stale  # the watchdog's verdict at this tick
     ehmi: int  # the light strip the vehicle showed (an ehmi.Ehmi; 0 when the protocol has none)
 
 
@@ -218,7 +236,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     memory, decision = world.memory, world.decision
     flags, minimal_risk, conflict = world.flags, world.minimal_risk, ""
     if inputs.stale:
-        flags = flags if f"watchdog:{inputs.stale}" in flags else (*flags, f"watchdog:{inputs.stale}")
+        flag = WATCHDOG_FLAG[inputs.stale]
+        flags = flags if flag in flags else (*flags, flag)
         minimal_risk = True
     elif minimal_risk and trial.on_recovery == "resume":
         minimal_risk = False
@@ -236,24 +255,15 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         conflict = _conflict(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
         if conflict:
             a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
-            applied = decision._replace(accel=a, status=f"conflict_{conflict}")
+            applied = decision._replace(accel=a, status=CONFLICT_STATUS[conflict])
             flags = flags if "conflict" in flags else (*flags, "conflict")
     command = applied.accel
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
-    t_next = (world.tick + 1) / rate
     t_end = world.t_end
     if math.isnan(t_end) and (veh_passed or ped_passed):
         t_end = t
-    end = ""
-    if inputs.stale and trial.on_recovery == "abort":
-        end = "aborted:watchdog"
-    elif not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
-        end = "complete"
-    elif veh_next.x < trial.x_end:
-        end = "vehicle_far"
-    elif t_next >= trial.timeout - 1e-9:
-        end = "timeout"
+    end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial)
     record = _new(  # a TickRecord, in its field order
         TickRecord,
         (
@@ -290,7 +300,20 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     return world, command, record
 
 
-def _conflict(previous: str, veh: VehicleState, x_ped: float, trial: Trial) -> str:
+def _end(stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial) -> StepEnd | Literal[""]:
+    """Whether the trial ends with this tick, and why ("" it goes on)."""
+    if stale and trial.on_recovery == "abort":
+        return "aborted:watchdog"
+    if not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
+        return "complete"
+    if veh_next.x < trial.x_end:
+        return "vehicle_far"
+    if t_next >= trial.timeout - 1e-9:
+        return "timeout"
+    return ""
+
+
+def _conflict(previous: Conflict, veh: VehicleState, x_ped: float, trial: Trial) -> Conflict:
     """The conflict rule every algorithm shares: with a pedestrian on the road and a vehicle
     that can no longer stop before the crosswalk (its own stop rules no longer apply),
     brake at ``conflict_decel`` if the front can still stop ``conflict_margin`` before the
@@ -309,15 +332,17 @@ def _conflict(previous: str, veh: VehicleState, x_ped: float, trial: Trial) -> s
     return "brake" if can_stop_before(veh.x - veh.v * delay, veh.v, path + trial.conflict_margin, decel) else "clear"
 
 
-def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: str) -> Decision:
+def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: Stale | Literal["hold"]) -> Decision:
     """Jerk-limited braking to ``mrm_decel`` and holding at rest (Autoware's emergency stop)."""
     if v_veh <= 0.0:
-        return Decision(0.0, f"watchdog:{why}", fallback=True)
+        return Decision(0.0, WATCHDOG_STATUS[why], fallback=True)
     a = max(min(previous, 0.0) - trial.mrm_jerk / trial.rate, trial.mrm_decel)
-    return Decision(a, f"watchdog:{why}", fallback=True)
+    return Decision(a, WATCHDOG_STATUS[why], fallback=True)
 
 
-def _estimate(e: PedestrianEstimate | None, s: TrackerSample | None, now: float, trial: Trial):
+def _estimate(
+    e: PedestrianEstimate | None, s: TrackerSample | None, now: float, trial: Trial
+) -> PedestrianEstimate | None:
     if s is None:
         return e
     x, y = trial.calibration.to_scene(s.x, s.y)

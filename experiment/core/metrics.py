@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -11,6 +12,8 @@ from .scene import Geometry
 
 KAPPA = 0.05  # [m/s] κ, speed floor of TTC
 T_SAFE = 1.0  # [s] t_safe of DST
+METRICS = ("T_end", "TTC_avg", "DST_avg")  # the paper's three, in its order: every table, column and message
+TICK_COLUMNS = ("t", "x_veh", "v_veh", "y_ped", "v_ped")  # the tick fields they are computed from
 
 
 def ttc(x_veh: float, v_veh: float, y_ped: float, kappa: float = KAPPA) -> float:
@@ -61,10 +64,10 @@ def trial_metrics(
     if not (tt.size == x.size == v.size == y.size == vp.size):
         raise ValueError("metrics: all columns must have the same length")
     if tt.size == 0:
-        return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
+        return dict.fromkeys(METRICS, math.nan)
     te = t_end(tt, x, y, g)
     if math.isnan(te):
-        return {"T_end": math.nan, "TTC_avg": math.nan, "DST_avg": math.nan}
+        return dict.fromkeys(METRICS, math.nan)
     sel = (tt >= tt[0]) & (tt <= te + 1e-12)
     d = np.abs(x[sel]) + np.abs(y[sel])
     ttc_avg = float(np.mean(d / np.maximum(v[sel], kappa)))
@@ -72,8 +75,14 @@ def trial_metrics(
     return {"T_end": te - float(tt[0]), "TTC_avg": ttc_avg, "DST_avg": dst_avg}
 
 
-def metrics_of(records: Sequence, g: Geometry | None = None) -> dict[str, float]:
-    """:func:`trial_metrics` of a trial's tick records (anything with ``t``, ``x_veh``,
-    ``v_veh``, ``y_ped`` and ``v_ped``)."""
-    t, x, v, y, vp = ([getattr(r, f) for r in records] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped"))
+def metrics_of_ticks(ticks: Sequence[Any] | Mapping[str, Any], g: Geometry | None = None) -> dict[str, float]:
+    """:func:`trial_metrics` of a trial's ticks: its tick records (anything with ``t``, ``x_veh``,
+    ``v_veh``, ``y_ped`` and ``v_ped``), or its columns by name (a dict, a data frame).
+
+    The one way from ticks to metrics: the loop node's, the session's, replay's and the
+    commands' metrics of one trial are the same numbers."""
+    if isinstance(ticks, Sequence):
+        t, x, v, y, vp = ([getattr(r, f) for r in ticks] for f in TICK_COLUMNS)
+    else:  # columns by name
+        t, x, v, y, vp = (ticks[f] for f in TICK_COLUMNS)
     return trial_metrics(t, x, v, y, vp, g)

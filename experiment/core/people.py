@@ -11,11 +11,14 @@ from the seed, so ``person_step`` is a pure function of its arguments.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
+from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
 from .scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from .scene import SCENARIOS as SCENARIOS  # where the other parts have found it
@@ -238,26 +241,56 @@ def _at_kerb(
     return s
 
 
+class LoopTick(NamedTuple):
+    """One tick of a closed loop: the world the step started from, the world after it, its record."""
+
+    before: World
+    world: World
+    record: TickRecord
+
+
+Sense = Callable[[float, TrackerSample, JoystickSample], Inputs]  # (t, what the devices gave) -> the loop's inputs
+
+
+def closed_loop_ticks(trial: Trial, person: Person, sense: Sense | None = None) -> Iterator[LoopTick]:
+    """One trial in closed loop with a simulated person, tick by tick, until it ends: every
+    closed loop of the project (the session's simulated trials, the demo, the tuning, the
+    solvers' warm-up, the golden recordings) is this one.
+
+    The person sees the vehicle as it was at the start of each tick, as they would
+    see the last published vehicle state over the bus. ``sense`` turns the person's samples
+    into the loop's inputs (by default both, never stale): a recording silences a device so."""
+    world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
+    while not world.end:
+        t = world.tick * dt
+        s, tracker, joystick = person_step(
+            person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
+        )
+        inputs = Inputs(tracker, joystick) if sense is None else sense(t, tracker, joystick)
+        after, _, record = step(world, inputs, trial)
+        yield LoopTick(world, after, record)
+        world = after
+
+
 def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
     """One trial in closed loop with a simulated person, as fast as the machine allows."""
     return closed_loop(trial, person)[0]
 
 
 def closed_loop(trial: Trial, person: Person) -> tuple[list[TickRecord], World]:
-    """One trial in closed loop: its tick records and the loop's final world (why it ended, flags).
+    """One trial in closed loop: its tick records and the loop's final world (why it ended, flags)."""
+    records, last = [], None
+    for last in closed_loop_ticks(trial, person):
+        records.append(last.record)
+    assert last is not None  # a trial has at least one tick
+    return records, last.world
 
-    The person sees the vehicle as it was at the start of each tick, as they would
-    see the last published vehicle state over the bus."""
-    world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
-    records = []
-    while not world.end:
-        t = world.tick * dt
-        s, tracker, joystick = person_step(
-            person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-        )
-        world, _, record = step(world, Inputs(tracker, joystick), trial)
-        records.append(record)
-    return records, world
+
+def simulate(trial: Trial, person: Person) -> tuple[list[TickRecord], TrialResult]:
+    """One trial in closed loop with a simulated person: its tick records and its outcome."""
+    records, world = closed_loop(trial, person)
+    assert world.end  # the closed loop runs until the trial ends
+    return records, trial_result(world.end, world.flags, records, trial.geometry)
 
 
 def questionnaire_answer(item, color: str, block: int, trials: list[dict], seed: int):

@@ -12,12 +12,13 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from itertools import islice
 from typing import Any
 
 from ..core.algorithms import Algorithm, build_key, make, parameters
-from ..core.loop import START_KEYS, Inputs, Trial, initial_world, step
+from ..core.loop import START_KEYS, Trial
 from ..core.params import ConfigError
-from ..core.people import initial_state, make_person, person_step
+from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import Geometry
 from ..wire.messages import STOP_REASON, refused
 from .runtime import realtime_priority
@@ -60,13 +61,8 @@ def warm_up(algorithm: Algorithm, max_ticks: int = 3000) -> None:
     depend on it: each trial gets its own instance, and FATROP's results on any thread are
     bit-identical (the replay tests check live trials against headless ones)."""
     trial = Trial(algorithm)
-    dt = 1.0 / trial.rate
-    person = make_person("crossing", 0, trial.geometry)
-    world, s = initial_world(trial), initial_state(person)
-    while not world.end and world.tick < max_ticks:
-        v = world.vehicle
-        s, tracker, joystick = person_step(person, s, world.tick, world.tick * dt, dt, v.x, v.v, v.a)
-        world, _, _ = step(world, Inputs(tracker, joystick), trial)
+    for _ in islice(closed_loop_ticks(trial, make_person("crossing", 0, trial.geometry)), max_ticks):
+        pass
 
 
 def _describe(key: tuple) -> str:
@@ -114,8 +110,8 @@ class Solvers:
 
     def prepare(self, req: dict, trial_running: bool) -> dict:
         """Answer a ``prepare`` request at once: ready, being built (ask again), or refused."""
-        name = req.get("algorithm")
-        params = parameters(str(name), req.get("parameters"), "prepare.parameters")
+        name = str(req.get("algorithm"))  # parameters() refuses any name but the algorithms'
+        params = parameters(name, req.get("parameters"), "prepare.parameters")
         key = (name, build_key(name, params))
         if key in self.ready:
             return {"ok": True, "ready": True, "built_s": self.built_s.get(key, 0.0)}

@@ -30,13 +30,13 @@ from ..core.loop import (
     step,
     trial_from_request,
 )
-from ..core.metrics import trial_metrics
+from ..core.metrics import metrics_of_ticks
+from ..core.outcome import STEP_ENDS as STEP_ENDS  # the ends the step itself decides
 from ..core.params import build
 from ..core.scene import Geometry
 
 FIELDS = TickRecord._fields
 TIMING = ("solve_ms",)  # wall time of a solve: never the same twice, and no decision rests on it
-STEP_ENDS = ("complete", "vehicle_far", "timeout", "aborted:watchdog")  # the ends the step itself decides
 _SKIP = tuple(FIELDS.index(f) for f in TIMING)
 _new = tuple.__new__
 
@@ -246,9 +246,7 @@ def counterfactual(
 
 def metrics_of(records: list[TickRecord], request: Mapping[str, Any]) -> dict[str, float]:
     """T_end, TTC_avg and DST_avg of a list of tick records (SPEC §7)."""
-    geometry = build(Geometry, request.get("geometry"), "start.geometry")
-    cols = {f: [getattr(r, f) for r in records] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
-    m = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], geometry)
+    m = metrics_of_ticks(records, build(Geometry, request.get("geometry"), "start.geometry"))
     m["min_distance"] = min((math.hypot(r.x_veh, r.y_ped) for r in records), default=math.nan)
     m["min_v_veh"] = min((r.v_veh for r in records), default=math.nan)
     m["fallbacks"] = sum(r.fallback and r.decided for r in records)

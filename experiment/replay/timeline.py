@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.blinding import neutral_status
+from ..core.metrics import METRICS
 from ..core.params import build
 from ..core.scene import Geometry
 from .replay import Recording, metrics_of
@@ -207,7 +208,7 @@ def _page(rec: Recording, png: bytes, unblind: bool) -> str:
         "ended": rec.end,
         "ticks": len(rec.ticks),
         "flags": ", ".join(info.get("flags") or []) or "none",
-        **{k: _fmt(m[k]) for k in ("T_end", "TTC_avg", "DST_avg", "min_distance")},
+        **{k: _fmt(m[k]) for k in (*METRICS, "min_distance")},
         **({"solver fallbacks": m["fallbacks"]} if unblind else {}),
     }
     rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(str(v))}</td></tr>" for k, v in facts.items())

@@ -11,11 +11,10 @@ import numpy as np
 
 from ..core.algorithms import NAMES, make
 from ..core.loop import Trial
-from ..core.metrics import trial_metrics
-from ..core.people import SCENARIOS, make_person, run_trial
+from ..core.metrics import METRICS as METRICS  # where the other parts have found it
+from ..core.people import SCENARIOS, make_person, simulate
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 
-METRICS = ("T_end", "TTC_avg", "DST_avg")
 # the paper's own forms, run beside the defaults: its safety cost (6c) and its RBDM prose read literally
 PAPER_FORMS = {"iampdm": {"safety_cost": "paper"}, "rbdm": {"rules": "paper"}}
 
@@ -29,16 +28,15 @@ def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None =
     """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values,
     ``form``: "paper" for a row of the paper's own form)."""
     g = Geometry()
-    recs = run_trial(Trial(make(algorithm, params), g), make_person(scenario, seed, g))
-    t, x, v, y, vp = (np.array(c) for c in zip(*((r.t, r.x_veh, r.v_veh, r.y_ped, r.v_ped) for r in recs)))
-    m = trial_metrics(t, x, v, y, vp, g)
+    recs, result = simulate(Trial(make(algorithm, params), g), make_person(scenario, seed, g))
+    x, v, y = (np.array(c) for c in zip(*((r.x_veh, r.v_veh, r.y_ped) for r in recs)))
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
     return {
         "algorithm": algorithm,
         "form": form,
         "scenario": scenario,
         "seed": seed,
-        **m,
+        **result.metrics,
         "pedestrian_first": bool(
             np.any(y < -g.kerb)
             and (not np.any(x < g.vehicle_clear) or np.argmax(y < -g.kerb) < np.argmax(x < g.vehicle_clear))

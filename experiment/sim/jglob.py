@@ -24,8 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..core.loop import trial_from_request
-from ..core.metrics import trial_metrics
-from ..core.people import closed_loop, make_person
+from ..core.people import make_person, simulate
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 
 V_FLOOR = 0.1  # [m/s] SPEC §3
@@ -67,9 +66,9 @@ def evaluate(
     request = {"algorithm": algorithm, "parameters": parameters, "geometry": geometry or {}, "trial": trial or {}}
     tr, _ = trial_from_request(request)
     g: Geometry = tr.geometry
-    recs, world = closed_loop(tr, make_person(scenario, seed, g))
-    cols = {f: np.array([getattr(r, f) for r in recs]) for f in ("t", "x_veh", "v_veh", "a_veh", "y_ped", "v_ped")}
-    m = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)
+    recs, result = simulate(tr, make_person(scenario, seed, g))
+    cols = {f: np.array([getattr(r, f) for r in recs]) for f in ("t", "x_veh", "v_veh", "a_veh", "y_ped")}
+    m = result.metrics
     v_ped_ref = float(parameters.get("v_ped_ref", V_PED_REF))
     j = j_glob(cols["t"], cols["x_veh"], cols["v_veh"], cols["a_veh"], cols["y_ped"], m["T_end"], k, tr.rate, v_ped_ref)
     conflict = sum(
@@ -83,5 +82,5 @@ def evaluate(
         "conflict_ticks": int(conflict),
         "unresolved": not math.isfinite(m["T_end"]),
         "fallbacks": sum(r.decided and r.fallback for r in recs),
-        "end": world.end,
+        "end": result.end,
     }

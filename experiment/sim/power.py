@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import IO
 
 import numpy as np
-import pandas as pd
+import pandas as pd  # type: ignore[import-untyped]  # no stubs installed
 
 from ..analysis import within
 from ..analysis.analysis import ALPHA, METRICS, compare
@@ -42,7 +42,7 @@ def participant_trials(protocol, seed: int, index: int) -> list[dict]:
             continue
         t = {"trial_id": f"v{index}-{pt.index}", "idx": pt.index, "attempt": 1, "scenario": pt.scenario}
         _, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index)
-        rows.append({"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], **result["metrics"]})
+        rows.append({"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], **result.metrics})
     return rows
 
 

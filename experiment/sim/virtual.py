@@ -18,10 +18,13 @@ import tempfile
 import time
 from contextlib import ExitStack
 from pathlib import Path
-from typing import IO
+from typing import IO, TYPE_CHECKING
 
 from ..core.params import ConfigError
 from .engine import Progress, executor, run_jobs
+
+if TYPE_CHECKING:
+    from ..study.protocol import Protocol
 
 MANIFEST = "virtual-study.json"
 
@@ -30,7 +33,7 @@ def participant_id(index: int, n: int) -> str:
     return f"P{index + 1:0{max(2, len(str(n)))}d}"
 
 
-def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple[object, list[str]]:
+def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple[Protocol, list[str]]:
     """The protocol, and the ids of the N participants, created where missing."""
     from ..study.protocol import load_protocol
     from ..study.registry import create_participant

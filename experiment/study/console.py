@@ -9,6 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..core.outcome import TrialResult
 from ..wire.messages import trial_number
 from .protocol import Item, Protocol, Questionnaire
 
@@ -106,11 +107,11 @@ class TerminalUI:
     def trials_done(self, trials: list[dict]) -> None:
         """The attempts that ended so far (the monitor lists them; the terminal printed each)."""
 
-    def after_trial(self, t: dict, result: dict) -> None:
-        te = result["metrics"].get("T_end")
-        flags = f", flags: {', '.join(result['flags'])}" if result["flags"] else ""
+    def after_trial(self, t: dict, result: TrialResult) -> None:
+        te = result.metrics.get("T_end")
+        flags = f", flags: {', '.join(result.flags)}" if result.flags else ""
         te_s = f"{te:.1f} s" if isinstance(te, float) and np.isfinite(te) else "n/a"
-        self.say(f"   {result['end']}: T_end {te_s}, {result['ticks']} ticks stored{flags}")
+        self.say(f"   {result.end}: T_end {te_s}, {result.ticks} ticks stored{flags}")
 
     def questionnaire_start(self, q: Questionnaire, block: int, n: int) -> None:
         where = f"after block {block}" if block else "at the end"

@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..core.blinding import DECISION_FIELDS, neutral_status
+from ..core.metrics import METRICS
 from .dictionary import field_metadata
 from .store import TICK_FIELDS, Store
 
@@ -30,9 +31,7 @@ TRIAL_COLUMNS = [
     "scenario",
     "color",
     "status",
-    "T_end",
-    "TTC_avg",
-    "DST_avg",
+    *METRICS,
     "end_reason",
     "flags",
     "ticks",

@@ -10,10 +10,13 @@ import os
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
-from ..core.metrics import metrics_of
+from ..core.metrics import metrics_of_ticks
+from ..core.outcome import TrialResult, aborted_end, end_of, flags_of
 from ..lab.children import Child, Children, Terminated, ready_within
 from ..lab.terminal import LineReader
 from ..wire import bus
@@ -74,7 +77,7 @@ def preflight(
         if panel is not None:
             panel.state("joystick_check")
         ask_person("Ask the participant to press the trigger fully and release it, then press Enter")
-        seen = []
+        seen: list[float] = []
         deadline = time.monotonic() + 10.0
         while time.monotonic() < deadline and not (seen and min(seen) <= 0.05 and max(seen) >= 0.95):
             while (m := sub.try_recv()) is not None:
@@ -139,7 +142,7 @@ class BusExecutor:
         self.margin = timeout_margin
         self.children = children  # the session's processes: one that ends, ends the wait
 
-    def run(self, store, key: dict[str, str], t: dict) -> dict:
+    def run(self, store, key: dict[str, str], t: dict) -> TrialResult:
         keys = bus.Keys(self.rig)
         req = trial_request(self.protocol, key, t)
         rejected = sum(self.recorder.rejected.values())
@@ -169,24 +172,26 @@ class BusExecutor:
             raise
         raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
 
-    def _as_stored(self, store, tid: str, ended: dict, rejected_before: int) -> dict:
+    def _as_stored(self, store, tid: str, ended: dict, rejected_before: int) -> TrialResult:
         """The trial's result from what the store holds once the last batch is in."""
         n, batches = int(ended["ticks"]), set(range(int(ended.get("batches", 0))))
+        if ended.get("error"):  # the loop node could not end it properly: the attempt is aborted
+            self.say(f"   ! trial {tid}: {ended['error']}; the trial is run again")
         deadline = time.monotonic() + 3.0
         while self.recorder.batches[tid] != batches and time.monotonic() < deadline:
             time.sleep(0.05)
             self.recorder.poll()
         ticks = store.ticks(tid)
-        result = {"end": ended["end"], "flags": list(ended["flags"]), "ticks": len(ticks)}
+        end = end_of(ended["end"])
         if [r.tick for r in ticks] != list(range(n)) or self.recorder.batches[tid] != batches:
             self.say(f"   ! {len(ticks)} of the {n} ticks the loop node sent arrived: the trial is run again")
-            result["end"] = "aborted:incomplete"
+            end = aborted_end("incomplete")
         rejected = Counter(self.recorder.rejected)
         if sum(rejected.values()) > rejected_before:
             counts = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()))
             self.say(f"   ! messages on the rig's trial keys rejected, never stored (so far: {counts})")
             store.add_event("messages_rejected", tid, **rejected)
-        return {**result, "metrics": metrics_of(ticks, self.protocol.geometry)}
+        return TrialResult(end, metrics_of_ticks(ticks, self.protocol.geometry), flags_of(ended["flags"]), len(ticks))
 
 
 @dataclass(frozen=True)
@@ -216,8 +221,8 @@ class Live:
     unblind_monitor: bool = False  # the monitor may show the algorithm behind each color
     views: list[View] = field(default_factory=list)  # views to start, each when the hub listens
     view_commands: bool = False  # print the commands that start the views elsewhere (run --no-views)
-    say: object = print
-    out: object = None  # where the terminal UI writes (default stdout)
+    say: Callable[[str], None] = print
+    out: TextIO | None = None  # where the terminal UI writes (default stdout)
 
 
 def live_session(store, protocol, live: Live) -> dict:

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from ..core.outcome import TrialResult
 from ..core.scene import scene_json
 from ..lab.terminal import LineReader
 from ..wire import bus
@@ -343,13 +344,13 @@ class PanelUI(TerminalUI):
     def paused(self, t: dict, on: bool) -> None:
         self.panel.state("paused" if on else "instruction", trial=t, **self._counts())
 
-    def after_trial(self, t: dict, result: dict) -> None:
+    def after_trial(self, t: dict, result: TrialResult) -> None:
         super().after_trial(t, result)
         self.panel.state(
             "after_trial",
             trial=t,
-            **self._counts(not result["end"].startswith("aborted")),
-            end=result["end"],
+            **self._counts(not result.end.startswith("aborted")),
+            end=result.end,
         )
 
     def _counts(self, plus: int = 0) -> dict:

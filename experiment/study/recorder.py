@@ -58,7 +58,8 @@ class Recorder:
             tag = sample.attachment.to_bytes() if sample.attachment is not None else None
             if (m := self._decoded(payload)) is not None:
                 held.append((now, payload, tag, m))
-        out, keep = [], []
+        out: list[dict] = []
+        keep: list[tuple[float, bytes, bytes | None, dict]] = []
         for item in held:
             arrival, payload, tag, m = item
             tid = m["trial_id"]

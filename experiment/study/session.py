@@ -16,14 +16,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+from typing import Protocol as Interface  # typing's: a Protocol here is the study's
 
-import numpy as np
-
+from ..core.metrics import METRICS
+from ..core.outcome import TrialResult, aborted_end
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
 from .protocol import Protocol
 from .store import TICK_FIELDS, Store
+
+if TYPE_CHECKING:
+    from ..core.loop import TickRecord
 
 
 @dataclass(frozen=True)
@@ -155,15 +159,16 @@ def trial_seed(seed: int, index: int, idx: int, attempt: int) -> int:
     return seed * 100_003 + index * 1009 + idx * 11 + attempt
 
 
-def simulate_trial(protocol: Protocol, key: dict[str, str], t: dict, seed: int, index: int):
+def simulate_trial(
+    protocol: Protocol, key: dict[str, str], t: dict, seed: int, index: int
+) -> tuple[list[TickRecord], TrialResult]:
     """Trial ``t`` of simulated participant ``index`` (plan seed ``seed``) in closed loop,
     as fast as the machine allows, through the very trial a loop node would build.
 
     The participant keeps their traits across the session (``people.draw_participant``);
-    returns the tick records and the outcome as ``finish_trial`` stores it."""
+    returns the tick records and the outcome ``finish_trial`` stores."""
     from ..core.loop import trial_from_request
-    from ..core.metrics import trial_metrics
-    from ..core.people import closed_loop, draw_participant, make_person
+    from ..core.people import draw_participant, make_person, simulate
 
     p = protocol
     trial, _ = trial_from_request(trial_request(p, key, t))
@@ -171,11 +176,7 @@ def simulate_trial(protocol: Protocol, key: dict[str, str], t: dict, seed: int, 
     person = make_person(
         t["scenario"], trial_seed(seed, index, int(t["idx"]), int(t["attempt"])), p.geometry, p.calibration, who
     )
-    recs, world = closed_loop(trial, person)
-    cols = {f: np.array([getattr(r, f) for r in recs]) for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
-    metrics = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], p.geometry)
-    flags = list(world.flags) + (["timeout"] if world.end == "timeout" else [])
-    return recs, {"end": world.end, "metrics": metrics, "flags": flags, "ticks": len(recs)}
+    return simulate(trial, person)
 
 
 def participant_protocol(store: Store) -> Protocol:
@@ -205,11 +206,11 @@ def standing(store: Store) -> dict:
     trials = store.trials()
     try:
         step = next_step(store, participant_protocol(store))
-        nxt = {
-            "trial": lambda: f"trial {step.trial['trial_id']}",
-            "questionnaire": lambda: f"questionnaire {step.questionnaire}",
-            "done": lambda: "done",
-        }[step.kind]()
+        if step.kind == "trial":
+            assert step.trial is not None
+            nxt = f"trial {step.trial['trial_id']}"
+        else:
+            nxt = f"questionnaire {step.questionnaire}" if step.kind == "questionnaire" else "done"
     except (ConfigError, FileNotFoundError) as e:
         nxt = f"(protocol: {e})"
     return {
@@ -240,7 +241,7 @@ class SimExecutor:
     def __init__(self, protocol: Protocol):
         self.protocol = protocol
 
-    def run(self, store: Store, key: dict[str, str], t: dict) -> dict:
+    def run(self, store: Store, key: dict[str, str], t: dict) -> TrialResult:
         p = store.meta("participant")
         recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]))
         for i in range(0, len(recs), self.batch):
@@ -248,31 +249,27 @@ class SimExecutor:
         return result
 
 
-def aborted(reason: str) -> dict:
+def aborted(reason: str) -> TrialResult:
     """The result of an attempt that was stopped before its end."""
-    return {"end": f"aborted:{reason}", "metrics": {}, "flags": [], "ticks": 0}
+    return TrialResult(aborted_end(reason), {}, (), 0)
 
 
-def finish_trial(store: Store, t: dict, result: dict) -> None:
+def finish_trial(store: Store, t: dict, result: TrialResult) -> None:
     """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
-    m = result["metrics"]
-    fields = {
+    m = result.metrics
+    fields: dict[str, Any] = {
         "ended_at": time.time(),
-        "end_reason": result["end"],
-        "flags": result["flags"],
-        "ticks": result["ticks"],
-        "T_end": m.get("T_end"),
-        "TTC_avg": m.get("TTC_avg"),
-        "DST_avg": m.get("DST_avg"),
+        "end_reason": result.end,
+        "flags": result.flags,
+        "ticks": result.ticks,
     }
-    if result["end"].startswith("aborted"):
-        store.set_trial(t["trial_id"], "aborted", **fields)
-    else:
-        store.set_trial(t["trial_id"], "complete", **fields)
+    fields |= {name: m.get(name) for name in METRICS}
+    status = "aborted" if result.end.startswith("aborted") else "complete"
+    store.set_trial(t["trial_id"], status, **fields)
     store.add_event(
         "trial_stored",
         t["trial_id"],
-        end=result["end"],
+        end=result.end,
         T_end=None if m.get("T_end") is None or math.isnan(m["T_end"]) else m["T_end"],
     )
 
@@ -280,7 +277,28 @@ def finish_trial(store: Store, t: dict, result: dict) -> None:
 # -- the session loop --------------------------------------------------------------------------
 
 
-def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[str], None] = print) -> str:
+class Executor(Interface):
+    """Where a trial runs: in this process (:class:`SimExecutor`) or on a loop node (study.live's)."""
+
+    def run(self, store: Store, key: dict[str, str], t: dict) -> TrialResult: ...
+
+
+class SessionUI(Interface):
+    """What the session tells and asks the experimenter and the participant (study.console, study.panel)."""
+
+    def trials_done(self, trials: list[dict]) -> None: ...
+    def finished(self, result: str) -> None: ...
+    def questionnaire_start(self, q: Any, block: int, n: int) -> None: ...
+    def answer(self, item: Any, color: str, text: str, block: int) -> Any: ...
+    def answered(self, item: Any, color: str, value: Any) -> None: ...
+    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str: ...
+    def after_trial(self, t: dict, result: TrialResult) -> None: ...
+    def after_abort(self, t: dict) -> str: ...
+
+
+def run_session(
+    store: Store, protocol: Protocol, executor: Executor, ui: SessionUI, say: Callable[[str], None] = print
+) -> str:
     """Run the participant's session from wherever it stands; returns "done" or "quit"."""
     for tid in recover(store):
         say(f"resuming: trial {tid} was interrupted; it is aborted and will be run again")
@@ -295,6 +313,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
             ui.finished("done")
             return "done"
         if step.kind == "questionnaire":
+            assert step.questionnaire is not None
             q = protocol.questionnaires[step.questionnaire]
             items = pending_items(store, protocol, step.questionnaire, step.block)
             ui.questionnaire_start(q, step.block, len(items))
@@ -304,6 +323,7 @@ def run_session(store: Store, protocol: Protocol, executor, ui, say: Callable[[s
                 ui.answered(item, color, value)
             continue
         t = step.trial
+        assert t is not None
         if t["status"] == "aborted":
             t = retry(store, t)
         k, n = progress(store, protocol)

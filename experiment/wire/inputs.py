@@ -10,9 +10,9 @@ import math
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
-from ..core.loop import Inputs, JoystickSample, TrackerSample
+from ..core.loop import Inputs, JoystickSample, Stale, TrackerSample
 from .messages import WireError, decode_joystick, decode_tracker
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers
@@ -91,16 +91,16 @@ class Watchdog:
     tracker_timeout: float = 0.1  # [s]
     joystick_timeout: float = 0.5  # [s]
 
-    def stale(self, tracker: InputSlot, joystick: InputSlot, now: float) -> str:
+    def stale(self, tracker: InputSlot, joystick: InputSlot, now: float) -> Stale:
         out = []
         if tracker.silent_for(now) > self.tracker_timeout:
             out.append("tracker")
         if joystick.silent_for(now) > self.joystick_timeout:
             out.append("joystick")
-        return "+".join(out)
+        return cast(Stale, "+".join(out))
 
 
-def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: str) -> Inputs:
+def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: Stale) -> Inputs:
     """The loop's view of the slots: room position and intention with source times."""
     tm, jm = tracker.latest, joystick.latest
     return Inputs(

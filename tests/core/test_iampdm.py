@@ -71,30 +71,26 @@ def _reference_costs(obs: Observation, memory: MpcMemory) -> dict[int, float]:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_a_pedestrian_who_presses_and_stays_is_passed_within_one_decision_of_going_being_cheaper(seed):
-    from experiment.core.loop import Inputs, Trial, initial_world, step
-    from experiment.core.people import initial_state, make_person, person_step
+    from experiment.core.loop import Trial
+    from experiment.core.people import closed_loop_ticks, make_person
 
     trial = Trial(ALG)
-    person, world = make_person("press_and_stay", seed), initial_world(trial)
-    s, cheaper, decisions = initial_state(person), None, []
-    while not world.end:
-        t = world.tick / trial.rate
-        s, tracker, joystick = person_step(person, s, world.tick, t, 1 / trial.rate, *world.vehicle)
-        before = world.memory
-        world, _, rec = step(world, Inputs(tracker, joystick), trial)
+    cheaper, decisions = None, []
+    for tick in closed_loop_ticks(trial, make_person("press_and_stay", seed)):
+        rec = tick.record
         if not rec.decided or not rec.status.startswith("mpc"):
             continue
         decisions.append(rec)
         if cheaper is None and rec.x_veh < 12.0 and rec.v_veh < 3.0:  # yielding to them at the kerb
             obs = Observation(rec.t, rec.x_veh, rec.v_veh, rec.a_veh, rec.y_ped, rec.v_ped, Zone(rec.zone),
                               rec.intention_star, None, 0.0, False, False)  # fmt: skip
-            costs = _reference_costs(obs, before)
+            costs = _reference_costs(obs, tick.before.memory)
             if 0 in costs and costs.get(1, np.inf) < 0.99 * costs[0]:
                 cheaper = len(decisions) - 1
     assert cheaper is not None, "going never became the cheaper plan"
     assert any(r.status.startswith("mpc_go") for r in decisions[cheaper : cheaper + 2])  # within one decision
     went = next(i for i in range(cheaper, len(decisions)) if decisions[i].status.startswith("mpc_go"))
-    assert all(r.v_veh > 0.0 for r in decisions[went + 2 :]) and world.t_end < 30.0  # and it drives on
+    assert all(r.v_veh > 0.0 for r in decisions[went + 2 :]) and tick.world.t_end < 30.0  # and it drives on
 
 
 def test_decisions_are_the_same_with_the_rival_class_on_a_helper_thread():
@@ -127,18 +123,12 @@ def _feasible_start(alg, pb) -> bool:
 def test_the_softened_distance_constraint_is_exact_whenever_a_plan_satisfying_it_exists():
     """Eq. (7) is softened by an L1 slack so that a pedestrian stepping in never makes the NLP
     infeasible; the penalty is exact: the applied plan uses no slack where d*_min can be kept."""
-    from experiment.core.loop import Inputs, Trial, initial_world, step
-    from experiment.core.people import initial_state, make_person, person_step
+    from experiment.core.loop import Trial
+    from experiment.core.people import closed_loop_ticks, make_person
 
     checked, largest = 0, 0.0
     for behaviour, seed in [("crossing", 0), ("crossing", 1), ("delayed_crossing", 0), ("press_and_stay", 0)]:
-        trial = Trial(ALG)
-        person, world = make_person(behaviour, seed), initial_world(trial)
-        s = initial_state(person)
-        while not world.end:
-            t = world.tick / trial.rate
-            s, tracker, joystick = person_step(person, s, world.tick, t, 1 / trial.rate, *world.vehicle)
-            world, _, rec = step(world, Inputs(tracker, joystick), trial)
+        for _, world, rec in closed_loop_ticks(Trial(ALG), make_person(behaviour, seed)):
             if not (rec.decided and rec.status.startswith("mpc")):
                 continue
             obs = Observation(rec.t, rec.x_veh, rec.v_veh, rec.a_veh, rec.y_ped, rec.v_ped, Zone(rec.zone),

@@ -100,3 +100,19 @@ def test_cli_metrics_geometry_from_protocol(cli, tmp_path):
     r = cli("metrics", str(p), "--protocol", str(proto), check=False)
     assert r.returncode == 2 and f"{proto}:3: geometry.vehicle_lenght: unknown key" in r.stderr
     assert "allowed keys: lane_width" in r.stderr
+
+
+def test_the_metrics_of_tick_records_and_of_columns_are_the_same_numbers():
+    """One path from ticks to metrics: records (the loop, the session, replay) or columns by
+    name (a tick file's data frame) give what trial_metrics gives."""
+    from experiment.core.algorithms import make
+    from experiment.core.loop import Trial
+    from experiment.core.metrics import METRICS, metrics_of_ticks
+    from experiment.core.people import make_person, run_trial
+
+    recs = run_trial(Trial(make("rbdm")), make_person("crossing", 2))
+    cols = {f: [getattr(r, f) for r in recs] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
+    expected = trial_metrics(*cols.values())
+    assert tuple(expected) == METRICS
+    assert metrics_of_ticks(recs) == expected == metrics_of_ticks(pd.DataFrame(cols)) == metrics_of_ticks(cols)
+    assert all(math.isnan(v) for v in metrics_of_ticks([]).values())

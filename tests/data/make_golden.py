@@ -17,8 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from experiment.core.loop import Inputs, initial_world, step, trial_from_request  # noqa: E402
-from experiment.core.people import initial_state, make_person, person_step  # noqa: E402
+from experiment.core.loop import Inputs, Stale, trial_from_request  # noqa: E402
+from experiment.core.people import closed_loop_ticks, make_person  # noqa: E402
 from experiment.replay.recordings import save_golden  # noqa: E402
 from experiment.replay.replay import Recording  # noqa: E402
 
@@ -73,22 +73,19 @@ def record(name: str) -> tuple[Recording, str]:
     }
     trial, _ = trial_from_request(request)
     person = make_person(scenario, seed, trial.geometry, trial.calibration)
-    world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
-    last_tracker, ticks = None, []
-    while not world.end:
-        t = world.tick * dt
-        s, tracker, joystick = person_step(
-            person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-        )
-        stale = ""
+    last = [None]  # the tracker sample in the slot
+
+    def sense(t, tracker, joystick) -> Inputs:
+        stale: Stale = ""
         if silent and silent[0] <= t < silent[1]:  # no new sample: the slot keeps the last one
-            tracker = last_tracker
-            if last_tracker is not None and t - last_tracker.t > WATCHDOG_TIMEOUT:
+            tracker = last[0]
+            if tracker is not None and t - tracker.t > WATCHDOG_TIMEOUT:
                 stale = "tracker"
-        last_tracker = tracker
-        world, _, rec = step(world, Inputs(tracker, joystick, stale), trial)
-        ticks.append(rec)
-    return Recording("golden", name, request, ticks, world.end), description
+        last[0] = tracker
+        return Inputs(tracker, joystick, stale)
+
+    ticks = list(closed_loop_ticks(trial, person, sense))
+    return Recording("golden", name, request, [k.record for k in ticks], ticks[-1].world.end), description
 
 
 def main() -> int:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from experiment.core.outcome import TrialResult
 from experiment.study.panel import PanelUI, SessionPanel, check_answer, item_json
 from experiment.study.protocol import load_protocol
 from experiment.study.registry import create_participant
@@ -130,7 +131,7 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
     assert ui.before_trial(trial, 0, 6, "You want to cross.", 0.0) == "start"
     ui.paused(trial, True)
     ui.paused(trial, False)
-    ui.after_trial(trial, {"end": "both_passed", "metrics": {"T_end": 9.1}, "flags": [], "ticks": 820})
+    ui.after_trial(trial, TrialResult("complete", {"T_end": 9.1}, (), 820))
     done = {"number": 1, "attempt": 1, "scenario": "crossing", "color": "red", "status": "complete"}
     ui.trials_done([{**done, "end": "both_passed", "T_end": 9.1, "flags": ["conflict"]}])
     quick = PILOT.questionnaires["quick"]

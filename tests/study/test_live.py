@@ -1,0 +1,39 @@
+"""The live session's side of a trial on a loop node: what it makes of the trial's end."""
+
+from pathlib import Path
+
+from experiment.core.algorithms import make
+from experiment.core.loop import Trial
+from experiment.core.metrics import metrics_of_ticks
+from experiment.core.people import make_person, run_trial
+from experiment.study.live import BusExecutor
+from experiment.study.protocol import load_protocol
+
+PILOT = load_protocol(Path(__file__).resolve().parents[2] / "protocols" / "pilot.yaml")
+
+
+def test_a_trial_the_loop_node_could_not_end_is_aborted_and_the_session_says_why():
+    """A trial_ended naming an error (the loop node's metrics failed) ends the attempt at once:
+    aborted, to run again, the cause on the experimenter's terminal; the metrics from the store."""
+    recs = run_trial(Trial(make("nia"), PILOT.geometry), make_person("crossing", 0))
+
+    class Recorder:
+        def __init__(self):
+            self.batches, self.rejected = {"T": {0}}, {}
+
+        def poll(self):
+            return []
+
+    class Store:
+        def ticks(self, tid):
+            return recs
+
+    said = []
+    ended = {"event": "trial_ended", "trial_id": "T", "t": 9.0, "end": "aborted:internal", "ticks": len(recs)}
+    ended |= {"batches": 1, "metrics": dict.fromkeys(("T_end", "TTC_avg", "DST_avg")), "flags": []}
+    ended["error"] = "the loop node could not compute the metrics: ZeroDivisionError: no"
+    result = BusExecutor(PILOT, None, "lab", Recorder(), say=said.append)._as_stored(Store(), "T", ended, 0)
+    assert result.end == "aborted:internal" and result.ticks == len(recs) and result.flags == ()
+    assert result.metrics == metrics_of_ticks(recs, PILOT.geometry)
+    cause = "the loop node could not compute the metrics: ZeroDivisionError: no"
+    assert said == [f"   ! trial T: {cause}; the trial is run again"]
