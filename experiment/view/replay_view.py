@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from ..core.metrics import trial_metrics
+from ..core.metrics import metrics_of_ticks
 from ..core.params import build
 from ..core.scene import Calibration, Geometry, scene_json
 from ..lab.children import PARENT_ENV
@@ -38,6 +38,7 @@ from ..wire.messages import (
     encode_vehicle,
     refused,
     trial_number,
+    vehicle_message,
 )
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0)  # playback speeds, slowest to fastest
@@ -143,8 +144,7 @@ class Frames:
         self.color = str(rec.request.get("color") or info.get("color") or "")
         g = build(Geometry, rec.request.get("geometry"), "start.geometry")
         cal = build(Calibration, rec.request.get("calibration"), "start.calibration")
-        cols = {f: [getattr(r, f) for r in rec.ticks] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
-        self.t_end = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)["T_end"]
+        self.t_end = metrics_of_ticks(rec.ticks, g)["T_end"]
         self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False))
         self.trial = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
         self.trial.update(color=self.color)
@@ -157,11 +157,7 @@ class Frames:
     def vehicle(self, k: int, seq: int, now: float) -> VehicleMessage:
         r = self.rec.ticks[k]
         state = "minimal_risk" if r.stale or r.status.startswith("watchdog:") else "running"
-        t_end = self.t_end if r.t >= self.t_end else math.nan
-        return VehicleMessage(
-            seq, now, r.tick, state, self.color, r.t, r.x_veh, r.v_veh, r.a_veh, r.y_ped, r.v_ped, r.x_ped,
-            r.intention, t_end, float(r.ehmi),
-        )  # fmt: skip
+        return vehicle_message(seq, now, state, r, self.color, self.t_end if r.t >= self.t_end else math.nan)
 
     def tracker(self, k: int, seq: int, now: float) -> TrackerMessage | None:
         r = self.rec.ticks[k]

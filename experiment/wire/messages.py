@@ -16,9 +16,12 @@ import json
 import math
 import re
 import struct
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ..core.scene import COLORS as SCENE_COLORS
+
+if TYPE_CHECKING:
+    from ..core.loop import TickRecord
 
 VERSION = 1
 
@@ -128,6 +131,30 @@ class VehicleMessage(NamedTuple):
     intention: float
     t_end: float  # [s] NaN until an agent left the collision zone
     ehmi: float = 0.0  # the light strip's state code (core.ehmi.Ehmi): 0 off, 1 cruising, 2 yielding, 3 about to go
+
+
+def vehicle_message(
+    seq: int,
+    now: float,
+    state: str,
+    seen: TickRecord | None = None,
+    color: str = "",
+    t_end: float = math.nan,
+    after: tuple[int, float, tuple[float, float, float]] | None = None,
+) -> VehicleMessage:
+    """The vehicle message at ``now``, the loop node's and a replay's: the trial's tick and time,
+    the vehicle's (x, v, a), and of tick record ``seen`` the pedestrian as estimated, the
+    intention and the light strip; between trials (no record) nothing but the state.
+
+    The tick, time and vehicle are ``seen``'s own, or ``after`` its step (the loop node tells
+    the state the step led to: what the world looks like now)."""
+    if seen is None:
+        return VehicleMessage(seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0, math.nan)
+    tick, t, (x, v, a) = after if after is not None else (seen.tick, seen.t, (seen.x_veh, seen.v_veh, seen.a_veh))
+    return VehicleMessage(
+        seq, now, tick, state, color, t, x, v, a, seen.y_ped, seen.v_ped, seen.x_ped, seen.intention, t_end,
+        float(seen.ehmi),
+    )  # fmt: skip
 
 
 def _check_header(payload: bytes, layout: struct.Struct, magic: bytes) -> tuple:

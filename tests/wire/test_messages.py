@@ -80,3 +80,27 @@ def test_message_sizes_are_the_documented_ones():
         ("Vehicle", encode_vehicle(v)),
     ):
         assert f"**{name}** — {len(payload)} bytes" in doc
+
+
+def test_the_vehicle_message_of_a_tick_record_between_trials_and_after_a_step():
+    """One construction for the loop node and a replay: the record's pedestrian, intention and
+    light strip, its own vehicle or the one its step led to; between trials only the state."""
+    from experiment.core.algorithms import make
+    from experiment.core.loop import Trial
+    from experiment.core.people import closed_loop_ticks, make_person
+    from experiment.wire.messages import vehicle_message
+
+    idle = vehicle_message(5, 2.0, "idle")
+    assert idle[:5] == (5, 2.0, 0, "idle", "") and math.isnan(idle.x_veh) and math.isnan(idle.t_end)
+    assert decode_vehicle(encode_vehicle(idle))[:5] == idle[:5]
+    lit = (k for k in closed_loop_ticks(Trial(make("rbdm"), ehmi=True), make_person("crossing", 0)) if k.record.ehmi)
+    tick = next(lit)
+    r, w = tick.record, tick.world
+    seen = vehicle_message(6, 3.0, "running", r, "red", 9.5)
+    assert seen == VehicleMessage(
+        6, 3.0, r.tick, "running", "red", r.t, r.x_veh, r.v_veh, r.a_veh, r.y_ped, r.v_ped, r.x_ped, r.intention,
+        9.5, float(r.ehmi),
+    )  # fmt: skip
+    after = vehicle_message(6, 3.0, "running", r, "red", math.nan, (w.tick, w.tick / 90.0, w.vehicle))
+    assert after.tick == r.tick + 1 and (after.x_veh, after.v_veh, after.a_veh) == tuple(w.vehicle)
+    assert after.ehmi == float(w.ehmi) == float(r.ehmi) and after.y_ped == r.y_ped
