@@ -14,34 +14,26 @@ from __future__ import annotations
 import gc
 import heapq
 import math
-import secrets
 import sys
 import time
 from collections import deque
 from dataclasses import dataclass
+from functools import partial
+from typing import Any
 
 import numpy as np
 
 from ..core.algorithms import NAMES
-from ..core.loop import TickRecord, Trial, initial_world, scene_message, step, trial_from_request
-from ..core.metrics import trial_metrics
+from ..core.loop import Inputs, Stale, TickRecord, Trial, World, initial_world, step, trial_from_request
+from ..core.outcome import End, aborted_end
 from ..core.params import ConfigError
 from ..wire import access, bus
 from ..wire.inputs import Watchdog, inputs_of, new_slots
-from ..wire.messages import (
-    VehicleMessage,
-    WireError,
-    decode_json,
-    encode_json,
-    encode_vehicle,
-    refused,
-    seal,
-)
-from .clock import MonotonicClock, Runner, Series, summary
+from ..wire.messages import WireError, decode_json, encode_json, encode_vehicle, refused, vehicle_message
+from .clock import MonotonicClock, Runner, Series, SimClock, summary
 from .control import Solvers, check_command
 from .runtime import Outbox, normal_priority, realtime_priority, realtime_process
-
-TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
+from .trial_messages import TrialMessages, answer
 
 
 @dataclass(frozen=True)
@@ -56,7 +48,9 @@ class LoopConfig:
 class LoopNode:
     """One rig's decision loop over an open Zenoh session."""
 
-    def __init__(self, cfg: LoopConfig, session, clock=None, solvers: Solvers | None = None):
+    def __init__(
+        self, cfg: LoopConfig, session, clock: MonotonicClock | SimClock | None = None, solvers: Solvers | None = None
+    ):
         self.cfg, self.s = cfg, session
         self.solvers = solvers or Solvers()
         self.clock = clock or MonotonicClock()
@@ -70,7 +64,6 @@ class LoopNode:
         ]
         self._control = session.declare_queryable(k.trial_control, bus.fifo(64))
         self._scene_q = session.declare_queryable(k.trial_scene, bus.fifo(64))
-        self._scene = encode_json(scene_message(None))  # what a view that joins now is told
         self._vehicle = session.declare_publisher(
             k.vehicle, congestion_control=bus.CongestionControl.DROP, express=True
         )
@@ -79,13 +72,13 @@ class LoopNode:
                 key, payload, attachment=tag, congestion_control=bus.CongestionControl.BLOCK
             )
         )
+        self.messages = TrialMessages(self.outbox, self.keys)
         self.runner = Runner(cfg.rate, self.clock)
-        self.world = self.trial = None
-        self.trial_key, self.batches = b"", 0
+        self.world: World | None = None
+        self.trial: Trial | None = None
         self.info: dict = {}
         self.records: list[TickRecord] = []
-        self.batch: list[TickRecord] = []
-        self.stale = ""
+        self.stale: Stale = ""
         self.seq = 0
         self.trials_run = 0
         self.latency_ms = Series()  # tracker publish → arrival, same-machine clocks
@@ -119,12 +112,11 @@ class LoopNode:
 
     # -- control ------------------------------------------------------------------------
     def _serve(self) -> None:
-        for _ in range(4):  # the scene, to views that joined: the same bytes for every one
+        for _ in range(4):  # the scene, to views that joined
             q = self._scene_q.try_recv()
             if q is None:
                 break
-            # the scene as it stands when the outbox gets to it: after any start or end queued before
-            self.outbox.call(lambda q=q: self._answer(q, self.keys.trial_scene, self._scene))
+            self.messages.answer_scene(q)
         for _ in range(4):
             q = self._control.try_recv()
             if q is None:
@@ -137,7 +129,7 @@ class LoopNode:
                     if req.get("reset"):
                         self.runner.timing.reset_samples()
                         self.latency_ms.clear()
-                    self.outbox.call(lambda q=q: self._reply(q, {"ok": True, **self.stats()}))
+                    self.outbox.call(partial(self._reply_stats, q), "stats")
                     continue
                 reply = self._handle(req)
             except WireError as e:
@@ -148,24 +140,13 @@ class LoopNode:
                 reply = refused("internal", f"the loop node could not handle this request ({e})")
             # a reply can wait for room on a congested link: never on the loop's thread (in order
             # with the events the outbox already holds, so a start's key follows its trial_started)
-            self.outbox.call(lambda q=q, reply=reply: self._reply(q, reply))
+            self.outbox.call(partial(self._reply, q, reply), "reply")
 
-    def _reply(self, q, reply: dict) -> None:
-        self._answer(q, self.keys.trial_control, encode_json(reply))
+    def _reply(self, q: Any, reply: dict) -> None:
+        answer(q, self.keys.trial_control, encode_json(reply))
 
-    @staticmethod
-    def _answer(q, key: str, payload: bytes) -> None:
-        try:
-            q.reply(key, payload)
-        finally:
-            q.drop()
-
-    def _publish_scene(self, trial: Trial | None, info: dict) -> None:
-        def publish() -> None:  # on the outbox thread: encoding is no work for the tick
-            self._scene = encode_json(scene_message(trial, info))
-            self.outbox.send(self.keys.trial_scene, self._scene)
-
-        self.outbox.call(publish)
+    def _reply_stats(self, q: Any) -> None:
+        self._reply(q, {"ok": True, **self.stats()})
 
     def _handle(self, req: dict) -> dict:
         cmd = req.get("command")
@@ -188,75 +169,44 @@ class LoopNode:
                     "timeout); is the participant's device publishing?",
                     stale=stale,
                 )
-            self._start(trial, info)  # the key goes only to the requester: a reply is routed to it alone
-            return {"ok": True, "trial_id": info["trial_id"], "key": self.trial_key.hex()}
+            key = self._start(trial, info)  # the key goes only to the requester: a reply is routed to it alone
+            return {"ok": True, "trial_id": info["trial_id"], "key": key}
         if cmd == "stop":
             if self.world is None:
                 return refused("not_running", "no trial is running")
             tid = self.info.get("trial_id")
-            self._finish(f"aborted:{req.get('reason', 'stop')}")
+            self._finish(aborted_end(req.get("reason", "stop")))
             return {"ok": True, "trial_id": tid}
         if cmd == "prepare":
             return self.solvers.prepare(req, trial_running=self.world is not None)
         return {"ok": True, **self.health()}  # status
 
-    def _start(self, trial: Trial, info: dict) -> None:
+    def _start(self, trial: Trial, info: dict) -> str:
+        """Start the trial on this tick; its key, for the start reply."""
         self.trial, self.info = trial, info
         self.world = initial_world(trial)
         self._k0 = self._k
-        self.records, self.batch, self.stale = [], [], ""
-        self.trial_key, self.batches = secrets.token_bytes(32), 0  # seals this trial's ticks and events
+        self.records, self.stale = [], ""
+        key = self.messages.begin(info["trial_id"])
         self.trial_misses = self.runner.timing.deadline_misses
         # monotonic: the loop's clock at tick 0, so a source time on the same clock is trial time t_src - monotonic
         self._event("trial_started", fields=list(TickRecord._fields), scenario=info["scenario"], monotonic=self._now)
-        self._publish_scene(trial, info)
+        self.messages.publish_scene(trial, info)
+        return key
 
-    def _finish(self, end: str) -> None:
+    def _finish(self, end: End) -> None:
         """End the trial on this tick; its metrics and the event are made off the loop's thread."""
-        if self.batch:
-            self._publish_batch()
-        recs, trial, info, key, batches = self.records, self.trial, dict(self.info), self.trial_key, self.batches
-        flags = list(self.world.flags) + (["timeout"] if end == "timeout" else [])
-        t = self.world.tick / trial.rate
+        assert self.world is not None and self.trial is not None
         misses = self.runner.timing.deadline_misses - self.trial_misses
-
-        def publish() -> None:
-            cols = {
-                f: np.array([getattr(r, f) for r in recs], dtype=float)
-                for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")
-            }
-            metrics = trial_metrics(
-                cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], trial.geometry
-            )
-            ended = {"event": "trial_ended", "trial_id": info.get("trial_id"), "t": t, "end": end}
-            ended |= {"ticks": len(recs), "batches": batches, "metrics": metrics, "flags": flags}
-            self._send_sealed(self.keys.trial_events, {**ended, "deadline_misses": misses}, key)
-
-        self.outbox.call(publish)
-        self._publish_scene(None, {})
+        t = self.world.tick / self.trial.rate
+        self.messages.end(t, end, self.world.flags, self.records, self.trial.geometry, misses)
+        self.messages.publish_scene(None, {})
         self.trials_run += 1
         self.world = self.trial = None
 
-    def _event(self, event: str, **fields) -> None:
-        t = self.world.tick / self.trial.rate if self.world is not None else math.nan
-        msg, key = {"event": event, "trial_id": self.info.get("trial_id"), "t": t, **fields}, self.trial_key
-        self.outbox.call(lambda: self._send_sealed(self.keys.trial_events, msg, key))
-
-    def _publish_batch(self) -> None:
-        batch, tid, n, key = self.batch, self.info.get("trial_id"), self.batches, self.trial_key
-        self.outbox.call(  # encoded and sealed off the tick
-            lambda: self._send_sealed(
-                self.keys.trial_ticks,
-                {"trial_id": tid, "batch": n, "fields": list(TickRecord._fields), "rows": [list(r) for r in batch]},
-                key,
-            )
-        )
-        self.batch, self.batches = [], n + 1
-
-    def _send_sealed(self, key_expr: str, msg: dict, key: bytes) -> None:
-        """On the outbox thread: a trial's message with the tag that proves it comes from here."""
-        payload = encode_json(msg)
-        self.outbox.send(key_expr, payload, seal(key, payload))
+    def _event(self, event: str, **fields: Any) -> None:
+        t = self.world.tick / self.trial.rate if self.world is not None and self.trial is not None else math.nan
+        self.messages.event(event, t, **fields)
 
     # -- the tick -----------------------------------------------------------------------
     def tick(self, k: int, now: float) -> None:
@@ -285,7 +235,7 @@ class LoopNode:
                 rec = self._advance(inputs)
                 if self.world.end:
                     break
-            if self.world.conflict and not was:
+            if self.world.conflict and not was and rec is not None:
                 self._event("conflict", action=self.world.conflict, x_veh=rec.x_veh, v_veh=rec.v_veh, y_ped=rec.y_ped)
             state = "minimal_risk" if self.world.minimal_risk else "running"
         self._publish_vehicle(state, rec, now)
@@ -294,7 +244,7 @@ class LoopNode:
         if k >= self._next_health:
             self._next_health = k + int(self.cfg.rate)
             health = self.health()
-            self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)))
+            self.outbox.call(lambda: self.outbox.send(self.keys.health("loop"), encode_json(health)), "health")
             if self.world is None:
                 gc.collect(1)  # the collector is off in the loop node: young objects go between trials
         ms = (time.perf_counter() - t0) * 1e3
@@ -315,7 +265,7 @@ class LoopNode:
             )
             (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
 
-    def _watchdog_event(self, stale: str, now: float) -> None:
+    def _watchdog_event(self, stale: Stale, now: float) -> None:
         if not stale:
             self._event("watchdog_recovered", input=self.stale)
             return
@@ -323,41 +273,22 @@ class LoopNode:
         # when on the loop's clock, and for how long: to tell a silent device from a stopped machine
         self._event("watchdog", input=stale, silent_s=silent if math.isfinite(silent) else None, monotonic=now)
 
-    def _advance(self, inputs) -> TickRecord:
+    def _advance(self, inputs: Inputs) -> TickRecord:
         """One step of the trial, its record kept and batched for the store."""
+        assert self.world is not None and self.trial is not None
         self.world, _, rec = step(self.world, inputs, self.trial)
         self.records.append(rec)
-        self.batch.append(rec)
-        if len(self.batch) >= TICK_BATCH:
-            self._publish_batch()
+        self.messages.add(rec)
         return rec
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
         self.seq += 1
         w = self.world
-        if rec is None or w is None:
-            m = VehicleMessage(
-                self.seq, now, 0, state, "", math.nan, math.nan, 0.0, 0.0, math.nan, 0.0, 0.0, 0.0, math.nan
-            )
-        else:
-            v = w.vehicle  # the state after this tick's step: what the world looks like now
-            m = VehicleMessage(
-                self.seq,
-                now,
-                w.tick,
-                state,
-                self.info.get("color", ""),
-                w.tick / self.trial.rate,
-                v.x,
-                v.v,
-                v.a,
-                rec.y_ped,
-                rec.v_ped,
-                rec.x_ped,
-                rec.intention,
-                w.t_end,
-                float(w.ehmi),
-            )
+        if rec is None or w is None or self.trial is None:
+            m = vehicle_message(self.seq, now, state)
+        else:  # the state after this tick's step: what the world looks like now
+            after = (w.tick, w.tick / self.trial.rate, w.vehicle)
+            m = vehicle_message(self.seq, now, state, rec, self.info.get("color", ""), w.t_end, after)
         # Sent at the start of the next tick, not now: a message sent as its tick's computation
         # ends would arrive later on IAMPDM's decision ticks than on others, and a listener's
         # stopwatch would tell the algorithm behind a color (WIRE.md: the vehicle message).
@@ -380,6 +311,7 @@ class LoopNode:
             "trial": self.info.get("trial_id") if self.world else None,
             "trials_run": self.trials_run,
             "outbox_dropped": self.outbox.dropped,
+            "outbox_failures": dict(self.outbox.failures),
             "scheduling": self.scheduling,
         }
 
@@ -402,7 +334,7 @@ class LoopNode:
             self.runner.run(self.tick, max_ticks)
         finally:
             if self.world is not None:
-                self._finish("aborted:shutdown")
+                self._finish(aborted_end("shutdown"))
             self.outbox.close()
             self.solvers.close()
             for sub in self._subs:

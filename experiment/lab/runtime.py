@@ -10,6 +10,8 @@ import os
 import queue
 import sys
 import threading
+import traceback
+from collections import Counter
 from collections.abc import Callable
 from contextlib import contextmanager
 
@@ -89,31 +91,48 @@ def fast_wakeups() -> bool:
 
 class Outbox:
     """A background thread that publishes what the loop hands it, so that no network
-    back-pressure ever blocks a tick (the loop thread only enqueues)."""
+    back-pressure ever blocks a tick (the loop thread only enqueues).
 
-    def __init__(self, send: Callable[[str, bytes], None], capacity: int = 10_000):
+    A job that fails is counted by kind — its name and the exception's type, or "full" when
+    the queue had no room for it — and the first of each kind is logged with its traceback:
+    the loop's health carries the counts (``outbox_dropped``, ``outbox_failures``)."""
+
+    def __init__(
+        self, send: Callable[..., None], capacity: int = 10_000, log: Callable[[str], None] | None = None
+    ) -> None:
         self.q: queue.Queue = queue.Queue(capacity)
         self.send = send
-        self.dropped = 0
+        self.failures: Counter[str] = Counter()  # "<job>: <exception type>" or "<job>: full"
+        self.log = log or (lambda m: print(m, file=sys.stderr, flush=True))
         self.thread = threading.Thread(target=self._run, name="outbox", daemon=True)
         self.thread.start()
 
-    def call(self, fn: Callable[[], None]) -> None:
-        """Run ``fn`` on the outbox thread (work too slow for a tick, e.g. statistics)."""
+    @property
+    def dropped(self) -> int:
+        """Jobs that did not run to their end: queue full, or failed."""
+        return sum(self.failures.values())
+
+    def call(self, fn: Callable[[], None], job: str = "job") -> None:
+        """Run ``fn`` on the outbox thread (work too slow for a tick, e.g. statistics); ``job``
+        names it in the failure counts."""
         try:
-            self.q.put_nowait(fn)
+            self.q.put_nowait((job, fn))
         except queue.Full:
-            self.dropped += 1
+            self.failures[f"{job}: full"] += 1  # no log: the loop's thread never writes
 
     def _run(self) -> None:
         while True:
-            fn = self.q.get()
-            if fn is None:
+            item = self.q.get()
+            if item is None:
                 return
+            job, fn = item
             try:
                 fn()
-            except Exception:  # a closed session at shutdown; nothing to do about it here
-                self.dropped += 1
+            except Exception as e:  # e.g. a closed session at shutdown: counted, the first of a kind logged
+                kind = f"{job}: {type(e).__name__}"
+                self.failures[kind] += 1
+                if self.failures[kind] == 1:
+                    self.log(f"outbox: {job} failed ({kind}; later ones only counted):\n{traceback.format_exc()}")
 
     def close(self, timeout: float = 2.0) -> None:
         self.q.put(None)

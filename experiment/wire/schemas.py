@@ -13,6 +13,7 @@ from typing import Any
 
 from ..core.algorithms import NAMES, PARAMS
 from ..core.loop import TRIAL_ID, TickRecord, Trial
+from ..core.metrics import METRICS
 from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
 from . import messages as m
 from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, scene_schema, strict
@@ -135,18 +136,21 @@ def trial_event() -> dict:
             "end": {"type": "string"},
             "ticks": {"type": "integer", "minimum": 0},
             "batches": {"type": "integer", "minimum": 0},
-            "metrics": obj(["T_end", "TTC_avg", "DST_avg"], {"T_end": NUM, "TTC_avg": NUM, "DST_avg": NUM}, more=False),
+            "metrics": obj(list(METRICS), dict.fromkeys(METRICS, NUM), more=False),
             "flags": {"type": "array", "items": {"type": "string"}},
             "deadline_misses": {"type": "integer", "minimum": 0},
         },
     }
+    required = {name: ["v", "event", "trial_id", "t", *props] for name, props in events.items()}
+    error = {"type": "string", "description": "what failed as the loop node ended it (end: aborted:internal)"}
+    events["trial_ended"]["error"] = error  # sent only when it applies
     return {
         "$schema": DRAFT,
         "$id": BASE + "trial-event.schema.json",
         "title": "trial event",
         "oneOf": [
             # closed: a field the loop sends and this list lacks fails the outsider client's check
-            obj(["v", "event", "trial_id", "t", *props], {**head, "event": {"const": name}, **props}, more=False)
+            obj(required[name], {**head, "event": {"const": name}, **props}, more=False)
             for name, props in events.items()
         ],
     }
@@ -181,6 +185,9 @@ def tick_batch() -> dict:
             more=False,
         ),
     }
+
+
+FAILURES = "outbox_dropped by kind: '<job>: <exception type>', or '<job>: full' (no room)"
 
 
 def health() -> dict:
@@ -227,6 +234,7 @@ def health() -> dict:
                 "trial",
                 "trials_run",
                 "outbox_dropped",
+                "outbox_failures",
                 "scheduling",
             ],
             {
@@ -248,6 +256,7 @@ def health() -> dict:
                 "trial": {"type": ["string", "null"], "description": "the running trial's id, null between trials"},
                 "trials_run": {**count, "description": "trials started since the node started"},
                 "outbox_dropped": {**count, "description": "messages the outbox could not send (a dead link)"},
+                "outbox_failures": {"type": "object", "additionalProperties": count, "description": FAILURES},
                 "scheduling": {
                     "type": "string",
                     "description": "how the node runs, e.g. 'fifo:20, helpers fifo:10, idle cpus poll' or 'normal'",

@@ -158,6 +158,78 @@ def test_the_loop_node_tells_the_store_when_the_conflict_rule_acts():
     assert [r.status for r in node.records].count("conflict_clear") > 30
 
 
+def test_the_outbox_counts_its_failures_by_kind_and_logs_the_first_of_each():
+    import threading
+    import time
+
+    from experiment.lab.runtime import Outbox
+
+    logged, gate = [], threading.Event()
+    box = Outbox(lambda *a: None, capacity=1, log=logged.append)
+
+    def taken() -> None:  # the outbox has taken the last job from its queue of one
+        while not box.q.empty():
+            time.sleep(0.001)
+
+    for fn, job in ((lambda: 1 / 0, "health"), (lambda: 1 / 0, "health"), (lambda: {}["x"], "reply")):
+        box.call(fn, job)
+        taken()
+    box.call(gate.wait, "slow")
+    taken()  # the slow job runs: one more fits in the queue, the next does not
+    box.call(lambda: None, "ticks")
+    box.call(lambda: None, "ticks")
+    gate.set()
+    box.close()
+    assert box.failures == {"health: ZeroDivisionError": 2, "reply: KeyError": 1, "ticks: full": 1}
+    assert box.dropped == 4
+    assert len(logged) == 2 and "health failed" in logged[0] and "ZeroDivisionError" in logged[0]
+
+
+def test_a_trial_whose_metrics_fail_still_ends_at_once_and_says_why():
+    """Its trial_ended goes out as the trial ends — aborted:internal, no metrics, the cause
+    named — instead of never (a session waited 30 s, then asked whether the loop node runs)."""
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    from experiment.lab.loop_node import LoopConfig, LoopNode
+    from experiment.wire import bus
+    from experiment.wire.messages import decode_json
+
+    def failing(ticks, geometry):
+        raise ZeroDivisionError("a bug in the metrics")
+
+    clock, sent, logged = SimClock(), [], []
+    with bus.session(bus.Endpoints("peer", (), ())) as s:
+        node = LoopNode(LoopConfig(rig="failing"), s, clock)
+        node.messages.metrics = failing
+        node.outbox.send = lambda key, payload, tag=None: sent.append((key, decode_json(payload)))
+        node.outbox.log = logged.append
+        tick = node.tick
+        start = {"command": "start", "algorithm": "nia", "trial_id": "F", "trial": {"timeout": 1.0}}
+
+        def standing(k, now):  # a pedestrian waiting in the safe zone
+            node.tracker.offer("sim", tracker(k + 1, now, y=4.0), now)
+            node.joystick.offer("sim", encode_joystick(JoystickMessage(k + 1, now, 0.0)), now)
+            if k == 0:
+                assert node._handle(start)["ok"]
+            tick(k, now)
+
+        node.tick = standing
+        node.run(max_ticks=120)
+    ended = [m for key, m in sent if key == node.keys.trial_events and m["event"] == "trial_ended"]
+    assert len(ended) == 1 and ended[0]["end"] == "aborted:internal" and ended[0]["flags"] == ["timeout"]
+    assert ended[0]["ticks"] == 90 and ended[0]["metrics"] == {"T_end": None, "TTC_avg": None, "DST_avg": None}
+    assert ended[0]["error"].endswith("ZeroDivisionError: a bug in the metrics")
+    assert node.outbox.failures == {"trial_ended: ZeroDivisionError": 1} and len(logged) == 1
+    health = node.health()
+    assert health["outbox_failures"] == {"trial_ended: ZeroDivisionError": 1} and health["outbox_dropped"] == 1
+    schemas = Path(__file__).resolve().parents[2] / "docs" / "schemas"
+    for name, msg in (("trial-event", ended[0]), ("health", {"v": 1, **health})):
+        jsonschema.validate(msg, json.loads((schemas / f"{name}.schema.json").read_text()))
+
+
 QOS = "/dev/cpu_dma_latency"
 
 
