@@ -18,13 +18,13 @@ from collections.abc import Callable
 from typing import Any
 
 from ..core.outcome import TrialResult
-from ..core.scene import scene_json
 from ..lab.terminal import LineReader
 from ..wire import bus
 from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_json, encode_json, refused, trial_number
 from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
+from .session import protocol_scene
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
@@ -80,7 +80,7 @@ class SessionPanel:
                 "study": p.study,  # never the participant's id: the page hears this (the monitor: progress)
                 "trial": shown,
                 "instruction": instruction,
-                "scene": scene_json(p.geometry, p.calibration, p.ehmi),
+                "scene": protocol_scene(p),  # the start requests' own
                 **extra,
             }
             if phase != "questionnaire":

@@ -21,6 +21,7 @@ from typing import Protocol as Interface  # typing's: a Protocol here is the stu
 
 from ..core.metrics import METRICS
 from ..core.outcome import TrialResult, aborted_end
+from ..core.scene import scene_json
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
 from .protocol import Protocol
@@ -130,10 +131,16 @@ def trials_done(store: Store) -> list[dict]:
     ]
 
 
+def protocol_scene(protocol: Protocol) -> dict:
+    """The study's street — geometry, room→scene calibration, eHMI — as the session's state
+    tells the views and every start request tells the loop node: one source for both."""
+    return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
+
+
 def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters)."""
     algorithm = key[t["color"]]
-    tm = protocol.timing
+    tm, scene = protocol.timing, protocol_scene(protocol)
     return {
         "command": "start",
         "trial_id": t["trial_id"],
@@ -141,15 +148,15 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
         "parameters": dataclasses.asdict(protocol.algorithms[algorithm]),
         "scenario": t["scenario"],
         "color": t["color"],
-        "geometry": dataclasses.asdict(protocol.geometry),
-        "calibration": dataclasses.asdict(protocol.calibration),
+        "geometry": scene["geometry"],
+        "calibration": scene["calibration"],
         "trial": {
             "rate": tm.rate,
             "timeout": tm.timeout,
             "end_delay": tm.end_delay,
             "x_end": tm.x_end,
             "on_recovery": tm.on_recovery,
-            "ehmi": protocol.ehmi,
+            "ehmi": scene["ehmi"],
         },
     }
 

@@ -37,3 +37,21 @@ def test_a_trial_the_loop_node_could_not_end_is_aborted_and_the_session_says_why
     assert result.metrics == metrics_of_ticks(recs, PILOT.geometry)
     cause = "the loop node could not compute the metrics: ZeroDivisionError: no"
     assert said == [f"   ! trial T: {cause}; the trial is run again"]
+
+
+def test_the_views_and_the_loop_node_are_told_one_calibration():
+    """The session's state and every start request take the study's street from one place, so
+    the view's room→scene and the loop node's are the same transform."""
+    from dataclasses import replace
+
+    from experiment.core.loop import trial_from_request
+    from experiment.core.scene import Calibration
+    from experiment.study.session import protocol_scene, trial_request
+
+    p = replace(PILOT, calibration=Calibration(yaw=0.3, offset_x=1.5, offset_y=-2.0), ehmi=True)
+    key = {"red": "nia", "green": "rbdm", "blue": "iampdm"}
+    req = trial_request(p, key, {"trial_id": "T", "color": "red", "scenario": "crossing"})
+    scene = protocol_scene(p)
+    assert {k: req[k] for k in ("geometry", "calibration")} == {k: scene[k] for k in ("geometry", "calibration")}
+    trial, _ = trial_from_request(req)
+    assert trial.calibration == p.calibration and trial.ehmi == scene["ehmi"] is True
