@@ -3,8 +3,8 @@
 // moves, and a log of which tracker sample each rendered frame showed (for the latency figure).
 //
 // Runs inside viser 1.1.1's client through two private hooks (pinned in pyproject.toml and
-// checked by tests/view): its run-JavaScript message and window.__viserMutable (three.js r186
-// objects). The math is Kooima's generalized perspective projection; experiment/view/projection.py
+// checked by tests/view): its run-JavaScript message (sent by experiment/view/viser_shim.py) and
+// window.__viserMutable (three.js r186 objects). The math is Kooima's generalized perspective projection; experiment/view/projection.py
 // is its reference in Python.
 (function install() {
   const m = window.__viserMutable;

@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from viser import _messages
 
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
@@ -27,6 +26,7 @@ from .gamepad import PadChooser
 from .projection import Screen
 from .server import serve_view
 from .street import SKY, add_car, add_lights, add_street
+from .viser_shim import run_js
 
 WEB = Path(__file__).resolve().parents[2] / "web"
 RATE = 90.0  # [Hz] frames, the tracker's rate
@@ -45,12 +45,6 @@ def web_file(name: str) -> str:
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: the participant's view needs the repository's web/ folder")
     return path.read_text()
-
-
-def run_js(client, source: str) -> None:
-    """Run a script in one client's page (viser's private message, sent per client: broadcast
-    ones would pile up in the buffer every new page replays)."""
-    client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
 
 
 class ParticipantView:

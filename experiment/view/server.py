@@ -29,7 +29,6 @@ from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 
 CATCH_UP = 0.5  # [s] behind its deadlines (a stalled machine), a view starts its frames anew
 TOKEN = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
-_serve_lock = threading.Lock()
 
 
 def view_token() -> str:
@@ -65,38 +64,11 @@ def gate(token: str, host: str):
 
 def guarded_server(host: str, port: int, token: str):
     """A viser server whose requests pass :func:`gate` first. viser 1.1.1 has no hook for it:
-    its server calls ``websockets.asyncio.server.serve`` while it starts, and that call is
-    wrapped here (tests/view/test_server.py fails if viser stops calling it)."""
-    import viser
-    import websockets.asyncio.server as ws_server
-    from websockets.http11 import Request
+    the one it has is wrapped in view/viser_shim.py (tests/view/test_viser_shim.py fails if
+    viser stops calling it)."""
+    from .viser_shim import gated_server
 
-    check = gate(token, host)
-    with _serve_lock:
-        serve = ws_server.serve
-
-        def guarded(*args, process_request=None, **kw):
-            def both(connection, request):
-                answer = check(connection, request)
-                if not isinstance(answer, Request):
-                    return answer  # a refusal
-                return process_request(connection, answer) if process_request else None
-
-            guarded.called = True
-            return serve(*args, process_request=both, **kw)
-
-        guarded.called = False
-        ws_server.serve = guarded
-        try:
-            server = viser.ViserServer(host=host, port=port, verbose=False)
-        finally:
-            ws_server.serve = serve
-    if not guarded.called:
-        server.stop()
-        raise RuntimeError(
-            "viser no longer starts its server through websockets.asyncio.server.serve: the pages' guard cannot hold"
-        )
-    return server
+    return gated_server(host, port, gate(token, host))
 
 
 def wait_page(url: str, timeout: float = 30.0) -> None:
