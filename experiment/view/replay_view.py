@@ -26,6 +26,7 @@ from ..core.metrics import trial_metrics
 from ..core.params import build
 from ..core.scene import Calibration, Geometry, scene_json
 from ..lab.children import PARENT_ENV
+from ..lab.clock import Runner
 from ..wire import bus
 from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 from ..wire.messages import (
@@ -209,62 +210,89 @@ def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, stu
     """Publish the recording frame by frame until a command quits (``commands`` holds typed
     lines; None: the terminal closed, play on) or ``alive()`` turns false. Every tick a frame
     passes is sent, in order, so the monitor's plots are whole; a slow-motion frame repeats
-    the tick it shows, so the participant's view never extrapolates the car far."""
-    keys = bus.Keys(rig)
-    frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
-    pub_vehicle = s.declare_publisher(keys.vehicle)
-    pub_tracker = s.declare_publisher(keys.tracker("replay"))
-    pub_state = s.declare_publisher(keys.session_state)
-    pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
-    buttons = s.declare_queryable(keys.session_command, bus.fifo(16))  # the monitor's session buttons
-    seq, shown, mode, last_state, last_told, said = 0, -1, None, -math.inf, -math.inf, ""
-    dt = 1.0 / FRAME_RATE
-    t0, k = time.monotonic(), 0
-    reading = True
-    while alive is None or alive():
-        while reading:
+    the tick it shows, so the participant's view never extrapolates the car far. The frames
+    run on the lab's Runner: a frame a stalled machine skipped still moves the playback on."""
+    player = Player(s, rig, rec, p, study)
+    buttons = s.declare_queryable(bus.Keys(rig).session_command, bus.fifo(16))  # the monitor's session buttons
+    heard = Heard(commands, buttons, p, say)
+    runner = Runner(FRAME_RATE)
+
+    def tick(k: int, now: float) -> None:
+        if (alive is not None and not alive()) or not heard.go_on():
+            runner.stop.set()
+            return
+        player.frame(k, now)
+
+    runner.run(tick)
+
+
+class Heard:
+    """What a replay is told between its frames: lines typed, the monitor's buttons."""
+
+    def __init__(self, commands: queue.Queue, buttons, p: Playback, say):
+        self.commands, self.buttons, self.p, self.say = commands, buttons, p, say
+        self.reading = True  # until the terminal closes
+
+    def go_on(self) -> bool:
+        """Apply what was typed or pressed since the last frame; False to quit."""
+        while self.reading:
             try:
-                line = commands.get_nowait()
+                line = self.commands.get_nowait()
             except queue.Empty:
                 break
             if line is None:
-                reading = False
+                self.reading = False
                 break
             try:
-                if not command(p, line):
-                    return
+                if not command(self.p, line):
+                    return False
             except ValueError as e:
-                say(str(e))
-        while (q := buttons.try_recv()) is not None:
-            if not _button(p, q):
-                return
-        k += 1
-        now = time.monotonic()
-        if t0 + k * dt > now:
-            time.sleep(t0 + k * dt - now)
-        elif now - (t0 + k * dt) > 0.5:  # a stalled machine: go on from here
-            t0, k = now, 0
-        p.advance(dt)
-        now = time.monotonic()
+                self.say(str(e))
+        while (q := self.buttons.try_recv()) is not None:
+            if not _button(self.p, q):
+                return False
+        return True
+
+
+class Player:
+    """The messages of one frame of a replay, published as the loop node and the session would."""
+
+    def __init__(self, s, rig: str, rec: Recording, p: Playback, study: str):
+        keys = bus.Keys(rig)
+        self.rec, self.p, self.study = rec, p, study
+        self.frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
+        self.pub_vehicle = s.declare_publisher(keys.vehicle)
+        self.pub_tracker = s.declare_publisher(keys.tracker("replay"))
+        self.pub_state = s.declare_publisher(keys.session_state)
+        self.pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
+        self.seq, self.shown, self.k = 0, -1, 0  # messages sent, the tick shown, the last frame's deadline
+        self.mode: tuple[float, bool] | None = None  # (speed, paused) the session's state last said
+        self.last_state, self.last_told, self.said = -math.inf, -math.inf, ""
+
+    def frame(self, k: int, now: float) -> None:
+        """The frame of deadline ``k``: the playback moved on by the frame periods since the last."""
+        p, frames = self.p, self.frames
+        p.advance((k - self.k) / FRAME_RATE)
+        self.k = k
         target = frames.tick_at(p.position)
-        if not (p.paused and target == shown):
-            ahead = 0 <= shown < target <= shown + 8  # played on (a seek jumps)
-            for i in range(shown + 1, target + 1) if ahead else (target,):
-                seq += 1
-                pub_vehicle.put(encode_vehicle(frames.vehicle(i, seq, now)))
-                m = frames.tracker(i, seq, now)
+        if not (p.paused and target == self.shown):
+            ahead = 0 <= self.shown < target <= self.shown + 8  # played on (a seek jumps)
+            for i in range(self.shown + 1, target + 1) if ahead else (target,):
+                self.seq += 1
+                self.pub_vehicle.put(encode_vehicle(frames.vehicle(i, self.seq, now)))
+                m = frames.tracker(i, self.seq, now)
                 if m is not None:
-                    pub_tracker.put(encode_tracker(m))
-            shown = target
-        if (p.speed, p.paused) != mode or now - last_state >= REPUBLISH:
-            pub_state.put(encode_json({**frames.state(p, study), "seq": seq}))
-            progress = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
-            pub_progress.put(encode_json({**progress, "seq": seq}))
-            mode, last_state = (p.speed, p.paused), now
-            last_told = -math.inf
-        if now - last_told >= 0.2 and (told := p.describe()) != said:
+                    self.pub_tracker.put(encode_tracker(m))
+            self.shown = target
+        if (p.speed, p.paused) != self.mode or now - self.last_state >= REPUBLISH:
+            self.pub_state.put(encode_json({**frames.state(p, self.study), "seq": self.seq}))
+            progress = {"participant": f"{self.rec.participant} (replay)", "trials": [], "questionnaire": None}
+            self.pub_progress.put(encode_json({**progress, "seq": self.seq}))
+            self.mode, self.last_state = (p.speed, p.paused), now
+            self.last_told = -math.inf
+        if now - self.last_told >= 0.2 and (told := p.describe()) != self.said:
             print(f"\r{told}   ", end="" if sys.stderr.isatty() else "\n", file=sys.stderr, flush=True)
-            said, last_told = told, now
+            self.said, self.last_told = told, now
 
 
 # -- the command ------------------------------------------------------------------------------------

@@ -23,11 +23,10 @@ import urllib.request
 from collections.abc import Callable
 
 from ..core.params import ConfigError
-from ..lab.clock import MonotonicClock
+from ..lab.clock import Runner
 from ..wire import bus
 from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 
-CATCH_UP = 0.5  # [s] behind its deadlines (a stalled machine), a view starts its frames anew
 TOKEN = re.compile(r"^[A-Za-z0-9_-]{16,64}$")
 
 
@@ -112,15 +111,9 @@ def serve_view(
             wait_page(url)
             ready = bus.announce(s, bus.Keys(rig), node)
             say(describe(url))
-            clock, dt = MonotonicClock(), 1.0 / rate
-            t0, k = clock.now(), 0
-            while not stop.is_set():
-                k += 1
-                clock.sleep_until(t0 + k * dt)
-                now = clock.now()
-                if now - (t0 + k * dt) > CATCH_UP:
-                    t0, k = now, 0
-                view.frame(now)
+            frames = Runner(rate)
+            frames.stop = stop  # a stalled machine's missed frames are skipped, never drawn in a burst
+            frames.run(lambda k, now: view.frame(now))
             ready.undeclare()
             view.close()
         except KeyboardInterrupt:
