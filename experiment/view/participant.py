@@ -11,7 +11,6 @@ waits for it.
 from __future__ import annotations
 
 import json
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,9 +19,9 @@ import numpy as np
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
 from ..wire import bus
-from ..wire.messages import MAX_SCALE_STEPS, SESSION_PHASES, WireError
+from ..wire.messages import SESSION_PHASES
 from .feed import PARTICIPANT, Feed
-from .gamepad import PadChooser
+from .modal import Modals
 from .projection import Screen
 from .server import serve_view
 from .street import SKY, add_car, add_lights, add_street
@@ -58,16 +57,10 @@ class ParticipantView:
         self.geometry, self.calibration = Geometry(), align.calibration if align else Calibration()
         self.js = web_file("participant.js")
         self.phase = ""
-        self.color = None
-        self.modal = None
-        self.shown = None  # what the modal shows: a phase, or an item key
+        self.color: str | None = None
         self.dark = False
         self._eye_seq = -1
-        self._lock = threading.Lock()
-        self.chooser: PadChooser | None = None  # the gamepad's cursor over the item shown
-        self._pad_html = None
-        self._pad_shown: tuple = ()
-        self._send = None
+        self.modals = Modals(self._request)  # each page's own
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False)
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
@@ -75,6 +68,7 @@ class ParticipantView:
         server.scene.configure_fog(80.0, 450.0, color=SKY)
         self._build(align.geometry if align else Geometry())
         server.on_client_connect(self._connect)
+        server.on_client_disconnect(self.modals.gone)
         self._background(dark=False)
         self.dark = align is not None  # a black sky behind the pattern
         self._eye_label = None
@@ -116,6 +110,7 @@ class ParticipantView:
             f"window.__hil.configure({cfg});}})();",
         )
         self._eye_seq = -1
+        self.modals.connect(client)
         client.flush()
 
     # -- one frame --------------------------------------------------------------------------------
@@ -128,9 +123,8 @@ class ParticipantView:
         if "questionnaire" in changed or "state" in changed:
             self._questionnaire(self.feed.questionnaire)
         vm = self.feed.vehicle
-        running = vm is not None and vm.state in ("running", "minimal_risk")
-        showing = running and self.phase in ("", "trial")
-        if showing:
+        showing = vm is not None and vm.state in ("running", "minimal_risk") and self.phase in ("", "trial")
+        if vm is not None and showing:
             x = vm.x_veh - vm.v_veh * min(max(now - self.feed.vehicle_rx, 0.0), EXTRAPOLATE)
             self.car.place(x)
             if vm.color != self.color:
@@ -145,18 +139,9 @@ class ParticipantView:
         self.server.flush()
 
     def _gamepad(self, now: float) -> None:
-        """The stick moves the cursor, the trigger held chooses (experiment/view/gamepad.py)."""
-        chooser, pad, js = self.chooser, self.feed.pad, self.feed.joystick
-        if chooser is None or self._pad_html is None:
-            return
+        pad, js = self.feed.pad, self.feed.joystick
         right, up = (pad.right, pad.up) if pad is not None else (0.0, 0.0)
-        value = chooser.step(now, right, up, js.value if js is not None else 0.0)
-        shown = (chooser.cursor, round(chooser.hold(now), 1))
-        if shown != self._pad_shown:
-            self._pad_shown = shown
-            self._pad_html.content = pad_row(chooser, shown[1])
-        if value is not None and self._send is not None:
-            threading.Thread(target=self._send, args=(value,), daemon=True).start()  # never on the frame's thread
+        self.modals.pad(now, right, up, js.value if js is not None else 0.0)
 
     def _eye(self) -> None:
         tm = self.feed.tracker.latest
@@ -164,7 +149,7 @@ class ParticipantView:
             return
         self._eye_seq = tm.seq
         x, y = self.calibration.to_scene(tm.x, tm.y)
-        off = self._wall().eye_offset if self.screen is not None else (0.0, 0.0, 0.65)
+        off = wall.eye_offset if (wall := self._wall()) is not None else (0.0, 0.0, 0.65)
         e = f"{tm.seq},{x + off[0]:.5f},{y + off[1]:.5f},{tm.z + off[2]:.5f}"
         if self._eye_label is not None:
             self._eye_label.text = f"eye at x {x + off[0]:.2f}, y {y + off[1]:.2f}, z {tm.z + off[2]:.2f} m (scene)"
@@ -184,12 +169,12 @@ class ParticipantView:
         if phase == "instruction":
             trial = st.get("trial") or {}
             title = f"Next: trial {trial.get('number', '')} of {trial.get('total', '')}" if trial.get("number") else ""
-            self._modal(("instruction", st.get("instruction", "")), title, [st.get("instruction", "")])
+            self.modals.show(("instruction", st.get("instruction", "")), title, [st.get("instruction", "")])
         elif phase in PHASE_TEXT:
             title, text = PHASE_TEXT[phase]
-            self._modal(phase, title, [text])
+            self.modals.show(phase, title, [text])
         elif phase != "questionnaire":
-            self._close()
+            self.modals.close()
 
     def _scene(self, scene: dict, whose: str) -> None:
         """Draw the street at a scene's scale: the session's, or the loop node's when no session speaks."""
@@ -211,104 +196,19 @@ class ParticipantView:
         item = q.get("item") if self.phase == "questionnaire" else None
         if not isinstance(item, dict):
             if self.phase == "questionnaire":
-                self._close()
+                self.modals.close()
             return
         key = ("item", q.get("questionnaire"), q.get("block"), item.get("key"))
-        if key == self.shown:
+        if key == self.modals.shown:
             return
         title = f"{q.get('title', '')} — {q.get('position', '')} of {q.get('count', '')}"
-        self._modal(key, title, [], item=(q, item))
+        self.modals.show(key, title, [], item=(q, item))
 
-    def _close(self) -> None:
-        with self._lock:
-            if self.modal is not None:
-                self.modal.close()
-            self.modal, self.shown = None, None
-            self.chooser = self._pad_html = self._send = None
-
-    def _modal(self, key, title: str, paragraphs: list[str], item=None) -> None:
-        with self._lock:
-            if key == self.shown:
-                return
-            if self.modal is not None:
-                self.modal.close()
-            self.chooser = self._pad_html = self._send = None
-            gui = self.server.gui
-            with gui.add_modal(title or " ") as modal:
-                for p in paragraphs:
-                    gui.add_markdown(f"## {p}")
-                if item is not None:
-                    self._inputs(*item)
-            self.modal, self.shown = modal, key
-
-    def _inputs(self, q: dict, item: dict) -> None:
-        """The item's text and the input it takes; a click sends the answer to the session,
-        and only its acknowledgement (the answer is stored) says "saved"."""
-        gui = self.server.gui
-        gui.add_markdown(f"## {item.get('text', '')}")
-        status = None
-
-        def show(text: str) -> None:
-            try:
-                status.content = text
-            except RuntimeError:  # the session has moved on to the next item: this one's modal is gone
-                pass
-
-        def send(value) -> None:
-            show("Saving …")
-            msg = {
-                "nonce": q.get("nonce"),
-                "questionnaire": q.get("questionnaire"),
-                "block": q.get("block"),
-                "item": item.get("id"),
-                "color": item.get("color", ""),
-                "value": value,
-            }
-            try:
-                reply = bus.request(self.s, self.keys.session_answer, msg, timeout=5.0, who="the session")
-            except (ConnectionError, WireError):
-                show("Not saved: the session does not answer. Please tell the experimenter.")
-                return
-            show("✓ Saved" if reply.get("ok") else f"Not saved: {reply.get('error', '')}")
-
-        kind = item.get("type")
-        if kind == "scale":
-            lo, hi = item.get("min", 0), item.get("max", 15)
-            if not (isinstance(lo, int) and isinstance(hi, int) and 0 < hi - lo <= MAX_SCALE_STEPS):
-                gui.add_markdown(
-                    f"## This question cannot be shown (a scale {lo!r} to {hi!r}): please tell the experimenter."
-                )
-                return
-            buttons = gui.add_button_group(" ", [str(v) for v in range(lo, hi + 1)])
-
-            def scale(ev) -> None:  # a value the buttons never offered comes only from a forged frame
-                value = str(ev.target.value)
-                if value.lstrip("-").isdigit() and lo <= int(value) <= hi:
-                    send(int(value))
-                else:
-                    show(f"Not saved: {value[:20]!r} is not a value of this scale")
-
-            buttons.on_click(scale)
-            labels = [
-                f"**{a}**" + (f"–**{b}**" if b != a else "") + f" {label}" for a, b, label in item.get("labels", [])
-            ]
-            if labels:
-                gui.add_markdown(" · ".join(labels))
-        elif kind == "choice":
-            buttons = gui.add_button_group(" ", [str(o) for o in item.get("options", [])])
-            buttons.on_click(lambda ev: send(str(ev.target.value)))  # the session checks it is an option
-        else:
-            text = gui.add_text(" ", initial_value="", multiline=True)
-            done = gui.add_button("Done")
-            done.on_click(lambda ev: send(text.value))
-        chooser = PadChooser.for_item(item)
-        if chooser is not None:  # the same item answered with the gamepad
-            self._pad_shown = (chooser.cursor, 0.0)
-            self._pad_html = gui.add_html(pad_row(chooser, 0.0))
-            self.chooser, self._send = chooser, send
-        status = gui.add_markdown(" ")
+    def _request(self, answer: dict) -> dict:
+        return bus.request(self.s, self.keys.session_answer, answer, timeout=5.0, who="the session")
 
     def close(self) -> None:
+        self.modals.close()  # nothing rebuilt for the pages the stopping server drops
         self.feed.close()
 
 
@@ -355,18 +255,6 @@ def add_alignment(scene, g: Geometry, wall: Screen | None):
         )
         label_at = tuple(centre + up * 2 + inward)
     return scene.add_label("/align/eye", "eye: no tracker yet", position=label_at, anchor="center-center")
-
-
-def pad_row(chooser: PadChooser, hold: float) -> str:
-    """The gamepad's cursor on one of the item's buttons, and the hold's progress under them."""
-    return (
-        "<style>.mantine-Modal-body .mantine-Flex-root:has(> button) > button:nth-of-type("
-        f"{chooser.cursor + 1}){{background:#ffd43b!important;border-color:#ffd43b!important}}"
-        f".mantine-Modal-body .mantine-Flex-root:has(> button) > button:nth-of-type({chooser.cursor + 1}) *"
-        "{color:#111!important}</style>"
-        f'<div class="hil-pad-hold" data-cursor="{chooser.cursor}"><div style="width:{100 * hold:.0f}%"></div></div>'
-        '<p class="hil-pad-hint">stick or d-pad: move · hold the trigger: choose</p>'
-    )
 
 
 def run_participant_view(
