@@ -76,7 +76,7 @@ class MonitorView:
         self.rates: dict[str, float] = {}
         self._last_health: tuple[float, dict] | None = None
         self._k = 0
-        self._read_out = ("", "")  # (trial id, instruction) of the trial about to run or running
+        self._read_out: tuple[object, str] = ("", "")  # (trial id, instruction) of the trial about to run or running
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False, control_width="large")
         gui.add_html(f"<style>{MONITOR_CSS}</style>")

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..core.metrics import trial_metrics
 from ..core.params import build
@@ -147,7 +147,7 @@ class Frames:
         cols = {f: [getattr(r, f) for r in rec.ticks] for f in ("t", "x_veh", "v_veh", "y_ped", "v_ped")}
         self.t_end = trial_metrics(cols["t"], cols["x_veh"], cols["v_veh"], cols["y_ped"], cols["v_ped"], g)["T_end"]
         self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False))
-        self.trial = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
+        self.trial: dict[str, Any] = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
         self.trial.update(color=self.color)
         if "idx" in info:
             self.trial["number"] = trial_number(info["idx"])
@@ -265,6 +265,7 @@ class Player:
         self.pub_tracker = s.declare_publisher(keys.tracker("replay"))
         self.pub_state = s.declare_publisher(keys.session_state)
         self.pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
+        self.progress: dict = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
         self.seq, self.shown, self.k = 0, -1, 0  # messages sent, the tick shown, the last frame's deadline
         self.mode: tuple[float, bool] | None = None  # (speed, paused) the session's state last said
         self.last_state, self.last_told, self.said = -math.inf, -math.inf, ""
@@ -286,8 +287,7 @@ class Player:
             self.shown = target
         if (p.speed, p.paused) != self.mode or now - self.last_state >= REPUBLISH:
             self.pub_state.put(encode_json({**frames.state(p, self.study), "seq": self.seq}))
-            progress = {"participant": f"{self.rec.participant} (replay)", "trials": [], "questionnaire": None}
-            self.pub_progress.put(encode_json({**progress, "seq": self.seq}))
+            self.pub_progress.put(encode_json({**self.progress, "seq": self.seq}))
             self.mode, self.last_state = (p.speed, p.paused), now
             self.last_told = -math.inf
         if now - self.last_told >= 0.2 and (told := p.describe()) != self.said:
@@ -333,8 +333,8 @@ def play(
     procs = []
     with bus.session(bus.Endpoints.hub([endpoint]), say=say) as s:
         try:
-            views = (("participant", pport, ["--screen", screen] if screen else []), ("monitor", mport, []))
-            for name, port, extra in views:
+            for name, port in (("participant", pport), ("monitor", mport)):
+                extra = ["--screen", screen] if screen and name == "participant" else []
                 cmd = ["view", name, "--host", host, "--port", str(port), *extra, "--rig", rig, "--connect", endpoint]
                 cmd += [] if host in LOOPBACK else ["--insecure"]  # replay --view --insecure said so
                 # the token in the environment (never in ps); PARENT_ENV: the view dies with this process

@@ -12,12 +12,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
 
 from ..core.ehmi import Ehmi
 from ..core.scene import Geometry
+
+if TYPE_CHECKING:  # the scene handles viser gives back
+    from viser import FrameHandle
 
 ASPHALT, MARKING, KERB, PAVEMENT, GRASS, EARTH = (
     (66, 68, 74),
@@ -168,7 +172,7 @@ class Car:
     """Handles of the car's parts; the car's frame has its origin at the front bumper on the
     lane centre, and the body extends along +x (it drives towards −x)."""
 
-    frame: object
+    frame: FrameHandle
     paint: list
     strips: list
     length: float
