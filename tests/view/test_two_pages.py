@@ -12,7 +12,7 @@ from experiment.study.protocol import load_protocol
 from experiment.view.participant import run_participant_view
 from experiment.wire import bus
 
-from .conftest import address, running, wait_for
+from .conftest import address, running
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
