@@ -343,7 +343,7 @@ def play(
                     procs.append(
                         subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log, env=env)
                     )
-            _wait_listening(list(urls.values()), procs, logs)
+            _wait_ready(s, rig, urls, procs, logs)
             say(f"replay of {rec.trial_id} ({rec.ticks[-1].t:.1f} s) in the browser, rig '{rig}' (logs: {logs})")
             say(f"  participant's view      {urls['participant']}")
             say(f"  experimenter's monitor  {urls['monitor']}")
@@ -365,22 +365,19 @@ def play(
                     proc.kill()
 
 
-def _wait_listening(urls: list[str], procs, logs: Path, timeout: float = 60.0) -> None:
-    """Until every view's page answers (viser takes seconds to start), or say why not."""
-    import urllib.error
-    import urllib.request
-
+def _wait_ready(s, rig: str, urls: dict[str, str], procs, logs: Path, timeout: float = 60.0) -> None:
+    """Until both views say on the bus they are ready (viser takes seconds to start): then their
+    pages answer and they hear the rig — a page that answers may not hear it yet, and a paused
+    replay publishes its frame once. Or say why not."""
+    ready, waiting = bus.readiness(s, bus.Keys(rig)), set(urls)
     deadline = time.monotonic() + timeout
-    for url in urls:
-        while True:
-            try:
-                with urllib.request.urlopen(url, timeout=1.0):
-                    break
-            except (urllib.error.URLError, OSError):
-                pass
-            if any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline:
-                raise ConnectionError(f"the views did not start ({url.rsplit('/', 2)[0]}); see their logs in {logs}")
-            time.sleep(0.1)
+    while waiting:
+        waiting -= {node.removeprefix("view-") for node, up in bus.ready_changes(ready) if up}
+        if waiting and (any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline):
+            where = ", ".join(urls[name].rsplit("/", 2)[0] for name in sorted(waiting))
+            raise ConnectionError(f"the views did not start ({where}); see their logs in {logs}")
+        time.sleep(0.1)
+    ready.undeclare()
 
 
 def _alive(procs, logs: Path, say):
