@@ -20,12 +20,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..core.metrics import metrics_of_ticks
 from ..core.params import build
 from ..core.scene import Calibration, Geometry, scene_json
 from ..lab.children import PARENT_ENV
+from ..lab.clock import Runner
 from ..wire import bus
 from ..wire.flags import LOOPBACK, TOKEN_ENV, page_token, page_url
 from ..wire.messages import (
@@ -146,7 +147,7 @@ class Frames:
         cal = build(Calibration, rec.request.get("calibration"), "start.calibration")
         self.t_end = metrics_of_ticks(rec.ticks, g)["T_end"]
         self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False))
-        self.trial = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
+        self.trial: dict[str, Any] = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
         self.trial.update(color=self.color)
         if "idx" in info:
             self.trial["number"] = trial_number(info["idx"])
@@ -205,62 +206,89 @@ def publish(s, rig: str, rec: Recording, commands: queue.Queue, p: Playback, stu
     """Publish the recording frame by frame until a command quits (``commands`` holds typed
     lines; None: the terminal closed, play on) or ``alive()`` turns false. Every tick a frame
     passes is sent, in order, so the monitor's plots are whole; a slow-motion frame repeats
-    the tick it shows, so the participant's view never extrapolates the car far."""
-    keys = bus.Keys(rig)
-    frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
-    pub_vehicle = s.declare_publisher(keys.vehicle)
-    pub_tracker = s.declare_publisher(keys.tracker("replay"))
-    pub_state = s.declare_publisher(keys.session_state)
-    pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
-    buttons = s.declare_queryable(keys.session_command, bus.fifo(16))  # the monitor's session buttons
-    seq, shown, mode, last_state, last_told, said = 0, -1, None, -math.inf, -math.inf, ""
-    dt = 1.0 / FRAME_RATE
-    t0, k = time.monotonic(), 0
-    reading = True
-    while alive is None or alive():
-        while reading:
+    the tick it shows, so the participant's view never extrapolates the car far. The frames
+    run on the lab's Runner: a frame a stalled machine skipped still moves the playback on."""
+    player = Player(s, rig, rec, p, study)
+    buttons = s.declare_queryable(bus.Keys(rig).session_command, bus.fifo(16))  # the monitor's session buttons
+    heard = Heard(commands, buttons, p, say)
+    runner = Runner(FRAME_RATE)
+
+    def tick(k: int, now: float) -> None:
+        if (alive is not None and not alive()) or not heard.go_on():
+            runner.stop.set()
+            return
+        player.frame(k, now)
+
+    runner.run(tick)
+
+
+class Heard:
+    """What a replay is told between its frames: lines typed, the monitor's buttons."""
+
+    def __init__(self, commands: queue.Queue, buttons, p: Playback, say):
+        self.commands, self.buttons, self.p, self.say = commands, buttons, p, say
+        self.reading = True  # until the terminal closes
+
+    def go_on(self) -> bool:
+        """Apply what was typed or pressed since the last frame; False to quit."""
+        while self.reading:
             try:
-                line = commands.get_nowait()
+                line = self.commands.get_nowait()
             except queue.Empty:
                 break
             if line is None:
-                reading = False
+                self.reading = False
                 break
             try:
-                if not command(p, line):
-                    return
+                if not command(self.p, line):
+                    return False
             except ValueError as e:
-                say(str(e))
-        while (q := buttons.try_recv()) is not None:
-            if not _button(p, q):
-                return
-        k += 1
-        now = time.monotonic()
-        if t0 + k * dt > now:
-            time.sleep(t0 + k * dt - now)
-        elif now - (t0 + k * dt) > 0.5:  # a stalled machine: go on from here
-            t0, k = now, 0
-        p.advance(dt)
-        now = time.monotonic()
+                self.say(str(e))
+        while (q := self.buttons.try_recv()) is not None:
+            if not _button(self.p, q):
+                return False
+        return True
+
+
+class Player:
+    """The messages of one frame of a replay, published as the loop node and the session would."""
+
+    def __init__(self, s, rig: str, rec: Recording, p: Playback, study: str):
+        keys = bus.Keys(rig)
+        self.rec, self.p, self.study = rec, p, study
+        self.frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
+        self.pub_vehicle = s.declare_publisher(keys.vehicle)
+        self.pub_tracker = s.declare_publisher(keys.tracker("replay"))
+        self.pub_state = s.declare_publisher(keys.session_state)
+        self.pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
+        self.progress: dict = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
+        self.seq, self.shown, self.k = 0, -1, 0  # messages sent, the tick shown, the last frame's deadline
+        self.mode: tuple[float, bool] | None = None  # (speed, paused) the session's state last said
+        self.last_state, self.last_told, self.said = -math.inf, -math.inf, ""
+
+    def frame(self, k: int, now: float) -> None:
+        """The frame of deadline ``k``: the playback moved on by the frame periods since the last."""
+        p, frames = self.p, self.frames
+        p.advance((k - self.k) / FRAME_RATE)
+        self.k = k
         target = frames.tick_at(p.position)
-        if not (p.paused and target == shown):
-            ahead = 0 <= shown < target <= shown + 8  # played on (a seek jumps)
-            for i in range(shown + 1, target + 1) if ahead else (target,):
-                seq += 1
-                pub_vehicle.put(encode_vehicle(frames.vehicle(i, seq, now)))
-                m = frames.tracker(i, seq, now)
+        if not (p.paused and target == self.shown):
+            ahead = 0 <= self.shown < target <= self.shown + 8  # played on (a seek jumps)
+            for i in range(self.shown + 1, target + 1) if ahead else (target,):
+                self.seq += 1
+                self.pub_vehicle.put(encode_vehicle(frames.vehicle(i, self.seq, now)))
+                m = frames.tracker(i, self.seq, now)
                 if m is not None:
-                    pub_tracker.put(encode_tracker(m))
-            shown = target
-        if (p.speed, p.paused) != mode or now - last_state >= REPUBLISH:
-            pub_state.put(encode_json({**frames.state(p, study), "seq": seq}))
-            progress = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
-            pub_progress.put(encode_json({**progress, "seq": seq}))
-            mode, last_state = (p.speed, p.paused), now
-            last_told = -math.inf
-        if now - last_told >= 0.2 and (told := p.describe()) != said:
+                    self.pub_tracker.put(encode_tracker(m))
+            self.shown = target
+        if (p.speed, p.paused) != self.mode or now - self.last_state >= REPUBLISH:
+            self.pub_state.put(encode_json({**frames.state(p, self.study), "seq": self.seq}))
+            self.pub_progress.put(encode_json({**self.progress, "seq": self.seq}))
+            self.mode, self.last_state = (p.speed, p.paused), now
+            self.last_told = -math.inf
+        if now - self.last_told >= 0.2 and (told := p.describe()) != self.said:
             print(f"\r{told}   ", end="" if sys.stderr.isatty() else "\n", file=sys.stderr, flush=True)
-            said, last_told = told, now
+            self.said, self.last_told = told, now
 
 
 # -- the command ------------------------------------------------------------------------------------
@@ -301,8 +329,8 @@ def play(
     procs = []
     with bus.session(bus.Endpoints.hub([endpoint]), say=say) as s:
         try:
-            views = (("participant", pport, ["--screen", screen] if screen else []), ("monitor", mport, []))
-            for name, port, extra in views:
+            for name, port in (("participant", pport), ("monitor", mport)):
+                extra = ["--screen", screen] if screen and name == "participant" else []
                 cmd = ["view", name, "--host", host, "--port", str(port), *extra, "--rig", rig, "--connect", endpoint]
                 cmd += [] if host in LOOPBACK else ["--insecure"]  # replay --view --insecure said so
                 # the token in the environment (never in ps); PARENT_ENV: the view dies with this process
@@ -311,7 +339,7 @@ def play(
                     procs.append(
                         subprocess.Popen([sys.executable, "-m", "experiment", *cmd], stdout=log, stderr=log, env=env)
                     )
-            _wait_listening(list(urls.values()), procs, logs)
+            _wait_ready(s, rig, urls, procs, logs)
             say(f"replay of {rec.trial_id} ({rec.ticks[-1].t:.1f} s) in the browser, rig '{rig}' (logs: {logs})")
             say(f"  participant's view      {urls['participant']}")
             say(f"  experimenter's monitor  {urls['monitor']}")
@@ -333,22 +361,19 @@ def play(
                     proc.kill()
 
 
-def _wait_listening(urls: list[str], procs, logs: Path, timeout: float = 60.0) -> None:
-    """Until every view's page answers (viser takes seconds to start), or say why not."""
-    import urllib.error
-    import urllib.request
-
+def _wait_ready(s, rig: str, urls: dict[str, str], procs, logs: Path, timeout: float = 60.0) -> None:
+    """Until both views say on the bus they are ready (viser takes seconds to start): then their
+    pages answer and they hear the rig — a page that answers may not hear it yet, and a paused
+    replay publishes its frame once. Or say why not."""
+    ready, waiting = bus.readiness(s, bus.Keys(rig)), set(urls)
     deadline = time.monotonic() + timeout
-    for url in urls:
-        while True:
-            try:
-                with urllib.request.urlopen(url, timeout=1.0):
-                    break
-            except (urllib.error.URLError, OSError):
-                pass
-            if any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline:
-                raise ConnectionError(f"the views did not start ({url.rsplit('/', 2)[0]}); see their logs in {logs}")
-            time.sleep(0.1)
+    while waiting:
+        waiting -= {node.removeprefix("view-") for node, up in bus.ready_changes(ready) if up}
+        if waiting and (any(proc.poll() is not None for proc in procs) or time.monotonic() > deadline):
+            where = ", ".join(urls[name].rsplit("/", 2)[0] for name in sorted(waiting))
+            raise ConnectionError(f"the views did not start ({where}); see their logs in {logs}")
+        time.sleep(0.1)
+    ready.undeclare()
 
 
 def _alive(procs, logs: Path, say):
