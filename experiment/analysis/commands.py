@@ -28,7 +28,8 @@ def metrics(args) -> int:
     from ..replay.trialfile import read_ticks
 
     geometry = _geometry(args.protocol)
-    m = metrics_of_ticks(read_ticks(Path(args.file), args.trial), geometry)
+    df = read_ticks(Path(args.file), args.trial)
+    m = metrics_of_ticks({c: df[c] for c in df.columns}, geometry)
     if args.json:
         print(json.dumps(json_safe(m)))
     else:

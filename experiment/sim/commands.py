@@ -217,7 +217,7 @@ def tune(args) -> int:
     scenarios = tuple(args.scenarios.split(",")) if args.scenarios else SCENARIOS
     settings = Tuning(
         args.algorithm,
-        k,  # type: ignore[arg-type]
+        k,
         Path(args.out),
         scenarios=scenarios,
         budget=args.budget,

@@ -140,7 +140,7 @@ class ParticleSwarm:
 def optimizer(name: str, mean: np.ndarray, popsize: int | None, seed: int):
     if name == "pso":
         return ParticleSwarm(mean, popsize or 4 + int(3 * math.log(mean.size)), seed)
-    import cmaes  # type: ignore[import-untyped]  # it ships no type information
+    import cmaes
 
     bounds = np.array([[0.0, 1.0]] * mean.size)
     return cmaes.CMA(mean=np.clip(mean, 0, 1), sigma=SIGMA0, bounds=bounds, seed=seed, population_size=popsize)
