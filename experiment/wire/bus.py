@@ -8,6 +8,10 @@ mutual TLS and access control (:mod:`experiment.wire.access`): the hub listens o
 ``tls/0.0.0.0:7447``, the others connect to ``tls/HOST:7447``, each with the lab's
 CA and its own certificate, whose common name is its role. Plain TCP beyond
 loopback is refused unless ``--insecure`` says otherwise.
+
+:class:`Bus` is the part of a Zenoh session the rig uses, and all the code may rely on;
+Zenoh's session is one (mypy checks it, in :func:`session`), and so is
+:class:`experiment.wire.memory.MemoryBus`, an in-process bus for unit tests.
 """
 
 from __future__ import annotations
@@ -16,9 +20,10 @@ import json
 import socket
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any, Protocol, TypeVar, overload
 
 import zenoh
 
@@ -30,6 +35,107 @@ DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
 SECURE_ENDPOINT = f"tls/127.0.0.1:{DEFAULT_PORT}"  # the default with TLS: still loopback until told otherwise
 MODES = ("peer", "client", "router")
+CongestionControl = zenoh.CongestionControl
+Priority = zenoh.Priority
+SampleKind = zenoh.SampleKind  # a liveliness sample is a PUT (a token declared) or a DELETE (withdrawn)
+ZError = zenoh.ZError
+Fifo = zenoh.handlers.FifoChannel  # what fifo() makes; a MemoryBus takes it too
+
+# -- the bus's interface: what the rig uses of a Zenoh session, and nothing more ---------------------
+# A key expression given back (a sample's, a query's) is Zenoh's KeyExpr or a str: str() of it is the key.
+_T = TypeVar("_T", covariant=True)
+
+
+class Payload(Protocol):
+    def to_bytes(self) -> bytes: ...
+
+
+class Sample(Protocol):
+    @property
+    def key_expr(self) -> Any: ...
+    @property
+    def payload(self) -> Payload: ...
+    @property
+    def kind(self) -> Any: ...  # a SampleKind
+    @property
+    def attachment(self) -> Payload | None: ...
+
+
+class Query(Protocol):
+    @property
+    def key_expr(self) -> Any: ...
+    @property
+    def payload(self) -> Payload | None: ...
+    def reply(self, key_expr: Any, payload: bytes) -> None: ...
+    def drop(self) -> None: ...
+
+
+class Reply(Protocol):
+    @property
+    def ok(self) -> Sample | None: ...  # None: Zenoh's own error reply (a queryable that timed out)
+
+
+class Declared(Protocol):
+    """A liveliness token, or a subscriber with a callback."""
+
+    def undeclare(self) -> None: ...
+
+
+class Receiver(Declared, Protocol[_T]):
+    """A subscriber or queryable with a :func:`fifo` channel."""
+
+    def try_recv(self) -> _T | None: ...
+    def recv(self) -> _T: ...
+
+
+class Publisher(Declared, Protocol):
+    def put(self, payload: bytes, *, attachment: bytes | None = None) -> None: ...
+    @property
+    def matching_status(self) -> Any: ...  # .matching: a subscriber hears it (Zenoh's stub says bool: it is not)
+
+
+class Liveliness(Protocol):
+    def declare_token(self, key_expr: str) -> Declared: ...
+    def declare_subscriber(self, key_expr: str, handler: Fifo, *, history: bool | None = None) -> Receiver[Sample]: ...
+
+
+class Bus(Protocol):
+    """A session on the rig's bus."""
+
+    def declare_publisher(
+        self, key_expr: str, *, congestion_control: Any = None, priority: Any = None, express: bool | None = None
+    ) -> Publisher: ...
+    @overload
+    def declare_subscriber(self, key_expr: str, handler: Fifo) -> Receiver[Sample]: ...
+    @overload
+    def declare_subscriber(self, key_expr: str, handler: Callable[[Sample], Any]) -> Declared: ...
+    def declare_queryable(self, key_expr: str, handler: Fifo) -> Receiver[Query]: ...
+    @overload
+    def get(
+        self,
+        selector: str,
+        *,
+        payload: Any = None,
+        timeout: float | None = None,
+        target: Any = None,
+        consolidation: Any = None,
+    ) -> Iterable[Reply]: ...  # every reply, once all are in or the timeout passed
+    @overload
+    def get(
+        self,
+        selector: str,
+        handler: Callable[[Reply], Any],
+        *,
+        payload: Any = None,
+        timeout: float | None = None,
+        target: Any = None,
+        consolidation: Any = None,
+    ) -> None: ...  # the replies, to the handler as they come
+    def put(
+        self, key_expr: str, payload: bytes, *, attachment: bytes | None = None, congestion_control: Any = None
+    ) -> None: ...
+    def liveliness(self) -> Liveliness: ...
+    def close(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -164,7 +270,9 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
 
 
 @contextmanager
-def session(ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], str | None] | None = None):
+def session(
+    ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], str | None] | None = None
+) -> Iterator[Bus]:
     """An open Zenoh session, closed on exit; a client waits up to ``wait`` seconds
     for the hub to appear (start order of the nodes does not matter), or until
     ``give_up`` says why waiting is vain (the hub's process it started has died)."""
@@ -175,7 +283,7 @@ def session(ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], s
     told = False
     while True:
         try:
-            s = zenoh.open(zenoh_config(ep))
+            s: Bus = zenoh.open(zenoh_config(ep))
             break
         except zenoh.ZError as e:
             why = give_up() if give_up is not None else None
@@ -193,32 +301,32 @@ def session(ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], s
         s.close()
 
 
-def announce(s, keys: Keys, node: str):
+def announce(s: Bus, keys: Keys, node: str) -> Declared:
     """Say on the bus that ``node`` is ready, for as long as this session lives: a liveliness
     token, which Zenoh withdraws when the process ends, however it ends."""
     return s.liveliness().declare_token(keys.ready(node))
 
 
-def readiness(s, keys: Keys):
+def readiness(s: Bus, keys: Keys) -> Receiver[Sample]:
     """A subscriber to the rig's readiness tokens, those declared before it included."""
     return s.liveliness().declare_subscriber(keys.ready("*"), fifo(256), history=True)
 
 
-def ready_changes(sub) -> list[tuple[str, bool]]:
+def ready_changes(sub: Receiver[Sample]) -> list[tuple[str, bool]]:
     """What a ``readiness`` subscriber heard since last asked: (node, ready) in order."""
     out = []
     while (sample := sub.try_recv()) is not None:
-        out.append((str(sample.key_expr).rsplit("/", 1)[-1], sample.kind == zenoh.SampleKind.PUT))
+        out.append((str(sample.key_expr).rsplit("/", 1)[-1], sample.kind == SampleKind.PUT))
     return out
 
 
-def fifo(capacity: int = 1024):
+def fifo(capacity: int = 1024) -> Fifo:
     """A bounded channel handler: drained with ``try_recv()`` by the loop, so no Python
     callback thread touches loop state (and the interpreter exits promptly)."""
     return zenoh.handlers.FifoChannel(capacity)
 
 
-def wait_matching(publisher, timeout: float) -> bool:
+def wait_matching(publisher: Publisher, timeout: float) -> bool:
     """Wait until a subscriber matches: samples put before are lost."""
     deadline = time.monotonic() + timeout
     while not publisher.matching_status.matching:
@@ -228,7 +336,7 @@ def wait_matching(publisher, timeout: float) -> bool:
     return True
 
 
-def query(s, key: str, payload: bytes, timeout: float = 5.0) -> list[bytes]:
+def query(s: Bus, key: str, payload: bytes, timeout: float = 5.0) -> list[bytes]:
     """A request over a queryable; the payloads of every reply. Sent to every queryable
     and never consolidated: Zenoh's default keeps one reply per key, which may be an
     impostor's. Zenoh's own error replies (a queryable that timed out) are not answers."""
@@ -243,7 +351,7 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def request(s, key: str, message: dict, timeout: float = 5.0, who: str = "the loop node", hint: str = "") -> dict:
+def request(s: Bus, key: str, message: dict, timeout: float = 5.0, who: str = "the loop node", hint: str = "") -> dict:
     """One JSON request to a queryable and its reply; retried while the queryable is not
     yet known to this session (one declared moments ago). Two answers mean a second
     node serves the key — another node of this rig, or an impostor — and neither is
@@ -266,11 +374,7 @@ def request(s, key: str, message: dict, timeout: float = 5.0, who: str = "the lo
 _NONE = zenoh.ConsolidationMode.NONE
 
 
-def ask(s, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
+def ask(s: Bus, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
     """One request to the loop node's trial control."""
     hint = f" (rig '{keys.rig}'; in a secure lab, only the session's certificate may use trial control)"
     return request(s, keys.trial_control, command, timeout, hint=hint)
-
-
-CongestionControl = zenoh.CongestionControl
-Priority = zenoh.Priority
