@@ -1,3 +1,7 @@
+"""The loop's inputs, runner and real-time process. The loop node runs here on the in-process
+bus (experiment.wire.memory) with a simulated clock; over real Zenoh, in its own process, in
+tests/lab/test_nodes.py."""
+
 import math
 import os
 import subprocess
@@ -100,10 +104,10 @@ def test_a_stalled_tick_keeps_trial_time_equal_to_wall_time():
     """The runner skips the deadlines a stall swallowed; the loop node steps the trial once
     for each of them, so the vehicle is where it would be had the process not stalled."""
     from experiment.lab.loop_node import LoopConfig, LoopNode
-    from experiment.wire import bus
+    from experiment.wire.memory import MemoryNetwork
 
     clock = SimClock()
-    with bus.session(bus.Endpoints("peer", (), ())) as s:
+    with MemoryNetwork().session() as s:
         node = LoopNode(LoopConfig(rig="stall"), s, clock)
         tick, serve, seen = node.tick, node._serve, []
 
@@ -135,10 +139,10 @@ def test_a_stalled_tick_keeps_trial_time_equal_to_wall_time():
 
 def test_the_loop_node_tells_the_store_when_the_conflict_rule_acts():
     from experiment.lab.loop_node import LoopConfig, LoopNode
-    from experiment.wire import bus
+    from experiment.wire.memory import MemoryNetwork
 
     clock, events = SimClock(), []
-    with bus.session(bus.Endpoints("peer", (), ())) as s:
+    with MemoryNetwork().session() as s:
         node = LoopNode(LoopConfig(rig="conflict"), s, clock)
         tick, event = node.tick, node._event
         node._event = lambda name, **fields: (events.append((name, fields)), event(name, **fields))

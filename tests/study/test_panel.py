@@ -1,5 +1,8 @@
-"""The session's panel over real Zenoh: answers are checked against their item, and a page
-hears "stored" only once the answer is in the store; the monitor's commands reach the UI."""
+"""The session's panel: answers are checked against their item, and a page hears "stored" only
+once the answer is in the store; the monitor's commands reach the UI. On the in-process bus
+(experiment.wire.memory); the panel over real Zenoh, asked by a page and a monitor, is
+tests/lab/test_secure.py::test_the_views_hear_what_they_need_on_a_secure_rig_[...] (and
+tests/view/test_questionnaire_page.py, a page's clicks stored)."""
 
 import threading
 import time
@@ -12,6 +15,7 @@ from experiment.study.protocol import load_protocol
 from experiment.study.registry import create_participant
 from experiment.study.store import open_participant
 from experiment.wire import bus
+from experiment.wire.memory import MemoryNetwork
 from experiment.wire.messages import decode_json
 from tests.conftest import heard_nonce
 
@@ -34,15 +38,15 @@ def test_answers_are_checked_against_their_item():
 
 
 @pytest.fixture
-def rig():
-    ep = f"tcp/127.0.0.1:{bus.free_port()}"
-    quiet = {"say": lambda m: None}
-    with bus.session(bus.Endpoints.hub([ep]), **quiet) as hub, bus.session(bus.Endpoints.node([ep]), **quiet) as page:
+def hub_and_page():
+    """The session's bus and a page's, of one in-process network."""
+    net = MemoryNetwork()
+    with net.session() as hub, net.session() as page:
         yield hub, page, f"panel{time.monotonic_ns() % 100000}"
 
 
-def test_a_page_hears_stored_only_after_the_commit_and_bad_answers_are_refused(rig, tmp_path):
-    hub, page, name = rig
+def test_a_page_hears_stored_only_after_the_commit_and_bad_answers_are_refused(hub_and_page, tmp_path):
+    hub, page, name = hub_and_page
     keys = bus.Keys(name)
     pid = create_participant(tmp_path, PILOT, "A1")
     seen = page.declare_subscriber(keys.session_questionnaire, bus.fifo(64))
@@ -84,8 +88,8 @@ def test_a_page_hears_stored_only_after_the_commit_and_bad_answers_are_refused(r
     assert any((m.get("item") or {}).get("key") == "safe:red" for m in shown)
 
 
-def test_monitor_commands_answer_the_terminal_prompts(rig):
-    hub, page, name = rig
+def test_monitor_commands_answer_the_terminal_prompts(hub_and_page):
+    hub, page, name = hub_and_page
     keys = bus.Keys(name)
     panel = SessionPanel(hub, name, PILOT, "M1")
     ui = PanelUI(PILOT, panel, auto_start=False, out=open("/dev/null", "w"))
@@ -105,14 +109,14 @@ def test_monitor_commands_answer_the_terminal_prompts(rig):
     assert not refused["ok"] and "allowed: start, repeat, pause, resume, quit" in refused["error"]
 
 
-def test_every_message_of_a_session_is_what_its_schema_says(rig):
+def test_every_message_of_a_session_is_what_its_schema_says(hub_and_page):
     """docs/schemas/session.schema.json, against what a panel publishes and replies in every
     phase: the contract a game engine standing in for the page would be written from."""
     import json
 
     import jsonschema
 
-    hub, page, name = rig
+    hub, page, name = hub_and_page
     keys = bus.Keys(name)
     schema = json.loads((ROOT / "docs" / "schemas" / "session.schema.json").read_text())
 
@@ -179,8 +183,8 @@ def test_every_message_of_a_session_is_what_its_schema_says(rig):
             check("state", bad)
 
 
-def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(rig):
-    hub, page, name = rig
+def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(hub_and_page):
+    hub, page, name = hub_and_page
     keys = bus.Keys(name)
     panel = SessionPanel(hub, name, PILOT, "O1")
     ui = PanelUI(PILOT, panel, auto_start=True, out=open("/dev/null", "w"))
@@ -211,8 +215,8 @@ def test_an_answer_out_of_its_phase_is_refused_at_once_and_never_stored_later(ri
     assert not replies[1]["ok"] and "no item is asked now" in replies[1]["error"]
 
 
-def test_a_repeat_names_the_trial_it_repeats_and_counts_once(rig):
-    hub, page, name = rig
+def test_a_repeat_names_the_trial_it_repeats_and_counts_once(hub_and_page):
+    hub, page, name = hub_and_page
     keys = bus.Keys(name)
     panel = SessionPanel(hub, name, PILOT, "R1")
     done = {"attempt": 1, "scenario": "crossing", "color": "red", "status": "complete", "end": "both_passed"}
