@@ -1,4 +1,5 @@
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -65,6 +66,60 @@ def tiny_protocol(tmp_path) -> Path:
         text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     )
     return tmp_path / "tiny.yaml"
+
+
+class Rig:
+    """The processes of one test, ``experiment ARGS`` each, started as a user would (from the
+    checkout), each writing to its log in ``tmp``. :meth:`stop` ends them as Ctrl-C would and
+    kills one that does not end; the ``rig`` fixture stops them however the test ends."""
+
+    def __init__(self, tmp: Path):
+        self.tmp, self.procs = tmp, []
+        self._hung: set[int] = set()
+
+    def start(self, *args: str, log: str | None = None) -> subprocess.Popen:
+        """``experiment ARGS``, writing to ``log`` in ``tmp`` (by default ``<command>-<n>.log``). SIGINT
+        is reset to its default: a shell's background job starts its children with SIGINT ignored,
+        and the node would not hear the Ctrl-C of :meth:`stop`."""
+        with open(self.tmp / (log or f"{args[0]}-{len(self.procs)}.log"), "w") as out:
+            p = subprocess.Popen(
+                [sys.executable, "-m", "experiment", *args],
+                cwd=ROOT,
+                env={**os.environ, "PYTHONPATH": str(ROOT)},
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+            )
+        self.procs.append(p)
+        return p
+
+    def stop(self, grace: float = 15.0) -> list:
+        """SIGINT to each process still running, the last started first; their exit codes in the
+        order they were started, "hung" for one killed after ``grace`` seconds. Again: the same."""
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for p in self.procs:
+            try:
+                p.wait(grace)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+                self._hung.add(p.pid)
+        return ["hung" if p.pid in self._hung else p.returncode for p in self.procs]
+
+    def logs(self) -> str:
+        return "\n".join(f"--- {f.name}\n{f.read_text()}" for f in sorted(self.tmp.glob("*.log")))
+
+
+@pytest.fixture
+def rig(tmp_path):
+    """A :class:`Rig`, stopped at the test's end, passed or failed."""
+    r = Rig(tmp_path)
+    try:
+        yield r
+    finally:
+        r.stop()
 
 
 class Running:

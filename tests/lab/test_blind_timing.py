@@ -18,17 +18,17 @@ import numpy as np
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import decode_vehicle
-from tests.lab.conftest import _stop, loop_and_participant, tls
+from tests.lab.conftest import loop_and_participant, tls
 
 ALGORITHMS = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
 TRIAL_S = 3.0  # [s] of each trial: 30 decision ticks per trial
 ROUNDS = 1  # trials per color
 
 
-def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehicle(certs, tmp_path):
-    rig, endpoint = f"t{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
-    keys = bus.Keys(rig)
-    procs = loop_and_participant(certs, tmp_path, rig, endpoint)
+def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehicle(certs, tmp_path, rig):
+    name, endpoint = f"t{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    keys = bus.Keys(name)
+    loop_and_participant(rig, certs, name, endpoint)
     node = lambda role: bus.session(  # noqa: E731
         bus.Endpoints.node([endpoint], tls=tls(certs, role)), wait=30.0, say=lambda m: None
     )
@@ -52,7 +52,7 @@ def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehic
                 time.sleep(0.3)
             sub.undeclare()
     finally:
-        codes = _stop(procs)
+        codes = rig.stop()
     assert codes == [0, 0], (tmp_path / "loop.log").read_text()
     offsets: dict[tuple[str, bool], list[float]] = {}
     for rx, payload in list(arrivals):

@@ -1,13 +1,10 @@
 """Trial control over real Zenoh: every field of every command checked, and no request
-makes the loop build anything on its thread."""
+makes the loop build anything on its thread. The loop node runs in its own process, as in the
+lab: what is tested is its real-time thread (no deadline missed) and its building off it."""
 
 import os
 import random
-import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -15,32 +12,17 @@ from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from tests.conftest import own_misses
 
-ROOT = Path(__file__).resolve().parents[2]
-
 
 @pytest.fixture
-def hub(tmp_path):
+def hub(rig):
     """A loop node (default solvers preloaded) and a simulated participant, each in its own process."""
-    rig, endpoint = f"c{os.getpid()}x{random.randrange(1 << 30)}", f"tcp/127.0.0.1:{free_port()}"
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-m", "experiment", *args, "--rig", rig, *flag],
-            cwd=ROOT,
-            env=env,
-            stdout=open(tmp_path / f"{args[0]}.log", "w"),
-            stderr=subprocess.STDOUT,
-        )
-        for args, flag in (
-            (("loop",), ("--listen", endpoint)),
-            (("sim-participant", "--scenario", "remaining"), ("--connect", endpoint)),
-        )
-    ]
+    name, endpoint = f"c{os.getpid()}x{random.randrange(1 << 30)}", f"tcp/127.0.0.1:{free_port()}"
+    rig.start("loop", "--rig", name, "--listen", endpoint, log="loop.log")
+    person = ("sim-participant", "--scenario", "remaining")
+    rig.start(*person, "--rig", name, "--connect", endpoint, log="sim-participant.log")
     with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s:
-        yield s, bus.Keys(rig)
-    for p in procs:
-        p.send_signal(signal.SIGINT)
-    assert [p.wait(15) for p in procs] == [0, 0]
+        yield s, bus.Keys(name)
+    assert rig.stop() == [0, 0]
 
 
 def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_without_a_missed_deadline(hub, witness):

@@ -21,7 +21,7 @@ from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json
 from tests.conftest import heard_nonce
-from tests.lab.conftest import _flags, _node, _stop, loop_and_participant, tls
+from tests.lab.conftest import _flags, loop_and_participant, tls
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -50,10 +50,10 @@ def unanswered(session, keys, req: dict, timeout: float = 2.0) -> bool:
     return False
 
 
-def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path):
-    rig, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
-    keys = bus.Keys(rig)
-    procs = loop_and_participant(certs, tmp_path, rig, endpoint)
+def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tmp_path, rig):
+    rig_name, endpoint = f"s{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    keys = bus.Keys(rig_name)
+    loop_and_participant(rig, certs, rig_name, endpoint)
     node = lambda role, lab="lab": bus.session(  # noqa: E731
         bus.Endpoints.node([endpoint], tls=tls(certs, role, lab)), wait=30.0, say=lambda m: None
     )
@@ -70,7 +70,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
             Store(tmp_path / "store.sqlite", create=True) as store,
         ):
             rec = Recorder(
-                s, rig, store, verify=False
+                s, rig_name, store, verify=False
             )  # no seals checked: the access control alone keeps forgeries out
             ask(s, keys, {"command": "status"}, timeout=60.0)
             rogues = {"view": view, "device": device, "monitor": monitor, "stranger": stranger}
@@ -79,7 +79,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
                     "control": r.declare_queryable(keys.trial_control, bus.fifo(64)),
                     "ticks": r.declare_subscriber(keys.trial_ticks, bus.fifo(4096)),
                     "events": r.declare_subscriber(keys.trial_events, bus.fifo(1024)),
-                    "everything": r.declare_subscriber(f"hil/{rig}/**", bus.fifo(100_000)),
+                    "everything": r.declare_subscriber(f"hil/{rig_name}/**", bus.fifo(100_000)),
                     "anything": r.declare_subscriber("**", bus.fifo(100_000)),
                     "vehicle": r.declare_subscriber(keys.vehicle, bus.fifo(100_000)),
                 }
@@ -90,7 +90,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
                 {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}
             )
             start_req = {"command": "start", "trial_id": "R", "algorithm": "nia", "require_inputs": False}
-            wildcards = (f"hil/{rig}/**", f"hil/{rig}/trial/*", "**")
+            wildcards = (f"hil/{rig_name}/**", f"hil/{rig_name}/trial/*", "**")
 
             def probe(r):  # commands from a rogue get no answer at all, on any key
                 return unanswered(r, keys, start_req), [bus.query(r, w, rogue_start, timeout=1.0) for w in wildcards]
@@ -125,7 +125,7 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
             ticks = store.ticks("T1")
             rejected = sum(rec.rejected.values())
     finally:
-        codes = _stop(procs)
+        codes = rig.stop()
     assert codes == [0, 0], (tmp_path / "loop.log").read_text()
     assert ended is not None and ended["end"] == "complete" and ended["ticks"] == len(ticks) > 100
     assert [r.tick for r in ticks] == list(range(len(ticks))) and max(r.x_veh for r in ticks) <= 80.0
@@ -184,10 +184,10 @@ def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_
 
 
 @pytest.mark.slow  # 45 s; the roles' permissions, TLS refusals and the views on a secure rig stay in the default run
-def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cli):
+def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cli, rig):
     """The lab's recipe on loopback: the loop node and the session with lab files, the simulated
     participant with flags, each with its role's certificate; every trial stored complete."""
-    rig, endpoint = f"w{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
+    rig_name, endpoint = f"w{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     for role in ("loop", "session"):
         files = {
             k: str(certs / "lab" / f) for k, f in (("ca", "ca.pem"), ("cert", f"{role}.pem"), ("key", f"{role}.key"))
@@ -199,18 +199,13 @@ def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cl
     (tmp_path / "p.yaml").write_text(text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]"))
     cli("participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data"))
     sim = ["sim-participant", "--scenario", "follow", "--connect", endpoint, *_flags(tls(certs, "simulated"))]
-    procs = [
-        _node([*args, "--rig", rig], tmp_path / log)
-        for args, log in (
-            (["loop", "--listen", endpoint, "--lab", str(tmp_path / "loop.yaml")], "loop.log"),
-            (sim, "sim.log"),
-        )
-    ]
+    rig.start("loop", "--listen", endpoint, "--lab", str(tmp_path / "loop.yaml"), "--rig", rig_name, log="loop.log")
+    rig.start(*sim, "--rig", rig_name, log="sim.log")
     try:
-        run = ["run", "W1", "--inputs", "sim", "--no-view", "--data", str(tmp_path / "data"), "--rig", rig]
+        run = ["run", "W1", "--inputs", "sim", "--no-view", "--data", str(tmp_path / "data"), "--rig", rig_name]
         out = cli(*run, "--connect", endpoint, "--lab", str(tmp_path / "session.yaml"), timeout=300).stdout
     finally:
-        codes = _stop(procs)
+        codes = rig.stop()
     assert "session complete: 3 of 3 trials" in out, out
     assert codes == [0, 0], (tmp_path / "loop.log").read_text()
 
