@@ -5,10 +5,7 @@ seal, and a second session that joins mid-trial and learns the street."""
 import importlib.util
 import json
 import os
-import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -20,29 +17,12 @@ client = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(client)
 
 
-def test_a_client_from_the_documents_alone_runs_a_full_trial(tmp_path):
+def test_a_client_from_the_documents_alone_runs_a_full_trial(tmp_path, rig):
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         port = sock.getsockname()[1]
-    rig, endpoint = f"outsider{os.getpid()}", f"tcp/127.0.0.1:{port}"
-    log = open(tmp_path / "loop.log", "w")
-    loop = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "experiment",
-            "loop",
-            "--rig",
-            rig,
-            "--listen",
-            endpoint,
-            "--no-preload",
-            "--no-realtime",
-        ],
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-    )
+    name, endpoint = f"outsider{os.getpid()}", f"tcp/127.0.0.1:{port}"
+    loop = rig.start("loop", "--rig", name, "--listen", endpoint, "--no-preload", "--no-realtime", log="loop.log")
     conf = {
         "mode": "client",
         "connect": {"endpoints": [endpoint]},
@@ -58,14 +38,9 @@ def test_a_client_from_the_documents_alone_runs_a_full_trial(tmp_path):
                 assert time.monotonic() < deadline and loop.poll() is None, (tmp_path / "loop.log").read_text()
                 time.sleep(0.2)
         with s:
-            out = client.run_trial(s, rig, conf)
+            out = client.run_trial(s, name, conf)
     finally:
-        loop.send_signal(signal.SIGINT)
-        try:
-            loop.wait(15)
-        except subprocess.TimeoutExpired:
-            loop.kill()
-        log.close()
+        rig.stop()
     joined = out["joined"]["scene"]
     assert joined["running"] and joined["color"] == "green" and joined["scene"]["geometry"]["veh_start"] == 30.0
     assert out["health"] and out["batches"] and out["ended"]["end"] == "complete"
