@@ -1,5 +1,6 @@
 """The layout is the architecture: the import contracts hold, and breaking one fails."""
 
+import ast
 import os
 import shutil
 import subprocess
@@ -62,10 +63,21 @@ def test_top_level_holds_only_the_command_and_the_parts():
     assert top == {"__init__.py", "__main__.py", "cli.py", *parts}
 
 
-def test_no_module_is_much_over_400_lines():
-    long = {
-        str(p.relative_to(ROOT)): n
-        for p in (ROOT / "experiment").rglob("*.py")
-        if (n := len(p.read_text().splitlines())) > 450
-    }
-    assert not long, long
+def _modules():
+    return sorted((ROOT / "experiment").rglob("*.py"))
+
+
+def test_no_module_is_over_400_lines():
+    long = {str(p.relative_to(ROOT)): n for p in _modules() if (n := len(p.read_text().splitlines())) > 400}
+    assert not long, f"modules over 400 lines (split them by idea): {long}"
+
+
+def test_no_function_is_over_80_lines():
+    long = {}
+    for p in _modules():
+        for node in ast.walk(ast.parse(p.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if (n := (node.end_lineno or node.lineno) - node.lineno + 1) > 80:
+                long[f"{p.relative_to(ROOT)}:{node.lineno} {node.name}"] = n
+    assert not long, f"functions over 80 lines (split them): {long}"
