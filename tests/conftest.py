@@ -1,7 +1,10 @@
+import contextlib
+import fcntl
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -195,3 +198,43 @@ def heard_nonce(session, keys, item: str, timeout: float = 5.0) -> str:
     finally:
         sub.undeclare()
     raise AssertionError(f"no questionnaire item {item} heard in {timeout} s")
+
+
+# -- The machine to itself for tests that measure time ------------------------------------------
+# Under xdist (pyproject's addopts) four tests run at once on two cores. A test that asserts
+# deadlines or arrival times needs a quiet machine, as a lab PC running a session has: it takes
+# the room exclusively, every other test shares it. A turnstile in front of the room gives the
+# exclusive test priority: once it waits, no new shared test enters, and it runs as soon as the
+# running ones end.
+
+
+def _needs_the_machine(item) -> bool:
+    return item.get_closest_marker("realtime") is not None or "witness" in getattr(item, "fixturenames", ())
+
+
+@contextlib.contextmanager
+def _machine_share(item):
+    run = getattr(item.config, "workerinput", {}).get("testrunuid")
+    if run is None:  # not under xdist: nothing runs beside it
+        yield
+        return
+    locks = Path(tempfile.gettempdir()) / f"hil-tests-{run}"
+    locks.mkdir(exist_ok=True)
+    with open(locks / "turnstile", "a+") as turnstile, open(locks / "room", "a+") as room:
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        if _needs_the_machine(item):
+            fcntl.flock(room, fcntl.LOCK_EX)  # the turnstile stays closed behind it until it is done
+        else:
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+            fcntl.flock(room, fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(room, fcntl.LOCK_UN)
+            fcntl.flock(turnstile, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    with _machine_share(item):
+        return (yield)

@@ -53,6 +53,7 @@ class Feed:
         self.vehicle_rx = 0.0  # [s] monotonic arrival of the latest vehicle message
         self.joystick: JoystickMessage | None = None  # the trigger, and the stick, for answering at the wall
         self.pad: PadMessage | None = None
+        self.answering: list[JoystickMessage | PadMessage] = []  # this poll's trigger and stick samples, in order
         self.scene: dict = {}  # the loop's trial/scene message (empty: none heard)
         self.state: dict = {}
         self.questionnaire: dict = {}
@@ -64,6 +65,7 @@ class Feed:
     def poll(self, now: float) -> set[str]:
         """Take in what arrived; the names of what changed."""
         changed = set()
+        self.answering = []
         if "scene" in self._subs:
             self._ask_scene()
             while self._answers:
@@ -81,7 +83,9 @@ class Feed:
                             changed.add(what)
                         continue
                     if what in DECODE:
-                        setattr(self, what, DECODE[what](payload))
+                        setattr(self, what, m := DECODE[what](payload))
+                        if what in ("joystick", "pad"):
+                            self.answering.append(m)
                         self.vehicle_rx = now if what == "vehicle" else self.vehicle_rx
                     else:
                         setattr(self, what, decode_json(payload))

@@ -11,6 +11,7 @@ waits for it.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +20,7 @@ import numpy as np
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
 from ..wire import bus
-from ..wire.messages import SESSION_PHASES
+from ..wire.messages import SESSION_PHASES, PadMessage
 from .feed import PARTICIPANT, Feed
 from .modal import Modals
 from .projection import Screen
@@ -61,6 +62,7 @@ class ParticipantView:
         self.dark = False
         self._eye_seq = -1
         self.modals = Modals(self._request)  # each page's own
+        self._pad_state, self._pad_t = (0.0, 0.0, 0.0), -math.inf  # the stick (right, up) and trigger; their time
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False)
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
@@ -139,9 +141,23 @@ class ParticipantView:
         self.server.flush()
 
     def _gamepad(self, now: float) -> None:
-        pad, js = self.feed.pad, self.feed.joystick
-        right, up = (pad.right, pad.up) if pad is not None else (0.0, 0.0)
-        self.modals.pad(now, right, up, js.value if js is not None else 0.0)
+        """Every trigger and stick sample since the last frame, in the order sent: a short nudge
+        counts even when a busy machine delayed the frame past it. The samples' spacing is the
+        sender's, placed on this view's clock so that the newest is now."""
+        samples = sorted(self.feed.answering, key=lambda m: m.t_src)
+        offset = now - samples[-1].t_src if samples else 0.0
+        right, up, trigger = self._pad_state
+        for m in samples:
+            if isinstance(m, PadMessage):
+                right, up = m.right, m.up
+            else:
+                trigger = m.value
+            self._pad_t = max(self._pad_t, m.t_src + offset)
+            self.modals.pad(self._pad_t, right, up, trigger)
+        self._pad_state = (right, up, trigger)
+        if not samples:
+            self._pad_t = max(self._pad_t, now)
+            self.modals.pad(self._pad_t, right, up, trigger)
 
     def _eye(self) -> None:
         tm = self.feed.tracker.latest

@@ -14,6 +14,7 @@ import random
 import time
 
 import numpy as np
+import pytest
 
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
@@ -25,6 +26,7 @@ TRIAL_S = 3.0  # [s] of each trial: 30 decision ticks per trial
 ROUNDS = 1  # trials per color
 
 
+@pytest.mark.realtime  # the vehicle's arrival times are the measurement
 def test_no_color_shows_its_algorithms_compute_in_the_arrival_times_of_the_vehicle(certs, tmp_path, rig):
     name, endpoint = f"t{os.getpid()}x{random.randrange(1 << 30)}", f"tls/127.0.0.1:{free_port()}"
     keys = bus.Keys(name)

@@ -119,6 +119,21 @@ def wait_for(predicate, timeout: float = 20.0, what: str = "condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def settled_shot(page, name: str, timeout: float = 20.0):
+    """A screenshot once the page has stopped changing (two in a row alike): a busy machine
+    may still be drawing the street a second after the page opened."""
+    import numpy as np
+
+    last, end = shot(page, name), time.monotonic() + timeout
+    while time.monotonic() < end:
+        time.sleep(0.3)
+        now = shot(page, name)
+        if np.abs(now - last).mean() < 0.1:
+            return now
+        last = now
+    raise AssertionError(f"{name}: the page kept changing for {timeout} s")
+
+
 def shot(page, name: str):
     """A screenshot as pixels; also saved for the README when HIL_SCREENSHOTS is set."""
     import io

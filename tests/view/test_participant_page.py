@@ -13,7 +13,7 @@ from experiment.view.projection import Screen, project
 from experiment.wire import bus
 from experiment.wire.messages import TrackerMessage, VehicleMessage, encode_tracker, encode_vehicle
 
-from .conftest import VIEWPORT, address, running, shot, wait_for
+from .conftest import VIEWPORT, address, running, settled_shot, shot, wait_for
 
 
 def vehicle(seq: int, x: float, color: str = "red", state: str = "running") -> bytes:
@@ -66,8 +66,7 @@ def test_no_mouse_wheel_touch_or_key_moves_the_camera(hub, browser):
     port = bus.free_port()
     with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
         page = open_page(browser, port)
-        time.sleep(1.0)
-        before = shot(page, "locked-before")
+        before = settled_shot(page, "locked-before")
         matrix = page.evaluate("() => window.__viserMutable.camera.matrixWorld.elements.slice()")
         page.mouse.move(320, 180)
         page.mouse.down()

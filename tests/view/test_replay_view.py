@@ -69,6 +69,7 @@ def _shown(page) -> tuple[float, float]:
     return (float(m.group(1)), float(x.group(1))) if m and x else (-1.0, 0.0)
 
 
+@pytest.mark.realtime  # playback speed is measured against the wall clock
 def test_a_recorded_trial_plays_into_both_views_with_seek_pause_and_speed(browser):
     rec, _ = load_golden(GOLDEN)
     rec = rec._replace(info={"scenario": "delayed_crossing", "color": "red", "block": 1, "idx": 2, "total": 6})
