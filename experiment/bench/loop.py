@@ -23,7 +23,6 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -76,9 +75,7 @@ class Ticks:
         return cls(np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks))
 
 
-def bench_loop(
-    algorithm: str, ticks: int, params: Mapping[str, Any] | None = None, seed: int = 0, load: int = 0
-) -> dict:
+def bench_loop(algorithm: str, ticks: int, params: Any = None, seed: int = 0, load: int = 0) -> dict:
     """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it,
     and summarise their wall, CPU and stopped times."""
     # as the loop node runs IAMPDM: its second class on a helper thread, both at the loop's real-time priority

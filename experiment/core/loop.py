@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, Literal, NamedTuple
@@ -161,7 +161,9 @@ class TickRecord(NamedTuple):
     ehmi: int  # the light strip the vehicle showed (an ehmi.Ehmi; 0 when the protocol has none)
 
 
-def trial_from_request(req: dict[str, Any], algorithm_of: Callable[..., Algorithm] = make) -> tuple[Trial, dict]:
+def trial_from_request(
+    req: dict[str, Any], algorithm_of: Callable[..., Algorithm] = make
+) -> tuple[Trial, dict[str, str]]:
     """The trial a start request describes (docs/WIRE.md), every field validated; errors
     name the field and what is allowed.
 
@@ -192,7 +194,7 @@ def trial_from_request(req: dict[str, Any], algorithm_of: Callable[..., Algorith
     return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
 
 
-def scene_message(trial: Trial | None, info: dict | None = None) -> dict:
+def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) -> dict[str, Any]:
     """``trial/scene``: the running trial's street as a view draws it — its geometry,
     calibration and eHMI, color and scenario; between trials ``running`` false and no scene.
     Never the algorithm, nor the trial's id (it names the participant)."""

@@ -62,12 +62,12 @@ def param(
     return dataclasses.field(default=default, metadata=meta)
 
 
-def declared(cls: type) -> list[dataclasses.Field]:
+def declared(cls: type) -> list[dataclasses.Field[Any]]:
     """The fields of the dataclass ``cls`` declared with :func:`param`, in their order."""
     return [f for f in dataclasses.fields(cls) if "lo" in f.metadata]
 
 
-def allowed(f: dataclasses.Field) -> str:
+def allowed(f: dataclasses.Field[Any]) -> str:
     """Human-readable description of what a field accepts."""
     m = f.metadata
     if m.get("choices"):
@@ -119,7 +119,7 @@ def checked(
     return {name: _check(value, hints[name], fields[name], at(key_of(name))) for name, value in data.items()}
 
 
-def _check(value: Any, hint: Any, f: dataclasses.Field, where: str) -> Any:
+def _check(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
     m = f.metadata
     if hint is str or m.get("choices"):
         if not isinstance(value, str) or (m.get("choices") and value not in m["choices"]):
@@ -199,9 +199,9 @@ def walk(
     return out
 
 
-def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict:
+def key_values(items: list[str] | None, flag: str, parse: bool = True) -> dict[str, Any]:
     """KEY=VALUE options as a mapping; values read as YAML scalars (numbers, true/false)."""
-    out = {}
+    out: dict[str, Any] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():

@@ -11,16 +11,17 @@ from the seed, so ``person_step`` is a pure function of its arguments.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
-from .scene import BEHAVIOURS, COLORS, Calibration, Geometry
+from .scene import BEHAVIOURS as BEHAVIOURS  # where the other parts have found it
+from .scene import COLORS, Calibration, Geometry
 from .scene import SCENARIOS as SCENARIOS  # where the other parts have found it
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
@@ -293,7 +294,24 @@ def simulate(trial: Trial, person: Person) -> tuple[list[TickRecord], TrialResul
     return records, trial_result(world.end, world.flags, records, trial.geometry)
 
 
-def questionnaire_answer(item, color: str, block: int, trials: list[dict], seed: int):
+class Question(Protocol):
+    """What a simulated participant reads of a questionnaire item (a study protocol's ``Item``)."""
+
+    @property
+    def id(self) -> str: ...
+    @property
+    def type(self) -> str: ...
+    @property
+    def min(self) -> int: ...
+    @property
+    def max(self) -> int: ...
+    @property
+    def options(self) -> tuple[str, ...]: ...
+
+
+def questionnaire_answer(
+    item: Question, color: str, block: int, trials: Sequence[Mapping[str, Any]], seed: int
+) -> int | str:
     """What a simulated participant answers, from the trials they experienced: colors
     whose trials ended sooner rate higher (SPEC §10); seeded, so reproducible."""
     rng = np.random.default_rng([seed, block, sum(map(ord, item.id)), sum(map(ord, color))])

@@ -5,11 +5,14 @@ Pure: measured points in, the fit and each point's residual out."""
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from .scene import Calibration, Geometry
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 
 class Fit(NamedTuple):
@@ -54,7 +57,7 @@ def fit_calibration(room: list[tuple[float, float]], scene: list[tuple[float, fl
     return Fit(cal, tuple(float(d) for d in np.linalg.norm(fitted - q, axis=1)))
 
 
-def fit_wall(lower_left, lower_right, upper_right, upper_left) -> Fit:
+def fit_wall(lower_left: ArrayLike, lower_right: ArrayLike, upper_right: ArrayLike, upper_left: ArrayLike) -> Fit:
     """The rectangle nearest to the four measured corners of the projected image (room frame):
     its centre their mean, its sides their averages made square; a screen file's three corners."""
     ll, lr, ur, ul = (np.asarray(v, dtype=float) for v in (lower_left, lower_right, upper_right, upper_left))

@@ -12,6 +12,7 @@ import math
 from dataclasses import asdict, dataclass
 from enum import IntEnum
 from functools import cached_property
+from typing import Any
 
 from .params import param
 
@@ -132,7 +133,7 @@ class Calibration:
         return (c * dx + s * dy, -s * dx + c * dy)
 
 
-def scene_json(g: Geometry, cal: Calibration, ehmi: bool) -> dict:
+def scene_json(g: Geometry, cal: Calibration, ehmi: bool) -> dict[str, Any]:
     """The street as a view draws it — the ``scene`` of the session's state and of the loop
     node's ``trial/scene`` (docs/WIRE.md): geometry, calibration, eHMI on or off."""
     return {"geometry": asdict(g), "calibration": asdict(cal), "ehmi": bool(ehmi)}

@@ -14,7 +14,11 @@ from .iampdm import build_key as _iampdm_build_key
 from .nia import Nia, NiaParams
 from .rbdm import Rbdm, RbdmParams
 
-PARAMS = {"iampdm": IampdmParams, "rbdm": RbdmParams, "nia": NiaParams}
+PARAMS: dict[str, type[IampdmParams | RbdmParams | NiaParams]] = {
+    "iampdm": IampdmParams,
+    "rbdm": RbdmParams,
+    "nia": NiaParams,
+}
 NAMES = tuple(PARAMS)
 
 
@@ -24,7 +28,7 @@ def parameters(
     where: str = "",
     lines: Mapping[str, int] | None = None,
     source: str = "",
-):
+) -> IampdmParams | RbdmParams | NiaParams:
     """The validated parameter set of algorithm ``name`` (defaults for what is omitted)."""
     if name not in PARAMS:
         raise ConfigError(f"{source or where or 'algorithm'}: unknown algorithm '{name}'; allowed: {', '.join(NAMES)}")
@@ -44,7 +48,7 @@ def make(name: str, params: Any = None, geometry: Geometry | None = None, helper
     return Nia(params, geometry)
 
 
-def build_key(name: str, params: Any) -> tuple:
+def build_key(name: str, params: Any) -> tuple[tuple[str, object], ...]:
     """What making algorithm ``name`` with ``params`` builds once per process (IAMPDM's
     solver): equal keys share one build; () when nothing is built (the rules)."""
     return _iampdm_build_key(params) if name == "iampdm" else ()

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import Executor
 from dataclasses import dataclass, replace
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from ..scene import Zone
 from .base import Decision, Observation, track_speed
 from .iampdm_nlp import NU, SAFETY_COSTS, bounds, build_solver, objective, state_size
 from .iampdm_start import braking, going, rollout, shifted, shifted_multipliers, with_slack
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 CLASSES = ("yield", "go")  # the homotopy classes, by index
 D_MIN_JUMP = 0.5  # [m] a change of d*_min between decisions that makes the last plan no warm start
@@ -287,7 +290,7 @@ class Iampdm:
     def _start(sol: Solution) -> Start:
         return Start(sol.z, sol.lam_g, sol.lam_x)
 
-    def _solve_guess(self, c: int, pb: Problem, solver) -> Solution:
+    def _solve_guess(self, c: int, pb: Problem, solver: ca.Function) -> Solution:
         """A solve from class ``c``'s guess: braking to rest before the disc, or going."""
         return self.solve(solver, self.guess(c, pb), pb)
 
@@ -299,10 +302,19 @@ class Iampdm:
         """The cost of class ``c``'s guess, its slacks at the guess's violation of eq. (7)."""
         return float(self._objective(self._with_slack(self.guess(c, pb), pb.d_min**2), pb.p))
 
-    def solve(self, solver, z0: np.ndarray, pb: Problem, lam_g0=0.0, lam_x0=0.0, shift: bool = False) -> Solution:
-        """One bounded solve from ``z0`` (multipliers shifted one stage when ``shift``)."""
+    def solve(
+        self,
+        solver: ca.Function,
+        z0: np.ndarray,
+        pb: Problem,
+        lam_g0: np.ndarray | float = 0.0,
+        lam_x0: np.ndarray | float = 0.0,
+        shift: bool = False,
+    ) -> Solution:
+        """One bounded solve from ``z0`` and the multipliers ``lam_g0``, ``lam_x0`` (0: none),
+        shifted one stage when ``shift`` (then they are a solve's arrays)."""
         if shift:
-            lam_g0, lam_x0 = self._shift_multipliers(lam_g0, lam_x0)
+            lam_g0, lam_x0 = self._shift_multipliers(np.asarray(lam_g0), np.asarray(lam_x0))
         sol = solver(
             x0=self._with_slack(z0, pb.d_min**2),
             p=pb.p,

@@ -23,6 +23,7 @@ import shutil
 import subprocess
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -39,16 +40,16 @@ def state_size(safety: str) -> int:
     return 5 if safety == "paper" else 4
 
 
-def _smooth_floor(v, floor):
+def _smooth_floor(v: ca.SX, floor: float) -> ca.SX:
     """≈ max(v, floor), smooth: the solver needs derivatives where the car stops."""
     return 0.5 * (v + ca.sqrt(v * v + 4 * floor * floor))
 
 
-def _sigmoid(a):
+def _sigmoid(a: ca.SX) -> ca.SX:
     return 0.5 * (1 + ca.tanh(0.5 * a))  # 1/(1+exp(−a)) without overflow in exp or its derivative
 
 
-def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> tuple[dict, list[bool]]:
+def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> tuple[dict[str, ca.SX], list[bool]]:
     """The NLP of eq. (3)–(7), stage by stage, with every setting an NLP parameter."""
     n, nx = horizon, state_size(safety)
     x = ca.SX.sym("x", nx)
@@ -88,7 +89,7 @@ def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> t
     return {"x": ca.vertcat(*z), "f": cost, "g": ca.vertcat(*g), "p": p}, eq
 
 
-def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: float) -> dict:
+def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: float) -> dict[str, Any]:
     common = {"print_time": False, "record_time": True, "error_on_fail": False}
     if solver == "fatrop":  # FATROP takes no warm-start switch: it always starts from x0
         return {
@@ -119,7 +120,7 @@ def cache_dir() -> Path:
     return Path(root)
 
 
-def _compile(solver_fn) -> Path | None:
+def _compile(solver_fn: ca.Function) -> Path | None:
     """C code of the NLP's functions compiled once per machine, keyed by its hash.
 
     Generated code evaluates the NLP several times faster than CasADi's virtual
@@ -163,7 +164,7 @@ def build_solver(
     v_floor: float = 0.1,
     safety: str = "per_stage",
     copy: int = 0,
-):
+) -> tuple[ca.Function, np.ndarray, bool]:
     """The NLP solver for one horizon, step and safety cost, built once per process
     (``copy`` numbers separate instances of the same solver, one per thread).
 
@@ -178,7 +179,7 @@ def build_solver(
 
 
 @functools.lru_cache(maxsize=8)
-def objective(horizon: int, dt: float, v_floor: float = 0.1, safety: str = "per_stage"):
+def objective(horizon: int, dt: float, v_floor: float = 0.1, safety: str = "per_stage") -> ca.Function:
     """The cost J of eq. (5)–(6) as a function of (z, p), to price an initial guess."""
     problem, _ = nlp(horizon, dt, v_floor, safety)
     return ca.Function("J", [problem["x"], problem["p"]], [problem["f"]])
