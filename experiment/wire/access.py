@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import yaml
 
@@ -94,6 +94,14 @@ class Tls:
     key: str
 
 
+class Secure(TypedDict, total=False):
+    """A node's security, as :meth:`experiment.wire.bus.Endpoints.hub` and ``node`` take it."""
+
+    tls: Tls | None
+    roles: dict[str, dict[str, list[str]]] | None  # the lab's (None: ROLES)
+    insecure: bool  # plain TCP beyond loopback, knowingly
+
+
 def tls_from(ca: str | None, cert: str | None, key: str | None, where: str = "--tls") -> Tls | None:
     """Credentials from flags or a lab file; all three or none, and every file readable."""
     given = {"ca": ca, "cert": cert, "key": key}
@@ -143,7 +151,7 @@ def roles_from(extra: Mapping[str, Any], where: str) -> dict[str, dict[str, list
     return roles
 
 
-def tls_config(tls: Tls, listening: bool, connecting: bool) -> dict:
+def tls_config(tls: Tls, listening: bool, connecting: bool) -> dict[str, Any]:
     """Zenoh's ``transport.link`` for mutual TLS, TLS links only."""
     link: dict[str, Any] = {"root_ca_certificate": tls.ca, "enable_mtls": True, "verify_name_on_connect": True}
     if listening:
@@ -153,7 +161,7 @@ def tls_config(tls: Tls, listening: bool, connecting: bool) -> dict:
     return {"link": {"protocols": ["tls"], "tls": link}}
 
 
-def acl_config(roles: Mapping[str, Mapping[str, Sequence[str]]]) -> dict:
+def acl_config(roles: Mapping[str, Mapping[str, Sequence[str]]]) -> dict[str, Any]:
     """Zenoh's ``access_control``: deny by default, each role (certificate common name)
     allowed exactly its keys."""
     rules, subjects, policies = [], [], []

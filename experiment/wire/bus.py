@@ -23,13 +23,19 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Protocol, TypeVar, overload
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, overload
 
 import zenoh
 
 from . import access
 from .access import Tls
 from .messages import decode_json, encode_json
+
+if TYPE_CHECKING:
+    import argparse
+    from typing import Unpack
+
+    from .access import Secure
 
 DEFAULT_PORT = 7447
 DEFAULT_ENDPOINT = f"tcp/127.0.0.1:{DEFAULT_PORT}"
@@ -40,6 +46,7 @@ Priority = zenoh.Priority
 SampleKind = zenoh.SampleKind  # a liveliness sample is a PUT (a token declared) or a DELETE (withdrawn)
 ZError = zenoh.ZError
 Fifo = zenoh.handlers.FifoChannel  # what fifo() makes; a MemoryBus takes it too
+# Fifo[Any]: what a fifo() carries (a Sample, a Query) is said by the declare it is given to
 
 # -- the bus's interface: what the rig uses of a Zenoh session, and nothing more ---------------------
 # A key expression given back (a sample's, a query's) is Zenoh's KeyExpr or a str: str() of it is the key.
@@ -96,7 +103,9 @@ class Publisher(Declared, Protocol):
 
 class Liveliness(Protocol):
     def declare_token(self, key_expr: str) -> Declared: ...
-    def declare_subscriber(self, key_expr: str, handler: Fifo, *, history: bool | None = None) -> Receiver[Sample]: ...
+    def declare_subscriber(
+        self, key_expr: str, handler: Fifo[Any], *, history: bool | None = None
+    ) -> Receiver[Sample]: ...
 
 
 class Bus(Protocol):
@@ -106,10 +115,10 @@ class Bus(Protocol):
         self, key_expr: str, *, congestion_control: Any = None, priority: Any = None, express: bool | None = None
     ) -> Publisher: ...
     @overload
-    def declare_subscriber(self, key_expr: str, handler: Fifo) -> Receiver[Sample]: ...
+    def declare_subscriber(self, key_expr: str, handler: Fifo[Any]) -> Receiver[Sample]: ...
     @overload
     def declare_subscriber(self, key_expr: str, handler: Callable[[Sample], Any]) -> Declared: ...
-    def declare_queryable(self, key_expr: str, handler: Fifo) -> Receiver[Query]: ...
+    def declare_queryable(self, key_expr: str, handler: Fifo[Any]) -> Receiver[Query]: ...
     @overload
     def get(
         self,
@@ -222,30 +231,34 @@ class Endpoints:
     mode: str = "client"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = (DEFAULT_ENDPOINT,)
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)  # more of Zenoh's configuration (JSON)
     tls: Tls | None = None  # mutual TLS, and access control where this node listens
-    roles: dict | None = None  # the lab's roles (None: access.ROLES)
+    roles: dict[str, dict[str, list[str]]] | None = None  # the lab's roles (None: access.ROLES)
     insecure: bool = False  # plain TCP beyond loopback, knowingly
 
     @staticmethod
-    def hub(listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer", **secure) -> Endpoints:
+    def hub(
+        listen: Sequence[str] = (), connect: Sequence[str] = (), mode: str = "peer", **secure: Unpack[Secure]
+    ) -> Endpoints:
         default = SECURE_ENDPOINT if secure.get("tls") else DEFAULT_ENDPOINT
         return Endpoints(mode, tuple(listen) or (default,), tuple(connect), **secure)
 
     @staticmethod
-    def node(connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client", **secure) -> Endpoints:
+    def node(
+        connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "client", **secure: Unpack[Secure]
+    ) -> Endpoints:
         default = SECURE_ENDPOINT if secure.get("tls") else DEFAULT_ENDPOINT
         return Endpoints(mode, tuple(listen), tuple(connect) or (default,), **secure)
 
     @staticmethod
-    def from_flags(args, hub: bool) -> Endpoints:
+    def from_flags(args: argparse.Namespace, hub: bool) -> Endpoints:
         """From a command's --listen/--connect/--mode, --lab and --tls-* and --insecure flags."""
         mode = args.mode or ("peer" if hub else "client")
         tls, roles = access.load_lab(args.lab) if getattr(args, "lab", None) else (None, None)
         ca, cert, key = (getattr(args, f"tls_{k}", None) for k in ("ca", "cert", "key"))
         if ca or cert or key:
             tls = access.tls_from(ca, cert, key)
-        secure = {"tls": tls, "roles": roles, "insecure": bool(getattr(args, "insecure", False))}
+        secure: Secure = {"tls": tls, "roles": roles, "insecure": bool(getattr(args, "insecure", False))}
         if hub:
             return Endpoints.hub(args.listen or (), args.connect or (), mode, **secure)
         return Endpoints.node(args.connect or (), args.listen or (), mode, **secure)
@@ -271,7 +284,10 @@ def zenoh_config(ep: Endpoints) -> zenoh.Config:
 
 @contextmanager
 def session(
-    ep: Endpoints, wait: float = 10.0, say=None, give_up: Callable[[], str | None] | None = None
+    ep: Endpoints,
+    wait: float = 10.0,
+    say: Callable[[str], object] | None = None,
+    give_up: Callable[[], str | None] | None = None,
 ) -> Iterator[Bus]:
     """An open Zenoh session, closed on exit; a client waits up to ``wait`` seconds
     for the hub to appear (start order of the nodes does not matter), or until
@@ -320,7 +336,7 @@ def ready_changes(sub: Receiver[Sample]) -> list[tuple[str, bool]]:
     return out
 
 
-def fifo(capacity: int = 1024) -> Fifo:
+def fifo(capacity: int = 1024) -> Fifo[Any]:
     """A bounded channel handler: drained with ``try_recv()`` by the loop, so no Python
     callback thread touches loop state (and the interpreter exits promptly)."""
     return zenoh.handlers.FifoChannel(capacity)
@@ -348,10 +364,13 @@ def free_port() -> int:
     """A free TCP port on loopback (Zenoh cannot report the one it picked for :0)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+        port: int = sock.getsockname()[1]  # (host, port) of an AF_INET socket
+        return port
 
 
-def request(s: Bus, key: str, message: dict, timeout: float = 5.0, who: str = "the loop node", hint: str = "") -> dict:
+def request(
+    s: Bus, key: str, message: dict[str, Any], timeout: float = 5.0, who: str = "the loop node", hint: str = ""
+) -> dict[str, Any]:
     """One JSON request to a queryable and its reply; retried while the queryable is not
     yet known to this session (one declared moments ago). Two answers mean a second
     node serves the key — another node of this rig, or an impostor — and neither is
@@ -374,7 +393,7 @@ def request(s: Bus, key: str, message: dict, timeout: float = 5.0, who: str = "t
 _NONE = zenoh.ConsolidationMode.NONE
 
 
-def ask(s: Bus, keys: Keys, command: dict, timeout: float = 5.0) -> dict:
+def ask(s: Bus, keys: Keys, command: dict[str, Any], timeout: float = 5.0) -> dict[str, Any]:
     """One request to the loop node's trial control."""
     hint = f" (rig '{keys.rig}'; in a secure lab, only the session's certificate may use trial control)"
     return request(s, keys.trial_control, command, timeout, hint=hint)

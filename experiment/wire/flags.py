@@ -9,14 +9,17 @@ import math
 import re
 import socket
 from collections.abc import Callable
+from typing import TypeVar
 
 from .messages import RIG_PATTERN
 
+_T = TypeVar("_T")
 
-def flag_type(parse: Callable, ok: Callable, expected: str) -> Callable[[str], object]:
+
+def flag_type(parse: Callable[[str], _T | None], ok: Callable[[_T], object], expected: str) -> Callable[[str], _T]:
     """An argparse type: ``parse(text)`` where ``ok`` accepts it, else an error saying what is expected."""
 
-    def convert(text: str):
+    def convert(text: str) -> _T:
         try:
             value = parse(text)
         except ValueError:
@@ -28,7 +31,7 @@ def flag_type(parse: Callable, ok: Callable, expected: str) -> Callable[[str], o
     return convert
 
 
-def count(lowest: int) -> Callable[[str], object]:
+def count(lowest: int) -> Callable[[str], int]:
     return flag_type(int, lambda n: n >= lowest, f"a whole number >= {lowest}")
 
 

@@ -74,7 +74,7 @@ class InputSlot:
     def silent_for(self, now: float) -> float:
         return now - self.last_rx
 
-    def counts(self) -> dict:
+    def counts(self) -> dict[str, Any]:
         return {
             "accepted": self.accepted,
             "rejected": sum(self.rejected.values()),

@@ -36,7 +36,7 @@ def check_key(key: str) -> str:
     return key
 
 
-def _meet(a: tuple, b: tuple, star: object, same: Callable[[Any, Any], bool]) -> bool:
+def _meet(a: tuple[object, ...], b: tuple[object, ...], star: object, same: Callable[[Any, Any], bool]) -> bool:
     """Whether two patterns, sequences of items in which ``star`` stands for any run of items
     (none too), match one sequence in common; ``same`` tells whether two other items may be one."""
 
@@ -56,7 +56,7 @@ def _meet(a: tuple, b: tuple, star: object, same: Callable[[Any, Any], bool]) ->
 _ANY = object()  # ``$*`` in a chunk: any run of characters
 
 
-def _chunk(chunk: str) -> tuple:
+def _chunk(chunk: str) -> tuple[object, ...]:
     parts = chunk.split("$*")
     return tuple(c for i, part in enumerate(parts) for c in ((_ANY,) if i else ()) + tuple(part))
 

@@ -28,7 +28,7 @@ import traceback
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from .bus import SampleKind, ZError
 from .keyexpr import check_key, intersects
@@ -37,6 +37,7 @@ if TYPE_CHECKING:
     from .bus import Bus
 
 DEFAULT_TIMEOUT = 10.0  # [s] Zenoh's, for a get without one
+_Declared = TypeVar("_Declared", "_Entity", "_Token")  # what a session declares, kept in a list of its kind
 
 
 # -- what travels --------------------------------------------------------------------------------------
@@ -81,7 +82,8 @@ class _Channel:
     """What a fifo() handler becomes here: drained with try_recv()/recv(), or iterated until closed."""
 
     def __init__(self, closed_says: str = "Undeclared subscriber"):
-        self._items: deque = deque()
+        # samples, queries or replies: Any, as one _Entity stands for Receiver[Sample] and Receiver[Query]
+        self._items: deque[Any] = deque()
         self._ready = threading.Condition()
         self._closed, self._closed_says = False, closed_says
 
@@ -112,7 +114,7 @@ class _Channel:
     def recv(self) -> Any:
         return self._take(True)
 
-    def __iter__(self) -> Iterator:
+    def __iter__(self) -> Iterator[Any]:
         while True:
             try:
                 yield self._take(True)
@@ -141,7 +143,7 @@ class MemoryNetwork:
     def session(self) -> MemoryBus:
         return MemoryBus(self)
 
-    def meeting(self, entities: list, key: str) -> list:
+    def meeting(self, entities: list[_Declared], key: str) -> list[_Declared]:
         with self.lock:
             return [e for e in entities if intersects(e.key_expr, key)]
 
@@ -156,7 +158,7 @@ class MemoryBus:
     def __enter__(self) -> MemoryBus:
         return self
 
-    def __exit__(self, *_exc) -> None:
+    def __exit__(self, *_exc: object) -> None:
         self.close()
 
     def _open(self) -> MemoryNetwork:
@@ -164,7 +166,7 @@ class MemoryBus:
             raise ZError("session closed")
         return self.net
 
-    def _declare(self, entity, where: list) -> Any:
+    def _declare(self, entity: _Declared, where: list[_Declared]) -> _Declared:
         with self._open().lock:
             where.append(entity)
             self._declared.append(entity)
@@ -212,7 +214,7 @@ class MemoryBus:
             thing.undeclare()
         self._closed = True
 
-    def forget(self, thing: _Entity | _Token, where: list) -> bool:
+    def forget(self, thing: _Declared, where: list[_Declared]) -> bool:
         """Undeclared: whether it was still declared."""
         with self.net.lock:
             if thing not in where:
@@ -247,7 +249,7 @@ class _Entity:
     def recv(self) -> Any:
         return self._receiving().recv()
 
-    def __iter__(self) -> Iterator:
+    def __iter__(self) -> Iterator[Any]:
         return iter(self._receiving())
 
     def undeclare(self) -> None:

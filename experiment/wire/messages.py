@@ -157,7 +157,7 @@ def vehicle_message(
     )  # fmt: skip
 
 
-def _check_header(payload: bytes, layout: struct.Struct, magic: bytes) -> tuple:
+def _check_header(payload: bytes, layout: struct.Struct, magic: bytes) -> tuple[Any, ...]:
     if not isinstance(payload, (bytes, bytearray, memoryview)):
         raise WireError("type", type(payload).__name__)
     if len(payload) != layout.size:

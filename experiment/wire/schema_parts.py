@@ -10,10 +10,10 @@ DRAFT = "https://json-schema.org/draft/2020-12/schema"
 BASE = "https://hil-experiment.example/schemas/"  # identifiers only; nothing is fetched
 
 
-def field_schema(f: dataclasses.Field, hint: Any) -> dict:
+def field_schema(f: dataclasses.Field[Any], hint: Any) -> dict[str, Any]:
     meta = f.metadata
     if hint is bool:
-        out: dict = {"type": "boolean"}
+        out: dict[str, Any] = {"type": "boolean"}
     elif hint is str or meta.get("choices"):
         out = {"type": "string", **({"enum": list(meta["choices"])} if meta.get("choices") else {})}
     else:
@@ -28,7 +28,7 @@ def field_schema(f: dataclasses.Field, hint: Any) -> dict:
     return out
 
 
-def object_of(cls: type, params_only: bool = False) -> dict:
+def object_of(cls: type, params_only: bool = False) -> dict[str, Any]:
     """The JSON Schema of a mapping the frozen dataclass ``cls`` is built from (core.params)."""
     hints = get_type_hints(cls)
     fields = [f for f in dataclasses.fields(cls) if not params_only or "lo" in f.metadata]
@@ -44,14 +44,14 @@ def strict(pattern: str) -> str:
     return pattern.replace("\\Z", "$")
 
 
-def obj(required: list[str], props: dict, more: bool = True) -> dict:
+def obj(required: list[str], props: dict[str, Any], more: bool = True) -> dict[str, Any]:
     return {"type": "object", "required": required, "properties": props, "additionalProperties": more}
 
 
 NUM = {"type": ["number", "null"]}  # NaN is sent as null
 
 
-def refusal(**extra: dict) -> dict:
+def refusal(**extra: dict[str, Any]) -> dict[str, Any]:
     """A ``{"ok": false}`` reply: its stable code (messages.REFUSALS) and the text for people."""
     from . import messages as m
 
@@ -69,7 +69,7 @@ def refusal(**extra: dict) -> dict:
     )
 
 
-def scene_schema() -> dict:
+def scene_schema() -> dict[str, Any]:
     """The street as a view draws it (core.scene.scene_json): in the session's state and on trial/scene."""
     from ..core.scene import Calibration, Geometry
 

@@ -20,7 +20,7 @@ from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, scene_schem
 from .session_schema import session
 
 
-def control_request() -> dict:
+def control_request() -> dict[str, Any]:
     """Requests to ``hil/<rig>/trial/control``."""
     header = {"v": {"const": m.VERSION}}
     start = {
@@ -49,7 +49,7 @@ def control_request() -> dict:
         ],
     }
 
-    def simple(cmd: str, **props: Any) -> dict:
+    def simple(cmd: str, **props: Any) -> dict[str, Any]:
         return {
             "type": "object",
             "required": ["v", "command"],
@@ -89,7 +89,7 @@ def control_request() -> dict:
     }
 
 
-def control_reply() -> dict:
+def control_reply() -> dict[str, Any]:
     """The one JSON reply to each request."""
     return {
         "$schema": DRAFT,
@@ -115,10 +115,10 @@ def control_reply() -> dict:
     }
 
 
-def trial_event() -> dict:
+def trial_event() -> dict[str, Any]:
     """Events on ``hil/<rig>/trial/events`` (sealed)."""
     head = {"v": {"const": m.VERSION}, "trial_id": {"type": "string"}, "t": NUM}
-    events: dict[str, dict] = {
+    events: dict[str, dict[str, Any]] = {
         "trial_started": {
             "fields": {"type": "array", "items": {"type": "string"}},
             "scenario": {"type": "string"},
@@ -156,7 +156,7 @@ def trial_event() -> dict:
     }
 
 
-def tick_batch() -> dict:
+def tick_batch() -> dict[str, Any]:
     """Tick batches on ``hil/<rig>/trial/ticks`` (sealed)."""
     return {
         "$schema": DRAFT,
@@ -190,7 +190,7 @@ def tick_batch() -> dict:
 FAILURES = "outbox_dropped by kind: '<job>: <exception type>', or '<job>: full' (no room)"
 
 
-def health() -> dict:
+def health() -> dict[str, Any]:
     """Health on ``hil/<rig>/health/loop``, once a second: every field, typed and described."""
     count = {"type": "integer", "minimum": 0}
     reasons = ["type", "size", "magic", "version", "nonfinite", "range", "duplicate", "order"]
@@ -270,7 +270,7 @@ def health() -> dict:
 _TYPES = {"s": "char", "H": "uint16", "B": "uint8", "I": "uint32", "Q": "uint64", "d": "float64", "x": "pad"}
 
 
-def binary() -> dict:
+def binary() -> dict[str, Any]:
     """Byte layouts of the 90 Hz streams: offsets, types, units, and what the loop refuses."""
     names = {
         "tracker": (
@@ -290,9 +290,9 @@ def binary() -> dict:
     }
     units = {"t_src": "s", "x": "m", "y": "m", "z": "m", "t": "s", "x_veh": "m", "v_veh": "m/s", "a_veh": "m/s²"}
     units |= {"y_ped": "m", "v_ped": "m/s", "x_ped": "m", "t_end": "s"}
-    out: dict = {"byte_order": "little", "version": m.VERSION, "messages": {}}
+    out: dict[str, Any] = {"byte_order": "little", "version": m.VERSION, "messages": {}}
     for kind, (fields, layout, magic, key) in names.items():
-        rows: list[dict] = []
+        rows: list[dict[str, Any]] = []
         offset, it = 0, iter(fields.split())
         fmt = layout.format.lstrip("<")
         i = 0
@@ -313,7 +313,7 @@ def binary() -> dict:
             for _ in range(1 if code == "s" else n):
                 name = next(it)
                 size = n if code == "s" else {"H": 2, "B": 1, "I": 4, "Q": 8, "d": 8}[code]
-                row: dict = {"name": name, "type": f"char[{n}]" if code == "s" else _TYPES[code], "offset": offset}
+                row = {"name": name, "type": f"char[{n}]" if code == "s" else _TYPES[code], "offset": offset}
                 if name in units:
                     row["unit"] = units[name]
                 rows.append(row)
@@ -351,7 +351,7 @@ def binary() -> dict:
     return {"$comment": "byte layouts of the binary messages of docs/WIRE.md", **out}
 
 
-def trial_scene() -> dict:
+def trial_scene() -> dict[str, Any]:
     """The running trial's street on ``hil/<rig>/trial/scene``: put at each start and end,
     and the reply to a query (a view that joins mid-trial)."""
     return {

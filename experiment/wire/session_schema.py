@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from ..core.algorithms import NAMES
 from ..core.people import SCENARIOS
 from ..core.scene import COLORS
@@ -26,7 +28,7 @@ KEYS = {  # each definition's key under hil/<rig>/
 }
 
 
-def session() -> dict:
+def session() -> dict[str, Any]:
     """The keys between the session and the browser views (``hil/<rig>/session/*``): one
     definition per message; a view validates each key's payload against its own."""
     refused = refusal()
@@ -56,7 +58,7 @@ def session() -> dict:
     return {"$schema": DRAFT, "$id": BASE + "session.schema.json", "title": "session and browser views", "$defs": defs}
 
 
-def shown_trial() -> dict:
+def shown_trial() -> dict[str, Any]:
     """The trial as the participant's view shows it: no algorithm, only its color."""
     return obj(
         ["block", "scenario", "color", "attempt"],
@@ -73,7 +75,7 @@ def shown_trial() -> dict:
     )
 
 
-def item() -> dict:
+def item() -> dict[str, Any]:
     """A questionnaire item as asked."""
     return obj(
         ["key", "id", "color", "type", "text"],
@@ -99,7 +101,7 @@ def item() -> dict:
     )
 
 
-def state() -> dict:
+def state() -> dict[str, Any]:
     return obj(
         ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],
         {
@@ -118,7 +120,7 @@ def state() -> dict:
     )
 
 
-def questionnaire() -> dict:
+def questionnaire() -> dict[str, Any]:
     """The item being asked, or none."""
     return {
         "oneOf": [
@@ -141,7 +143,7 @@ def questionnaire() -> dict:
     }
 
 
-def answer() -> dict:
+def answer() -> dict[str, Any]:
     return obj(
         ["v", "nonce", "questionnaire", "block", "item", "color", "value"],
         {
@@ -160,7 +162,7 @@ def answer() -> dict:
     )
 
 
-def command() -> dict:
+def command() -> dict[str, Any]:
     return obj(
         ["v", "command"],
         {
@@ -174,7 +176,7 @@ def command() -> dict:
     )
 
 
-def progress() -> dict:
+def progress() -> dict[str, Any]:
     """The monitor's list of the attempts that ended and the questionnaire under way."""
     ended = obj(
         ["number", "attempt", "scenario", "color", "status", "end", "T_end", "flags"],
