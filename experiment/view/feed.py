@@ -82,10 +82,12 @@ class Feed:
                         if self.tracker.offer(str(sample.key_expr).rsplit("/", 1)[-1], payload, now):
                             changed.add(what)
                         continue
-                    if what in DECODE:
-                        setattr(self, what, m := DECODE[what](payload))
-                        if what in ("joystick", "pad"):
-                            self.answering.append(m)
+                    if what in ("joystick", "pad"):
+                        m = decode_joystick(payload) if what == "joystick" else decode_pad(payload)
+                        setattr(self, what, m)
+                        self.answering.append(m)
+                    elif what in DECODE:
+                        setattr(self, what, DECODE[what](payload))
                         self.vehicle_rx = now if what == "vehicle" else self.vehicle_rx
                     else:
                         setattr(self, what, decode_json(payload))
