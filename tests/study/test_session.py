@@ -269,7 +269,6 @@ def test_terminal_questionnaire_validates_every_answer():
     )
 
 
-@pytest.mark.xdist_group("default_endpoint")  # the rig's default tcp/127.0.0.1:7447
 def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
     cli(
         "participant",
@@ -303,7 +302,6 @@ def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
     assert ui.answer(item, "red", item.text, 1) == 7  # typed, not simulated
 
 
-@pytest.mark.xdist_group("default_endpoint")  # the rig's default tcp/127.0.0.1:7447
 def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path):
     """A simulated participant stands in for the bridges (same keys, same default endpoint):
     the tracker check passes, and the range check too — asked on the bus to press and

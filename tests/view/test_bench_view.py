@@ -1,6 +1,8 @@
 """``experiment bench view`` (experiment/bench/view.py): its 90 Hz tracker on the lab's Runner,
 and one short run through the participant's view in a headless Chromium."""
 
+import pytest
+
 from experiment.bench.view import bench_view, stream
 from experiment.wire.messages import decode_tracker
 
@@ -26,6 +28,7 @@ def test_the_tracker_streams_at_90_hz_and_only_samples_after_the_warm_up_are_mea
     assert all(abs(m.y - 0.75) <= 1.5 for m in pub.put_)  # walking across the room
 
 
+@pytest.mark.realtime  # frames per second of a headless page are the measurement
 def test_a_short_run_measures_frames_that_showed_samples():
     need_browser()
     r = bench_view(seconds=1.0)
