@@ -1,6 +1,8 @@
 import json
 import os
 
+import pytest
+
 
 def test_bench_loop_json(cli):
     out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--json").stdout)
@@ -68,6 +70,7 @@ def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):
     assert bad.returncode == 2 and "solver: 'osqp' is not allowed; expected one of fatrop, ipopt" in bad.stderr
 
 
+@pytest.mark.realtime  # it asserts no deadline missed outside the machine's pauses
 def test_bench_bus_json(cli):
     out = json.loads(cli("bench", "bus", "--seconds", "2", "--json").stdout)
     assert set(out) == {

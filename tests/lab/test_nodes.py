@@ -28,6 +28,8 @@ from experiment.wire.messages import (
 )
 from tests.conftest import own_misses
 
+pytestmark = pytest.mark.realtime  # every test here holds the loop node to its deadlines
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -4,9 +4,12 @@ import os
 import signal
 import time
 
+import pytest
+
 from experiment.lab.witness import Witness, unexplained
 
 
+@pytest.mark.realtime  # a pause of its own is what it must see, and nothing else
 def test_a_stopped_witness_reports_the_pause_it_slept_through():
     with Witness() as w:
         time.sleep(0.5)  # started, prioritized, past its first wake-ups
