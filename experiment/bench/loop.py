@@ -30,8 +30,8 @@ from typing import Any
 import numpy as np
 
 from ..core.algorithms import make
-from ..core.loop import Inputs, Trial, initial_world, step
-from ..core.people import SCENARIOS, initial_state, make_person, person_step
+from ..core.loop import Inputs, TickRecord, Trial, World, step
+from ..core.people import SCENARIOS, closed_loop_ticks, make_person
 from ..core.scene import pedestrian_passed, vehicle_passed
 from ..lab.runtime import realtime_priority
 from ..lab.witness import Window, Witness, merged, paused
@@ -105,28 +105,34 @@ def bench_loop(algorithm: str, ticks: int, params: Any = None, seed: int = 0, lo
     return summary(algorithm, load, m, merged(witness.pauses()))
 
 
+class TimedStep:
+    """:func:`experiment.core.loop.step`, timed: the wall, CPU and run-queue times of its last call [ms],
+    and when it started [s]; what it returns, unchanged (the closed loop's ``advance``)."""
+
+    def __init__(self) -> None:
+        self.ms = self.cpu = self.waited = self.start = 0.0
+
+    def __call__(self, world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, TickRecord]:
+        wait0 = _waited()
+        c0, t0 = time.thread_time_ns(), time.monotonic_ns()
+        out = step(world, inputs, trial)
+        t1, c1 = time.monotonic_ns(), time.thread_time_ns()
+        self.ms, self.start = (t1 - t0) * 1e-6, t0 * 1e-9
+        self.cpu, self.waited = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
+        return out
+
+
 def measure(trial: Trial, m: Ticks, seed: int) -> None:
     """Fill ``m``: trials through the four scenarios in turn, each tick's step() timed, then paced."""
-    g, dt = trial.geometry, 1.0 / trial.rate
+    g, timed = trial.geometry, TimedStep()
     ticks, done = len(m.times), 0
     while done < ticks:
         scenario = SCENARIOS[m.trials % len(SCENARIOS)]
         person = make_person(scenario, seed + m.trials, g)
-        world, s = initial_world(trial), initial_state(person)
         m.trials += 1
-        while not world.end and done < ticks:
-            t = world.tick * dt
-            s, tracker, joystick = person_step(
-                person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-            )
-            inputs = Inputs(tracker, joystick)
-            wait0 = _waited()
-            c0, t0 = time.thread_time_ns(), time.monotonic_ns()
-            world, _, rec = step(world, inputs, trial)
-            t1, c1 = time.monotonic_ns(), time.thread_time_ns()
-            m.times[done] = ms = (t1 - t0) * 1e-6
-            m.cpu[done], m.waited[done] = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
-            m.starts[done] = t0 * 1e-9
+        for tick in closed_loop_ticks(trial, person, advance=timed):
+            rec, ms = tick.record, timed.ms
+            m.times[done], m.cpu[done], m.waited[done], m.starts[done] = ms, timed.cpu, timed.waited, timed.start
             done += 1
             time.sleep(max(ms * 1e-3, 2e-4))  # idle as long as it worked: the CPU is the machine's half the time
             if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
@@ -136,6 +142,8 @@ def measure(trial: Trial, m: Ticks, seed: int) -> None:
             if rec.decided:
                 m.fallbacks += rec.fallback
                 m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
+            if done == ticks:
+                break
         gc.collect(0)
 
 

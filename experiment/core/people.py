@@ -251,16 +251,21 @@ class LoopTick(NamedTuple):
 
 
 Sense = Callable[[float, TrackerSample, JoystickSample], Inputs]  # (t, what the devices gave) -> the loop's inputs
+Step = Callable[[World, Inputs, Trial], tuple[World, float, TickRecord]]  # the loop's step, or one that wraps it
 
 
-def closed_loop_ticks(trial: Trial, person: Person, sense: Sense | None = None) -> Iterator[LoopTick]:
+def closed_loop_ticks(
+    trial: Trial, person: Person, sense: Sense | None = None, advance: Step = step
+) -> Iterator[LoopTick]:
     """One trial in closed loop with a simulated person, tick by tick, until it ends: every
     closed loop of the project (the session's simulated trials, the demo, the tuning, the
-    solvers' warm-up, the golden recordings) is this one.
+    solvers' warm-up, the golden recordings, the benchmark) is this one.
 
     The person sees the vehicle as it was at the start of each tick, as they would
     see the last published vehicle state over the bus. ``sense`` turns the person's samples
-    into the loop's inputs (by default both, never stale): a recording silences a device so."""
+    into the loop's inputs (by default both, never stale): a recording silences a device so.
+    ``advance`` is called for each tick instead of :func:`~experiment.core.loop.step`, with its
+    arguments, and must return what it returns: ``bench loop`` times the step so."""
     world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
     while not world.end:
         t = world.tick * dt
@@ -268,7 +273,7 @@ def closed_loop_ticks(trial: Trial, person: Person, sense: Sense | None = None) 
             person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
         )
         inputs = Inputs(tracker, joystick) if sense is None else sense(t, tracker, joystick)
-        after, _, record = step(world, inputs, trial)
+        after, _, record = advance(world, inputs, trial)
         yield LoopTick(world, after, record)
         world = after
 
