@@ -15,7 +15,7 @@ from functools import cached_property
 from typing import Any, Literal, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
-from .algorithms.base import Decision, Observation, can_stop_before
+from .algorithms.base import Decision, LoopStatus, Observation, can_stop_before
 from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .outcome import Flag, StepEnd
@@ -36,11 +36,6 @@ from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 Stale = Literal["", "tracker", "joystick", "tracker+joystick"]  # the watchdog's verdict: the inputs silent too long
 Conflict = Literal["", "brake", "clear"]  # the conflict rule in force
-# the statuses the loop itself gives a tick (an algorithm's own are its own: "mpc_go", "rule_yield" ...)
-LoopStatus = Literal[
-    "start", "conflict_brake", "conflict_clear", "watchdog:hold",
-    "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick",
-]  # fmt: skip
 # looked up, not formatted, every tick: the same strings, typed
 WATCHDOG_FLAG: dict[Stale, Flag] = {
     "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick"
@@ -147,7 +142,7 @@ class TickRecord(NamedTuple):
     zone: int  # a scene.Zone
     intention: float
     intention_star: float
-    status: str  # the algorithm's, or a LoopStatus
+    status: str  # the decision's (a base.Status: the algorithm's, or a LoopStatus)
     solve_ms: float
     iterations: int
     fallback: bool

@@ -1,11 +1,12 @@
 import math
+from typing import get_args
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from experiment.core.algorithms import NAMES, make, parameters
-from experiment.core.algorithms.base import Observation
+from experiment.core.algorithms.base import BUILT_BASES, AlgorithmStatus, LoopStatus, Observation, built_status
 from experiment.core.params import ConfigError
 from experiment.core.scene import Geometry, pedestrian_passed, vehicle_passed, zone
 
@@ -13,6 +14,20 @@ G = Geometry()
 ALGS = {name: make(name) for name in NAMES}
 
 finite = {"allow_nan": False, "allow_infinity": False}
+WORDS = {*get_args(LoopStatus), *get_args(AlgorithmStatus)}
+
+
+def is_status(s: str) -> bool:
+    """``s`` is a Status: a word of the Literals, or one of IAMPDM's as built_status builds it."""
+    if s in WORDS:
+        return True
+    for base in BUILT_BASES:
+        if s.startswith(base):
+            try:
+                return built_status(base, s.removeprefix(base)) == s
+            except ValueError:
+                return False
+    return False
 
 
 @st.composite
@@ -48,7 +63,17 @@ def test_every_decision_is_finite_and_within_bounds(name, obs, steps):
     for _ in range(steps):  # also from a warm memory
         memory, d = alg.decide(memory, obs)
         assert math.isfinite(d.accel) and p.a_min - 1e-9 <= d.accel <= p.a_max + 1e-9
-        assert isinstance(d.status, str) and d.solve_ms >= 0 and math.isfinite(d.intention_star)
+        assert is_status(d.status) and d.solve_ms >= 0 and math.isfinite(d.intention_star)
+
+
+def test_a_built_status_is_a_base_and_a_suffix_of_what_failed():
+    assert built_status("mpc_go") == "mpc_go" and built_status("mpc_yield", "~") == "mpc_yield~"
+    assert built_status("mpc_go", ":yield_Maximum_Iterations_Exceeded~") == "mpc_go:yield_Maximum_Iterations_Exceeded~"
+    assert built_status("fallback_brake", ":?") == "fallback_brake:?"
+    for base, suffix in (("rule_yield", ""), ("mpc_go", "_x"), ("fallback_plan", "x")):
+        with pytest.raises(ValueError, match="not a decision status"):
+            built_status(base, suffix)  # type: ignore[arg-type]
+    assert is_status("nia_crossing_zone") and is_status("watchdog:hold") and not is_status("mpc")
 
 
 def test_registry_names_the_valid_algorithms():

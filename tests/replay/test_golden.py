@@ -4,9 +4,11 @@ algorithm or of the loop shows up as the first tick and field that differ.
 Made only by `.venv/bin/python tests/data/make_golden.py` (regenerate them when a change is intended)."""
 
 from pathlib import Path
+from typing import get_args
 
 import pytest
 
+from experiment.core.algorithms.base import BUILT_BASES, AlgorithmStatus, LoopStatus, built_status
 from experiment.replay.recordings import golden_failure, load_golden
 from experiment.replay.replay import replay
 
@@ -30,6 +32,10 @@ def test_the_golden_recordings_are_there_and_cover_what_they_claim():
     assert any(s.startswith("fallback_plan") for s in statuses["iampdm_fallback"])
     assert {"mpc_go", "mpc_yield"} <= statuses["iampdm_crossing"] and "rule_yield" in statuses["rbdm_delayed_crossing"]
     assert "watchdog:tracker" in statuses["rbdm_watchdog"] and "nia_stop" in statuses["nia_crossing"]
+    words = {*get_args(LoopStatus), *get_args(AlgorithmStatus)}
+    for s in set().union(*statuses.values()):  # each a word of the Status type, or one built_status builds
+        base = next((b for b in BUILT_BASES if s.startswith(b)), None)
+        assert s in words or (base is not None and built_status(base, s.removeprefix(base)) == s), s
 
 
 @pytest.mark.parametrize("path", FILES, ids=[p.name.removesuffix(".json.gz") for p in FILES])

@@ -8,7 +8,7 @@ an object.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Literal, NamedTuple, NewType, Protocol, get_args
 
 from ..scene import Zone
 
@@ -30,11 +30,39 @@ class Observation(NamedTuple):
     veh_passed: bool
 
 
+# A decision's status (docs/DATA.md lists them all): one of the words below as it stands, or
+# one of IAMPDM's, built at run time from a base and what failed (``built_status``).
+LoopStatus = Literal[
+    "start", "conflict_brake", "conflict_clear", "watchdog:hold",
+    "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick",
+]  # fmt: skip  # the loop's own, the same for every algorithm
+AlgorithmStatus = Literal[
+    "velocity_control",  # IAMPDM's first branch
+    "rule_cruise", "rule_anticipate", "rule_yield", "rule_crossing_zone", "rule_passed",  # RBDM
+    "nia_cruise", "nia_stop", "nia_restart", "nia_crossing_zone", "nia_passed",  # NIA
+]  # fmt: skip
+BuiltBase = Literal["mpc_yield", "mpc_go", "fallback_plan", "fallback_brake"]  # IAMPDM's, suffixed at run time
+BuiltStatus = NewType("BuiltStatus", str)  # a BuiltBase and its suffix, checked: made by built_status only
+Status = LoopStatus | AlgorithmStatus | BuiltStatus
+
+BUILT_BASES = frozenset(get_args(BuiltBase))
+
+
+def built_status(base: BuiltBase, suffix: str = "") -> BuiltStatus:
+    """IAMPDM's status ``base`` + ``suffix``: ``:<what failed>`` (a class and the solver's status,
+    or the solver's status alone; whatever the solver says, so a decision never raises), then ``~``
+    (the rival class's solve did not converge), either, both or neither. Another base, or a suffix
+    that starts otherwise, is a ValueError."""
+    if base not in BUILT_BASES or not (suffix in ("", "~") or suffix.startswith(":")):
+        raise ValueError(f"not a decision status: {base + suffix!r}")
+    return BuiltStatus(base + suffix)
+
+
 class Decision(NamedTuple):
     """One decision: the commanded acceleration and how it came about (never raises)."""
 
     accel: float  # [m/s²]
-    status: str  # e.g. "mpc", "velocity_control", "rule_yield", "fallback_brake"
+    status: Status  # e.g. "mpc_go", "velocity_control", "rule_yield", "fallback_brake:<solver status>"
     solve_ms: float = 0.0  # [ms] solver wall time reported by the solver, 0 for rules
     fallback: bool = False  # the planner failed and a fallback acted
     iterations: int = 0

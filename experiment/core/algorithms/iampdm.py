@@ -25,7 +25,7 @@ import numpy as np
 from ..params import param
 from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention
 from ..scene import Zone
-from .base import Decision, Observation, track_speed
+from .base import BuiltBase, Decision, Observation, built_status, track_speed
 from .iampdm_nlp import NU, SAFETY_COSTS, bounds, build_solver, objective, state_size
 from .iampdm_start import braking, going, rollout, shifted, shifted_multipliers, with_slack
 
@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     import casadi as ca
 
 CLASSES = ("yield", "go")  # the homotopy classes, by index
+MPC_STATUS: tuple[BuiltBase, BuiltBase] = ("mpc_yield", "mpc_go")  # the status of a plan of each class
 D_MIN_JUMP = 0.5  # [m] a change of d*_min between decisions that makes the last plan no warm start
 SAME_COST = 1e-3  # relative cost difference within which two plans are the same minimum
 RIVAL_GUESS = 10.0  # a rival class is explored from its guess only if the guess costs at most this × the plan
@@ -201,11 +202,12 @@ class Iampdm:
         c = self.homotopy(best.z)
         plan = tuple(float(v) for v in best.z[self.nx : -self.nx : self._stride])
         a = min(max(plan[0], prm.a_min), prm.a_max)
-        status = f"mpc_{CLASSES[c]}"
+        suffix = ""
         if start is not None and not first.ok:
-            status += f":{CLASSES[main]}_{first.status}"  # the warm solve failed: a solver failure
+            suffix += f":{CLASSES[main]}_{first.status}"  # the warm solve failed: a solver failure
         if other is not None and not other.ok:
-            status += "~"  # the rival class's solve did not converge within its cap
+            suffix += "~"  # the rival class's solve did not converge within its cap
+        status = built_status(MPC_STATUS[c], suffix)
         # the loser is the rival's next warm start while it stays in the other class (an unconverged
         # iterate too: the solver carries on from where it stopped)
         kept = self._start(loser) if loser is not None and self._usable(loser) and self.homotopy(loser.z) != c else None
@@ -379,9 +381,9 @@ class Iampdm:
         if age < min(len(m.plan), prm.fallback_plan_steps + 1):
             a = m.plan[age]
             return replace(m, plan_age=age, accel=a), Decision(
-                a, f"fallback_plan:{attempt.status}", solve_ms, True, iters, i_star
+                a, built_status("fallback_plan", f":{attempt.status}"), solve_ms, True, iters, i_star
             )
         a = 0.0 if obs.v_veh <= 0.0 else min(max(m.accel - prm.fallback_jerk * prm.dt, prm.fallback_decel), 0.0)
         return replace(m, plan=(), plan_age=0, accel=a), Decision(
-            a, f"fallback_brake:{attempt.status}", solve_ms, True, iters, i_star
+            a, built_status("fallback_brake", f":{attempt.status}"), solve_ms, True, iters, i_star
         )
