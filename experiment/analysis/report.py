@@ -14,7 +14,9 @@ import json
 import os
 import time
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -107,7 +109,7 @@ def _read(data_dir: Path, pid: str, trials: list, answers: list) -> dict:
         key, protocol = st.color_key(), st.meta("protocol") or {}
         exclusion = st.meta("exclusion")
         planned = sorted({t["scenario"] for t in st.meta("plan") or []})
-        done = [t for t in active_trials(st) if t["status"] == "complete"]
+        done: list[Mapping[str, Any]] = [t for t in active_trials(st) if t["status"] == "complete"]  # METRICS by name
         for t in done:
             if t["scenario"] in DELAYED:
                 trials.append(

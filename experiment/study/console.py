@@ -12,6 +12,7 @@ import numpy as np
 from ..core.outcome import TrialResult
 from ..wire.messages import trial_number
 from .protocol import Item, Protocol, Questionnaire
+from .store import TrialRow
 
 
 def parse_answer(item: Item, raw: str):
@@ -59,7 +60,7 @@ class TerminalUI:
     def say(self, text: str = "") -> None:
         print(text, file=self.out, flush=True)
 
-    def _header(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> None:
+    def _header(self, t: TrialRow, done: int, total: int, instruction: str, elapsed: float) -> None:
         m, s = divmod(int(elapsed), 60)
         self.say(
             f"\n── trial {trial_number(t['idx'])} · {done} of {total} done · block {t['block']} · {t['scenario']} · "
@@ -67,7 +68,7 @@ class TerminalUI:
         )
         self.say(f"   read out: “{instruction}”")
 
-    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+    def before_trial(self, t: TrialRow, done: int, total: int, instruction: str, elapsed: float) -> str:
         self._header(t, done, total, instruction, elapsed)
         if self.auto_start:
             return "start"
@@ -87,10 +88,10 @@ class TerminalUI:
                 continue
             self.say("   (Ctrl-C during a trial aborts it; it is then run again)")
 
-    def paused(self, t: dict, on: bool) -> None:
+    def paused(self, t: TrialRow, on: bool) -> None:
         """The session pauses before trial ``t`` (or goes on)."""
 
-    def after_abort(self, t: dict) -> str:
+    def after_abort(self, t: TrialRow) -> str:
         """Ctrl-C aborted trial ``t``: "rerun" (its next attempt comes next) or "quit". Trials that
         wait for Enter ask at their own prompt; trials that start by themselves ask here, so
         that an abort never starts the next attempt unasked."""
@@ -107,7 +108,7 @@ class TerminalUI:
     def trials_done(self, trials: list[dict]) -> None:
         """The attempts that ended so far (the monitor lists them; the terminal printed each)."""
 
-    def after_trial(self, t: dict, result: TrialResult) -> None:
+    def after_trial(self, t: TrialRow, result: TrialResult) -> None:
         te = result.metrics.get("T_end")
         flags = f", flags: {', '.join(result.flags)}" if result.flags else ""
         te_s = f"{te:.1f} s" if isinstance(te, float) and np.isfinite(te) else "n/a"

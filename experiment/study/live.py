@@ -26,6 +26,7 @@ from ..wire.messages import WireError, decode_joystick
 from .panel import PanelUI, SessionPanel
 from .recorder import Recorder
 from .session import run_session, trial_request
+from .store import TrialRow
 
 PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
 
@@ -142,7 +143,7 @@ class BusExecutor:
         self.margin = timeout_margin
         self.children = children  # the session's processes: one that ends, ends the wait
 
-    def run(self, store, key: dict[str, str], t: dict) -> TrialResult:
+    def run(self, store, key: dict[str, str], t: TrialRow) -> TrialResult:
         keys = bus.Keys(self.rig)
         req = trial_request(self.protocol, key, t)
         rejected = sum(self.recorder.rejected.values())

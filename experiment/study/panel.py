@@ -25,6 +25,7 @@ from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
 from .session import protocol_scene
+from .store import TrialRow
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
@@ -61,12 +62,12 @@ class SessionPanel:
         self.state("idle")
 
     # -- what the views see -------------------------------------------------------------------
-    def state(self, phase: str, trial: dict | None = None, instruction: str = "", **extra) -> None:
+    def state(self, phase: str, trial: TrialRow | None = None, instruction: str = "", **extra) -> None:
         """The session's phase: idle, preflight, joystick_check, instruction, trial, after_trial,
         paused, questionnaire or done; with the trial as the participant may know it."""
         assert phase in SESSION_PHASES, phase  # docs/schemas/session.schema.json lists them for the views
         p = self.protocol
-        shown = None
+        shown: dict[str, Any] | None = None
         if trial is not None:
             shown = {
                 k: trial[k] for k in ("block", "scenario", "color", "attempt") if k in trial
@@ -306,7 +307,7 @@ class PanelUI(TerminalUI):
         finally:
             self.panel.listen()
 
-    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str:
+    def before_trial(self, t: TrialRow, done: int, total: int, instruction: str, elapsed: float) -> str:
         self._trial = {**t, "done": done, "total": total}
         self.panel.state("instruction", trial=t, instruction=instruction, done=done, total=total)
         if self.auto:
@@ -334,17 +335,17 @@ class PanelUI(TerminalUI):
             self.panel.state("trial", trial=t, done=done, total=total)
         return action
 
-    def after_abort(self, t: dict) -> str:
+    def after_abort(self, t: TrialRow) -> str:
         if not (self.auto or self.auto_start):
             return "rerun"  # the next attempt's own prompt asks
         if self.reader is None:  # a session that never asked before asks now (the monitor may answer too)
             self.reader = LineReader()
         return rerun_or_quit(self._next_input)
 
-    def paused(self, t: dict, on: bool) -> None:
+    def paused(self, t: TrialRow, on: bool) -> None:
         self.panel.state("paused" if on else "instruction", trial=t, **self._counts())
 
-    def after_trial(self, t: dict, result: TrialResult) -> None:
+    def after_trial(self, t: TrialRow, result: TrialResult) -> None:
         super().after_trial(t, result)
         self.panel.state(
             "after_trial",

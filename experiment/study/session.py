@@ -13,7 +13,7 @@ import dataclasses
 import math
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +25,7 @@ from ..core.scene import scene_json
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
 from .protocol import Protocol
-from .store import TICK_FIELDS, Store
+from .store import TICK_FIELDS, Store, TrialRow
 
 if TYPE_CHECKING:
     from ..core.loop import TickRecord
@@ -34,14 +34,14 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class Step:
     kind: str  # trial, questionnaire, done
-    trial: dict | None = None
+    trial: TrialRow | None = None
     questionnaire: str | None = None
     block: int = 0  # the block a questionnaire follows; 0 for the final one
 
 
-def active_trials(store: Store) -> list[dict]:
+def active_trials(store: Store) -> list[TrialRow]:
     """The latest attempt of each planned trial, in session order (invalid ones left out)."""
-    latest: dict[int, dict] = {}
+    latest: dict[int, TrialRow] = {}
     for t in store.trials():
         if t["idx"] not in latest or t["attempt"] > latest[t["idx"]]["attempt"]:
             latest[t["idx"]] = t
@@ -88,7 +88,7 @@ def recover(store: Store) -> list[str]:
     return out
 
 
-def retry(store: Store, t: dict) -> dict:
+def retry(store: Store, t: TrialRow) -> TrialRow:
     """A new attempt of an aborted trial, in the same place of the session."""
     attempt = max(x["attempt"] for x in store.trials() if x["idx"] == t["idx"]) + 1
     tid = store.new_trial_id(t["idx"], attempt)
@@ -96,7 +96,7 @@ def retry(store: Store, t: dict) -> dict:
     return store.trial(tid)
 
 
-def repeat(store: Store, t: dict, reason: str = "repeat") -> dict:
+def repeat(store: Store, t: TrialRow, reason: str = "repeat") -> TrialRow:
     """Mark a completed trial invalid and append a new one to the end of its scenario."""
     store.set_trial(t["trial_id"], "invalid", end_reason=reason)
     same = [x for x in store.trials() if x["block"] == t["block"] and x["scenario"] == t["scenario"]]
@@ -137,8 +137,9 @@ def protocol_scene(protocol: Protocol) -> dict:
     return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
 
 
-def trial_request(protocol: Protocol, key: dict[str, str], t: dict) -> dict:
-    """The loop node's start request for a trial (SPEC geometry, timing, parameters)."""
+def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
+    """The loop node's start request for a trial (SPEC geometry, timing, parameters): of a TrialRow,
+    or of any mapping with its trial_id, scenario and color (a recording's, a virtual participant's)."""
     algorithm = key[t["color"]]
     tm, scene = protocol.timing, protocol_scene(protocol)
     return {
@@ -167,7 +168,7 @@ def trial_seed(seed: int, index: int, idx: int, attempt: int) -> int:
 
 
 def simulate_trial(
-    protocol: Protocol, key: dict[str, str], t: dict, seed: int, index: int
+    protocol: Protocol, key: dict[str, str], t: Mapping[str, Any], seed: int, index: int
 ) -> tuple[list[TickRecord], TrialResult]:
     """Trial ``t`` of simulated participant ``index`` (plan seed ``seed``) in closed loop,
     as fast as the machine allows, through the very trial a loop node would build.
@@ -248,7 +249,7 @@ class SimExecutor:
     def __init__(self, protocol: Protocol):
         self.protocol = protocol
 
-    def run(self, store: Store, key: dict[str, str], t: dict) -> TrialResult:
+    def run(self, store: Store, key: dict[str, str], t: TrialRow) -> TrialResult:
         p = store.meta("participant")
         recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]))
         for i in range(0, len(recs), self.batch):
@@ -261,7 +262,7 @@ def aborted(reason: str) -> TrialResult:
     return TrialResult(aborted_end(reason), {}, (), 0)
 
 
-def finish_trial(store: Store, t: dict, result: TrialResult) -> None:
+def finish_trial(store: Store, t: TrialRow, result: TrialResult) -> None:
     """Store a trial's outcome: complete, or aborted with a new attempt to follow."""
     m = result.metrics
     fields: dict[str, Any] = {
@@ -287,7 +288,7 @@ def finish_trial(store: Store, t: dict, result: TrialResult) -> None:
 class Executor(Interface):
     """Where a trial runs: in this process (:class:`SimExecutor`) or on a loop node (study.live's)."""
 
-    def run(self, store: Store, key: dict[str, str], t: dict) -> TrialResult: ...
+    def run(self, store: Store, key: dict[str, str], t: TrialRow) -> TrialResult: ...
 
 
 class SessionUI(Interface):
@@ -298,9 +299,9 @@ class SessionUI(Interface):
     def questionnaire_start(self, q: Any, block: int, n: int) -> None: ...
     def answer(self, item: Any, color: str, text: str, block: int) -> Any: ...
     def answered(self, item: Any, color: str, value: Any) -> None: ...
-    def before_trial(self, t: dict, done: int, total: int, instruction: str, elapsed: float) -> str: ...
-    def after_trial(self, t: dict, result: TrialResult) -> None: ...
-    def after_abort(self, t: dict) -> str: ...
+    def before_trial(self, t: TrialRow, done: int, total: int, instruction: str, elapsed: float) -> str: ...
+    def after_trial(self, t: TrialRow, result: TrialResult) -> None: ...
+    def after_abort(self, t: TrialRow) -> str: ...
 
 
 def run_session(

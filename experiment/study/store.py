@@ -17,7 +17,7 @@ import sqlite3
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict, cast
 
 from ..core.loop import TickRecord
 from ..wire.messages import json_safe
@@ -59,6 +59,27 @@ CREATE TABLE IF NOT EXISTS answers (
     questionnaire TEXT NOT NULL, block INTEGER NOT NULL, item TEXT NOT NULL, color TEXT NOT NULL,
     value TEXT NOT NULL, answered_at REAL NOT NULL, PRIMARY KEY (questionnaire, block, item, color));
 """
+
+
+class TrialRow(TypedDict):
+    """One attempt of a trial as ``Store.trials`` gives it: a row of the trials table, its flags decoded."""
+
+    trial_id: str
+    idx: int
+    attempt: int
+    block: int
+    scenario: str
+    color: str
+    run_order: float
+    status: str  # one of STATUSES
+    started_at: float | None
+    ended_at: float | None
+    end_reason: str | None
+    T_end: float | None
+    TTC_avg: float | None
+    DST_avg: float | None
+    flags: list[str]
+    ticks: int
 
 
 # every store has these; a missing one is damage (``requests`` came later: older stores lack it)
@@ -135,12 +156,13 @@ class Store:
         return self._json(row[0], f"meta {key!r}") if row else default
 
     # -- trials ------------------------------------------------------------------------
-    def trials(self) -> list[dict]:
+    def trials(self) -> list[TrialRow]:
         """Every attempt of every trial, in session order."""
         cur = self.con.execute("SELECT * FROM trials ORDER BY run_order, attempt")
         cols = [d[0] for d in cur.description]
         flags = cols.index("flags")
-        return [{**dict(zip(cols, r)), "flags": self._json(r[flags], f"trial {r[0]}'s flags")} for r in cur]
+        rows = [{**dict(zip(cols, r)), "flags": self._json(r[flags], f"trial {r[0]}'s flags")} for r in cur]
+        return cast(list[TrialRow], rows)
 
     def new_trial_id(self, idx: int, attempt: int) -> str:
         """The id of a new attempt: numbered as the store's first trials were (stores made
@@ -148,7 +170,7 @@ class Store:
         pid, first = self.meta("participant")["id"], self.meta("first_trial_number", 0)
         return trial_id(pid, idx, attempt, first)
 
-    def trial(self, trial_id: str) -> dict:
+    def trial(self, trial_id: str) -> TrialRow:
         for t in self.trials():
             if t["trial_id"] == trial_id:
                 return t
