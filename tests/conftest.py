@@ -33,6 +33,54 @@ def cli():
     return run_cli
 
 
+def run_main(*args: object, check: bool = True, timeout: float | None = None) -> subprocess.CompletedProcess:
+    """``experiment ARGS`` answered by ``experiment.cli.main`` in this process: its exit code
+    (argparse's ``SystemExit`` too) and what it printed, as :func:`run_cli`'s CompletedProcess
+    gives them, from the checkout's root, without a second of interpreter start-up. The signal
+    handlers ``main`` installs (SIGINT, SIGTERM) and the cwd are restored. ``timeout`` is
+    accepted for :func:`run_cli`'s callers and not enforced.
+
+    For a command's exit code and output on bad input, help or a short headless job. A test
+    about the process — signals, kill -9, exit on a crash, start-up, a real-time session,
+    anything that spawns nodes — keeps :func:`run_cli`, and each command family keeps one test
+    that runs the real ``python -m experiment``: analyze (test_report's data directory built
+    and analysed), metrics (test_timeline's), participant/run/export/plan (test_session's,
+    test_export_mcap's), replay/show (test_replay's, test_timeline's), power/simulate-study
+    (test_power's reproducibility, test_virtual's), tune (test_tuning's), bench/demo
+    (test_bench_cli's loop benchmarks), loop/trial (test_secure's, test_nodes')."""
+    import io
+
+    from experiment.cli import main
+
+    argv = [str(a) for a in args]
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    cwd, out, err = os.getcwd(), io.StringIO(), io.StringIO()
+    os.chdir(ROOT)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                rc = main(argv)
+            except SystemExit as e:  # argparse's answer to a bad flag or --help
+                rc = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+                if not isinstance(e.code, int | None):
+                    print(e.code, file=sys.stderr)
+    finally:
+        os.chdir(cwd)
+        for s, h in handlers.items():
+            if h is not None:
+                signal.signal(s, h)
+    p = subprocess.CompletedProcess(["experiment", *argv], rc, out.getvalue(), err.getvalue())
+    if check and p.returncode != 0:
+        raise AssertionError(f"exit {p.returncode}\nstdout:\n{p.stdout}\nstderr:\n{p.stderr}")
+    return p
+
+
+@pytest.fixture
+def cli_inprocess():
+    """:func:`run_main`: ``experiment ARGS`` in this process."""
+    return run_main
+
+
 @pytest.fixture
 def witness():
     """A witness of machine pauses for the test's length: real-time tests hold the loop to

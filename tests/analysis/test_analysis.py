@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,21 +20,10 @@ from experiment.analysis.analysis import (
     remove_outliers,
     trials,
 )
+from tests.conftest import run_main
 
 ROOT = Path(__file__).resolve().parents[2]
 Q2 = ROOT / "tests" / "data" / "analysis_appendix_b_q2.csv"
-
-
-def run_cli(*args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "experiment", *map(str, args)],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
 
 
 def check_paper_q2(result: dict) -> None:
@@ -65,11 +51,11 @@ def test_appendix_b_q2_reproduces_the_paper_through_the_library():
 
 
 def test_appendix_b_q2_reproduces_the_paper_through_the_cli():
-    r = run_cli("analyze", "ratings", Q2, "--json")
+    r = run_main("analyze", "ratings", Q2, "--json", check=False)
     assert r.returncode == 0, r.stderr
     check_paper_q2(json.loads(r.stdout))
 
-    r = run_cli("analyze", "ratings", Q2)
+    r = run_main("analyze", "ratings", Q2, check=False)
     assert r.returncode == 0, r.stderr
     for text in ("10.00", "11.04", "7.04", "2.690", "3.665", "3.629", "14.56", "0.154", "reject H0"):
         assert text in r.stdout
@@ -131,13 +117,13 @@ def test_small_group_through_the_cli(tmp_path):
         "participant,algorithm,score\n1,iampdm,5\n2,iampdm,6\n"
         + "".join(f"{p},{a},{p + k}\n" for p in (1, 2, 3) for k, a in ((0, "rbdm"), (5, "nia")))
     )
-    r = run_cli("analyze", "ratings", f, "--json")
+    r = run_main("analyze", "ratings", f, "--json", check=False)
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     assert out["groups"]["iampdm"]["n"] == 2 and "warning" in out["groups"]["iampdm"]
     assert out["kruskal"]["H"] is None and out["kruskal"]["reason"]
     assert out["warnings"]
-    r = run_cli("analyze", "ratings", f)
+    r = run_main("analyze", "ratings", f, check=False)
     assert r.returncode == 0 and "warning" in r.stdout and "not tested" in r.stdout
 
 
@@ -188,7 +174,7 @@ def test_duplicate_rating_and_no_rows(tmp_path):
 
 def test_bad_csv_through_the_cli(tmp_path):
     f = write(tmp_path, [*GOOD[:3], "2,iampdm,abc"])
-    r = run_cli("analyze", "ratings", f, "--json")
+    r = run_main("analyze", "ratings", f, "--json", check=False)
     assert r.returncode == 2 and r.stdout == ""
     assert r.stderr.startswith("experiment: error: ")
     assert "row 4 " in r.stderr and "'score'" in r.stderr and "abc" in r.stderr
@@ -246,8 +232,8 @@ def test_trials_per_trial_and_per_participant(tmp_path):
 
 def test_trials_through_the_cli(tmp_path):
     f = trial_file(tmp_path)
-    a = run_cli("analyze", "trials", f, "--json")
-    b = run_cli("analyze", "trials", f, "--json", "--per-participant")
+    a = run_main("analyze", "trials", f, "--json", check=False)
+    b = run_main("analyze", "trials", f, "--json", "--per-participant", check=False)
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     check_trials(json.loads(a.stdout), json.loads(b.stdout))
 
