@@ -63,41 +63,43 @@ def test_geometry_changes_t_end():
 
 
 @pytest.mark.parametrize("fmt", ["csv", "parquet"])
-def test_cli_metrics(cli, tmp_path, fmt):
+def test_cli_metrics(cli_inprocess, tmp_path, fmt):
     t, x, v, y, vp = constant_approach(90.0)
     df = pd.DataFrame({"t": t, "x_veh": x, "v_veh": v, "y_ped": y, "v_ped": vp, "extra": 1})
     path = tmp_path / f"trial.{fmt}"
     df.to_csv(path, index=False) if fmt == "csv" else df.to_parquet(path)
-    out = json.loads(cli("metrics", str(path), "--json").stdout)
+    out = json.loads(cli_inprocess("metrics", str(path), "--json").stdout)
     assert set(out) == {"T_end", "TTC_avg", "DST_avg"}
     assert math.isclose(out["T_end"], 4.6, rel_tol=1e-9)
-    assert "T_end" in cli("metrics", str(path)).stdout
+    assert "T_end" in cli_inprocess("metrics", str(path)).stdout
 
 
-def test_cli_metrics_nulls_and_errors(cli, tmp_path):
+def test_cli_metrics_nulls_and_errors(cli_inprocess, tmp_path):
     p = tmp_path / "still.csv"
     pd.DataFrame({"t": [0, 0.1], "x_veh": [10, 10], "v_veh": [0, 0], "y_ped": [3, 3], "v_ped": [0, 0]}).to_csv(
         p, index=False
     )
-    assert json.loads(cli("metrics", str(p), "--json").stdout) == {"T_end": None, "TTC_avg": None, "DST_avg": None}
+    out = json.loads(cli_inprocess("metrics", str(p), "--json").stdout)
+    assert out == {"T_end": None, "TTC_avg": None, "DST_avg": None}
     bad = tmp_path / "bad.csv"
     bad.write_text("t,x_veh,v_veh,y_ped\n0,1,2,3\n")
-    r = cli("metrics", str(bad), check=False)
+    r = cli_inprocess("metrics", str(bad), check=False)
     assert r.returncode == 2 and "missing column 'v_ped'" in r.stderr
     bad.write_text("t,x_veh,v_veh,y_ped,v_ped\n0,1,2,3,0\n0.1,x,2,3,0\n")
-    r = cli("metrics", str(bad), check=False)
+    r = cli_inprocess("metrics", str(bad), check=False)
     assert r.returncode == 2 and "row 2, column 'x_veh'" in r.stderr
 
 
-def test_cli_metrics_geometry_from_protocol(cli, tmp_path):
+def test_cli_metrics_geometry_from_protocol(cli_inprocess, tmp_path):
     t, x, v, y, vp = constant_approach(10.0)
     p = tmp_path / "t.csv"
     pd.DataFrame({"t": t, "x_veh": x, "v_veh": v, "y_ped": y, "v_ped": vp}).to_csv(p, index=False)
     proto = tmp_path / "p.yaml"
     proto.write_text("geometry:\n  vehicle_length: 2.5\n")
-    assert math.isclose(json.loads(cli("metrics", str(p), "--protocol", str(proto), "--json").stdout)["T_end"], 4.4)
+    out = json.loads(cli_inprocess("metrics", str(p), "--protocol", str(proto), "--json").stdout)
+    assert math.isclose(out["T_end"], 4.4)
     proto.write_text("geometry:\n  lane_width: 3.5\n  vehicle_lenght: 2.5\n")
-    r = cli("metrics", str(p), "--protocol", str(proto), check=False)
+    r = cli_inprocess("metrics", str(p), "--protocol", str(proto), check=False)
     assert r.returncode == 2 and f"{proto}:3: geometry.vehicle_lenght: unknown key" in r.stderr
     assert "allowed keys: lane_width" in r.stderr
 

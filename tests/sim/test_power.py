@@ -41,8 +41,8 @@ def test_a_virtual_participant_of_power_is_the_one_simulate_study_creates(tmp_pa
         assert sorted((r["scenario"], r["algorithm"], r["T_end"], r["TTC_avg"]) for r in rows) == stored
 
 
-def test_bad_cohorts_are_clear_errors(cli):
-    r = cli("power", "--protocol", str(PILOT), "--participants", "12,x", check=False)
+def test_bad_cohorts_are_clear_errors(cli_inprocess):
+    r = cli_inprocess("power", "--protocol", str(PILOT), "--participants", "12,x", check=False)
     assert r.returncode == 2 and "expected cohort sizes like 12,18,24,30" in r.stderr and "Traceback" not in r.stderr
     with pytest.raises(ValueError, match="at least 2 participants"):
         power(PILOT, [1], runs=1)

@@ -104,7 +104,7 @@ def test_a_data_directory_draws_keys_from_its_own_secret_and_never_gives_an_inde
     assert study_secret(other) != secret  # a secret of its own per data directory
 
 
-def test_ids_and_indices_stay_taken_after_a_folder_is_moved_out_and_index_refuses_a_taken_one(tmp_path, cli):
+def test_ids_and_indices_stay_taken_after_a_folder_is_moved_out_and_index_refuses_a_taken_one(tmp_path, cli_inprocess):
     data = tmp_path / "participants"
     for _ in range(3):
         create_participant(data, P)
@@ -112,14 +112,14 @@ def test_ids_and_indices_stay_taken_after_a_folder_is_moved_out_and_index_refuse
     pid = create_participant(data, P)
     with open_participant(data, pid, readonly=True) as st:
         assert (pid, st.meta("participant")["index"]) == ("P04", 3)  # neither P03's id nor its index 2
-    r = cli("participant", "new", "--protocol", str(P.path), "--data", str(data), "--index", "0", check=False)
+    r = cli_inprocess("participant", "new", "--protocol", str(P.path), "--data", str(data), "--index", "0", check=False)
     assert (
         r.returncode != 0
         and "--index 0 was given to another participant" in r.stderr
         and "next free one is 4" in r.stderr
     )
     assert "Traceback" not in r.stderr
-    r = cli("participant", "new", "--protocol", str(P.path), "--data", str(data), "--id", "P03", check=False)
+    r = cli_inprocess("participant", "new", "--protocol", str(P.path), "--data", str(data), "--id", "P03", check=False)
     assert r.returncode != 0 and "ids are never reused" in r.stderr
-    r = cli("participant", "new", "--protocol", str(P.path), "--data", str(data), "--index", "7")
+    r = cli_inprocess("participant", "new", "--protocol", str(P.path), "--data", str(data), "--index", "7")
     assert r.returncode == 0 and "index 7" in r.stdout, r.stderr
