@@ -40,31 +40,35 @@ def test_bench_loop_iampdm_text(cli):
     assert "median" in out and "p99" in out and "inside an interaction" in out
 
 
-def test_demo_prints_the_table_with_the_papers_forms(cli):
-    out = cli("demo", "--headless", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
+def test_demo_prints_the_table_with_the_papers_forms(cli_inprocess):
+    out = cli_inprocess("demo", "--headless", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing").stdout
     assert "crossing" in out and "rbdm " in out and "T_end" in out
     assert "rbdm/paper" in out and "(rules: paper)" in out  # the paper's prose, read literally, beside SPEC's
     table = json.loads(
-        cli("demo", "--headless", "--runs", "1", "--algorithm", "iampdm", "--scenario", "crossing", "--json").stdout
+        cli_inprocess(
+            "demo", "--headless", "--runs", "1", "--algorithm", "iampdm", "--scenario", "crossing", "--json"
+        ).stdout
     )
     assert [(e["algorithm"], e["form"]) for e in table] == [("iampdm", ""), ("iampdm", "paper")]
-    only = cli(
+    only = cli_inprocess(
         "demo", "--headless", "--runs", "1", "--algorithm", "nia", "--scenario", "crossing", "--defaults-only"
     ).stdout
     assert "nia" in only and "/paper" not in only
 
 
-def test_the_live_demo_refuses_the_tables_options(cli):
-    r = cli("demo", "--runs", "1", check=False)
+def test_the_live_demo_refuses_the_tables_options(cli_inprocess):
+    r = cli_inprocess("demo", "--runs", "1", check=False)
     assert r.returncode == 2 and "--runs is an option of --headless" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli):
+def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli_inprocess):
     from experiment.bench.loop import bench_loop
 
     r = bench_loop("nia", 3000)
     assert r["interacting_ticks"] >= r["ticks"] / 2
-    bad = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "10", "--param", "solver=osqp", check=False)
+    bad = cli_inprocess(
+        "bench", "loop", "--algorithm", "iampdm", "--ticks", "10", "--param", "solver=osqp", check=False
+    )
     assert bad.returncode == 2 and "solver: 'osqp' is not allowed; expected one of fatrop, ipopt" in bad.stderr
 
 

@@ -171,15 +171,15 @@ def test_a_node_with_a_client_certificate_cannot_pose_as_the_hub(certs, role):
         pass
 
 
-def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_need_certificates(cli, certs):
-    r = cli("loop", "--listen", "tcp/0.0.0.0:7999", "--no-preload", check=False)
+def test_beyond_loopback_plain_tcp_is_refused_unless_insecure_and_tls_endpoints_need_certificates(cli_inprocess, certs):
+    r = cli_inprocess("loop", "--listen", "tcp/0.0.0.0:7999", "--no-preload", check=False)
     assert r.returncode == 2 and "refusing to listen on tcp/0.0.0.0:7999 without TLS" in r.stderr
     assert "Traceback" not in r.stderr
-    r = cli("trial", "status", "--connect", "tcp/192.0.2.7:7447", check=False)
+    r = cli_inprocess("trial", "status", "--connect", "tcp/192.0.2.7:7447", check=False)
     assert r.returncode == 2 and "refusing to connect to tcp/192.0.2.7:7447 without TLS" in r.stderr
-    r = cli("trial", "status", "--connect", "tls/192.0.2.7:7447", check=False)
+    r = cli_inprocess("trial", "status", "--connect", "tls/192.0.2.7:7447", check=False)
     assert r.returncode == 2 and "needs --tls-ca, --tls-cert and --tls-key" in r.stderr
-    r = cli("trial", "status", "--tls-ca", str(certs / "lab" / "ca.pem"), check=False)
+    r = cli_inprocess("trial", "status", "--tls-ca", str(certs / "lab" / "ca.pem"), check=False)
     assert r.returncode == 2 and "no cert, key" in r.stderr
 
 

@@ -112,13 +112,13 @@ def test_an_interrupted_tuning_resumes_from_its_journal_to_the_same_result(tmp_p
         tune(Tuning("rbdm", (1, 1, 1, 5), tmp_path / "a.yaml", **SMALL))
 
 
-def test_bad_k_and_scenarios_are_clear_errors(tmp_path, cli):
+def test_bad_k_and_scenarios_are_clear_errors(tmp_path, cli_inprocess):
     base = ["tune", "--algorithm", "nia", "--out", str(tmp_path / "x.yaml")]
-    r = cli(*base, "--k", "1,2,3", check=False)
+    r = cli_inprocess(*base, "--k", "1,2,3", check=False)
     assert r.returncode == 2 and "expected four numbers" in r.stderr and "Traceback" not in r.stderr
-    r = cli(*base, "--k", "1,1,1,1", "--scenarios", "crossing,jaywalking", check=False)
+    r = cli_inprocess(*base, "--k", "1,1,1,1", "--scenarios", "crossing,jaywalking", check=False)
     assert r.returncode == 2 and "allowed: crossing, remaining" in r.stderr
-    r = cli(*base, "--k", "1,1,1,1", "--range", "t_nia=9", check=False)
+    r = cli_inprocess(*base, "--k", "1,1,1,1", "--range", "t_nia=9", check=False)
     assert r.returncode == 2 and "expected LO:HI" in r.stderr
     assert not (tmp_path / "x.yaml").exists()
 

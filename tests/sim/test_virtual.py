@@ -89,19 +89,21 @@ def test_a_rerun_after_kill_9_finishes_without_redoing_finished_participants(tmp
             assert all(t["status"] == "complete" for t in active_trials(st))
 
 
-def test_real_participants_are_never_mixed_with_virtual_ones(tmp_path, cli):
-    cli("participant", "new", "--protocol", str(PILOT), "--data", str(tmp_path))
-    r = cli("simulate-study", "--protocol", str(PILOT), "--participants", "2", "--data", str(tmp_path), check=False)
+def test_real_participants_are_never_mixed_with_virtual_ones(tmp_path, cli_inprocess):
+    cli_inprocess("participant", "new", "--protocol", str(PILOT), "--data", str(tmp_path))
+    r = cli_inprocess(
+        "simulate-study", "--protocol", str(PILOT), "--participants", "2", "--data", str(tmp_path), check=False
+    )
     assert r.returncode == 2 and "did not create" in r.stderr and "Traceback" not in r.stderr
     assert participants(tmp_path) == ["P01"]
 
 
-def test_a_second_study_in_the_same_directory_is_refused(tmp_path, cli):
+def test_a_second_study_in_the_same_directory_is_refused(tmp_path, cli_inprocess):
     simulate_study(PILOT, 1, tmp_path, workers=1)
     args = ["simulate-study", "--protocol", str(PILOT), "--participants", "1", "--data", str(tmp_path)]
-    r = cli(*args, "--seed", "99", check=False)
+    r = cli_inprocess(*args, "--seed", "99", check=False)
     assert r.returncode == 2 and "seed" in r.stderr and "Traceback" not in r.stderr
-    r = cli(*args, "--workers", "0", check=False)
+    r = cli_inprocess(*args, "--workers", "0", check=False)
     assert r.returncode == 2 and "--workers" in r.stderr
 
 
