@@ -50,30 +50,30 @@ def test_a_headless_session_replays_identically_and_its_summary_says_so(tmp_path
     assert gone.returncode != 0 and "give a trial number 1..6" in gone.stderr
 
 
-def test_a_tampered_tick_is_named_by_tick_and_field_and_fails_the_command(tmp_path, cli):
-    data = _session(tmp_path, cli, "H2")
-    cli("run", "H2", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
+def test_a_tampered_tick_is_named_by_tick_and_field_and_fails_the_command(tmp_path, cli_inprocess):
+    data = _session(tmp_path, cli_inprocess, "H2")
+    cli_inprocess("run", "H2", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
     with open_participant(data, "H2") as st:
         tid = next(t["trial_id"] for t in st.trials() if st.request(t["trial_id"])["algorithm"] == "rbdm")
     con = sqlite3.connect(data / "H2" / "store.sqlite")
     with con:
         con.execute("UPDATE ticks SET v_veh = v_veh + 1e-7 WHERE trial_id = ? AND tick = 300", (tid,))
     con.close()
-    p = cli("replay", "H2", "--trial", tid, "--data", str(data), "--json", check=False)
+    p = cli_inprocess("replay", "H2", "--trial", tid, "--data", str(data), "--json", check=False)
     r = json.loads(p.stdout)
     assert p.returncode == 1 and not r["identical"]
     assert r["first_diff_tick"] == 300 and r["first_diff_field"] == "v_veh" and 0 < r["max_abs_diff"] < 2e-7
-    p = cli("replay", "H2", "--trial", tid, "--data", str(data), check=False)
+    p = cli_inprocess("replay", "H2", "--trial", tid, "--data", str(data), check=False)
     assert "DIFFERS from tick 300" in p.stdout and "field v_veh" in p.stdout and "rbdm" not in p.stdout
-    p = cli("replay", "H2", "--trial", tid, "--data", str(data), "--unblind", check=False)
+    p = cli_inprocess("replay", "H2", "--trial", tid, "--data", str(data), "--unblind", check=False)
     assert "= rbdm, " in p.stdout
-    bad = cli("replay", "H2", "--trial", "99", "--data", str(data), check=False)
+    bad = cli_inprocess("replay", "H2", "--trial", "99", "--data", str(data), check=False)
     assert bad.returncode == 2 and "no such trial" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli):
-    data = _session(tmp_path, cli, "H3")
-    cli("run", "H3", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
+def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli_inprocess):
+    data = _session(tmp_path, cli_inprocess, "H3")
+    cli_inprocess("run", "H3", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
     with open_participant(data, "H3", readonly=True) as st:
         rec = from_store(st, "1")
     same, end = counterfactual(rec)
@@ -82,13 +82,13 @@ def test_a_counterfactual_drives_the_recorded_pedestrian_open_loop(tmp_path, cli
     ticks, _ = counterfactual(rec, other)
     assert {r.status.split("_")[0] for r in ticks if r.decided} != {r.status.split("_")[0] for r in rec.ticks}
     assert [r.tracker_y for r in ticks] == [r.tracker_y for r in rec.ticks[: len(ticks)]]  # the same person
-    blind = cli("replay", "H3", "--trial", "1", "--algorithm", other, "--data", str(data), check=False)
+    blind = cli_inprocess("replay", "H3", "--trial", "1", "--algorithm", other, "--data", str(data), check=False)
     assert blind.returncode == 2 and "add --unblind" in blind.stderr and rec.algorithm not in blind.stdout
     unblind = ("--data", str(data), "--unblind")
-    out = json.loads(cli("replay", "H3", "--trial", "1", "--algorithm", other, *unblind, "--json").stdout)
+    out = json.loads(cli_inprocess("replay", "H3", "--trial", "1", "--algorithm", other, *unblind, "--json").stdout)
     assert out["open_loop"] and out["counterfactual"]["algorithm"] == other
     assert out["recorded"]["algorithm"] == rec.algorithm and "T_end" in out["counterfactual"]
-    text = cli("replay", "H3", "--trial", "1", "--algorithm", other, *unblind).stdout
+    text = cli_inprocess("replay", "H3", "--trial", "1", "--algorithm", other, *unblind).stdout
     assert "OPEN LOOP" in text and "T_end" in text
 
 
