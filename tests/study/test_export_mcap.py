@@ -16,16 +16,16 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
-    from tests.conftest import run_cli
+    from tests.conftest import run_main
 
     data = tmp_path_factory.mktemp("mcap")
-    run_cli(
+    run_main(
         "participant", "new", "--protocol", str(ROOT / "protocols" / "pilot.yaml"), "--id", "M1", "--data", str(data)
     )
-    run_cli("run", "M1", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
+    run_main("run", "M1", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", str(data))
     for blind in ("blinded", "unblinded"):
         extra = ["--unblind"] if blind == "unblinded" else []
-        run_cli("export", "M1", "--format", "mcap", "--out", str(data / blind), "--data", str(data), *extra)
+        run_main("export", "M1", "--format", "mcap", "--out", str(data / blind), "--data", str(data), *extra)
     return data
 
 

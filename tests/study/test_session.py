@@ -22,14 +22,14 @@ ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
 
 
-def test_ids_are_validated_and_never_overwritten(tmp_path, cli):
+def test_ids_are_validated_and_never_overwritten(tmp_path, cli_inprocess):
     for bad in ("../x", "a/b", "", ".hidden", "x" * 40):
         with pytest.raises(ValueError, match="not allowed"):
             create_participant(tmp_path, PILOT, bad)
     assert create_participant(tmp_path, PILOT, "S1") == "S1"
     with pytest.raises(FileExistsError, match="already exists"):
         create_participant(tmp_path, PILOT, "S1")
-    r = cli(
+    r = cli_inprocess(
         "participant",
         "new",
         "--protocol",
@@ -41,7 +41,7 @@ def test_ids_are_validated_and_never_overwritten(tmp_path, cli):
         check=False,
     )
     assert r.returncode == 2 and "already exists" in r.stderr
-    r = cli(
+    r = cli_inprocess(
         "participant",
         "new",
         "--protocol",
@@ -56,22 +56,22 @@ def test_ids_are_validated_and_never_overwritten(tmp_path, cli):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S1", "registry.jsonl", "study.secret"]  # nothing half-made
 
 
-def test_plan_is_blind_unless_asked(tmp_path, cli):
+def test_plan_is_blind_unless_asked(tmp_path, cli_inprocess):
     create_participant(tmp_path, PILOT, "B1")
-    blind = json.loads(cli("plan", "B1", "--json", "--data", str(tmp_path)).stdout)
+    blind = json.loads(cli_inprocess("plan", "B1", "--json", "--data", str(tmp_path)).stdout)
     assert set(blind) == {"participant", "seed", "trials"}
     assert all(set(t) == {"trial", "index", "block", "scenario", "color"} for t in blind["trials"])
-    assert "iampdm" not in cli("plan", "B1", "--data", str(tmp_path)).stdout
-    unblind = json.loads(cli("plan", "B1", "--json", "--unblind", "--data", str(tmp_path)).stdout)
+    assert "iampdm" not in cli_inprocess("plan", "B1", "--data", str(tmp_path)).stdout
+    unblind = json.loads(cli_inprocess("plan", "B1", "--json", "--unblind", "--data", str(tmp_path)).stdout)
     assert all(t["algorithm"] in ("iampdm", "rbdm", "nia") for t in unblind["trials"])
     with open_participant(tmp_path, "B1") as st:
         assert "algorithm" not in json.dumps(st.meta("plan"))  # the key is kept apart from the plan
 
 
-def test_trials_are_numbered_from_1_and_stores_made_before_keep_their_ids(tmp_path, cli):
+def test_trials_are_numbered_from_1_and_stores_made_before_keep_their_ids(tmp_path, cli_inprocess):
     create_participant(tmp_path, PILOT, "N1")
-    plan = cli("plan", "N1", "--data", str(tmp_path)).stdout.splitlines()
-    first = json.loads(cli("plan", "N1", "--json", "--data", str(tmp_path)).stdout)["trials"][0]
+    plan = cli_inprocess("plan", "N1", "--data", str(tmp_path)).stdout.splitlines()
+    first = json.loads(cli_inprocess("plan", "N1", "--json", "--data", str(tmp_path)).stdout)["trials"][0]
     assert plan[2].split()[:2] == ["1", "1"] and first["trial"] == 1 and first["index"] == 0
     with open_participant(tmp_path, "N1") as st:
         assert [t["trial_id"] for t in st.trials()][:2] == ["N1-t001a1", "N1-t002a1"]
