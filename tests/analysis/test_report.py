@@ -21,6 +21,7 @@ import pytest
 
 from experiment.analysis import analysis, report
 from experiment.study.store import open_participant
+from tests.conftest import run_main
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = ROOT / "protocols" / "varga2026.yaml"
@@ -62,15 +63,16 @@ def cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
 
 
 def build(data: Path, n: int, parallel: int = 2) -> list[str]:
-    """n participants with complete headless sessions; P03 excluded."""
+    """n participants with complete headless sessions, each run by its own real process, two at
+    a time; P03 excluded."""
     for _ in range(n):  # sequential: each one's counterbalancing index is the count so far
-        cli("participant", "new", "--protocol", PROTOCOL, "--data", data)
+        run_main("participant", "new", "--protocol", PROTOCOL, "--data", data)
     ids = [f"P{k:02d}" for k in range(1, n + 1)]
     with ThreadPoolExecutor(parallel) as pool:  # each session is its own process
         list(
             pool.map(lambda pid: cli("run", pid, "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data), ids)
         )
-    cli("exclude", "P03", "--reason", REASON, "--data", data)
+    run_main("exclude", "P03", "--reason", REASON, "--data", data)
     return ids
 
 
@@ -138,7 +140,7 @@ def test_a_cell_matches_an_independent_computation(data, analyzed, tmp_path):
     """Mean T_end of RBDM in Delayed Crossing and IAMPDM's Q2 mean, from the exported CSVs."""
     trials, answers = [], []
     for pid in [f"P{k:02d}" for k in range(1, 7)]:
-        cli("export", pid, "--format", "csv", "--out", tmp_path / pid, "--unblind", "--data", data)
+        run_main("export", pid, "--format", "csv", "--out", tmp_path / pid, "--unblind", "--data", data)
         trials.append(pd.read_csv(tmp_path / pid / "trials.csv"))
         answers.append(pd.read_csv(tmp_path / pid / "answers.csv"))
     t = pd.concat(trials)
@@ -176,7 +178,7 @@ def test_missing_or_empty_data_dir_is_a_clear_error(kind, tmp_path):
     d = tmp_path / "nothing"
     if kind == "empty":
         d.mkdir()
-    p = cli("analyze", d, "--out", tmp_path / "out", check=False)
+    p = run_main("analyze", d, "--out", tmp_path / "out", check=False)
     assert p.returncode == 2
     assert ("does not exist" if kind == "missing" else "no participants in") in p.stderr and str(d) in p.stderr
     with pytest.raises(ValueError, match=str(d)):
@@ -185,8 +187,8 @@ def test_missing_or_empty_data_dir_is_a_clear_error(kind, tmp_path):
 
 def test_participants_of_different_studies_are_named(tmp_path):
     d = tmp_path / "mixed"
-    cli("participant", "new", "--protocol", PROTOCOL, "--data", d)
-    cli("participant", "new", "--protocol", ROOT / "protocols" / "pilot.yaml", "--data", d)
+    run_main("participant", "new", "--protocol", PROTOCOL, "--data", d)
+    run_main("participant", "new", "--protocol", ROOT / "protocols" / "pilot.yaml", "--data", d)
     with pytest.raises(report.ReportError, match=r"different studies.*varga2026: P01; pilot: P02"):
         report.analyze_store(d, tmp_path / "out")
 
@@ -194,7 +196,7 @@ def test_participants_of_different_studies_are_named(tmp_path):
 def test_participant_without_trials_is_listed_and_small_groups_warned(data, tmp_path):
     d = tmp_path / "copy"
     shutil.copytree(data, d)
-    cli("participant", "new", "--protocol", PROTOCOL, "--data", d)  # P07: never run
+    run_main("participant", "new", "--protocol", PROTOCOL, "--data", d)  # P07: never run
     with open_participant(d, "P01") as st:  # one unresolved trial: T_end undefined (SPEC §7)
         rbdm = next(c for c, a in st.color_key().items() if a == "rbdm")
         t = next(t for t in st.trials() if t["scenario"] == "delayed_crossing" and t["color"] == rbdm)
@@ -210,7 +212,7 @@ def test_participant_without_trials_is_listed_and_small_groups_warned(data, tmp_
         assert g["n"] + len(g["removed"]) == 17
 
     lone = tmp_path / "lone"  # only never-run participants: every group is empty, still a report
-    cli("participant", "new", "--protocol", PROTOCOL, "--data", lone)
+    run_main("participant", "new", "--protocol", PROTOCOL, "--data", lone)
     s = report.analyze_store(lone, tmp_path / "lone-out")
     assert s["objective"]["scenarios"]["delayed_crossing"]["T_end"]["kruskal"]["H"] is None
     page = (tmp_path / "lone-out" / "report.html").read_text()
