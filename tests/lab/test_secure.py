@@ -20,7 +20,7 @@ from experiment.study.store import Store
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json
-from tests.conftest import heard_nonce
+from tests.conftest import heard_nonce, run_main
 from tests.lab.conftest import _flags, loop_and_participant, tls
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -197,7 +197,9 @@ def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cl
         )
     text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
     (tmp_path / "p.yaml").write_text(text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]"))
-    cli("participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data"))
+    run_main(
+        "participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data")
+    )
     sim = ["sim-participant", "--scenario", "follow", "--connect", endpoint, *_flags(tls(certs, "simulated"))]
     rig.start("loop", "--listen", endpoint, "--lab", str(tmp_path / "loop.yaml"), "--rig", rig_name, log="loop.log")
     rig.start(*sim, "--rig", rig_name, log="sim.log")

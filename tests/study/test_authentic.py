@@ -19,6 +19,7 @@ from experiment.study.store import open_participant, trial_id
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json, seal
+from tests.conftest import run_main
 
 ROOT = Path(__file__).resolve().parents[2]
 SHORT = "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"  # shorter trials: 9 s, not 14 s
@@ -51,7 +52,7 @@ def test_forged_ticks_and_trial_ended_events_are_rejected_counted_and_never_stor
     (tmp_path / "tiny.yaml").write_text(
         text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     )
-    cli("participant", "new", "--protocol", str(tmp_path / "tiny.yaml"), "--id", "A1", "--data", str(tmp_path))
+    run_main("participant", "new", "--protocol", str(tmp_path / "tiny.yaml"), "--id", "A1", "--data", str(tmp_path))
     rig, endpoint = f"a{os.getpid()}x{random.randrange(1 << 30)}", f"tcp/127.0.0.1:{free_port()}"
     loop = subprocess.Popen(
         [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", endpoint],

@@ -16,7 +16,7 @@ from experiment.study.protocol import load_protocol
 from experiment.study.registry import create_participant
 from experiment.study.session import active_trials, next_step, recover, repeat, retry
 from experiment.study.store import open_participant
-from tests.conftest import Running, alive, tiny_protocol
+from tests.conftest import Running, alive, run_main, tiny_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 PILOT = load_protocol(ROOT / "protocols" / "pilot.yaml")
@@ -270,7 +270,7 @@ def test_terminal_questionnaire_validates_every_answer():
 
 
 def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
-    cli(
+    run_main(
         "participant",
         "new",
         "--protocol",
