@@ -43,11 +43,14 @@ def run_main(*args: object, check: bool = True, timeout: float | None = None) ->
     For a command's exit code and output on bad input, help or a short headless job. A test
     about the process — signals, kill -9, exit on a crash, start-up, a real-time session,
     anything that spawns nodes — keeps :func:`run_cli`, and each command family keeps one test
-    that runs the real ``python -m experiment``: analyze (test_report's data directory built
-    and analysed), metrics (test_timeline's), participant/run/export/plan (test_session's,
-    test_export_mcap's), replay/show (test_replay's, test_timeline's), power/simulate-study
-    (test_power's reproducibility, test_virtual's), tune (test_tuning's), bench/demo
-    (test_bench_cli's loop benchmarks), loop/trial (test_secure's, test_nodes')."""
+    that runs the real ``python -m experiment``: participant new/list, run, export (test_session's
+    whole Varga session), plan (test_session's blinding), exclude and a damaged store's listing
+    (badinput/test_commands' read-only media and fresh interpreter), analyze (test_report's
+    sessions, each its own process, and the analysis), metrics and show (test_timeline's
+    many-trial refusal and PNG), replay (test_replay's headless session), power (test_power's
+    reproducibility), simulate-study (test_virtual's study the analysis reads), tune and demo (test_tuning's
+    tuned file), bench (test_bench_cli's loop and bus benchmarks), loop, trial and the live
+    sessions (the :class:`Rig` and :class:`Running` tests)."""
     import io
 
     from experiment.cli import main

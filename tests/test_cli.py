@@ -41,3 +41,20 @@ def test_building_the_parser_imports_no_bus_view_or_store_library():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.split() == []
+
+
+def test_run_main_answers_as_the_process_and_leaves_signals_and_cwd_as_they_were(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    from tests.conftest import ROOT, run_main
+
+    monkeypatch.chdir(tmp_path)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    helped = run_main("--help")
+    assert helped.returncode == 0 and helped.stdout.startswith("usage: experiment") and helped.stderr == ""
+    bad = run_main("bench", "loop", "--algorithm", "rbdm", "--ticks", "0", check=False)
+    assert bad.returncode == 2 and bad.stdout == "" and "--ticks: '0' is not allowed" in bad.stderr
+    unknown = run_main("no-such-command", check=False)
+    assert unknown.returncode == 2 and "invalid choice" in unknown.stderr
+    assert {s: signal.getsignal(s) for s in before} == before and os.getcwd() == str(tmp_path) != str(ROOT)

@@ -56,13 +56,13 @@ def test_ids_are_validated_and_never_overwritten(tmp_path, cli_inprocess):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["S1", "registry.jsonl", "study.secret"]  # nothing half-made
 
 
-def test_plan_is_blind_unless_asked(tmp_path, cli_inprocess):
+def test_plan_is_blind_unless_asked(tmp_path, cli):
     create_participant(tmp_path, PILOT, "B1")
-    blind = json.loads(cli_inprocess("plan", "B1", "--json", "--data", str(tmp_path)).stdout)
+    blind = json.loads(cli("plan", "B1", "--json", "--data", str(tmp_path)).stdout)
     assert set(blind) == {"participant", "seed", "trials"}
     assert all(set(t) == {"trial", "index", "block", "scenario", "color"} for t in blind["trials"])
-    assert "iampdm" not in cli_inprocess("plan", "B1", "--data", str(tmp_path)).stdout
-    unblind = json.loads(cli_inprocess("plan", "B1", "--json", "--unblind", "--data", str(tmp_path)).stdout)
+    assert "iampdm" not in cli("plan", "B1", "--data", str(tmp_path)).stdout
+    unblind = json.loads(cli("plan", "B1", "--json", "--unblind", "--data", str(tmp_path)).stdout)
     assert all(t["algorithm"] in ("iampdm", "rbdm", "nia") for t in unblind["trials"])
     with open_participant(tmp_path, "B1") as st:
         assert "algorithm" not in json.dumps(st.meta("plan"))  # the key is kept apart from the plan
