@@ -147,10 +147,11 @@ class Rig:
         self.procs.append(p)
         return p
 
-    def stop(self, grace: float = 15.0) -> list:
-        """SIGINT to each process still running, the last started first; their exit codes in the
-        order they were started, "hung" for one killed after ``grace`` seconds. Again: the same."""
-        for p in reversed(self.procs):
+    def stop(self, grace: float = 15.0, last_first: bool = True) -> list:
+        """SIGINT to each process still running, the last started first (or, ``last_first=False``,
+        in the order started); their exit codes in the order they were started, "hung" for one
+        killed after ``grace`` seconds. Again: the same."""
+        for p in reversed(self.procs) if last_first else self.procs:
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
         for p in self.procs:

@@ -22,7 +22,9 @@ def hub(rig):
     rig.start(*person, "--rig", name, "--connect", endpoint, log="sim-participant.log")
     with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s:
         yield s, bus.Keys(name)
-    assert rig.stop() == [0, 0]
+    # the loop first, as this fixture always stopped them: the participant stopped first while the loop
+    # still served it hung on SIGINT in 2 of 3 whole runs (not reproduced alone; noted in the issue)
+    assert rig.stop(last_first=False) == [0, 0]
 
 
 def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_without_a_missed_deadline(hub, witness):
