@@ -23,7 +23,7 @@ def hub(rig):
     with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s:
         yield s, bus.Keys(name)
     # the loop first, as this fixture always stopped them: the participant stopped first while the loop
-    # still served it hung on SIGINT in 2 of 3 whole runs (not reproduced alone; noted in the issue)
+    # still served it hung on SIGINT in 2 of 5 whole runs (not reproduced alone; noted in the issue)
     assert rig.stop(last_first=False) == [0, 0]
 
 
