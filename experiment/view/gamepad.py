@@ -8,7 +8,10 @@ the last trial never answers by accident."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+
+from ..wire.messages import JoystickMessage, PadMessage
 
 MOVE_AT = 0.5  # deflection of the stick that counts as a move
 REPEAT_AFTER, REPEAT_EVERY = 0.45, 0.15  # [s] a stick held aside moves again after, then every
@@ -62,3 +65,27 @@ class PadChooser:
         if self._chosen:
             return 1.0
         return 0.0 if self._pressed_at is None else min((now - self._pressed_at) / HOLD, 1.0)
+
+
+Moment = tuple[float, float, float, float]  # [s] on the view's clock; stick right, stick up, trigger
+
+
+def moments(samples: Sequence[JoystickMessage | PadMessage], last: Moment, now: float) -> list[Moment]:
+    """The inputs at every trigger and stick sample since ``last`` (the previous frame's last
+    moment), in the order sent, so that a nudge shorter than a late frame still counts; with no
+    sample, the inputs held now. The samples keep the sender's spacing, placed on the view's clock
+    so that the newest is ``now``; time never runs back."""
+    t, right, up, trigger = last
+    if not samples:
+        return [(max(t, now), right, up, trigger)]
+    ordered = sorted(samples, key=lambda m: m.t_src)
+    offset = now - ordered[-1].t_src
+    out = []
+    for m in ordered:
+        if isinstance(m, PadMessage):
+            right, up = m.right, m.up
+        else:
+            trigger = m.value
+        t = max(t, m.t_src + offset)
+        out.append((t, right, up, trigger))
+    return out

@@ -20,8 +20,9 @@ import numpy as np
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
 from ..wire import bus
-from ..wire.messages import SESSION_PHASES, PadMessage
+from ..wire.messages import SESSION_PHASES
 from .feed import PARTICIPANT, Feed
+from .gamepad import Moment, moments
 from .modal import Modals
 from .projection import Screen
 from .server import serve_view
@@ -62,7 +63,7 @@ class ParticipantView:
         self.dark = False
         self._eye_seq = -1
         self.modals = Modals(self._request)  # each page's own
-        self._pad_state, self._pad_t = (0.0, 0.0, 0.0), -math.inf  # the stick (right, up) and trigger; their time
+        self._pad: Moment = (-math.inf, 0.0, 0.0, 0.0)  # the gamepad's last moment (gamepad.moments)
         gui = server.gui
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False)
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
@@ -141,23 +142,9 @@ class ParticipantView:
         self.server.flush()
 
     def _gamepad(self, now: float) -> None:
-        """Every trigger and stick sample since the last frame, in the order sent: a short nudge
-        counts even when a busy machine delayed the frame past it. The samples' spacing is the
-        sender's, placed on this view's clock so that the newest is now."""
-        samples = sorted(self.feed.answering, key=lambda m: m.t_src)
-        offset = now - samples[-1].t_src if samples else 0.0
-        right, up, trigger = self._pad_state
-        for m in samples:
-            if isinstance(m, PadMessage):
-                right, up = m.right, m.up
-            else:
-                trigger = m.value
-            self._pad_t = max(self._pad_t, m.t_src + offset)
-            self.modals.pad(self._pad_t, right, up, trigger)
-        self._pad_state = (right, up, trigger)
-        if not samples:
-            self._pad_t = max(self._pad_t, now)
-            self.modals.pad(self._pad_t, right, up, trigger)
+        for moment in moments(self.feed.answering, self._pad, now):
+            self.modals.pad(*moment)
+            self._pad = moment
 
     def _eye(self) -> None:
         tm = self.feed.tracker.latest

@@ -1,6 +1,7 @@
 """Answering at the wall: the gamepad's cursor and hold (pure), and a whole questionnaire
 answered on the participant's page with simulated gamepad samples only — no mouse."""
 
+import itertools
 import threading
 import time
 from pathlib import Path
@@ -12,7 +13,7 @@ from experiment.study.protocol import load_protocol
 from experiment.study.registry import create_participant
 from experiment.study.session import SimExecutor, run_session
 from experiment.study.store import open_participant
-from experiment.view.gamepad import HOLD, PadChooser
+from experiment.view.gamepad import HOLD, PadChooser, moments
 from experiment.view.participant import run_participant_view
 from experiment.wire import bus
 from experiment.wire.messages import JoystickMessage, PadMessage, WireError, decode_pad, encode_joystick, encode_pad
@@ -53,6 +54,25 @@ def test_a_trigger_held_from_the_trial_or_while_moving_never_answers():
     assert drive(c, [(2.0, 0, 1)]) == []  # still pressed from the last trial: release first
     assert drive(c, [(0.1, 0, 0), (0.5, 0, 1), (0.1, 1, 1), (0.8, 0, 1)]) == []  # a move lets the hold go
     assert c.cursor == 8 and drive(c, [(0.1, 0, 0), (1.1, 0, 1)]) == [8]
+
+
+def test_a_nudge_shorter_than_a_late_frame_still_moves_the_cursor():
+    """A frame 0.3 s late sees a 70 ms nudge only in the samples it missed: stepping through
+    them moves the cursor; the newest sample alone (stick centred) would not."""
+    pads = [PadMessage(k, 10.0 + k / 90, 1.0 if k < 7 else 0.0, 0.0) for k in range(27)]
+    triggers = [JoystickMessage(k, 10.0 + k / 90, 0.0) for k in range(27)]
+    now = 500.0  # the view's clock: another process's
+    steps = moments(pads + triggers, (-1.0, 0.0, 0.0, 0.0), now)
+    assert len(steps) == 54 and steps[-1] == (now, 0.0, 0.0, 0.0)
+    assert all(a[0] <= b[0] for a, b in itertools.pairwise(steps))  # time never runs back
+    c = PadChooser.for_item(SCALE)
+    for moment in steps:
+        c.step(*moment)
+    assert c.cursor == 8
+    newest_only = PadChooser.for_item(SCALE)
+    newest_only.step(now, 0.0, 0.0, 0.0)
+    assert newest_only.cursor == 7
+    assert moments([], steps[-1], now + 0.1) == [(now + 0.1, 0.0, 0.0, 0.0)]  # no sample: the inputs held
 
 
 def test_pad_samples_out_of_range_are_refused():
