@@ -13,15 +13,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+EXPERIMENT = [sys.executable, "-m", "experiment"]  # the command as a user runs it from the checkout
+
+
+def checkout_env() -> dict[str, str]:
+    """The environment of an ``experiment`` process started by a test: this checkout first."""
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 def run_cli(*args: str, check: bool = True, timeout: float = 600):
     """Run ``python -m experiment ARGS`` in a fresh interpreter, as a user would."""
     import subprocess
 
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     p = subprocess.run(
-        [sys.executable, "-m", "experiment", *args], capture_output=True, text=True, env=env, cwd=ROOT, timeout=timeout
+        [*EXPERIMENT, *args], capture_output=True, text=True, env=checkout_env(), cwd=ROOT, timeout=timeout
     )
     if check and p.returncode != 0:
         raise AssertionError(f"exit {p.returncode}\nstdout:\n{p.stdout}\nstderr:\n{p.stderr}")
@@ -137,9 +142,9 @@ class Rig:
         and the node would not hear the Ctrl-C of :meth:`stop`."""
         with open(self.tmp / (log or f"{args[0]}-{len(self.procs)}.log"), "w") as out:
             p = subprocess.Popen(
-                [sys.executable, "-m", "experiment", *args],
+                [*EXPERIMENT, *args],
                 cwd=ROOT,
-                env={**os.environ, "PYTHONPATH": str(ROOT)},
+                env=checkout_env(),
                 stdout=out,
                 stderr=subprocess.STDOUT,
                 preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
@@ -181,11 +186,10 @@ class Running:
     """``experiment ARGS`` with its terminal in a pipe, everything it prints kept as it comes."""
 
     def __init__(self, *args: str):
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
         self.p = subprocess.Popen(
-            [sys.executable, "-m", "experiment", *args],
+            [*EXPERIMENT, *args],
             cwd=ROOT,
-            env=env,
+            env=checkout_env(),
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
