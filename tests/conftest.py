@@ -92,8 +92,8 @@ def cli_inprocess():
 @pytest.fixture
 def witness():
     """A witness of machine pauses for the test's length: real-time tests hold the loop to
-    zero deadline misses of its own, and forgive only those inside a pause of the whole
-    (virtual) machine (experiment/lab/witness.py)."""
+    zero deadline misses of its own, and forgive only those inside a pause of the (virtual)
+    machine or of one of its CPUs (experiment/lab/witness.py)."""
     from experiment.lab.witness import Witness
 
     with Witness() as w:

@@ -1,16 +1,17 @@
-"""A witness of machine pauses: a separate process that wakes every 2 ms at a real-time
-priority above the loop's and reports each wake-up that came late.
+"""A witness of machine pauses: a process per CPU, pinned to it, that wakes every 2 ms at a
+real-time priority above the loop's and reports each wake-up that came late.
 
 A virtual machine's host can freeze all of its vCPUs at once. On this project's 2-core
 rig that happens every one to two minutes for 15–80 ms, with timer interrupts delivered
 only afterwards and nothing in /proc/stat's steal time (traced with ftrace: both CPUs
 show no event at all for the whole window). No process inside can tick through it. A
-deadline the loop missed inside such a window is the machine's; one outside it is the
+host may also take one vCPU alone (a busy neighbour): only a witness on that CPU sees it, so
+there is one on each. A deadline the loop missed inside such a window is the machine's; one outside it is the
 loop's own. :func:`unexplained` tells them apart, so that benchmarks and tests hold
 the loop to zero misses of its own on a machine that is not real-time.
 
-Run alone, ``python -m experiment.lab.witness`` prints ``start end`` (monotonic
-seconds) for every pause until interrupted.
+Run alone, ``python -m experiment.lab.witness [CPU]`` prints ``start end`` (monotonic
+seconds) for every pause until interrupted, pinned to ``CPU`` if given.
 """
 
 from __future__ import annotations
@@ -49,23 +50,28 @@ def watch(report: Callable[[float, float], None], stop: threading.Event | None =
 
 
 class Witness:
-    """The witness in its own process for the life of a ``with`` block."""
+    """The witness, a process pinned to each CPU this one may run on, for the life of a
+    ``with`` block; :attr:`windows` holds the pauses of every CPU."""
 
     def __init__(self):
         self.windows: list[Window] = []
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "experiment.lab.witness"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            text=True,
-            start_new_session=True,  # a terminal's Ctrl-C goes to the parent; the parent ends it
-        )
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
+        self.procs = [
+            subprocess.Popen(
+                [sys.executable, "-m", "experiment.lab.witness", str(cpu)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
+                text=True,
+                start_new_session=True,  # a terminal's Ctrl-C goes to the parent; the parent ends it
+            )
+            for cpu in sorted(os.sched_getaffinity(0))
+        ]
+        self._readers = [threading.Thread(target=self._read, args=(p,), daemon=True) for p in self.procs]
+        for r in self._readers:
+            r.start()
 
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
+    def _read(self, proc: subprocess.Popen) -> None:
+        assert proc.stdout is not None
+        for line in proc.stdout:
             a, b = line.split()
             self.windows.append((float(a), float(b)))
 
@@ -74,14 +80,17 @@ class Witness:
         return [w for w in list(self.windows) if w[1] > since]
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
+        for proc in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs:
             try:
-                self.proc.wait(5)
+                proc.wait(5)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._reader.join(5)
+                proc.kill()
+                proc.wait()
+        for r in self._readers:
+            r.join(5)
 
     def __enter__(self) -> Witness:
         return self
@@ -117,6 +126,8 @@ def main() -> None:
     def report(a: float, b: float) -> None:
         print(f"{a:.6f} {b:.6f}", flush=True)
 
+    if len(sys.argv) > 1:
+        os.sched_setaffinity(0, {int(sys.argv[1])})
     try:
         watch(report)
     except (KeyboardInterrupt, BrokenPipeError):

@@ -6,20 +6,25 @@ import time
 
 import pytest
 
-from experiment.lab.witness import Witness, unexplained
+from experiment.lab.witness import Witness, merged, unexplained
 
 
 @pytest.mark.realtime  # a pause of its own is what it must see, and nothing else
-def test_a_stopped_witness_reports_the_pause_it_slept_through():
+@pytest.mark.parametrize("stopped", ["one CPU", "every CPU"])
+def test_a_stopped_witness_reports_the_pause_it_slept_through(stopped):
     with Witness() as w:
+        assert len(w.procs) == len(os.sched_getaffinity(0))  # one pinned to each CPU
         time.sleep(0.5)  # started, prioritized, past its first wake-ups
+        procs = w.procs[:1] if stopped == "one CPU" else w.procs  # a host takes one vCPU, or all of them
         before = time.monotonic()
-        os.kill(w.proc.pid, signal.SIGSTOP)  # as the host stops a virtual machine's CPUs
+        for p in procs:
+            os.kill(p.pid, signal.SIGSTOP)
         time.sleep(0.08)
-        os.kill(w.proc.pid, signal.SIGCONT)
+        for p in procs:
+            os.kill(p.pid, signal.SIGCONT)
         after = time.monotonic()
         time.sleep(0.2)
-        seen = w.pauses(since=before)
+        seen = merged(w.pauses(since=before))
     assert len(seen) == 1, seen
     a, b = seen[0]
     assert before - 0.005 <= a <= before + 0.005 and after - 0.005 <= b <= after + 0.02
