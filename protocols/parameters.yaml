@@ -12,7 +12,7 @@ iampdm:
   v_max: 13.9  # [m/s]
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]
-  v_ref_veh: 8.33  # [m/s]
+  # v_ref_veh [m/s]: left out, it follows the vehicle (geometry.v_start, or a scenario's vehicle)
   v_ped_ref: 1.4  # [m/s]
   c: 1.0  # [s]
   horizon: 30
@@ -38,7 +38,7 @@ rbdm:
   v_slow: 3.0  # [m/s]
   k_d: 1.0  # [1/s]
   intention_band: 0.25  # a change of the intention beyond this restarts the discount of eq. (10)
-  v_ref_veh: 8.33  # [m/s]
+  # v_ref_veh [m/s]: left out, it follows the vehicle (geometry.v_start, or a scenario's vehicle)
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]
   speed_gain: 0.5  # [1/s]
@@ -48,7 +48,7 @@ nia:
   tau_nia: 6.0  # [s]
   t_nia: 6.0  # [s]
   a_restart: 0.8  # [m/s²]
-  v_ref_veh: 8.33  # [m/s]
+  # v_ref_veh [m/s]: left out, it follows the vehicle (geometry.v_start, or a scenario's vehicle)
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]
   speed_gain: 0.5  # [1/s]

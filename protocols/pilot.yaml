@@ -9,8 +9,10 @@ algorithms:
   nia: {}
 scenarios:
   crossing:
+    person: {intent: before}
     instruction: You want to cross in front of the vehicle. Press the button while you want to cross.
   delayed_remaining:
+    person: {intent: before, change_to: after, approach: [60, 78]}
     instruction: You want to cross in front of the vehicle, then change your mind and let it pass first.
 blocks:
   - scenarios: [crossing, delayed_remaining]

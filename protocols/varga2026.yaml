@@ -10,8 +10,12 @@ algorithms:         # each color hides one of these; the key is drawn per partic
   rbdm: {parameter_file: parameters.yaml}
   nia: {parameter_file: parameters.yaml}
 
-scenarios:          # instruction texts of the paper's Appendix A, read out before each trial
+# Each scenario: the instruction of the paper's Appendix A, read out before its trials; the
+# street and the vehicle's start are the geometry's below; what a simulated person does in it
+# (docs/PROTOCOL.md, "person"), for rehearsals, demos and virtual studies.
+scenarios:
   crossing:
+    person: {intent: before}
     instruction: >-
       Please proceed to the markings. In this situation, you want to cross the road in front
       of the vehicle. Behave as you would with a real vehicle and driver. Please only interact
@@ -20,12 +24,14 @@ scenarios:          # instruction texts of the paper's Appendix A, read out befo
       as you want to cross the road in front of the vehicle. Please remember that you should
       only cross the road if you feel safe, otherwise do not cross the road.
   remaining:
+    person: {intent: after}
     instruction: >-
       Please proceed to the markings. In this situation, you only want to cross the road after
       the vehicle. Behave as you would with a real vehicle and driver. Remember to press the
       button when you want to signal that you want to cross the road. Keep the button pressed
       as long as you want to cross the road in front of the vehicle.
-  delayed_crossing:
+  delayed_crossing:   # the change of mind needs time: they reach the kerb while the car is far
+    person: {intent: after, change_to: before, change_when: time, approach: [60, 78]}
     instruction: >-
       Please proceed to the markings. In this situation, you actually want to cross the road
       after the vehicle. However, you change your mind and spontaneously decide to cross the
@@ -35,6 +41,7 @@ scenarios:          # instruction texts of the paper's Appendix A, read out befo
       pressed as long as you want to cross the road in front of the vehicle. Please remember
       that you should only cross the road if you feel safe, otherwise do not cross the road.
   delayed_remaining:
+    person: {intent: before, change_to: after, change_when: time, approach: [60, 78]}
     instruction: >-
       Please move to the markings. In this situation, you actually want to cross the road in
       front of the vehicle. However, you change your mind and spontaneously decide to cross

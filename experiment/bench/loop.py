@@ -31,8 +31,9 @@ import numpy as np
 
 from ..core.algorithms import make
 from ..core.loop import Inputs, TickRecord, Trial, World, step
-from ..core.people import SCENARIOS, closed_loop_ticks, make_person
+from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import pedestrian_passed, vehicle_passed
+from ..core.script import PAPER_SCENARIOS as SCENARIOS
 from ..lab.runtime import realtime_priority
 from ..lab.witness import Window, Witness, merged, paused
 

@@ -22,7 +22,6 @@ from .outcome import Flag, StepEnd
 from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
 from .scene import (
-    BEHAVIOURS,
     COLORS,
     CROSSING,
     Calibration,
@@ -32,6 +31,7 @@ from .scene import (
     vehicle_passed,
     zone,
 )
+from .script import SCENARIO_NAME
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 Stale = Literal["", "tracker", "joystick", "tracker+joystick"]  # the watchdog's verdict: the inputs silent too long
@@ -174,8 +174,10 @@ def trial_from_request(
     if color not in ("", *COLORS):
         raise ConfigError(f"start.color: {color!r} is not allowed; allowed: red, green, blue")
     scenario = req.get("scenario", "")
-    if scenario not in ("", *BEHAVIOURS):
-        raise ConfigError(f"start.scenario: {scenario!r} is not allowed; allowed: {', '.join(BEHAVIOURS)} (or none)")
+    if not isinstance(scenario, str) or not (scenario == "" or SCENARIO_NAME.match(scenario)):
+        raise ConfigError(
+            f"start.scenario: {scenario!r} is not allowed; expected a name of 1-32 letters, digits, _ or - (or none)"
+        )
     trial_id = req.get("trial_id", "")
     if not isinstance(trial_id, str) or not TRIAL_ID.match(trial_id):
         raise ConfigError(f"start.trial_id: {trial_id!r} is not allowed; expected up to 64 letters, digits, _ . : -")

@@ -119,8 +119,13 @@ def checked(
     return {name: _check(value, hints[name], fields[name], at(key_of(name))) for name, value in data.items()}
 
 
+Range = tuple[float, float]  # [lo, hi] a value is drawn from (a number: that value)
+
+
 def _check(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
     m = f.metadata
+    if hint in (Range, Range | None):
+        return None if value is None and hint != Range else _range(value, f, where)
     if hint is str or m.get("choices"):
         if not isinstance(value, str) or (m.get("choices") and value not in m["choices"]):
             raise ConfigError(f"{where}: {value!r} is not allowed; expected {allowed(f)}")
@@ -143,6 +148,21 @@ def _check(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         raise ConfigError(f"{where}: {value!r} is out of range; expected {allowed(f)}")
     return value
+
+
+def _range(value: Any, f: dataclasses.Field[Any], where: str) -> Range:
+    """A range ``[lo, hi]`` of numbers (a number ``v`` for ``[v, v]``), each in the field's bounds."""
+    pair = value if isinstance(value, list) else [value, value]
+    expected = f"expected a number or a range [lo, hi] of numbers in {allowed(f).removeprefix('a number in ')}"
+    if len(pair) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pair):
+        raise ConfigError(f"{where}: {value!r} is not allowed; {expected}")
+    lo, hi = float(pair[0]), float(pair[1])
+    b_lo, b_hi = f.metadata.get("lo"), f.metadata.get("hi")
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ConfigError(f"{where}: {value!r} is not allowed; {expected}, lo <= hi")
+    if (b_lo is not None and lo < b_lo) or (b_hi is not None and hi > b_hi):
+        raise ConfigError(f"{where}: {value!r} is out of range; {expected}")
+    return (lo, hi)
 
 
 class Source(NamedTuple):

@@ -20,9 +20,8 @@ import numpy as np
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
-from .scene import BEHAVIOURS as BEHAVIOURS  # where the other parts have found it
 from .scene import COLORS, Calibration, Geometry
-from .scene import SCENARIOS as SCENARIOS  # where the other parts have found it
+from .script import SCRIPTS, Script
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
 TRIGGER_NOISE_MAX = 0.1  # the trigger's jitter stays within ±0.1 of the held value
@@ -37,8 +36,8 @@ class Traits:
     wait_y: float  # [m] y_ped where they wait at the kerb
     start_distance: float  # [m] vehicle distance at which they walk to the kerb
     reaction: float  # [s] from a decision to the first step
-    delay: float  # [s] at the kerb before the delayed scenarios' change of mind
-    step_back: float  # [m] delayed remaining: how far they step back
+    delay: float  # when a change of mind comes: [s] at the kerb, [m] vehicle distance or [s] TTC (Script)
+    step_back: float  # [m] how far a change of mind to 'after' steps back
     yield_speed: float  # [m/s] a car this slow that visibly brakes to a stop is yielding
     press: float  # joystick value while pressing
     noise: float  # [m] tracker noise (std)
@@ -80,9 +79,10 @@ def draw_participant(seed: int | list[int], g: Geometry | None = None) -> Traits
 
 @dataclass(frozen=True)
 class Person:
-    """A simulated participant in one trial: behaviour, traits and pre-drawn noise."""
+    """A simulated participant in one trial: their script, traits and pre-drawn noise."""
 
-    behaviour: str
+    behaviour: str  # the scenario's name
+    script: Script
     traits: Traits
     noise_x: np.ndarray
     noise_y: np.ndarray
@@ -97,17 +97,20 @@ def make_person(
     geometry: Geometry | None = None,
     calibration: Calibration | None = None,
     participant: Traits | None = None,
+    script: Script | None = None,
 ) -> Person:
-    """The simulated person ``seed`` behaving as in scenario ``behaviour``; with
-    ``participant``, that participant in one trial (``seed`` draws the situation)."""
-    if behaviour not in BEHAVIOURS:
-        raise ValueError(f"unknown behaviour '{behaviour}'; allowed: {', '.join(BEHAVIOURS)}")
+    """The simulated person ``seed`` in scenario ``behaviour``, following ``script`` (by
+    default the scenario's of ``script.SCRIPTS``); with ``participant``, that participant in
+    one trial (``seed`` draws the situation; what the script draws is the scenario's)."""
+    if script is None:
+        if behaviour not in SCRIPTS:
+            raise ValueError(f"unknown behaviour '{behaviour}'; allowed: {', '.join(SCRIPTS)}")
+        script = SCRIPTS[behaviour]
     g = geometry or Geometry()
     rng = np.random.default_rng(seed)
     tr = draw_traits(rng, g)
-    if behaviour.startswith("delayed"):
-        # a change of mind needs time to play out: these people wait at the kerb while the car is far
-        tr = replace(tr, start_distance=float(rng.uniform(60.0, 78.0)))
+    drawn = {trait: float(rng.uniform(lo, hi)) for trait, (lo, hi) in script.ranges()}
+    tr = replace(tr, **drawn)
     noise = (
         rng.normal(0, tr.noise, MAX_SAMPLES),
         rng.normal(0, tr.noise, MAX_SAMPLES),
@@ -117,7 +120,7 @@ def make_person(
         own = {f: getattr(participant, f) + float(rng.normal(0, sd)) for f, sd in WITHIN_PERSON_SD.items()}
         own["press"] = min(max(own["press"], 0.8), 1.0)
         own["reaction"] = max(own["reaction"], 0.1)
-        tr = replace(tr, **own)
+        tr = replace(tr, **{f: v for f, v in own.items() if f not in drawn})  # the scenario's script wins
     # drawn last, so that everything drawn before stays as it was
     trigger = {
         "trigger_noise": float(rng.uniform(0.01, 0.04)),
@@ -127,7 +130,7 @@ def make_person(
     }
     tr = replace(tr, **trigger)
     jitter = np.clip(noise[2] * tr.trigger_noise, -TRIGGER_NOISE_MAX, TRIGGER_NOISE_MAX)
-    return Person(behaviour, tr, noise[0], noise[1], jitter, g, calibration or Calibration())
+    return Person(behaviour, script, tr, noise[0], noise[1], jitter, g, calibration or Calibration())
 
 
 @dataclass(frozen=True)
@@ -174,7 +177,7 @@ def person_step(
     p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: float, v_veh: float, a_veh: float
 ) -> tuple[PersonState, TrackerSample, JoystickSample]:
     """Advance the person by one sample period; ``k`` indexes the pre-drawn noise."""
-    g, tr, b = p.geometry, p.traits, p.behaviour
+    g, tr = p.geometry, p.traits
     passed = x_veh < g.vehicle_clear
     if s.phase == "wait_start":
         if x_veh <= tr.start_distance:
@@ -189,7 +192,7 @@ def person_step(
                 phase="at_kerb",
                 since=t,
                 speed=0.0,
-                pressing=b in ("crossing", "delayed_remaining", "press_and_stay"),
+                pressing=p.script.presses(p.script.intent),
             )
     elif s.phase == "at_kerb":
         s = _walk(s, 0.0, dt)
@@ -223,23 +226,32 @@ def _held(tr: Traits, t: float) -> float:
 def _at_kerb(
     p: Person, s: PersonState, t: float, x_veh: float, v_veh: float, a_veh: float, passed: bool
 ) -> PersonState:
-    tr, b = p.traits, p.behaviour
+    tr, sc = p.traits, p.script
     if s.go_at <= t:  # a last look before stepping onto the road
         if passed or _gap_accepted(p, s.y, x_veh, v_veh, a_veh, 0.7):
             return replace(s, phase="crossing", since=t, go_at=math.inf)
         return replace(s, go_at=math.inf)
     if s.go_at < math.inf:
         return s
-    if b == "press_and_stay":
+    intent = sc.change_to if s.changed_mind else sc.intent
+    if intent == "stay":
         return s
-    wants_first = b == "crossing" or (b == "delayed_crossing" and s.changed_mind)
-    if b == "delayed_crossing" and not s.changed_mind and t - s.since >= tr.delay:
-        return replace(s, changed_mind=True, pressing=True)
-    if b == "delayed_remaining" and not s.changed_mind and t - s.since >= tr.delay:
-        return replace(s, changed_mind=True, pressing=False, phase="step_back", since=t)
-    if passed or (wants_first and _gap_accepted(p, s.y, x_veh, v_veh, a_veh)):
+    pending = sc.change_to != "none" and not s.changed_mind  # a person who will change their mind waits for it
+    if pending and _change_due(sc.change_when, tr.delay, t - s.since, x_veh, v_veh):
+        s = replace(s, changed_mind=True, pressing=sc.presses(sc.change_to))
+        return replace(s, phase="step_back", since=t) if sc.change_to == "after" else s
+    if passed or (intent == "before" and not pending and _gap_accepted(p, s.y, x_veh, v_veh, a_veh)):
         return replace(s, go_at=t + tr.reaction)
     return s
+
+
+def _change_due(when: str, at: float, waited: float, x_veh: float, v_veh: float) -> bool:
+    """Whether a change of mind due ``at`` (s at the kerb, m of distance, s of TTC) has come."""
+    if when == "time":
+        return waited >= at
+    if when == "distance":
+        return x_veh <= at
+    return x_veh <= 0.0 or (v_veh > 0.1 and x_veh / v_veh <= at)
 
 
 class LoopTick(NamedTuple):

@@ -17,8 +17,6 @@ from typing import Any
 from .params import param
 
 COLORS = ("red", "green", "blue")  # the vehicle's paints: all a participant learns of its algorithm
-SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")  # SPEC §8
-BEHAVIOURS = (*SCENARIOS, "press_and_stay")  # of simulated people; the last: a test of the deadlock breaker
 
 
 class Zone(IntEnum):

@@ -46,14 +46,14 @@ def loop(args) -> int:
 
 
 def add_sim_participant(sub) -> None:
-    from ..core.scene import BEHAVIOURS
+    from ..core.script import SCRIPTS
 
     sp = sub.add_parser("sim-participant", help="a simulated participant publishing tracker and joystick at 90 Hz")
     sp.add_argument(
         "--scenario",
-        choices=(*BEHAVIOURS, "follow"),
+        choices=(*SCRIPTS, "follow"),
         required=True,
-        help="how to behave; follow: as each trial_started event says",
+        help="how to behave; follow: each trial's scenario, by the script the session's state gives",
     )
     sp.add_argument("--seed", type=count(0), default=0)
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
@@ -126,12 +126,12 @@ def calibrate(args) -> int:
 
 def add_trial(sub) -> None:
     from ..core.algorithms import NAMES
-    from ..core.scene import SCENARIOS
+    from ..core.script import SCRIPTS
 
     tr = sub.add_parser("trial", help="start, stop or ask a loop node about a trial, or prepare its solver")
     tr.add_argument("action", choices=("start", "stop", "status", "prepare"))
     tr.add_argument("--algorithm", choices=NAMES, default="nia")
-    tr.add_argument("--scenario", choices=SCENARIOS)
+    tr.add_argument("--scenario", choices=SCRIPTS)
     tr.add_argument("--color", choices=("red", "green", "blue"))
     tr.add_argument("--trial-id")
     tr.add_argument("--param", action="append", metavar="KEY=VALUE")

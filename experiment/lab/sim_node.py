@@ -14,7 +14,6 @@ from types import SimpleNamespace
 
 from ..core.params import ConfigError, build
 from ..core.people import (
-    BEHAVIOURS,
     Person,
     PersonState,
     initial_state,
@@ -23,6 +22,7 @@ from ..core.people import (
     questionnaire_answer,
 )
 from ..core.scene import Calibration, Geometry
+from ..core.script import SCENARIO_NAME, SCRIPTS, Script
 from ..wire import bus
 from ..wire.messages import (
     JoystickMessage,
@@ -44,6 +44,7 @@ class SimParticipant:
     def __init__(self, scenario: str | None, seed: int, g: Geometry, dt: float):
         self.scenario, self.seed, self.g, self.dt = scenario, seed, g, dt
         self.calibration = Calibration()
+        self.script: Script | None = None  # the session's for the current trial (its state's script)
         self.block = 0  # the block the session says it is in
         self.checking_since: float | None = None  # the session checks the trigger's range
         self.experienced: list[dict] = []  # trials as the person saw them: color, block, T_end
@@ -61,7 +62,8 @@ class SimParticipant:
         try:
             self.g = build(Geometry, scene.get("geometry"), "scene.geometry")
             self.calibration = build(Calibration, scene.get("calibration"), "scene.calibration")
-        except ConfigError:
+            self.script = None if state.get("script") is None else build(Script, state["script"], "script")
+        except (ConfigError, ValueError):
             pass
         self.block = int((state.get("trial") or {}).get("block") or self.block)
         if state.get("phase") == "joystick_check":
@@ -76,7 +78,12 @@ class SimParticipant:
     def saw(self, m: VehicleMessage) -> None:
         if m.state in ("running", "minimal_risk") and self.scenario is not None:
             if self.person is None or m.tick < self.last_tick:  # a new trial: a new person
-                self.person = make_person(self.scenario, self.seed + self.trials, self.g, self.calibration)
+                script = self.script or SCRIPTS.get(self.scenario)
+                if script is None:  # a scenario of a protocol this node has no script for: stays at the start
+                    return
+                self.person = make_person(
+                    self.scenario, self.seed + self.trials, self.g, self.calibration, script=script
+                )
                 self.state, self.n = initial_state(self.person), 0
                 self.trials += 1
             self.last_tick, self.t_trial, self.veh = m.tick, m.t, (m.x_veh, m.v_veh, m.a_veh)
@@ -222,7 +229,7 @@ def run_sim_participant(
                 answerer.offer(m, now)
             answerer.tick(now)
             for e in _drain(events) if events is not None else ():
-                if e.get("event") == "trial_started" and e.get("scenario") in BEHAVIOURS:
+                if e.get("event") == "trial_started" and SCENARIO_NAME.match(str(e.get("scenario", ""))):
                     me.instructed(e["scenario"])
             if (latest := _latest_vehicle(vehicle)) is not None:
                 me.saw(latest)

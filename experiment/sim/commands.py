@@ -15,7 +15,7 @@ from ..wire.flags import count, page_host, port
 
 def add_demo(sub) -> None:
     from ..core.algorithms import NAMES
-    from ..core.scene import SCENARIOS
+    from ..core.script import PAPER_SCENARIOS as SCENARIOS
 
     d = sub.add_parser(
         "demo",
@@ -174,7 +174,7 @@ def simulate_study(args) -> int:
 
 def add_tune(sub) -> None:
     from ..core.algorithms import NAMES
-    from ..core.scene import SCENARIOS
+    from ..core.script import PAPER_SCENARIOS as SCENARIOS
 
     tu = sub.add_parser("tune", help="the paper's tuning loop: minimise J_glob over θ with simulated pedestrians")
     tu.add_argument("--algorithm", choices=NAMES, required=True)
@@ -205,7 +205,7 @@ def add_tune(sub) -> None:
 
 def tune(args) -> int:
     from ..core.params import ConfigError, key_values
-    from ..core.people import SCENARIOS
+    from ..core.script import PAPER_SCENARIOS as SCENARIOS
     from .tuning import Tuning, tune
 
     try:

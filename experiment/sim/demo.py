@@ -12,8 +12,9 @@ import numpy as np
 from ..core.algorithms import NAMES, make
 from ..core.loop import Trial
 from ..core.metrics import METRICS as METRICS  # where the other parts have found it
-from ..core.people import SCENARIOS, make_person, simulate
+from ..core.people import make_person, simulate
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
+from ..core.script import PAPER_SCENARIOS as SCENARIOS
 
 # the paper's own forms, run beside the defaults: its safety cost (6c) and its RBDM prose read literally
 PAPER_FORMS = {"iampdm": {"safety_cost": "paper"}, "rbdm": {"rules": "paper"}}

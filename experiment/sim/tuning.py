@@ -34,7 +34,7 @@ import yaml
 
 from ..core.algorithms import PARAMS, parameters
 from ..core.params import ConfigError
-from ..core.people import SCENARIOS
+from ..core.script import PAPER_SCENARIOS as SCENARIOS
 from .engine import Progress, executor, run_jobs
 from .jglob import TERMS, evaluate
 from .search import OPTIMIZERS, SPACE, Space, optimizer, space

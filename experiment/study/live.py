@@ -161,7 +161,7 @@ class BusExecutor:
             while time.monotonic() < limit:
                 for e in self.recorder.poll():
                     if e["event"] == "trial_ended" and e["trial_id"] == t["trial_id"]:
-                        return self._as_stored(store, t["trial_id"], e, rejected)
+                        return self._as_stored(store, t, e, rejected)
                 if self.children is not None and (why := self.children.failure()):
                     raise RuntimeError(f"trial {t['trial_id']} cannot end: {why}")
                 time.sleep(0.05)
@@ -173,8 +173,9 @@ class BusExecutor:
             raise
         raise RuntimeError(f"trial {t['trial_id']} did not end; is the loop node running?")
 
-    def _as_stored(self, store, tid: str, ended: dict, rejected_before: int) -> TrialResult:
+    def _as_stored(self, store, t: TrialRow, ended: dict, rejected_before: int) -> TrialResult:
         """The trial's result from what the store holds once the last batch is in."""
+        tid, geometry = t["trial_id"], self.protocol.street(t["scenario"])[0]
         n, batches = int(ended["ticks"]), set(range(int(ended.get("batches", 0))))
         if ended.get("error"):  # the loop node could not end it properly: the attempt is aborted
             self.say(f"   ! trial {tid}: {ended['error']}; the trial is run again")
@@ -192,7 +193,7 @@ class BusExecutor:
             counts = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()))
             self.say(f"   ! messages on the rig's trial keys rejected, never stored (so far: {counts})")
             store.add_event("messages_rejected", tid, **rejected)
-        return TrialResult(end, metrics_of_ticks(ticks, self.protocol.geometry), flags_of(ended["flags"]), len(ticks))
+        return TrialResult(end, metrics_of_ticks(ticks, geometry), flags_of(ended["flags"]), len(ticks))
 
 
 @dataclass(frozen=True)

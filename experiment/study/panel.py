@@ -9,12 +9,13 @@ prompts and read-outs, answers taken from the page (or typed), commands from eit
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import secrets
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from ..core.outcome import TrialResult
@@ -29,6 +30,12 @@ from .store import TrialRow
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
+
+
+def _script(p: Protocol, trial: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """The trial's simulated person (core.script), for a simulated participant that follows the session."""
+    script = p.scenarios[trial["scenario"]].person if trial and "scenario" in trial else None
+    return None if script is None else dataclasses.asdict(script)
 
 
 class SessionPanel:
@@ -81,7 +88,8 @@ class SessionPanel:
                 "study": p.study,  # never the participant's id: the page hears this (the monitor: progress)
                 "trial": shown,
                 "instruction": instruction,
-                "scene": protocol_scene(p),  # the start requests' own
+                "scene": protocol_scene(p, trial["scenario"] if trial else None),  # the start request's own
+                "script": _script(p, trial),
                 **extra,
             }
             if phase != "questionnaire":

@@ -3,6 +3,7 @@ geometry, parameter files, and the study protocol (SPEC §8)."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -10,8 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES, parameters
-from ..core.params import REQUIRED, ConfigError, Rule, Source, build, declared, obey, param, refused, walk
+from ..core.params import REQUIRED, ConfigError, Rule, Source, build, checked, declared, obey, param, refused, walk
 from ..core.scene import COLORS, Calibration, Geometry
+from ..core.script import SCENARIO_NAME, SCRIPTS, Script
 from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
 from ..wire.yamlfile import load_yaml
 
@@ -55,7 +57,6 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
 # walks them (core.params.walk); a rule sees what was read before it, as the names it refers to.
 
 PROTOCOLS = Path(__file__).resolve().parents[2] / "protocols"  # the repository's study protocols
-SCENARIO_NAMES = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
 
 
 def _integer(v) -> bool:
@@ -172,10 +173,58 @@ class Questionnaire:
 
 
 @dataclass(frozen=True)
+class Vehicle:
+    """The vehicle under test at a scenario's start; what it leaves out is the protocol's geometry."""
+
+    distance: float | None = param(None, lo=5.0, hi=1000.0, unit="m")  # x_veh at the start (geometry.veh_start)
+    speed: float | None = param(None, lo=0.0, hi=40.0, unit="m/s")  # at the start (geometry.v_start)
+    cruise: float | None = param(None, lo=0.0, hi=40.0, unit="m/s")  # the algorithms' reference speed (: speed)
+
+
+def _vehicle(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Vehicle:
+    return build(Vehicle, value, key, source.lines, source.name)
+
+
+def _geometry_changes(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Any]:
+    """The keys of the protocol's geometry this scenario changes, checked."""
+    return checked(Geometry, value, key, source.lines, source.name)
+
+
+def _person(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Script | None:
+    """The simulated person's script; left out, the paper's for a scenario of its names."""
+    if value is None:
+        return SCRIPTS.get(ctx["name"])
+    try:
+        return build(Script, value, key, source.lines, source.name)
+    except ValueError as e:
+        if isinstance(e, ConfigError):
+            raise
+        source.fail(f"{key}.{str(e).partition(':')[0]}", str(e).partition(": ")[2])
+
+
+BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expected true or false")
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A scenario as the file gives it; the protocol keeps its instruction (read before its trials)."""
+    """A scenario: what the participant is told, the street and the vehicle's start, the
+    eHMI, and what a simulated person does (core.script). What it leaves out is the
+    protocol's: :meth:`Protocol.street` and :meth:`Protocol.parameters` resolve it."""
 
     instruction: str = param(REQUIRED, rules=(TEXT,))
+    vehicle: Vehicle = param(None, read=_vehicle)
+    geometry: dict = param(None, read=_geometry_changes)  # any key of the protocol's geometry
+    ehmi: bool | None = param(None, rules=(BOOL_OR_NONE,))  # the light strip (the protocol's ehmi)
+    person: Script | None = param(None, read=_person)  # the simulated person's script
+
+    def street(self, geometry: Geometry, ehmi: bool) -> tuple[Geometry, bool, float]:
+        """This scenario's geometry (the vehicle's start in it), eHMI and cruising speed, in a
+        protocol of ``geometry`` and ``ehmi``: the one source of the vehicle's speed."""
+        v = self.vehicle
+        start = {"veh_start": v.distance, "v_start": v.speed}
+        changes = {**self.geometry, **{f: x for f, x in start.items() if x is not None}}
+        g = dataclasses.replace(geometry, **changes)
+        return g, ehmi if self.ehmi is None else self.ehmi, g.v_start if v.cruise is None else v.cruise
 
 
 @dataclass(frozen=True)
@@ -206,25 +255,57 @@ def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict
             ctx["parameter_files"].append(pf)  # a changed parameter file changes the study too
         else:
             algorithms[name] = parameters(name, spec.get("parameters"), f"{k}.parameters", source.lines, source.name)
+        given = _given_speed(name, spec, k, source, pf if "parameter_file" in spec else None)
+        if given is not None:
+            ctx["speeds"][name] = given
     colors = ctx["colors"]
     if len(algorithms) != len(colors):
         source.fail(key, f"{len(algorithms)} algorithms for {len(colors)} colors; each color hides one algorithm")
     return algorithms
 
 
-def _scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, str]:
-    """name -> instruction text."""
+def _scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Scenario]:
+    """name -> Scenario, each resolved against the protocol's geometry, eHMI and algorithms."""
     if not isinstance(value, dict) or not value:
         source.fail(key, "expected a mapping of scenario names to {instruction: ...}")
+    allowed = [f.name for f in declared(Scenario)]
     scenarios = {}
     for name, spec in value.items():
         k = f"{key}.{name}"
-        if name not in SCENARIO_NAMES:
-            source.fail(k, f"unknown scenario; allowed: {', '.join(SCENARIO_NAMES)}")
-        if not isinstance(spec, dict) or set(spec) - {f.name for f in declared(Scenario)}:
-            source.fail(k, "allowed keys: instruction")
-        scenarios[name] = Scenario(**walk(Scenario, spec, k, source)).instruction
+        if not isinstance(name, str) or not SCENARIO_NAME.match(name):
+            source.fail(k, "a scenario's name is 1-32 letters, digits, _ or -, starting with a letter")
+        if not isinstance(spec, dict):
+            source.fail(k, f"expected a mapping with the keys {', '.join(allowed)}")
+        for sub in spec:
+            if sub not in allowed:
+                source.fail(f"{k}.{sub}", f"unknown key '{sub}'; allowed keys: {', '.join(allowed)}")
+        scenarios[name] = sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
+        cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
+        _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
     return scenarios
+
+
+def _same_speed(cruise: float, k: str, given: str, source: Source, ctx: Mapping[str, Any]) -> None:
+    """An algorithm whose parameters give its reference speed must hold the scenario's."""
+    for name, (v_ref, at) in ctx["speeds"].items():
+        if v_ref != cruise:
+            where = f"{k}.vehicle.{given}"
+            source.fail(
+                where if where in source.lines else "geometry.v_start",
+                f"the vehicle's cruising speed {cruise:g} m/s disagrees with {name}'s v_ref_veh {v_ref:g} m/s "
+                f"({at}); leave v_ref_veh out and the algorithms follow the vehicle, or give {k}.vehicle.cruise",
+            )
+
+
+def _given_speed(name: str, spec: Mapping[str, Any], k: str, source: Source, pf: Path | None) -> tuple | None:
+    """(v_ref_veh, where) when an algorithm's parameters give its reference speed."""
+    if pf is None:
+        given = spec.get("parameters") or {}
+        return (float(given["v_ref_veh"]), source.at(f"{k}.parameters.v_ref_veh")) if "v_ref_veh" in given else None
+    data, lines = load_yaml(pf)
+    keyed = any(n in NAMES for n in data)
+    section, path = (data.get(name) or {}, f"{name}.v_ref_veh") if keyed else (data, "v_ref_veh")
+    return (float(section["v_ref_veh"]), f"{pf.name}:{lines.get(path)}: {path}") if "v_ref_veh" in section else None
 
 
 def _questionnaires(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Questionnaire]:
@@ -295,16 +376,16 @@ class Protocol:
     colors: tuple[str, ...] = param(COLORS, rules=(THREE_COLORS,))
     title: str = param("", rules=(TEXT,))  # the study's name when omitted
     rig: str = param("lab", rules=(RIG,))
+    ehmi: bool = param(False)  # the vehicle shows its light strip (core.ehmi), unless a scenario says otherwise
+    geometry: Geometry = param(None, read=_section(Geometry))  # the street; a scenario may change any key
+    calibration: Calibration = param(None, read=_section(Calibration))
+    timing: Timing = param(None, read=_section(Timing))
     algorithms: dict = param(REQUIRED, read=_algorithms)  # name -> parameter set (frozen dataclass)
-    scenarios: dict = param(REQUIRED, read=_scenarios)  # name -> instruction text
+    scenarios: dict = param(REQUIRED, read=_scenarios)  # name -> Scenario
     questionnaires: dict = param(None, read=_questionnaires)  # id -> Questionnaire
     blocks: tuple[Block, ...] = param(REQUIRED, read=_blocks)
     final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))
     answer_table: tuple[tuple[int, int, str], ...] = param((), read=_answer_table)
-    ehmi: bool = param(False)  # the vehicle shows its light strip in every trial (core.ehmi)
-    geometry: Geometry = param(None, read=_section(Geometry))
-    calibration: Calibration = param(None, read=_section(Calibration))
-    timing: Timing = param(None, read=_section(Timing))
     text: str = ""
     sha256: str = ""
     path: str = ""
@@ -312,6 +393,14 @@ class Protocol:
     @property
     def n_trials(self) -> int:
         return sum(len(b.scenarios) * b.repetitions * len(self.algorithms) for b in self.blocks)
+
+    def street(self, scenario: str) -> tuple[Geometry, bool, float]:
+        """The geometry, eHMI and cruising speed of ``scenario``'s trials."""
+        return self.scenarios[scenario].street(self.geometry, self.ehmi)
+
+    def parameters(self, algorithm: str, scenario: str) -> Any:
+        """``algorithm``'s parameter set in ``scenario``: its reference speed the scenario's cruise."""
+        return dataclasses.replace(self.algorithms[algorithm], v_ref_veh=self.street(scenario)[2])
 
 
 def load_protocol(path: Path) -> Protocol:
@@ -329,7 +418,8 @@ def load_protocol(path: Path) -> Protocol:
         if f.default is REQUIRED and f.name not in data:
             raise ConfigError(f"{path}: missing key '{f.name}'")
     files: list[Path] = []
-    got = walk(Protocol, data, "", source, {"parameter_files": files}, defaults={"title": data["study"]})
+    outer = {"parameter_files": files, "speeds": {}}
+    got = walk(Protocol, data, "", source, outer, defaults={"title": data["study"]})
     raw = path.read_bytes()
     digest = hashlib.sha256(raw)
     for pf in sorted(set(files)):

@@ -21,6 +21,7 @@ from typing import Protocol as Interface  # typing's: a Protocol here is the stu
 
 from ..core.metrics import METRICS
 from ..core.outcome import TrialResult, aborted_end
+from ..core.params import ConfigError
 from ..core.scene import scene_json
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
@@ -131,22 +132,26 @@ def trials_done(store: Store) -> list[dict]:
     ]
 
 
-def protocol_scene(protocol: Protocol) -> dict:
-    """The study's street — geometry, room→scene calibration, eHMI — as the session's state
-    tells the views and every start request tells the loop node: one source for both."""
-    return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
+def protocol_scene(protocol: Protocol, scenario: str | None = None) -> dict:
+    """The street of a scenario (between trials, the protocol's) — geometry, room→scene
+    calibration, eHMI — as the session's state tells the views and every start request tells
+    the loop node: one source for both."""
+    if scenario is None:
+        return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
+    geometry, ehmi, _ = protocol.street(scenario)
+    return scene_json(geometry, protocol.calibration, ehmi)
 
 
 def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters): of a TrialRow,
     or of any mapping with its trial_id, scenario and color (a recording's, a virtual participant's)."""
     algorithm = key[t["color"]]
-    tm, scene = protocol.timing, protocol_scene(protocol)
+    tm, scene = protocol.timing, protocol_scene(protocol, t["scenario"])
     return {
         "command": "start",
         "trial_id": t["trial_id"],
         "algorithm": algorithm,
-        "parameters": dataclasses.asdict(protocol.algorithms[algorithm]),
+        "parameters": dataclasses.asdict(protocol.parameters(algorithm, t["scenario"])),
         "scenario": t["scenario"],
         "color": t["color"],
         "geometry": scene["geometry"],
@@ -178,12 +183,13 @@ def simulate_trial(
     from ..core.loop import trial_from_request
     from ..core.people import draw_participant, make_person, simulate
 
-    p = protocol
+    p, sc = protocol, protocol.scenarios[t["scenario"]]
+    if sc.person is None:
+        raise ConfigError(f"{p.path}: scenarios.{t['scenario']}: no person script: a simulated participant needs one")
     trial, _ = trial_from_request(trial_request(p, key, t))
     who = draw_participant([seed, index], p.geometry)
-    person = make_person(
-        t["scenario"], trial_seed(seed, index, int(t["idx"]), int(t["attempt"])), p.geometry, p.calibration, who
-    )
+    situation = trial_seed(seed, index, int(t["idx"]), int(t["attempt"]))
+    person = make_person(t["scenario"], situation, p.street(t["scenario"])[0], p.calibration, who, sc.person)
     return simulate(trial, person)
 
 
@@ -335,7 +341,7 @@ def run_session(
         if t["status"] == "aborted":
             t = retry(store, t)
         k, n = progress(store, protocol)
-        action = ui.before_trial(t, k, n, protocol.scenarios[t["scenario"]], time.monotonic() - t0)
+        action = ui.before_trial(t, k, n, protocol.scenarios[t["scenario"]].instruction, time.monotonic() - t0)
         if action == "quit":
             say("stopped; run the same command again to resume here")
             ui.finished("quit")

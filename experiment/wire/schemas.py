@@ -14,10 +14,13 @@ from typing import Any
 from ..core.algorithms import NAMES, PARAMS
 from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.metrics import METRICS
-from ..core.scene import BEHAVIOURS, COLORS, Calibration, Geometry
+from ..core.scene import COLORS, Calibration, Geometry
+from ..core.script import SCENARIO_NAME
 from . import messages as m
 from .schema_parts import BASE, DRAFT, NUM, obj, object_of, refusal, scene_schema, strict
 from .session_schema import session
+
+NAME = strict(SCENARIO_NAME.pattern)  # a scenario's name: a protocol's key
 
 
 def control_request() -> dict[str, Any]:
@@ -33,7 +36,11 @@ def control_request() -> dict[str, Any]:
             "trial_id": {"type": "string", "pattern": strict(TRIAL_ID.pattern), "default": ""},
             "algorithm": {"enum": list(NAMES)},
             "parameters": {"type": ["object", "null"], "description": "the algorithm's; see allOf"},
-            "scenario": {"enum": ["", *BEHAVIOURS], "default": ""},
+            "scenario": {
+                "type": "string",
+                "anyOf": [{"const": ""}, {"pattern": strict(SCENARIO_NAME.pattern)}],
+                "default": "",
+            },
             "color": {"enum": ["", *COLORS], "default": ""},
             "geometry": {"$ref": "#/$defs/geometry"},
             "calibration": {"$ref": "#/$defs/calibration"},

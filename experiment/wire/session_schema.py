@@ -6,14 +6,20 @@ from __future__ import annotations
 from typing import Any
 
 from ..core.algorithms import NAMES
-from ..core.people import SCENARIOS
+from ..core.params import declared
 from ..core.scene import COLORS
+from ..core.script import SCENARIO_NAME, Script
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj, refusal, scene_schema
+from .schema_parts import BASE, DRAFT, obj, refusal, scene_schema, strict
 
 HEAD = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
 COUNT = {"type": "integer", "minimum": 0}
 COLOR = {"enum": list(COLORS)}
+SCENARIO = {
+    "type": "string",
+    "pattern": strict(SCENARIO_NAME.pattern),
+    "description": "one of the protocol's scenarios",
+}
 NONCE = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
 OK_REPLY = {"v": {"const": m.VERSION}, "ok": {"const": True}}
 KEYS = {  # each definition's key under hil/<rig>/
@@ -64,7 +70,7 @@ def shown_trial() -> dict[str, Any]:
         ["block", "scenario", "color", "attempt"],
         {
             "block": COUNT,
-            "scenario": {"enum": list(SCENARIOS)},
+            "scenario": SCENARIO,
             "color": COLOR,
             "attempt": {"type": "integer", "minimum": 1},
             "number": {"type": "integer", "minimum": 1, "description": "the trial's number: plan index + 1"},
@@ -101,6 +107,25 @@ def item() -> dict[str, Any]:
     )
 
 
+def script() -> dict[str, Any]:
+    """What a simulated person does in the trial's scenario (core.script.Script)."""
+    props: dict[str, Any] = {}
+    for f in declared(Script):
+        unit = f.metadata["unit"]
+        props[f.name] = (
+            {"enum": list(f.metadata["choices"])}
+            if f.metadata["choices"]
+            else {
+                "type": ["array", "null"],
+                "items": {"type": "number"},
+                "minItems": 2,
+                "maxItems": 2,
+                "description": f"[{unit}] the range drawn per trial; null: the person's own trait",
+            }
+        )
+    return obj(list(props), props, more=False)
+
+
 def state() -> dict[str, Any]:
     return obj(
         ["v", "seq", "phase", "study", "trial", "instruction", "scene", "elapsed"],
@@ -111,6 +136,7 @@ def state() -> dict[str, Any]:
             "trial": {"oneOf": [{"type": "null"}, shown_trial()]},
             "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
             "scene": scene_schema(),
+            "script": {"oneOf": [{"type": "null"}, script()], "description": "the trial's simulated person"},
             "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
             "end": {"type": "string", "description": "after_trial: how the trial ended"},
             "questionnaire": {"type": "string", "description": "questionnaire: its id"},
@@ -183,7 +209,7 @@ def progress() -> dict[str, Any]:
         {
             "number": {"type": "integer", "minimum": 1, "description": "plan index + 1"},
             "attempt": {"type": "integer", "minimum": 1},
-            "scenario": {"enum": list(SCENARIOS)},
+            "scenario": SCENARIO,
             "color": COLOR,
             "status": {"enum": ["complete", "aborted", "invalid"]},
             "end": {"type": "string", "description": "how it ended (docs/DATA.md end_reason)"},

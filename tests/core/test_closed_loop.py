@@ -5,8 +5,9 @@ import pytest
 
 from experiment.core.algorithms import NAMES, make
 from experiment.core.loop import Trial
-from experiment.core.people import BEHAVIOURS, make_person, run_trial
+from experiment.core.people import make_person, run_trial
 from experiment.core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
+from experiment.core.script import SCRIPTS as BEHAVIOURS
 
 G = Geometry()
 SEEDS = range(4)

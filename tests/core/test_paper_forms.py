@@ -9,8 +9,9 @@ from experiment.core.algorithms.base import Observation
 from experiment.core.algorithms.iampdm_nlp import objective
 from experiment.core.loop import Trial
 from experiment.core.params import ConfigError
-from experiment.core.people import BEHAVIOURS, make_person, run_trial
+from experiment.core.people import make_person, run_trial
 from experiment.core.scene import Geometry, Zone, pedestrian_in_collision_zone, vehicle_in_collision_zone
+from experiment.core.script import SCRIPTS as BEHAVIOURS
 
 G = Geometry()
 

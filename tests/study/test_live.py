@@ -32,7 +32,9 @@ def test_a_trial_the_loop_node_could_not_end_is_aborted_and_the_session_says_why
     ended = {"event": "trial_ended", "trial_id": "T", "t": 9.0, "end": "aborted:internal", "ticks": len(recs)}
     ended |= {"batches": 1, "metrics": dict.fromkeys(("T_end", "TTC_avg", "DST_avg")), "flags": []}
     ended["error"] = "the loop node could not compute the metrics: ZeroDivisionError: no"
-    result = BusExecutor(PILOT, None, "lab", Recorder(), say=said.append)._as_stored(Store(), "T", ended, 0)
+    result = BusExecutor(PILOT, None, "lab", Recorder(), say=said.append)._as_stored(
+        Store(), {"trial_id": "T", "scenario": "crossing"}, ended, 0
+    )
     assert result.end == "aborted:internal" and result.ticks == len(recs) and result.flags == ()
     assert result.metrics == metrics_of_ticks(recs, PILOT.geometry)
     cause = "the loop node could not compute the metrics: ZeroDivisionError: no"

@@ -15,7 +15,7 @@ def test_the_papers_study():
         ("crossing", "remaining"),
         ("delayed_crossing", "delayed_remaining"),
     ]
-    assert "Keep the button pressed" in p.scenarios["delayed_remaining"]
+    assert "Keep the button pressed" in p.scenarios["delayed_remaining"].instruction
     final = p.questionnaires["final"]
     assert [i.id for i in final.items] == ["q1", "q2", "general"] and final.items[0].options == ("red", "green", "blue")
     assert final.items[1].texts(p.colors)[1] == (
@@ -85,14 +85,15 @@ def test_an_unknown_key_in_a_block_is_named_with_its_line_and_the_keys_allowed(t
     f = tmp_path / "study.yaml"
     f.write_text(VARGA.replace("    repetitions: 3  # per", "    repeats: 3  # per", 1))  # a typo
     (tmp_path / "parameters.yaml").write_text((ROOT / "protocols" / "parameters.yaml").read_text())
+    line = VARGA[: VARGA.index("    repetitions: 3  # per")].count("\n") + 1
     with pytest.raises(ConfigError) as e:
         load_protocol(f)
     assert str(e.value) == (
-        f"{f}:47: blocks[0].repeats: unknown key 'repeats'; allowed keys: scenarios, repetitions, questionnaire"
+        f"{f}:{line}: blocks[0].repeats: unknown key 'repeats'; allowed keys: scenarios, repetitions, questionnaire"
     )
     first = VARGA[VARGA.index("  - scenarios: [crossing") : VARGA.index("  - scenarios: [delayed")]
     f.write_text(VARGA.replace(first, "  - crossing\n", 1))
-    with pytest.raises(ConfigError, match=r":46: blocks\[0\]: allowed keys: scenarios, repetitions, questionnaire$"):
+    with pytest.raises(ConfigError, match=rf":{line - 1}: blocks\[0\]: allowed keys: scenarios, repetitions, questionnaire$"):
         load_protocol(f)  # a block that is no mapping at all
 
 

@@ -1,0 +1,68 @@
+"""The simulated person's script in a scenario, as parameters: what they want at the kerb,
+whether and when they change their mind, how they use the button, and the ranges their
+situation is drawn from. A protocol's scenario carries one (``person:``), so that
+rehearsals, demos and virtual studies simulate any scenario, not only the paper's four.
+
+A range a script leaves out is the person's own trait, drawn as :func:`people.draw_traits`
+draws it; one it gives is drawn after the traits, in the order of the fields below, so a
+script that gives none draws exactly what a person of the paper's scenarios draws.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, fields
+
+from .params import Range, param
+
+INTENTS = ("before", "after", "stay")  # cross before the vehicle, after it, or press and never cross
+CHANGES = ("none", *INTENTS)
+TRIGGERS = ("time", "distance", "ttc")
+PRESSES = ("while_first", "always", "never")
+SCENARIO_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}\Z")  # a protocol's key, the wire's start.scenario
+
+
+@dataclass(frozen=True)
+class Script:
+    """What a simulated person does in one scenario (SPEC §10)."""
+
+    intent: str = param("before", choices=INTENTS)  # what they want once at the kerb
+    change_to: str = param("none", choices=CHANGES)  # the intent a change of mind turns to ("none": no change)
+    change_when: str = param("time", choices=TRIGGERS)  # what brings the change: time at the kerb, distance, TTC
+    # the person presses while they want to cross first (the paper's instruction), throughout, or never
+    press: str = param("while_first", choices=PRESSES)
+    # ranges drawn per trial (a number: that value); left out: the person's own trait
+    approach: Range | None = param(None, lo=0.0, hi=1000.0, unit="m")  # vehicle distance to walk to the kerb at
+    walk_speed: Range | None = param(None, lo=0.3, hi=3.0, unit="m/s")
+    gap: Range | None = param(None, lo=0.5, hi=30.0, unit="s")  # the TTC they accept to cross first
+    reaction: Range | None = param(None, lo=0.0, hi=10.0, unit="s")  # hesitation: decision to first step
+    change_at: Range | None = param(None, lo=0.0, hi=1000.0, unit="s, m or s")  # s at the kerb, m, or TTC s
+    step_back: Range | None = param(None, lo=0.0, hi=3.0, unit="m")  # how far a change to 'after' steps back
+
+    def __post_init__(self) -> None:
+        if self.change_to != "none" and self.change_when != "time" and self.change_at is None:
+            raise ValueError(f"change_at: needed when change_when is {self.change_when}")
+
+    def ranges(self) -> list[tuple[str, Range]]:
+        """(the person's trait, its range) for each range the script gives, in drawing order."""
+        given = [(f.name, getattr(self, f.name)) for f in fields(self) if not f.metadata["choices"]]
+        return [(TRAIT.get(name, name), r) for name, r in given if r is not None]
+
+    def presses(self, intent: str) -> bool:
+        """Whether the person holds the button while their intent is ``intent``."""
+        return self.press == "always" or (self.press == "while_first" and intent in ("before", "stay"))
+
+
+TRAIT = {"approach": "start_distance", "change_at": "delay"}  # a script's range -> the Traits field it draws
+
+# The paper's four scenarios (SPEC §8), and a test of the deadlock breaker; protocols/varga2026.yaml
+# states them, and a protocol's scenario of one of these names without a script gets its own.
+DELAYED_APPROACH = (60.0, 78.0)  # a change of mind needs time to play out: they reach the kerb while the car is far
+SCRIPTS = {
+    "crossing": Script(intent="before"),
+    "remaining": Script(intent="after"),
+    "delayed_crossing": Script(intent="after", change_to="before", approach=DELAYED_APPROACH),
+    "delayed_remaining": Script(intent="before", change_to="after", approach=DELAYED_APPROACH),
+    "press_and_stay": Script(intent="stay"),
+}
+PAPER_SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
