@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import ChainMap
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any, NamedTuple, NoReturn, TypeVar, get_origin, get_type_hints
 
 import yaml
@@ -28,16 +28,19 @@ class Rule(NamedTuple):
 
     test: Callable[[Any, Mapping[str, Any]], bool]
     says: Callable[[Any, Mapping[str, Any]], str]
+    allows: str = ""  # what passes, for the protocol reference (study.reference)
 
 
-def refused(test: Callable[[Any, Mapping[str, Any]], bool], expected: str | Callable[..., str]) -> Rule:
+def refused(
+    test: Callable[[Any, Mapping[str, Any]], bool], expected: str | Callable[..., str], allows: str = ""
+) -> Rule:
     """A rule whose failure says ``<value> is not allowed; <expected>`` (``expected(ctx)``
-    when it names what the file defined)."""
+    when it names what the file defined); ``allows`` defaults to a text ``expected``."""
 
     def says(value: Any, ctx: Mapping[str, Any]) -> str:
         return f"{value!r} is not allowed; {expected(ctx) if callable(expected) else expected}"
 
-    return Rule(test, says)
+    return Rule(test, says, allows or ("" if callable(expected) else expected.removeprefix("expected ")))
 
 
 def param(
@@ -49,16 +52,29 @@ def param(
     unit: str = "",
     rules: tuple[Rule, ...] | None = None,
     read: Callable[[Any, str, Source, Mapping[str, Any]], Any] | None = None,
+    doc: str = "",
+    section: Any = None,
+    each: str = "",
+    names: tuple[str, ...] | None = None,
 ) -> Any:
     """A dataclass field with its allowed range or choices, for :func:`build`.
 
     For :func:`walk`, ``rules`` replace the checks of type, range and choices (``()``: no
-    check), and ``read`` reads a section of its own: ``read(value, key, source, ctx)``."""
-    meta: dict[str, Any] = {"lo": lo, "hi": hi, "choices": choices, "unit": unit}
+    check), and ``read`` reads a section of its own: ``read(value, key, source, ctx)``.
+
+    For the protocol reference (study.reference), which descends where ``read`` reads:
+    ``doc``, one line on what the key means; ``section``, what the section holds — a
+    dataclass (its params are the keys), a mapping of names to dataclasses (one per name
+    of the mapping above it) or of keys to their docs; ``each``, "" for one such mapping,
+    "[i]" for a list of them, or a placeholder such as "<id>" for a mapping of names to
+    them, whose allowed ``names`` are listed when fixed."""
+    meta: dict[str, Any] = {"lo": lo, "hi": hi, "choices": choices, "unit": unit, "doc": doc}
     if rules is not None:
         meta["rules"] = rules
     if read is not None:
         meta["read"] = read
+    if section is not None:
+        meta |= {"section": section, "each": each, "names": names}
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -105,7 +121,7 @@ def checked(
         return f"{where}.{k}" if where else k
 
     def at(key: str) -> str:
-        line = (lines or {}).get(key) or (lines or {}).get(where)
+        line = line_of(lines or {}, key)
         return f"{source}:{line}: {key}" if source and line else (f"{source}: {key}" if source else key)
 
     data = {} if data is None else data
@@ -145,6 +161,16 @@ def _check(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
     return value
 
 
+def line_of(lines: Mapping[str, int], key: str) -> int | None:
+    """The line of ``key``, else of the nearest key path around it (``a.b[2].c`` → ``a.b[2]``
+    → ``a.b`` → ``a``): where a missing key would go."""
+    while key:
+        if lines.get(key):
+            return lines[key]
+        key = key[: max(key.rfind("."), key.rfind("["), 0)]
+    return None
+
+
 class Source(NamedTuple):
     """A file being read: its name and the line of every key path (wire.yamlfile.load_yaml)."""
 
@@ -152,9 +178,17 @@ class Source(NamedTuple):
     lines: Mapping[str, int]
 
     def at(self, key: str) -> str:
-        """``file:line: key``, or ``file: key`` for a key the file does not give."""
-        line = self.lines.get(key)
+        """``file:line: key``; for a key the file does not give, the line of the nearest
+        key around it that it gives (``file: key`` if none)."""
+        line = line_of(self.lines, key)
         return f"{self.name}:{line}: {key}" if line else f"{self.name}: {key}"
+
+    def unknown(self, key: str, data: Mapping[str, Any], allowed: Iterable[str]) -> None:
+        """Fails on the first key of ``data`` (the mapping at ``key``) not in ``allowed``."""
+        allowed = list(allowed)
+        for k in data:
+            if k not in allowed:
+                self.fail(f"{key}.{k}" if key else str(k), f"unknown key '{k}'; allowed keys: {', '.join(allowed)}")
 
     def fail(self, key: str, msg: str) -> NoReturn:
         raise ConfigError(f"{self.at(key)}: {msg}")
@@ -190,6 +224,8 @@ def walk(
     ctx = ChainMap(out, raw, dict(outer or {}))
     for f in fields:
         k, m = f"{key}.{f.name}" if key else f.name, f.metadata
+        if f.default is REQUIRED and f.name not in data and f.name not in given:
+            source.fail(k, f"missing key '{f.name}'")
         value = m["read"](raw[f.name], k, source, ctx) if "read" in m else raw[f.name]
         if "rules" in m:
             value = obey(m["rules"], value, source.at(k), ctx)

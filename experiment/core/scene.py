@@ -39,14 +39,20 @@ SAFE, NEAR, CROSSING, PASSED = Zone
 class Geometry:
     """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
 
-    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m")
-    crosswalk_width: float = param(3.0, lo=0.5, hi=10.0, unit="m")  # along x
-    vehicle_length: float = param(4.5, lo=1.0, hi=20.0, unit="m")
-    stop_line_gap: float = param(2.0, lo=0.0, hi=20.0, unit="m")  # stop line to the crosswalk's near edge
-    near_zone_width: float = param(1.25, lo=0.1, hi=10.0, unit="m")
-    ped_start: float = param(4.25, lo=0.0, hi=20.0, unit="m")  # y_ped of the start mark (safe zone)
-    veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m")  # x_veh at trial start
-    v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")  # vehicle speed at trial start
+    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m", doc="width of the one lane the vehicle drives in")
+    crosswalk_width: float = param(3.0, lo=0.5, hi=10.0, unit="m", doc="the crosswalk's width along the road (x)")
+    vehicle_length: float = param(4.5, lo=1.0, hi=20.0, unit="m", doc="the vehicle's length, front to rear")
+    stop_line_gap: float = param(
+        2.0, lo=0.0, hi=20.0, unit="m", doc="distance from the stop line to the crosswalk's near edge"
+    )
+    near_zone_width: float = param(
+        1.25, lo=0.1, hi=10.0, unit="m", doc="width of the near zone along the kerb, between the safe zone and the road"
+    )
+    ped_start: float = param(
+        4.25, lo=0.0, hi=20.0, unit="m", doc="y_ped of the pedestrian's start mark (in the safe zone)"
+    )
+    veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m", doc="x_veh of the vehicle's front at trial start")
+    v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="the vehicle's speed at trial start")
 
     @cached_property  # read on every tick: computed once (a frozen dataclass keeps a __dict__)
     def kerb(self) -> float:
@@ -113,9 +119,11 @@ class Calibration:
     point at 0) and its y is ``y_ped``, positive on the pedestrian's start side.
     """
 
-    yaw: float = param(0.0, lo=-7.0, hi=7.0, unit="rad")
-    offset_x: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
-    offset_y: float = param(0.0, lo=-100.0, hi=100.0, unit="m")
+    yaw: float = param(0.0, lo=-7.0, hi=7.0, unit="rad", doc="rotation from the tracker's room frame to the scene")
+    offset_x: float = param(
+        0.0, lo=-100.0, hi=100.0, unit="m", doc="scene x (along the road) of the room frame's origin"
+    )
+    offset_y: float = param(0.0, lo=-100.0, hi=100.0, unit="m", doc="scene y (y_ped) of the room frame's origin")
 
     @cached_property
     def _rotation(self) -> tuple[float, float]:

@@ -9,11 +9,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..core.algorithms import NAMES, parameters
+from ..core.algorithms import NAMES, PARAMS, parameters
 from ..core.params import REQUIRED, ConfigError, Rule, Source, build, declared, obey, param, refused, walk
 from ..core.scene import COLORS, Calibration, Geometry
 from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
 from ..wire.yamlfile import load_yaml
+from .answer_table import ANSWER_ROW, read_answer_table
 
 
 def load_geometry(path: Path) -> Geometry:
@@ -38,7 +39,7 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
         unknown = [k for k in data if k not in NAMES]
         if unknown:
             raise ConfigError(
-                f"{path}:{lines.get(unknown[0])}: unknown algorithm '{unknown[0]}'; allowed: {', '.join(NAMES)}"
+                f"{path}:{lines.get(unknown[0])}: {unknown[0]}: unknown algorithm; allowed: {', '.join(NAMES)}"
             )
         if required and algorithm not in data:
             raise ConfigError(
@@ -84,11 +85,14 @@ def _scenario_names(v, ctx) -> bool:
 
 # The rules, by what they ask of a value (ctx: what was read before it; core.params.Rule).
 TEXT = refused(_is_text, "expected a non-empty text")
-ONCE = Rule(lambda v, ctx: v not in ctx["ids"], lambda v, ctx: f"{v!r} is used twice")  # ids: of the items before
+ONCE = Rule(
+    lambda v, ctx: v not in ctx["ids"], lambda v, ctx: f"{v!r} is used twice", "unique in its questionnaire"
+)  # ids: of the items before
 ITEM_TYPE = refused(lambda v, ctx: isinstance(v, str) and v in ITEM_TYPES, f"allowed: {', '.join(ITEM_TYPES)}")
 SAYS_COLOR = Rule(
     lambda v, ctx: not ctx["per_color"] or "{color}" in v,
     lambda v, ctx: "a per_color item must say {color} in its text",
+    "with per_color, a text that says {color}",
 )
 SCALE = Rule(
     _scale_range,
@@ -96,13 +100,23 @@ SCALE = Rule(
         f"min {lo!r}, max {ctx['max']!r} are not allowed; expected integers min < max, at most "
         f"{MAX_SCALE_STEPS} apart (the page shows one button per value)"
     ),
+    f"for a scale item, integers min < max at most {MAX_SCALE_STEPS} apart",
 )
-CHOICE = Rule(_choice_options, lambda v, ctx: "a choice item needs a list of at least two options, or 'colors'")
-SCENARIOS = refused(_scenario_names, lambda ctx: f"expected distinct names of: {', '.join(ctx['scenario_names'])}")
+CHOICE = Rule(
+    _choice_options,
+    lambda v, ctx: "a choice item needs a list of at least two options, or 'colors'",
+    "for a choice item, a list of at least two texts, or colors (the study's colors)",
+)
+SCENARIOS = refused(
+    _scenario_names,
+    lambda ctx: f"expected distinct names of: {', '.join(ctx['scenario_names'])}",
+    "a list of distinct names of the file's scenarios",
+)
 REPETITIONS = refused(lambda v, ctx: _integer(v) and 1 <= v <= 20, "expected an integer in [1, 20]")
 QUESTIONNAIRE = refused(
     lambda v, ctx: v is None or (isinstance(v, str) and v in ctx["questionnaires"]),
     lambda ctx: f"defined questionnaires: {', '.join(ctx['questionnaires'])}",
+    "an id of the file's questionnaires, or null",
 )
 SEED = refused(lambda v, ctx: _integer(v) and v >= 0, "expected a non-negative integer")
 THREE_COLORS = refused(
@@ -119,13 +133,21 @@ RIG = refused(
 class Timing:
     """Trial timing and the watchdog (SPEC §2, issue #3 defaults)."""
 
-    rate: float = param(90.0, lo=10.0, hi=1000.0, unit="Hz")
-    timeout: float = param(90.0, lo=1.0, hi=3600.0, unit="s")
-    end_delay: float = param(2.0, lo=0.0, hi=60.0, unit="s")
-    x_end: float = param(-30.0, lo=-1000.0, hi=0.0, unit="m")
-    tracker_timeout: float = param(0.1, lo=0.01, hi=10.0, unit="s")
-    joystick_timeout: float = param(0.5, lo=0.01, hi=10.0, unit="s")
-    on_recovery: str = param("resume", choices=("resume", "hold", "abort"))
+    rate: float = param(90.0, lo=10.0, hi=1000.0, unit="Hz", doc="ticks per second of the decision loop")
+    timeout: float = param(90.0, lo=1.0, hi=3600.0, unit="s", doc="a trial still running this long ends, flagged")
+    end_delay: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="a trial ends this long after T_end")
+    x_end: float = param(-30.0, lo=-1000.0, hi=0.0, unit="m", doc="a trial ends once x_veh is below this")
+    tracker_timeout: float = param(
+        0.1, lo=0.01, hi=10.0, unit="s", doc="the tracker is stale (watchdog) after this long without a sample"
+    )
+    joystick_timeout: float = param(
+        0.5, lo=0.01, hi=10.0, unit="s", doc="the joystick is stale (watchdog) after this long without a sample"
+    )
+    on_recovery: str = param(
+        "resume",
+        choices=("resume", "hold", "abort"),
+        doc="after a stale input: resume the trial, hold (keep braking) or abort it",
+    )
 
 
 def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):
@@ -136,13 +158,16 @@ def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):
 class Item:
     """One questionnaire item; ``per_color`` items are asked once per color ({color} expands)."""
 
-    id: str = param(REQUIRED, rules=(TEXT, ONCE))
-    type: str = param(REQUIRED, rules=(ITEM_TYPE,))
-    per_color: bool = param(False)
-    text: str = param(REQUIRED, rules=(TEXT, SAYS_COLOR))
-    min: int = param(0, rules=(SCALE,))  # min and max are checked together, for a scale item
-    max: int = param(15, rules=())
-    options: tuple[str, ...] = param((), read=_options, rules=(CHOICE,))  # for choice items
+    id: str = param(REQUIRED, rules=(TEXT, ONCE), doc="the item's name in the stored answers")
+    type: str = param(
+        REQUIRED, rules=(ITEM_TYPE,), doc="scale (one button per value), choice (one option) or text (free text)"
+    )
+    per_color: bool = param(False, doc="asked once per color, {color} in its text replaced by each")
+    text: str = param(REQUIRED, rules=(TEXT, SAYS_COLOR), doc="the question as the participant's page shows it")
+    # min and max are checked together, for a scale item
+    min: int = param(0, rules=(SCALE,), doc="a scale item's lowest value")
+    max: int = param(15, rules=(), doc="a scale item's highest value")
+    options: tuple[str, ...] = param((), read=_options, rules=(CHOICE,), doc="a choice item's options")
 
     def texts(self, colors: tuple[str, ...]) -> list[tuple[str, str]]:
         """(color, text) pairs as asked; color is "" for an item not asked per color."""
@@ -157,8 +182,9 @@ def _items(value: list, key: str, source: Source, ctx: Mapping[str, Any]) -> tup
     ids: set[str] = set()
     for i, it in enumerate(value):
         k = f"{key}[{i}]"
-        if not isinstance(it, dict) or set(it) - set(keys):
-            source.fail(k, f"allowed keys: {', '.join(sorted(keys))}")
+        if not isinstance(it, dict):
+            source.fail(k, f"allowed keys: {', '.join(keys)}")
+        source.unknown(k, it, keys)
         items.append(Item(**walk(Item, it, k, source, {"ids": ids, "colors": ctx["colors"]})))
         ids.add(items[-1].id)
     return tuple(items)
@@ -167,22 +193,34 @@ def _items(value: list, key: str, source: Source, ctx: Mapping[str, Any]) -> tup
 @dataclass(frozen=True, kw_only=True)
 class Questionnaire:
     id: str  # its key under questionnaires
-    title: str = param("", rules=(TEXT,))  # the id when omitted
-    items: tuple[Item, ...] = param(REQUIRED, read=_items)
+    title: str = param("", rules=(TEXT,), doc="the heading the page shows; the id when omitted")
+    items: tuple[Item, ...] = param(
+        REQUIRED, read=_items, doc="the questions, in the order asked", section=Item, each="[i]"
+    )
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A scenario as the file gives it; the protocol keeps its instruction (read before its trials)."""
 
-    instruction: str = param(REQUIRED, rules=(TEXT,))
+    instruction: str = param(REQUIRED, rules=(TEXT,), doc="read out to the participant before each trial")
 
 
 @dataclass(frozen=True)
 class Block:
-    scenarios: tuple[str, ...] = param(REQUIRED, rules=(SCENARIOS,))
-    repetitions: int = param(3, rules=(REPETITIONS,))  # trials per algorithm per scenario
-    questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))  # asked after the block
+    scenarios: tuple[str, ...] = param(
+        REQUIRED, rules=(SCENARIOS,), doc="the block's scenarios, their order counterbalanced across participants"
+    )
+    repetitions: int = param(3, rules=(REPETITIONS,), doc="trials per algorithm per scenario")
+    questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,), doc="asked after the block")
+
+
+@dataclass(frozen=True)
+class AlgorithmChoice:
+    """What ``algorithms.<name>`` may give (``{}``: the algorithm's defaults)."""
+
+    parameters: dict | None = param(None, doc="the parameters changed from their defaults", section=PARAMS)
+    parameter_file: str | None = param(None, doc="a parameter file (beside the protocol), instead of parameters")
 
 
 def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict:
@@ -195,8 +233,9 @@ def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict
         if name not in NAMES:
             source.fail(k, f"unknown algorithm; allowed: {', '.join(NAMES)}")
         spec = spec or {}
-        if not isinstance(spec, dict) or set(spec) - {"parameters", "parameter_file"} or len(spec) > 1:
+        if not isinstance(spec, dict) or len(spec) > 1:
             source.fail(k, "expected {} or one of the keys parameters, parameter_file")
+        source.unknown(k, spec, [f.name for f in declared(AlgorithmChoice)])
         if "parameter_file" in spec:
             given = obey((TEXT,), spec["parameter_file"], source.at(f"{k}.parameter_file"), ctx)
             pf = (Path(source.name).parent / given).resolve()
@@ -221,8 +260,9 @@ def _scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[
         k = f"{key}.{name}"
         if name not in SCENARIO_NAMES:
             source.fail(k, f"unknown scenario; allowed: {', '.join(SCENARIO_NAMES)}")
-        if not isinstance(spec, dict) or set(spec) - {f.name for f in declared(Scenario)}:
+        if not isinstance(spec, dict):
             source.fail(k, "allowed keys: instruction")
+        source.unknown(k, spec, [f.name for f in declared(Scenario)])
         scenarios[name] = Scenario(**walk(Scenario, spec, k, source)).instruction
     return scenarios
 
@@ -231,12 +271,15 @@ def _questionnaires(value, key: str, source: Source, ctx: Mapping[str, Any]) -> 
     qs = value or {}
     if not isinstance(qs, dict):
         source.fail(key, "expected a mapping of questionnaire ids to {title, items}")
-    keys = {f.name for f in declared(Questionnaire)}
+    keys = [f.name for f in declared(Questionnaire)]
     out = {}
     for qid, q in qs.items():
         k = f"{key}.{qid}"
-        if not isinstance(q, dict) or set(q) - keys or not isinstance(q.get("items"), list):
+        if not isinstance(q, dict):
             source.fail(k, "expected {title: text, items: [...]}")
+        source.unknown(k, q, keys)
+        if not isinstance(q.get("items"), list):
+            source.fail(f"{k}.items", "expected a list of items" if "items" in q else "missing key 'items'")
         got = walk(Questionnaire, q, k, source, {"colors": ctx["colors"]}, defaults={"title": str(qid)})
         out[qid] = Questionnaire(id=qid, **got)
     return out
@@ -252,32 +295,9 @@ def _blocks(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[Bl
         k = f"{key}[{i}]"
         if not isinstance(b, dict):
             source.fail(k, f"allowed keys: {', '.join(allowed)}")
-        for name in b:
-            if name not in allowed:
-                source.fail(f"{k}.{name}", f"unknown key '{name}'; allowed keys: {', '.join(allowed)}")
+        source.unknown(k, b, allowed)
         blocks.append(Block(**walk(Block, b, k, source, defined)))
     return tuple(blocks)
-
-
-def _is_row(row) -> bool:
-    return (
-        isinstance(row, dict)
-        and set(row) == {"from", "to", "label"}
-        and _integer(row["from"])
-        and _integer(row["to"])
-        and row["from"] <= row["to"]
-        and isinstance(row["label"], str)
-    )
-
-
-def _answer_table(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[tuple[int, int, str], ...]:
-    rows = value or []
-    if not isinstance(rows, list):
-        source.fail(key, f"{rows!r} is not allowed; expected a list of {{from: int, to: int, label: text}}")
-    for i, row in enumerate(rows):
-        if not _is_row(row):
-            source.fail(f"{key}[{i}]", "expected {from: int, to: int, label: text} with from <= to")
-    return tuple((row["from"], row["to"], row["label"]) for row in rows)
 
 
 def _section(cls: type):
@@ -290,21 +310,49 @@ class Protocol:
     """A study, frozen and validated; ``text`` and ``sha256`` are what was loaded. The
     fields a file gives, in the order they are read: the first error is reported."""
 
-    study: str = param(REQUIRED, rules=(TEXT,))
-    seed: int = param(0, rules=(SEED,))
-    colors: tuple[str, ...] = param(COLORS, rules=(THREE_COLORS,))
-    title: str = param("", rules=(TEXT,))  # the study's name when omitted
-    rig: str = param("lab", rules=(RIG,))
-    algorithms: dict = param(REQUIRED, read=_algorithms)  # name -> parameter set (frozen dataclass)
-    scenarios: dict = param(REQUIRED, read=_scenarios)  # name -> instruction text
-    questionnaires: dict = param(None, read=_questionnaires)  # id -> Questionnaire
-    blocks: tuple[Block, ...] = param(REQUIRED, read=_blocks)
-    final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))
-    answer_table: tuple[tuple[int, int, str], ...] = param((), read=_answer_table)
-    ehmi: bool = param(False)  # the vehicle shows its light strip in every trial (core.ehmi)
-    geometry: Geometry = param(None, read=_section(Geometry))
-    calibration: Calibration = param(None, read=_section(Calibration))
-    timing: Timing = param(None, read=_section(Timing))
+    study: str = param(REQUIRED, rules=(TEXT,), doc="the study's short name, stored with every participant")
+    seed: int = param(0, rules=(SEED,), doc="with the participant's index, fixes every plan")
+    colors: tuple[str, ...] = param(
+        COLORS, rules=(THREE_COLORS,), doc="the vehicle's colors, each hiding one algorithm; their order as shown"
+    )
+    title: str = param("", rules=(TEXT,), doc="the study's full name; the study's short name when omitted")
+    rig: str = param("lab", rules=(RIG,), doc="the lab rig, the <rig> of every Zenoh key hil/<rig>/...")
+    algorithms: dict = param(  # name -> parameter set (frozen dataclass)
+        REQUIRED,
+        read=_algorithms,
+        doc="the algorithms compared, one per color, each with its parameters",
+        section=AlgorithmChoice,
+        each="<name>",
+        names=NAMES,
+    )
+    scenarios: dict = param(  # name -> instruction text
+        REQUIRED,
+        read=_scenarios,
+        doc="the scenarios blocks may use",
+        section=Scenario,
+        each="<name>",
+        names=SCENARIO_NAMES,
+    )
+    questionnaires: dict = param(  # id -> Questionnaire
+        None,
+        read=_questionnaires,
+        doc="questionnaires, by id, asked after blocks or at the end",
+        section=Questionnaire,
+        each="<id>",
+    )
+    blocks: tuple[Block, ...] = param(
+        REQUIRED, read=_blocks, doc="the blocks of trials, in the order run", section=Block, each="[i]"
+    )
+    final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,), doc="asked after the last block")
+    answer_table: tuple[tuple[int, int, str], ...] = param(
+        (), read=read_answer_table, doc="labels of scale values, shown beside a scale", section=ANSWER_ROW, each="[i]"
+    )
+    ehmi: bool = param(False, doc="the vehicle shows its light strip in every trial (core.ehmi)")
+    geometry: Geometry = param(None, read=_section(Geometry), doc="the street and the trial's start", section=Geometry)
+    calibration: Calibration = param(
+        None, read=_section(Calibration), doc="tracker room frame to scene; measure per rig", section=Calibration
+    )
+    timing: Timing = param(None, read=_section(Timing), doc="trial timing and the input watchdog", section=Timing)
     text: str = ""
     sha256: str = ""
     path: str = ""
@@ -321,13 +369,10 @@ def load_protocol(path: Path) -> Protocol:
     source = Source(str(path), lines)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level")
-    known = sorted(f.name for f in declared(Protocol))
-    for k in data:
-        if k not in known:
-            source.fail(k, f"unknown key; allowed keys: {', '.join(known)}")
+    source.unknown("", data, sorted(f.name for f in declared(Protocol)))
     for f in declared(Protocol):
         if f.default is REQUIRED and f.name not in data:
-            raise ConfigError(f"{path}: missing key '{f.name}'")
+            source.fail(f.name, f"missing key '{f.name}'")
     files: list[Path] = []
     got = walk(Protocol, data, "", source, {"parameter_files": files}, defaults={"title": data["study"]})
     raw = path.read_bytes()

@@ -58,7 +58,7 @@ def test_ordinary_aliases_still_work(tmp_path):
         ("  quick:\n    title:", "  quick:\n    title: x\n    title:", r"questionnaires\.quick\.title: given twice"),
         ("colors: [red, green, blue]", "colors: 5", r":5: colors: 5 is not allowed; expected a list of the three"),
         ("colors: [red, green, blue]", "colors: [red, [green], blue]", r"colors: .* is not allowed"),
-        ("  - {from: 0, to: 0,", "  - {from: false, to: 0,", r"answer_table\[0\]: expected \{from: int"),
+        ("  - {from: 0, to: 0,", "  - {from: false, to: 0,", r"answer_table\[0\]\.from: False is not allowed"),
         ("questionnaire: quick", "questionnaire: [quick]", r"blocks\[0\]\.questionnaire: \['quick'\] is not allowed"),
         ("final_questionnaire: final", "final_questionnaire: {a: 1}", r"final_questionnaire: .* is not allowed"),
         ("seed: 7", "seed: 7\nrig: [a, b]", r":5: rig: \['a', 'b'\] is not allowed; expected a name of 1-32"),

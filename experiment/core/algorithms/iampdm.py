@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..params import param
 from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention
 from ..scene import Zone
 from .base import BuiltBase, Decision, Observation, built_status, track_speed
-from .iampdm_nlp import NU, SAFETY_COSTS, bounds, build_solver, objective, state_size
+from .iampdm_nlp import NU, bounds, build_solver, objective, state_size
+from .iampdm_params import IampdmParams
 from .iampdm_start import braking, going, rollout, shifted, shifted_multipliers, with_slack
 
 if TYPE_CHECKING:
@@ -39,40 +39,6 @@ SAME_COST = 1e-3  # relative cost difference within which two plans are the same
 RIVAL_GUESS = 10.0  # a rival class is explored from its guess only if the guess costs at most this × the plan
 SWITCH = 5e-3  # the other class is applied when it is cheaper by this fraction (no flicker at a tie)
 SLACK_TOL = 1e-3  # [m²] a plan whose slack stays below this keeps d*_min (the solver's tolerance)
-
-
-@dataclass(frozen=True)
-class IampdmParams:
-    """θ of the paper plus the solver settings (SPEC §4 defaults)."""
-
-    w_safe: float = param(100.0, lo=0.0, hi=1e6)
-    w_com: float = param(1.0, lo=0.0, hi=1e4)
-    w_ref_ped: float = param(1.0, lo=0.0, hi=1e4)
-    w_ref_veh: float = param(1.0, lo=0.0, hi=1e4)
-    d_min: float = param(5.0, lo=0.0, hi=50.0, unit="m")
-    k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")
-    v_max: float = param(13.9, lo=0.1, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
-    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
-    v_ped_ref: float = param(1.4, lo=0.1, hi=5.0, unit="m/s")
-    c: float = param(1.0, lo=-20.0, hi=20.0, unit="s")
-    horizon: int = param(30, lo=5, hi=100)  # N
-    dt: float = param(0.1, lo=0.02, hi=0.5, unit="s")  # Δt, also the decision period
-    safety_cost: str = param("per_stage", choices=SAFETY_COSTS)  # eq. (6c): a barrier per stage, or the paper's
-    safe_eps: float = param(0.1, lo=1e-6, hi=100.0, unit="m²")  # ε of the safety cost
-    slack_weight: float = param(1000.0, lo=0.0, hi=1e8)  # L1 price of violating d*_min
-    intention_band: float = param(0.25, lo=0.0, hi=1.0)  # a change of I beyond it restarts eq. (10)
-    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")  # velocity control
-    solver: str = param("fatrop", choices=("fatrop", "ipopt"))
-    max_iter: int = param(40, lo=1, hi=3000)  # bounds a warm solve by iterations (deterministic)
-    restart_max_iter: int = param(20, lo=1, hi=3000)  # ... a restart of its class from its guess
-    rival_max_iter: int = param(20, lo=1, hi=3000)  # ... and a solve of the other class
-    tol: float = param(1e-4, lo=1e-10, hi=1e-1)  # solver convergence tolerance
-    compiled: bool = param(True)  # evaluate the NLP from generated C (needs a C compiler once)
-    fallback_plan_steps: int = param(10, lo=0, hi=100)  # decisions the last plan may stand in
-    fallback_decel: float = param(-2.5, lo=-10.0, hi=-0.5, unit="m/s²")
-    fallback_jerk: float = param(1.5, lo=0.1, hi=50.0, unit="m/s³")
 
 
 def build_key(prm: IampdmParams) -> tuple[tuple[str, object], ...]:

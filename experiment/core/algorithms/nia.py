@@ -12,14 +12,17 @@ from .base import Decision, Observation, stop_at, track_speed
 
 @dataclass(frozen=True)
 class NiaParams:
-    tau_nia: float = param(6.0, lo=0.0, hi=60.0, unit="s")  # τ_NIA
-    t_nia: float = param(6.0, lo=0.0, hi=120.0, unit="s")  # wait once stopped
-    a_restart: float = param(0.8, lo=0.01, hi=5.0, unit="m/s²")  # cautious drive-off
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
-    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
-    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
-    stopped_speed: float = param(0.05, lo=0.0, hi=1.0, unit="m/s")  # at rest below this
+    tau_nia: float = param(
+        6.0, lo=0.0, hi=60.0, unit="s", doc="τ_NIA: stops for a pedestrian near or on the road whose TTC is below it"
+    )
+    t_nia: float = param(6.0, lo=0.0, hi=120.0, unit="s", doc="t_NIA: wait once stopped, then drive off")
+    a_restart: float = param(0.8, lo=0.01, hi=5.0, unit="m/s²", doc="the cautious drive-off's acceleration at most")
+    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="v_veh_ref: the vehicle's reference speed")
+    # braking is negative
+    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²", doc="the vehicle's strongest braking")
+    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²", doc="the vehicle's strongest acceleration")
+    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s", doc="gain of the velocity-tracking controller")
+    stopped_speed: float = param(0.05, lo=0.0, hi=1.0, unit="m/s", doc="the vehicle is at rest below this speed")
 
 
 class NiaMemory(NamedTuple):

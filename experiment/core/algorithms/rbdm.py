@@ -22,16 +22,33 @@ RULES = ("spec", "paper")
 
 @dataclass(frozen=True)
 class RbdmParams:
-    tau_rb: float = param(4.0, lo=0.0, hi=60.0, unit="s")  # τ_RB: anticipation horizon
-    i_th: float = param(0.5, lo=0.0, hi=1.0)  # I_th
-    v_slow: float = param(3.0, lo=0.0, hi=20.0, unit="m/s")
-    k_d: float = param(1.0, lo=0.0, hi=100.0, unit="1/s")  # K_d of eq. (10)
-    intention_band: float = param(0.25, lo=0.0, hi=1.0)  # a change of I beyond it restarts eq. (10)
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s")
-    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²")  # braking is negative
-    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²")
-    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s")
-    rules: str = param("spec", choices=RULES)  # SPEC §5's reading, or the paper's prose read literally
+    tau_rb: float = param(
+        4.0,
+        lo=0.0,
+        hi=60.0,
+        unit="s",
+        doc="τ_RB: anticipation horizon; slows for an intending pedestrian whose TTC is below it",
+    )
+    i_th: float = param(0.5, lo=0.0, hi=1.0, doc="I_th: the discounted intention from which the vehicle yields")
+    v_slow: float = param(3.0, lo=0.0, hi=20.0, unit="m/s", doc="v_slow: the speed of anticipation")
+    k_d: float = param(
+        1.0,
+        lo=0.0,
+        hi=100.0,
+        unit="1/s",
+        doc="K_d of eq. (10): how fast a standing pedestrian's intention is discounted",
+    )
+    intention_band: float = param(
+        0.25, lo=0.0, hi=1.0, doc="a change of the intention beyond this restarts the discount of eq. (10)"
+    )
+    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="v_veh_ref: the vehicle's reference speed")
+    # braking is negative
+    a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²", doc="the vehicle's strongest braking")
+    a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²", doc="the vehicle's strongest acceleration")
+    speed_gain: float = param(0.5, lo=0.01, hi=10.0, unit="1/s", doc="gain of the velocity-tracking controller")
+    rules: str = param(
+        "spec", choices=RULES, doc="spec (SPEC §5) or paper (the paper's prose read literally, SPEC §5 note)"
+    )
 
 
 class RbdmMemory(NamedTuple):
