@@ -12,10 +12,12 @@ def _integer(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)  # YAML's true is not 1
 
 
-ANSWER_ROW = {  # the keys of an answer_table row (from is a Python keyword: no dataclass)
-    "from": "the lowest scale value the label covers (an integer)",
-    "to": "the highest scale value the label covers (an integer, at least from)",
-    "label": "what these values mean (text)",
+# The keys of a row, with their type and meaning for the reference (study.reference): not a
+# dataclass of params, as `from` is a Python keyword.
+ANSWER_ROW = {
+    "from": ("integer", "the lowest scale value the label covers"),
+    "to": ("integer", "the highest scale value the label covers, at least from"),
+    "label": ("text", "what these values mean, shown beside them"),
 }
 
 

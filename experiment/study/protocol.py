@@ -220,7 +220,10 @@ class AlgorithmChoice:
     """What ``algorithms.<name>`` may give (``{}``: the algorithm's defaults)."""
 
     parameters: dict | None = param(None, doc="the parameters changed from their defaults", section=PARAMS)
-    parameter_file: str | None = param(None, doc="a parameter file (beside the protocol), instead of parameters")
+    parameter_file: str | None = param(
+        None,
+        doc="instead of parameters: a file (path from the protocol's folder) of its keys, or a section per algorithm",
+    )
 
 
 def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict:
@@ -348,11 +351,21 @@ class Protocol:
         (), read=read_answer_table, doc="labels of scale values, shown beside a scale", section=ANSWER_ROW, each="[i]"
     )
     ehmi: bool = param(False, doc="the vehicle shows its light strip in every trial (core.ehmi)")
-    geometry: Geometry = param(None, read=_section(Geometry), doc="the street and the trial's start", section=Geometry)
-    calibration: Calibration = param(
-        None, read=_section(Calibration), doc="tracker room frame to scene; measure per rig", section=Calibration
+    geometry: Geometry = param(
+        None,
+        read=_section(Geometry),
+        doc="the street, its zones and where a trial starts, as distances to the conflict point",
+        section=Geometry,
     )
-    timing: Timing = param(None, read=_section(Timing), doc="trial timing and the input watchdog", section=Timing)
+    calibration: Calibration = param(
+        None,
+        read=_section(Calibration),
+        doc="the tracker's room frame to the scene; measure it per rig (experiment calibrate tracker)",
+        section=Calibration,
+    )
+    timing: Timing = param(
+        None, read=_section(Timing), doc="when a trial ends, and when an input counts as stale", section=Timing
+    )
     text: str = ""
     sha256: str = ""
     path: str = ""

@@ -9,8 +9,9 @@ from typing import Any
 from ..params import ConfigError, build
 from ..scene import Geometry
 from .base import Algorithm, Decision, Observation
-from .iampdm import Iampdm, IampdmParams
+from .iampdm import Iampdm
 from .iampdm import build_key as _iampdm_build_key
+from .iampdm_params import IampdmParams
 from .nia import Nia, NiaParams
 from .rbdm import Rbdm, RbdmParams
 

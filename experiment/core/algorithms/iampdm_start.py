@@ -18,7 +18,7 @@ from .base import track_speed
 from .iampdm_nlp import NU
 
 if TYPE_CHECKING:
-    from .iampdm import IampdmParams
+    from .iampdm_params import IampdmParams
 
 V_FLOOR = 0.1  # [m/s] the speed floor of eq. (2) inside the NLP
 
