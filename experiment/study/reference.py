@@ -146,8 +146,10 @@ def _allowed(hint: Any, meta: Mapping[str, Any]) -> str:
 def _default(f: dataclasses.Field[Any]) -> str:
     if f.default is REQUIRED:
         return "required"
+    if f.default is None and "section" in f.metadata:  # none given: one mapping of defaults, or none at all
+        return "{} (the defaults below)" if not f.metadata["each"] else ("[]" if f.metadata["each"] == "[i]" else "{}")
     if f.default is None:
-        return "{} (the defaults below)" if dataclasses.is_dataclass(f.metadata.get("section")) else "null"
+        return "null"
     return _yaml(f.default)
 
 
