@@ -26,18 +26,45 @@ SCENARIO_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}\Z")  # a protocol's ke
 class Script:
     """What a simulated person does in one scenario (SPEC §10)."""
 
-    intent: str = param("before", choices=INTENTS)  # what they want once at the kerb
-    change_to: str = param("none", choices=CHANGES)  # the intent a change of mind turns to ("none": no change)
-    change_when: str = param("time", choices=TRIGGERS)  # what brings the change: time at the kerb, distance, TTC
-    # the person presses while they want to cross first (the paper's instruction), throughout, or never
-    press: str = param("while_first", choices=PRESSES)
+    intent: str = param(
+        "before",
+        choices=INTENTS,
+        doc="what they want at the kerb: cross before the vehicle, after it, or press and never cross",
+    )
+    change_to: str = param("none", choices=CHANGES, doc="the intent a change of mind turns to; none: no change of mind")
+    change_when: str = param(
+        "time", choices=TRIGGERS, doc="what brings the change: time at the kerb, the vehicle's distance, or its TTC"
+    )
+    press: str = param(
+        "while_first",
+        choices=PRESSES,
+        doc="they hold the button while they want to cross first (the paper's instruction), throughout, or never",
+    )
     # ranges drawn per trial (a number: that value); left out: the person's own trait
-    approach: Range | None = param(None, lo=0.0, hi=1000.0, unit="m")  # vehicle distance to walk to the kerb at
-    walk_speed: Range | None = param(None, lo=0.3, hi=3.0, unit="m/s")
-    gap: Range | None = param(None, lo=0.5, hi=30.0, unit="s")  # the TTC they accept to cross first
-    reaction: Range | None = param(None, lo=0.0, hi=10.0, unit="s")  # hesitation: decision to first step
-    change_at: Range | None = param(None, lo=0.0, hi=1000.0, unit="s, m or s")  # s at the kerb, m, or TTC s
-    step_back: Range | None = param(None, lo=0.0, hi=3.0, unit="m")  # how far a change to 'after' steps back
+    approach: Range | None = param(
+        None,
+        lo=0.0,
+        hi=1000.0,
+        unit="m",
+        doc="the vehicle's distance at which they walk to the kerb; left out: [40, 60]",
+    )
+    walk_speed: Range | None = param(None, lo=0.3, hi=3.0, unit="m/s", doc="their walking speed; left out: [1.1, 1.6]")
+    gap: Range | None = param(
+        None, lo=0.5, hi=30.0, unit="s", doc="the TTC they accept to cross first (eq. 2); left out: [2.5, 4.5]"
+    )
+    reaction: Range | None = param(
+        None, lo=0.0, hi=10.0, unit="s", doc="hesitation: from a decision to the first step; left out: [0.3, 0.8]"
+    )
+    change_at: Range | None = param(
+        None,
+        lo=0.0,
+        hi=1000.0,
+        unit="s, m or s",
+        doc="when the change comes: s at the kerb (left out: [1.5, 4]), m of distance or s of TTC",
+    )
+    step_back: Range | None = param(
+        None, lo=0.0, hi=3.0, unit="m", doc="how far a change of mind to 'after' steps back; left out: [0.4, 0.8]"
+    )
 
     def __post_init__(self) -> None:
         if self.change_to != "none" and self.change_when != "time" and self.change_at is None:

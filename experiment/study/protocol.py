@@ -10,12 +10,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..core.algorithms import NAMES, parameters
-from ..core.params import REQUIRED, ConfigError, Rule, Source, build, checked, declared, obey, param, refused, walk
+from ..core.algorithms import NAMES, PARAMS, parameters
+from ..core.params import REQUIRED, ConfigError, Rule, Source, build, declared, obey, param, refused, walk
 from ..core.scene import COLORS, Calibration, Geometry
-from ..core.script import SCENARIO_NAME, SCRIPTS, Script
 from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
 from ..wire.yamlfile import load_yaml
+from .answer_table import ANSWER_ROW, read_answer_table
+from .scenario import TEXT, Scenario, given_speed, read_scenarios
 
 
 def load_geometry(path: Path) -> Geometry:
@@ -40,7 +41,7 @@ def load_parameter_file(path: Path, algorithm: str, required: bool = True) -> An
         unknown = [k for k in data if k not in NAMES]
         if unknown:
             raise ConfigError(
-                f"{path}:{lines.get(unknown[0])}: unknown algorithm '{unknown[0]}'; allowed: {', '.join(NAMES)}"
+                f"{path}:{lines.get(unknown[0])}: {unknown[0]}: unknown algorithm; allowed: {', '.join(NAMES)}"
             )
         if required and algorithm not in data:
             raise ConfigError(
@@ -63,10 +64,6 @@ def _integer(v) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)  # YAML's true is not 1
 
 
-def _is_text(v, ctx) -> bool:
-    return isinstance(v, str) and bool(v.strip())
-
-
 def _scale_range(lo, ctx) -> bool:
     hi = ctx["max"]
     return ctx["type"] != "scale" or (_integer(lo) and _integer(hi) and lo < hi and hi - lo <= MAX_SCALE_STEPS)
@@ -84,12 +81,14 @@ def _scenario_names(v, ctx) -> bool:
 
 
 # The rules, by what they ask of a value (ctx: what was read before it; core.params.Rule).
-TEXT = refused(_is_text, "expected a non-empty text")
-ONCE = Rule(lambda v, ctx: v not in ctx["ids"], lambda v, ctx: f"{v!r} is used twice")  # ids: of the items before
+ONCE = Rule(
+    lambda v, ctx: v not in ctx["ids"], lambda v, ctx: f"{v!r} is used twice", "unique in its questionnaire"
+)  # ids: of the items before
 ITEM_TYPE = refused(lambda v, ctx: isinstance(v, str) and v in ITEM_TYPES, f"allowed: {', '.join(ITEM_TYPES)}")
 SAYS_COLOR = Rule(
     lambda v, ctx: not ctx["per_color"] or "{color}" in v,
     lambda v, ctx: "a per_color item must say {color} in its text",
+    "with per_color, a text that says {color}",
 )
 SCALE = Rule(
     _scale_range,
@@ -97,13 +96,23 @@ SCALE = Rule(
         f"min {lo!r}, max {ctx['max']!r} are not allowed; expected integers min < max, at most "
         f"{MAX_SCALE_STEPS} apart (the page shows one button per value)"
     ),
+    f"for a scale item, integers min < max at most {MAX_SCALE_STEPS} apart",
 )
-CHOICE = Rule(_choice_options, lambda v, ctx: "a choice item needs a list of at least two options, or 'colors'")
-SCENARIOS = refused(_scenario_names, lambda ctx: f"expected distinct names of: {', '.join(ctx['scenario_names'])}")
+CHOICE = Rule(
+    _choice_options,
+    lambda v, ctx: "a choice item needs a list of at least two options, or 'colors'",
+    "for a choice item, a list of at least two texts, or colors (the study's colors)",
+)
+SCENARIOS = refused(
+    _scenario_names,
+    lambda ctx: f"expected distinct names of: {', '.join(ctx['scenario_names'])}",
+    "a list of distinct names of the file's scenarios",
+)
 REPETITIONS = refused(lambda v, ctx: _integer(v) and 1 <= v <= 20, "expected an integer in [1, 20]")
 QUESTIONNAIRE = refused(
     lambda v, ctx: v is None or (isinstance(v, str) and v in ctx["questionnaires"]),
     lambda ctx: f"defined questionnaires: {', '.join(ctx['questionnaires'])}",
+    "an id of the file's questionnaires, or null",
 )
 SEED = refused(lambda v, ctx: _integer(v) and v >= 0, "expected a non-negative integer")
 THREE_COLORS = refused(
@@ -120,13 +129,21 @@ RIG = refused(
 class Timing:
     """Trial timing and the watchdog (SPEC §2, issue #3 defaults)."""
 
-    rate: float = param(90.0, lo=10.0, hi=1000.0, unit="Hz")
-    timeout: float = param(90.0, lo=1.0, hi=3600.0, unit="s")
-    end_delay: float = param(2.0, lo=0.0, hi=60.0, unit="s")
-    x_end: float = param(-30.0, lo=-1000.0, hi=0.0, unit="m")
-    tracker_timeout: float = param(0.1, lo=0.01, hi=10.0, unit="s")
-    joystick_timeout: float = param(0.5, lo=0.01, hi=10.0, unit="s")
-    on_recovery: str = param("resume", choices=("resume", "hold", "abort"))
+    rate: float = param(90.0, lo=10.0, hi=1000.0, unit="Hz", doc="ticks per second of the decision loop")
+    timeout: float = param(90.0, lo=1.0, hi=3600.0, unit="s", doc="a trial still running this long ends, flagged")
+    end_delay: float = param(2.0, lo=0.0, hi=60.0, unit="s", doc="a trial ends this long after T_end")
+    x_end: float = param(-30.0, lo=-1000.0, hi=0.0, unit="m", doc="a trial ends once x_veh is below this")
+    tracker_timeout: float = param(
+        0.1, lo=0.01, hi=10.0, unit="s", doc="the tracker is stale (watchdog) after this long without a sample"
+    )
+    joystick_timeout: float = param(
+        0.5, lo=0.01, hi=10.0, unit="s", doc="the joystick is stale (watchdog) after this long without a sample"
+    )
+    on_recovery: str = param(
+        "resume",
+        choices=("resume", "hold", "abort"),
+        doc="after a stale input: resume the trial, hold (keep braking) or abort it",
+    )
 
 
 def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):
@@ -137,13 +154,16 @@ def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):
 class Item:
     """One questionnaire item; ``per_color`` items are asked once per color ({color} expands)."""
 
-    id: str = param(REQUIRED, rules=(TEXT, ONCE))
-    type: str = param(REQUIRED, rules=(ITEM_TYPE,))
-    per_color: bool = param(False)
-    text: str = param(REQUIRED, rules=(TEXT, SAYS_COLOR))
-    min: int = param(0, rules=(SCALE,))  # min and max are checked together, for a scale item
-    max: int = param(15, rules=())
-    options: tuple[str, ...] = param((), read=_options, rules=(CHOICE,))  # for choice items
+    id: str = param(REQUIRED, rules=(TEXT, ONCE), doc="the item's name in the stored answers")
+    type: str = param(
+        REQUIRED, rules=(ITEM_TYPE,), doc="scale (one button per value), choice (one option) or text (free text)"
+    )
+    per_color: bool = param(False, doc="asked once per color, {color} in its text replaced by each")
+    text: str = param(REQUIRED, rules=(TEXT, SAYS_COLOR), doc="the question as the participant's page shows it")
+    # min and max are checked together, for a scale item
+    min: int = param(0, rules=(SCALE,), doc="a scale item's lowest value")
+    max: int = param(15, rules=(), doc="a scale item's highest value")
+    options: tuple[str, ...] = param((), read=_options, rules=(CHOICE,), doc="a choice item's options")
 
     def texts(self, colors: tuple[str, ...]) -> list[tuple[str, str]]:
         """(color, text) pairs as asked; color is "" for an item not asked per color."""
@@ -158,8 +178,9 @@ def _items(value: list, key: str, source: Source, ctx: Mapping[str, Any]) -> tup
     ids: set[str] = set()
     for i, it in enumerate(value):
         k = f"{key}[{i}]"
-        if not isinstance(it, dict) or set(it) - set(keys):
-            source.fail(k, f"allowed keys: {', '.join(sorted(keys))}")
+        if not isinstance(it, dict):
+            source.fail(k, f"allowed keys: {', '.join(keys)}")
+        source.unknown(k, it, keys)
         items.append(Item(**walk(Item, it, k, source, {"ids": ids, "colors": ctx["colors"]})))
         ids.add(items[-1].id)
     return tuple(items)
@@ -168,70 +189,30 @@ def _items(value: list, key: str, source: Source, ctx: Mapping[str, Any]) -> tup
 @dataclass(frozen=True, kw_only=True)
 class Questionnaire:
     id: str  # its key under questionnaires
-    title: str = param("", rules=(TEXT,))  # the id when omitted
-    items: tuple[Item, ...] = param(REQUIRED, read=_items)
-
-
-@dataclass(frozen=True)
-class Vehicle:
-    """The vehicle under test at a scenario's start; what it leaves out is the protocol's geometry."""
-
-    distance: float | None = param(None, lo=5.0, hi=1000.0, unit="m")  # x_veh at the start (geometry.veh_start)
-    speed: float | None = param(None, lo=0.0, hi=40.0, unit="m/s")  # at the start (geometry.v_start)
-    cruise: float | None = param(None, lo=0.0, hi=40.0, unit="m/s")  # the algorithms' reference speed (: speed)
-
-
-def _vehicle(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Vehicle:
-    return build(Vehicle, value, key, source.lines, source.name)
-
-
-def _geometry_changes(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Any]:
-    """The keys of the protocol's geometry this scenario changes, checked."""
-    return checked(Geometry, value, key, source.lines, source.name)
-
-
-def _person(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Script | None:
-    """The simulated person's script; left out, the paper's for a scenario of its names."""
-    if value is None:
-        return SCRIPTS.get(ctx["name"])
-    try:
-        return build(Script, value, key, source.lines, source.name)
-    except ValueError as e:
-        if isinstance(e, ConfigError):
-            raise
-        source.fail(f"{key}.{str(e).partition(':')[0]}", str(e).partition(": ")[2])
-
-
-BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expected true or false")
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A scenario: what the participant is told, the street and the vehicle's start, the
-    eHMI, and what a simulated person does (core.script). What it leaves out is the
-    protocol's: :meth:`Protocol.street` and :meth:`Protocol.parameters` resolve it."""
-
-    instruction: str = param(REQUIRED, rules=(TEXT,))
-    vehicle: Vehicle = param(None, read=_vehicle)
-    geometry: dict = param(None, read=_geometry_changes)  # any key of the protocol's geometry
-    ehmi: bool | None = param(None, rules=(BOOL_OR_NONE,))  # the light strip (the protocol's ehmi)
-    person: Script | None = param(None, read=_person)  # the simulated person's script
-
-    def street(self, geometry: Geometry, ehmi: bool) -> tuple[Geometry, bool, float]:
-        """This scenario's geometry (the vehicle's start in it), eHMI and cruising speed, in a
-        protocol of ``geometry`` and ``ehmi``: the one source of the vehicle's speed."""
-        v = self.vehicle
-        start = {"veh_start": v.distance, "v_start": v.speed}
-        changes = {**self.geometry, **{f: x for f, x in start.items() if x is not None}}
-        g = dataclasses.replace(geometry, **changes)
-        return g, ehmi if self.ehmi is None else self.ehmi, g.v_start if v.cruise is None else v.cruise
+    title: str = param("", rules=(TEXT,), doc="the heading the page shows; the id when omitted")
+    items: tuple[Item, ...] = param(
+        REQUIRED, read=_items, doc="the questions, in the order asked", section=Item, each="[i]"
+    )
 
 
 @dataclass(frozen=True)
 class Block:
-    scenarios: tuple[str, ...] = param(REQUIRED, rules=(SCENARIOS,))
-    repetitions: int = param(3, rules=(REPETITIONS,))  # trials per algorithm per scenario
-    questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))  # asked after the block
+    scenarios: tuple[str, ...] = param(
+        REQUIRED, rules=(SCENARIOS,), doc="the block's scenarios, their order counterbalanced across participants"
+    )
+    repetitions: int = param(3, rules=(REPETITIONS,), doc="trials per algorithm per scenario")
+    questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,), doc="asked after the block")
+
+
+@dataclass(frozen=True)
+class AlgorithmChoice:
+    """What ``algorithms.<name>`` may give (``{}``: the algorithm's defaults)."""
+
+    parameters: dict | None = param(None, doc="the parameters changed from their defaults", section=PARAMS)
+    parameter_file: str | None = param(
+        None,
+        doc="instead of parameters: a file (path from the protocol's folder) of its keys, or a section per algorithm",
+    )
 
 
 def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict:
@@ -244,8 +225,9 @@ def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict
         if name not in NAMES:
             source.fail(k, f"unknown algorithm; allowed: {', '.join(NAMES)}")
         spec = spec or {}
-        if not isinstance(spec, dict) or set(spec) - {"parameters", "parameter_file"} or len(spec) > 1:
+        if not isinstance(spec, dict) or len(spec) > 1:
             source.fail(k, "expected {} or one of the keys parameters, parameter_file")
+        source.unknown(k, spec, [f.name for f in declared(AlgorithmChoice)])
         if "parameter_file" in spec:
             given = obey((TEXT,), spec["parameter_file"], source.at(f"{k}.parameter_file"), ctx)
             pf = (Path(source.name).parent / given).resolve()
@@ -255,7 +237,7 @@ def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict
             ctx["parameter_files"].append(pf)  # a changed parameter file changes the study too
         else:
             algorithms[name] = parameters(name, spec.get("parameters"), f"{k}.parameters", source.lines, source.name)
-        given = _given_speed(name, spec, k, source, pf if "parameter_file" in spec else None)
+        given = given_speed(name, spec, k, source, pf if "parameter_file" in spec else None)
         if given is not None:
             ctx["speeds"][name] = given
     colors = ctx["colors"]
@@ -264,60 +246,19 @@ def _algorithms(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict
     return algorithms
 
 
-def _scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Scenario]:
-    """name -> Scenario, each resolved against the protocol's geometry, eHMI and algorithms."""
-    if not isinstance(value, dict) or not value:
-        source.fail(key, "expected a mapping of scenario names to {instruction: ...}")
-    allowed = [f.name for f in declared(Scenario)]
-    scenarios = {}
-    for name, spec in value.items():
-        k = f"{key}.{name}"
-        if not isinstance(name, str) or not SCENARIO_NAME.match(name):
-            source.fail(k, "a scenario's name is 1-32 letters, digits, _ or -, starting with a letter")
-        if not isinstance(spec, dict):
-            source.fail(k, f"expected a mapping with the keys {', '.join(allowed)}")
-        for sub in spec:
-            if sub not in allowed:
-                source.fail(f"{k}.{sub}", f"unknown key '{sub}'; allowed keys: {', '.join(allowed)}")
-        scenarios[name] = sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
-        cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
-        _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
-    return scenarios
-
-
-def _same_speed(cruise: float, k: str, given: str, source: Source, ctx: Mapping[str, Any]) -> None:
-    """An algorithm whose parameters give its reference speed must hold the scenario's."""
-    for name, (v_ref, at) in ctx["speeds"].items():
-        if v_ref != cruise:
-            where = f"{k}.vehicle.{given}"
-            source.fail(
-                where if where in source.lines else "geometry.v_start",
-                f"the vehicle's cruising speed {cruise:g} m/s disagrees with {name}'s v_ref_veh {v_ref:g} m/s "
-                f"({at}); leave v_ref_veh out and the algorithms follow the vehicle, or give {k}.vehicle.cruise",
-            )
-
-
-def _given_speed(name: str, spec: Mapping[str, Any], k: str, source: Source, pf: Path | None) -> tuple | None:
-    """(v_ref_veh, where) when an algorithm's parameters give its reference speed."""
-    if pf is None:
-        given = spec.get("parameters") or {}
-        return (float(given["v_ref_veh"]), source.at(f"{k}.parameters.v_ref_veh")) if "v_ref_veh" in given else None
-    data, lines = load_yaml(pf)
-    keyed = any(n in NAMES for n in data)
-    section, path = (data.get(name) or {}, f"{name}.v_ref_veh") if keyed else (data, "v_ref_veh")
-    return (float(section["v_ref_veh"]), f"{pf.name}:{lines.get(path)}: {path}") if "v_ref_veh" in section else None
-
-
 def _questionnaires(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Questionnaire]:
     qs = value or {}
     if not isinstance(qs, dict):
         source.fail(key, "expected a mapping of questionnaire ids to {title, items}")
-    keys = {f.name for f in declared(Questionnaire)}
+    keys = [f.name for f in declared(Questionnaire)]
     out = {}
     for qid, q in qs.items():
         k = f"{key}.{qid}"
-        if not isinstance(q, dict) or set(q) - keys or not isinstance(q.get("items"), list):
+        if not isinstance(q, dict):
             source.fail(k, "expected {title: text, items: [...]}")
+        source.unknown(k, q, keys)
+        if not isinstance(q.get("items"), list):
+            source.fail(f"{k}.items", "expected a list of items" if "items" in q else "missing key 'items'")
         got = walk(Questionnaire, q, k, source, {"colors": ctx["colors"]}, defaults={"title": str(qid)})
         out[qid] = Questionnaire(id=qid, **got)
     return out
@@ -333,32 +274,9 @@ def _blocks(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[Bl
         k = f"{key}[{i}]"
         if not isinstance(b, dict):
             source.fail(k, f"allowed keys: {', '.join(allowed)}")
-        for name in b:
-            if name not in allowed:
-                source.fail(f"{k}.{name}", f"unknown key '{name}'; allowed keys: {', '.join(allowed)}")
+        source.unknown(k, b, allowed)
         blocks.append(Block(**walk(Block, b, k, source, defined)))
     return tuple(blocks)
-
-
-def _is_row(row) -> bool:
-    return (
-        isinstance(row, dict)
-        and set(row) == {"from", "to", "label"}
-        and _integer(row["from"])
-        and _integer(row["to"])
-        and row["from"] <= row["to"]
-        and isinstance(row["label"], str)
-    )
-
-
-def _answer_table(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[tuple[int, int, str], ...]:
-    rows = value or []
-    if not isinstance(rows, list):
-        source.fail(key, f"{rows!r} is not allowed; expected a list of {{from: int, to: int, label: text}}")
-    for i, row in enumerate(rows):
-        if not _is_row(row):
-            source.fail(f"{key}[{i}]", "expected {from: int, to: int, label: text} with from <= to")
-    return tuple((row["from"], row["to"], row["label"]) for row in rows)
 
 
 def _section(cls: type):
@@ -371,21 +289,58 @@ class Protocol:
     """A study, frozen and validated; ``text`` and ``sha256`` are what was loaded. The
     fields a file gives, in the order they are read: the first error is reported."""
 
-    study: str = param(REQUIRED, rules=(TEXT,))
-    seed: int = param(0, rules=(SEED,))
-    colors: tuple[str, ...] = param(COLORS, rules=(THREE_COLORS,))
-    title: str = param("", rules=(TEXT,))  # the study's name when omitted
-    rig: str = param("lab", rules=(RIG,))
-    ehmi: bool = param(False)  # the vehicle shows its light strip (core.ehmi), unless a scenario says otherwise
-    geometry: Geometry = param(None, read=_section(Geometry))  # the street; a scenario may change any key
-    calibration: Calibration = param(None, read=_section(Calibration))
-    timing: Timing = param(None, read=_section(Timing))
-    algorithms: dict = param(REQUIRED, read=_algorithms)  # name -> parameter set (frozen dataclass)
-    scenarios: dict = param(REQUIRED, read=_scenarios)  # name -> Scenario
-    questionnaires: dict = param(None, read=_questionnaires)  # id -> Questionnaire
-    blocks: tuple[Block, ...] = param(REQUIRED, read=_blocks)
-    final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,))
-    answer_table: tuple[tuple[int, int, str], ...] = param((), read=_answer_table)
+    study: str = param(REQUIRED, rules=(TEXT,), doc="the study's short name, stored with every participant")
+    seed: int = param(0, rules=(SEED,), doc="with the participant's index, fixes every plan")
+    colors: tuple[str, ...] = param(
+        COLORS, rules=(THREE_COLORS,), doc="the vehicle's colors, each hiding one algorithm; their order as shown"
+    )
+    title: str = param("", rules=(TEXT,), doc="the study's full name; the study's short name when omitted")
+    rig: str = param("lab", rules=(RIG,), doc="the lab rig, the <rig> of every Zenoh key hil/<rig>/...")
+    ehmi: bool = param(False, doc="the vehicle shows its light strip (core.ehmi), unless a scenario says otherwise")
+    geometry: Geometry = param(
+        None,
+        read=_section(Geometry),
+        doc="the street, its zones and where a trial starts, as distances to the conflict point",
+        section=Geometry,
+    )
+    calibration: Calibration = param(
+        None,
+        read=_section(Calibration),
+        doc="the tracker's room frame to the scene; measure it per rig (experiment calibrate tracker)",
+        section=Calibration,
+    )
+    timing: Timing = param(
+        None, read=_section(Timing), doc="when a trial ends, and when an input counts as stale", section=Timing
+    )
+    algorithms: dict = param(  # name -> parameter set (frozen dataclass)
+        REQUIRED,
+        read=_algorithms,
+        doc="the algorithms compared, one per color, each with its parameters",
+        section=AlgorithmChoice,
+        each="<name>",
+        names=NAMES,
+    )
+    scenarios: dict = param(  # name -> Scenario
+        REQUIRED,
+        read=read_scenarios,
+        doc="the scenarios blocks may use",
+        section=Scenario,
+        each="<name>",
+    )
+    questionnaires: dict = param(  # id -> Questionnaire
+        None,
+        read=_questionnaires,
+        doc="questionnaires, by id, asked after blocks or at the end",
+        section=Questionnaire,
+        each="<id>",
+    )
+    blocks: tuple[Block, ...] = param(
+        REQUIRED, read=_blocks, doc="the blocks of trials, in the order run", section=Block, each="[i]"
+    )
+    final_questionnaire: str | None = param(None, rules=(QUESTIONNAIRE,), doc="asked after the last block")
+    answer_table: tuple[tuple[int, int, str], ...] = param(
+        (), read=read_answer_table, doc="labels of scale values, shown beside a scale", section=ANSWER_ROW, each="[i]"
+    )
     text: str = ""
     sha256: str = ""
     path: str = ""
@@ -410,13 +365,10 @@ def load_protocol(path: Path) -> Protocol:
     source = Source(str(path), lines)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping at the top level")
-    known = sorted(f.name for f in declared(Protocol))
-    for k in data:
-        if k not in known:
-            source.fail(k, f"unknown key; allowed keys: {', '.join(known)}")
+    source.unknown("", data, sorted(f.name for f in declared(Protocol)))
     for f in declared(Protocol):
         if f.default is REQUIRED and f.name not in data:
-            raise ConfigError(f"{path}: missing key '{f.name}'")
+            source.fail(f.name, f"missing key '{f.name}'")
     files: list[Path] = []
     outer = {"parameter_files": files, "speeds": {}}
     got = walk(Protocol, data, "", source, outer, defaults={"title": data["study"]})

@@ -6,6 +6,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, get_type_hints
 
+from ..core.script import SCENARIO_NAME
+
 DRAFT = "https://json-schema.org/draft/2020-12/schema"
 BASE = "https://hil-experiment.example/schemas/"  # identifiers only; nothing is fetched
 
@@ -49,6 +51,7 @@ def obj(required: list[str], props: dict[str, Any], more: bool = True) -> dict[s
 
 
 NUM = {"type": ["number", "null"]}  # NaN is sent as null
+SCENARIO = {"type": "string", "pattern": strict(SCENARIO_NAME.pattern), "description": "a protocol's scenario"}
 
 
 def refusal(**extra: dict[str, Any]) -> dict[str, Any]:

@@ -8,18 +8,13 @@ from typing import Any
 from ..core.algorithms import NAMES
 from ..core.params import declared
 from ..core.scene import COLORS
-from ..core.script import SCENARIO_NAME, Script
+from ..core.script import Script
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj, refusal, scene_schema, strict
+from .schema_parts import BASE, DRAFT, SCENARIO, obj, refusal, scene_schema
 
 HEAD = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
 COUNT = {"type": "integer", "minimum": 0}
 COLOR = {"enum": list(COLORS)}
-SCENARIO = {
-    "type": "string",
-    "pattern": strict(SCENARIO_NAME.pattern),
-    "description": "one of the protocol's scenarios",
-}
 NONCE = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
 OK_REPLY = {"v": {"const": m.VERSION}, "ok": {"const": True}}
 KEYS = {  # each definition's key under hil/<rig>/

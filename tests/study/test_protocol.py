@@ -93,7 +93,9 @@ def test_an_unknown_key_in_a_block_is_named_with_its_line_and_the_keys_allowed(t
     )
     first = VARGA[VARGA.index("  - scenarios: [crossing") : VARGA.index("  - scenarios: [delayed")]
     f.write_text(VARGA.replace(first, "  - crossing\n", 1))
-    with pytest.raises(ConfigError, match=rf":{line - 1}: blocks\[0\]: allowed keys: scenarios, repetitions, questionnaire$"):
+    with pytest.raises(
+        ConfigError, match=rf":{line - 1}: blocks\[0\]: allowed keys: scenarios, repetitions, questionnaire$"
+    ):
         load_protocol(f)  # a block that is no mapping at all
 
 

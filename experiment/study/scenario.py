@@ -1,0 +1,129 @@
+"""A protocol's scenarios (issue 22): what the participant is told, the street and the
+vehicle's start, the eHMI, and the simulated person's script — each resolved against the
+protocol's geometry, so that the vehicle's cruising speed has one source."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..core.algorithms import NAMES
+from ..core.params import REQUIRED, ConfigError, Source, build, checked, declared, param, refused, walk
+from ..core.scene import Geometry
+from ..core.script import SCENARIO_NAME, SCRIPTS, Script
+from ..wire.yamlfile import load_yaml
+
+TEXT = refused(lambda v, ctx: isinstance(v, str) and bool(v.strip()), "expected a non-empty text")  # any text key
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """The vehicle under test at a scenario's start; what it leaves out is the protocol's geometry."""
+
+    distance: float | None = param(
+        None, lo=5.0, hi=1000.0, unit="m", doc="its distance to the crossing at the start; left out: geometry.veh_start"
+    )
+    speed: float | None = param(
+        None, lo=0.0, hi=40.0, unit="m/s", doc="its speed at the start; left out: geometry.v_start"
+    )
+    cruise: float | None = param(
+        None, lo=0.0, hi=40.0, unit="m/s", doc="the speed the algorithms hold (their v_ref_veh); left out: speed"
+    )
+
+
+def _vehicle(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Vehicle:
+    return build(Vehicle, value, key, source.lines, source.name)
+
+
+def _geometry_changes(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Any]:
+    """The keys of the protocol's geometry this scenario changes, checked."""
+    return checked(Geometry, value, key, source.lines, source.name)
+
+
+def _person(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Script | None:
+    """The simulated person's script; left out, the paper's for a scenario of its names."""
+    if value is None:
+        return SCRIPTS.get(ctx["name"])
+    try:
+        return build(Script, value, key, source.lines, source.name)
+    except ValueError as e:
+        if isinstance(e, ConfigError):
+            raise
+        source.fail(f"{key}.{str(e).partition(':')[0]}", str(e).partition(": ")[2])
+
+
+BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expected true or false")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scenario: what the participant is told, the street and the vehicle's start, the
+    eHMI, and what a simulated person does (core.script). What it leaves out is the
+    protocol's: :meth:`Protocol.street` and :meth:`Protocol.parameters` resolve it."""
+
+    instruction: str = param(REQUIRED, rules=(TEXT,), doc="read out to the participant before each trial")
+    vehicle: Vehicle = param(
+        None, read=_vehicle, doc="the vehicle under test at the start; left out: the geometry's", section=Vehicle
+    )
+    geometry: dict = param(None, read=_geometry_changes, doc="keys of the protocol's geometry this scenario changes")
+    ehmi: bool | None = param(None, rules=(BOOL_OR_NONE,), doc="the light strip; left out: the protocol's ehmi")
+    person: Script | None = param(
+        None,
+        read=_person,
+        doc="what a simulated person does; left out: the paper's script of a scenario of its names",
+        section=Script,
+    )
+
+    def street(self, geometry: Geometry, ehmi: bool) -> tuple[Geometry, bool, float]:
+        """This scenario's geometry (the vehicle's start in it), eHMI and cruising speed, in a
+        protocol of ``geometry`` and ``ehmi``: the one source of the vehicle's speed."""
+        v = self.vehicle
+        start = {"veh_start": v.distance, "v_start": v.speed}
+        changes = {**self.geometry, **{f: x for f, x in start.items() if x is not None}}
+        g = dataclasses.replace(geometry, **changes)
+        return g, ehmi if self.ehmi is None else self.ehmi, g.v_start if v.cruise is None else v.cruise
+
+
+def read_scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, Scenario]:
+    """name -> Scenario, each resolved against the protocol's geometry, eHMI and algorithms."""
+    if not isinstance(value, dict) or not value:
+        source.fail(key, "expected a mapping of scenario names to {instruction: ...}")
+    allowed = [f.name for f in declared(Scenario)]
+    scenarios = {}
+    for name, spec in value.items():
+        k = f"{key}.{name}"
+        if not isinstance(name, str) or not SCENARIO_NAME.match(name):
+            source.fail(k, "a scenario's name is 1-32 letters, digits, _ or -, starting with a letter")
+        if not isinstance(spec, dict):
+            source.fail(k, f"expected a mapping with the keys {', '.join(allowed)}")
+        source.unknown(k, spec, allowed)
+        scenarios[name] = sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
+        cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
+        _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
+    return scenarios
+
+
+def _same_speed(cruise: float, k: str, given: str, source: Source, ctx: Mapping[str, Any]) -> None:
+    """An algorithm whose parameters give its reference speed must hold the scenario's."""
+    for name, (v_ref, at) in ctx["speeds"].items():
+        if v_ref != cruise:
+            where = f"{k}.vehicle.{given}"
+            source.fail(
+                where if where in source.lines else "geometry.v_start",
+                f"the vehicle's cruising speed {cruise:g} m/s disagrees with {name}'s v_ref_veh {v_ref:g} m/s "
+                f"({at}); leave v_ref_veh out and the algorithms follow the vehicle, or give {k}.vehicle.cruise",
+            )
+
+
+def given_speed(name: str, spec: Mapping[str, Any], k: str, source: Source, pf: Path | None) -> tuple | None:
+    """(v_ref_veh, where) when an algorithm's parameters give its reference speed."""
+    if pf is None:
+        given = spec.get("parameters") or {}
+        return (float(given["v_ref_veh"]), source.at(f"{k}.parameters.v_ref_veh")) if "v_ref_veh" in given else None
+    data, lines = load_yaml(pf)
+    keyed = any(n in NAMES for n in data)
+    section, path = (data.get(name) or {}, f"{name}.v_ref_veh") if keyed else (data, "v_ref_veh")
+    return (float(section["v_ref_veh"]), f"{pf.name}:{lines.get(path)}: {path}") if "v_ref_veh" in section else None
