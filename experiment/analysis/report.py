@@ -41,6 +41,14 @@ from .tables import (
 )
 
 DELAYED = ("delayed_crossing", "delayed_remaining")  # SPEC §8: only scenarios 3 and 4 are objective data
+
+
+def objective_scenarios(planned) -> list[str]:
+    """The scenarios whose trials are the objective data: the paper's delayed ones (SPEC §8)
+    where a protocol plans them, else every scenario it plans (a lab's own study)."""
+    return [sc for sc in DELAYED if sc in planned] or sorted(planned)
+
+
 # The final questionnaire of protocols/varga2026.yaml (the session records it as block 0) and
 # its items Q1 (a color) and Q2 (a score per color); other scale items count as "intermediate".
 FINAL, FINAL_BLOCK, Q1, Q2 = "final", 0, "q1", "q2"
@@ -110,8 +118,9 @@ def _read(data_dir: Path, pid: str, trials: list, answers: list) -> dict:
         exclusion = st.meta("exclusion")
         planned = sorted({t["scenario"] for t in st.meta("plan") or []})
         done: list[Mapping[str, Any]] = [t for t in active_trials(st) if t["status"] == "complete"]  # METRICS by name
+        objective = objective_scenarios(planned)
         for t in done:
-            if t["scenario"] in DELAYED:
+            if t["scenario"] in objective:
                 trials.append(
                     {
                         "participant": pid,
@@ -136,7 +145,7 @@ def _read(data_dir: Path, pid: str, trials: list, answers: list) -> dict:
         "study": protocol.get("study"),
         "sha256": protocol.get("sha256"),
         "complete_trials": len(done),
-        "objective_trials": sum(t["scenario"] in DELAYED for t in done),
+        "objective_trials": sum(t["scenario"] in objective for t in done),
         "excluded": bool(exclusion),
         "reason": (exclusion or {}).get("reason"),
         "scenarios": planned,
@@ -270,8 +279,10 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
     excluded = {p["id"] for p in people if p["excluded"]}
     say("statistics")
     planned = {sc for p in people for sc in p["scenarios"]}
-    present = [sc for sc in DELAYED if sc in planned]  # a protocol without a scenario gets a sentence, not a plot
+    present = objective_scenarios(planned)
+    paper = [sc for sc in DELAYED if sc in present]  # the paper's protocol without one gets a sentence, not a plot
     absent = [f"{TITLE[sc]} is not in the protocol, so it is left out." for sc in DELAYED if sc not in planned]
+    absent = absent if paper else []
     obj, left_out = objective(trials, present)
     subj = subjective(answers, {p["id"] for p in people} - excluded)
     ws = within.analyze(trials, answers, {p["id"] for p in people} - excluded, present)

@@ -11,7 +11,16 @@ from .analysis import ALGORITHMS, METRICS
 
 ORDER = ("nia", "rbdm", "iampdm")  # the paper's row order
 LABEL = {a: a.upper() for a in ALGORITHMS}
-TITLE = {"delayed_crossing": "Delayed Crossing", "delayed_remaining": "Delayed Remaining"}
+
+
+class Titles(dict[str, str]):
+    """A scenario's title: the paper's name, else its protocol name in words (``slow_far``: Slow far)."""
+
+    def __missing__(self, name: str) -> str:
+        return name.replace("_", " ").capitalize()
+
+
+TITLE = Titles({"delayed_crossing": "Delayed Crossing", "delayed_remaining": "Delayed Remaining"})
 UNIT = {"T_end": "s", "TTC_avg": "s", "DST_avg": "m/s²"}
 TEX_HEAD = {
     "T_end": r"$T_{\mathrm{end}}$ in $s$",

@@ -168,7 +168,7 @@ def _check(value: Any, hint: Any, f: dataclasses.Field[Any], where: str) -> Any:
 
 def _range(value: Any, f: dataclasses.Field[Any], where: str) -> Range:
     """A range ``[lo, hi]`` of numbers (a number ``v`` for ``[v, v]``), each in the field's bounds."""
-    pair = value if isinstance(value, list) else [value, value]
+    pair = list(value) if isinstance(value, (list, tuple)) else [value, value]
     expected = f"expected a number or a range [lo, hi] of numbers in {allowed(f).removeprefix('a number in ')}"
     if len(pair) != 2 or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in pair):
         raise ConfigError(f"{where}: {value!r} is not allowed; {expected}")

@@ -24,7 +24,8 @@ SCENARIO_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}\Z")  # a protocol's ke
 
 @dataclass(frozen=True)
 class Script:
-    """What a simulated person does in one scenario (SPEC §10)."""
+    """Rehearsals, demos and virtual studies simulate the scenario's trials with it (SPEC §10).
+    A range is drawn per trial; a number is that value."""
 
     intent: str = param(
         "before",
@@ -67,6 +68,12 @@ class Script:
     )
 
     def __post_init__(self) -> None:
+        for f in fields(self):  # a number is the range [v, v]; a list a range (as the protocol reads them)
+            r = getattr(self, f.name)
+            if not f.metadata["choices"] and r is not None:
+                object.__setattr__(
+                    self, f.name, (float(r), float(r)) if isinstance(r, (int, float)) else tuple(map(float, r))
+                )
         if self.change_to != "none" and self.change_when != "time" and self.change_at is None:
             raise ValueError(f"change_at: needed when change_when is {self.change_when}")
 

@@ -54,7 +54,8 @@ their instructions), which algorithms are compared behind which colors, how tria
 grouped in blocks, the questionnaires, the street and the trial's timing. `experiment
 participant new --protocol FILE` reads it (a participant keeps the protocol it was created
 with, by hash); `protocols/varga2026.yaml` is the paper's study, `protocols/pilot.yaml` a
-6-trial version of it.
+6-trial version of it, `protocols/speed_distance.yaml` the paper's paradigm with the
+vehicle's speed and start distance as conditions.
 
 Every key a protocol may give is listed below, each section's keys in the order they are
 read. A key left out takes its default; an unknown key, a value of the wrong type or out
@@ -65,7 +66,8 @@ allowed, e.g.
 
 In a key path `[i]` is an entry of a list and `<name>` (or `<id>`) a name of a mapping:
 one of the names listed, or one you choose. The examples are from `protocols/varga2026.yaml`
-(and its parameter file) where it gives the key, else the default.
+(and its parameter file) where it gives the key, else from `protocols/speed_distance.yaml`,
+else the default (— where the default is to leave the key out).
 
 This file is generated from the definitions that validate a protocol
 (`experiment/study/protocol.py` and what it reads); do not edit it, run

@@ -21,7 +21,7 @@ TEXT = refused(lambda v, ctx: isinstance(v, str) and bool(v.strip()), "expected 
 
 @dataclass(frozen=True)
 class Vehicle:
-    """The vehicle under test at a scenario's start; what it leaves out is the protocol's geometry."""
+    """Where and how fast the vehicle under test starts, and the speed it cruises at."""
 
     distance: float | None = param(
         None, lo=5.0, hi=1000.0, unit="m", doc="its distance to the crossing at the start; left out: geometry.veh_start"
@@ -61,8 +61,8 @@ BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expecte
 @dataclass(frozen=True)
 class Scenario:
     """A scenario: what the participant is told, the street and the vehicle's start, the
-    eHMI, and what a simulated person does (core.script). What it leaves out is the
-    protocol's: :meth:`Protocol.street` and :meth:`Protocol.parameters` resolve it."""
+    eHMI, and what a simulated person does. What it leaves out is the protocol's; the
+    algorithms hold its vehicle's cruising speed."""
 
     instruction: str = param(REQUIRED, rules=(TEXT,), doc="read out to the participant before each trial")
     vehicle: Vehicle = param(

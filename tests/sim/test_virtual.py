@@ -123,3 +123,28 @@ def test_a_local_dask_cluster_of_two_workers_runs_the_same_study(tmp_path):
             for x, y in zip(ta, tb):  # bit for bit, but for the solver's wall time
                 same = [r._replace(solve_ms=0.0) for r in a.ticks(x["trial_id"])]
                 assert same == [r._replace(solve_ms=0.0) for r in b.ticks(y["trial_id"])]
+
+
+def test_a_study_of_its_own_scenarios_runs_virtually_each_from_its_own_start(tmp_path, cli):
+    """protocols/speed_distance.yaml: four scenarios of the lab's naming, each with its vehicle's
+    start and a simulated person's script; the algorithms hold each scenario's speed."""
+    text = (ROOT / "protocols" / "speed_distance.yaml").read_text().replace("repetitions: 2", "repetitions: 1")
+    (tmp_path / "sd.yaml").write_text(text)
+    out = cli(
+        "simulate-study", "--protocol", str(tmp_path / "sd.yaml"), "--participants", "1", "--data", str(tmp_path / "v")
+    )
+    assert "12 trials" in out.stdout
+    with open_participant(tmp_path / "v", "P01", readonly=True) as st:
+        trials = active_trials(st)
+        assert len(trials) == 12 and all(t["status"] == "complete" for t in trials)
+        for t in trials:
+            ticks = st.ticks(t["trial_id"])
+            speed = 13.89 if t["scenario"].startswith("fast") else 8.33
+            assert ticks[0].x_veh == pytest.approx(50.0 if t["scenario"].endswith("near") else 80.0, abs=0.5)
+            assert ticks[0].v_veh == pytest.approx(speed, abs=0.1)
+            later = max(r.v_veh for r in ticks[4 * 90 :])  # the car holds its own cruise, not 8.33 m/s
+            assert later > 10.0 if t["scenario"].startswith("fast") else later < 8.5
+    cli("analyze", str(tmp_path / "v"), "--out", str(tmp_path / "r"))
+    kruskal = (tmp_path / "r" / "kruskal.csv").read_text()
+    for name in ("slow_far", "slow_near", "fast_far", "fast_near"):  # a lab's own study: all its scenarios
+        assert kruskal.count(f"\n{name},") == 3 and (tmp_path / "r" / f"table_{name}.md").is_file()

@@ -89,8 +89,8 @@ CASES = [
     (
         "scenarios",
         "study",
-        "approach: [60, 78]}\n    instruction: >-\n      Please proceed to the markings. In this situation, you actually want to cross the road\n      after",
-        "approach: [78, 60]}\n    instruction: >-\n      Please proceed to the markings. In this situation, you actually want to cross the road\n      after",
+        "change_to: before, change_when: time, approach: [60, 78]}",
+        "change_to: before, change_when: time, approach: [78, 60]}",
         "scenarios.delayed_crossing.person.approach",
         "approach",
     ),

@@ -32,7 +32,13 @@ class IampdmParams:
     # braking is negative
     a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²", doc="the vehicle's strongest planned braking (θ)")
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²", doc="the vehicle's strongest planned acceleration (θ)")
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="v_veh_ref: the vehicle's reference speed")
+    v_ref_veh: float = param(
+        8.33,
+        lo=0.0,
+        hi=40.0,
+        unit="m/s",
+        doc="v_veh_ref: the speed it holds; in a protocol, left out: the scenario's cruise",
+    )
     v_ped_ref: float = param(
         1.4, lo=0.1, hi=5.0, unit="m/s", doc="v_ped_ref of the pedestrian model: a pedestrian's free walking speed"
     )

@@ -17,7 +17,13 @@ class NiaParams:
     )
     t_nia: float = param(6.0, lo=0.0, hi=120.0, unit="s", doc="t_NIA: wait once stopped, then drive off")
     a_restart: float = param(0.8, lo=0.01, hi=5.0, unit="m/s²", doc="the cautious drive-off's acceleration at most")
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="v_veh_ref: the vehicle's reference speed")
+    v_ref_veh: float = param(
+        8.33,
+        lo=0.0,
+        hi=40.0,
+        unit="m/s",
+        doc="v_veh_ref: the speed it holds; in a protocol, left out: the scenario's cruise",
+    )
     # braking is negative
     a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²", doc="the vehicle's strongest braking")
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²", doc="the vehicle's strongest acceleration")

@@ -41,7 +41,13 @@ class RbdmParams:
     intention_band: float = param(
         0.25, lo=0.0, hi=1.0, doc="a change of the intention beyond this restarts the discount of eq. (10)"
     )
-    v_ref_veh: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="v_veh_ref: the vehicle's reference speed")
+    v_ref_veh: float = param(
+        8.33,
+        lo=0.0,
+        hi=40.0,
+        unit="m/s",
+        doc="v_veh_ref: the speed it holds; in a protocol, left out: the scenario's cruise",
+    )
     # braking is negative
     a_min: float = param(-4.0, lo=-10.0, hi=-0.5, unit="m/s²", doc="the vehicle's strongest braking")
     a_max: float = param(2.0, lo=0.0, hi=5.0, unit="m/s²", doc="the vehicle's strongest acceleration")
