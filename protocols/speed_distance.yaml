@@ -1,6 +1,6 @@
 # The paper's paradigm with the vehicle's speed and start distance as factors: 30 and
-# 50 km/h, from 80 m and from 50 m, each a scenario (the algorithms stay behind colors).
-# The algorithms hold each scenario's speed (no v_ref_veh in their parameters).
+# 50 km/h, from 80 m and from 50 m, crossed within participants (the algorithms stay behind
+# colors). The algorithms hold each condition's speed (no v_ref_veh in their parameters).
 study: speed_distance
 title: Crossing in front of an automated vehicle at two speeds and two distances
 seed: 4242
@@ -10,28 +10,27 @@ algorithms:
   rbdm: {}
   nia: {}
 
+factors:            # each level changes every scenario; a condition is crossing-<speed>-<distance>
+  speed:
+    assign: within
+    levels:
+      slow: {vehicle: {speed: 8.33}}                            # 30 km/h
+      fast: {vehicle: {speed: 13.89}, person: {gap: [3.0, 5.0]}}  # 50 km/h: a longer gap asked
+  distance:
+    assign: within
+    levels:
+      far: {vehicle: {distance: 80}}
+      near: {vehicle: {distance: 50}, person: {approach: [40, 48]}}  # they walk up sooner
+
 scenarios:
-  slow_far:
-    vehicle: {distance: 80, speed: 8.33}   # 30 km/h
+  crossing:
     person: {intent: before}
-    instruction: &cross >-
+    instruction: >-
       Please proceed to the markings. You want to cross the road in front of the vehicle if
       you feel safe. Press the button while you want to cross in front of it.
-  slow_near:
-    vehicle: {distance: 50, speed: 8.33}
-    person: {intent: before, approach: [40, 48]}   # the car starts closer: they walk up sooner
-    instruction: *cross
-  fast_far:
-    vehicle: {distance: 80, speed: 13.89}  # 50 km/h
-    person: {intent: before, gap: [3.0, 5.0]}      # a faster car asks for a longer gap
-    instruction: *cross
-  fast_near:
-    vehicle: {distance: 50, speed: 13.89}
-    person: {intent: before, approach: [40, 48], gap: [3.0, 5.0]}
-    instruction: *cross
 
-blocks:             # one block: the four conditions, counterbalanced, twice per algorithm
-  - scenarios: [slow_far, slow_near, fast_far, fast_near]
+blocks:             # one block: the four conditions in a balanced Latin square order, twice per algorithm
+  - scenarios: [crossing]
     repetitions: 2
     questionnaire: after
 final_questionnaire: final
@@ -54,6 +53,6 @@ answer_table:
   - {from: 10, to: 12, label: strong}
   - {from: 13, to: 15, label: very strong}
 
-geometry: {}        # SPEC §2 defaults; each scenario sets the vehicle's start
+geometry: {}        # SPEC §2 defaults; the factors set the vehicle's start
 calibration: {yaw: 0.0, offset_x: 0.0, offset_y: 0.0}   # measure per rig
 timing: {rate: 90, timeout: 60, end_delay: 2}

@@ -48,14 +48,48 @@ def color_key(protocol: Protocol, index: int, secret: bytes | None = None) -> di
 
 
 def scenario_order(protocol: Protocol, index: int, block: int) -> tuple[str, ...]:
-    """The order of block ``block``'s scenarios for participant ``index`` (block from 1)."""
-    names = protocol.blocks[block - 1].scenarios
-    orders = list(itertools.permutations(names))
+    """The order of block ``block``'s scenarios (its conditions, with factors) for participant
+    ``index`` (block from 1): every order in turn, or with within-subject factors the rows of
+    a balanced Latin square (so each condition follows each other equally often)."""
+    names = block_conditions(protocol, index, block)
+    within = any(f.assign == "within" for f in protocol.factors.values())
+    orders = latin_square(names) if within else list(itertools.permutations(names))
     n_keys = len(list(itertools.permutations(protocol.algorithms)))
     # block b changes order every n_keys·|orders|^(b-1) participants: every combination
     # of the blocks' orders meets every color key equally often
     period = n_keys * len(orders) ** (block - 1)
     return orders[(index // period) % len(orders)] if len(orders) > 1 else orders[0]
+
+
+def block_conditions(protocol: Protocol, index: int, block: int) -> tuple[str, ...]:
+    """Block ``block``'s scenarios, or with factors its conditions for participant ``index``:
+    each scenario at every level of the within-subject factors and at the participant's level
+    of each between-subject one."""
+    names = protocol.blocks[block - 1].scenarios
+    if not protocol.factors:
+        return names
+    mine = between_levels(protocol, index)
+    options = [tuple(f.levels) if f.assign == "within" else (mine[n],) for n, f in protocol.factors.items()]
+    return tuple("-".join((s, *levels)) for s in names for levels in itertools.product(*options))
+
+
+def between_levels(protocol: Protocol, index: int) -> dict[str, str]:
+    """Participant ``index``'s level of each between-subject factor: the combinations in turn,
+    each held by n_keys consecutive participants, so every color key meets every level."""
+    between = {n: tuple(f.levels) for n, f in protocol.factors.items() if f.assign == "between"}
+    n_keys = len(list(itertools.permutations(protocol.algorithms)))
+    combos = list(itertools.product(*between.values()))
+    return dict(zip(between, combos[(index // n_keys) % len(combos)])) if between else {}
+
+
+def latin_square(names: tuple[str, ...]) -> list[tuple[str, ...]]:
+    """The rows of a balanced Latin square of ``names`` (Williams 1949): each name at each
+    position once, and after each other name once (n even; for n odd, with the rows reversed)."""
+    n = len(names)
+    first = [0] + [(k + 1) // 2 if k % 2 else n - k // 2 for k in range(1, n)]
+    rows = [[(c + r) % n for c in first] for r in range(n)]
+    rows += [row[::-1] for row in rows] if n % 2 else []
+    return [tuple(names[i] for i in row) for row in rows]
 
 
 def make_plan(
@@ -69,8 +103,9 @@ def make_plan(
     colors = list(protocol.colors)
     trials: list[PlannedTrial] = []
     for b, block in enumerate(protocol.blocks, start=1):
-        for _s_i, scenario in enumerate(scenario_order(protocol, index, b)):
-            rng = np.random.default_rng([seed, index, b, protocol.blocks[b - 1].scenarios.index(scenario)])
+        names = block_conditions(protocol, index, b)
+        for scenario in scenario_order(protocol, index, b):
+            rng = np.random.default_rng([seed, index, b, names.index(scenario)])
             sequence = [c for c in colors for _ in range(block.repetitions)]
             rng.shuffle(sequence)
             trials += [PlannedTrial(len(trials) + k, b, scenario, c) for k, c in enumerate(sequence)]

@@ -16,6 +16,7 @@ from ..core.scene import COLORS, Calibration, Geometry
 from ..wire.messages import ITEM_TYPES, MAX_SCALE_STEPS, RIG_PATTERN
 from ..wire.yamlfile import load_yaml
 from .answer_table import ANSWER_ROW, read_answer_table
+from .factors import Factor, read_factors
 from .scenario import TEXT, Scenario, given_speed, read_scenarios
 
 
@@ -268,7 +269,8 @@ def _blocks(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[Bl
     if not isinstance(value, list) or not value:
         source.fail(key, "expected a list of blocks")
     allowed = [f.name for f in declared(Block)]
-    defined = {"scenario_names": tuple(ctx["scenarios"]), "questionnaires": ctx["questionnaires"]}
+    names = tuple(n for n, sc in ctx["scenarios"].items() if not sc.levels)  # conditions come of the factors
+    defined = {"scenario_names": names, "questionnaires": ctx["questionnaires"]}
     blocks = []
     for i, b in enumerate(value):
         k = f"{key}[{i}]"
@@ -320,6 +322,13 @@ class Protocol:
         each="<name>",
         names=NAMES,
     )
+    factors: dict = param(  # name -> Factor
+        None,
+        read=read_factors,
+        doc="conditions besides the algorithm: each level changes every scenario",
+        section=Factor,
+        each="<name>",
+    )
     scenarios: dict = param(  # name -> Scenario
         REQUIRED,
         read=read_scenarios,
@@ -347,7 +356,10 @@ class Protocol:
 
     @property
     def n_trials(self) -> int:
-        return sum(len(b.scenarios) * b.repetitions * len(self.algorithms) for b in self.blocks)
+        within = 1
+        for f in self.factors.values():
+            within *= len(f.levels) if f.assign == "within" else 1
+        return sum(len(b.scenarios) * within * b.repetitions * len(self.algorithms) for b in self.blocks)
 
     def street(self, scenario: str) -> tuple[Geometry, bool, float]:
         """The geometry, eHMI and cruising speed of ``scenario``'s trials."""

@@ -5,6 +5,7 @@ protocol's geometry, so that the vehicle's cruising speed has one source."""
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,9 @@ class Scenario:
         section=Script,
     )
 
+    base: str = ""  # of a condition (the scenario at factor levels): its scenario
+    levels: tuple[str, ...] = ()  # ... and its level of each factor, in the factors' order
+
     def street(self, geometry: Geometry, ehmi: bool) -> tuple[Geometry, bool, float]:
         """This scenario's geometry (the vehicle's start in it), eHMI and cruising speed, in a
         protocol of ``geometry`` and ``ehmi``: the one source of the vehicle's speed."""
@@ -100,10 +104,36 @@ def read_scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> d
         if not isinstance(spec, dict):
             source.fail(k, f"expected a mapping with the keys {', '.join(allowed)}")
         source.unknown(k, spec, allowed)
-        scenarios[name] = sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
-        cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
-        _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
+        scenarios[name] = _scenario(spec, k, name, source, ctx)
+        for levels in conditions(ctx["factors"]):  # a condition: the scenario at one level of each factor
+            changed = spec
+            for factor, level in zip(ctx["factors"].values(), levels, strict=True):
+                changed = _changed(changed, factor.levels[level])
+            cname = "-".join((name, *levels))
+            if not SCENARIO_NAME.match(cname):
+                source.fail(k, f"its condition '{cname}' is over 32 characters; shorten the names")
+            scenarios[cname] = dataclasses.replace(_scenario(changed, k, name, source, ctx), base=name, levels=levels)
     return scenarios
+
+
+def _scenario(spec: Mapping[str, Any], k: str, name: str, source: Source, ctx: Mapping[str, Any]) -> Scenario:
+    sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
+    cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
+    _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
+    return sc
+
+
+def _changed(spec: Mapping[str, Any], change: Mapping[str, Any]) -> dict[str, Any]:
+    """A scenario's spec with a factor level's change in place (a mapping's keys merged into it)."""
+    out = dict(spec)
+    for key, value in change.items():
+        out[key] = {**(out.get(key) or {}), **value} if isinstance(value, dict) else value
+    return out
+
+
+def conditions(factors: Mapping[str, Any]) -> list[tuple[str, ...]]:
+    """Every combination of the factors' levels, one level per factor in their order (none: none)."""
+    return list(itertools.product(*(tuple(f.levels) for f in factors.values()))) if factors else []
 
 
 def _same_speed(cruise: float, k: str, given: str, source: Source, ctx: Mapping[str, Any]) -> None:

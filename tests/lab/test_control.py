@@ -36,7 +36,7 @@ def test_unphysical_or_unbuilt_start_requests_are_refused_naming_the_field_witho
         ({"algorithm": "rbdm", "trial": {"mrm_jerk": -100}}, "start.trial.mrm_jerk: -100.0 is out of range"),
         ({"algorithm": "nia", "trial": {"timeout": 1e12}}, "start.trial.timeout: 1000000000000.0 is out of range"),
         ({"algorithm": "iampdm", "parameters": {"horizon": 100, "dt": 0.02}}, "start.parameters: the iampdm solver"),
-        ({"algorithm": "nia", "scenario": "jaywalking"}, "start.scenario: 'jaywalking' is not allowed"),
+        ({"algorithm": "nia", "scenario": "jay walking"}, "start.scenario: 'jay walking' is not allowed"),
         ({"algorithm": "nia", "trial_id": "../../x"}, "start.trial_id"),
         ({"algorithm": "nia", "colour": "red"}, "start.colour: unknown key"),
         ({"algorithm": "rbdm", "parameters": {"a_min": 1.0}}, "start.parameters.a_min: 1.0 is out of range"),

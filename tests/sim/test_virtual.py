@@ -126,8 +126,8 @@ def test_a_local_dask_cluster_of_two_workers_runs_the_same_study(tmp_path):
 
 
 def test_a_study_of_its_own_scenarios_runs_virtually_each_from_its_own_start(tmp_path, cli):
-    """protocols/speed_distance.yaml: four scenarios of the lab's naming, each with its vehicle's
-    start and a simulated person's script; the algorithms hold each scenario's speed."""
+    """protocols/speed_distance.yaml: two factors (speed, distance), each level changing the
+    vehicle's start and the simulated person; the algorithms hold each condition's speed."""
     text = (ROOT / "protocols" / "speed_distance.yaml").read_text().replace("repetitions: 2", "repetitions: 1")
     (tmp_path / "sd.yaml").write_text(text)
     out = cli(
@@ -139,12 +139,13 @@ def test_a_study_of_its_own_scenarios_runs_virtually_each_from_its_own_start(tmp
         assert len(trials) == 12 and all(t["status"] == "complete" for t in trials)
         for t in trials:
             ticks = st.ticks(t["trial_id"])
-            speed = 13.89 if t["scenario"].startswith("fast") else 8.33
-            assert ticks[0].x_veh == pytest.approx(50.0 if t["scenario"].endswith("near") else 80.0, abs=0.5)
+            fast = "-fast-" in t["scenario"]
+            speed = 13.89 if fast else 8.33
+            assert ticks[0].x_veh == pytest.approx(50.0 if t["scenario"].endswith("-near") else 80.0, abs=0.5)
             assert ticks[0].v_veh == pytest.approx(speed, abs=0.1)
             later = max(r.v_veh for r in ticks[4 * 90 :])  # the car holds its own cruise, not 8.33 m/s
-            assert later > 10.0 if t["scenario"].startswith("fast") else later < 8.5
+            assert later > 10.0 if fast else later < 8.5
     cli("analyze", str(tmp_path / "v"), "--out", str(tmp_path / "r"))
     kruskal = (tmp_path / "r" / "kruskal.csv").read_text()
-    for name in ("slow_far", "slow_near", "fast_far", "fast_near"):  # a lab's own study: all its scenarios
+    for name in ("crossing-slow-far", "crossing-slow-near", "crossing-fast-far", "crossing-fast-near"):
         assert kruskal.count(f"\n{name},") == 3 and (tmp_path / "r" / f"table_{name}.md").is_file()

@@ -134,6 +134,22 @@ CASES = [
         "scenarios.crossing.instruction",
         "instruction",
     ),
+    (
+        "factors",
+        "study",
+        "blocks:  ",
+        "factors:\n  light:\n    assign: sometimes\n    levels: {a: {}, b: {}}\nblocks:  ",
+        "factors.light.assign",
+        "assign",
+    ),
+    (
+        "factors",
+        "study",
+        "blocks:  ",
+        "factors:\n  light:\n    levels: {a: {ehmi: true}, b: {lights: 2}}\nblocks:  ",
+        "factors.light.levels.b.lights",
+        "levels",
+    ),
     ("blocks", "study", "    repetitions: 3  # per", "    repeats: 3  # per", "blocks[0].repeats", "repeats"),
     ("blocks", "study", "    repetitions: 3\n", "    repetitions: 30\n", "blocks[1].repetitions", "repetitions: 30"),
     (
