@@ -16,6 +16,7 @@ from .lab.children import Terminated, install_signal_handlers
 from .replay import commands as replay
 from .sim import commands as sim
 from .study import commands as study
+from .study import xdf
 from .view import commands as view
 
 # Each part declares its commands beside their handlers; here they are listed in the order `--help` shows them.
@@ -28,6 +29,7 @@ COMMANDS = (
     lab.add_loop,
     lab.add_sim_participant,
     lab.add_bridge,
+    lab.add_lsl_out,
     lab.add_calibrate,
     lab.add_trial,
     lab.add_lab_certs,
@@ -37,6 +39,7 @@ COMMANDS = (
     study.add_plan,
     study.add_run,
     study.add_export,
+    xdf.add_import_xdf,
     study.add_exclude,
     sim.add_simulate_study,
     sim.add_tune,

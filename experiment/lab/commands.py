@@ -165,7 +165,9 @@ def trial(args) -> int:
 
 
 def add_bridge(sub) -> None:
-    br = sub.add_parser("bridge", help="publish a real device: a gamepad trigger or a Vive tracker")
+    br = sub.add_parser(
+        "bridge", help="publish a real device: a gamepad trigger, a Vive tracker, or LSL streams (any mocap system)"
+    )
     brs = br.add_subparsers(dest="device_kind", required=True)
     gp = brs.add_parser("gamepad", help="an SDL joystick axis or button as the crossing intention (pygame)")
     gp.add_argument("--joystick", type=int, default=0, help="SDL joystick number (default 0)")
@@ -187,6 +189,112 @@ def add_bridge(sub) -> None:
     add_bus_flags(vv, hub=False)
     add_realtime_flag(vv)
     vv.set_defaults(func=bridge)
+    add_lsl_bridge(brs)
+
+
+def add_lsl_flag(p) -> None:
+    from .lsl import SCOPES
+
+    p.add_argument(
+        "--lsl-scope",
+        choices=SCOPES,
+        default="machine",
+        help="LSL discovery: this machine only (default), or lan: liblsl's own configuration, the network's",
+    )
+
+
+def add_lsl_bridge(brs) -> None:
+    ls = brs.add_parser(
+        "lsl", help="any LSL stream as the tracker (a mocap system's) and, optionally, as the crossing intention"
+    )
+    ls.add_argument("--tracker", required=True, metavar="NAME_OR_QUERY", help="the mocap stream: a name or type='MoCap'")
+    ls.add_argument("--joystick", metavar="NAME_OR_QUERY", help="the intention's stream (a response box, a pedal)")
+    ls.add_argument("--rig-file", metavar="FILE", help="YAML with lsl: {tracker: {...}, joystick: {...}} mappings")
+    ls.add_argument("--channels", type=_channels, help="the tracker stream's channels of its X,Y,Z (default 0,1,2)")
+    ls.add_argument("--axes", type=_axes, help="the stream's axes that are the room's x,y,z (default x,y,z; Y-up: x,-z,y)")
+    ls.add_argument("--scale", type=float, help="metres per unit of the tracker stream (default 1; millimetres: 0.001)")
+    ls.add_argument("--intention-channel", type=int, help="the joystick stream's channel (default 0)")
+    ls.add_argument("--source", choices=("axis", "button"), help="the channel is an axis (scaled) or a button (>= 0.5)")
+    ls.add_argument("--released", type=float, help="the channel's value when released (default 0)")
+    ls.add_argument("--pressed", type=float, help="the channel's value when fully pressed (default 1)")
+    ls.add_argument("--wait", type=seconds, help="give up when the streams are not found in this time (default: wait)")
+    ls.add_argument("--device", default="lsl", help="device name in the keys (default lsl)")
+    ls.add_argument("--duration", type=seconds)
+    add_lsl_flag(ls)
+    add_bus_flags(ls, hub=False)
+    add_realtime_flag(ls)
+    ls.set_defaults(func=bridge)
+
+
+def _channels(text: str) -> tuple[int, int, int]:
+    parts = text.split(",")
+    if len(parts) != 3 or not all(p.strip().isdigit() for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three channel numbers from 0, e.g. 0,1,2")
+    a, b, c = (int(p) for p in parts)
+    return a, b, c
+
+
+def _axes(text: str) -> tuple[str, str, str]:
+    from .lsl import AXES
+
+    parts = tuple(p.strip() for p in text.split(","))
+    if len(parts) != 3 or not all(p in AXES for p in parts) or len({p[-1] for p in parts}) != 3:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected the stream's axes for room x,y,z, each once, e.g. x,-z,y")
+    return parts[0], parts[1], parts[2]
+
+
+def lsl_bridge(args) -> dict:
+    import math
+
+    from ..wire.bus import Endpoints
+    from ..wire.yamlfile import load_yaml
+    from . import lsl
+
+    lsl.use_lsl_config(args.lsl_scope)
+    section: dict = {}
+    if args.rig_file:
+        data, _ = load_yaml(args.rig_file)
+        section = (data or {}).get("lsl") or {} if isinstance(data, dict) else {}
+        if not isinstance(section, dict) or set(section) - {"tracker", "joystick"}:
+            raise ValueError(f"{args.rig_file}: lsl: expected a mapping with tracker: and joystick:")
+    x, y, z = args.channels or (None, None, None)
+    ax, ay, az = args.axes or (None, None, None)
+    flags = {"x_channel": x, "y_channel": y, "z_channel": z, "room_x": ax, "room_y": ay, "room_z": az}
+    mapping = lsl.tracker_mapping(section.get("tracker"), {**flags, "scale": args.scale}, "lsl.tracker")
+    given = {"index": args.intention_channel, "source": args.source, "released": args.released, "pressed": args.pressed}
+    trigger = lsl.lsl_trigger(**(section.get("joystick") or {}), **{k: v for k, v in given.items() if v is not None})
+    return lsl.run_lsl_bridge(
+        args.tracker,
+        args.joystick,
+        mapping,
+        trigger,
+        args.rig,
+        Endpoints.from_flags(args, hub=False),
+        args.device,
+        realtime=not args.no_realtime,
+        wait=args.wait if args.wait is not None else math.inf,
+        duration=args.duration,
+    )
+
+
+def add_lsl_out(sub) -> None:
+    lo = sub.add_parser("lsl-out", help="the rig's LSL outlet: vehicle and pedestrian state, and trial markers")
+    lo.add_argument("--rate", type=float, default=90.0, help="the state stream's nominal rate [Hz] (the loop's: 90)")
+    lo.add_argument("--duration", type=seconds)
+    add_lsl_flag(lo)
+    add_bus_flags(lo, hub=False)
+    lo.set_defaults(func=lsl_out)
+
+
+def lsl_out(args) -> int:
+    from ..wire.bus import Endpoints
+    from .lsl import use_lsl_config
+    from .lsl_out import run_lsl_out
+
+    use_lsl_config(args.lsl_scope)
+    counts = run_lsl_out(args.rig, Endpoints.from_flags(args, hub=False), args.rate, args.duration)
+    print(json.dumps(counts), file=sys.stderr)
+    return 0
 
 
 def bridge(args) -> int:
@@ -195,6 +303,9 @@ def bridge(args) -> int:
     from . import bridges
 
     ep = Endpoints.from_flags(args, hub=False)
+    if args.device_kind == "lsl":
+        print(json.dumps(lsl_bridge(args)), file=sys.stderr)
+        return 0
     if args.device_kind == "gamepad":
         mapping = build(
             bridges.TriggerMapping,

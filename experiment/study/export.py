@@ -156,7 +156,8 @@ def _write_parquet(df: pd.DataFrame, path: Path, table: str | None) -> None:
 
 
 def export(store: Store, fmt: str, out: Path, unblind: bool = False) -> list[Path]:
-    """The store's four tables as ``out/NAME.csv`` or ``.parquet``."""
+    """The store's four tables as ``out/NAME.csv`` or ``.parquet``, and the tables ``import-xdf``
+    wrote beside the store (``xdf_*``: other devices' streams lined up with the trials)."""
     if fmt not in ("csv", "parquet"):
         raise ValueError(f"--format {fmt!r} is not allowed; allowed: csv, parquet (mcap: export_mcap.write_mcap)")
     out = Path(out)
@@ -166,4 +167,15 @@ def export(store: Store, fmt: str, out: Path, unblind: bool = False) -> list[Pat
         path = out / f"{name}.{fmt}"
         write_atomic(df, path, fmt, name)
         written.append(path)
+    for name, df in xdf_tables(store).items():
+        path = out / f"{name}.{fmt}"
+        write_atomic(df, path, fmt)
+        written.append(path)
     return written
+
+
+def xdf_tables(store: Store) -> dict[str, pd.DataFrame]:
+    """The tables ``experiment import-xdf`` wrote beside the store, by name (none: empty)."""
+    folder = Path(store.path).parent / "xdf"
+    found = sorted(folder.glob("xdf_*.csv")) + sorted(folder.glob("xdf_*.parquet")) if folder.is_dir() else []
+    return {p.stem: pd.read_csv(p) if p.suffix == ".csv" else pd.read_parquet(p) for p in found}
