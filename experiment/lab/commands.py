@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 
@@ -207,11 +208,15 @@ def add_lsl_bridge(brs) -> None:
     ls = brs.add_parser(
         "lsl", help="any LSL stream as the tracker (a mocap system's) and, optionally, as the crossing intention"
     )
-    ls.add_argument("--tracker", required=True, metavar="NAME_OR_QUERY", help="the mocap stream: a name or type='MoCap'")
+    ls.add_argument(
+        "--tracker", required=True, metavar="NAME_OR_QUERY", help="the mocap stream: a name or type='MoCap'"
+    )
     ls.add_argument("--joystick", metavar="NAME_OR_QUERY", help="the intention's stream (a response box, a pedal)")
     ls.add_argument("--rig-file", metavar="FILE", help="YAML with lsl: {tracker: {...}, joystick: {...}} mappings")
     ls.add_argument("--channels", type=_channels, help="the tracker stream's channels of its X,Y,Z (default 0,1,2)")
-    ls.add_argument("--axes", type=_axes, help="the stream's axes that are the room's x,y,z (default x,y,z; Y-up: x,-z,y)")
+    ls.add_argument(
+        "--axes", type=_axes, help="the stream's axes that are the room's x,y,z (default x,y,z; Y-up: x,-z,y)"
+    )
     ls.add_argument("--scale", type=float, help="metres per unit of the tracker stream (default 1; millimetres: 0.001)")
     ls.add_argument("--intention-channel", type=int, help="the joystick stream's channel (default 0)")
     ls.add_argument("--source", choices=("axis", "button"), help="the channel is an axis (scaled) or a button (>= 0.5)")
@@ -244,8 +249,6 @@ def _axes(text: str) -> tuple[str, str, str]:
 
 
 def lsl_bridge(args) -> dict:
-    import math
-
     from ..wire.bus import Endpoints
     from ..wire.yamlfile import load_yaml
     from . import lsl
@@ -254,7 +257,7 @@ def lsl_bridge(args) -> dict:
     section: dict = {}
     if args.rig_file:
         data, _ = load_yaml(args.rig_file)
-        section = (data or {}).get("lsl") or {} if isinstance(data, dict) else {}
+        section = data.get("lsl", {}) if isinstance(data, dict) else None
         if not isinstance(section, dict) or set(section) - {"tracker", "joystick"}:
             raise ValueError(f"{args.rig_file}: lsl: expected a mapping with tracker: and joystick:")
     x, y, z = args.channels or (None, None, None)
@@ -279,11 +282,21 @@ def lsl_bridge(args) -> dict:
 
 def add_lsl_out(sub) -> None:
     lo = sub.add_parser("lsl-out", help="the rig's LSL outlet: vehicle and pedestrian state, and trial markers")
-    lo.add_argument("--rate", type=float, default=90.0, help="the state stream's nominal rate [Hz] (the loop's: 90)")
+    lo.add_argument("--rate", type=_rate, default=90.0, help="the state stream's nominal rate [Hz] (the loop's: 90)")
     lo.add_argument("--duration", type=seconds)
     add_lsl_flag(lo)
     add_bus_flags(lo, hub=False)
     lo.set_defaults(func=lsl_out)
+
+
+def _rate(text: str) -> float:
+    try:
+        rate = float(text)
+    except ValueError:
+        rate = math.nan
+    if not 1.0 <= rate <= 1000.0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a rate in [1, 1000] Hz")
+    return rate
 
 
 def lsl_out(args) -> int:

@@ -67,6 +67,8 @@ def use_lsl_config(scope: str, say: Callable[[str], object] | None = None) -> st
         raise ValueError(f"--lsl-scope {scope!r} is not allowed; allowed: {', '.join(SCOPES)}")
     if scope == "lan":
         (say or (lambda m: print(m, file=sys.stderr)))(LAN_SCOPE_NOTE)
+        if os.environ.get("LSLAPICFG") == str(config_path()):  # inherited from a machine-scope parent
+            del os.environ["LSLAPICFG"]
         return os.environ.get("LSLAPICFG")
     path = config_path()
     if not path.is_file() or path.read_text() != MACHINE_CONFIG:
@@ -104,7 +106,9 @@ def resolve(query: str, wait: float, say: Callable[[str], object]) -> Any:
         if len(found) == 1:
             return found[0]
         if len(found) > 1:
-            names = "; ".join(f"{i.name()} (type {i.type()}, source {i.source_id() or '-'}, {i.hostname()})" for i in found)
+            names = "; ".join(
+                f"{i.name()} (type {i.type()}, source {i.source_id() or '-'}, {i.hostname()})" for i in found
+            )
             raise ValueError(f"{len(found)} LSL streams match {pred}: {names}; name one (e.g. source_id='...')")
         now = time.monotonic()
         if now >= deadline:

@@ -85,7 +85,9 @@ def rig_markers(streams: list[dict[str, Any]], rig: str | None) -> dict[str, Any
     names = [_info(s, "name") for s in streams]
     if len(found) != 1:
         which = f"hil-{rig}-markers" if rig else "a stream hil-<rig>-markers"
-        what = "none" if not found else f"{len(found)} ({', '.join(_info(s, 'name') for s in found)}: name one with --rig)"
+        what = (
+            "none" if not found else f"{len(found)} ({', '.join(_info(s, 'name') for s in found)}: name one with --rig)"
+        )
         raise ValueError(f"the recording needs {which} (experiment lsl-out); found {what}; its streams: {names}")
     return found[0]
 
@@ -115,7 +117,9 @@ def aligned(streams: list[dict[str, Any]], store: Store, rig: str | None) -> dic
     known = {t["trial_id"] for t in store.trials()}
     windows = {tid: w for tid, w in windows.items() if tid in known}
     if not windows:
-        raise ValueError(f"no trial of participant {pid} is marked in the recording (its trials: {', '.join(sorted(known))})")
+        raise ValueError(
+            f"no trial of participant {pid} is marked in the recording (its trials: {', '.join(sorted(known))})"
+        )
     events = {(e["trial_id"], e["event"]): e for e in store.events() if e["trial_id"] in windows}
     trials = []
     for tid, (t0, t1) in sorted(windows.items(), key=lambda kv: kv[1][0]):

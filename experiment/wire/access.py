@@ -40,9 +40,13 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "serve": ["session/answer", "session/command"],
         "watch": ["ready/*"],
     },
-    "device": {  # a tracker or gamepad bridge: it only publishes
-        "put": ["tracker/*", "joystick/*", "pad/*"],
+    "device": {  # a tracker or gamepad bridge: it only publishes (an LSL bridge its health too)
+        "put": ["tracker/*", "joystick/*", "pad/*", "health/bridge-$*"],
         "announce": ["ready/bridge-$*"],
+    },
+    "lsl": {  # the rig's LSL outlet (lsl-out): what a view hears, and the trial events; no key names an algorithm
+        "subscribe": ["vehicle", "trial/events", "trial/scene", "session/state"],
+        "announce": ["ready/lsl-out"],
     },
     "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm);
         "put": [

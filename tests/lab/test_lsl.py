@@ -95,9 +95,10 @@ def test_a_mocap_stream_drives_a_trial_recorded_to_xdf_and_imported_onto_the_tri
     xdf = tmp_path / "session.xdf"
     recorder = XdfRecorder(xdf, infos)
     keys = bus.Keys(name)
-    with bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s, open_participant(
-        data, pid
-    ) as store:
+    with (
+        bus.session(bus.Endpoints.node([endpoint]), wait=30.0, say=lambda m: None) as s,
+        open_participant(data, pid) as store,
+    ):
         rec = Recorder(s, name, store)
         state = s.declare_publisher(keys.session_state)
         deadline = time.monotonic() + 60
@@ -134,7 +135,7 @@ def test_a_mocap_stream_drives_a_trial_recorded_to_xdf_and_imported_onto_the_tri
     assert abs(ticks[0].tracker_y - START_Y) < 0.01 and ticks[-1].tracker_y < START_Y - 1.0, ticks[-1]
     assert all(r.joystick == 1.0 for r in ticks[5:])
     # push -> the tick that used the sample: its age at the tick, on the loop's clock
-    age = np.array([ (started["monotonic"] + r.t) - r.tracker_t for r in ticks if math.isfinite(r.tracker_t)]) * 1e3
+    age = np.array([(started["monotonic"] + r.t) - r.tracker_t for r in ticks if math.isfinite(r.tracker_t)]) * 1e3
     median, p99 = float(np.median(age)), float(np.percentile(age, 99))
     print(f"\nLSL push -> loop tick: median {median:.2f} ms, p99 {p99:.2f} ms, max {age.max():.2f} ms "
           f"({age.size} ticks); push -> arrival at the loop {stats['latency_ms']}")  # fmt: skip
