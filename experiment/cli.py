@@ -16,7 +16,6 @@ from .lab.children import Terminated, install_signal_handlers
 from .replay import commands as replay
 from .sim import commands as sim
 from .study import commands as study
-from .study import xdf
 from .view import commands as view
 
 # Each part declares its commands beside their handlers; here they are listed in the order `--help` shows them.
@@ -39,7 +38,7 @@ COMMANDS = (
     study.add_plan,
     study.add_run,
     study.add_export,
-    xdf.add_import_xdf,
+    study.add_import_xdf,
     study.add_exclude,
     sim.add_simulate_study,
     sim.add_tune,

@@ -193,12 +193,14 @@ def add_bridge(sub) -> None:
     add_lsl_bridge(brs)
 
 
-def add_lsl_flag(p) -> None:
-    from .lsl import SCOPES
+LSL_SCOPES = ("machine", "lan")  # lsl.SCOPES, spelled here: building the parser imports no bus (tested)
+LSL_AXES = ("x", "-x", "y", "-y", "z", "-z")  # lsl.AXES
 
+
+def add_lsl_flag(p) -> None:
     p.add_argument(
         "--lsl-scope",
-        choices=SCOPES,
+        choices=LSL_SCOPES,
         default="machine",
         help="LSL discovery: this machine only (default), or lan: liblsl's own configuration, the network's",
     )
@@ -240,10 +242,8 @@ def _channels(text: str) -> tuple[int, int, int]:
 
 
 def _axes(text: str) -> tuple[str, str, str]:
-    from .lsl import AXES
-
     parts = tuple(p.strip() for p in text.split(","))
-    if len(parts) != 3 or not all(p in AXES for p in parts) or len({p[-1] for p in parts}) != 3:
+    if len(parts) != 3 or not all(p in LSL_AXES for p in parts) or len({p[-1] for p in parts}) != 3:
         raise argparse.ArgumentTypeError(f"{text!r}: expected the stream's axes for room x,y,z, each once, e.g. x,-z,y")
     return parts[0], parts[1], parts[2]
 
@@ -257,9 +257,10 @@ def lsl_bridge(args) -> dict:
     section: dict = {}
     if args.rig_file:
         data, _ = load_yaml(args.rig_file)
-        section = data.get("lsl", {}) if isinstance(data, dict) else None
-        if not isinstance(section, dict) or set(section) - {"tracker", "joystick"}:
+        found = data.get("lsl", {}) if isinstance(data, dict) else None
+        if not isinstance(found, dict) or set(found) - {"tracker", "joystick"}:
             raise ValueError(f"{args.rig_file}: lsl: expected a mapping with tracker: and joystick:")
+        section = found
     x, y, z = args.channels or (None, None, None)
     ax, ay, az = args.axes or (None, None, None)
     flags = {"x_channel": x, "y_channel": y, "z_channel": z, "room_x": ax, "room_y": ay, "room_z": az}

@@ -268,3 +268,22 @@ def record(args) -> int:
 
     run_recorder(args.rig, Endpoints.from_flags(args, hub=False), args.out, duration=args.duration)
     return 0
+
+
+def add_import_xdf(sub) -> None:
+    p = sub.add_parser(
+        "import-xdf", help="line an XDF recording (LabRecorder) up with a participant's trials, as extra tables"
+    )
+    p.add_argument("file", help="the XDF file")
+    p.add_argument("--participant", required=True, help="the participant whose trials the recording holds")
+    p.add_argument("--rig", help="the rig whose markers to use (default: the one marker stream hil-<rig>-markers)")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv", help="csv (default) or parquet")
+    p.add_argument("--data", default="participants", help="data directory (default participants/)")
+    p.set_defaults(func=import_xdf)
+
+
+def import_xdf(args) -> int:
+    """``experiment import-xdf``: other devices' streams lined up with the trials (study/xdf.py)."""
+    from .xdf import run_import
+
+    return run_import(Path(args.file), args.participant, Path(args.data), args.format, args.rig)

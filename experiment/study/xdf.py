@@ -28,33 +28,21 @@ XDF_DIR = "xdf"  # beside store.sqlite: the imported tables, one file per table
 FORMATS = ("csv", "parquet")
 
 
-def add_import_xdf(sub) -> None:
-    p = sub.add_parser(
-        "import-xdf", help="line an XDF recording (LabRecorder) up with a participant's trials, as extra tables"
-    )
-    p.add_argument("file", help="the XDF file")
-    p.add_argument("--participant", required=True, help="the participant whose trials the recording holds")
-    p.add_argument("--rig", help="the rig whose markers to use (default: the one marker stream hil-<rig>-markers)")
-    p.add_argument("--format", choices=FORMATS, default="csv", help="csv (default) or parquet")
-    p.add_argument("--data", default="participants", help="data directory (default participants/)")
-    p.set_defaults(func=import_xdf)
-
-
-def import_xdf(args) -> int:
-    path = Path(args.file)
+def run_import(path: Path, participant: str, data: Path, fmt: str, rig: str | None) -> int:
+    """``experiment import-xdf``: the tables written, and a line on how well the trials lined up."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such XDF file")
     streams = load(path)
-    with open_participant(Path(args.data), args.participant, readonly=True) as store:
-        tables = aligned(streams, store, args.rig)
+    with open_participant(data, participant, readonly=True) as store:
+        tables = aligned(streams, store, rig)
         out = Path(store.path).parent / XDF_DIR
     out.mkdir(exist_ok=True)
     for old in out.iterdir():  # one recording's tables at a time: an import replaces the last
         if old.suffix in (".csv", ".parquet"):
             old.unlink()
     for name, df in tables.items():
-        write_atomic(df, out / f"{name}.{args.format}", args.format)
-        print(out / f"{name}.{args.format}")
+        write_atomic(df, out / f"{name}.{fmt}", fmt)
+        print(out / f"{name}.{fmt}")
     trials = tables["xdf_trials"]
     worst = trials["end_error_ms"].abs().max() if len(trials) else math.nan
     print(f"{len(trials)} trial(s) lined up; largest end mismatch against the store {worst:.3f} ms")

@@ -26,19 +26,21 @@ def test_a_y_up_millimetre_stream_maps_onto_the_room_and_a_lost_body_is_skipped(
 def test_the_rig_files_mapping_takes_the_flags_on_top_and_names_a_bad_key():
     m = tracker_mapping({"room_y": "-z", "scale": 0.001}, {"scale": None, "room_x": "y"}, "lsl.tracker")
     assert (m.room_x, m.room_y, m.scale) == ("y", "-z", 0.001)
-    with pytest.raises(ConfigError, match="lsl.tracker.rooom_x: unknown key"):
+    with pytest.raises(ConfigError, match=r"lsl\.tracker\.rooom_x: unknown key"):
         tracker_mapping({"rooom_x": "x"}, {}, "lsl.tracker")
-    with pytest.raises(ConfigError, match="lsl.tracker.room_x"):
+    with pytest.raises(ConfigError, match=r"lsl\.tracker\.room_x"):
         tracker_mapping({"room_x": "w"}, {}, "lsl.tracker")
 
 
 def _vehicle(seq, state="running", color="blue", v=8.0, a=0.0, ehmi=1.0, x=40.0):
-    return VehicleMessage(seq, 100.0 + seq / 90, seq, state, color, seq / 90, x, v, a, 4.0, 0.0, 0.0, 1.0, math.nan, ehmi)
+    t = seq / 90
+    return VehicleMessage(seq, 100.0 + t, seq, state, color, t, x, v, a, 4.0, 0.0, 0.0, 1.0, math.nan, ehmi)
 
 
 def test_markers_stamp_a_trial_on_the_loops_clock_with_its_color_and_the_vehicles_visible_decisions():
     mk = Markers()
-    out = mk.event({"event": "trial_started", "trial_id": "P1-t001a1", "t": 0.0, "monotonic": 100.0, "fields": []}, 100.0)
+    started = {"event": "trial_started", "trial_id": "P1-t001a1", "t": 0.0, "monotonic": 100.0, "fields": []}
+    out = mk.event(started, 100.0)
     assert out == []  # waits for the color
     out = mk.vehicle(_vehicle(1), 100.02)
     start = next(f for _, f in out if f["marker"] == "trial_start")
@@ -55,6 +57,12 @@ def test_markers_stamp_a_trial_on_the_loops_clock_with_its_color_and_the_vehicle
     q += mk.session({"phase": "after_trial"}, 107.0)
     assert [f["marker"] for _, f in q] == ["questionnaire_start", "questionnaire_end"]
     assert all("algorithm" not in json.dumps(f) for _, f in out + q)
+
+
+def test_the_commands_flags_allow_what_the_bridge_takes():
+    from experiment.lab import commands, lsl
+
+    assert commands.LSL_SCOPES == lsl.SCOPES and commands.LSL_AXES == lsl.AXES
 
 
 def test_the_outlet_hears_no_key_that_names_an_algorithm():
@@ -79,8 +87,8 @@ def test_bad_input_is_refused_naming_what_is_allowed(args, says):
 
 
 def test_a_file_that_is_not_xdf_is_refused(tmp_path):
-    from experiment.study.registry import create_participant
     from experiment.study.protocol import load_protocol
+    from experiment.study.registry import create_participant
     from tests.conftest import ROOT
 
     create_participant(tmp_path, load_protocol(ROOT / "protocols" / "pilot.yaml"), "X1")
