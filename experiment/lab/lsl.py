@@ -163,10 +163,16 @@ class Inlet:
     """One resolved stream read on a thread of its own: each sample converted (None: skipped) and
     published with its time stamp on this machine's monotonic clock."""
 
-    def __init__(self, info: Any, convert: Callable[[list[float]], Any], publish: Callable[[float, Any], None]):
+    def __init__(
+        self,
+        info: Any,
+        convert: Callable[[list[float]], Any],
+        publish: Callable[[float, Any], None],
+        realtime: bool = False,
+    ):
         import pylsl
 
-        self.info, self.convert, self.publish = info, convert, publish
+        self.info, self.convert, self.publish, self.realtime = info, convert, publish, realtime
         self.inlet = pylsl.StreamInlet(info, max_buflen=2, recover=True)
         self.offset = self.inlet.time_correction(timeout=5.0)  # [s] the sender's clock -> this machine's
         self.counts = {"received": 0, "published": 0, "skipped": 0}
@@ -175,7 +181,8 @@ class Inlet:
         self.thread = threading.Thread(target=self._run, name=f"lsl-{info.name()[:10]}", daemon=True)
 
     def _run(self) -> None:
-        realtime_priority()  # no-op without the right: the deadline is the sample's own
+        if self.realtime:  # the loop's priority: a sample is passed on the moment it arrives (normal if not allowed)
+            realtime_priority()
         next_correction = time.monotonic() + 1.0
         while not self.stop.is_set():
             sample, ts = self.inlet.pull_sample(timeout=0.1)
@@ -245,7 +252,7 @@ def run_lsl_bridge(
             seq["tracker"] += 1
             pos.put(encode_tracker(TrackerMessage(seq["tracker"], t, *p, 1.0, 0.0, 0.0, 0.0)))
 
-        inlets = [Inlet(found[0][1], lambda smp: room_position(smp, mapping), put_tracker)]
+        inlets = [Inlet(found[0][1], lambda smp: room_position(smp, mapping), put_tracker, realtime)]
         if joystick is not None:
             js = s.declare_publisher(keys.joystick(device), express=True, priority=bus.Priority.REAL_TIME)
 
@@ -253,7 +260,7 @@ def run_lsl_bridge(
                 seq["joystick"] += 1
                 js.put(encode_joystick(JoystickMessage(seq["joystick"], t, intention_from_raw(raw, trigger))))
 
-            inlets.append(Inlet(found[1][1], lambda smp: float(smp[trigger.index]), put_joystick))
+            inlets.append(Inlet(found[1][1], lambda smp: float(smp[trigger.index]), put_joystick, realtime))
         return _serve(s, keys, device, dict(zip([k for k, _ in found], inlets)), duration)
 
 

@@ -96,3 +96,13 @@ def test_a_file_that_is_not_xdf_is_refused(tmp_path):
     bad.write_bytes(b"not xdf at all")
     p = run_main("import-xdf", bad, "--participant", "X1", "--data", tmp_path, check=False)
     assert p.returncode == 2 and "not a readable XDF file" in p.stderr, p
+
+
+def test_a_bad_rig_file_and_a_stream_not_found_are_errors_naming_what_is_wrong(tmp_path):
+    rig_file = tmp_path / "rig.yaml"
+    rig_file.write_text("lsl:\n  tracker: {room_y: up}\n")
+    p = run_main("bridge", "lsl", "--tracker", "a", "--rig-file", rig_file, check=False)
+    assert p.returncode == 2 and "lsl.tracker.room_y: 'up' is not allowed" in p.stderr, p
+    p = run_main("bridge", "lsl", "--tracker", "no-such-stream-here", "--wait", "1", check=False)
+    assert p.returncode == 2 and "no LSL stream matches name='no-such-stream-here'" in p.stderr, p
+    assert "Traceback" not in p.stderr
