@@ -24,6 +24,7 @@ import pandas as pd
 from ..wire.messages import json_safe
 from . import within
 from .analysis import ALGORITHMS, METRICS, compare, remove_outliers
+from .factors import DELAYED, by_factor, factor_tables, objective_scenarios, study_factors
 from .page import page, reading
 from .tables import (
     LABEL,
@@ -39,15 +40,6 @@ from .tables import (
     scenario_table,
     score_table,
 )
-
-DELAYED = ("delayed_crossing", "delayed_remaining")  # SPEC §8: only scenarios 3 and 4 are objective data
-
-
-def objective_scenarios(planned) -> list[str]:
-    """The scenarios whose trials are the objective data: the paper's delayed ones (SPEC §8)
-    where a protocol plans them, else every scenario it plans (a lab's own study)."""
-    return [sc for sc in DELAYED if sc in planned] or sorted(planned)
-
 
 # The final questionnaire of protocols/varga2026.yaml (the session records it as block 0) and
 # its items Q1 (a color) and Q2 (a score per color); other scale items count as "intermediate".
@@ -149,6 +141,7 @@ def _read(data_dir: Path, pid: str, trials: list, answers: list) -> dict:
         "excluded": bool(exclusion),
         "reason": (exclusion or {}).get("reason"),
         "scenarios": planned,
+        "protocol": protocol.get("path"),
     }
 
 
@@ -294,7 +287,8 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         say(f"plots {n}/{len(plots)}")
         figs[name] = box_plot(values, title, ylabel)
         write_atomic(out / name, figs[name])
-    tables = _write_tables(out, obj, subj, ws, present, say)
+    factors = by_factor(trials, study_factors([p["protocol"] for p in people]), objective)
+    tables = _write_tables(out, obj, subj, ws, present, say, factor_tables(factors))
     summary = json_safe(
         {
             "data_dir": str(data_dir),
@@ -354,9 +348,9 @@ def _plots(trials: pd.DataFrame, included: pd.DataFrame, present: list[str]) -> 
     return [*plots, ("box_q2.png", q2, "Q2: imaginable in real traffic?", "score (0–15)")]
 
 
-def _write_tables(out: Path, obj: dict, subj: dict, ws: dict, present: list[str], say) -> dict[str, pd.DataFrame]:
-    """The paper's tables as CSV and Markdown (and the scenario tables as LaTeX) in ``out``."""
-    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in present}
+def _write_tables(out: Path, obj: dict, subj: dict, ws: dict, present: list[str], say, more: dict) -> dict:
+    """The paper's tables as CSV and Markdown (and the scenario tables as LaTeX) in ``out``; ``more``, by factor."""
+    tables = {f"table_{sc}": scenario_table(obj[sc]) for sc in present} | more
     tables |= {
         "kruskal": kruskal_table(obj),
         "mannwhitney": mannwhitney_table(obj),
@@ -395,4 +389,6 @@ def _sections(tables: dict, figs: dict, present: list[str]) -> list[tuple]:
         ("Within-subject analysis: means over participants", tables["within_means"], [], within.MEANS_NOTE),
         ("Within-subject analysis: tests", tables["within"], [], within.TESTS_NOTE, within.COLUMNS),
     ]
-    return sections
+    by_factor = [n.removeprefix("factor_") for n in tables if n.startswith("factor_") and not n.endswith("_kruskal")]
+    sections += [(f"By {f}: the algorithms at each level", tables[f"factor_{f}"], []) for f in by_factor]
+    return sections + [(f"By {f}: Kruskal–Wallis at each level", tables[f"factor_{f}_kruskal"], []) for f in by_factor]

@@ -25,8 +25,9 @@ def test_a_stopped_witness_reports_the_pause_it_slept_through(stopped):
         after = time.monotonic()
         time.sleep(0.2)
         seen = merged(w.pauses(since=before))
-    assert len(seen) == 1, seen
-    a, b = seen[0]
+    stop = [(a, b) for a, b in seen if b - a > 0.05]  # the machine's own pauses (a few ms) may come too
+    assert len(stop) == 1 and all(b - a < 0.03 for a, b in seen if (a, b) not in stop), seen
+    a, b = stop[0]
     assert before - 0.005 <= a <= before + 0.005 and after - 0.005 <= b <= after + 0.02
 
 

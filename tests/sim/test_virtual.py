@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import pandas as pd
 import pytest
 
 from experiment.sim.virtual import simulate_study
@@ -149,3 +150,8 @@ def test_a_study_of_its_own_scenarios_runs_virtually_each_from_its_own_start(tmp
     kruskal = (tmp_path / "r" / "kruskal.csv").read_text()
     for name in ("crossing-slow-far", "crossing-slow-near", "crossing-fast-far", "crossing-fast-near"):
         assert kruskal.count(f"\n{name},") == 3 and (tmp_path / "r" / f"table_{name}.md").is_file()
+    for factor, levels in (("speed", ("slow", "fast")), ("distance", ("far", "near"))):  # each level pools the other's
+        by = pd.read_csv(tmp_path / "r" / f"factor_{factor}_kruskal.csv")
+        assert list(by["level"].unique()) == list(levels) and set(by["n_NIA"]) == {2}
+        assert (tmp_path / "r" / f"factor_{factor}.md").is_file()
+    assert "By speed: the algorithms at each level" in (tmp_path / "r" / "report.html").read_text()
