@@ -31,7 +31,11 @@ def add_demo(sub) -> None:
     d.add_argument("--headless", action="store_true", help="no session: every algorithm in every scenario, a table")
     d.add_argument("--runs", type=count(1), help="--headless: pedestrians per algorithm × scenario (30)")
     d.add_argument("--algorithm", action="append", choices=NAMES, help="--headless: only this algorithm (repeatable)")
-    d.add_argument("--scenario", action="append", choices=SCENARIOS, help="--headless: only this scenario (repeatable)")
+    d.add_argument(
+        "--scenario",
+        action="append",
+        help=f"--headless: only this scenario (repeatable; {', '.join(SCENARIOS)} or the protocol's)",
+    )
     d.add_argument("--seed", type=count(0), help="--headless: first simulated person's seed (0)")
     d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
     d.add_argument(
@@ -58,6 +62,7 @@ def demo(args) -> int:
                     "the protocol's session"
                 )
         return _live_demo(args)
+    from ..core.script import PAPER_SCENARIOS as SCENARIOS
     from .demo import demo_table, format_table, run_demo
 
     args.runs = 30 if args.runs is None else args.runs
@@ -70,6 +75,11 @@ def demo(args) -> int:
         from ..study.protocol import load_parameter_file
 
         params = {a: dataclasses.asdict(load_parameter_file(Path(args.params), a, required=False)) for a in NAMES}
+    situations = _situations(Path(args.protocol)) if args.protocol else {}
+    known = list(situations) or list(SCENARIOS)
+    for s in args.scenario or ():
+        if s not in known:
+            raise ConfigError(f"--scenario {s}: allowed: {', '.join(known)}")
     rows = run_demo(
         runs=args.runs,
         algorithms=args.algorithm,
@@ -78,6 +88,7 @@ def demo(args) -> int:
         progress=None if args.json else sys.stderr,
         params=params,
         paper_forms=not args.defaults_only,
+        situations=situations,
     )
     table = demo_table(rows)
     if args.json:
@@ -85,6 +96,18 @@ def demo(args) -> int:
     else:
         print(format_table(table, args.runs))
     return 0
+
+
+def _situations(path: Path) -> dict:
+    """A protocol's scenarios the headless demo runs (its conditions, with factors): street, script, cruise."""
+    from ..study.protocol import load_protocol
+
+    p = load_protocol(path)
+    conditions = [n for n, sc in p.scenarios.items() if sc.levels] or list(p.scenarios)
+    missing = [n for n in conditions if p.scenarios[n].person is None]
+    if missing:
+        raise ConfigError(f"{path}: scenarios.{missing[0]}: no person script: the headless demo simulates one")
+    return {n: (*p.street(n)[:1], p.scenarios[n].person, p.street(n)[2]) for n in conditions}
 
 
 def _live_demo(args) -> int:

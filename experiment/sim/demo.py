@@ -15,6 +15,9 @@ from ..core.metrics import METRICS as METRICS  # where the other parts have foun
 from ..core.people import make_person, simulate
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
+from ..core.script import Script
+
+Situation = tuple[Geometry, Script | None, float]  # a protocol's scenario: its street, person's script, cruise
 
 # the paper's own forms, run beside the defaults: its safety cost (6c) and its RBDM prose read literally
 PAPER_FORMS = {"iampdm": {"safety_cost": "paper"}, "rbdm": {"rules": "paper"}}
@@ -25,11 +28,14 @@ def label(algorithm: str, form: str) -> str:
     return f"{algorithm}/{form}" if form else algorithm
 
 
-def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None = None, form: str = "") -> dict:
+def simulate_one(
+    algorithm: str, scenario: str, seed: int, params: dict | None = None, form: str = "", at: Situation | None = None
+) -> dict:
     """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values,
-    ``form``: "paper" for a row of the paper's own form)."""
-    g = Geometry()
-    recs, result = simulate(Trial(make(algorithm, params), g), make_person(scenario, seed, g))
+    ``form``: "paper" for a row of the paper's own form; ``at``: a protocol's scenario, else the paper's)."""
+    g, script = (Geometry(), None) if at is None else at[:2]
+    params = params if at is None else {**(params or {}), "v_ref_veh": at[2]}
+    recs, result = simulate(Trial(make(algorithm, params), g), make_person(scenario, seed, g, script=script))
     x, v, y = (np.array(c) for c in zip(*((r.x_veh, r.v_veh, r.y_ped) for r in recs)))
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
     return {
@@ -49,7 +55,7 @@ def simulate_one(algorithm: str, scenario: str, seed: int, params: dict | None =
     }
 
 
-def _run(job: tuple[str, str, int, dict | None, str]) -> dict:
+def _run(job: tuple[str, str, int, dict | None, str, Situation | None]) -> dict:
     return simulate_one(*job)
 
 
@@ -62,18 +68,22 @@ def run_demo(
     progress: IO[str] | None = None,
     params: dict[str, dict] | None = None,
     paper_forms: bool = True,
+    situations: dict[str, Situation] | None = None,
 ) -> list[dict]:
     """All trials of the demo; runs in ``workers`` processes (each builds its own solver).
 
     ``params`` maps an algorithm to its parameter values (the defaults for the others);
-    ``paper_forms`` adds a row for each of the paper's own forms (PAPER_FORMS)."""
+    ``paper_forms`` adds a row for each of the paper's own forms (PAPER_FORMS); ``situations``,
+    a protocol's scenarios by name (their trials instead of the paper's four)."""
+    situations = situations or {}
     params = params or {}
     variants = [(a, "", params.get(a)) for a in (algorithms or NAMES)]
     if paper_forms:
         variants += [
             (a, "paper", {**(params.get(a) or {}), **PAPER_FORMS[a]}) for a, _, _ in variants if a in PAPER_FORMS
         ]
-    jobs = [(a, s, seed + k, p, form) for a, form, p in variants for s in (scenarios or SCENARIOS) for k in range(runs)]
+    names = scenarios or list(situations) or SCENARIOS
+    jobs = [(a, s, seed + k, p, form, situations.get(s)) for a, form, p in variants for s in names for k in range(runs)]
     workers = workers or min(2, os.cpu_count() or 1)
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -89,7 +99,7 @@ def run_demo(
 def demo_table(rows: list[dict]) -> list[dict]:
     """Mean and sample SD of each metric per scenario × algorithm, with safety counts."""
     out = []
-    for s in SCENARIOS:
+    for s in dict.fromkeys(r["scenario"] for r in rows):  # in the order run
         for a, form in [(a, f) for f in ("", "paper") for a in NAMES]:
             sel = [r for r in rows if r["scenario"] == s and r["algorithm"] == a and r.get("form", "") == form]
             if not sel:
