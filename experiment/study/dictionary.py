@@ -36,7 +36,7 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("attempt", "integer", "–", "attempt of this plan entry, from 1 (a repeated trial gets the next)"),
         _c("trial_id", "text", "–", TRIAL),
         _c("block", "integer", "–", "block of the protocol, from 1"),
-        _c("scenario", "text", "–", "a scenario the protocol names, e.g. the paper's delayed_crossing"),
+        _c("scenario", "text", "–", "the protocol's scenario, or with factors its condition (crossing-fast-near)"),
         _c("color", "text", "–", "the vehicle's color: red, green or blue"),
         _c("algorithm", "text", "–", "the algorithm behind the color: iampdm, rbdm or nia", True),
         _c("status", "text", "–", "planned, running, complete, aborted or invalid (the trial's, not a tick's)"),
