@@ -47,6 +47,12 @@ EVENT_FIELDS = {  # the trial events that become markers, and the fields each ma
 MARKER_NAMES = {"trial_started": "trial_start", "trial_ended": "trial_end"}
 COLOR_WAIT = 1.0  # [s] a trial's start marker waits this long at most for the trial's color
 
+# liblsl has no setting for where an outlet's data and time servers listen (lab/lsl.py): say so
+DATA_PORTS = (
+    "LSL: the streams' data (TCP) and time (UDP) servers listen on every interface, ports 16572-16604 "
+    "(liblsl cannot bind them to loopback); block those ports at the firewall if other machines must not read them"
+)
+
 
 def subscribed(keys: bus.Keys) -> dict[str, str]:
     """Every key this process hears: what a view hears, and the trial's events. Never the trial
@@ -187,6 +193,7 @@ def run_lsl_out(
         logic = Markers()
         ready = bus.announce(s, keys, "lsl-out")
         say(f"LSL: streams hil-{rig}-state and hil-{rig}-markers")
+        say(DATA_PORTS)
         t_end = math.inf if duration is None else time.monotonic() + duration
 
         def push(markers: list[Marker]) -> None:
