@@ -21,6 +21,8 @@ iampdm:
   safe_eps: 0.1  # [m²]
   slack_weight: 1000.0
   intention_band: 0.25  # a change of the intention beyond this restarts the discount of eq. (10)
+  discount_onset: pedestrian_standstill  # t_s of eq. (10): pedestrian_standstill (the paper) or deadlock
+  deadlock_speed: 0.5  # [m/s] with deadlock: the vehicle waits below this speed
   speed_gain: 0.5  # [1/s]
   solver: fatrop  # one of fatrop, ipopt
   max_iter: 40
@@ -38,6 +40,8 @@ rbdm:
   v_slow: 3.0  # [m/s]
   k_d: 1.0  # [1/s]
   intention_band: 0.25  # a change of the intention beyond this restarts the discount of eq. (10)
+  discount_onset: pedestrian_standstill  # t_s of eq. (10): pedestrian_standstill (the paper) or deadlock
+  deadlock_speed: 0.5  # [m/s] with deadlock: the vehicle waits below this speed
   # v_ref_veh [m/s]: left out, it follows the vehicle (geometry.v_start, or a scenario's vehicle)
   a_min: -4.0  # [m/s²]
   a_max: 2.0  # [m/s²]

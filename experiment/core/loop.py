@@ -15,7 +15,7 @@ from functools import cached_property
 from typing import Any, Literal, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
-from .algorithms.base import Decision, LoopStatus, Observation, can_stop_before
+from .algorithms.base import Decision, LoopStatus, Observation, can_stop_before, stop_at
 from .ehmi import Ehmi, ehmi_state
 from .metrics import ttc as ttc_metric
 from .outcome import Flag, StepEnd
@@ -45,6 +45,9 @@ WATCHDOG_STATUS: dict[Stale | Literal["hold"], LoopStatus] = {
     "hold": "watchdog:hold",
 }  # fmt: skip
 CONFLICT_STATUS: dict[Conflict, LoopStatus] = {"brake": "conflict_brake", "clear": "conflict_clear"}
+# the algorithms' stops for a pedestrian (IAMPDM's with suffixes), after which the yield guard acts
+YIELDS = ("rule_yield", "nia_stop", "mpc_yield", "rule_crossing_zone", "nia_crossing_zone", "yield_held")
+HELD = 0.5  # the button counts as held from this intention
 
 
 class TrackerSample(NamedTuple):
@@ -103,6 +106,8 @@ class Trial:
     ehmi: bool = param(False)  # the vehicle shows its light strip (a study factor)
     conflict_decel: float = param(-4.0, lo=-8.0, hi=-0.5, unit="m/s²")  # the conflict rule's braking (SPEC §4's a_min)
     conflict_margin: float = param(0.5, lo=0.0, hi=5.0, unit="m")  # the front stops this far before the path
+    yield_guard: bool = param(True)  # a yield to a pedestrian who holds the button ends only once stopped
+    release_speed: float = param(0.5, lo=0.0, hi=5.0, unit="m/s")  # ... that is, below this speed
 
     @cached_property  # read every tick
     def decision_ticks(self) -> int:
@@ -125,6 +130,7 @@ class World(NamedTuple):
     minimal_risk: bool = False  # the watchdog's braking is in force
     ehmi: int = 0  # the light strip's state (an ehmi.Ehmi)
     conflict: Conflict = ""  # the conflict rule in force
+    yielding: bool = False  # a stop for the pedestrian is in force (the algorithm's, or the yield guard's)
 
 
 class TickRecord(NamedTuple):
@@ -249,7 +255,9 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         # in the order of Observation's fields (see _new)
         obs = _new(Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed))
         memory, decision = trial.algorithm.decide(memory, obs)
-    applied = decision
+    guarded = world.yielding and trial.yield_guard and not minimal_risk
+    applied = _held_yield(decision, veh, intention, ped_passed, trial) if guarded else decision
+    yielding = applied.status.startswith(YIELDS)
     if not minimal_risk and z == CROSSING and not veh_passed:
         conflict = _conflict(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
         if conflict:
@@ -292,10 +300,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
             ehmi,
         ),
     )
-    world = _new(
-        World,
-        (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi, conflict),
-    )
+    after = (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi)
+    world = _new(World, (*after, conflict, yielding))  # in World's field order
     return world, command, record
 
 
@@ -329,6 +335,23 @@ def _conflict(previous: Conflict, veh: VehicleState, x_ped: float, trial: Trial)
     path = min(max(x_ped, -g.crosswalk_edge), g.crosswalk_edge)
     delay = vp.accel_lag + 0.5 * decel / vp.jerk_max + 1.0 / trial.rate  # [s] until the full braking acts
     return "brake" if can_stop_before(veh.x - veh.v * delay, veh.v, path + trial.conflict_margin, decel) else "clear"
+
+
+def _held_yield(decision: Decision, veh: VehicleState, intention: float, ped_passed: bool, trial: Trial) -> Decision:
+    """The yield guard every algorithm shares: after a yield, the decision, unless it ends the
+    yield while the button is held and the car, still moving, could stop before the crosswalk;
+    then the car stops first, at the line (at the crosswalk, past the line). Eq. (10)'s discount
+    ends a yield that the pedestrian does not take up; it must not send on a car that a
+    waiting pedestrian may step in front of. A car that can no longer stop is let go: braking
+    would only leave it in the crosswalk longer."""
+    g = trial.geometry
+    if decision.status.startswith(YIELDS) or intention < HELD or veh.v <= trial.release_speed or ped_passed:
+        return decision
+    line = g.stop_line if veh.x > g.stop_line else g.crosswalk_edge
+    if not can_stop_before(veh.x, veh.v, line, -trial.conflict_decel):
+        return decision
+    a = stop_at(veh.x, veh.v, line, trial.conflict_decel)
+    return decision if decision.accel <= a else decision._replace(accel=a, status="yield_held")
 
 
 def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: Stale | Literal["hold"]) -> Decision:

@@ -106,10 +106,18 @@ def discounted_intention(
     zone: Zone,
     k_d: float,
     band: float,
+    v_veh: float = 0.0,
+    onset_speed: float = math.inf,
 ) -> tuple[Discount, float]:
     """Eq. (10): I* = I(t_s)·0.9^(K_d·(t − t_s)) while the pedestrian stands still in the
-    safe or near zone (``still_since`` is the standstill's onset t_s, or None while
-    moving), I* = I otherwise.
+    safe or near zone (``still_since`` is the standstill's onset, or None while moving),
+    I* = I otherwise.
+
+    t_s is the standstill's onset (the paper's reading, ``onset_speed`` infinite), or, in the
+    ``deadlock`` reading, the first decision at which the vehicle too is slower than
+    ``onset_speed`` (v_veh): a person who waits at the kerb for an approaching car is then
+    not discounted before the car has stopped for them. Once begun, the discount runs while
+    the pedestrian stands, whatever the car does.
 
     An analogue trigger jitters and drifts while held, so I(t_s) is the intention *held*
     since t_s — the running mean of every I the decisions saw since then — and only a
@@ -118,11 +126,20 @@ def discounted_intention(
     whatever value the first sample caught; a press or a release always does."""
     if still_since is None or zone not in _DISCOUNTED:
         return NO_DISCOUNT, intention
-    onset = d.onset
-    if onset is None:
-        onset, d = still_since, Discount(still_since, intention, 1)
-    elif abs(intention - d.held) > band:
-        onset, d = now, Discount(now, intention, 1)
+    if d.onset is None or abs(intention - d.held) > band:  # a standstill or a change of mind: it starts
+        if not v_veh < onset_speed:
+            return NO_DISCOUNT, intention  # no deadlock yet: the vehicle still moves
+        onset = still_since if d.onset is None and onset_speed == math.inf else now
+        d = Discount(onset, intention, 1)
     else:
+        onset = d.onset
         d = Discount(onset, d.held + (intention - d.held) / (d.samples + 1), d.samples + 1)
     return d, d.held * 0.9 ** (k_d * (now - onset))
+
+
+ONSETS = ("pedestrian_standstill", "deadlock")  # where eq. (10)'s discount counts from
+
+
+def onset_speed(onset: str, deadlock_speed: float) -> float:
+    """The vehicle's speed below which the discount may start: any, or a deadlock's."""
+    return math.inf if onset == "pedestrian_standstill" else deadlock_speed

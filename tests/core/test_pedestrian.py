@@ -73,6 +73,23 @@ def test_discount_resets_on_moving_or_a_change_of_mind_and_not_on_the_road():
     assert d3.onset == 10.0 and math.isclose(i_star, 0.97 * 0.9**11)  # the held value: the mean since t_s
 
 
+def test_a_deadlock_onset_starts_the_discount_only_once_the_vehicle_waits_too():
+    # the pedestrian stands from t = 10 with the button held; the car approaches, stops at t = 14
+    d, i_star = discounted_intention(Discount(), 12.0, 1.0, 10.0, Zone.NEAR, 1.0, 0.25, 4.0, 0.5)
+    assert (d, i_star) == (Discount(), 1.0)  # no deadlock while the car moves: not discounted
+    d, i_star = discounted_intention(d, 14.0, 1.0, 10.0, Zone.NEAR, 1.0, 0.25, 0.3, 0.5)
+    assert d.onset == 14.0 and i_star == 1.0  # t_s: the first decision of the deadlock
+    d, i_star = discounted_intention(d, 20.7, 1.0, 10.0, Zone.NEAR, 1.0, 0.25, 0.0, 0.5)
+    assert i_star < 0.5  # 6.6 s later, as from a standstill in the paper's reading
+    d, i_star = discounted_intention(d, 21.0, 1.0, 10.0, Zone.NEAR, 1.0, 0.25, 2.0, 0.5)
+    assert d.onset == 14.0 and i_star < 0.5  # begun, it runs on as the car drives off: no stop-and-go
+    d, i_star = discounted_intention(d, 21.1, 0.2, 10.0, Zone.NEAR, 1.0, 0.25, 2.0, 0.5)
+    assert (d, i_star) == (Discount(), 0.2)  # a change of mind while the car moves waits for a new deadlock
+    # in the paper's reading (any speed) t_s is the standstill's onset, whatever the car does
+    d, i_star = discounted_intention(Discount(), 12.0, 1.0, 10.0, Zone.NEAR, 1.0, 0.25, 4.0)
+    assert d.onset == 10.0 and math.isclose(i_star, 0.9**2)
+
+
 def _hold(values, band=0.25, dt=0.1, zone=Zone.NEAR):
     """I* over a standstill from t = 0 with the intention samples ``values`` at period dt."""
     d, out = Discount(), []

@@ -33,7 +33,7 @@ class Observation(NamedTuple):
 # A decision's status (docs/DATA.md lists them all): one of the words below as it stands, or
 # one of IAMPDM's, built at run time from a base and what failed (``built_status``).
 LoopStatus = Literal[
-    "start", "conflict_brake", "conflict_clear", "watchdog:hold",
+    "start", "conflict_brake", "conflict_clear", "yield_held", "watchdog:hold",
     "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick",
 ]  # fmt: skip  # the loop's own, the same for every algorithm
 AlgorithmStatus = Literal[

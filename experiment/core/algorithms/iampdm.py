@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention
+from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention, onset_speed
 from ..scene import Zone
 from .base import BuiltBase, Decision, Observation, built_status, track_speed
 from .iampdm_nlp import NU, bounds, build_solver, objective, state_size
@@ -124,6 +124,7 @@ class Iampdm:
         self._ubg = np.where(eq, 0.0, np.inf)
         self._lbx, self._ubx = bounds(prm.horizon, self.nx, prm.v_max, prm.a_min, prm.a_max)
         self._stride = self.nx + NU
+        self._onset_speed = onset_speed(prm.discount_onset, prm.deadlock_speed)
 
     def initial_memory(self) -> MpcMemory:
         return MpcMemory()
@@ -131,7 +132,15 @@ class Iampdm:
     def decide(self, memory: MpcMemory, obs: Observation) -> tuple[MpcMemory, Decision]:
         prm = self.params
         discount, i_star = discounted_intention(
-            memory.discount, obs.t, obs.intention, obs.still_since, obs.zone, prm.k_d, prm.intention_band
+            memory.discount,
+            obs.t,
+            obs.intention,
+            obs.still_since,
+            obs.zone,
+            prm.k_d,
+            prm.intention_band,
+            obs.v_veh,
+            self._onset_speed,
         )
         if obs.ped_passed or obs.veh_passed:  # Algorithm 1, first branch
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..params import param
+from ..pedestrian import ONSETS
 from .iampdm_nlp import SAFETY_COSTS
 
 
@@ -56,6 +57,14 @@ class IampdmParams:
     slack_weight: float = param(1000.0, lo=0.0, hi=1e8, doc="L1 price of violating d*_min (the softened eq. (7))")
     intention_band: float = param(
         0.25, lo=0.0, hi=1.0, doc="a change of the intention beyond this restarts the discount of eq. (10)"
+    )
+    discount_onset: str = param(
+        "pedestrian_standstill",
+        choices=ONSETS,
+        doc="t_s of eq. (10): the pedestrian's standstill (the paper) or a deadlock (standing, the vehicle waiting)",
+    )
+    deadlock_speed: float = param(
+        0.5, lo=0.0, hi=5.0, unit="m/s", doc="with discount_onset deadlock: the vehicle waits below this speed"
     )
     speed_gain: float = param(
         0.5, lo=0.01, hi=10.0, unit="1/s", doc="gain of the velocity-tracking controller (once either has passed)"

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from ..params import param
-from ..pedestrian import Discount, discounted_intention
+from ..pedestrian import ONSETS, Discount, discounted_intention, onset_speed
 from ..scene import CROSSING, NEAR, SAFE, Geometry
 from .base import Decision, Observation, can_stop_before, stop_at, track_speed
 
@@ -40,6 +40,14 @@ class RbdmParams:
     )
     intention_band: float = param(
         0.25, lo=0.0, hi=1.0, doc="a change of the intention beyond this restarts the discount of eq. (10)"
+    )
+    discount_onset: str = param(
+        "pedestrian_standstill",
+        choices=ONSETS,
+        doc="t_s of eq. (10): the pedestrian's standstill (the paper) or a deadlock (standing, the vehicle waiting)",
+    )
+    deadlock_speed: float = param(
+        0.5, lo=0.0, hi=5.0, unit="m/s", doc="with discount_onset deadlock: the vehicle waits below this speed"
     )
     v_ref_veh: float = param(
         8.33,
@@ -71,6 +79,7 @@ class Rbdm:
     def __init__(self, params: RbdmParams | None = None, geometry: Geometry | None = None):
         self.params = params or RbdmParams()
         self.geometry = geometry or Geometry()
+        self._onset_speed = onset_speed(self.params.discount_onset, self.params.deadlock_speed)
 
     def initial_memory(self) -> RbdmMemory:
         return RbdmMemory()
@@ -78,7 +87,15 @@ class Rbdm:
     def decide(self, m: RbdmMemory, obs: Observation) -> tuple[RbdmMemory, Decision]:
         p, g = self.params, self.geometry
         discount, i_star = discounted_intention(
-            m.discount, obs.t, obs.intention, obs.still_since, obs.zone, p.k_d, p.intention_band
+            m.discount,
+            obs.t,
+            obs.intention,
+            obs.still_since,
+            obs.zone,
+            p.k_d,
+            p.intention_band,
+            obs.v_veh,
+            self._onset_speed,
         )
         cruise = track_speed(obs.v_veh, p.v_ref_veh, p.speed_gain, p.a_min, p.a_max)
         before_crosswalk = obs.x_veh > g.crosswalk_edge
