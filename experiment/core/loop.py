@@ -339,18 +339,21 @@ def _conflict(previous: Conflict, veh: VehicleState, x_ped: float, trial: Trial)
 
 def _held_yield(decision: Decision, veh: VehicleState, intention: float, ped_passed: bool, trial: Trial) -> Decision:
     """The yield guard every algorithm shares: after a yield, the decision, unless it ends the
-    yield while the button is held and the car, still moving, could stop before the crosswalk;
-    then the car stops first, at the line (at the crosswalk, past the line). Eq. (10)'s discount
+    yield while the button is held and the car, still moving, could stop comfortably (at
+    ``mrm_decel``) before the crosswalk; then the car stops first, at the line if it can, else
+    at the crosswalk. Eq. (10)'s discount
     ends a yield that the pedestrian does not take up; it must not send on a car that a
     waiting pedestrian may step in front of. A car that can no longer stop is let go: braking
-    would only leave it in the crosswalk longer."""
+    would only leave it in the crosswalk longer, and a late press it never slowed for is the
+    algorithm's to answer."""
     g = trial.geometry
     if decision.status.startswith(YIELDS) or intention < HELD or veh.v <= trial.release_speed or ped_passed:
         return decision
-    line = g.stop_line if veh.x > g.stop_line else g.crosswalk_edge
-    if not can_stop_before(veh.x, veh.v, line, -trial.conflict_decel):
+    decel = -trial.mrm_decel  # a comfortable stop, the loop's own, as the minimal-risk manoeuvre's
+    line = g.stop_line if can_stop_before(veh.x, veh.v, g.stop_line, decel) else g.crosswalk_edge
+    if not can_stop_before(veh.x, veh.v, line, decel):
         return decision
-    a = stop_at(veh.x, veh.v, line, trial.conflict_decel)
+    a = stop_at(veh.x, veh.v, line, trial.mrm_decel)
     return decision if decision.accel <= a else decision._replace(accel=a, status="yield_held")
 
 

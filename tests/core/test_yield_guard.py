@@ -26,12 +26,12 @@ RELEASED_MOVING = [(0, 5), (1, 26), (2, 24), (4, 26), (5, 21), (8, 16), (8, 17),
 
 def moving_releases(recs, g=G) -> list[tuple[float, float]]:
     """(x_veh, v_veh) where a yield gave way to acceleration with the button held, the pedestrian
-    not across, and the car moving and able to stop before the crosswalk."""
+    not across, and the car moving and able to stop before the crosswalk at 2.5 m/s²."""
     return [
         (b.x_veh, b.v_veh)
         for a, b in itertools.pairwise(recs)
         if a.status.startswith(YIELDS) and not b.status.startswith(YIELDS) and b.a_cmd > 0 and b.intention >= 0.5
-        and b.v_veh > 0.5 and b.y_ped >= -g.kerb and can_stop_before(b.x_veh, b.v_veh, g.crosswalk_edge, 4.0)
+        and b.v_veh > 0.5 and b.y_ped >= -g.kerb and can_stop_before(b.x_veh, b.v_veh, g.crosswalk_edge, 2.5)
     ]  # fmt: skip
 
 
