@@ -22,6 +22,9 @@ G = Geometry()
 # without the guard, the car left a yield at more than 0.5 m/s with the button held:
 # (participant index, plan index)
 RELEASED_MOVING = [(0, 5), (1, 26), (2, 24), (4, 26), (5, 21), (8, 16), (8, 17), (9, 18)]
+# ... and of 84 participants (1008 RBDM trials), the three in which the person then stepped in
+# and shared the collision zone with the car (173, 168 and 134 ticks)
+STEPPED_IN = [(29, 4), (62, 35), (66, 35)]
 
 
 def moving_releases(recs, g=G) -> list[tuple[float, float]]:
@@ -65,6 +68,18 @@ def test_a_yield_is_never_released_while_the_car_moves_and_the_button_is_held(pa
     assert result.end == "complete" and "conflict" not in result.flags
 
 
+def both_in_collision_zone(recs, g=G) -> int:
+    return sum(vehicle_in_collision_zone(r.x_veh, g) and pedestrian_in_collision_zone(r.y_ped, g) for r in recs)
+
+
+@pytest.mark.parametrize(("index", "plan_index"), STEPPED_IN)
+def test_a_person_who_steps_in_after_the_yield_ended_never_shares_the_collision_zone(paper, index, plan_index):
+    _, (recs, result) = cohort_trial(paper, index, plan_index, guard=False)
+    assert both_in_collision_zone(recs) > 100 and "conflict" in result.flags  # the case exists
+    _, (recs, result) = cohort_trial(paper, index, plan_index, guard=True)
+    assert both_in_collision_zone(recs) == 0 and "conflict" not in result.flags and result.end == "complete"
+
+
 def wait_then_step_in(guard: bool):
     """RBDM and a person who reaches the kerb at 5 s with the button held and stands there, then
     steps in 1.5 s after the yielding car has slowed below 2.5 m/s: the discount from their
@@ -80,8 +95,7 @@ def wait_then_step_in(guard: bool):
             y -= 1.4 / trial.rate
         world, _, rec = step(world, Inputs(TrackerSample(t, -1.0, y), JoystickSample(t, 1.0)), trial)
         recs.append(rec)
-    both = sum(vehicle_in_collision_zone(r.x_veh, g) and pedestrian_in_collision_zone(r.y_ped, g) for r in recs)
-    return world, recs, both
+    return world, recs, both_in_collision_zone(recs, g)
 
 
 def test_the_guard_keeps_a_pedestrian_who_steps_in_after_the_discount_out_of_the_cars_way():
