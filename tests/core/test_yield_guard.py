@@ -4,9 +4,11 @@ at the kerb with the button held; the guard stops the car first."""
 
 import dataclasses
 import itertools
+import shutil
 from unittest import mock
 
 import pytest
+import yaml
 
 from experiment.core.algorithms import make
 from experiment.core.algorithms.base import can_stop_before
@@ -114,3 +116,29 @@ def test_a_car_that_can_no_longer_stop_is_let_go(paper):
     assert algorithm == "iampdm" and "mpc_yield" in {r.status for r in free if r.t > 8.0}
     algorithm, (guarded, _) = cohort_trial(paper, 1, 23, guard=True)
     assert [r._replace(solve_ms=0.0) for r in guarded] == [r._replace(solve_ms=0.0) for r in free]  # wall times aside
+
+
+@pytest.mark.slow  # 1008 trials per case: about 1 min per RBDM or NIA case and 5 min for IAMPDM here
+@pytest.mark.parametrize(
+    ("algorithm", "changes"), [("iampdm", {}), ("rbdm", {}), ("rbdm", {"rules": "paper"}), ("nia", {})]
+)
+def test_a_virtual_cohort_of_84_never_shares_the_collision_zone(tmp_path, algorithm, changes):
+    """Issue 24's acceptance: over 1,000 virtual trials per algorithm (and RBDM reading) in all
+    four scenarios, no tick with both agents in the collision zone, no yield released towards
+    a waiting person, no conflict."""
+    shutil.copytree(ROOT / "protocols", tmp_path / "p")
+    parameters = tmp_path / "p" / "parameters.yaml"
+    values = yaml.safe_load(parameters.read_text())
+    values[algorithm].update(changes)
+    parameters.write_text(yaml.safe_dump(values))
+    p = load_protocol(tmp_path / "p" / "varga2026.yaml")
+    trials = both = released = conflicts = 0
+    for index in range(84):
+        plan, key = make_plan(p, index, p.seed)
+        for t in (t for t in plan if key[t.color] == algorithm):
+            _, (recs, result) = cohort_trial(p, index, t.index, guard=True)
+            trials += 1
+            both += both_in_collision_zone(recs, p.geometry)
+            released += bool(moving_releases(recs, p.geometry))
+            conflicts += "conflict" in result.flags
+    assert (trials, both, released, conflicts) == (1008, 0, 0, 0)
