@@ -118,9 +118,18 @@ def own_flags(store, trial: dict, witness, rate: float = 90.0) -> list[str]:
     return [f for f in trial["flags"] if not (machine and f.startswith("watchdog:"))]
 
 
+def short_pilot() -> str:
+    """The pilot protocol with 45 m trials (9 s, not 14 s) that time out after 25 s."""
+    text = (ROOT / "protocols" / "pilot.yaml").read_text()
+    assert "\ntiming: {decision_delay: 2}" in text, "the pilot's timing changed: change this too"
+    return text.replace("\ntiming: {decision_delay: 2}", "\ntiming: {decision_delay: 2, timeout: 25}") + (
+        "geometry: {veh_start: 45.0}\n"
+    )
+
+
 def tiny_protocol(tmp_path) -> Path:
     """The pilot's first scenario only, with 45 m trials: a live session in seconds."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    text = short_pilot()
     (tmp_path / "tiny.yaml").write_text(
         text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     )
@@ -294,3 +303,13 @@ def _machine_share(item):
 def pytest_runtest_protocol(item, nextitem):
     with _machine_share(item):
         return (yield)
+
+
+# A test that holds the loop to its deadlines runs once more if it fails. Misses inside a
+# pause of the host are forgiven (the witness), but this VM's host also slows a vCPU without
+# stopping it, seen once in ~5 clean runs of the suite (6 misses of 12-31 ms in 0.6 s, the
+# witness quiet). A regression of the loop fails both runs; the rerun shows as an R in the report.
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if _needs_the_machine(item):
+            item.add_marker(pytest.mark.flaky(reruns=int(os.environ.get("HIL_RERUNS", "1"))))

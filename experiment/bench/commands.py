@@ -42,6 +42,14 @@ def _add_loop(bsub) -> None:
         default=0,
         help="N busy processes at normal priority beside the loop (without N: one per core)",
     )
+    bl.add_argument(
+        "--decision-delay",
+        type=count(0),
+        default=0,
+        metavar="D",
+        help="the trial's decision_delay: IAMPDM solves beside the ticks, its decision applied D ticks later "
+        "(ticks then run at 90 Hz)",
+    )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=bench_loop)
 
@@ -56,9 +64,8 @@ def bench_loop(args) -> int:
 
         values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
     values.update(key_values(args.param, "--param"))
-    r = bench_loop(
-        args.algorithm, args.ticks, parameters(args.algorithm, values, "--param"), seed=args.seed, load=args.load
-    )
+    prm = parameters(args.algorithm, values, "--param")
+    r = bench_loop(args.algorithm, args.ticks, prm, seed=args.seed, load=args.load, decision_delay=args.decision_delay)
     if args.json:
         print(
             json.dumps(
@@ -68,6 +75,7 @@ def bench_loop(args) -> int:
                         "algorithm",
                         "ticks",
                         "load",
+                        "decision_delay",
                         "tick_ms",
                         "cpu_ms",
                         "own_ms",
@@ -88,6 +96,7 @@ def bench_loop(args) -> int:
         print(f"ticks            {r['ticks']}  ({r['interacting_ticks']} inside an interaction, {r['trials']} trials)")
         c, o, st = r["cpu_ms"], r["own_ms"], r["stopped"]
         print(f"load             {r['load']} busy processes at normal priority beside the loop")
+        print(f"decision delay   {r['decision_delay']} ticks")
         print(f"tick wall ms     median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
         print(
             f"tick CPU ms      median {c['median']:.3f}   p99 {c['p99']:.3f}   max {c['max']:.3f}  (the loop's thread)"

@@ -14,6 +14,11 @@ waited runnable on a run queue (``/proc/thread-self/schedstat``: other tasks, th
 server); a witness process marks the host's pauses of the whole machine
 (experiment/lab/witness.py). A tick's *own* time is its wall time less both.
 ``load`` busy processes at normal priority share the machine meanwhile (``--load``).
+
+With a decision delay (``--decision-delay D``, the trial's ``decision_delay``), IAMPDM solves
+on a decider thread, as the loop node does, while the ticks go on; they then run at the
+loop's own rate (a tick every 11.1 ms, 10 minutes for 54,000), for the solve has only the
+ticks' real time to finish in, and a tick that must wait for it shows that wait.
 """
 
 from __future__ import annotations
@@ -24,7 +29,8 @@ import subprocess
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -34,7 +40,7 @@ from ..core.loop import Inputs, TickRecord, Trial, World, step
 from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import pedestrian_passed, vehicle_passed
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
-from ..lab.runtime import realtime_priority
+from ..lab.runtime import SOLVER_PRIORITY, realtime_priority
 from ..lab.witness import Window, Witness, merged, paused
 
 DEADLINE_MS = 1e3 / 90.0
@@ -76,17 +82,25 @@ class Ticks:
         return cls(np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks))
 
 
-def bench_loop(algorithm: str, ticks: int, params: Any = None, seed: int = 0, load: int = 0) -> dict:
+def bench_loop(
+    algorithm: str, ticks: int, params: Any = None, seed: int = 0, load: int = 0, decision_delay: int = 0
+) -> dict:
     """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it,
     and summarise their wall, CPU and stopped times."""
-    # as the loop node runs IAMPDM: its second class on a helper thread, both at the loop's real-time priority
-    helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority)
+    # as the loop node runs IAMPDM: its second class on a helper thread, a delayed decision on the
+    # decider, both just below the loop's real-time priority
+    start = partial(realtime_priority, SOLVER_PRIORITY)
+    helper = ThreadPoolExecutor(1, "solver", initializer=start)
+    decider = ThreadPoolExecutor(1, "decider", initializer=start)
+    decider.submit(int).result()
     policy = os.sched_getscheduler(0), os.sched_getparam(0)
     spinners = busy_processes(load)  # before this thread turns real-time: they must not inherit it
     # Not the node's polling idle CPUs (fast_wakeups): back-to-back ticks keep this CPU busy, and a
     # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
-    trial = Trial(make(algorithm, params, helper=helper))
+    trial = Trial(make(algorithm, params, helper=helper), decision_delay=decision_delay)
+    if trial.delay:
+        trial = replace(trial, decide_later=decider.submit)
     m = Ticks.empty(ticks)
     gc_was_enabled = gc.isenabled()
     gc.collect()
@@ -101,9 +115,10 @@ def bench_loop(algorithm: str, ticks: int, params: Any = None, seed: int = 0, lo
         os.sched_setscheduler(0, policy[0], policy[1])  # a caller's thread gets its own policy back
         witness.close()
         helper.shutdown()
+        decider.shutdown()
         if gc_was_enabled:
             gc.enable()
-    return summary(algorithm, load, m, merged(witness.pauses()))
+    return {**summary(algorithm, load, m, merged(witness.pauses())), "decision_delay": trial.delay}
 
 
 class TimedStep:
@@ -127,6 +142,7 @@ def measure(trial: Trial, m: Ticks, seed: int) -> None:
     """Fill ``m``: trials through the four scenarios in turn, each tick's step() timed, then paced."""
     g, timed = trial.geometry, TimedStep()
     ticks, done = len(m.times), 0
+    period, t0 = 1.0 / trial.rate, time.monotonic()
     while done < ticks:
         scenario = SCENARIOS[m.trials % len(SCENARIOS)]
         person = make_person(scenario, seed + m.trials, g)
@@ -135,7 +151,10 @@ def measure(trial: Trial, m: Ticks, seed: int) -> None:
             rec, ms = tick.record, timed.ms
             m.times[done], m.cpu[done], m.waited[done], m.starts[done] = ms, timed.cpu, timed.waited, timed.start
             done += 1
-            time.sleep(max(ms * 1e-3, 2e-4))  # idle as long as it worked: the CPU is the machine's half the time
+            if trial.delay:  # the next tick at its deadline, as the loop node's: the solve goes on meanwhile
+                time.sleep(max(t0 + done * period - time.monotonic(), 0.0))
+            else:  # idle as long as it worked: the CPU is the machine's half the time
+                time.sleep(max(ms * 1e-3, 2e-4))
             if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
                 m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
             if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):

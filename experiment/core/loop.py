@@ -15,8 +15,9 @@ from functools import cached_property
 from typing import Any, Literal, NamedTuple
 
 from .algorithms import NAMES, Algorithm, make, parameters
-from .algorithms.base import Decision, LoopStatus, Observation, can_stop_before, stop_at
+from .algorithms.base import Decision, Observation
 from .ehmi import Ehmi, ehmi_state
+from .guards import CONFLICT_STATUS, YIELDS, Conflict, Stale, conflict_rule, held_yield, minimal_risk_braking
 from .metrics import ttc as ttc_metric
 from .outcome import Flag, StepEnd
 from .params import ConfigError, build, checked, param
@@ -34,20 +35,10 @@ from .scene import (
 from .script import SCENARIO_NAME
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
-Stale = Literal["", "tracker", "joystick", "tracker+joystick"]  # the watchdog's verdict: the inputs silent too long
-Conflict = Literal["", "brake", "clear"]  # the conflict rule in force
 # looked up, not formatted, every tick: the same strings, typed
 WATCHDOG_FLAG: dict[Stale, Flag] = {
     "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick"
 }  # fmt: skip
-WATCHDOG_STATUS: dict[Stale | Literal["hold"], LoopStatus] = {
-    "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick",
-    "hold": "watchdog:hold",
-}  # fmt: skip
-CONFLICT_STATUS: dict[Conflict, LoopStatus] = {"brake": "conflict_brake", "clear": "conflict_clear"}
-# the algorithms' stops for a pedestrian (IAMPDM's with suffixes), after which the yield guard acts
-YIELDS = ("rule_yield", "nia_stop", "mpc_yield", "rule_crossing_zone", "nia_crossing_zone", "yield_held")
-HELD = 0.5  # the button counts as held from this intention
 
 
 class TrackerSample(NamedTuple):
@@ -108,11 +99,40 @@ class Trial:
     conflict_margin: float = param(0.5, lo=0.0, hi=5.0, unit="m")  # the front stops this far before the path
     yield_guard: bool = param(True)  # a yield to a pedestrian who holds the button ends only once stopped
     release_speed: float = param(0.5, lo=0.0, hi=5.0, unit="m/s")  # ... that is, below this speed
+    # an algorithm that decides every few ticks (IAMPDM) decides from the state at its decision tick
+    # and its decision takes effect this many ticks later: the solve runs beside the loop (the loop
+    # node's solver thread), never inside a tick. 0: within the tick, as the paper's Algorithm 1.
+    decision_delay: int = param(0, lo=0, hi=8, unit="ticks")
+    # how a delayed decision is made: decide_later(decide, memory, obs) -> an object whose result()
+    # is decide(memory, obs); by default at once (headless); the loop node passes its thread's submit
+    decide_later: Callable[..., Any] = field(default=lambda f, *a: Made(f(*a)), compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.decision_delay and self.algorithm is not None and 1 < self.decision_ticks <= self.decision_delay:
+            raise ConfigError(
+                f"trial.decision_delay: {self.decision_delay} ticks, but {self.algorithm.name} decides every "
+                f"{self.decision_ticks} ticks; allowed: 0 to {self.decision_ticks - 1}"
+            )
 
     @cached_property  # read every tick
     def decision_ticks(self) -> int:
         """Ticks between decisions: the algorithm's own rate, at least every tick."""
         return max(1, round(self.algorithm.period * self.rate))
+
+    @cached_property  # read every tick
+    def delay(self) -> int:
+        """Ticks from a decision's state to its effect: ``decision_delay``, for an algorithm
+        that decides every few ticks; one that decides every tick (the rules: microseconds) decides in it."""
+        return self.decision_delay if self.decision_ticks > 1 else 0
+
+
+class Made(NamedTuple):
+    """A decision made at once, as a future of one would hold it."""
+
+    value: Any
+
+    def result(self) -> Any:
+        return self.value
 
 
 class World(NamedTuple):
@@ -131,6 +151,7 @@ class World(NamedTuple):
     ehmi: int = 0  # the light strip's state (an ehmi.Ehmi)
     conflict: Conflict = ""  # the conflict rule in force
     yielding: bool = False  # a stop for the pedestrian is in force (the algorithm's, or the yield guard's)
+    pending: Any = None  # a decision being made (Trial.decision_delay): its result() is (memory, decision)
 
 
 class TickRecord(NamedTuple):
@@ -229,37 +250,38 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     g, rate = trial.geometry, trial.rate
     t = world.tick / rate
     ped = _estimate(world.pedestrian, inputs.tracker, t, trial)
-    intention = world.intention
-    if inputs.joystick is not None:
-        intention = inputs.joystick.value
-        intention = 0.0 if intention < 0.0 else 1.0 if intention > 1.0 else intention  # min(max(·, 0), 1), faster
+    j = inputs.joystick  # the intention, min(max(·, 0), 1) written out: faster
+    intention = world.intention if j is None else 0.0 if j.value < 0.0 else 1.0 if j.value > 1.0 else j.value
     veh = world.vehicle
     y, v_ped = (ped.y, ped.v) if ped is not None else (g.ped_start, 0.0)
     z = zone(y, g)
     ped_passed, veh_passed = pedestrian_passed(y, g), vehicle_passed(veh.x, g)
-    decided = world.tick % trial.decision_ticks == 0
-    memory, decision = world.memory, world.decision
-    flags, minimal_risk, conflict = world.flags, world.minimal_risk, ""
-    if inputs.stale:
-        flag = WATCHDOG_FLAG[inputs.stale]
-        flags = flags if flag in flags else (*flags, flag)
-        minimal_risk = True
-    elif minimal_risk and trial.on_recovery == "resume":
-        minimal_risk = False
+    phase, delay = world.tick % trial.decision_ticks, trial.delay
+    decided, memory, decision, pending = phase == 0, world.memory, world.decision, world.pending
+    due = delay and phase == delay and pending is not None  # a delayed decision takes effect now
+    if due:
+        (memory, made), pending = pending.result(), None
+    flags, minimal_risk = _watchdog(world, inputs.stale, trial)
+    conflict: Conflict = ""
     if minimal_risk:
-        decision = _minimal_risk(world.decision.accel, veh.v, trial, inputs.stale or "hold")
+        decision = minimal_risk_braking(world.decision.accel, veh.v, trial, inputs.stale or "hold")
         decided = False
+    elif due:
+        decision, decided = made, True
     elif decided:
         still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
         ttc = ttc_metric(veh.x, veh.v, y)
         # in the order of Observation's fields (see _new)
         obs = _new(Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed))
-        memory, decision = trial.algorithm.decide(memory, obs)
+        if delay:
+            pending, decided = trial.decide_later(trial.algorithm.decide, memory, obs), False
+        else:
+            memory, decision = trial.algorithm.decide(memory, obs)
     guarded = world.yielding and trial.yield_guard and not minimal_risk
-    applied = _held_yield(decision, veh, intention, ped_passed, trial) if guarded else decision
+    applied = held_yield(decision, veh, intention, ped_passed, trial) if guarded else decision
     yielding = applied.status.startswith(YIELDS)
     if not minimal_risk and z == CROSSING and not veh_passed:
-        conflict = _conflict(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
+        conflict = conflict_rule(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
         if conflict:
             a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
             applied = decision._replace(accel=a, status=CONFLICT_STATUS[conflict])
@@ -267,9 +289,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     command = applied.accel
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
-    t_end = world.t_end
-    if math.isnan(t_end) and (veh_passed or ped_passed):
-        t_end = t
+    t_end = t if math.isnan(world.t_end) and (veh_passed or ped_passed) else world.t_end
     end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial)
     record = _new(  # a TickRecord, in its field order
         TickRecord,
@@ -301,7 +321,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         ),
     )
     after = (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi)
-    world = _new(World, (*after, conflict, yielding))  # in World's field order
+    world = _new(World, (*after, conflict, yielding, pending))  # in World's field order
     return world, command, record
 
 
@@ -318,51 +338,12 @@ def _end(stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, tria
     return ""
 
 
-def _conflict(previous: Conflict, veh: VehicleState, x_ped: float, trial: Trial) -> Conflict:
-    """The conflict rule every algorithm shares: with a pedestrian on the road and a vehicle
-    that can no longer stop before the crosswalk (its own stop rules no longer apply),
-    brake at ``conflict_decel`` if the front can still stop ``conflict_margin`` before the
-    pedestrian's path, else let the vehicle clear it (never brake inside it). The choice
-    holds until the pedestrian leaves the road: braking, the predicted stop only improves.
-
-    The pedestrian's path is their tracked position along the road, within the crosswalk;
-    the stopping distance includes the actuator's lag and jerk limit and one tick."""
-    if previous:
-        return previous
-    g, vp, decel = trial.geometry, trial.vehicle, -trial.conflict_decel
-    if can_stop_before(veh.x, veh.v, g.crosswalk_edge, decel):
-        return ""  # the algorithm's own rules stop before the crosswalk
-    path = min(max(x_ped, -g.crosswalk_edge), g.crosswalk_edge)
-    delay = vp.accel_lag + 0.5 * decel / vp.jerk_max + 1.0 / trial.rate  # [s] until the full braking acts
-    return "brake" if can_stop_before(veh.x - veh.v * delay, veh.v, path + trial.conflict_margin, decel) else "clear"
-
-
-def _held_yield(decision: Decision, veh: VehicleState, intention: float, ped_passed: bool, trial: Trial) -> Decision:
-    """The yield guard every algorithm shares: after a yield, the decision, unless it ends the
-    yield while the button is held and the car, still moving, could stop comfortably (at
-    ``mrm_decel``) before the crosswalk; then the car stops first, at the line if it can, else
-    at the crosswalk. Eq. (10)'s discount
-    ends a yield that the pedestrian does not take up; it must not send on a car that a
-    waiting pedestrian may step in front of. A car that can no longer stop is let go: braking
-    would only leave it in the crosswalk longer, and a late press it never slowed for is the
-    algorithm's to answer."""
-    g = trial.geometry
-    if decision.status.startswith(YIELDS) or intention < HELD or veh.v <= trial.release_speed or ped_passed:
-        return decision
-    decel = -trial.mrm_decel  # a comfortable stop, the loop's own, as the minimal-risk manoeuvre's
-    line = g.stop_line if can_stop_before(veh.x, veh.v, g.stop_line, decel) else g.crosswalk_edge
-    if not can_stop_before(veh.x, veh.v, line, decel):
-        return decision
-    a = stop_at(veh.x, veh.v, line, trial.mrm_decel)
-    return decision if decision.accel <= a else decision._replace(accel=a, status="yield_held")
-
-
-def _minimal_risk(previous: float, v_veh: float, trial: Trial, why: Stale | Literal["hold"]) -> Decision:
-    """Jerk-limited braking to ``mrm_decel`` and holding at rest (Autoware's emergency stop)."""
-    if v_veh <= 0.0:
-        return Decision(0.0, WATCHDOG_STATUS[why], fallback=True)
-    a = max(min(previous, 0.0) - trial.mrm_jerk / trial.rate, trial.mrm_decel)
-    return Decision(a, WATCHDOG_STATUS[why], fallback=True)
+def _watchdog(world: World, stale: Stale, trial: Trial) -> tuple[tuple[Flag, ...], bool]:
+    """The trial's flags, and whether the minimal-risk manoeuvre is in force, after this tick's verdict."""
+    if stale:
+        flag = WATCHDOG_FLAG[stale]
+        return (world.flags if flag in world.flags else (*world.flags, flag)), True
+    return world.flags, world.minimal_risk and trial.on_recovery != "resume"
 
 
 def _estimate(

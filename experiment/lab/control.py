@@ -12,6 +12,7 @@ from __future__ import annotations
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
+from functools import partial
 from itertools import islice
 from typing import Any
 
@@ -21,7 +22,7 @@ from ..core.params import ConfigError
 from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import Geometry
 from ..wire.messages import STOP_REASON, refused
-from .runtime import realtime_priority
+from .runtime import SOLVER_PRIORITY, realtime_priority
 
 COMMANDS: dict[str, set[str]] = {
     "start": START_KEYS,
@@ -73,8 +74,12 @@ class Solvers:
     """The one-off builds (IAMPDM's NLP solver) this process has made, and the one it is making."""
 
     def __init__(self, realtime: bool = False) -> None:
-        # IAMPDM solves its rival homotopy class on this thread, beside the loop's: the second core
-        self.helper = ThreadPoolExecutor(1, "solver", initializer=realtime_priority if realtime else None)
+        # IAMPDM solves its rival homotopy class on this thread, beside the loop's: the second core;
+        # and a delayed decision (trial.decision_delay) on the decider, while the loop ticks on
+        start = partial(realtime_priority, SOLVER_PRIORITY) if realtime else None
+        self.helper = ThreadPoolExecutor(1, "solver", initializer=start)
+        self.decider = ThreadPoolExecutor(1, "decider", initializer=start)
+        self.decider.submit(int).result()  # its thread now, not on a trial's first decision
         self.ready: set[tuple] = set()  # (algorithm, build key)
         self.building: tuple | None = None
         self.failed: dict[tuple, str] = {}
@@ -107,6 +112,7 @@ class Solvers:
 
     def close(self) -> None:
         self.helper.shutdown()
+        self.decider.shutdown()
 
     def prepare(self, req: dict, trial_running: bool) -> dict:
         """Answer a ``prepare`` request at once: ready, being built (ask again), or refused."""

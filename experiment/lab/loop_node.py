@@ -17,14 +17,15 @@ import math
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
 
 import numpy as np
 
 from ..core.algorithms import NAMES
-from ..core.loop import Inputs, Stale, TickRecord, Trial, World, initial_world, step, trial_from_request
+from ..core.guards import Stale
+from ..core.loop import Inputs, TickRecord, Trial, World, initial_world, step, trial_from_request
 from ..core.outcome import End, aborted_end
 from ..core.params import ConfigError
 from ..wire import access, bus
@@ -45,6 +46,11 @@ class LoopConfig:
     rate: float = 90.0
 
 
+ARRIVALS = 65536  # samples waiting for the loop at most; beyond, the oldest is dropped and counted
+DRAIN = 64  # samples the loop takes from its queue per tick (a tracker and a joystick send ~3):
+# decoding one costs ~10 µs, so a flood of junk delays the inputs instead of the deadline
+
+
 class LoopNode:
     """One rig's decision loop over an open Zenoh session."""
 
@@ -56,7 +62,8 @@ class LoopNode:
         self.clock = clock or MonotonicClock()
         self.keys = bus.Keys(cfg.rig)
         self.tracker, self.joystick = new_slots(cfg.tracker_device, cfg.joystick_device)
-        self._arrivals: deque = deque(maxlen=65536)  # (kind, device, payload, arrival time)
+        self._arrivals: deque = deque(maxlen=ARRIVALS)  # (kind, device, payload, arrival time)
+        self.overflowed = 0  # arrivals dropped from a full queue, undecoded
         k = self.keys
         self._subs = [
             session.declare_subscriber(k.tracker(cfg.tracker_device or "*"), self._on("tracker")),
@@ -97,13 +104,15 @@ class LoopNode:
         arrivals, clock = self._arrivals, self.clock
 
         def callback(sample) -> None:  # zenoh's thread: stamp and enqueue, nothing else
+            if len(arrivals) == ARRIVALS:
+                self.overflowed += 1
             arrivals.append((kind, str(sample.key_expr), sample.payload.to_bytes(), clock.now()))
 
         return callback
 
     def _drain(self) -> None:
         arrivals = self._arrivals
-        while arrivals:
+        for _ in range(min(DRAIN, len(arrivals))):
             kind, key, payload, rx = arrivals.popleft()
             device = key.rsplit("/", 1)[-1]
             slot = self.tracker if kind == "tracker" else self.joystick
@@ -156,6 +165,8 @@ class LoopNode:
             if self.solvers.building:  # a build would take the loop's interpreter from the trial
                 return refused("busy", "busy: a solver is being built (prepare); start when it is ready")
             trial, info = trial_from_request(req, self.solvers.algorithm_of)
+            if trial.delay:  # its decisions are made on the decider thread while the loop ticks on
+                trial = replace(trial, decide_later=self.solvers.decider.submit)
             if abs(trial.rate - self.cfg.rate) > 1e-9:
                 return refused(
                     "bad_request",
@@ -307,6 +318,8 @@ class LoopNode:
                 "joystick": sum(self.joystick.rejected.values()),
             },
             "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
+            "inputs_waiting": len(self._arrivals),
+            "inputs_overflowed": self.overflowed,
             "watchdog": self.stale or "ok",
             "trial": self.info.get("trial_id") if self.world else None,
             "trials_run": self.trials_run,

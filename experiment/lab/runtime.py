@@ -16,6 +16,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 
 LOOP_PRIORITY = 20  # SCHED_FIFO priority of a node's deadline thread
+SOLVER_PRIORITY = 19  # ... of its solver threads: below the deadline thread, which takes a CPU from them
 HELPER_PRIORITY = 10  # ... of every other thread of a real-time node (Zenoh's, the outbox)
 SWITCH_INTERVAL = 0.0001  # [s] longest a running thread keeps the GIL from a waiting one (Python: 5 ms)
 

@@ -81,7 +81,14 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("solve_ms", "number", "ms", "solver wall time (IAMPDM; 0 otherwise)", True),
         _c("iterations", "integer", "–", "solver iterations (IAMPDM; 0 otherwise)", True),
         _c("fallback", "boolean", "–", "a fallback acted on this tick", True),
-        _c("decided", "boolean", "–", "the algorithm ran on this tick", True),
+        _c(
+            "decided",
+            "boolean",
+            "–",
+            "the algorithm's decision took effect on this tick (with the trial's `decision_delay` d > 0, "
+            "made from the state d ticks earlier)",
+            True,
+        ),
         _c(
             "tracker_t",
             "number",

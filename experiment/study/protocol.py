@@ -145,6 +145,14 @@ class Timing:
         choices=("resume", "hold", "abort"),
         doc="after a stale input: resume the trial, hold (keep braking) or abort it",
     )
+    decision_delay: int = param(
+        0,
+        lo=0,
+        hi=8,
+        unit="ticks",
+        doc="IAMPDM's decision takes effect this many ticks after the state it was made from, its solve "
+        "running beside the loop's ticks (0: within its tick, as the paper's Algorithm 1)",
+    )
 
 
 def _options(value, key: str, source: Source, ctx: Mapping[str, Any]):

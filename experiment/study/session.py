@@ -162,6 +162,7 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any])
             "end_delay": tm.end_delay,
             "x_end": tm.x_end,
             "on_recovery": tm.on_recovery,
+            "decision_delay": tm.decision_delay,
             "ehmi": scene["ehmi"],
         },
     }

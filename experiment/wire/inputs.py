@@ -12,7 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
 
-from ..core.loop import Inputs, JoystickSample, Stale, TrackerSample
+from ..core.guards import Stale
+from ..core.loop import Inputs, JoystickSample, TrackerSample
 from .messages import WireError, decode_joystick, decode_tracker
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers

@@ -10,6 +10,7 @@ def test_bench_loop_json(cli):
         "algorithm",
         "ticks",
         "load",
+        "decision_delay",
         "tick_ms",
         "cpu_ms",
         "own_ms",
@@ -24,7 +25,9 @@ def test_bench_loop_json(cli):
     assert out["ticks"] == 2000 and set(out["tick_ms"]) == {"median", "p99", "max"}
     assert 0 < out["tick_ms"]["median"] <= out["tick_ms"]["p99"] <= out["tick_ms"]["max"]
     assert 0 < out["own_max_ms"] <= out["tick_ms"]["max"] and out["own_deadline_misses"] == 0
-    assert 0 < out["cpu_ms"]["median"] <= out["tick_ms"]["median"] + 0.01 and out["load"] == 0  # clocks: µs apart
+    assert (
+        0 < out["cpu_ms"]["median"] <= out["tick_ms"]["median"] + 0.01 and out["load"] == out["decision_delay"] == 0
+    )  # clocks: µs apart
     assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
 
 

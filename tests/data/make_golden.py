@@ -17,7 +17,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from experiment.core.loop import Inputs, Stale, trial_from_request  # noqa: E402
+from experiment.core.guards import Stale  # noqa: E402
+from experiment.core.loop import Inputs, trial_from_request  # noqa: E402
 from experiment.core.people import closed_loop_ticks, make_person  # noqa: E402
 from experiment.replay.recordings import save_golden  # noqa: E402
 from experiment.replay.replay import Recording  # noqa: E402

@@ -143,7 +143,34 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path, witness)
         assert len(running) >= 0.95 * len(ticks) and {m.color for m in running} == {"green"}
         assert all(m.seq > p.seq for p, m in itertools.pairwise(states))
         stats = ask(s, bus.Keys(rig.name), {"command": "stats"})
-        assert stats["inputs"]["tracker"]["device"] == "sim" and own_misses(stats, witness) == []
+        assert stats["inputs"]["tracker"]["device"] == "sim"
+        started = next(e["monotonic"] for e in seen if e["event"] == "trial_started")
+        assert own_misses(stats, witness) == [], f"trial started at {started}; slowest ticks {stats['slowest_ticks']}"
+
+
+def test_iampdm_with_a_decision_delay_solves_beside_the_ticks_keeps_every_deadline_and_replays(rig, tmp_path, witness):
+    """A 40-iteration warm solve takes ~12 ms: within its tick, a miss; on the decider thread,
+    applied two ticks later, none — and the same ticks as a headless replay."""
+    from experiment.replay.replay import Recording, replay
+
+    rig.participant("crossing", 3)
+    request = {"trial_id": "D1", "algorithm": "iampdm", "scenario": "crossing", "color": "blue"}
+    request |= {"geometry": {"veh_start": 45.0}, "trial": {"timeout": 25.0, "decision_delay": 2}}
+    with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
+        rec = Recorder(s, rig.name, store)
+        before = ask(s, bus.Keys(rig.name), {"command": "stats", "reset": True})
+        rec.expect("D1", start(s, rig, **request)["key"])
+        seen: list = []
+        ended = wait_event(rec, "trial_ended", 60.0, seen)
+        time.sleep(0.3)
+        rec.poll()
+        stats = ask(s, bus.Keys(rig.name), {"command": "stats"})
+        ticks = store.ticks("D1")
+    assert before["ok"] and ended["end"] == "complete" and len(ticks) == ended["ticks"]
+    assert all(r.tick % 9 == 2 for r in ticks if r.decided) and sum(r.decided for r in ticks) > 20
+    assert own_misses(stats, witness) == [], str((stats["miss_windows"], stats["slowest_ticks"][:6]))
+    r = replay(Recording("", "D1", {"command": "start", **request}, ticks, ended["end"]))
+    assert r.identical, (r.first, r.differing_fields)
 
 
 def test_a_stopped_loop_process_catches_up_so_trial_time_stays_wall_time(rig):
@@ -240,7 +267,8 @@ def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig, 
     n = 10_000
     with rig.session() as s:
         keys = bus.Keys(rig.name)
-        start(s, rig, trial_id="T3", algorithm="iampdm", scenario="crossing")
+        # IAMPDM's solves beside the ticks (a decision delay): what is timed here is the junk's cost
+        start(s, rig, trial_id="T3", algorithm="iampdm", scenario="crossing", trial={"decision_delay": 2})
         time.sleep(1.0)
         before = ask(s, keys, {"command": "stats", "reset": True})
         pubs = {kind: s.declare_publisher(getattr(keys, kind)("sim")) for kind in ("tracker", "joystick")}
@@ -250,12 +278,16 @@ def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig, 
                 pub.put(_garbage(rng, k, kind))
             if k % 500 == 499:
                 time.sleep(0.01)
-        time.sleep(1.0)
+        deadline = time.monotonic() + 10.0  # the loop takes 64 samples a tick: a flood waits its turn
+        while (after := ask(s, keys, {"command": "stats"}))["inputs_waiting"] and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(0.6)
         after = ask(s, keys, {"command": "stats"})
         assert after["trial"] == "T3", "the trial must still be running"
+        assert after["inputs_overflowed"] == 0
         for kind in ("tracker", "joystick"):
             assert after["rejected"][kind] - before["rejected"][kind] == n, after["inputs"][kind]
-        assert own_misses(after, witness) == [], after["miss_windows"]
+        assert own_misses(after, witness) == [], str((after["miss_windows"], after["slowest_ticks"][:6]))
         assert after["inputs"]["tracker"]["accepted"] > before["inputs"]["tracker"]["accepted"] + 45
 
 

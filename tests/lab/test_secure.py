@@ -20,7 +20,7 @@ from experiment.study.store import Store
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json
-from tests.conftest import heard_nonce, run_main
+from tests.conftest import heard_nonce, run_main, short_pilot
 from tests.lab.conftest import _flags, loop_and_participant, tls
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -195,7 +195,7 @@ def test_a_whole_session_runs_on_a_secure_rig_with_lab_files(certs, tmp_path, cl
         (tmp_path / f"{role}.yaml").write_text(
             f"tls: {{ca: {files['ca']}, cert: {files['cert']}, key: {files['key']}}}\n"
         )
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    text = short_pilot()
     (tmp_path / "p.yaml").write_text(text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]"))
     run_main(
         "participant", "new", "--protocol", str(tmp_path / "p.yaml"), "--id", "W1", "--data", str(tmp_path / "data")

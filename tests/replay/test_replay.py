@@ -19,7 +19,7 @@ from experiment.study.recorder import Recorder
 from experiment.study.store import Store, open_participant
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
-from tests.conftest import own_flags
+from tests.conftest import own_flags, short_pilot
 
 ROOT = Path(__file__).resolve().parents[2]
 STOP = ("--stop-tracker-after", "6.0")  # the tracker falls silent 6 s into the trial
@@ -97,7 +97,7 @@ def test_a_live_session_is_stored_whole_and_replays_identically_for_every_algori
     """Real time: the embedded loop node, the simulated participant in its own process, the
     recorder; every trial complete and unflagged, every tick and answer stored, and each trial
     replays bit-exactly (solver fallbacks replay too: the next test)."""
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"
+    text = short_pilot()
     text = text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     data = _session(tmp_path, cli, "L1", text)
     out = cli("run", "L1", "--inputs", "sim", "--no-view", "--data", str(data), timeout=300).stdout

@@ -19,10 +19,9 @@ from experiment.study.store import open_participant, trial_id
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json, seal
-from tests.conftest import run_main
+from tests.conftest import run_main, short_pilot
 
 ROOT = Path(__file__).resolve().parents[2]
-SHORT = "geometry: {veh_start: 45.0}\ntiming: {timeout: 25}\n"  # shorter trials: 9 s, not 14 s
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
@@ -48,7 +47,7 @@ def _forge(s, keys: bus.Keys, pid: str, stop: threading.Event) -> int:
 
 
 def test_forged_ticks_and_trial_ended_events_are_rejected_counted_and_never_stored(tmp_path, cli):
-    text = (ROOT / "protocols" / "pilot.yaml").read_text() + SHORT
+    text = short_pilot()
     (tmp_path / "tiny.yaml").write_text(
         text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
     )
