@@ -86,5 +86,4 @@ answer_table:       # the paper's Table "Answer Table for the test-subjects"
 
 geometry: {}        # SPEC §2 defaults: lane 3.5 m, crosswalk 3 m, vehicle from 80 m at 30 km/h
 calibration: {yaw: 0.0, offset_x: 0.0, offset_y: 0.0}   # tracker room frame -> scene; measure per rig
-# decision_delay: IAMPDM solves beside the ticks, its decision applied 2 ticks (22 ms) later: no tick waits (WIRE.md)
-timing: {rate: 90, timeout: 90, end_delay: 2, decision_delay: 2, tracker_timeout: 0.1, joystick_timeout: 0.5, on_recovery: resume}
+timing: {rate: 90, timeout: 90, end_delay: 2, tracker_timeout: 0.1, joystick_timeout: 0.5, on_recovery: resume}
