@@ -266,7 +266,7 @@ def heard_nonce(session, keys, item: str, timeout: float = 5.0) -> str:
 
 
 # -- The machine to itself for tests that measure time ------------------------------------------
-# Under xdist (pyproject's addopts) four tests run at once on two cores. A test that asserts
+# Under xdist (pyproject's addopts) two tests run at once, one per core. A test that asserts
 # deadlines or arrival times needs a quiet machine, as a lab PC running a session has: it takes
 # the room exclusively, every other test shares it. A turnstile in front of the room gives the
 # exclusive test priority: once it waits, no new shared test enters, and it runs as soon as the
