@@ -338,19 +338,29 @@ def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
 
 
 @pytest.mark.slow
-def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig, witness):
+@pytest.mark.parametrize("busy", [0, 2])
+def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig, witness, busy):
+    """With ``busy`` loops at ``nice -n 19`` beside it (a lab PC's other work), IAMPDM solving
+    beside the ticks (the pilot's decision_delay: 2): not one deadline missed of its own."""
     rig.participant("delayed_crossing", 10)
-    with rig.session() as s:
-        keys = bus.Keys(rig.name)
-        t0 = time.monotonic()
-        k = 0
-        while time.monotonic() - t0 < 600:
-            status = ask(s, keys, {"command": "status"})
-            if status["trial"] is None:
-                k += 1
-                start(s, rig, trial_id=f"L{k}", algorithm="iampdm", scenario="delayed_crossing")
-            time.sleep(0.5)
-        st = ask(s, keys, {"command": "stats"}, timeout=30.0)
+    spin = [subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
+    try:
+        with rig.session() as s:
+            keys = bus.Keys(rig.name)
+            t0 = time.monotonic()
+            k = 0
+            while time.monotonic() - t0 < 600:
+                status = ask(s, keys, {"command": "status"})
+                if status["trial"] is None:
+                    k += 1
+                    request = {"algorithm": "iampdm", "scenario": "delayed_crossing", "trial": {"decision_delay": 2}}
+                    start(s, rig, trial_id=f"L{k}", **request)
+                time.sleep(0.5)
+            st = ask(s, keys, {"command": "stats"}, timeout=30.0)
+    finally:
+        for p in spin:
+            p.kill()
+            p.wait()
     print({k: st[k] for k in ("ticks", "deadline_misses", "compute_ms", "lateness_ms", "trials_run", "slowest_ticks")})
     assert st["ticks"] >= 600 * 90 * 0.99 and own_misses(st, witness) == [] and st["trials_run"] >= 20
 
