@@ -18,7 +18,6 @@ blocks:
   - scenarios: [crossing, delayed_remaining]
     repetitions: 1
     questionnaire: quick
-timing: {decision_delay: 2}  # IAMPDM solves beside the ticks, its decision applied 22 ms later: no tick waits (WIRE.md)
 final_questionnaire: final
 questionnaires:
   quick:

@@ -86,4 +86,6 @@ answer_table:       # the paper's Table "Answer Table for the test-subjects"
 
 geometry: {}        # SPEC §2 defaults: lane 3.5 m, crosswalk 3 m, vehicle from 80 m at 30 km/h
 calibration: {yaw: 0.0, offset_x: 0.0, offset_y: 0.0}   # tracker room frame -> scene; measure per rig
-timing: {rate: 90, timeout: 90, end_delay: 2, tracker_timeout: 0.1, joystick_timeout: 0.5, on_recovery: resume}
+# decision_delay 2: IAMPDM's decision takes effect 22 ms after its state, solved beside the ticks
+# (README, "Decisions beside the ticks"); 0 is the paper's Algorithm 1 to the tick.
+timing: {rate: 90, timeout: 90, end_delay: 2, tracker_timeout: 0.1, joystick_timeout: 0.5, decision_delay: 2, on_recovery: resume}

@@ -121,10 +121,8 @@ def own_flags(store, trial: dict, witness, rate: float = 90.0) -> list[str]:
 def short_pilot() -> str:
     """The pilot protocol with 45 m trials (9 s, not 14 s) that time out after 25 s."""
     text = (ROOT / "protocols" / "pilot.yaml").read_text()
-    assert "\ntiming: {decision_delay: 2}" in text, "the pilot's timing changed: change this too"
-    return text.replace("\ntiming: {decision_delay: 2}", "\ntiming: {decision_delay: 2, timeout: 25}") + (
-        "geometry: {veh_start: 45.0}\n"
-    )
+    assert "\ntiming:" not in text and "\ngeometry:" not in text, "the pilot sets these now: change this too"
+    return text + "timing: {timeout: 25}\ngeometry: {veh_start: 45.0}\n"
 
 
 def tiny_protocol(tmp_path) -> Path:

@@ -45,10 +45,10 @@ def _add_loop(bsub) -> None:
     bl.add_argument(
         "--decision-delay",
         type=count(0),
-        default=0,
+        default=2,
         metavar="D",
-        help="the trial's decision_delay: IAMPDM solves beside the ticks, its decision applied D ticks later "
-        "(ticks then run at 90 Hz)",
+        help="the trial's decision_delay: IAMPDM solves beside the ticks, its decision applied D ticks later, "
+        "ticks then at 90 Hz (default 2, a protocol's; 0: within the tick, paced at half the CPU)",
     )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=bench_loop)

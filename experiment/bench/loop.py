@@ -130,9 +130,9 @@ class TimedStep:
 
     def __call__(self, world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, TickRecord]:
         wait0 = _waited()
-        c0, t0 = time.thread_time_ns(), time.monotonic_ns()
-        out = step(world, inputs, trial)
-        t1, c1 = time.monotonic_ns(), time.thread_time_ns()
+        t0, c0 = time.monotonic_ns(), time.thread_time_ns()  # the CPU interval inside the wall one: a
+        out = step(world, inputs, trial)  # pause of the VM between two reads counts as CPU time
+        c1, t1 = time.thread_time_ns(), time.monotonic_ns()
         self.ms, self.start = (t1 - t0) * 1e-6, t0 * 1e-9
         self.cpu, self.waited = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
         return out

@@ -146,12 +146,13 @@ class Timing:
         doc="after a stale input: resume the trial, hold (keep braking) or abort it",
     )
     decision_delay: int = param(
-        0,
+        2,
         lo=0,
         hi=8,
         unit="ticks",
         doc="IAMPDM's decision takes effect this many ticks after the state it was made from, its solve "
-        "running beside the loop's ticks (0: within its tick, as the paper's Algorithm 1)",
+        "running beside the loop's ticks, so no tick waits for it (0: within its tick, as the paper's "
+        "Algorithm 1, whose slowest solves overrun the 11.1 ms tick)",
     )
 
 

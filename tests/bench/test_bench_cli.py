@@ -41,7 +41,7 @@ def test_bench_loop_under_load_keeps_its_deadlines_and_reports_its_threads_cpu_t
 
 
 def test_bench_loop_iampdm_text(cli):
-    out = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "1200").stdout
+    out = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "450").stdout
     assert "median" in out and "p99" in out and "inside an interaction" in out
 
 

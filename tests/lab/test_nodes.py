@@ -341,7 +341,7 @@ def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
 @pytest.mark.parametrize("busy", [0, 2])
 def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig, witness, busy):
     """With ``busy`` loops at ``nice -n 19`` beside it (a lab PC's other work), IAMPDM solving
-    beside the ticks (the pilot's decision_delay: 2): not one deadline missed of its own."""
+    beside the ticks (a protocol's default decision_delay: 2): not one deadline missed of its own."""
     rig.participant("delayed_crossing", 10)
     spin = [subprocess.Popen(["nice", "-n", "19", sys.executable, "-c", "while True: pass"]) for _ in range(busy)]
     try:
