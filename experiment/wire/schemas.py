@@ -16,6 +16,7 @@ from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.metrics import METRICS
 from ..core.scene import COLORS, Calibration, Geometry
 from . import messages as m
+from .bridge_schema import bridge_health
 from .schema_parts import BASE, DRAFT, NUM, SCENARIO, obj, object_of, refusal, scene_schema, strict
 from .session_schema import session
 
@@ -372,6 +373,7 @@ SCHEMAS = {
     "trial-event.schema.json": trial_event,
     "tick-batch.schema.json": tick_batch,
     "health.schema.json": health,
+    "bridge-health.schema.json": bridge_health,
     "session.schema.json": session,
     "binary-messages.json": binary,
 }

@@ -11,6 +11,7 @@ import re
 import threading
 import time
 
+import jsonschema
 import numpy as np
 import pandas as pd
 import pytest
@@ -22,7 +23,7 @@ from experiment.study.registry import create_participant
 from experiment.study.store import open_participant
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
-from tests.conftest import run_main, tiny_protocol
+from tests.conftest import ROOT, run_main, tiny_protocol
 from tests.lab.xdf_writer import Recorder as XdfRecorder
 
 use_lsl_config("machine")  # before this process's first LSL call, as every command of the rig does
@@ -100,6 +101,7 @@ def test_a_mocap_stream_drives_a_trial_recorded_to_xdf_and_imported_onto_the_tri
         open_participant(data, pid) as store,
     ):
         rec = Recorder(s, name, store)
+        health = s.declare_subscriber(keys.health("bridge-lsl"), bus.fifo(64))
         state = s.declare_publisher(keys.session_state)
         deadline = time.monotonic() + 60
         while True:  # the bridge's samples reach the loop: its start is no longer refused as stale
@@ -124,6 +126,7 @@ def test_a_mocap_stream_drives_a_trial_recorded_to_xdf_and_imported_onto_the_tri
             state.put(json.dumps({"v": 1, "seq": 1, "phase": phase, "questionnaire": "quick", "block": 1}).encode())
             time.sleep(0.3)
         stats = ask(s, keys, {"command": "stats"})
+        bridge = [json.loads(h.payload.to_bytes()) for h in iter(health.try_recv, None)]
         ticks = store.ticks(first["trial_id"])
         store.set_trial(first["trial_id"], "complete", end_reason=ended["end"], ticks=len(ticks))
     time.sleep(0.5)
@@ -142,6 +145,10 @@ def test_a_mocap_stream_drives_a_trial_recorded_to_xdf_and_imported_onto_the_tri
     (tmp_path.parent / "lsl_latency.json").write_text(json.dumps({"median": median, "p99": p99, "n": int(age.size)}))
     assert 0.0 <= median < 11.0 and p99 < 20.0, (median, p99)  # a 120 Hz sample waits at most one 90 Hz tick
     assert "stale" not in " ".join(ended["flags"]) and not any(f.startswith("watchdog") for f in ended["flags"])
+
+    assert bridge and bridge[-1]["inputs"]["tracker"]["published"] > 0, bridge  # its health, as WIRE.md has it
+    for h in bridge:
+        jsonschema.validate(h, json.loads((ROOT / "docs" / "schemas" / "bridge-health.schema.json").read_text()))
 
     rc = run_main("import-xdf", xdf, "--participant", pid, "--data", data)
     assert "1 trial(s) lined up" in rc.stdout, rc
