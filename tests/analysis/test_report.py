@@ -62,11 +62,11 @@ def cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
     return p
 
 
-def build(data: Path, n: int, parallel: int = 2) -> list[str]:
+def build(data: Path, n: int, parallel: int = 2, protocol: Path = PROTOCOL) -> list[str]:
     """n participants with complete headless sessions, each run by its own real process, two at
     a time; P03 excluded."""
     for _ in range(n):  # sequential: each one's counterbalancing index is the count so far
-        run_main("participant", "new", "--protocol", PROTOCOL, "--data", data)
+        run_main("participant", "new", "--protocol", protocol, "--data", data)
     ids = [f"P{k:02d}" for k in range(1, n + 1)]
     with ThreadPoolExecutor(parallel) as pool:  # each session is its own process
         list(
@@ -78,9 +78,19 @@ def build(data: Path, n: int, parallel: int = 2) -> list[str]:
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("report") / "participants"
-    build(d, 6)
-    return d
+    """Six participants of the paper's study with its first block (crossing, remaining: in no
+    table) once per algorithm, not three times: every table and questionnaire, in two thirds of the time."""
+    folder = tmp_path_factory.mktemp("report")
+    block = "  - scenarios: [crossing, remaining]\n    repetitions: 3"
+    text = PROTOCOL.read_text().replace(
+        "parameter_file: parameters.yaml", f"parameter_file: {ROOT}/protocols/parameters.yaml"
+    )
+    assert block in text
+    (folder / "varga2026.yaml").write_text(
+        text.replace(block, "  - scenarios: [crossing, remaining]\n    repetitions: 1")
+    )
+    build(folder / "participants", 6, protocol=folder / "varga2026.yaml")
+    return folder / "participants"
 
 
 @pytest.fixture(scope="module")

@@ -36,16 +36,18 @@ def forbidden_words() -> set[str]:
 @pytest.mark.parametrize(
     "scenarios,trials,strict",
     [
-        # one scenario: three trials and both questionnaires, in the default run; blind, and every miss reported
+        # one scenario: three trials and both questionnaires, in the default run beside other tests (it
+        # holds no deadline, so it needs no quiet machine); blind, and every miss reported
         ("[crossing]", 3, False),
         # the whole pilot session, and issue #9's "rendering never costs the loop a deadline" (of its own:
         # 9 of 9 runs since the nodes keep idle CPUs polling; about one in seven missed one before)
-        pytest.param("[crossing, delayed_remaining]", 6, True, marks=pytest.mark.slow),
+        pytest.param("[crossing, delayed_remaining]", 6, True, marks=[pytest.mark.slow, pytest.mark.realtime]),
     ],
 )
 def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
-    browser, tmp_path, witness, scenarios, trials, strict
+    browser, tmp_path, request, scenarios, trials, strict
 ):
+    witness = request.getfixturevalue("witness") if strict else None  # strict: the machine to itself
     pport, mport = bus.free_port(), bus.free_port()
     pilot = (ROOT / "protocols" / "pilot.yaml").read_text()
     (tmp_path / "demo.yaml").write_text(
@@ -102,12 +104,10 @@ def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
     result = json.loads(out.strip().splitlines()[-1])
     assert result["trials"] == trials and result["participant_url"] == urls["participant's view"]
     # Rendering must cost the loop no deadline; only a pause of the whole machine may.
-    own = own_misses(result, witness)
-    print(
-        f"deadline misses {result['deadline_misses']}, of the loop's own {own}; slowest {result['slowest_ticks'][:3]}"
-    )
+    print(f"deadline misses {result['deadline_misses']}; slowest {result['slowest_ticks'][:3]}")
     assert len(result["miss_windows"]) <= result["deadline_misses"]  # each miss reported with its window
-    assert not strict or own == [], f"{result}, machine pauses {witness.pauses()}"
+    if strict:
+        assert own_misses(result, witness) == [], f"{result}, machine pauses {witness.pauses()}"
     assert Path(result["data"]).is_dir()
     # blinding: every text in every frame the participant's page received
     forbidden = forbidden_words()
