@@ -6,11 +6,10 @@ from __future__ import annotations
 from typing import Any
 
 from . import messages as m
-from .schema_parts import BASE, DRAFT, obj
+from .schema_parts import BASE, COUNT, DRAFT, obj
 
 
 def bridge_health() -> dict[str, Any]:
-    count = {"type": "integer", "minimum": 0}
     text = {"type": "string"}
     inlet = obj(
         list(
@@ -24,9 +23,9 @@ def bridge_health() -> dict[str, Any]:
                     "minimum": 0,
                     "description": "Hz as the stream declares it (0: irregular)",
                 },
-                "received": {**count, "description": "samples pulled from the stream"},
-                "published": {**count, "description": "samples put on the wire"},
-                "skipped": {**count, "description": "samples dropped: not finite, or without the mapped channels"},
+                "received": {**COUNT, "description": "samples pulled from the stream"},
+                "published": {**COUNT, "description": "samples put on the wire"},
+                "skipped": {**COUNT, "description": "samples dropped: not finite, or without the mapped channels"},
                 "clock_offset_ms": {
                     "type": "number",
                     "description": "LSL's time_correction(): sender's clock to this machine's",

@@ -51,6 +51,7 @@ def obj(required: list[str], props: dict[str, Any], more: bool = True) -> dict[s
 
 
 NUM = {"type": ["number", "null"]}  # NaN is sent as null
+COUNT = {"type": "integer", "minimum": 0}
 SCENARIO = {"type": "string", "pattern": strict(SCENARIO_NAME.pattern), "description": "a protocol's scenario"}
 
 

@@ -17,7 +17,7 @@ from ..core.metrics import METRICS
 from ..core.scene import COLORS, Calibration, Geometry
 from . import messages as m
 from .bridge_schema import bridge_health
-from .schema_parts import BASE, DRAFT, NUM, SCENARIO, obj, object_of, refusal, scene_schema, strict
+from .schema_parts import BASE, COUNT, DRAFT, NUM, SCENARIO, obj, object_of, refusal, scene_schema, strict
 from .session_schema import session
 
 
@@ -135,11 +135,11 @@ def trial_event() -> dict[str, Any]:
         "ticks_simulated": {"first": {"type": "integer"}, "count": {"type": "integer", "minimum": 1}},
         "trial_ended": {
             "end": {"type": "string"},
-            "ticks": {"type": "integer", "minimum": 0},
-            "batches": {"type": "integer", "minimum": 0},
+            "ticks": COUNT,
+            "batches": COUNT,
             "metrics": obj(list(METRICS), dict.fromkeys(METRICS, NUM), more=False),
             "flags": {"type": "array", "items": {"type": "string"}},
-            "deadline_misses": {"type": "integer", "minimum": 0},
+            "deadline_misses": COUNT,
         },
     }
     required = {name: ["v", "event", "trial_id", "t", *props] for name, props in events.items()}
@@ -168,7 +168,7 @@ def tick_batch() -> dict[str, Any]:
             {
                 "v": {"const": m.VERSION},
                 "trial_id": {"type": "string"},
-                "batch": {"type": "integer", "minimum": 0},
+                "batch": COUNT,
                 "fields": {
                     "const": list(TickRecord._fields),
                     "description": "the tick record's fields, each documented in DATA.md's ticks table",
@@ -193,28 +193,27 @@ FAILURES = "outbox_dropped by kind: '<job>: <exception type>', or '<job>: full' 
 
 def health() -> dict[str, Any]:
     """Health on ``hil/<rig>/health/loop``, once a second: every field, typed and described."""
-    count = {"type": "integer", "minimum": 0}
     reasons = ["type", "size", "magic", "version", "nonfinite", "range", "duplicate", "order"]
     slot = obj(
         ["accepted", "rejected", "by_reason", "ignored", "device", "switches", "resyncs"],
         {
-            "accepted": {**count, "description": "valid samples taken"},
-            "rejected": {**count, "description": "samples dropped: the sum of by_reason"},
+            "accepted": {**COUNT, "description": "valid samples taken"},
+            "rejected": {**COUNT, "description": "samples dropped: the sum of by_reason"},
             "by_reason": {
                 "type": "object",
                 "propertyNames": {"enum": reasons},
-                "additionalProperties": count,
+                "additionalProperties": COUNT,
                 "description": "dropped samples per reason: a bad payload (type, size, magic, version, "
                 "nonfinite, range) or a sequence number not above the last (duplicate, order)",
             },
             "ignored": {
                 "type": "object",
-                "additionalProperties": count,
+                "additionalProperties": COUNT,
                 "description": "samples of devices other than the one followed, per device name",
             },
             "device": {"type": ["string", "null"], "description": "the device followed (null: none heard yet)"},
-            "switches": {**count, "description": "times the slot followed another device (the first silent > 1 s)"},
-            "resyncs": {**count, "description": "times a restarted sender's lower sequence numbers were taken up"},
+            "switches": {**COUNT, "description": "times the slot followed another device (the first silent > 1 s)"},
+            "resyncs": {**COUNT, "description": "times a restarted sender's lower sequence numbers were taken up"},
         },
         more=False,
     )
@@ -227,18 +226,18 @@ def health() -> dict[str, Any]:
                 props := {  # every field is required
                     "v": {"const": m.VERSION},
                     "node": {"const": "loop", "description": "the only node that publishes health"},
-                    "ticks": {**count, "description": "ticks run since the node started"},
-                    "deadline_misses": {**count, "description": "ticks that started or ended past their deadline"},
-                    "ticks_simulated": {**count, "description": "trial ticks stepped for deadlines a stall skipped"},
+                    "ticks": {**COUNT, "description": "ticks run since the node started"},
+                    "deadline_misses": {**COUNT, "description": "ticks that started or ended past their deadline"},
+                    "ticks_simulated": {**COUNT, "description": "trial ticks stepped for deadlines a stall skipped"},
                     "rejected": obj(
                         ["tracker", "joystick"],
-                        {"tracker": count, "joystick": count},
+                        {"tracker": COUNT, "joystick": COUNT},
                         more=False,
                     ),
                     "inputs": obj(["tracker", "joystick"], {"tracker": slot, "joystick": slot}, more=False),
-                    "inputs_waiting": {**count, "description": "samples received and not yet taken by the loop"},
+                    "inputs_waiting": {**COUNT, "description": "samples received and not yet taken by the loop"},
                     "inputs_overflowed": {
-                        **count,
+                        **COUNT,
                         "description": "samples dropped undecoded from a full queue (a flood)",
                     },
                     "watchdog": {
@@ -246,9 +245,9 @@ def health() -> dict[str, Any]:
                         "description": "ok, or the inputs silent past their timeout during the trial",
                     },
                     "trial": {"type": ["string", "null"], "description": "the running trial's id, null between trials"},
-                    "trials_run": {**count, "description": "trials started since the node started"},
-                    "outbox_dropped": {**count, "description": "messages the outbox could not send (a dead link)"},
-                    "outbox_failures": {"type": "object", "additionalProperties": count, "description": FAILURES},
+                    "trials_run": {**COUNT, "description": "trials started since the node started"},
+                    "outbox_dropped": {**COUNT, "description": "messages the outbox could not send (a dead link)"},
+                    "outbox_failures": {"type": "object", "additionalProperties": COUNT, "description": FAILURES},
                     "scheduling": {
                         "type": "string",
                         "description": "how the node runs, e.g. 'fifo:20, helpers fifo:10, idle cpus poll' or 'normal'",

@@ -10,10 +10,9 @@ from ..core.params import declared
 from ..core.scene import COLORS
 from ..core.script import Script
 from . import messages as m
-from .schema_parts import BASE, DRAFT, SCENARIO, obj, refusal, scene_schema
+from .schema_parts import BASE, COUNT, DRAFT, SCENARIO, obj, refusal, scene_schema
 
 HEAD = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
-COUNT = {"type": "integer", "minimum": 0}
 COLOR = {"enum": list(COLORS)}
 NONCE = {"type": "string", "pattern": "^[0-9a-f]{16}$", "description": "drawn for each item as it is asked"}
 OK_REPLY = {"v": {"const": m.VERSION}, "ok": {"const": True}}
