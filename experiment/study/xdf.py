@@ -129,11 +129,14 @@ def aligned(streams: list[dict[str, Any]], store: Store, rig: str | None) -> dic
     return tables
 
 
-def _which_trial(ts: np.ndarray, windows: dict[str, tuple[float, float]]) -> tuple[list[str | None], np.ndarray]:
+def _which_trial(
+    ts: np.ndarray, windows: dict[str, tuple[float, float]], slack: float = 0.0
+) -> tuple[list[str | None], np.ndarray]:
+    """Each time stamp's trial and trial time; ``slack`` widens the windows (a marker stamped on its tick)."""
     trial: list[str | None] = [None] * len(ts)
     t = np.full(len(ts), np.nan)
     for tid, (t0, t1) in windows.items():
-        inside = np.flatnonzero((ts >= t0 - 5e-4) & (ts <= t1 + 5e-4))  # a marker stamped on its tick: ±0.5 ms
+        inside = np.flatnonzero((ts >= t0 - slack) & (ts <= t1 + slack))
         for i in inside:
             trial[i] = tid
         t[inside] = ts[inside] - t0
@@ -142,7 +145,7 @@ def _which_trial(ts: np.ndarray, windows: dict[str, tuple[float, float]]) -> tup
 
 def _markers_table(pid: str, rows: list[dict[str, Any]], windows: dict[str, tuple[float, float]]) -> pd.DataFrame:
     ts = np.array([r["lsl_time"] for r in rows], dtype=float)
-    trial, t = _which_trial(ts, windows)
+    trial, t = _which_trial(ts, windows, slack=5e-4)  # the rig's own markers: on its ticks, ±0.5 ms
     return pd.DataFrame({
         "participant": pid, "trial": trial, "t": t, "lsl_time": ts,
         "marker": [r.get("marker", "") for r in rows],

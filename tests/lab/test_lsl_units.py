@@ -9,6 +9,7 @@ import pytest
 from experiment.core.params import ConfigError
 from experiment.lab.lsl import LslTracker, room_position, tracker_mapping
 from experiment.lab.lsl_out import Markers, subscribed
+from experiment.study import xdf
 from experiment.wire import bus
 from experiment.wire.messages import VehicleMessage
 from tests.conftest import run_main
@@ -106,3 +107,13 @@ def test_a_bad_rig_file_and_a_stream_not_found_are_errors_naming_what_is_wrong(t
     p = run_main("bridge", "lsl", "--tracker", "no-such-stream-here", "--wait", "1", check=False)
     assert p.returncode == 2 and "no LSL stream matches name='no-such-stream-here'" in p.stderr, p
     assert "Traceback" not in p.stderr
+
+
+def test_another_streams_sample_belongs_to_a_trial_only_inside_it_the_rigs_marker_within_half_a_millisecond():
+    windows = {"T1": (10.0, 15.0)}
+    stream = {"info": {"name": ["mocap"], "channel_format": ["float32"]},
+              "time_stamps": [9.9996, 10.0, 15.0, 15.0004], "time_series": [[1.0], [2.0], [3.0], [4.0]]}  # fmt: skip
+    rows = xdf._stream_table("P1", stream, windows)
+    assert list(rows["ch0"]) == [2.0, 3.0] and rows["t"].between(0, 5.0).all()  # CI once kept one at -0.4 ms
+    marks = xdf._markers_table("P1", [{"lsl_time": 9.9996, "marker": "trial_start"}], windows)
+    assert marks["trial"][0] == "T1" and abs(marks["t"][0] + 4e-4) < 1e-9
