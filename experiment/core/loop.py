@@ -33,6 +33,7 @@ from .scene import (
     zone,
 )
 from .script import SCENARIO_NAME
+from .traffic import MAX_ROAD_USERS, RoadUser, in_conflict
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 # looked up, not formatted, every tick: the same strings, typed
@@ -106,6 +107,7 @@ class Trial:
     # how a delayed decision is made: decide_later(decide, memory, obs) -> an object whose result()
     # is decide(memory, obs); by default at once (headless); the loop node passes its thread's submit
     decide_later: Callable[..., Any] = field(default=lambda f, *a: Made(f(*a)), compare=False, repr=False)
+    traffic: tuple[RoadUser, ...] = ()  # the other road users (a start request's "traffic")
 
     def __post_init__(self) -> None:
         if self.decision_delay and self.algorithm is not None and 1 < self.decision_ticks <= self.decision_delay:
@@ -214,8 +216,23 @@ def trial_from_request(
     calibration = build(Calibration, req.get("calibration"), "start.calibration")
     options = checked(Trial, req.get("trial"), "start.trial", params_only=True)
     algorithm = algorithm_of(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
-    trial = Trial(algorithm, geometry, calibration, **options)
+    trial = Trial(algorithm, geometry, calibration, **options, traffic=_traffic(req.get("traffic"), geometry))
     return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
+
+
+def _traffic(given: Any, g: Geometry) -> tuple[RoadUser, ...]:
+    """A start request's other road users, each on a lane of the street."""
+    if given is None:
+        return ()
+    if not isinstance(given, list) or len(given) > MAX_ROAD_USERS:
+        raise ConfigError(f"start.traffic: expected a list of at most {MAX_ROAD_USERS} road users")
+    users = tuple(build(RoadUser, u, f"start.traffic[{i}]") for i, u in enumerate(given))
+    for i, u in enumerate(users):
+        if u.lane >= g.lanes:
+            raise ConfigError(
+                f"start.traffic[{i}].lane: {u.lane} is not allowed; the street has lanes 0 to {g.lanes - 1}"
+            )
+    return users
 
 
 def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) -> dict[str, Any]:
@@ -224,13 +241,13 @@ def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) ->
     Never the algorithm, nor the trial's id (it names the participant)."""
     if trial is None:
         return {"running": False, "color": "", "scenario": "", "scene": None}
-    scene = scene_json(trial.geometry, trial.calibration, trial.ehmi)
+    scene = scene_json(trial.geometry, trial.calibration, trial.ehmi, trial.traffic)
     info = info or {}
     return {"running": True, "color": info.get("color", ""), "scenario": info.get("scenario", ""), "scene": scene}
 
 
 START_KEYS = {"v", "command", "trial_id", "algorithm", "parameters", "scenario", "color", "geometry", "calibration"}
-START_KEYS |= {"trial", "require_inputs"}
+START_KEYS |= {"trial", "require_inputs", "traffic"}
 
 
 def initial_world(trial: Trial) -> World:
@@ -286,6 +303,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
             a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
             applied = decision._replace(accel=a, status=CONFLICT_STATUS[conflict])
             flags = flags if "conflict" in flags else (*flags, "conflict")
+    if trial.traffic and in_conflict(trial.traffic, t, y, g) and "traffic_conflict" not in flags:
+        flags = (*flags, "traffic_conflict")
     command = applied.accel
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)

@@ -18,7 +18,9 @@ StepEnd = Literal["complete", "vehicle_far", "timeout", "aborted:watchdog"]  # t
 STEP_ENDS: tuple[StepEnd, ...] = get_args(StepEnd)
 Aborted = NewType("Aborted", str)  # "aborted:<reason>": stopped before its end (a stop request, the session)
 End = StepEnd | Aborted
-Flag = Literal["conflict", "timeout", "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick"]
+Flag = Literal[
+    "conflict", "traffic_conflict", "timeout", "watchdog:tracker", "watchdog:joystick", "watchdog:tracker+joystick"
+]
 FLAGS: tuple[Flag, ...] = get_args(Flag)
 
 

@@ -206,7 +206,7 @@ def person_step(
         s = _walk(s, tr.walk_speed, dt)
         if s.y < -g.kerb:
             s = replace(s, pressing=False)
-        if s.y <= -g.near_limit:
+        if s.y <= g.far_kerb - g.near_zone_width:  # across every lane
             s = replace(s, phase="done", since=t)
     elif s.phase == "done":
         s = _walk(s, 0.0, dt)

@@ -1,4 +1,4 @@
-"""Scene geometry: the lane, the zones, the collision zone and the tracker calibration.
+"""Scene geometry: the lanes, the zones, the collision zone and the tracker calibration.
 
 All positions are *distances to the conflict point* (SPEC §2): ``x_veh`` is how far
 the vehicle's front still has to drive to the crossing, ``y_ped`` how far the
@@ -9,6 +9,7 @@ approaching and negative once past.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from enum import IntEnum
 from functools import cached_property
@@ -37,7 +38,7 @@ SAFE, NEAR, CROSSING, PASSED = Zone
 class Geometry:
     """Street layout and trial start, all protocol parameters (SPEC §2 defaults)."""
 
-    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m", doc="width of the one lane the vehicle drives in")
+    lane_width: float = param(3.5, lo=1.0, hi=10.0, unit="m", doc="width of each lane")
     crosswalk_width: float = param(3.0, lo=0.5, hi=10.0, unit="m", doc="the crosswalk's width along the road (x)")
     vehicle_length: float = param(4.5, lo=1.0, hi=20.0, unit="m", doc="the vehicle's length, front to rear")
     stop_line_gap: float = param(
@@ -51,11 +52,19 @@ class Geometry:
     )
     veh_start: float = param(80.0, lo=5.0, hi=1000.0, unit="m", doc="x_veh of the vehicle's front at trial start")
     v_start: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="the vehicle's speed at trial start")
+    lanes: int = param(
+        1, lo=1, hi=8, doc="lanes of the road: the vehicle under test's nearest the start, the others beyond it"
+    )
 
     @cached_property  # read on every tick: computed once (a frozen dataclass keeps a __dict__)
     def kerb(self) -> float:
         """|y_ped| of the road edge [m]."""
         return self.lane_width / 2
+
+    @cached_property
+    def far_kerb(self) -> float:
+        """y_ped of the road's far edge, beyond every lane [m] (−kerb on a road of one lane)."""
+        return -(self.kerb + (self.lanes - 1) * self.lane_width)
 
     @cached_property
     def near_limit(self) -> float:
@@ -139,7 +148,9 @@ class Calibration:
         return (c * dx + s * dy, -s * dx + c * dy)
 
 
-def scene_json(g: Geometry, cal: Calibration, ehmi: bool) -> dict[str, Any]:
+def scene_json(g: Geometry, cal: Calibration, ehmi: bool, traffic: Sequence[Any] = ()) -> dict[str, Any]:
     """The street as a view draws it — the ``scene`` of the session's state and of the loop
-    node's ``trial/scene`` (docs/WIRE.md): geometry, calibration, eHMI on or off."""
-    return {"geometry": asdict(g), "calibration": asdict(cal), "ehmi": bool(ehmi)}
+    node's ``trial/scene`` (docs/WIRE.md): geometry, calibration, eHMI on or off, and the
+    other road users' scripts (core.traffic.RoadUser; the key only when there are some)."""
+    scene = {"geometry": asdict(g), "calibration": asdict(cal), "ehmi": bool(ehmi)}
+    return {**scene, "traffic": [asdict(u) for u in traffic]} if traffic else scene

@@ -49,7 +49,7 @@ TABLES: dict[str, tuple[Column, ...]] = {
             "mean of DST(t) = ½(v_ped² + v_veh²) / (abs x_veh + abs y_ped + v_veh·1 s) up to T_end",
         ),
         _c("end_reason", "text", "–", "how it ended: complete, vehicle_far, timeout, interrupted, aborted:<reason>"),
-        _c("flags", "text", "–", "';'-separated: watchdog:<stale code>, conflict, timeout"),
+        _c("flags", "text", "–", "';'-separated: watchdog:<stale code>, conflict, traffic_conflict, timeout"),
         _c("ticks", "integer", "–", "tick rows stored for this attempt"),
         _c("started_at", "number", "s", "Unix time (UTC epoch) the trial started"),
         _c("started_at_utc", "text", UTC, "started_at as text"),

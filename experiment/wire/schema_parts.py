@@ -79,6 +79,19 @@ def scene_schema() -> dict[str, Any]:
 
     return obj(
         ["geometry", "calibration", "ehmi"],
-        {"geometry": object_of(Geometry), "calibration": object_of(Calibration), "ehmi": {"type": "boolean"}},
+        {
+            "geometry": object_of(Geometry),
+            "calibration": object_of(Calibration),
+            "ehmi": {"type": "boolean"},
+            "traffic": traffic_schema(),
+        },
         more=False,
     )
+
+
+def traffic_schema() -> dict[str, Any]:
+    """The other road users (core.traffic.RoadUser): a start request's and a scene's ``traffic``."""
+    from ..core.traffic import MAX_ROAD_USERS, RoadUser
+
+    user = {**object_of(RoadUser), "type": "object"}
+    return {"type": "array", "maxItems": MAX_ROAD_USERS, "items": user, "description": "other road users"}

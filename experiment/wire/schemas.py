@@ -40,6 +40,7 @@ def control_request() -> dict[str, Any]:
             "calibration": {"$ref": "#/$defs/calibration"},
             "trial": {"$ref": "#/$defs/trial"},
             "require_inputs": {"type": "boolean", "default": True},
+            "traffic": scene_schema()["properties"]["traffic"],  # the scene's road users
         },
         "allOf": [
             {

@@ -1,0 +1,127 @@
+"""Other road users (issue 22): scripted vehicles beside the vehicle under test — a platoon with
+given gaps and speed, in either direction and any lane, that keeps its speed or yields by a
+fixed profile (brakes to the stop line, stands, drives on).
+
+Each is a pure function of trial time: the loop keeps no state for them, a replay reproduces
+them bit for bit, and a view places them from the trial time it shows. Like the vehicle under
+test, a road user's ``x`` is its front's distance to the crossing along its own direction of
+travel (positive while approaching); its lane ``k`` is centred at scene y = −k·lane_width (lane
+0 is the vehicle under test's; higher lanes lie further from the pedestrian's start).
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
+
+from .params import param
+from .scene import Geometry
+
+DIRECTIONS = ("same", "opposite")  # as the vehicle under test (coming from +x), or towards it (from −x)
+MAX_ROAD_USERS = 32
+
+
+class Phase(NamedTuple):
+    """A stretch of constant acceleration from time ``t`` on: position, speed, acceleration there."""
+
+    t: float
+    x: float
+    v: float
+    a: float  # [m/s²] along the direction of travel
+
+
+@dataclass(frozen=True)
+class RoadUser:
+    """One scripted vehicle."""
+
+    lane: int = param(0, lo=0, hi=7, doc="its lane: 0 the vehicle under test's, 1 the next one beyond it, ...")
+    direction: str = param("same", choices=DIRECTIONS, doc="its direction: as the vehicle under test, or opposite")
+    distance: float = param(60.0, lo=-1000.0, hi=1000.0, unit="m", doc="its front's distance to the crossing at t=0")
+    speed: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="the speed it keeps")
+    length: float = param(4.5, lo=1.0, hi=20.0, unit="m", doc="its length, front to rear")
+    yields: bool = param(False, doc="it brakes to a stop at the stop line, stands, and drives on")
+    wait: float = param(3.0, lo=0.0, hi=600.0, unit="s", doc="how long a yielding vehicle stands")
+    decel: float = param(2.0, lo=0.5, hi=8.0, unit="m/s²", doc="how hard a yielding vehicle brakes")
+    accel: float = param(1.5, lo=0.1, hi=5.0, unit="m/s²", doc="how hard it drives off again")
+    stop_at: float = param(
+        3.5, lo=0.0, hi=50.0, unit="m", doc="x where a yielding vehicle's front rests (the default stop line)"
+    )
+
+    @cached_property
+    def phases(self) -> tuple[Phase, ...]:
+        """Its motion as stretches of constant acceleration (one, unless it yields)."""
+        v, x0, line = self.speed, self.distance, self.stop_at
+        if not self.yields or v <= 0.0 or x0 <= line:
+            return (Phase(0.0, x0, v, 0.0),)
+        decel = max(self.decel, v * v / (2.0 * (x0 - line)))  # brakes harder if it starts too close
+        t_brake = max(0.0, (x0 - line - v * v / (2.0 * decel)) / v)
+        t_stop = t_brake + v / decel
+        t_go = t_stop + self.wait
+        return (
+            Phase(0.0, x0, v, 0.0),
+            Phase(t_brake, x0 - v * t_brake, v, -decel),
+            Phase(t_stop, line, 0.0, 0.0),
+            Phase(t_go, line, 0.0, self.accel),
+            Phase(t_go + v / self.accel, line - 0.5 * v * v / self.accel, v, 0.0),
+        )
+
+    @cached_property
+    def _starts(self) -> tuple[float, ...]:
+        return tuple(p.t for p in self.phases)
+
+    def at(self, t: float) -> tuple[float, float]:
+        """Its front's distance to the crossing [m] and its speed [m/s] at trial time ``t``."""
+        p = self.phases[max(0, bisect_right(self._starts, t) - 1)]
+        dt = t - p.t
+        return p.x - p.v * dt - 0.5 * p.a * dt * dt, p.v + p.a * dt
+
+    def lane_y(self, g: Geometry) -> float:
+        """Scene y of its lane's centre."""
+        return -self.lane * g.lane_width
+
+    def scene_x(self, x: float) -> float:
+        """Scene x of its front at distance ``x``: the vehicle under test's comes from +x."""
+        return x if self.direction == "same" else -x
+
+
+def platoon(gaps: Sequence[float], *, yielding: int | None = None, **first: float | str | bool) -> tuple[RoadUser, ...]:
+    """A platoon: its first vehicle as given (RoadUser's keys), one more per time gap [s]
+    between a vehicle's rear and the next one's front at the platoon's speed; vehicle number
+    ``yielding`` (0 the first) yields, the others keep their speed."""
+    lead = RoadUser(**first)  # type: ignore[arg-type]
+    users, x = [], lead.distance
+    for i in range(len(gaps) + 1):
+        if i:
+            x += lead.length + gaps[i - 1] * lead.speed
+        users.append(RoadUser(**{**first, "distance": x, "yields": i == yielding}))  # type: ignore[arg-type]
+    return tuple(users)
+
+
+def on_its_lane(u: RoadUser, y_ped: float, g: Geometry) -> bool:
+    """The pedestrian is on the road user's lane."""
+    return abs(y_ped - u.lane_y(g)) <= 0.5 * g.lane_width
+
+
+def in_crosswalk(u: RoadUser, x: float, g: Geometry) -> bool:
+    """Some part of the road user (front at ``x``, rear behind it) overlaps the crosswalk."""
+    return -(g.crosswalk_edge + u.length) <= x <= g.crosswalk_edge
+
+
+def in_conflict(traffic: Sequence[RoadUser], t: float, y_ped: float, g: Geometry) -> bool:
+    """A road user and the pedestrian share a collision zone: the pedestrian on its lane while
+    the vehicle overlaps the crosswalk (the vehicle under test's own conflict is the loop's)."""
+    return any(on_its_lane(u, y_ped, g) and in_crosswalk(u, u.at(t)[0], g) for u in traffic)
+
+
+def distance_to(u: RoadUser, x: float, x_ped: float, y_ped: float, g: Geometry) -> float:
+    """The pedestrian's distance [m] to the road user's footprint centre line (its front at
+    ``x``): along the road to the nearest point between front and rear, across to its lane."""
+    front = u.scene_x(x)
+    rear = u.scene_x(x + u.length)
+    lo, hi = min(front, rear), max(front, rear)
+    dx = lo - x_ped if x_ped < lo else x_ped - hi if x_ped > hi else 0.0
+    return math.hypot(dx, y_ped - u.lane_y(g))
