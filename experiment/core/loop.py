@@ -33,7 +33,7 @@ from .scene import (
     zone,
 )
 from .script import SCENARIO_NAME
-from .traffic import MAX_ROAD_USERS, RoadUser, in_conflict
+from .traffic import MAX_ROAD_USERS, RoadUser, across, in_conflict
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 # looked up, not formatted, every tick: the same strings, typed
@@ -309,7 +309,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_end = t if math.isnan(world.t_end) and (veh_passed or ped_passed) else world.t_end
-    end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial)
+    done = not math.isnan(t_end) and (not trial.traffic or across(trial.traffic, t, y, g))
+    end = _end(inputs.stale, t_end if done else math.nan, (world.tick + 1) / rate, veh_next, trial)
     record = _new(  # a TickRecord, in its field order
         TickRecord,
         (

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from functools import cached_property
 from typing import NamedTuple
 
-from .params import param
+from .params import declared, param, refused
 from .scene import Geometry
 
 DIRECTIONS = ("same", "opposite")  # as the vehicle under test (coming from +x), or towards it (from −x)
@@ -43,7 +43,9 @@ class RoadUser:
     distance: float = param(60.0, lo=-1000.0, hi=1000.0, unit="m", doc="its front's distance to the crossing at t=0")
     speed: float = param(8.33, lo=0.0, hi=40.0, unit="m/s", doc="the speed it keeps")
     length: float = param(4.5, lo=1.0, hi=20.0, unit="m", doc="its length, front to rear")
-    yields: bool = param(False, doc="it brakes to a stop at the stop line, stands, and drives on")
+    yields: bool = param(
+        False, doc="it (in a platoon: each of it) brakes to a stop at the stop line, stands, drives on"
+    )
     wait: float = param(3.0, lo=0.0, hi=600.0, unit="s", doc="how long a yielding vehicle stands")
     decel: float = param(2.0, lo=0.5, hi=8.0, unit="m/s²", doc="how hard a yielding vehicle brakes")
     accel: float = param(1.5, lo=0.1, hi=5.0, unit="m/s²", doc="how hard it drives off again")
@@ -88,16 +90,41 @@ class RoadUser:
         return x if self.direction == "same" else -x
 
 
+GAPS = refused(
+    lambda v, ctx: isinstance(v, list) and len(v) < MAX_ROAD_USERS
+    and all(isinstance(g, (int, float)) and not isinstance(g, bool) and 0.0 <= g <= 60.0 for g in v),
+    f"expected a list of at most {MAX_ROAD_USERS - 1} time gaps in [0, 60] s",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Platoon(RoadUser):
+    """Other road users in a protocol: a platoon on one lane — its first vehicle as a road
+    user's keys say, one more behind it per gap (none: one vehicle)."""
+
+    gaps: tuple[float, ...] = param(
+        (), rules=(GAPS,), unit="s", doc="time gaps between one vehicle's rear and the next one's front, at its speed"
+    )
+    yielding: int = param(
+        -1, lo=-1, hi=MAX_ROAD_USERS - 1, doc="the number of the vehicle that yields (0 the first; -1 none)"
+    )
+
+    def road_users(self) -> tuple[RoadUser, ...]:
+        """Its vehicles, front first."""
+        first = {f.name: getattr(self, f.name) for f in declared(RoadUser)}
+        return platoon(self.gaps, yielding=self.yielding, **first)
+
+
 def platoon(gaps: Sequence[float], *, yielding: int | None = None, **first: float | str | bool) -> tuple[RoadUser, ...]:
     """A platoon: its first vehicle as given (RoadUser's keys), one more per time gap [s]
     between a vehicle's rear and the next one's front at the platoon's speed; vehicle number
-    ``yielding`` (0 the first) yields, the others keep their speed."""
+    ``yielding`` (0 the first) yields, the others keep their speed (all yield with ``yields``)."""
     lead = RoadUser(**first)  # type: ignore[arg-type]
     users, x = [], lead.distance
     for i in range(len(gaps) + 1):
         if i:
             x += lead.length + gaps[i - 1] * lead.speed
-        users.append(RoadUser(**{**first, "distance": x, "yields": i == yielding}))  # type: ignore[arg-type]
+        users.append(RoadUser(**{**first, "distance": x, "yields": bool(first.get("yields")) or i == yielding}))  # type: ignore[arg-type]
     return tuple(users)
 
 
@@ -125,3 +152,9 @@ def distance_to(u: RoadUser, x: float, x_ped: float, y_ped: float, g: Geometry) 
     lo, hi = min(front, rear), max(front, rear)
     dx = lo - x_ped if x_ped < lo else x_ped - hi if x_ped > hi else 0.0
     return math.hypot(dx, y_ped - u.lane_y(g))
+
+
+def across(traffic: Sequence[RoadUser], t: float, y_ped: float, g: Geometry) -> bool:
+    """The pedestrian has crossed every lane, or every road user has left the crosswalk behind:
+    a trial with other road users ends (``end_delay`` later) only then, and after T_end."""
+    return y_ped < g.far_kerb or all(u.at(t)[0] < -(g.crosswalk_edge + u.length) for u in traffic)

@@ -15,6 +15,7 @@ from ..core.algorithms import NAMES
 from ..core.params import REQUIRED, ConfigError, Source, build, checked, declared, param, refused, walk
 from ..core.scene import Geometry
 from ..core.script import SCENARIO_NAME, SCRIPTS, Script
+from ..core.traffic import MAX_ROAD_USERS, Platoon, RoadUser
 from ..wire.yamlfile import load_yaml
 
 TEXT = refused(lambda v, ctx: isinstance(v, str) and bool(v.strip()), "expected a non-empty text")  # any text key
@@ -56,6 +57,29 @@ def _person(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Script |
         source.fail(f"{key}.{str(e).partition(':')[0]}", str(e).partition(": ")[2])
 
 
+def _traffic(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[RoadUser, ...]:
+    """The scenario's other road users: each platoon's vehicles, front first."""
+    if value is None or (isinstance(value, (list, tuple)) and not value):  # left out: ()
+        return ()
+    if not isinstance(value, list):
+        source.fail(key, "expected a list of platoons, each a mapping of lane, direction, distance, speed, gaps, ...")
+    users: list[RoadUser] = []
+    for i, item in enumerate(value):
+        k = f"{key}[{i}]"
+        if not isinstance(item, dict):
+            source.fail(k, "expected a mapping of lane, direction, distance, speed, gaps, ...")
+        source.unknown(k, item, [f.name for f in declared(Platoon)])
+        group = Platoon(**walk(Platoon, item, k, source))
+        if group.yielding > len(group.gaps):
+            source.fail(
+                f"{k}.yielding", f"{group.yielding} is not allowed; the platoon's vehicles are 0 to {len(group.gaps)}"
+            )
+        users += group.road_users()
+    if len(users) > MAX_ROAD_USERS:
+        source.fail(key, f"{len(users)} road users; allowed: at most {MAX_ROAD_USERS}")
+    return tuple(users)
+
+
 BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expected true or false")
 
 
@@ -71,6 +95,13 @@ class Scenario:
     )
     geometry: dict = param(None, read=_geometry_changes, doc="keys of the protocol's geometry this scenario changes")
     ehmi: bool | None = param(None, rules=(BOOL_OR_NONE,), doc="the light strip; left out: the protocol's ehmi")
+    traffic: tuple[RoadUser, ...] = param(
+        (),
+        read=_traffic,
+        doc="other road users: platoons, each on one lane (core/traffic.py); left out: none",
+        section=Platoon,
+        each="[i]",
+    )
     person: Script | None = param(
         None,
         read=_person,
@@ -118,7 +149,11 @@ def read_scenarios(value, key: str, source: Source, ctx: Mapping[str, Any]) -> d
 
 def _scenario(spec: Mapping[str, Any], k: str, name: str, source: Source, ctx: Mapping[str, Any]) -> Scenario:
     sc = Scenario(**walk(Scenario, spec, k, source, {"name": name}))
-    cruise = sc.street(ctx["geometry"], ctx["ehmi"])[2]
+    g, _, cruise = sc.street(ctx["geometry"], ctx["ehmi"])
+    lanes = [i for i, u in enumerate(sc.traffic) if u.lane >= g.lanes]
+    if lanes:
+        source.fail(f"{k}.traffic", f"a road user on lane {sc.traffic[lanes[0]].lane}; the street has lanes 0 to "
+                    f"{g.lanes - 1} (geometry.lanes: {g.lanes})")  # fmt: skip
     _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
     return sc
 

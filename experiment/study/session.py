@@ -139,7 +139,7 @@ def protocol_scene(protocol: Protocol, scenario: str | None = None) -> dict:
     if scenario is None:
         return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
     geometry, ehmi, _ = protocol.street(scenario)
-    return scene_json(geometry, protocol.calibration, ehmi)
+    return scene_json(geometry, protocol.calibration, ehmi, protocol.scenarios[scenario].traffic)
 
 
 def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
@@ -165,6 +165,7 @@ def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any])
             "decision_delay": tm.decision_delay,
             "ehmi": scene["ehmi"],
         },
+        **({"traffic": scene["traffic"]} if "traffic" in scene else {}),
     }
 
 

@@ -1,0 +1,81 @@
+"""Other road users in a protocol: platoons in a scenario, in its scene and start request, a
+simulated trial beside them, and errors that name the file, line and key."""
+
+import pytest
+
+from experiment.core.params import ConfigError
+from experiment.core.traffic import RoadUser
+from experiment.study.protocol import load_protocol
+from experiment.study.session import protocol_scene, simulate_trial, trial_request
+
+STREAM = """study: stream
+seed: 3
+algorithms: {iampdm: {}, rbdm: {}, nia: {}}
+geometry: {lanes: 2}
+scenarios:
+  crossing:
+    person: {intent: before}
+    instruction: Cross in front of the vehicle if you feel safe.
+    traffic:
+      - {lane: 1, direction: opposite, distance: 20.0, speed: 10.0, gaps: [2.0, 3.0], yielding: 2}
+blocks:
+  - scenarios: [crossing]
+    repetitions: 1
+"""
+
+
+def _protocol(tmp_path, text=STREAM):
+    (tmp_path / "stream.yaml").write_text(text)
+    return load_protocol(tmp_path / "stream.yaml")
+
+
+def test_a_platoon_in_a_scenario_reaches_the_scene_and_the_start_request(tmp_path):
+    p = _protocol(tmp_path)
+    users = p.scenarios["crossing"].traffic
+    assert [u.distance for u in users] == [20.0, 20.0 + 4.5 + 20.0, 44.5 + 4.5 + 30.0]
+    assert [u.yields for u in users] == [False, False, True] and {u.direction for u in users} == {"opposite"}
+    scene = protocol_scene(p, "crossing")
+    key = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
+    req = trial_request(p, key, {"trial_id": "S1-t001a1", "scenario": "crossing", "color": "green"})
+    assert req["traffic"] == scene["traffic"] and [RoadUser(**u) for u in req["traffic"]] == list(users)
+    assert "traffic" not in protocol_scene(p)  # between trials: the protocol's street, no one on it
+
+
+def test_a_simulated_person_crosses_every_lane_and_a_trial_beside_the_platoon_is_flagged_only_in_conflict(tmp_path):
+    key = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
+    row = {"trial_id": "S1-t001a1", "scenario": "crossing", "color": "green", "idx": 1, "attempt": 1}
+    g = _protocol(tmp_path).geometry
+    far = STREAM.replace("distance: 20.0", "distance: 400.0")  # still far away when the person crosses
+    ticks, result = simulate_trial(_protocol(tmp_path, far), key, row, seed=3, index=1)
+    assert min(r.y_ped for r in ticks) < g.far_kerb and "traffic_conflict" not in result.flags
+    on_lane_1 = next(r.t for r in ticks if abs(r.y_ped + g.lane_width) <= g.lane_width / 2)
+    at_the_crossing = f"distance: {10.0 * on_lane_1 + 1.0:.2f}, speed: 10.0, length: 20.0"  # there as they step on
+    ticks, result = simulate_trial(_protocol(tmp_path, STREAM.replace("distance: 20.0, speed: 10.0", at_the_crossing)),
+                                   key, row, seed=3, index=1)  # fmt: skip
+    assert "traffic_conflict" in result.flags and min(r.y_ped for r in ticks) < g.far_kerb
+
+
+AT = r"stream.yaml:10: scenarios.crossing.traffic\[0\]"  # the platoon's line
+
+
+@pytest.mark.parametrize(
+    "old,new,says",
+    [
+        ("gaps: [2.0, 3.0]", "gaps: [2.0, -3.0]", AT + r".gaps: \[2.0, -3.0\] is not allowed"),
+        ("yielding: 2", "yielding: 3", AT + r".yielding: 3 is not allowed; the platoon's vehicles are 0 to 2"),
+        (
+            "lane: 1,",
+            "lane: 2,",
+            r"stream.yaml:9: scenarios.crossing.traffic: a road user on lane 2; the street has lanes 0 to 1",
+        ),
+        ("lane: 1,", "lane: 1, colour: red,", AT + r".colour: unknown key 'colour'"),
+        (
+            "direction: opposite",
+            "direction: left",
+            AT + r".direction: 'left' is not allowed; expected one of same, opposite",
+        ),
+    ],
+)
+def test_a_wrong_road_user_is_named_by_file_line_and_key(tmp_path, old, new, says):
+    with pytest.raises(ConfigError, match=says):
+        _protocol(tmp_path, STREAM.replace(old, new))
