@@ -309,8 +309,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_end = t if math.isnan(world.t_end) and (veh_passed or ped_passed) else world.t_end
-    done = not math.isnan(t_end) and (not trial.traffic or across(trial.traffic, t, y, g))
-    end = _end(inputs.stale, t_end if done else math.nan, (world.tick + 1) / rate, veh_next, trial)
+    end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial, (t, y))
     record = _new(  # a TickRecord, in its field order
         TickRecord,
         (
@@ -345,11 +344,15 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     return world, command, record
 
 
-def _end(stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial) -> StepEnd | Literal[""]:
-    """Whether the trial ends with this tick, and why ("" it goes on)."""
+def _end(
+    stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial, t_y: tuple[float, float]
+) -> StepEnd | Literal[""]:
+    """Whether the trial ends with this tick, and why ("" it goes on); with other road users,
+    complete only once the pedestrian (at ``t_y``: time, y_ped) is across or they have passed."""
     if stale and trial.on_recovery == "abort":
         return "aborted:watchdog"
-    if not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
+    done = not math.isnan(t_end) and (not trial.traffic or across(trial.traffic, *t_y, trial.geometry))
+    if done and t_next >= t_end + trial.end_delay - 1e-9:
         return "complete"
     if veh_next.x < trial.x_end:
         return "vehicle_far"
