@@ -33,7 +33,7 @@ from .scene import (
     zone,
 )
 from .script import SCENARIO_NAME
-from .traffic import MAX_ROAD_USERS, RoadUser, across, in_conflict
+from .traffic import RoadUser, across, in_conflict, road_users_of
 from .vehicle import VehicleParams, VehicleState, step_vehicle
 
 # looked up, not formatted, every tick: the same strings, typed
@@ -216,23 +216,14 @@ def trial_from_request(
     calibration = build(Calibration, req.get("calibration"), "start.calibration")
     options = checked(Trial, req.get("trial"), "start.trial", params_only=True)
     algorithm = algorithm_of(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
-    trial = Trial(algorithm, geometry, calibration, **options, traffic=_traffic(req.get("traffic"), geometry))
+    trial = Trial(
+        algorithm,
+        geometry,
+        calibration,
+        **options,
+        traffic=road_users_of(req.get("traffic"), "start.traffic", geometry),
+    )
     return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
-
-
-def _traffic(given: Any, g: Geometry) -> tuple[RoadUser, ...]:
-    """A start request's other road users, each on a lane of the street."""
-    if given is None:
-        return ()
-    if not isinstance(given, list) or len(given) > MAX_ROAD_USERS:
-        raise ConfigError(f"start.traffic: expected a list of at most {MAX_ROAD_USERS} road users")
-    users = tuple(build(RoadUser, u, f"start.traffic[{i}]") for i, u in enumerate(given))
-    for i, u in enumerate(users):
-        if u.lane >= g.lanes:
-            raise ConfigError(
-                f"start.traffic[{i}].lane: {u.lane} is not allowed; the street has lanes 0 to {g.lanes - 1}"
-            )
-    return users
 
 
 def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) -> dict[str, Any]:

@@ -16,9 +16,9 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from .params import declared, param, refused
+from .params import ConfigError, build, declared, param, refused
 from .scene import Geometry
 
 DIRECTIONS = ("same", "opposite")  # as the vehicle under test (coming from +x), or towards it (from −x)
@@ -126,6 +126,20 @@ def platoon(gaps: Sequence[float], *, yielding: int | None = None, **first: floa
             x += lead.length + gaps[i - 1] * lead.speed
         users.append(RoadUser(**{**first, "distance": x, "yields": bool(first.get("yields")) or i == yielding}))  # type: ignore[arg-type]
     return tuple(users)
+
+
+def road_users_of(given: Any, where: str, g: Geometry) -> tuple[RoadUser, ...]:
+    """The road users of a start request's or a scene's ``traffic`` (a list of mappings), each
+    checked and on a lane of the street ``g``; errors name the key."""
+    if given is None:
+        return ()
+    if not isinstance(given, list) or len(given) > MAX_ROAD_USERS:
+        raise ConfigError(f"{where}: expected a list of at most {MAX_ROAD_USERS} road users")
+    users = tuple(build(RoadUser, u, f"{where}[{i}]") for i, u in enumerate(given))
+    for i, u in enumerate(users):
+        if u.lane >= g.lanes:
+            raise ConfigError(f"{where}[{i}].lane: {u.lane} is not allowed; the street has lanes 0 to {g.lanes - 1}")
+    return users
 
 
 def on_its_lane(u: RoadUser, y_ped: float, g: Geometry) -> bool:

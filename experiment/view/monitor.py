@@ -19,11 +19,12 @@ from ..core.ehmi import Ehmi
 from ..core.metrics import ttc
 from ..core.params import ConfigError, build
 from ..core.scene import Geometry, zone
+from ..core.traffic import road_users_of
 from ..wire import bus
 from ..wire.messages import WireError
 from .feed import MONITOR, Feed
 from .server import serve_view
-from .street import add_car, add_lights, add_street
+from .street import Traffic, add_car, add_lights, add_street, add_traffic
 
 RATE = 30.0  # [Hz] the scene; the panel, the plots and the camera at a sixth of it
 FOV = math.radians(40.0)  # the camera's vertical field of view
@@ -81,6 +82,7 @@ class MonitorView:
         gui.configure_theme(dark_mode=True, show_logo=False, show_share_button=False, control_width="large")
         gui.add_html(f"<style>{MONITOR_CSS}</style>")
         add_lights(server.scene)
+        self.traffic = Traffic((), [])
         self._build(self.geometry)
         server.on_client_connect(self._connect)
         with gui.add_folder("Session"):
@@ -224,7 +226,9 @@ class MonitorView:
             self.car.repaint(vm.color)
             self.car.light(int(vm.ehmi), now)
             self.pedestrian.position = (vm.x_ped, vm.y_ped, 0.9)
+            self.traffic.place(vm.t)
         self.car.frame.visible = vm is not None and vm.state in ("running", "minimal_risk")
+        self.traffic.show(self.car.frame.visible)
         if "health" in changed:
             self._health(self.feed.health, now)
         self._k += 1
@@ -239,11 +243,14 @@ class MonitorView:
     def _scene_of(self, st: dict) -> None:
         try:
             g = build(Geometry, (st.get("scene") or {}).get("geometry"), "scene.geometry")
+            users = road_users_of((st.get("scene") or {}).get("traffic"), "scene.traffic", g)
         except ConfigError:
             return
-        if g != self.geometry:
+        if g != self.geometry or users != self.traffic.users:
             self.geometry = g
             self._build(g)
+            self.traffic.remove()
+            self.traffic = add_traffic(self.server.scene, g, users)
 
     def _health(self, h: dict, now: float) -> None:
         if self._last_health is not None:

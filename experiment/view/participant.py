@@ -19,6 +19,7 @@ import numpy as np
 
 from ..core.params import ConfigError, build
 from ..core.scene import Calibration, Geometry
+from ..core.traffic import road_users_of
 from ..wire import bus
 from ..wire.messages import SESSION_PHASES
 from .feed import PARTICIPANT, Feed
@@ -26,7 +27,7 @@ from .gamepad import Moment, moments
 from .modal import Modals
 from .projection import Screen
 from .server import serve_view
-from .street import SKY, add_car, add_lights, add_street
+from .street import SKY, Traffic, add_car, add_lights, add_street, add_traffic
 from .viser_shim import run_js
 
 WEB = Path(__file__).resolve().parents[2] / "web"
@@ -69,6 +70,7 @@ class ParticipantView:
         gui.add_html(f"<style>{web_file('participant.css')}</style>")
         add_lights(server.scene)
         server.scene.configure_fog(80.0, 450.0, color=SKY)
+        self.traffic = Traffic((), [])  # the other road users' cars
         self._build(align.geometry if align else Geometry())
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self.modals.gone)
@@ -128,14 +130,16 @@ class ParticipantView:
         vm = self.feed.vehicle
         showing = vm is not None and vm.state in ("running", "minimal_risk") and self.phase in ("", "trial")
         if vm is not None and showing:
-            x = vm.x_veh - vm.v_veh * min(max(now - self.feed.vehicle_rx, 0.0), EXTRAPOLATE)
-            self.car.place(x)
+            ahead = min(max(now - self.feed.vehicle_rx, 0.0), EXTRAPOLATE)
+            self.car.place(vm.x_veh - vm.v_veh * ahead)
+            self.traffic.place(vm.t + ahead)
             if vm.color != self.color:
                 self.car.repaint(vm.color)
                 self.color = vm.color
             self.car.light(int(vm.ehmi), now)
         if self.car.frame.visible != showing:
             self.car.frame.visible = showing
+        self.traffic.show(showing)
         if "tracker" in changed:
             self._eye()
         self._gamepad(now)
@@ -184,11 +188,16 @@ class ParticipantView:
         try:
             g = build(Geometry, scene.get("geometry"), "scene.geometry")
             cal = build(Calibration, scene.get("calibration"), "scene.calibration")
+            users = road_users_of(scene.get("traffic"), "scene.traffic", g)
         except ConfigError as e:
             self.say(f"view: ignoring {whose} scene ({e})")
             return
-        if g != self.geometry:
+        rebuilt = g != self.geometry
+        if rebuilt:
             self._build(g)
+        if (rebuilt or users != self.traffic.users) and self.align is None:
+            self.traffic.remove()
+            self.traffic = add_traffic(self.server.scene, g, users)
         if cal != self.calibration:
             self.calibration = cal
             cfg = json.dumps(self._camera_config())

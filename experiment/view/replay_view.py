@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 from ..core.metrics import metrics_of_ticks
 from ..core.params import build
 from ..core.scene import Calibration, Geometry, scene_json
+from ..core.traffic import road_users_of
 from ..lab.children import PARENT_ENV
 from ..lab.clock import Runner
 from ..wire import bus
@@ -146,7 +147,8 @@ class Frames:
         g = build(Geometry, rec.request.get("geometry"), "start.geometry")
         cal = build(Calibration, rec.request.get("calibration"), "start.calibration")
         self.t_end = metrics_of_ticks(rec.ticks, g)["T_end"]
-        self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False))
+        users = road_users_of(rec.request.get("traffic"), "start.traffic", g)
+        self.scene = scene_json(g, cal, (rec.request.get("trial") or {}).get("ehmi", False), users)
         self.trial: dict[str, Any] = {k: info[k] for k in ("block", "scenario", "attempt", "total") if k in info}
         self.trial.update(color=self.color)
         if "idx" in info:

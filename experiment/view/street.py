@@ -19,6 +19,7 @@ import trimesh
 
 from ..core.ehmi import Ehmi
 from ..core.scene import Geometry
+from ..core.traffic import RoadUser
 
 if TYPE_CHECKING:  # the scene handles viser gives back
     from viser import FrameHandle
@@ -36,6 +37,8 @@ FACADES = ((196, 178, 152), (172, 150, 130), (214, 204, 186), (160, 150, 140), (
 PAINT = {"red": (196, 32, 38), "green": (28, 140, 64), "blue": (32, 78, 190), "": (140, 140, 140)}
 GLASS, TYRE, HEADLIGHT, TAILLIGHT = (34, 44, 56), (24, 24, 26), (255, 250, 225), (200, 20, 20)
 SKY = (176, 206, 232)
+# other road users' paints: none the red, green or blue a participant learns an algorithm by
+TRAFFIC_PAINT = ((222, 184, 38), (236, 236, 232), (36, 36, 40), (168, 170, 176))
 ROAD_FROM, ROAD_TO = -200.0, 400.0  # [m] along x
 
 
@@ -45,6 +48,7 @@ def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, 
     (one batched mesh)."""
     rng = np.random.default_rng(seed)
     k, cw = g.kerb, g.crosswalk_edge
+    kerbs = {1: k, -1: g.far_kerb}  # y of the road's edge on the start side and beyond every lane
     rows: list[tuple[tuple[float, float, float], tuple[float, float, float], tuple[int, int, int]]] = []
 
     def box(x0, x1, y0, y1, z0, z1, color):
@@ -54,24 +58,30 @@ def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, 
     # depth buffers of software renderers resolve a few centimetres at best: surfaces that lie
     # on one another are kept apart by more than that
     box(ROAD_FROM - 400, ROAD_TO + 400, -400, 400, -0.5, -0.3, EARTH)  # the land to the horizon
-    box(ROAD_FROM, ROAD_TO, -k, k, -0.02, 0.0, ASPHALT)
-    for side in (1, -1):
-        box(ROAD_FROM, ROAD_TO, side * k, side * (k + 0.15), 0.0, 0.16, KERB)
-        box(ROAD_FROM, ROAD_TO, side * (k + 0.15), side * (k + pave), 0.0, 0.12, PAVEMENT)
-        box(ROAD_FROM, ROAD_TO, side * (k + pave), side * (k + pave + verge), -0.2, 0.04, GRASS)
-        edge = side * (k - 0.25)  # solid edge lines, broken by the crosswalk
+    box(ROAD_FROM, ROAD_TO, g.far_kerb, k, -0.02, 0.0, ASPHALT)
+    for side, e in kerbs.items():
+        box(ROAD_FROM, ROAD_TO, e, e + side * 0.15, 0.0, 0.16, KERB)
+        box(ROAD_FROM, ROAD_TO, e + side * 0.15, e + side * pave, 0.0, 0.12, PAVEMENT)
+        box(ROAD_FROM, ROAD_TO, e + side * pave, e + side * (pave + verge), -0.2, 0.04, GRASS)
+        edge = e - side * 0.25  # solid edge lines, broken by the crosswalk
         box(cw + 0.5, ROAD_TO, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
         box(ROAD_FROM, -cw - 0.5, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
-    stripes = max(1, round(g.lane_width))  # zebra bars 0.5 m wide, 0.5 m apart, along the traffic
+    for lane in range(1, g.lanes):  # dashed lines between the lanes: 3 m lines, 6 m apart
+        y = k - lane * g.lane_width
+        for x in np.arange(ROAD_FROM, ROAD_TO, 9.0):
+            if x + 3.0 < -cw - 0.5 or x > cw + 0.5:
+                box(x, x + 3.0, y - 0.06, y + 0.06, 0.0, 0.025, MARKING)
+    width = k - g.far_kerb
+    stripes = max(1, round(width))  # zebra bars 0.5 m wide, 0.5 m apart, along the traffic
     for i in range(stripes):
-        y = -k + (i + 0.5) * g.lane_width / stripes
+        y = g.far_kerb + (i + 0.5) * width / stripes
         box(-cw, cw, y - 0.25, y + 0.25, 0.0, 0.025, MARKING)
     box(g.stop_line, g.stop_line + 0.3, -k, k, 0.0, 0.025, MARKING)  # where a yielding car's front rests
     if not scenery:
         return _arrays(rows)
     for x in np.arange(math.floor(ROAD_FROM / 25) * 25 + 12.5, ROAD_TO, 25.0):  # lamp posts, both sides
         for side in (1, -1):
-            y = side * (k + 0.6)
+            y = kerbs[side] + side * 0.6
             box(x - 0.08, x + 0.08, y - 0.08, y + 0.08, 0.12, 5.5, POLE)
             box(x - 0.3, x + 0.3, y - side * 0.9 - 0.12, y - side * 0.9 + 0.12, 5.4, 5.55, LAMP)
             box(x - 0.05, x + 0.05, y, y - side * 0.9, 5.5, 5.58, POLE)
@@ -79,7 +89,7 @@ def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, 
         for side in (1, -1):
             if abs(x) < 8:  # keep the crossing open to view
                 continue
-            y = side * (k + pave + 2.5)
+            y = kerbs[side] + side * (pave + 2.5)
             box(x - 0.15, x + 0.15, y - 0.15, y + 0.15, 0.0, 2.6, TRUNK)
     for side in (1, -1):  # buildings set back behind the verges, varied widths and heights
         x = ROAD_FROM
@@ -88,7 +98,7 @@ def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, 
             gap = float(rng.uniform(1.0, 6.0))
             h = float(rng.uniform(6.0, 24.0))
             depth = float(rng.uniform(10.0, 16.0))
-            y0 = side * (k + pave + verge + float(rng.uniform(0.5, 3.0)))
+            y0 = kerbs[side] + side * (pave + verge + float(rng.uniform(0.5, 3.0)))
             box(x, x + w, y0, y0 + side * depth, 0.0, h, FACADES[int(rng.integers(len(FACADES)))])
             x += w + gap
     return _arrays(rows)
@@ -106,7 +116,7 @@ def street_crowns(g: Geometry) -> dict[str, np.ndarray]:
     for x in np.arange(ROAD_FROM + 5.0, ROAD_TO, 15.0):
         for side in (1, -1):
             if abs(x) >= 8:
-                out.append((x, side * (g.kerb + pave + 2.5), 3.6))
+                out.append((x, (g.kerb if side > 0 else g.far_kerb) + side * (pave + 2.5), 3.6))
     c = np.array(out, dtype=float)
     return {"centres": c, "radii": np.full(len(c), 1.7)}
 
@@ -177,8 +187,10 @@ class Car:
     strips: list
     length: float
 
+    y: float = 0.0  # its lane's centre
+
     def place(self, x_veh: float) -> None:
-        self.frame.position = (x_veh, 0.0, 0.0)
+        self.frame.position = (x_veh, self.y, 0.0)
 
     def repaint(self, color: str) -> None:
         for part in self.paint:
@@ -200,10 +212,14 @@ class Car:
             s.color = color
 
 
-def add_car(scene, g: Geometry, name: str = "/car") -> Car:
-    """A car of the protocol's length from boxes and cylinders (about 400 faces)."""
-    L = g.vehicle_length
-    frame = scene.add_frame(name, show_axes=False, position=(g.veh_start, 0.0, 0.0))
+def add_car(
+    scene, g: Geometry, name: str = "/car", length: float | None = None, y: float = 0.0, towards_plus_x: bool = False
+) -> Car:
+    """A car of the protocol's length (or ``length``) from boxes and cylinders (about 400
+    faces), on the lane centred at ``y``, driving towards −x (or +x)."""
+    L = g.vehicle_length if length is None else length
+    turned = (0.0, 0.0, 0.0, 1.0) if towards_plus_x else (1.0, 0.0, 0.0, 0.0)  # half a turn about z
+    frame = scene.add_frame(name, show_axes=False, position=(g.veh_start, y, 0.0), wxyz=turned)
     body = scene.add_box(f"{name}/body", dimensions=(L, 1.8, 0.72), position=(L / 2, 0, 0.66), color=PAINT[""])
     roof = scene.add_box(
         f"{name}/roof", dimensions=(0.44 * L, 1.56, 0.06), position=(0.55 * L, 0, 1.62), color=PAINT[""]
@@ -236,4 +252,37 @@ def add_car(scene, g: Geometry, name: str = "/car") -> Car:
         ),
         scene.add_box(f"{name}/ehmi_front", dimensions=(0.04, 1.2, 0.06), position=(-0.02, 0, 0.6), color=(24, 24, 24)),
     ]
-    return Car(frame, [body, roof], strips, L)
+    return Car(frame, [body, roof], strips, L, y)
+
+
+@dataclass
+class Traffic:
+    """The other road users' cars, placed from the trial time (core.traffic: each a function of it)."""
+
+    users: tuple[RoadUser, ...]
+    cars: list[Car]
+
+    def place(self, t: float) -> None:
+        for u, car in zip(self.users, self.cars, strict=True):
+            car.place(u.scene_x(u.at(t)[0]))
+
+    def show(self, visible: bool) -> None:
+        for car in self.cars:
+            if car.frame.visible != visible:
+                car.frame.visible = visible
+
+    def remove(self) -> None:
+        for car in self.cars:
+            car.frame.remove()
+
+
+def add_traffic(scene, g: Geometry, users: tuple[RoadUser, ...], name: str = "/traffic") -> Traffic:
+    """A car for each road user (yellow, white, black, silver in turn), hidden until placed."""
+    cars = []
+    for i, u in enumerate(users):
+        car = add_car(scene, g, f"{name}/{i}", u.length, u.lane_y(g), u.direction == "opposite")
+        for part in car.paint:
+            part.color = TRAFFIC_PAINT[i % len(TRAFFIC_PAINT)]
+        car.frame.visible = False
+        cars.append(car)
+    return Traffic(users, cars)

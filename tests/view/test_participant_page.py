@@ -179,3 +179,64 @@ def test_a_view_that_joins_mid_trial_on_a_loop_only_rig_draws_that_trials_street
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     assert int(np.sum((b > 90) & (b > 2 * r) & (b > 1.3 * g))) > 50  # the blue car, drawn
     assert img[:15, 280:360].mean() > 150  # under a daylight sky, not the black of a page without one
+
+
+def yellow_pixels(img) -> int:
+    """Pixels of the first road user's yellow paint, however it is lit."""
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(np.sum((r > 110) & (g > 0.7 * r) & (r > 2.5 * b)))
+
+
+def test_other_road_users_are_drawn_on_their_lane_where_their_script_puts_them_on_both_pages(browser, tmp_path):
+    """A loop-only rig runs a trial on a two-lane street with a car standing on the far lane
+    20 m up the road: the participant's page draws it (yellow, where none was before) and both
+    views place it where its script says; the next trial, without traffic, has none."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from experiment.core.traffic import RoadUser
+    from experiment.view.monitor import run_monitor_view
+    from tests.conftest import ROOT
+
+    rig, ep = f"r{os.getpid()}x{time.monotonic_ns() % 100000}", f"tcp/127.0.0.1:{bus.free_port()}"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "experiment", "loop", "--rig", rig, "--listen", ep, "--no-preload", "--no-realtime"]
+    loop = subprocess.Popen(cmd, env=env, stdout=open(tmp_path / "loop.log", "w"), stderr=subprocess.STDOUT)
+    keys, pport, mport = bus.Keys(rig), bus.free_port(), bus.free_port()
+    standing = {"lane": 1, "distance": 20.0, "speed": 0.0}  # in view, beyond the lane the test vehicle comes on
+    start = {"command": "start", "algorithm": "nia", "color": "blue", "require_inputs": False}
+    start |= {"geometry": {"lanes": 2, "veh_start": 60.0}, "trial": {"timeout": 60}}
+    kw = {"rig": rig, "endpoints": bus.Endpoints.node([ep]), "host": "127.0.0.1"}
+    try:
+        with (
+            bus.session(bus.Endpoints.node([ep]), wait=30.0, say=lambda m: None) as s,
+            running(run_participant_view, **kw, port=pport) as view,
+            running(run_monitor_view, **kw, port=mport) as monitor,
+        ):
+            bus.ask(s, keys, {"command": "status"}, timeout=60.0)
+            page = open_page(browser, pport)
+            assert bus.ask(s, keys, {**start, "traffic": [standing]})["ok"]
+            wait_for(lambda: len(view.traffic.cars) == 1 and view.traffic.cars[0].frame.visible, 20, "the road user")
+            wait_for(lambda: len(monitor.traffic.cars) == 1, 20, "the road user on the monitor")
+            time.sleep(1.0)
+            with_traffic = shot(page, "participant-traffic")
+            u = RoadUser(**standing)
+            for v in (view, monitor):
+                assert v.traffic.users == (u,)
+                assert tuple(v.traffic.cars[0].frame.position) == pytest.approx((20.0, -v.geometry.lane_width, 0.0))
+            bus.ask(s, keys, {"command": "stop", "reason": "seen"})
+            time.sleep(0.5)
+            assert bus.ask(s, keys, start)["ok"]
+            wait_for(lambda: view.traffic.users == () and view.car.frame.visible, 20, "a trial without traffic")
+            time.sleep(1.0)
+            without = shot(page, "participant-no-traffic")
+            bus.ask(s, keys, {"command": "stop", "reason": "seen"})
+    finally:
+        loop.send_signal(signal.SIGINT)
+        loop.wait(15)
+    assert yellow_pixels(with_traffic) > 200 and yellow_pixels(without) < 20, (
+        yellow_pixels(with_traffic),
+        yellow_pixels(without),
+    )
