@@ -172,3 +172,31 @@ def across(traffic: Sequence[RoadUser], t: float, y_ped: float, g: Geometry) -> 
     """The pedestrian has crossed every lane, or every road user has left the crosswalk behind:
     a trial with other road users ends (``end_delay`` later) only then, and after T_end."""
     return y_ped < g.far_kerb or all(u.at(t)[0] < -(g.crosswalk_edge + u.length) for u in traffic)
+
+
+ROAD_USER_METRICS = ("TTC_min", "distance_min", "conflict")
+
+
+def road_user_metrics(
+    users: Sequence[RoadUser], t: Sequence[float], x_ped: Sequence[float], y_ped: Sequence[float], g: Geometry
+) -> list[dict[str, float | bool]]:
+    """Per road user, over a trial's ticks: ``TTC_min`` [s], the least (|x| + distance across
+    to its lane) / max(speed, κ) while it can still meet the pedestrian (it has not left the
+    crosswalk behind, the pedestrian has not crossed its lane; NaN if never); ``distance_min``
+    [m] (:func:`distance_to`); ``conflict``, the two ever in its collision zone at once."""
+    from .metrics import ttc
+
+    out = []
+    for u in users:
+        ttc_min, d_min, conflict = math.inf, math.inf, False
+        y_lane, half = u.lane_y(g), 0.5 * g.lane_width
+        for tk, xp, yp in zip(t, x_ped, y_ped, strict=True):
+            x, v = u.at(tk)
+            d_min = min(d_min, distance_to(u, x, xp, yp, g))
+            if x >= -(g.crosswalk_edge + u.length) and yp >= y_lane - half:
+                ttc_min = min(ttc_min, ttc(x, v, yp - y_lane))
+            conflict = conflict or (on_its_lane(u, yp, g) and in_crosswalk(u, x, g))
+        out.append(
+            {"TTC_min": ttc_min if math.isfinite(ttc_min) else math.nan, "distance_min": d_min, "conflict": conflict}
+        )
+    return out

@@ -124,6 +124,19 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("event", "text", "–", "what happened: one of the event names listed under events"),
         _c("data", "text", "–", "the event's fields as a JSON object"),
     ),
+    "traffic": (  # only when a trial had other road users (a scenario's traffic)
+        PARTICIPANT,
+        _c("trial", "text", "–", "trial id"),
+        _c("road_user", "integer", "–", "the road user's number in the trial's traffic, from 0"),
+        _c("lane", "integer", "–", "its lane: 0 the vehicle under test's, 1 the next one beyond it, ..."),
+        _c("direction", "text", "–", "same (as the vehicle under test) or opposite"),
+        _c("distance", "number", "m", "its front's distance to the crossing at the trial's start"),
+        _c("speed", "number", "m/s", "the speed it keeps"),
+        _c("yields", "boolean", "–", "it stops at the stop line, stands, drives on"),
+        _c("TTC_min", "number", "s", "least (abs x + distance to its lane) / max(speed, 0.05) while they could meet"),
+        _c("distance_min", "number", "m", "least distance of the pedestrian to its centre line, front to rear"),
+        _c("conflict", "boolean", "–", "the pedestrian on its lane while it overlapped the crosswalk"),
+    ),
 }
 
 

@@ -18,7 +18,10 @@ import pandas as pd
 
 from ..core.blinding import DECISION_FIELDS, neutral_status
 from ..core.metrics import METRICS
-from .dictionary import field_metadata
+from ..core.params import build
+from ..core.scene import Geometry
+from ..core.traffic import road_user_metrics, road_users_of
+from .dictionary import columns, field_metadata
 from .store import TICK_FIELDS, Store
 
 TRIAL_COLUMNS = [
@@ -43,7 +46,8 @@ UNBLINDED_EVENT_DATA = ("deadline_misses",)  # solver-heavy trials miss more: ke
 
 
 def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
-    """The four tables of docs/DATA.md (experiment/study/dictionary.py), blinded unless ``unblind``."""
+    """The four tables of docs/DATA.md (experiment/study/dictionary.py), blinded unless ``unblind``,
+    and a fifth, ``traffic``, when a trial had other road users."""
     pid = store.meta("participant")["id"]
     key = store.color_key() if unblind else {}
     trials = pd.DataFrame(
@@ -101,7 +105,27 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
         columns=["participant", "trial", "t", "wall", "event", "data"],
     )
     _add_utc(events, "wall")
-    return {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
+    out = {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
+    road = road_users_table(store, pid, ticks)
+    return {**out, "traffic": road} if len(road) else out
+
+
+def road_users_table(store: Store, pid: str, ticks: pd.DataFrame) -> pd.DataFrame:
+    """Per trial with other road users and each of them: its script and its metrics over the
+    trial's ticks (core.traffic.road_user_metrics), from the trial's stored start request."""
+    rows = []
+    by_trial = dict(tuple(ticks.groupby("trial"))) if len(ticks) else {}
+    for t in store.trials():
+        req = store.request(t["trial_id"]) or {}
+        if not req.get("traffic") or t["trial_id"] not in by_trial:
+            continue
+        g = build(Geometry, req.get("geometry"), "start.geometry")
+        users = road_users_of(req["traffic"], "start.traffic", g)
+        tk = by_trial[t["trial_id"]]
+        for i, (u, m) in enumerate(zip(users, road_user_metrics(users, tk.t, tk.x_ped, tk.y_ped, g), strict=True)):
+            script = {"lane": u.lane, "direction": u.direction, "distance": u.distance, "speed": u.speed}
+            rows.append({"participant": pid, "trial": t["trial_id"], "road_user": i, **script, "yields": u.yields, **m})
+    return pd.DataFrame(rows, columns=columns("traffic", unblind=True))
 
 
 def _position(df: pd.DataFrame, column: str) -> int:

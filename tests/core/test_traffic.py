@@ -95,3 +95,15 @@ def test_a_pedestrian_who_walks_into_a_road_user_flags_the_trial_and_the_vehicle
     w2, r2 = _run(early, walk)
     assert "traffic_conflict" in w1.flags and "traffic_conflict" not in w2.flags + w0.flags
     assert r0 == r1 == r2  # the vehicle under test's ticks do not depend on scripted traffic
+
+
+def test_a_road_users_metrics_over_a_trial_by_hand():
+    u = RoadUser(lane=1, distance=30.0, speed=10.0)
+    t = [k * 0.5 for k in range(11)]  # its front at 30, 25, ... 0 (t = 3 s), ... -20 m
+    y = -G.lane_width + 1.0  # standing on its lane, 1 m off its centre towards the start
+    (m,) = traffic.road_user_metrics((u,), t, [0.0] * len(t), [y] * len(t), G)
+    assert m["TTC_min"] == pytest.approx(0.1) and m["distance_min"] == pytest.approx(1.0) and m["conflict"]
+    (far,) = traffic.road_user_metrics((u,), t, [0.0] * len(t), [G.ped_start] * len(t), G)  # on the kerb
+    assert far["distance_min"] == pytest.approx(G.ped_start + G.lane_width) and not far["conflict"]
+    (past,) = traffic.road_user_metrics((u,), t, [0.0] * len(t), [-9.0] * len(t), G)  # across its lane already
+    assert math.isnan(past["TTC_min"])

@@ -79,3 +79,30 @@ AT = r"stream.yaml:10: scenarios.crossing.traffic\[0\]"  # the platoon's line
 def test_a_wrong_road_user_is_named_by_file_line_and_key(tmp_path, old, new, says):
     with pytest.raises(ConfigError, match=says):
         _protocol(tmp_path, STREAM.replace(old, new))
+
+
+def test_a_headless_session_beside_a_platoon_exports_each_road_users_metrics_as_data_md_says(tmp_path):
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    from experiment.cli import main
+    from experiment.study.dictionary import TABLES
+    from tests.study.test_dictionary import documented
+
+    (tmp_path / "stream.yaml").write_text(STREAM)
+    data = str(tmp_path / "data")
+    assert main(["participant", "new", "--protocol", str(tmp_path / "stream.yaml"), "--data", data]) == 0
+    assert main(["run", "P01", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data]) == 0
+    pid = "P01"
+    assert main(["export", pid, "--format", "parquet", "--out", str(tmp_path / "pq"), "--data", data]) == 0
+    assert main(["export", pid, "--out", str(tmp_path / "csv"), "--data", data]) == 0
+    road = pd.read_csv(tmp_path / "csv" / "traffic.csv")
+    trials = pd.read_csv(tmp_path / "csv" / "trials.csv")
+    doc = documented()["traffic"]
+    assert list(road.columns) == list(doc) == [c.name for c in TABLES["traffic"]]
+    assert len(road) == 3 * len(trials) and list(road.road_user[:3]) == [0, 1, 2]
+    assert road.TTC_min.notna().all() and (road.distance_min >= 0).all()
+    flagged = trials.set_index("trial_id")["flags"].fillna("").str.contains("traffic_conflict")
+    assert (road.groupby("trial").conflict.any() == flagged[road.trial.unique()]).all()  # the trial's flag, per car
+    schema = pq.read_schema(tmp_path / "pq" / "traffic.parquet")
+    assert [f.metadata[b"unit"].decode() for f in schema] == [d[1] for d in doc.values()]
