@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any, NamedTuple
@@ -178,7 +178,7 @@ ROAD_USER_METRICS = ("TTC_min", "distance_min", "conflict")
 
 
 def road_user_metrics(
-    users: Sequence[RoadUser], t: Sequence[float], x_ped: Sequence[float], y_ped: Sequence[float], g: Geometry
+    users: Sequence[RoadUser], t: Iterable[float], x_ped: Iterable[float], y_ped: Iterable[float], g: Geometry
 ) -> list[dict[str, float | bool]]:
     """Per road user, over a trial's ticks: ``TTC_min`` [s], the least (|x| + distance across
     to its lane) / max(speed, κ) while it can still meet the pedestrian (it has not left the
