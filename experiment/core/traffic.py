@@ -186,11 +186,11 @@ def road_user_metrics(
     [m] (:func:`distance_to`); ``conflict``, the two ever in its collision zone at once."""
     from .metrics import ttc
 
-    out = []
+    ticks, out = list(zip(t, x_ped, y_ped, strict=True)), []
     for u in users:
         ttc_min, d_min, conflict = math.inf, math.inf, False
         y_lane, half = u.lane_y(g), 0.5 * g.lane_width
-        for tk, xp, yp in zip(t, x_ped, y_ped, strict=True):
+        for tk, xp, yp in ticks:
             x, v = u.at(tk)
             d_min = min(d_min, distance_to(u, x, xp, yp, g))
             if x >= -(g.crosswalk_edge + u.length) and yp >= y_lane - half:
