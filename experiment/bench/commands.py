@@ -50,6 +50,13 @@ def _add_loop(bsub) -> None:
         help="the trial's decision_delay: IAMPDM solves beside the ticks, its decision applied D ticks later, "
         "ticks then at 90 Hz (default 2, a protocol's; 0: within the tick, paced at half the CPU)",
     )
+    bl.add_argument(
+        "--platoon",
+        type=count(0),
+        default=0,
+        metavar="N",
+        help="N other road users beside the vehicle: a platoon on a second lane, the other way (default 0)",
+    )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=bench_loop)
 
@@ -65,7 +72,7 @@ def bench_loop(args) -> int:
         values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
     values.update(key_values(args.param, "--param"))
     prm = parameters(args.algorithm, values, "--param")
-    r = bench_loop(args.algorithm, args.ticks, prm, seed=args.seed, load=args.load, decision_delay=args.decision_delay)
+    r = bench_loop(args.algorithm, args.ticks, prm, args.seed, args.load, args.decision_delay, platoon_of=args.platoon)
     if args.json:
         print(
             json.dumps(
@@ -76,6 +83,7 @@ def bench_loop(args) -> int:
                         "ticks",
                         "load",
                         "decision_delay",
+                        "platoon",
                         "tick_ms",
                         "cpu_ms",
                         "own_ms",
@@ -97,6 +105,7 @@ def bench_loop(args) -> int:
         c, o, st = r["cpu_ms"], r["own_ms"], r["stopped"]
         print(f"load             {r['load']} busy processes at normal priority beside the loop")
         print(f"decision delay   {r['decision_delay']} ticks")
+        print(f"other road users {r['platoon']}")
         print(f"tick wall ms     median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
         print(
             f"tick CPU ms      median {c['median']:.3f}   p99 {c['p99']:.3f}   max {c['max']:.3f}  (the loop's thread)"

@@ -38,8 +38,9 @@ import numpy as np
 from ..core.algorithms import make
 from ..core.loop import Inputs, TickRecord, Trial, World, step
 from ..core.people import closed_loop_ticks, make_person
-from ..core.scene import pedestrian_passed, vehicle_passed
+from ..core.scene import Geometry, pedestrian_passed, vehicle_passed
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
+from ..core.traffic import RoadUser, platoon
 from ..lab.runtime import SOLVER_PRIORITY, realtime_priority
 from ..lab.witness import Window, Witness, merged, paused
 
@@ -82,11 +83,26 @@ class Ticks:
         return cls(np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks))
 
 
+def street_with(platoon_of: int) -> tuple[Geometry, tuple[RoadUser, ...]]:
+    """The bench's street: one lane; with ``platoon_of`` road users, two, and a platoon of that
+    many coming the other way on the far lane with gaps of 2-7 s, at the crossing as trials run."""
+    if not platoon_of:
+        return Geometry(), ()
+    gaps = [2.0 + (i % 6) for i in range(platoon_of - 1)]
+    return Geometry(lanes=2), platoon(gaps, lane=1, direction="opposite", distance=40.0, speed=8.33)
+
+
 def bench_loop(
-    algorithm: str, ticks: int, params: Any = None, seed: int = 0, load: int = 0, decision_delay: int = 0
+    algorithm: str,
+    ticks: int,
+    params: Any = None,
+    seed: int = 0,
+    load: int = 0,
+    decision_delay: int = 0,
+    platoon_of: int = 0,
 ) -> dict:
-    """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it,
-    and summarise their wall, CPU and stopped times."""
+    """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it
+    (and ``platoon_of`` other road users), and summarise their wall, CPU and stopped times."""
     # as the loop node runs IAMPDM: its second class on a helper thread, a delayed decision on the
     # decider, both just below the loop's real-time priority
     start = partial(realtime_priority, SOLVER_PRIORITY)
@@ -98,7 +114,8 @@ def bench_loop(
     # Not the node's polling idle CPUs (fast_wakeups): back-to-back ticks keep this CPU busy, and a
     # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
-    trial = Trial(make(algorithm, params, helper=helper), decision_delay=decision_delay)
+    g, traffic = street_with(platoon_of)
+    trial = Trial(make(algorithm, params, g, helper=helper), g, decision_delay=decision_delay, traffic=traffic)
     if trial.delay:
         trial = replace(trial, decide_later=decider.submit)
     m = Ticks.empty(ticks)
@@ -118,7 +135,11 @@ def bench_loop(
         decider.shutdown()
         if gc_was_enabled:
             gc.enable()
-    return {**summary(algorithm, load, m, merged(witness.pauses())), "decision_delay": trial.delay}
+    return {
+        **summary(algorithm, load, m, merged(witness.pauses())),
+        "decision_delay": trial.delay,
+        "platoon": platoon_of,
+    }
 
 
 class TimedStep:

@@ -5,12 +5,13 @@ import pytest
 
 
 def test_bench_loop_json(cli):
-    out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--json").stdout)
+    out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--platoon", "6", "--json").stdout)
     assert set(out) == {
         "algorithm",
         "ticks",
         "load",
         "decision_delay",
+        "platoon",
         "tick_ms",
         "cpu_ms",
         "own_ms",
@@ -28,6 +29,7 @@ def test_bench_loop_json(cli):
     assert (
         0 < out["cpu_ms"]["median"] <= out["tick_ms"]["median"] + 0.01 and out["load"] == out["decision_delay"] == 0
     )  # clocks: µs apart
+    assert out["platoon"] == 6
     assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
 
 
