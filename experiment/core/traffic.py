@@ -200,3 +200,37 @@ def road_user_metrics(
             {"TTC_min": ttc_min if math.isfinite(ttc_min) else math.nan, "distance_min": d_min, "conflict": conflict}
         )
     return out
+
+
+CROSSING_METRICS = ("crossing_start", "accepted_gap", "button_held")
+
+
+def crossing_metrics(
+    users: Sequence[RoadUser], ticks: Sequence[Any], g: Geometry, held: float = 0.5
+) -> dict[str, float]:
+    """A gap-acceptance trial's metrics from its tick records (``t``, ``y_ped``, ``x_veh``,
+    ``intention``): ``crossing_start``, the trial time the pedestrian stepped onto the road;
+    ``accepted_gap``, the time between the last vehicle's rear leaving the crossing before that
+    and the next vehicle's front reaching it — the road users' and the vehicle under test's
+    alike, on any lane; ``button_held``, how long the button was held (intention ≥ ``held``) [s].
+    NaN where undefined (no crossing; no vehicle after it)."""
+    t = [r.t for r in ticks]
+    held_s = sum(1 for r in ticks if r.intention >= held) * ((t[1] - t[0]) if len(t) > 1 else 0.0)
+    start = next((r.t for r in ticks if r.y_ped < g.kerb), math.nan)
+    if math.isnan(start):
+        return {"crossing_start": math.nan, "accepted_gap": math.nan, "button_held": held_s}
+    # each vehicle's passage of the crossing: (front reaches x = 0, rear leaves it), at the ticks
+    passages = [_passage(t, [u.at(tk)[0] for tk in t], u.length) for u in users]
+    passages.append(_passage(t, [r.x_veh for r in ticks], g.vehicle_length))
+    before = [rear for front, rear in passages if rear <= start]
+    after = [front for front, rear in passages if front > start]
+    last = max(before, default=0.0)
+    gap = min(after) - last if after else math.nan
+    return {"crossing_start": start, "accepted_gap": gap, "button_held": held_s}
+
+
+def _passage(t: Sequence[float], x: Sequence[float], length: float) -> tuple[float, float]:
+    """When a front at ``x`` (per tick) reaches the crossing and its rear leaves it (inf: not in the trial)."""
+    front = next((tk for tk, xk in zip(t, x, strict=True) if xk <= 0.0), math.inf)
+    rear = next((tk for tk, xk in zip(t, x, strict=True) if xk <= -length), math.inf)
+    return front, rear

@@ -137,6 +137,18 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("distance_min", "number", "m", "least distance of the pedestrian to its centre line, front to rear"),
         _c("conflict", "boolean", "–", "the pedestrian on its lane while it overlapped the crosswalk"),
     ),
+    "crossings": (  # only with other road users: a gap-acceptance trial's metrics
+        PARTICIPANT,
+        _c("trial", "text", "–", "trial id"),
+        _c("crossing_start", "number", "s", "trial time the pedestrian stepped onto the road; empty if never"),
+        _c(
+            "accepted_gap",
+            "number",
+            "s",
+            "from the last vehicle's rear leaving the crossing to the next front reaching it",
+        ),
+        _c("button_held", "number", "s", "how long the button was held (intention at least 0.5)"),
+    ),
 }
 
 

@@ -20,7 +20,7 @@ from ..core.blinding import DECISION_FIELDS, neutral_status
 from ..core.metrics import METRICS
 from ..core.params import build
 from ..core.scene import Geometry
-from ..core.traffic import road_user_metrics, road_users_of
+from ..core.traffic import crossing_metrics, road_user_metrics, road_users_of
 from .dictionary import columns, field_metadata
 from .store import TICK_FIELDS, Store
 
@@ -47,7 +47,7 @@ UNBLINDED_EVENT_DATA = ("deadline_misses",)  # solver-heavy trials miss more: ke
 
 def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     """The four tables of docs/DATA.md (experiment/study/dictionary.py), blinded unless ``unblind``,
-    and a fifth, ``traffic``, when a trial had other road users."""
+    and two more, ``traffic`` and ``crossings``, when a trial had other road users."""
     pid = store.meta("participant")["id"]
     key = store.color_key() if unblind else {}
     trials = pd.DataFrame(
@@ -106,14 +106,14 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     )
     _add_utc(events, "wall")
     out = {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
-    road = road_users_table(store, pid, ticks)
-    return {**out, "traffic": road} if len(road) else out
+    return {**out, **traffic_tables(store, pid, ticks)}
 
 
-def road_users_table(store: Store, pid: str, ticks: pd.DataFrame) -> pd.DataFrame:
-    """Per trial with other road users and each of them: its script and its metrics over the
-    trial's ticks (core.traffic.road_user_metrics), from the trial's stored start request."""
-    rows = []
+def traffic_tables(store: Store, pid: str, ticks: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """For a participant whose trials had other road users: ``traffic``, per trial and road
+    user its script and metrics (core.traffic.road_user_metrics), and ``crossings``, per such
+    trial its gap-acceptance metrics (core.traffic.crossing_metrics); none without any."""
+    road, crossings = [], []
     by_trial = dict(tuple(ticks.groupby("trial"))) if len(ticks) else {}
     for t in store.trials():
         req = store.request(t["trial_id"]) or {}
@@ -121,11 +121,17 @@ def road_users_table(store: Store, pid: str, ticks: pd.DataFrame) -> pd.DataFram
             continue
         g = build(Geometry, req.get("geometry"), "start.geometry")
         users = road_users_of(req["traffic"], "start.traffic", g)
-        tk = by_trial[t["trial_id"]]
+        tk, at = by_trial[t["trial_id"]], {"participant": pid, "trial": t["trial_id"]}
         for i, (u, m) in enumerate(zip(users, road_user_metrics(users, tk.t, tk.x_ped, tk.y_ped, g), strict=True)):
             script = {"lane": u.lane, "direction": u.direction, "distance": u.distance, "speed": u.speed}
-            rows.append({"participant": pid, "trial": t["trial_id"], "road_user": i, **script, "yields": u.yields, **m})
-    return pd.DataFrame(rows, columns=columns("traffic", unblind=True))
+            road.append({**at, "road_user": i, **script, "yields": u.yields, **m})
+        crossings.append({**at, **crossing_metrics(users, list(tk.itertuples()), g)})
+    if not road:
+        return {}
+    return {
+        "traffic": pd.DataFrame(road, columns=columns("traffic", unblind=True)),
+        "crossings": pd.DataFrame(crossings, columns=columns("crossings", unblind=True)),
+    }
 
 
 def _position(df: pd.DataFrame, column: str) -> int:

@@ -20,7 +20,13 @@ from ..core.script import Script
 from .scenario import Vehicle
 
 LEVEL_NAME = re.compile(r"^[A-Za-z0-9_]{1,16}\Z")
-CHANGES = ("vehicle", "geometry", "ehmi", "person")  # what a level may change in a scenario
+CHANGES = (
+    "vehicle",
+    "geometry",
+    "ehmi",
+    "person",
+    "traffic",
+)  # what a level may change in a scenario (traffic: replaces it)
 
 
 def _levels(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -42,6 +48,8 @@ def _levels(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str
             checked(Geometry, change["geometry"], f"{k}.geometry", source.lines, source.name)
         if "person" in change:
             checked(Script, change["person"], f"{k}.person", source.lines, source.name)
+        if "traffic" in change and not isinstance(change["traffic"], list):
+            source.fail(f"{k}.traffic", "expected a list of platoons (the scenario's traffic, replaced)")
         if "ehmi" in change and not isinstance(change["ehmi"], bool):
             source.fail(f"{k}.ehmi", f"{change['ehmi']!r} is not allowed; expected true or false")
         levels[name] = change

@@ -107,3 +107,18 @@ def test_a_road_users_metrics_over_a_trial_by_hand():
     assert far["distance_min"] == pytest.approx(G.ped_start + G.lane_width) and not far["conflict"]
     (past,) = traffic.road_user_metrics((u,), t, [0.0] * len(t), [-9.0] * len(t), G)  # across its lane already
     assert math.isnan(past["TTC_min"])
+
+
+def test_the_gap_a_pedestrian_accepts_counts_every_vehicle_on_every_lane_by_hand():
+    from types import SimpleNamespace as Tick
+
+    users = (RoadUser(lane=1, distance=10.0, speed=10.0, length=4.0), RoadUser(lane=1, distance=60.0, speed=10.0))
+    ticks = [
+        Tick(t=k / 10, y_ped=G.kerb + 1.0 if k < 30 else G.kerb - 0.1, x_veh=80.0 - k, intention=float(20 <= k < 30))
+        for k in range(100)
+    ]  # the first car's rear leaves the crossing at 1.4 s, the second's front reaches it at 6 s, the test car's at 8 s
+    m = traffic.crossing_metrics(users, ticks, G)
+    assert m["crossing_start"] == pytest.approx(3.0) and m["accepted_gap"] == pytest.approx(6.0 - 1.4)
+    assert m["button_held"] == pytest.approx(1.0)
+    stays = traffic.crossing_metrics(users, [r for r in ticks if r.t < 3.0], G)
+    assert math.isnan(stays["crossing_start"]) and math.isnan(stays["accepted_gap"])

@@ -53,14 +53,14 @@ def exports(tmp_path_factory):
 
 def test_every_exported_column_is_documented_with_its_unit(exports):
     docs = documented()
-    assert set(docs) == set(TABLES) == {"trials", "ticks", "answers", "events", "traffic"}
+    assert set(docs) == set(TABLES) == {"trials", "ticks", "answers", "events", "traffic", "crossings"}
     for table, cols in TABLES.items():
         assert list(docs[table]) == [c.name for c in cols], table  # the same columns, in the export's order
         for c in cols:
             assert docs[table][c.name] == (c.type, c.unit, c.meaning, not c.unblinded_only), (table, c.name)
         for unblind in (False, True):
-            if table == "traffic":  # the pilot has no other road users: tests/study/test_traffic_protocol.py
-                assert not (exports["csv", unblind] / "traffic.csv").exists()
+            if table in ("traffic", "crossings"):  # the pilot has no other road users: test_traffic_protocol.py
+                assert not (exports["csv", unblind] / f"{table}.csv").exists()
                 continue
             header = list(pd.read_csv(exports["csv", unblind] / f"{table}.csv", nrows=0).columns)
             assert header == [n for n, d in docs[table].items() if unblind or d[3]], (table, unblind)
@@ -69,7 +69,7 @@ def test_every_exported_column_is_documented_with_its_unit(exports):
 
 def test_parquet_fields_carry_the_dictionarys_units_and_descriptions(exports):
     docs = documented()
-    for table in set(TABLES) - {"traffic"}:  # traffic: tests/study/test_traffic_protocol.py
+    for table in set(TABLES) - {"traffic", "crossings"}:  # those: tests/study/test_traffic_protocol.py
         schema = pq.read_schema(exports["parquet", True] / f"{table}.parquet")
         assert schema.names == list(docs[table])
         for f in schema:

@@ -104,5 +104,12 @@ def test_a_headless_session_beside_a_platoon_exports_each_road_users_metrics_as_
     assert road.TTC_min.notna().all() and (road.distance_min >= 0).all()
     flagged = trials.set_index("trial_id")["flags"].fillna("").str.contains("traffic_conflict")
     assert (road.groupby("trial").conflict.any() == flagged[road.trial.unique()]).all()  # the trial's flag, per car
-    schema = pq.read_schema(tmp_path / "pq" / "traffic.parquet")
-    assert [f.metadata[b"unit"].decode() for f in schema] == [d[1] for d in doc.values()]
+    for table in ("traffic", "crossings"):
+        doc = documented()[table]
+        schema = pq.read_schema(tmp_path / "pq" / f"{table}.parquet")
+        assert schema.names == list(doc) and [f.metadata[b"unit"].decode() for f in schema] == [
+            d[1] for d in doc.values()
+        ]
+    crossings = pd.read_csv(tmp_path / "csv" / "crossings.csv")
+    assert list(crossings.trial) == list(trials.trial_id) and crossings.crossing_start.notna().all()
+    assert (crossings.accepted_gap > 0).all() and (crossings.button_held > 0).all()  # the person presses, then goes
