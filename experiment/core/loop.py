@@ -338,14 +338,14 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
 def _end(
     stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial, t_y: tuple[float, float]
 ) -> StepEnd | Literal[""]:
-    """Whether the trial ends with this tick, and why ("" it goes on); with other road users,
-    complete only once the pedestrian (at ``t_y``: time, y_ped) is across or they have passed."""
+    """Whether the trial ends with this tick, and why ("" it goes on); with other road users, it
+    ends before its timeout only once the pedestrian (``t_y``: time, y_ped) is across or they have passed."""
     if stale and trial.on_recovery == "abort":
         return "aborted:watchdog"
-    done = not math.isnan(t_end) and (not trial.traffic or across(trial.traffic, *t_y, trial.geometry))
-    if done and t_next >= t_end + trial.end_delay - 1e-9:
+    clear = not trial.traffic or across(trial.traffic, *t_y, trial.geometry)
+    if clear and not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
         return "complete"
-    if veh_next.x < trial.x_end:
+    if clear and veh_next.x < trial.x_end:
         return "vehicle_far"
     if t_next >= trial.timeout - 1e-9:
         return "timeout"

@@ -22,6 +22,7 @@ from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
 from .scene import COLORS, Calibration, Geometry
 from .script import SCRIPTS, Script
+from .traffic import RoadUser, in_crosswalk
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
 TRIGGER_NOISE_MAX = 0.1  # the trigger's jitter stays within ±0.1 of the held value
@@ -89,6 +90,7 @@ class Person:
     noise_joy: np.ndarray
     geometry: Geometry
     calibration: Calibration
+    traffic: tuple[RoadUser, ...] = ()  # the other road users they see (closed_loop_ticks: the trial's)
 
 
 def make_person(
@@ -228,7 +230,7 @@ def _at_kerb(
 ) -> PersonState:
     tr, sc = p.traits, p.script
     if s.go_at <= t:  # a last look before stepping onto the road
-        if passed or _gap_accepted(p, s.y, x_veh, v_veh, a_veh, 0.7):
+        if (passed or _gap_accepted(p, s.y, x_veh, v_veh, a_veh, 0.7)) and _lanes_clear(p, s.y, t):
             return replace(s, phase="crossing", since=t, go_at=math.inf)
         return replace(s, go_at=math.inf)
     if s.go_at < math.inf:
@@ -243,6 +245,22 @@ def _at_kerb(
     if passed or (intent == "before" and not pending and _gap_accepted(p, s.y, x_veh, v_veh, a_veh)):
         return replace(s, go_at=t + tr.reaction)
     return s
+
+
+def _lanes_clear(p: Person, y: float, t: float, margin: float = 1.0, step: float = 0.1) -> bool:
+    """Whether every other road user leaves the person room to cross its lane, walking from
+    ``y`` now: none of them in the crosswalk from ``margin`` s before the person reaches its
+    lane until ``margin`` s after they leave it (people watch every car they must cross)."""
+    g, speed = p.geometry, max(p.traits.walk_speed, 0.1)
+    for u in p.traffic:
+        centre = u.lane_y(g)
+        enter, leave = (y - (centre + 0.5 * g.lane_width)) / speed, (y - (centre - 0.5 * g.lane_width)) / speed
+        tau = t + max(enter, 0.0) - margin
+        while tau <= t + leave + margin:
+            if in_crosswalk(u, u.at(tau)[0], g):
+                return False
+            tau += step
+    return True
 
 
 def _change_due(when: str, at: float, waited: float, x_veh: float, v_veh: float) -> bool:
@@ -279,6 +297,7 @@ def closed_loop_ticks(
     ``advance`` is called for each tick instead of :func:`~experiment.core.loop.step`, with its
     arguments, and must return what it returns: ``bench loop`` times the step so."""
     world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
+    person = replace(person, traffic=trial.traffic) if trial.traffic != person.traffic else person
     while not world.end:
         t = world.tick * dt
         s, tracker, joystick = person_step(

@@ -223,7 +223,7 @@ def crossing_metrics(
     passages = [_passage(t, [u.at(tk)[0] for tk in t], u.length) for u in users]
     passages.append(_passage(t, [r.x_veh for r in ticks], g.vehicle_length))
     before = [rear for front, rear in passages if rear <= start]
-    after = [front for front, rear in passages if front > start]
+    after = [front for front, rear in passages if start < front < math.inf]
     last = max(before, default=0.0)
     gap = min(after) - last if after else math.nan
     return {"crossing_start": start, "accepted_gap": gap, "button_held": held_s}

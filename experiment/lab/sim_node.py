@@ -5,6 +5,7 @@ keys the page uses (docs/WIRE.md, "Session")."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import queue
 import sys
@@ -23,6 +24,7 @@ from ..core.people import (
 )
 from ..core.scene import Calibration, Geometry
 from ..core.script import SCENARIO_NAME, SCRIPTS, Script
+from ..core.traffic import RoadUser, road_users_of
 from ..wire import bus
 from ..wire.messages import (
     JoystickMessage,
@@ -54,6 +56,7 @@ class SimParticipant:
         self.trials = self.n = 0  # trials met so far; steps of the current person
         self.last_tick, self.t_trial = -1, 0.0
         self.veh = (g.veh_start, g.v_start, 0.0)
+        self.traffic: tuple[RoadUser, ...] = ()
 
     def heard(self, state: dict, now: float) -> None:
         """The session's state: the protocol's street and calibration, the block, and whether
@@ -62,6 +65,7 @@ class SimParticipant:
         try:
             self.g = build(Geometry, scene.get("geometry"), "scene.geometry")
             self.calibration = build(Calibration, scene.get("calibration"), "scene.calibration")
+            self.traffic = road_users_of(scene.get("traffic"), "scene.traffic", self.g)  # the cars they watch
             self.script = None if state.get("script") is None else build(Script, state["script"], "script")
         except (ConfigError, ValueError):
             pass
@@ -81,9 +85,8 @@ class SimParticipant:
                 script = self.script or SCRIPTS.get(self.scenario)
                 if script is None:  # a scenario of a protocol this node has no script for: stays at the start
                     return
-                self.person = make_person(
-                    self.scenario, self.seed + self.trials, self.g, self.calibration, script=script
-                )
+                person = make_person(self.scenario, self.seed + self.trials, self.g, self.calibration, script=script)
+                self.person = dataclasses.replace(person, traffic=self.traffic)
                 self.state, self.n = initial_state(self.person), 0
                 self.trials += 1
             self.last_tick, self.t_trial, self.veh = m.tick, m.t, (m.x_veh, m.v_veh, m.a_veh)

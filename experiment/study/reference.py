@@ -29,7 +29,7 @@ from ..wire.yamlfile import load_yaml
 from .protocol import PROTOCOLS, Protocol
 
 STUDY = PROTOCOLS / "varga2026.yaml"  # where the examples come from, first
-STUDIES = (STUDY, PROTOCOLS / "speed_distance.yaml")  # ... and then
+STUDIES = (STUDY, PROTOCOLS / "speed_distance.yaml", PROTOCOLS / "gap_acceptance.yaml")  # ... and then
 PARAMETERS = PROTOCOLS / "parameters.yaml"  # ... the algorithms' examples
 COMMAND = "python -m experiment.study.reference docs/PROTOCOL.md"
 EXAMPLE_CHARS = 48  # a longer example (an instruction text) is cut
@@ -55,7 +55,8 @@ grouped in blocks, the questionnaires, the street and the trial's timing. `exper
 participant new --protocol FILE` reads it (a participant keeps the protocol it was created
 with, by hash); `protocols/varga2026.yaml` is the paper's study, `protocols/pilot.yaml` a
 6-trial version of it, `protocols/speed_distance.yaml` the paper's paradigm with the
-vehicle's speed and start distance as conditions.
+vehicle's speed and start distance as conditions, `protocols/gap_acceptance.yaml` an eHMI ×
+yielding gap-acceptance study in a stream of other cars.
 
 Every key a protocol may give is listed below, each section's keys in the order they are
 read. A key left out takes its default; an unknown key, a value of the wrong type or out
@@ -66,8 +67,8 @@ allowed, e.g.
 
 In a key path `[i]` is an entry of a list and `<name>` (or `<id>`) a name of a mapping:
 one of the names listed, or one you choose. The examples are from `protocols/varga2026.yaml`
-(and its parameter file) where it gives the key, else from `protocols/speed_distance.yaml`,
-else the default (— where the default is to leave the key out).
+(and its parameter file) where it gives the key, else from `protocols/speed_distance.yaml`
+or `protocols/gap_acceptance.yaml`, else the default (— where the default is to leave the key out).
 
 This file is generated from the definitions that validate a protocol
 (`experiment/study/protocol.py` and what it reads); do not edit it, run

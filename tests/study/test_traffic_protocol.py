@@ -41,18 +41,20 @@ def test_a_platoon_in_a_scenario_reaches_the_scene_and_the_start_request(tmp_pat
     assert "traffic" not in protocol_scene(p)  # between trials: the protocol's street, no one on it
 
 
-def test_a_simulated_person_crosses_every_lane_and_a_trial_beside_the_platoon_is_flagged_only_in_conflict(tmp_path):
+def test_a_simulated_person_crosses_every_lane_and_waits_for_a_car_that_would_be_in_their_way(tmp_path):
     key = {"red": "iampdm", "green": "rbdm", "blue": "nia"}
     row = {"trial_id": "S1-t001a1", "scenario": "crossing", "color": "green", "idx": 1, "attempt": 1}
     g = _protocol(tmp_path).geometry
     far = STREAM.replace("distance: 20.0", "distance: 400.0")  # still far away when the person crosses
     ticks, result = simulate_trial(_protocol(tmp_path, far), key, row, seed=3, index=1)
     assert min(r.y_ped for r in ticks) < g.far_kerb and "traffic_conflict" not in result.flags
+    steps_on = next(r.t for r in ticks if r.y_ped < g.kerb)
     on_lane_1 = next(r.t for r in ticks if abs(r.y_ped + g.lane_width) <= g.lane_width / 2)
-    at_the_crossing = f"distance: {10.0 * on_lane_1 + 1.0:.2f}, speed: 10.0, length: 20.0"  # there as they step on
-    ticks, result = simulate_trial(_protocol(tmp_path, STREAM.replace("distance: 20.0, speed: 10.0", at_the_crossing)),
+    in_the_way = f"distance: {10.0 * on_lane_1 + 1.0:.2f}, speed: 10.0, length: 20.0"  # there as they would step on
+    ticks, result = simulate_trial(_protocol(tmp_path, STREAM.replace("distance: 20.0, speed: 10.0", in_the_way)),
                                    key, row, seed=3, index=1)  # fmt: skip
-    assert "traffic_conflict" in result.flags and min(r.y_ped for r in ticks) < g.far_kerb
+    assert "traffic_conflict" not in result.flags and min(r.y_ped for r in ticks) < g.far_kerb
+    assert next(r.t for r in ticks if r.y_ped < g.kerb) > steps_on + 1.0  # they let it pass first
 
 
 AT = r"stream.yaml:10: scenarios.crossing.traffic\[0\]"  # the platoon's line
@@ -112,4 +114,5 @@ def test_a_headless_session_beside_a_platoon_exports_each_road_users_metrics_as_
         ]
     crossings = pd.read_csv(tmp_path / "csv" / "crossings.csv")
     assert list(crossings.trial) == list(trials.trial_id) and crossings.crossing_start.notna().all()
-    assert (crossings.accepted_gap > 0).all() and (crossings.button_held > 0).all()  # the person presses, then goes
+    assert (crossings.accepted_gap.dropna() > 2.0).all() and crossings.accepted_gap.notna().any()
+    assert (crossings.button_held > 0).all()  # the person presses, then goes

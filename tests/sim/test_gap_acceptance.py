@@ -1,0 +1,42 @@
+"""protocols/gap_acceptance.yaml, the eHMI × yielding gap-acceptance example: a headless
+session, a virtual study analysed by factor, and each trial's gap-acceptance metrics."""
+
+import pandas as pd
+import pytest
+
+from experiment.study.store import open_participant
+from tests.conftest import ROOT
+
+PROTOCOL = ROOT / "protocols" / "gap_acceptance.yaml"
+CONDITIONS = ("gaps-without-none", "gaps-without-stops", "gaps-with-none", "gaps-with-stops")
+
+
+def test_a_headless_session_waits_for_gaps_in_the_stream_and_exports_what_it_accepted(tmp_path, cli):
+    data = str(tmp_path / "d")
+    cli("participant", "new", "--protocol", str(PROTOCOL), "--data", data)
+    out = cli("run", "P01", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data).stdout
+    assert "session complete: 12 of 12 trials" in out
+    cli("export", "P01", "--data", data, "--out", str(tmp_path / "x"))
+    crossings = pd.read_csv(tmp_path / "x" / "crossings.csv")
+    trials = pd.read_csv(tmp_path / "x" / "trials.csv").set_index("trial_id")
+    assert len(crossings) == 12 and set(trials.scenario) == set(CONDITIONS)
+    crossed = crossings[crossings.crossing_start.notna()]
+    assert len(crossed) >= 2 and (crossed.accepted_gap > 2.0).all()  # they step only into a gap they accept
+    assert not trials["flags"].fillna("").str.contains("traffic_conflict").any()  # they watch the far lane too
+    assert (crossings.button_held > 0).all()
+    with open_participant(tmp_path / "d", "P01", readonly=True) as st:
+        stops = [t for t in st.trials() if t["scenario"].endswith("-stops")]
+        assert all(st.request(t["trial_id"])["traffic"][2]["yields"] for t in stops)
+
+
+@pytest.mark.parametrize("n", [2, pytest.param(12, marks=pytest.mark.slow)])
+def test_a_virtual_study_is_analysed_by_ehmi_and_yielding(tmp_path, cli, n):
+    v, r = str(tmp_path / "v"), str(tmp_path / "r")
+    cli("simulate-study", "--protocol", str(PROTOCOL), "--participants", str(n), "--data", v, "--workers", "2")
+    cli("analyze", v, "--out", r)
+    kruskal = (tmp_path / "r" / "kruskal.csv").read_text()
+    for name in CONDITIONS:
+        assert kruskal.count(f"\n{name},") == 3 and (tmp_path / "r" / f"table_{name}.md").is_file()
+    for factor, levels in (("ehmi", ("without", "with")), ("yielding", ("none", "stops"))):
+        by = pd.read_csv(tmp_path / "r" / f"factor_{factor}_kruskal.csv")
+        assert list(by["level"].unique()) == list(levels) and by["n_NIA"].max() == 2 * n  # outliers left out
