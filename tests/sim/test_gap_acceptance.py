@@ -22,7 +22,7 @@ def test_a_headless_session_waits_for_gaps_in_the_stream_and_exports_what_it_acc
     assert len(crossings) == 12 and set(trials.scenario) == set(CONDITIONS)
     crossed = crossings[crossings.crossing_start.notna()]
     assert len(crossed) >= 2 and (crossed.accepted_gap > 2.0).all()  # they step only into a gap they accept
-    assert not trials["flags"].fillna("").str.contains("traffic_conflict").any()  # they watch the far lane too
+    assert not trials["flags"].astype(str).str.contains("traffic_conflict").any()  # they watch the far lane too
     assert (crossings.button_held > 0).all()
     with open_participant(tmp_path / "d", "P01", readonly=True) as st:
         stops = [t for t in st.trials() if t["scenario"].endswith("-stops")]

@@ -104,7 +104,7 @@ def test_a_headless_session_beside_a_platoon_exports_each_road_users_metrics_as_
     assert list(road.columns) == list(doc) == [c.name for c in TABLES["traffic"]]
     assert len(road) == 3 * len(trials) and list(road.road_user[:3]) == [0, 1, 2]
     assert road.TTC_min.notna().all() and (road.distance_min >= 0).all()
-    flagged = trials.set_index("trial_id")["flags"].fillna("").str.contains("traffic_conflict")
+    flagged = trials.set_index("trial_id")["flags"].astype(str).str.contains("traffic_conflict")
     assert (road.groupby("trial").conflict.any() == flagged[road.trial.unique()]).all()  # the trial's flag, per car
     for table in ("traffic", "crossings"):
         doc = documented()[table]

@@ -130,3 +130,40 @@ def _addresses(said: list[str]) -> dict[str, str]:
 def test_the_demo_refuses_a_bad_port_plainly(cli, flag):
     r = cli("demo", flag, "http", check=False)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "is not allowed; expected a TCP port" in r.stderr
+
+
+@pytest.mark.slow
+def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_path):
+    """`experiment demo --protocol protocols/gap_acceptance.yaml` (its factors left out: the
+    scenario's stream, one trial per algorithm): both pages show the stream on the far lane."""
+    from .test_participant_page import yellow_pixels
+
+    text = (ROOT / "protocols" / "gap_acceptance.yaml").read_text()
+    factors = text[text.index("factors:") : text.index("scenarios:")]
+    (tmp_path / "gaps.yaml").write_text(text.replace(factors, ""))
+    pport, mport = bus.free_port(), bus.free_port()
+    args = ["demo", "--json", "--protocol", str(tmp_path / "gaps.yaml"), "--data", str(tmp_path / "data")]
+    args += ["--participant-port", str(pport), "--monitor-port", str(mport)]
+    demo = subprocess.Popen([sys.executable, "-m", "experiment", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    said: list[str] = []
+    threading.Thread(target=lambda: said.extend(iter(demo.stderr.readline, "")), daemon=True).start()
+    try:
+        participant, monitor = browser.new_page(), browser.new_page()
+        monitor.set_viewport_size({"width": 1280, "height": 720})
+        urls = wait_for(lambda: _addresses(said), timeout=120, what="both pages' addresses")
+        participant.goto(urls["participant's view"])
+        monitor.goto(urls["experimenter's monitor"])
+        monitor.get_by_text(re.compile(r"\d s · running")).first.wait_for(timeout=60000)
+        time.sleep(5)  # the stream's first car has passed the crossing and drives away, in view
+        seen = shot(participant, "demo-gaps-participant")
+        shot(monitor, "demo-gaps-monitor")
+        participant.get_by_text("How safe did you feel").first.wait_for(timeout=400000)
+        out = demo.stdout.read()
+        demo.wait(timeout=300)
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+    assert demo.returncode == 0, "".join(said)[-2000:]
+    assert json.loads(out.strip().splitlines()[-1])["trials"] == 3
+    assert yellow_pixels(seen) > 100, yellow_pixels(seen)  # the stream's first car (yellow), on the far lane
