@@ -136,6 +136,8 @@ def test_the_demo_refuses_a_bad_port_plainly(cli, flag):
 def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_path):
     """`experiment demo --protocol protocols/gap_acceptance.yaml` (its factors left out: the
     scenario's stream, one trial per algorithm): both pages show the stream on the far lane."""
+    from playwright.sync_api import Error as PlaywrightError
+
     from .test_participant_page import yellow_pixels
 
     text = (ROOT / "protocols" / "gap_acceptance.yaml").read_text()
@@ -154,9 +156,19 @@ def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_pat
         urls = wait_for(lambda: _addresses(said), timeout=120, what="both pages' addresses")
         participant.goto(urls["participant's view"])
         monitor.goto(urls["experimenter's monitor"])
-        monitor.get_by_text(re.compile(r"\d s · running")).first.wait_for(timeout=60000)
-        time.sleep(5)  # the stream's first car has passed the crossing and drives away, in view
+        running = monitor.get_by_text(re.compile(r"[\d.]+ s · running")).first
+
+        def trial_time() -> float | None:  # the first trial's, as the monitor shows it
+            try:
+                m = re.match(r"([\d.]+) s · running", running.text_content(timeout=1000) or "")
+            except PlaywrightError:  # not shown yet: the trial has not started
+                return None
+            return float(m.group(1)) if m else None
+
+        # the stream's first car (yellow) passed the crossing at 1.8 s and drives away, in view until ~12 s
+        wait_for(lambda: (trial_time() or 0.0) >= 5.0, timeout=120, what="5 s into the first trial")
         seen = shot(participant, "demo-gaps-participant")
+        assert (trial_time() or 99.0) < 10.0  # still in view when the shot was taken
         shot(monitor, "demo-gaps-monitor")
         participant.get_by_text("How safe did you feel").first.wait_for(timeout=400000)
         out = demo.stdout.read()
