@@ -40,3 +40,8 @@ def test_a_virtual_study_is_analysed_by_ehmi_and_yielding(tmp_path, cli, n):
     for factor, levels in (("ehmi", ("without", "with")), ("yielding", ("none", "stops"))):
         by = pd.read_csv(tmp_path / "r" / f"factor_{factor}_kruskal.csv")
         assert list(by["level"].unique()) == list(levels) and by["n_NIA"].max() == 2 * n  # outliers left out
+    crossings = pd.read_csv(tmp_path / "r" / "crossings.csv")  # gap acceptance per condition and algorithm
+    assert set(crossings.scenario) == set(CONDITIONS) and set(crossings.algorithm) == {"IAMPDM", "RBDM", "NIA"}
+    assert (crossings.trials == n).all() and crossings.crossed.sum() > 0 and (crossings.conflicts == 0).all()
+    assert (crossings.accepted_gap_mean.dropna() > 2.0).all() and (crossings.button_held_mean > 0).all()
+    assert "Gap acceptance: crossings among other road users" in (tmp_path / "r" / "report.html").read_text()
