@@ -32,7 +32,7 @@ def crossing_tables(data_dir: Path, people: Sequence[dict[str, Any]]) -> dict[st
             ticks = pd.DataFrame(st.con.execute(query).fetchall(), columns=["trial", *TICKS])
             key = st.color_key()
             for r in traffic_tables(st, p["id"], ticks)["crossings"].itertuples():
-                t = done.get(r.trial)
+                t = done.get(str(r.trial))
                 if t is None:
                     continue
                 rows.append({
