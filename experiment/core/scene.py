@@ -55,6 +55,12 @@ class Geometry:
     lanes: int = param(
         1, lo=1, hi=8, doc="lanes of the road: the vehicle under test's nearest the start, the others beyond it"
     )
+    crosswalk: bool = param(
+        True, doc="a marked crosswalk; false: a mid-block crossing, the same crossing area unmarked (drawn only)"
+    )
+    kerb_height: float = param(
+        0.12, lo=0.0, hi=0.3, unit="m", doc="the pavements' height above the road (drawn only: the model is flat)"
+    )
 
     @cached_property  # read on every tick: computed once (a frozen dataclass keeps a __dict__)
     def kerb(self) -> float:

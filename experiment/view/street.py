@@ -59,30 +59,33 @@ def street_boxes(g: Geometry, seed: int = 7, scenery: bool = True) -> dict[str, 
     # on one another are kept apart by more than that
     box(ROAD_FROM - 400, ROAD_TO + 400, -400, 400, -0.5, -0.3, EARTH)  # the land to the horizon
     box(ROAD_FROM, ROAD_TO, g.far_kerb, k, -0.02, 0.0, ASPHALT)
+    top = g.kerb_height  # the pavements' surface; the kerb stones stand 4 cm above it
+    gap = cw + 0.5 if g.crosswalk else -math.inf  # the lines break for a crosswalk, not for a mid-block crossing
     for side, e in kerbs.items():
-        box(ROAD_FROM, ROAD_TO, e, e + side * 0.15, 0.0, 0.16, KERB)
-        box(ROAD_FROM, ROAD_TO, e + side * 0.15, e + side * pave, 0.0, 0.12, PAVEMENT)
+        box(ROAD_FROM, ROAD_TO, e, e + side * 0.15, 0.0, top + 0.04, KERB)
+        box(ROAD_FROM, ROAD_TO, e + side * 0.15, e + side * pave, 0.0, top, PAVEMENT)
         box(ROAD_FROM, ROAD_TO, e + side * pave, e + side * (pave + verge), -0.2, 0.04, GRASS)
-        edge = e - side * 0.25  # solid edge lines, broken by the crosswalk
-        box(cw + 0.5, ROAD_TO, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
-        box(ROAD_FROM, -cw - 0.5, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
+        edge = e - side * 0.25  # solid edge lines
+        for x0, x1 in ((gap, ROAD_TO), (ROAD_FROM, -gap)) if g.crosswalk else ((ROAD_FROM, ROAD_TO),):
+            box(x0, x1, edge - 0.06, edge + 0.06, 0.0, 0.025, MARKING)
     for lane in range(1, g.lanes):  # dashed lines between the lanes: 3 m lines, 6 m apart
         y = k - lane * g.lane_width
         for x in np.arange(ROAD_FROM, ROAD_TO, 9.0):
-            if x + 3.0 < -cw - 0.5 or x > cw + 0.5:
+            if x + 3.0 < -gap or x > gap:
                 box(x, x + 3.0, y - 0.06, y + 0.06, 0.0, 0.025, MARKING)
     width = k - g.far_kerb
-    stripes = max(1, round(width))  # zebra bars 0.5 m wide, 0.5 m apart, along the traffic
+    stripes = max(1, round(width)) if g.crosswalk else 0  # zebra bars 0.5 m wide, 0.5 m apart, along the traffic
     for i in range(stripes):
         y = g.far_kerb + (i + 0.5) * width / stripes
         box(-cw, cw, y - 0.25, y + 0.25, 0.0, 0.025, MARKING)
-    box(g.stop_line, g.stop_line + 0.3, -k, k, 0.0, 0.025, MARKING)  # where a yielding car's front rests
+    if g.crosswalk:  # where a yielding car's front rests
+        box(g.stop_line, g.stop_line + 0.3, -k, k, 0.0, 0.025, MARKING)
     if not scenery:
         return _arrays(rows)
     for x in np.arange(math.floor(ROAD_FROM / 25) * 25 + 12.5, ROAD_TO, 25.0):  # lamp posts, both sides
         for side in (1, -1):
             y = kerbs[side] + side * 0.6
-            box(x - 0.08, x + 0.08, y - 0.08, y + 0.08, 0.12, 5.5, POLE)
+            box(x - 0.08, x + 0.08, y - 0.08, y + 0.08, top, 5.5, POLE)
             box(x - 0.3, x + 0.3, y - side * 0.9 - 0.12, y - side * 0.9 + 0.12, 5.4, 5.55, LAMP)
             box(x - 0.05, x + 0.05, y, y - side * 0.9, 5.5, 5.58, POLE)
     for x in np.arange(ROAD_FROM + 5.0, ROAD_TO, 15.0):  # tree trunks in the verges

@@ -40,3 +40,22 @@ def test_the_monitors_street_has_no_scenery():
     full, plain = street_boxes(g), street_boxes(g, scenery=False)
     assert len(plain["centres"]) < 30 < len(full["centres"])
     assert (plain["centres"][:, 2] + plain["sizes"][:, 2] / 2).max() < 0.2
+
+
+def test_a_road_of_several_lanes_a_mid_block_crossing_and_a_kerbs_height_are_drawn_as_given():
+    from experiment.view.street import KERB, PAVEMENT
+
+    g = Geometry(lanes=3)
+    b, lo, hi = _boxes(g, scenery=False)
+    white = np.all(b["colors"] == MARKING, axis=1)
+    zebra = white & np.isclose(lo[:, 0], -g.crosswalk_edge) & np.isclose(hi[:, 0], g.crosswalk_edge)
+    assert zebra.sum() == round(g.kerb - g.far_kerb)  # across every lane
+    assert lo[zebra, 1].min() >= g.far_kerb - 1e-9 and hi[zebra, 1].max() <= g.kerb + 1e-9
+    dashes = white & np.isclose(b["sizes"][:, 0], 3.0) & np.isclose(b["sizes"][:, 1], 0.12)  # between the lanes
+    assert set(np.round(b["centres"][dashes, 1], 6)) == {round(g.kerb - n * g.lane_width, 6) for n in (1, 2)}
+    mid = Geometry(crosswalk=False, kerb_height=0.2)
+    b, lo, hi = _boxes(mid, scenery=False)
+    white = np.all(b["colors"] == MARKING, axis=1)
+    assert not np.any(white & (np.abs(b["centres"][:, 0]) < mid.stop_line + 1.0) & (b["sizes"][:, 0] < 100))
+    assert np.isclose(hi[np.all(b["colors"] == PAVEMENT, axis=1), 2], 0.2).all()
+    assert np.isclose(hi[np.all(b["colors"] == KERB, axis=1), 2], 0.24).all()
