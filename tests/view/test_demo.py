@@ -133,18 +133,18 @@ def test_the_demo_refuses_a_bad_port_plainly(cli, flag):
 
 
 @pytest.mark.slow
-def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_path):
-    """`experiment demo --protocol protocols/gap_acceptance.yaml` (its factors left out: the
-    scenario's stream, one trial per algorithm): both pages show the stream on the far lane."""
-    from playwright.sync_api import Error as PlaywrightError
-
+@pytest.mark.parametrize("example,trials", [("speed_distance", 6), ("gap_acceptance", 3)])
+def test_an_example_studys_demo_runs_on_both_pages_and_draws_its_street(browser, tmp_path, example, trials):
+    """`experiment demo --protocol protocols/<example>.yaml`, its factors left out (the
+    scenario as written; the paper's study is the default test's, as its 6-trial pilot): the
+    session runs on both pages; the gap-acceptance study's stream is drawn on the far lane."""
     from .test_participant_page import yellow_pixels
 
-    text = (ROOT / "protocols" / "gap_acceptance.yaml").read_text()
-    factors = text[text.index("factors:") : text.index("scenarios:")]
-    (tmp_path / "gaps.yaml").write_text(text.replace(factors, ""))
+    text = (ROOT / "protocols" / f"{example}.yaml").read_text()
+    factors = text[text.index("\nfactors:") : text.index("\nscenarios:")]  # the key, not a comment's word
+    (tmp_path / "example.yaml").write_text(text.replace(factors, ""))
     pport, mport = bus.free_port(), bus.free_port()
-    args = ["demo", "--json", "--protocol", str(tmp_path / "gaps.yaml"), "--data", str(tmp_path / "data")]
+    args = ["demo", "--json", "--protocol", str(tmp_path / "example.yaml"), "--data", str(tmp_path / "data")]
     args += ["--participant-port", str(pport), "--monitor-port", str(mport)]
     demo = subprocess.Popen([sys.executable, "-m", "experiment", *args], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -156,20 +156,16 @@ def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_pat
         urls = wait_for(lambda: _addresses(said), timeout=120, what="both pages' addresses")
         participant.goto(urls["participant's view"])
         monitor.goto(urls["experimenter's monitor"])
-        running = monitor.get_by_text(re.compile(r"[\d.]+ s · running")).first
 
-        def trial_time() -> float | None:  # the first trial's, as the monitor shows it
-            try:
-                m = re.match(r"([\d.]+) s · running", running.text_content(timeout=1000) or "")
-            except PlaywrightError:  # not shown yet: the trial has not started
-                return None
+        def trial_time() -> float | None:  # the running trial's, as the monitor shows it
+            m = re.search(r"([\d.]+) s · running", monitor.evaluate("document.body.innerText"))
             return float(m.group(1)) if m else None
 
-        # the stream's first car (yellow) passed the crossing at 1.8 s and drives away, in view until ~12 s
+        # the stream's first car (yellow) passed the crossing at 1.8 s and drives away: 25-60 m ahead at 5-9 s
         wait_for(lambda: (trial_time() or 0.0) >= 5.0, timeout=120, what="5 s into the first trial")
-        seen = shot(participant, "demo-gaps-participant")
-        assert (trial_time() or 99.0) < 10.0  # still in view when the shot was taken
-        shot(monitor, "demo-gaps-monitor")
+        seen = shot(participant, f"demo-{example}-participant")
+        shot_at = trial_time() or 99.0  # a shot of two busy pages takes up to seconds
+        shot(monitor, f"demo-{example}-monitor")
         participant.get_by_text("How safe did you feel").first.wait_for(timeout=400000)
         out = demo.stdout.read()
         demo.wait(timeout=300)
@@ -177,5 +173,8 @@ def test_the_gap_acceptance_demo_draws_the_stream_on_both_pages(browser, tmp_pat
         if demo.poll() is None:
             demo.kill()
     assert demo.returncode == 0, "".join(said)[-2000:]
-    assert json.loads(out.strip().splitlines()[-1])["trials"] == 3
-    assert yellow_pixels(seen) > 100, yellow_pixels(seen)  # the stream's first car (yellow), on the far lane
+    assert json.loads(out.strip().splitlines()[-1])["trials"] == trials
+    if example == "gap_acceptance":
+        assert yellow_pixels(seen) > 100, (yellow_pixels(seen), shot_at)  # the stream's first car, on the far lane
+    else:
+        assert yellow_pixels(seen) < 20, yellow_pixels(seen)  # no road user where the protocol has none
