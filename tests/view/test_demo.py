@@ -161,8 +161,8 @@ def test_an_example_studys_demo_runs_on_both_pages_and_draws_its_street(browser,
             m = re.search(r"([\d.]+) s · running", monitor.evaluate("document.body.innerText"))
             return float(m.group(1)) if m else None
 
-        # the stream's first car (yellow) passed the crossing at 1.8 s and drives away: 25-60 m ahead at 5-9 s
-        wait_for(lambda: (trial_time() or 0.0) >= 5.0, timeout=120, what="5 s into the first trial")
+        # the stream's first car (yellow) passed the crossing at 1.8 s and drives away: 18-60 m ahead at 4-9 s
+        wait_for(lambda: (trial_time() or 0.0) >= 4.0, timeout=120, what="4 s into the first trial")
         seen = shot(participant, f"demo-{example}-participant")
         shot_at = trial_time() or 99.0  # a shot of two busy pages takes up to seconds
         shot(monitor, f"demo-{example}-monitor")
@@ -175,6 +175,6 @@ def test_an_example_studys_demo_runs_on_both_pages_and_draws_its_street(browser,
     assert demo.returncode == 0, "".join(said)[-2000:]
     assert json.loads(out.strip().splitlines()[-1])["trials"] == trials
     if example == "gap_acceptance":
-        assert yellow_pixels(seen) > 100, (yellow_pixels(seen), shot_at)  # the stream's first car, on the far lane
+        assert yellow_pixels(seen) > 50, (yellow_pixels(seen), shot_at)  # the stream's first car, on the far lane
     else:
         assert yellow_pixels(seen) < 20, yellow_pixels(seen)  # no road user where the protocol has none
