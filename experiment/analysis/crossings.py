@@ -37,7 +37,7 @@ def crossing_tables(data_dir: Path, people: Sequence[dict[str, Any]]) -> dict[st
                     continue
                 rows.append({
                     "scenario": t["scenario"], "algorithm": key[t["color"]].upper(),
-                    "crossed": r.crossing_start == r.crossing_start, "accepted_gap": r.accepted_gap,
+                    "crossed": bool(pd.notna(r.crossing_start)), "accepted_gap": r.accepted_gap,
                     "crossing_start": r.crossing_start, "button_held": r.button_held,
                     "conflict": "traffic_conflict" in t["flags"],
                 })  # fmt: skip

@@ -300,7 +300,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_end = t if math.isnan(world.t_end) and (veh_passed or ped_passed) else world.t_end
-    end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial, (t, y))
+    end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial, t, y)
     record = _new(  # a TickRecord, in its field order
         TickRecord,
         (
@@ -336,17 +336,16 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
 
 
 def _end(
-    stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial, t_y: tuple[float, float]
+    stale: Stale, t_end: float, t_next: float, veh_next: VehicleState, trial: Trial, t: float, y: float
 ) -> StepEnd | Literal[""]:
     """Whether the trial ends with this tick, and why ("" it goes on); with other road users, it
-    ends before its timeout only once the pedestrian (``t_y``: time, y_ped) is across or they have passed."""
+    ends before its timeout only once the pedestrian (at ``t``, ``y``) is across or they have passed."""
     if stale and trial.on_recovery == "abort":
         return "aborted:watchdog"
-    clear = not trial.traffic or across(trial.traffic, *t_y, trial.geometry)
-    if clear and not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9:
-        return "complete"
-    if clear and veh_next.x < trial.x_end:
-        return "vehicle_far"
+    due = not math.isnan(t_end) and t_next >= t_end + trial.end_delay - 1e-9
+    end: StepEnd | Literal[""] = "complete" if due else "vehicle_far" if veh_next.x < trial.x_end else ""
+    if end and (not trial.traffic or across(trial.traffic, t, y, trial.geometry)):  # read only when due
+        return end
     if t_next >= trial.timeout - 1e-9:
         return "timeout"
     return ""
