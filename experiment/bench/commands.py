@@ -55,7 +55,8 @@ def _add_loop(bsub) -> None:
         type=count(0),
         default=0,
         metavar="N",
-        help="N other road users beside the vehicle: a platoon on a second lane, the other way (default 0)",
+        help="N other road users beside the vehicle: a platoon on a second lane, the other way, timed against "
+        "the same people's trials on that street without it (default 0)",
     )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=bench_loop)
@@ -84,6 +85,7 @@ def bench_loop(args) -> int:
                         "load",
                         "decision_delay",
                         "platoon",
+                        "without_platoon",
                         "tick_ms",
                         "cpu_ms",
                         "own_ms",
@@ -106,6 +108,13 @@ def bench_loop(args) -> int:
         print(f"load             {r['load']} busy processes at normal priority beside the loop")
         print(f"decision delay   {r['decision_delay']} ticks")
         print(f"other road users {r['platoon']}")
+        if w := r["without_platoon"]:  # the same people's trials on the same street, without the platoon
+            wt, wo = w["tick_ms"], w["own_ms"]
+            print(
+                f"  without them    wall median {wt['median']:.3f}   p99 {wt['p99']:.3f}   max {wt['max']:.3f};"
+                f" own max {wo['max']:.3f} ({w['trials']} trials; with them: p99 {t['p99'] - wt['p99']:+.3f} ms,"
+                f" {100 * (t['p99'] / wt['p99'] - 1):+.0f} %)"
+            )
         print(f"tick wall ms     median {t['median']:.3f}   p99 {t['p99']:.3f}   max {t['max']:.3f}")
         print(
             f"tick CPU ms      median {c['median']:.3f}   p99 {c['p99']:.3f}   max {c['max']:.3f}  (the loop's thread)"

@@ -77,6 +77,7 @@ class Ticks:
     failures: int = 0
     fallbacks: int = 0
     trials: int = 0
+    done: int = 0  # ticks filled
 
     @classmethod
     def empty(cls, ticks: int) -> Ticks:
@@ -85,7 +86,8 @@ class Ticks:
 
 def street_with(platoon_of: int) -> tuple[Geometry, tuple[RoadUser, ...]]:
     """The bench's street: one lane; with ``platoon_of`` road users, two, and a platoon of that
-    many coming the other way on the far lane with gaps of 2-7 s, at the crossing as trials run."""
+    many coming the other way on the far lane with gaps of 2-7 s, at the crossing as trials run.
+    (The bench's people are not shown them: see :func:`measure`.)"""
     if not platoon_of:
         return Geometry(), ()
     gaps = [2.0 + (i % 6) for i in range(platoon_of - 1)]
@@ -118,13 +120,14 @@ def bench_loop(
     trial = Trial(make(algorithm, params, g, helper=helper), g, decision_delay=decision_delay, traffic=traffic)
     if trial.delay:
         trial = replace(trial, decide_later=decider.submit)
-    m = Ticks.empty(ticks)
+    # with a platoon, the same street without it beside: the single-vehicle run it is compared with
+    arms = [(replace(trial, traffic=()), Ticks.empty(ticks))] * bool(traffic) + [(trial, Ticks.empty(ticks))]
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.disable()  # as the real-time runner does during a trial: no collector pauses inside ticks
     witness = Witness()
     try:
-        measure(trial, m, seed)
+        measure(arms, seed)
     finally:
         for p in spinners:
             p.kill()
@@ -135,57 +138,77 @@ def bench_loop(
         decider.shutdown()
         if gc_was_enabled:
             gc.enable()
+    pauses = merged(witness.pauses())
+    m = arms[-1][1]
+    without = {}
+    if traffic:  # the same people's trials on the same street, without its platoon: the reference
+        ref = summary(algorithm, load, arms[0][1], pauses)
+        without = {k: ref[k] for k in ("tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials")}
     return {
-        **summary(algorithm, load, m, merged(witness.pauses())),
+        **summary(algorithm, load, m, pauses),
         "decision_delay": trial.delay,
         "platoon": platoon_of,
+        "without_platoon": without,
     }
 
 
 class TimedStep:
-    """:func:`experiment.core.loop.step`, timed: the wall, CPU and run-queue times of its last call [ms],
-    and when it started [s]; what it returns, unchanged (the closed loop's ``advance``)."""
+    """:func:`experiment.core.loop.step` of ``trial``, timed: the wall, CPU and run-queue times of its
+    last call [ms], and when it started [s]; what it returns, unchanged (the closed loop's ``advance``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, trial: Trial) -> None:
+        self.trial = trial
         self.ms = self.cpu = self.waited = self.start = 0.0
 
-    def __call__(self, world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, TickRecord]:
+    def __call__(self, world: World, inputs: Inputs, _shown: Trial) -> tuple[World, float, TickRecord]:
         wait0 = _waited()
         t0, c0 = time.monotonic_ns(), time.thread_time_ns()  # the CPU interval inside the wall one: a
-        out = step(world, inputs, trial)  # pause of the VM between two reads counts as CPU time
+        out = step(world, inputs, self.trial)  # pause of the VM between two reads counts as CPU time
         c1, t1 = time.thread_time_ns(), time.monotonic_ns()
         self.ms, self.start = (t1 - t0) * 1e-6, t0 * 1e-9
         self.cpu, self.waited = (c1 - c0) * 1e-6, (_waited() - wait0) * 1e-6
         return out
 
 
-def measure(trial: Trial, m: Ticks, seed: int) -> None:
-    """Fill ``m``: trials through the four scenarios in turn, each tick's step() timed, then paced."""
-    g, timed = trial.geometry, TimedStep()
-    ticks, done = len(m.times), 0
-    period, t0 = 1.0 / trial.rate, time.monotonic()
-    while done < ticks:
-        scenario = SCENARIOS[m.trials % len(SCENARIOS)]
-        person = make_person(scenario, seed + m.trials, g)
-        m.trials += 1
-        for tick in closed_loop_ticks(trial, person, advance=timed):
-            rec, ms = tick.record, timed.ms
-            m.times[done], m.cpu[done], m.waited[done], m.starts[done] = ms, timed.cpu, timed.waited, timed.start
-            done += 1
-            if trial.delay:  # the next tick at its deadline, as the loop node's: the solve goes on meanwhile
-                time.sleep(max(t0 + done * period - time.monotonic(), 0.0))
-            else:  # idle as long as it worked: the CPU is the machine's half the time
-                time.sleep(max(ms * 1e-3, 2e-4))
-            if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
-                m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, done - 1)], reverse=True)[:5]
-            if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
-                m.interacting += 1
-            if rec.decided:
-                m.fallbacks += rec.fallback
-                m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
-            if done == ticks:
-                break
-        gc.collect(0)
+def measure(arms: list[tuple[Trial, Ticks]], seed: int) -> None:
+    """Fill each arm's ticks: trials through the four scenarios in turn, each tick's step() timed, then
+    paced. Each person walks one trial in every arm in turn (a drift of the machine falls on all
+    alike) and sees the first arm's street: with a platoon, the one without it, so that both arms
+    step the same inputs and only the loop's work for the road users differs (people who watch
+    the stream wait for gaps, and would walk other trials)."""
+    shown, ticked, people = arms[0][0], 0, 0
+    g = shown.geometry
+    period, t0 = 1.0 / shown.rate, time.monotonic()
+    while any(m.done < len(m.times) for _, m in arms):
+        person = make_person(SCENARIOS[people % len(SCENARIOS)], seed + people, g)
+        people += 1
+        for trial, m in [(trial, m) for trial, m in arms if m.done < len(m.times)]:
+            m.trials += 1
+            timed = TimedStep(trial)
+            for tick in closed_loop_ticks(shown, person, advance=timed):
+                rec, ms = tick.record, timed.ms
+                m.times[m.done], m.cpu[m.done], m.waited[m.done], m.starts[m.done] = (
+                    ms,
+                    timed.cpu,
+                    timed.waited,
+                    timed.start,
+                )
+                m.done += 1
+                ticked += 1
+                if trial.delay:  # the next tick at its deadline, as the loop node's: the solve goes on meanwhile
+                    time.sleep(max(t0 + ticked * period - time.monotonic(), 0.0))
+                else:  # idle as long as it worked: the CPU is the machine's half the time
+                    time.sleep(max(ms * 1e-3, 2e-4))
+                if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
+                    m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, m.done - 1)], reverse=True)[:5]
+                if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
+                    m.interacting += 1
+                if rec.decided:
+                    m.fallbacks += rec.fallback
+                    m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
+                if m.done == len(m.times):
+                    break
+            gc.collect(0)
 
 
 def summary(algorithm: str, load: int, m: Ticks, pauses: list[Window]) -> dict:

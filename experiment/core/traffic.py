@@ -155,6 +155,9 @@ def in_crosswalk(u: RoadUser, x: float, g: Geometry) -> bool:
 def in_conflict(traffic: Sequence[RoadUser], t: float, y_ped: float, g: Geometry) -> bool:
     """A road user and the pedestrian share a collision zone: the pedestrian on its lane while
     the vehicle overlaps the crosswalk (the vehicle under test's own conflict is the loop's)."""
+    w = g.lane_width
+    if y_ped > 0.5 * w or y_ped < -(g.lanes - 0.5) * w:  # on a pavement, on no lane: most ticks
+        return False
     return any(on_its_lane(u, y_ped, g) and in_crosswalk(u, u.at(t)[0], g) for u in traffic)
 
 

@@ -12,6 +12,7 @@ def test_bench_loop_json(cli):
         "load",
         "decision_delay",
         "platoon",
+        "without_platoon",
         "tick_ms",
         "cpu_ms",
         "own_ms",
@@ -30,6 +31,9 @@ def test_bench_loop_json(cli):
         0 < out["cpu_ms"]["median"] <= out["tick_ms"]["median"] + 0.01 and out["load"] == out["decision_delay"] == 0
     )  # clocks: µs apart
     assert out["platoon"] == 6
+    ref = out["without_platoon"]  # the same people's trials, on the same street, without the platoon
+    assert set(ref) == {"tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials"}
+    assert 0 < ref["tick_ms"]["median"] <= ref["tick_ms"]["p99"] and ref["trials"] >= 1
     assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
 
 
@@ -44,7 +48,7 @@ def test_bench_loop_under_load_keeps_its_deadlines_and_reports_its_threads_cpu_t
 
 def test_bench_loop_iampdm_text(cli):
     out = cli("bench", "loop", "--algorithm", "iampdm", "--ticks", "450").stdout
-    assert "median" in out and "p99" in out and "inside an interaction" in out
+    assert "median" in out and "p99" in out and "inside an interaction" in out and "without them" not in out
 
 
 def test_demo_prints_the_table_with_the_papers_forms(cli_inprocess):
