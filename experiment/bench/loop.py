@@ -143,7 +143,7 @@ def bench_loop(
     without = {}
     if traffic:  # the same people's trials on the same street, without its platoon: the reference
         ref = summary(algorithm, load, arms[0][1], pauses)
-        without = {k: ref[k] for k in ("tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials")}
+        without = {k: ref[k] for k in ("tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials", "interacting_ticks")}
     return {
         **summary(algorithm, load, m, pauses),
         "decision_delay": trial.delay,
@@ -173,40 +173,37 @@ class TimedStep:
 def measure(arms: list[tuple[Trial, Ticks]], seed: int) -> None:
     """Fill each arm's ticks: trials through the four scenarios in turn, each tick's step() timed, then
     paced. Each person walks one trial in every arm in turn (a drift of the machine falls on all
-    alike) and sees the first arm's street: with a platoon, the one without it, so that both arms
-    step the same inputs and only the loop's work for the road users differs (people who watch
-    the stream wait for gaps, and would walk other trials)."""
+    alike) and sees the first arm's street: with a platoon, the one without it, so that every arm
+    steps the same inputs to the same states, and only the loop's work for the road users differs.
+    (People who watch the stream wait for gaps: other trials.) A later arm's trial stops where the
+    first arm's ended: with a platoon, a trial would go on until the stream has passed — more
+    ticks, not dearer ones."""
     shown, ticked, people = arms[0][0], 0, 0
     g = shown.geometry
     period, t0 = 1.0 / shown.rate, time.monotonic()
     while any(m.done < len(m.times) for _, m in arms):
         person = make_person(SCENARIOS[people % len(SCENARIOS)], seed + people, g)
-        people += 1
+        people, walked = people + 1, 0
         for trial, m in [(trial, m) for trial, m in arms if m.done < len(m.times)]:
             m.trials += 1
-            timed = TimedStep(trial)
-            for tick in closed_loop_ticks(shown, person, advance=timed):
-                rec, ms = tick.record, timed.ms
-                m.times[m.done], m.cpu[m.done], m.waited[m.done], m.starts[m.done] = (
-                    ms,
-                    timed.cpu,
-                    timed.waited,
-                    timed.start,
-                )
-                m.done += 1
-                ticked += 1
+            timed, first = TimedStep(trial), m is arms[0][1]
+            for n, tick in enumerate(closed_loop_ticks(shown, person, advance=timed), 1):
+                rec, ms, i = tick.record, timed.ms, m.done
+                m.times[i], m.cpu[i], m.waited[i], m.starts[i] = ms, timed.cpu, timed.waited, timed.start
+                m.done, ticked = i + 1, ticked + 1
                 if trial.delay:  # the next tick at its deadline, as the loop node's: the solve goes on meanwhile
                     time.sleep(max(t0 + ticked * period - time.monotonic(), 0.0))
                 else:  # idle as long as it worked: the CPU is the machine's half the time
                     time.sleep(max(ms * 1e-3, 2e-4))
                 if len(m.slowest) < 5 or ms > m.slowest[-1][0]:
-                    m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, m.done - 1)], reverse=True)[:5]
+                    m.slowest = sorted([*m.slowest, (ms, rec.status, rec.iterations, i)], reverse=True)[:5]
                 if not (vehicle_passed(rec.x_veh, g) or pedestrian_passed(rec.y_ped, g)):
                     m.interacting += 1
                 if rec.decided:
                     m.fallbacks += rec.fallback
                     m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
-                if m.done == len(m.times):
+                walked = n if first else walked
+                if m.done == len(m.times) or (n == walked and not first):
                     break
             gc.collect(0)
 

@@ -32,9 +32,19 @@ def test_bench_loop_json(cli):
     )  # clocks: µs apart
     assert out["platoon"] == 6
     ref = out["without_platoon"]  # the same people's trials, on the same street, without the platoon
-    assert set(ref) == {"tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials"}
+    assert set(ref) == {"tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials", "interacting_ticks"}
     assert 0 < ref["tick_ms"]["median"] <= ref["tick_ms"]["p99"] and ref["trials"] >= 1
     assert set(out["stopped"]) == {"by_kernel", "by_kernel_ms", "by_host", "by_host_ms"}
+
+
+def test_the_platoon_bench_times_the_same_trials_with_and_without_the_platoon():
+    """Both arms step the same people's inputs through the same states, tick for tick: the
+    people are not shown the stream (watching it, they would wait for gaps: other trials)."""
+    from experiment.bench.loop import bench_loop
+
+    r = bench_loop("rbdm", 3000, platoon_of=6)
+    ref = r["without_platoon"]
+    assert r["trials"] == ref["trials"] >= 3 and r["interacting_ticks"] == ref["interacting_ticks"] > 1000
 
 
 def test_bench_loop_under_load_keeps_its_deadlines_and_reports_its_threads_cpu_time(cli):
