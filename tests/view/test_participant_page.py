@@ -26,9 +26,9 @@ def tracker(seq: int, x: float, y: float, z: float = 1.0) -> bytes:
     return encode_tracker(TrackerMessage(seq, time.monotonic(), x, y, z, 1.0, 0.0, 0.0, 0.0))
 
 
-def open_page(browser, port: int):
+def open_page(browser, port: int, query: str = ""):
     page = browser.new_page()
-    page.goto(address(port))
+    page.goto(address(port) + query)
     page.wait_for_function("window.__hil && window.__hil.configure && window.__hil.frames", timeout=30000)
     return page
 
@@ -65,7 +65,8 @@ def test_no_mouse_wheel_touch_or_key_moves_the_camera(hub, browser):
     _s, ep, rig = hub
     port = bus.free_port()
     with running(run_participant_view, rig=rig, endpoints=bus.Endpoints.node([ep]), host="127.0.0.1", port=port):
-        page = open_page(browser, port)
+        # at a fixed resolution: under load, viser's adaptive one steps down and back, and every edge moves
+        page = open_page(browser, port, "?fixedDpr=1")
         before = settled_shot(page, "locked-before")
         matrix = page.evaluate("() => window.__viserMutable.camera.matrixWorld.elements.slice()")
         page.mouse.move(320, 180)
