@@ -143,7 +143,9 @@ def bench_loop(
     without = {}
     if traffic:  # the same people's trials on the same street, without its platoon: the reference
         ref = summary(algorithm, load, arms[0][1], pauses)
-        without = {k: ref[k] for k in ("tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials", "interacting_ticks")}
+        without = {
+            k: ref[k] for k in ("tick_ms", "cpu_ms", "own_ms", "own_deadline_misses", "trials", "interacting_ticks")
+        }
     return {
         **summary(algorithm, load, m, pauses),
         "decision_delay": trial.delay,

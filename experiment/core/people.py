@@ -17,6 +17,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from .cohort import UNIFORM, Cohort
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
@@ -50,32 +51,21 @@ class Traits:
     drift_phase: float = 0.0  # [rad]
 
 
-def draw_traits(rng: np.random.Generator, g: Geometry) -> Traits:
-    return Traits(
-        walk_speed=float(rng.uniform(1.1, 1.6)),
-        gap=float(rng.uniform(2.5, 4.5)),
-        wait_y=float(g.kerb + rng.uniform(0.2, 0.6)),
-        start_distance=float(rng.uniform(40.0, 60.0)),
-        reaction=float(rng.uniform(0.3, 0.8)),
-        delay=float(rng.uniform(1.5, 4.0)),
-        step_back=float(rng.uniform(0.4, 0.8)),
-        yield_speed=float(rng.uniform(2.0, 5.0)),
-        press=float(rng.uniform(0.9, 1.0)),
-        noise=float(rng.uniform(0.002, 0.005)),
-        lateral=float(rng.uniform(-0.8, 0.8)),
-    )
+def draw_traits(rng: np.random.Generator, g: Geometry, cohort: Cohort = UNIFORM) -> Traits:
+    """One person's traits, as ``cohort`` spreads them between people."""
+    return Traits(**cohort.draw(rng, g.kerb))
 
 
 # Traits that make up who a person is; the others (where and when they start, how long they
 # wait) belong to the situation of one trial. Within a person these vary only a little
-# from trial to trial [SD per trait]; between people, as widely as draw_traits draws them.
-WITHIN_PERSON_SD = {"walk_speed": 0.05, "gap": 0.3, "reaction": 0.08, "yield_speed": 0.3, "press": 0.01}
+# from trial to trial (the cohort's ``within``: SD per trait); between people, as the cohort says.
+WITHIN_PERSON_SD = UNIFORM.within
 
 
-def draw_participant(seed: int | list[int], g: Geometry | None = None) -> Traits:
-    """The traits of one simulated participant, who keeps them (up to WITHIN_PERSON_SD)
-    through every trial of a session."""
-    return draw_traits(np.random.default_rng(seed), g or Geometry())
+def draw_participant(seed: int | list[int], g: Geometry | None = None, cohort: Cohort = UNIFORM) -> Traits:
+    """The traits of one simulated participant of ``cohort``, who keeps them (up to its
+    ``within`` SDs) through every trial of a session."""
+    return draw_traits(np.random.default_rng(seed), g or Geometry(), cohort)
 
 
 @dataclass(frozen=True)
@@ -100,6 +90,7 @@ def make_person(
     calibration: Calibration | None = None,
     participant: Traits | None = None,
     script: Script | None = None,
+    cohort: Cohort = UNIFORM,
 ) -> Person:
     """The simulated person ``seed`` in scenario ``behaviour``, following ``script`` (by
     default the scenario's of ``script.SCRIPTS``); with ``participant``, that participant in
@@ -110,7 +101,7 @@ def make_person(
         script = SCRIPTS[behaviour]
     g = geometry or Geometry()
     rng = np.random.default_rng(seed)
-    tr = draw_traits(rng, g)
+    tr = draw_traits(rng, g, cohort)
     drawn = {trait: float(rng.uniform(lo, hi)) for trait, (lo, hi) in script.ranges()}
     tr = replace(tr, **drawn)
     noise = (
@@ -119,9 +110,11 @@ def make_person(
         rng.normal(0, 1.0, MAX_SAMPLES),  # scaled by the trigger's noise, drawn below
     )
     if participant is not None:  # drawn last, so that a person without a participant stays as before
-        own = {f: getattr(participant, f) + float(rng.normal(0, sd)) for f, sd in WITHIN_PERSON_SD.items()}
-        own["press"] = min(max(own["press"], 0.8), 1.0)
-        own["reaction"] = max(own["reaction"], 0.1)
+        own = {f: getattr(participant, f) + float(rng.normal(0, sd)) for f, sd in cohort.within.items()}
+        if "press" in own:
+            own["press"] = min(max(own["press"], 0.8), 1.0)
+        if "reaction" in own:
+            own["reaction"] = max(own["reaction"], 0.1)
         tr = replace(tr, **{f: v for f, v in own.items() if f not in drawn})  # the scenario's script wins
     # drawn last, so that everything drawn before stays as it was
     trigger = {

@@ -174,15 +174,26 @@ def add_simulate_study(sub) -> None:
     vs.add_argument("--participants", type=count(1), required=True, metavar="N", help="how many simulated participants")
     vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
     vs.add_argument("--seed", type=count(0), help="the participants' seed: plans and traits (default: the protocol's)")
+    vs.add_argument(
+        "--cohort", metavar="FILE", help="who the participants are: a cohort file (default: the uniform cohort)"
+    )
     _add_engine_flags(vs)
     vs.set_defaults(func=simulate_study)
 
 
 def simulate_study(args) -> int:
+    from .cohort import load_cohort
     from .virtual import simulate_study
 
+    cohort = load_cohort(args.cohort)
     r = simulate_study(
-        Path(args.protocol), args.participants, Path(args.data), seed=args.seed, progress=sys.stderr, **_engine(args)
+        Path(args.protocol),
+        args.participants,
+        Path(args.data),
+        seed=args.seed,
+        progress=sys.stderr,
+        cohort=cohort,
+        **_engine(args),
     )
     rate = 60.0 * r["trials_run"] / r["seconds"] if r["seconds"] > 0 else float("nan")
     print(
@@ -303,6 +314,9 @@ def add_power(sub) -> None:
     pw.add_argument("--participants", default="12,18,24,30", metavar="N1,N2", help="cohort sizes (default 12,18,24,30)")
     pw.add_argument("--runs", type=count(1), default=100, help="virtual studies per cohort size (default 100)")
     pw.add_argument("--seed", type=count(0), help="first virtual study's seed (default: the protocol's)")
+    pw.add_argument(
+        "--cohort", metavar="FILE", help="who the participants are: a cohort file (default: the uniform cohort)"
+    )
     pw.add_argument("--json", action="store_true")
     _add_engine_flags(pw)
     pw.set_defaults(func=power)
@@ -310,6 +324,7 @@ def add_power(sub) -> None:
 
 def power(args) -> int:
     from ..core.params import ConfigError
+    from .cohort import load_cohort
     from .power import format_power, power
 
     try:
@@ -322,6 +337,7 @@ def power(args) -> int:
         runs=args.runs,
         seed=args.seed,
         progress=None if args.json else sys.stderr,
+        cohort=load_cohort(args.cohort),
         **_engine(args),
     )
     if args.json:

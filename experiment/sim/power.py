@@ -24,14 +24,15 @@ import pandas as pd
 
 from ..analysis import within
 from ..analysis.analysis import ALPHA, METRICS, compare
+from ..core.cohort import UNIFORM, Cohort
 from .engine import Progress, executor, run_jobs
 
 DELAYED = ("delayed_crossing", "delayed_remaining")  # the objective scenarios (SPEC §8)
 TESTS = ("Kruskal–Wallis", "Mann–Whitney IAMPDM vs RBDM", "Friedman (Holm)", "Wilcoxon IAMPDM vs RBDM (Holm)")
 
 
-def participant_trials(protocol, seed: int, index: int) -> list[dict]:
-    """The objective trials of virtual participant ``index`` of the study seeded ``seed``."""
+def participant_trials(protocol, seed: int, index: int, cohort: Cohort = UNIFORM) -> list[dict]:
+    """The objective trials of virtual participant ``index`` of ``cohort`` in the study seeded ``seed``."""
     from ..study.plan import make_plan
     from ..study.session import simulate_trial
 
@@ -41,7 +42,7 @@ def participant_trials(protocol, seed: int, index: int) -> list[dict]:
         if pt.scenario not in DELAYED:
             continue
         t = {"trial_id": f"v{index}-{pt.index}", "idx": pt.index, "attempt": 1, "scenario": pt.scenario}
-        _, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index)
+        _, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index, cohort)
         rows.append({"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], **result.metrics})
     return rows
 
@@ -88,8 +89,10 @@ def power(
     engine: str = "local",
     scheduler: str | None = None,
     progress: IO[str] | None = None,
+    cohort: Cohort = UNIFORM,
 ) -> dict:
-    """Detection probability of each effect at each cohort size, from ``runs`` virtual studies."""
+    """Detection probability of each effect at each cohort size, from ``runs`` virtual studies
+    of participants drawn from ``cohort``."""
     from ..core.params import ConfigError
     from ..study.protocol import load_protocol
 
@@ -101,7 +104,7 @@ def power(
         raise ConfigError(f"{protocol_path}: the protocol has none of the objective scenarios {', '.join(DELAYED)}")
     seed = protocol.seed if seed is None else seed
     largest = max(cohorts)
-    jobs = [(protocol, seed + r, i) for r in range(runs) for i in range(largest)]
+    jobs = [(protocol, seed + r, i, cohort) for r in range(runs) for i in range(largest)]
     bar = Progress(len(jobs), "power", progress, "virtual participants")
     done = [0]
 
@@ -127,6 +130,7 @@ def power(
         "protocol": str(protocol.path),
         "study": protocol.study,
         "seed": seed,
+        "cohort": cohort.name,
         "runs": runs,
         "cohorts": sorted(cohorts),
         "scenarios": scenarios,

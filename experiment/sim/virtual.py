@@ -20,7 +20,9 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
+from ..core.cohort import UNIFORM, Cohort, cohort_mapping
 from ..core.params import ConfigError
+from .cohort import digest
 from .engine import Progress, executor, run_jobs
 
 if TYPE_CHECKING:
@@ -33,8 +35,10 @@ def participant_id(index: int, n: int) -> str:
     return f"P{index + 1:0{max(2, len(str(n)))}d}"
 
 
-def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple[Protocol, list[str]]:
-    """The protocol, and the ids of the N participants, created where missing."""
+def _prepare(
+    protocol_path: Path, n: int, data: Path, seed: int | None, cohort: Cohort = UNIFORM
+) -> tuple[Protocol, list[str]]:
+    """The protocol, and the ids of the N participants of ``cohort``, created where missing."""
     from ..study.protocol import load_protocol
     from ..study.registry import create_participant
     from ..study.store import participants
@@ -46,13 +50,15 @@ def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple
     data.mkdir(parents=True, exist_ok=True)
     manifest = data / MANIFEST
     want = {"study": protocol.study, "protocol": str(protocol.path), "sha256": protocol.sha256, "seed": seed}
+    if cohort != UNIFORM:  # a study of the uniform cohort records none, as before cohorts were data
+        want["cohort"] = f"{cohort.name} {digest(cohort)[:16]}"
     if manifest.is_file():
         have = json.loads(manifest.read_text())
-        for k in ("study", "sha256", "seed"):
-            if have.get(k) != want[k]:
+        for k in ("study", "sha256", "seed", "cohort"):
+            if have.get(k) != want.get(k):
                 raise ConfigError(
-                    f"{manifest}: this directory holds a virtual study with {k} {have.get(k)!r}, not {want[k]!r}; "
-                    "use another --data directory (or the same protocol and --seed to continue it)"
+                    f"{manifest}: this directory holds a virtual study with {k} {have.get(k)!r}, not {want.get(k)!r}; "
+                    "use another --data directory (or the same protocol, --seed and --cohort to continue it)"
                 )
     elif participants(data):
         raise ConfigError(
@@ -66,7 +72,8 @@ def _prepare(protocol_path: Path, n: int, data: Path, seed: int | None) -> tuple
     for i in range(n):
         pid = participant_id(i, n)
         if pid not in existing:
-            create_participant(data, protocol, pid, seed, i, simulated="virtual")
+            kept = None if cohort == UNIFORM else cohort_mapping(cohort)
+            create_participant(data, protocol, pid, seed, i, simulated="virtual", cohort=kept)
         ids.append(pid)
     return protocol, ids
 
@@ -142,14 +149,15 @@ def simulate_study(
     engine: str = "local",
     scheduler: str | None = None,
     progress: IO[str] | None = None,
+    cohort: Cohort = UNIFORM,
 ) -> dict:
-    """Create and run N simulated participants; returns counts and timings."""
+    """Create and run N simulated participants of ``cohort``; returns counts and timings."""
     from ..study.locks import session_lock
     from ..study.session import next_step
     from ..study.store import open_participant
 
     data = Path(data)
-    protocol, ids = _prepare(Path(protocol_path), n, data, seed)
+    protocol, ids = _prepare(Path(protocol_path), n, data, seed, cohort)
 
     def finished(pid: str) -> bool:
         with open_participant(data, pid, readonly=True) as st:

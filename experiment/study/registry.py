@@ -83,6 +83,7 @@ def create_participant(
     index: int | None = None,
     demographics: dict | None = None,
     simulated: str = "",
+    cohort: dict | None = None,
 ) -> str:
     """Create a participant: record, protocol and hash, plan, color key (apart), trials.
 
@@ -90,11 +91,13 @@ def create_participant(
     either completely or not at all; an existing participant is never overwritten, and
     no id or index is given twice (study.registry). ``simulated``: "demo" or "virtual"
     for a simulated person; a virtual cohort's keys come in their public order, so that a
-    virtual study is a pure function of its protocol and seed (sim.power)."""
+    virtual study is a pure function of its protocol and seed (sim.power). ``cohort``: the
+    simulated people's cohort (core.cohort's mapping), kept with them: a resumed or shipped
+    session draws them from it again; none, the uniform one."""
     from .locks import create_lock
 
     with create_lock(data):  # the next index and id are taken under the lock: never shared
-        return _create(Path(data), protocol, pid, seed, index, demographics, simulated)
+        return _create(Path(data), protocol, pid, seed, index, demographics, simulated, cohort)
 
 
 def _taken(data: Path) -> tuple[set[str], set[int]]:
@@ -114,7 +117,7 @@ def _taken(data: Path) -> tuple[set[str], set[int]]:
     return ids, indices
 
 
-def _create(data: Path, protocol, pid, seed, index, demographics, simulated: str = "") -> str:
+def _create(data: Path, protocol, pid, seed, index, demographics, simulated: str = "", cohort=None) -> str:
     from .plan import make_plan
 
     ids, indices = _taken(data)
@@ -142,6 +145,8 @@ def _create(data: Path, protocol, pid, seed, index, demographics, simulated: str
             record = {"id": pid, "index": index, "seed": seed, "created_at": time.time()}
             st.set_meta("participant", {**record, "simulated": simulated} if simulated else record)
             st.set_meta("first_trial_number", 1)
+            if cohort is not None:
+                st.set_meta("cohort", cohort)
             st.set_meta(
                 "protocol",
                 {"study": protocol.study, "sha256": protocol.sha256, "path": protocol.path, "text": protocol.text},

@@ -19,9 +19,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 from typing import Protocol as Interface  # typing's: a Protocol here is the study's
 
+from ..core.cohort import UNIFORM, Cohort, cohort_from
 from ..core.metrics import METRICS
 from ..core.outcome import TrialResult, aborted_end
-from ..core.params import ConfigError
+from ..core.params import ConfigError, Source
 from ..core.scene import scene_json
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
@@ -175,13 +176,13 @@ def trial_seed(seed: int, index: int, idx: int, attempt: int) -> int:
 
 
 def simulate_trial(
-    protocol: Protocol, key: dict[str, str], t: Mapping[str, Any], seed: int, index: int
+    protocol: Protocol, key: dict[str, str], t: Mapping[str, Any], seed: int, index: int, cohort: Cohort = UNIFORM
 ) -> tuple[list[TickRecord], TrialResult]:
     """Trial ``t`` of simulated participant ``index`` (plan seed ``seed``) in closed loop,
     as fast as the machine allows, through the very trial a loop node would build.
 
-    The participant keeps their traits across the session (``people.draw_participant``);
-    returns the tick records and the outcome ``finish_trial`` stores."""
+    The participant, one of ``cohort``, keeps their traits across the session
+    (``people.draw_participant``); returns the tick records and the outcome ``finish_trial`` stores."""
     from ..core.loop import trial_from_request
     from ..core.people import draw_participant, make_person, simulate
 
@@ -189,9 +190,10 @@ def simulate_trial(
     if sc.person is None:
         raise ConfigError(f"{p.path}: scenarios.{t['scenario']}: no person script: a simulated participant needs one")
     trial, _ = trial_from_request(trial_request(p, key, t))
-    who = draw_participant([seed, index], p.geometry)
+    who = draw_participant([seed, index], p.geometry, cohort)
     situation = trial_seed(seed, index, int(t["idx"]), int(t["attempt"]))
-    person = make_person(t["scenario"], situation, p.street(t["scenario"])[0], p.calibration, who, sc.person)
+    street = p.street(t["scenario"])[0]
+    person = make_person(t["scenario"], situation, street, p.calibration, who, sc.person, cohort)
     return simulate(trial, person)
 
 
@@ -258,8 +260,9 @@ class SimExecutor:
         self.protocol = protocol
 
     def run(self, store: Store, key: dict[str, str], t: TrialRow) -> TrialResult:
-        p = store.meta("participant")
-        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]))
+        p, kept = store.meta("participant"), store.meta("cohort")
+        cohort = UNIFORM if kept is None else cohort_from(kept, Source(f"{store.path}: meta cohort", {}))
+        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]), cohort)
         for i in range(0, len(recs), self.batch):
             store.add_ticks(t["trial_id"], TICK_FIELDS, recs[i : i + self.batch])
         return result

@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from experiment.core.cohort import UNIFORM, Cohort, Spread
 from experiment.sim.power import TESTS, participant_trials, power
 from experiment.sim.virtual import simulate_study
 from experiment.study.protocol import load_protocol
@@ -26,8 +27,12 @@ def test_power_prints_a_table_per_effect_and_cohort_and_is_reproducible(cli):
     assert all(0.0 <= p["probability"] <= 1.0 for p in again["power"])
 
 
-def test_a_virtual_participant_of_power_is_the_one_simulate_study_creates(tmp_path):
-    simulate_study(PILOT, 2, tmp_path, workers=1, seed=11)
+SLOW = Cohort("slow", {**UNIFORM.traits, "walk_speed": Spread("normal", 0.7, 0.1)}, UNIFORM.within)
+
+
+@pytest.mark.parametrize("cohort", [UNIFORM, SLOW], ids=["uniform", "slow"])
+def test_a_virtual_participant_of_power_is_the_one_simulate_study_creates(tmp_path, cohort):
+    simulate_study(PILOT, 2, tmp_path, workers=1, seed=11, cohort=cohort)
     protocol = load_protocol(PILOT)
     for index, pid in enumerate(("P01", "P02")):
         with open_participant(tmp_path, pid, readonly=True) as st:
@@ -37,7 +42,7 @@ def test_a_virtual_participant_of_power_is_the_one_simulate_study_creates(tmp_pa
                 for t in active_trials(st)
                 if t["scenario"] == "delayed_remaining"
             )
-        rows = participant_trials(protocol, 11, index)
+        rows = participant_trials(protocol, 11, index, cohort)
         assert sorted((r["scenario"], r["algorithm"], r["T_end"], r["TTC_avg"]) for r in rows) == stored
 
 

@@ -155,3 +155,28 @@ def test_a_study_of_its_own_scenarios_runs_virtually_each_from_its_own_start(tmp
         assert list(by["level"].unique()) == list(levels) and set(by["n_NIA"]) == {2}
         assert (tmp_path / "r" / f"factor_{factor}.md").is_file()
     assert "By speed: the algorithms at each level" in (tmp_path / "r" / "report.html").read_text()
+
+
+def test_a_cohort_file_says_who_the_participants_are_and_stays_with_them(tmp_path, cli_inprocess):
+    """`--cohort FILE`: the participants are drawn from it (slow walkers cross later), each store
+    keeps it (a resumed session draws from it again), and the directory refuses another cohort."""
+    (tmp_path / "slow.yaml").write_text(
+        "cohort: slow\ntraits:\n  walk_speed: {normal: [0.6, 0.0]}\n  gap: {uniform: [2.0, 2.5]}\n"
+    )
+    t_end = {}
+    for name, extra in (("uniform", []), ("slow", ["--cohort", str(tmp_path / "slow.yaml")])):
+        data = tmp_path / name
+        args = ["simulate-study", "--protocol", str(PILOT), "--participants", "1", "--data", str(data), *extra]
+        assert "1 participants" in cli_inprocess(*args).stdout
+        with open_participant(data, "P01", readonly=True) as st:
+            kept = st.meta("cohort")
+            t_end[name] = {t["trial_id"]: t["T_end"] for t in active_trials(st) if t["scenario"] == "crossing"}
+        assert (kept is None) == (name == "uniform")
+    assert kept["cohort"] == "slow" and kept["traits"]["walk_speed"] == {"normal": [0.6, 0.0]}
+    assert all(t_end["slow"][k] > t_end["uniform"][k] + 2.0 for k in t_end["uniform"])  # 0.6 m/s, not 1.1-1.6
+    mixed = cli_inprocess(
+        "simulate-study", "--protocol", str(PILOT), "--participants", "2", "--data", str(tmp_path / "slow"), check=False
+    )
+    assert mixed.returncode == 2 and "cohort 'slow" in mixed.stderr and "Traceback" not in mixed.stderr
+    bad = cli_inprocess(*args[:-1], str(tmp_path / "missing.yaml"), check=False)
+    assert bad.returncode == 2 and "missing.yaml" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,0 +1,77 @@
+"""Cohorts of simulated participants as data: the uniform one draws as people were always
+drawn, a file reads back to the cohort it was written from, and a wrong one is named."""
+
+import numpy as np
+import pytest
+
+from experiment.core.cohort import TRAITS, UNIFORM, Cohort, Spread, cohort_from, cohort_mapping
+from experiment.core.params import ConfigError, Source
+from experiment.core.people import draw_participant, draw_traits, make_person
+from experiment.core.scene import Geometry
+from experiment.sim.cohort import load_cohort, write_cohort
+from tests.conftest import ROOT
+
+
+def test_the_shipped_uniform_file_is_the_uniform_cohort_and_draws_as_before():
+    assert load_cohort(ROOT / "protocols" / "cohorts" / "uniform.yaml") == UNIFORM == load_cohort(None)
+    g = Geometry()
+    rng = np.random.default_rng(7)
+    # the draws of the ranges as written before cohorts were data, in their order
+    old = [rng.uniform(1.1, 1.6), rng.uniform(2.5, 4.5), g.kerb + rng.uniform(0.2, 0.6), rng.uniform(40.0, 60.0)]
+    new = draw_traits(np.random.default_rng(7), g)
+    assert [new.walk_speed, new.gap, new.wait_y, new.start_distance] == old  # bit for bit
+
+
+def test_a_cohort_written_reads_back_the_same_and_spreads_its_traits_as_it_says(tmp_path):
+    slow = Cohort(
+        "slow",
+        {**UNIFORM.traits, "walk_speed": Spread("normal", 0.8, 0.1), "gap": Spread("uniform", 6.0, 8.0)},
+        {"walk_speed": 0.0},
+    )
+    write_cohort(tmp_path / "slow.yaml", slow, {"target": "none", "seeds": [1, 2]})
+    back = load_cohort(tmp_path / "slow.yaml")
+    assert back == slow and cohort_mapping(back) == cohort_mapping(slow)
+    people = [draw_participant([3, i], None, back) for i in range(2000)]
+    speeds = np.array([p.walk_speed for p in people])
+    assert abs(speeds.mean() - 0.8) < 0.01 and abs(speeds.std() - 0.1) < 0.01
+    assert all(6.0 <= p.gap <= 8.0 for p in people)
+    wide = Cohort("wide", {**UNIFORM.traits, "walk_speed": Spread("normal", 0.4, 2.0)}, {})
+    assert min(draw_participant([4, i], None, wide).walk_speed for i in range(500)) == TRAITS["walk_speed"][0]
+    # a participant of the cohort keeps their traits up to its within-person SDs: none here
+    who = people[0]
+    trial = make_person("crossing", 11, None, None, who, cohort=back)
+    assert trial.traits.walk_speed == who.walk_speed
+
+
+@pytest.mark.parametrize(
+    "text,where,says",
+    [
+        ("cohort: x\ntraits:\n  walking: {uniform: [1, 2]}\n", ":3: traits.walking", "unknown key 'walking'"),
+        ("cohort: x\ntraits:\n  gap: {beta: [1, 2]}\n", ":3: traits.gap", "{uniform: [low, high]} or {normal"),
+        ("cohort: x\ntraits:\n  gap: {uniform: [5, 2]}\n", ":3: traits.gap.uniform", "low <= high, both in [0.5, 30]"),
+        ("cohort: x\ntraits:\n  gap: {normal: [3, -1]}\n", ":3: traits.gap.normal", "an SD in [0, 29.5]"),
+        ("cohort: x\nwithin: {gap: yes}\n", ":2: within.gap", "an SD in [0, 29.5]"),
+        ("cohort: x\nage: 40\n", ":2: age", "allowed keys: cohort, traits, within, provenance"),
+        ("traits: {}\n", "cohort", "expected the cohort's name"),
+    ],
+)
+def test_a_wrong_cohort_file_names_file_line_key_and_what_is_allowed(tmp_path, text, where, says):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_cohort(f)
+    assert str(e.value).startswith(str(f)) and where in str(e.value) and says in str(e.value), str(e.value)
+
+
+def test_a_cohort_mapping_from_a_store_is_checked_too():
+    with pytest.raises(ConfigError, match=r"store: traits\.gap\.uniform"):
+        cohort_from({"cohort": "x", "traits": {"gap": {"uniform": [1, 99]}}}, Source("store", {}))
+
+
+def test_the_readmes_cohort_example_is_a_cohort(tmp_path):
+    lines = (ROOT / "README.md").read_text().splitlines()
+    start = lines.index("    cohort: slow-walkers")
+    block = [ln[4:] for ln in lines[start : start + 5]]
+    (tmp_path / "c.yaml").write_text("\n".join(block) + "\n")
+    c = load_cohort(tmp_path / "c.yaml")
+    assert c.traits["walk_speed"] == Spread("normal", 0.9, 0.15) and c.within == {"walk_speed": 0.05, "gap": 0.3}
