@@ -43,6 +43,7 @@ COMMANDS = (
     sim.add_simulate_study,
     sim.add_tune,
     sim.add_power,
+    sim.add_calibrate_cohort,
     analysis.add_analyze,
 )
 

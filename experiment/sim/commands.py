@@ -354,3 +354,31 @@ def power(args) -> int:
     else:
         print(format_power(r))
     return 0
+
+
+def add_calibrate_cohort(sub) -> None:
+    cc = sub.add_parser("calibrate-cohort", help="a cohort of simulated participants fitted to published results")
+    cc.add_argument("--protocol", required=True, help="study protocol YAML (the target's scenarios)")
+    cc.add_argument("--target", required=True, help="target YAML (protocols/targets/varga2026.yaml: the paper's)")
+    cc.add_argument("--out", required=True, help="the cohort file to write (its journal beside it)")
+    cc.add_argument("--participants", type=count(2), default=12, help="training participants per candidate (12)")
+    cc.add_argument("--held-out", type=count(2), default=24, help="held-out participants of the report (24)")
+    cc.add_argument("--budget", type=count(1), default=40, help="candidates evaluated, whole generations (40)")
+    cc.add_argument("--population", type=count(4), help="CMA-ES population, at least 4 (default: its own)")
+    cc.add_argument("--seed", type=count(0), default=0)
+    cc.add_argument("--workers", type=count(1), default=2)
+    cc.add_argument("--restart", action="store_true", help="forget the journal of an earlier run")
+    cc.add_argument("--json", action="store_true")
+    cc.set_defaults(func=calibrate_cohort)
+
+
+def calibrate_cohort(args) -> int:
+    from .calibration import Calibration, calibrate, format_calibration
+
+    settings = Calibration(
+        Path(args.protocol), Path(args.target), Path(args.out), args.participants, args.held_out, args.budget,
+        args.seed, args.workers, args.population, args.restart,
+    )  # fmt: skip
+    r = calibrate(settings, progress=None if args.json else sys.stderr)
+    print_json(r) if args.json else print(format_calibration(r))
+    return 0

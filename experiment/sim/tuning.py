@@ -68,7 +68,7 @@ def summary(results: list[dict]) -> dict:
     return {"all": block(results), **{s: block([r for r in results if r["scenario"] == s]) for s in scen}}
 
 
-def _journal(path: Path, setup: dict) -> list[dict]:
+def read_journal(path: Path, setup: dict) -> list[dict]:
     """The generations recorded for this very setup; a different setup is refused, naming the key."""
     if not path.is_file():
         path.write_text(json.dumps({"setup": setup}) + "\n")
@@ -160,7 +160,7 @@ def tune(t: Tuning, progress: IO[str] | None = None) -> dict:
     journal_path = out.with_name(out.name + ".tuning.jsonl")
     if t.restart:
         journal_path.unlink(missing_ok=True)
-    recorded = _journal(journal_path, _setup(t, sp, pop, base))
+    recorded = read_journal(journal_path, _setup(t, sp, pop, base))
     per_gen = pop * len(t.scenarios) * t.people
     n_select = 2 * t.people * len(t.scenarios)
     total = generations * per_gen + 4 * n_select + 2 * t.held_out * len(t.scenarios)

@@ -1,0 +1,226 @@
+"""``experiment calibrate-cohort`` (issue 24): a cohort of simulated participants fitted to a
+study's published results — the mean and SD of each objective metric per scenario and
+algorithm (protocols/targets/varga2026.yaml: the paper's Tables 3–4).
+
+Each fitted trait spreads normally between people; CMA-ES (sim.search, as ``tune``) searches
+every fitted trait's mean and SD. A candidate is scored on a virtual study of training
+participants — the very participants ``power`` and ``simulate-study`` simulate — by the
+squared distance of its means from the target's, in target SDs, plus the squared log-ratio
+of its SDs to the target's, over every cell (metrics, scenarios and algorithms of the
+target). Every generation is journalled beside the output, and a re-run continues it. The
+best candidate is reported on held-out participants (another study seed) beside the
+target and the uniform cohort, and written as a cohort file with its provenance.
+
+Not yet fitted: age and sex as covariates and the answers to the questionnaires (the
+target's ``final`` is read, not used).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+import pandas as pd
+
+from ..core.cohort import TRAITS, UNIFORM, Cohort, Spread
+from ..core.params import ConfigError, Source
+from ..wire.yamlfile import load_yaml
+from .cohort import write_cohort
+from .engine import Progress, executor, run_jobs
+from .power import DELAYED, participant_trials
+from .search import Space, optimizer
+from .tuning import read_journal
+
+ALGORITHMS = ("nia", "rbdm", "iampdm")
+METRICS = ("T_end", "TTC_avg", "DST_avg")
+# the fitted traits: the box of each one's mean, and its SD's upper bound (from 0)
+FIT: dict[str, tuple[float, float, float]] = {
+    "walk_speed": (0.8, 1.8, 0.4),
+    "gap": (1.0, 10.0, 4.0),
+    "reaction": (0.1, 3.0, 1.5),
+    "delay": (0.5, 25.0, 10.0),
+    "step_back": (0.1, 1.5, 0.6),
+    "yield_speed": (0.5, 8.0, 3.0),
+}
+HELD_OUT_SEED = 1000  # held-out participants are of the study seeded seed + this: other plans, other people
+BAD_CELL = 100.0  # a cell the candidate cannot fill (fewer than 2 values after outlier removal)
+
+
+def load_target(path: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
+    """(scenario, algorithm, metric) -> (mean, SD) of a target file's ``objective``."""
+    data, lines = load_yaml(Path(path))
+    src = Source(str(path), lines)
+    if not isinstance(data, dict):
+        src.fail("objective", "expected a mapping with target, participants, objective (and final)")
+    src.unknown("", data, ("target", "participants", "objective", "final"))
+    objective = data.get("objective")
+    if not isinstance(objective, dict) or not objective:
+        src.fail("objective", "expected a mapping of scenarios to algorithms to metrics: [mean, sd]")
+    src.unknown("objective", objective, DELAYED)
+    out = {}
+    for sc, algs in objective.items():
+        src.unknown(f"objective.{sc}", algs if isinstance(algs, dict) else {}, ALGORITHMS)
+        for alg, metrics in (algs or {}).items():
+            src.unknown(f"objective.{sc}.{alg}", metrics if isinstance(metrics, dict) else {}, METRICS)
+            for m, ms in (metrics or {}).items():
+                ok = isinstance(ms, list) and len(ms) == 2 and all(isinstance(v, (int, float)) for v in ms)
+                if not ok or not ms[1] > 0:
+                    src.fail(f"objective.{sc}.{alg}.{m}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
+                out[sc, alg, m] = (float(ms[0]), float(ms[1]))
+    return out
+
+
+def space() -> Space:
+    """The search box: each fitted trait's mean, then its SD."""
+    names = tuple(f"{t}.{p}" for t in FIT for p in ("mean", "sd"))
+    lo = tuple(v for t in FIT for v in (FIT[t][0], 0.0))
+    hi = tuple(v for t in FIT for v in (FIT[t][1], FIT[t][2]))
+    return Space(names, lo, hi, (False,) * len(names))
+
+
+def cohort_of(values: dict[str, float], name: str) -> Cohort:
+    """The cohort of a candidate: each fitted trait normal, the others as the uniform cohort spreads them."""
+    traits = dict(UNIFORM.traits)
+    for t in FIT:
+        lo, hi, _ = TRAITS[t]
+        traits[t] = Spread("normal", min(max(values[f"{t}.mean"], lo), hi), values[f"{t}.sd"])
+    return Cohort(name, traits, dict(UNIFORM.within))
+
+
+def cells(rows: list[dict], keys) -> dict[tuple[str, str, str], tuple[float, float, int]]:
+    """(mean, SD, n) of each target cell after IQR outlier removal, as ``analyze`` computes Tables 3–4."""
+    from ..analysis.analysis import compare
+    from ..analysis.report import objective_values
+
+    trials = pd.DataFrame(rows)
+    out = {}
+    for sc, m in sorted({(sc, m) for sc, _, m in keys}):
+        groups = compare(objective_values(trials, sc, m))["groups"]
+        for alg in ALGORITHMS:
+            g = groups[alg]
+            out[sc, alg, m] = (g["mean"], g["std"], g["n"])
+    return out
+
+
+def loss(fit: dict, target: dict) -> float:
+    """Σ over the target's cells of ((mean − target mean)/target SD)² + ln(SD/target SD)²."""
+    total = 0.0
+    for key, (mu, sd) in target.items():
+        m, s, n = fit[key]
+        if n < 2 or not (math.isfinite(m) and math.isfinite(s)) or s <= 0:
+            total += BAD_CELL
+            continue
+        total += ((m - mu) / sd) ** 2 + math.log(s / sd) ** 2
+    return total
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The settings of one calibration (``experiment calibrate-cohort``'s options)."""
+
+    protocol: Path
+    target: Path
+    out: Path
+    participants: int = 12  # training participants per candidate
+    held_out: int = 24  # participants of the final report
+    budget: int = 40  # candidates evaluated, rounded up to whole generations
+    seed: int = 0
+    workers: int = 2
+    popsize: int | None = None
+    restart: bool = False
+
+
+def _cells(pool, protocol, values: dict[str, float], c: Calibration, target: dict) -> dict:
+    """A candidate's cells on the training participants."""
+    return cells(_study(pool, protocol, cohort_of(values, "candidate"), c.seed, c.participants), target)
+
+
+def _study(pool, protocol, cohort: Cohort, seed: int, n: int, on_done=None) -> list[dict]:
+    jobs = [(protocol, seed, i, cohort) for i in range(n)]
+    return [r for part in run_jobs(pool, participant_trials, jobs, on_done=on_done) for r in part]
+
+
+def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
+    """Fit a cohort to ``c.target``; write it to ``c.out``; report the fit on held-out participants."""
+    from ..study.protocol import load_protocol
+
+    if c.participants < 2 or c.held_out < 2 or c.budget < 1:
+        raise ConfigError("--participants and --held-out must be at least 2, --budget at least 1")
+    protocol, target = load_protocol(Path(c.protocol)), load_target(Path(c.target))
+    missing = sorted({sc for sc, _, _ in target} - set(protocol.scenarios))
+    if missing:
+        raise ConfigError(f"{c.target}: scenario {missing[0]} is not in {c.protocol}; its scenarios can be fitted")
+    sp = space()
+    start = {f"{t}.{p}": v for t in FIT for p, v in zip(("mean", "sd"), _moments(UNIFORM.traits[t]))}
+    opt = optimizer("cmaes", sp.encode(start), c.popsize, c.seed)
+    pop, generations = opt.population_size, max(1, math.ceil(c.budget / opt.population_size))
+    journal = Path(c.out).with_name(Path(c.out).name + ".calibration.jsonl")
+    if c.restart:
+        journal.unlink(missing_ok=True)
+    setup = {"protocol": protocol.sha256, "target": str(c.target), "participants": c.participants}
+    setup |= {"seed": c.seed, "population": pop, "budget": c.budget, "space": list(sp.names)}
+    recorded = read_journal(journal, setup)
+    bar = Progress(generations * pop * c.participants + 2 * c.held_out, "calibrate-cohort", progress, "participants")
+    t0, history = time.perf_counter(), []
+    with executor(c.workers) as pool:
+        for g in range(generations):
+            xs = [opt.ask() for _ in range(pop)]
+            if g < len(recorded):
+                if not np.allclose(np.array(recorded[g]["x"]), np.array(xs), rtol=0, atol=1e-12):
+                    raise ConfigError(f"{journal}: generation {g} does not replay (another cmaes version?)")
+                scores = recorded[g]["loss"]
+            else:
+                scores = [loss(_cells(pool, protocol, sp.decode(x), c, target), target) for x in xs]
+                with journal.open("a") as f:
+                    f.write(json.dumps({"generation": g, "x": [x.tolist() for x in xs], "loss": scores}) + "\n")
+            bar.update((g + 1) * pop * c.participants, f"generation {g + 1}/{generations}")
+            history += list(zip(scores, [sp.decode(x) for x in xs]))
+            opt.tell(list(zip(xs, scores)))
+        best = min(history, key=lambda h: h[0])[1]
+        fitted = cohort_of(best, f"fitted to {load_yaml(Path(c.target))[0].get('target', Path(c.target).stem)}")
+        held = c.seed + HELD_OUT_SEED
+        before = cells(_study(pool, protocol, UNIFORM, held, c.held_out), target)
+        after = cells(_study(pool, protocol, fitted, held, c.held_out), target)
+    bar.close()
+    report = {
+        "target": {f"{sc}/{a}/{m}": v for (sc, a, m), v in target.items()},
+        "uniform": {f"{sc}/{a}/{m}": before[sc, a, m] for sc, a, m in target},
+        "fitted": {f"{sc}/{a}/{m}": after[sc, a, m] for sc, a, m in target},
+        "loss": {"uniform": loss(before, target), "fitted": loss(after, target)},
+        "evaluations": generations * pop,
+        "seconds": time.perf_counter() - t0,
+        "out": str(c.out),
+    }
+    provenance: dict[str, Any] = {
+        "made_by": "experiment calibrate-cohort",
+        "date": time.strftime("%Y-%m-%d"),
+        "protocol": str(c.protocol),
+        "target": str(c.target),
+        "objective": "sum over the target's cells of ((mean - target)/target SD)^2 + ln(SD/target SD)^2",
+        "training": {"seed": c.seed, "participants": c.participants},
+        "held_out": {"seed": held, "participants": c.held_out, "loss": report["loss"]["fitted"]},
+        "evaluations": generations * pop,
+    }
+    write_cohort(Path(c.out), fitted, provenance)
+    return report
+
+
+def _moments(s: Spread) -> tuple[float, float]:
+    """A spread's mean and SD (a uniform one's: (a + b)/2 and (b − a)/√12)."""
+    return (s.mean(), (s.b - s.a) / math.sqrt(12.0)) if s.kind == "uniform" else (s.a, s.b)
+
+
+def format_calibration(r: dict) -> str:
+    """The fit on held-out participants beside the target: one row per cell."""
+    out = ["cell                              target            uniform           fitted"]
+    for cell, (mu, sd) in r["target"].items():
+        u, f = r["uniform"][cell], r["fitted"][cell]
+        out.append(f"{cell:32s}  {mu:7.2f} ± {sd:<6.2f}  {u[0]:7.2f} ± {u[1]:<6.2f}  {f[0]:7.2f} ± {f[1]:<6.2f}")
+    out.append(f"loss on held-out participants: uniform {r['loss']['uniform']:.1f}, fitted {r['loss']['fitted']:.1f}")
+    out.append(f"{r['evaluations']} candidates in {r['seconds']:.0f} s; cohort written to {r['out']}")
+    return "\n".join(out)

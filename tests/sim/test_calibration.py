@@ -1,0 +1,68 @@
+"""calibrate-cohort: a cohort fitted to published results, reproducible, resumable, and a
+wrong target named by file, line and key."""
+
+import pytest
+import yaml
+
+from experiment.core.params import ConfigError
+from experiment.sim.calibration import Calibration, calibrate, load_target
+from experiment.sim.cohort import load_cohort
+from tests.conftest import ROOT
+
+PILOT = ROOT / "protocols" / "pilot.yaml"  # delayed_remaining: 3 objective trials per participant
+TARGET = ROOT / "protocols" / "targets" / "varga2026.yaml"
+
+
+@pytest.fixture
+def remaining_target(tmp_path):
+    """The paper's target for the pilot's one objective scenario."""
+    data = yaml.safe_load(TARGET.read_text())
+    del data["objective"]["delayed_crossing"]
+    (tmp_path / "target.yaml").write_text(yaml.safe_dump(data))
+    return tmp_path / "target.yaml"
+
+
+def test_the_papers_target_is_its_tables():
+    t = load_target(TARGET)
+    assert len(t) == 18 and t["delayed_crossing", "nia", "T_end"] == (28.49, 3.47)
+    assert t["delayed_remaining", "iampdm", "TTC_avg"] == (7.59, 0.10)
+
+
+def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(tmp_path, remaining_target):
+    def run(out, **kw):
+        c = Calibration(PILOT, remaining_target, tmp_path / out, 2, 2, 4, seed=3, workers=1, popsize=4, **kw)
+        return calibrate(c), load_cohort(tmp_path / out)
+
+    first, a = run("a.yaml")
+    second, b = run("b.yaml")
+    assert a == b and first["fitted"] == second["fitted"]  # the same seed: the same cohort, the same fit
+    assert a.traits["walk_speed"].kind == "normal" and a.name == "fitted to varga2026"
+    provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
+    assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
+    assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
+    again, c = run("a.yaml")  # its journal holds the generation: replayed, not evaluated
+    assert c == a and again["seconds"] < first["seconds"]
+    with pytest.raises(ConfigError, match="made with seed = 3, not 4"):
+        calibrate(Calibration(PILOT, remaining_target, tmp_path / "a.yaml", 2, 2, 4, seed=4, workers=1, popsize=4))
+
+
+@pytest.mark.parametrize(
+    "edit,says",
+    [
+        (lambda d: d["objective"]["delayed_remaining"]["nia"].update(T_mean=[1, 2]), "nia.T_mean: unknown key"),
+        (lambda d: d["objective"]["delayed_remaining"]["nia"].update(T_end=[1, 0]), "expected [mean, sd] with sd > 0"),
+        (lambda d: d["objective"].update(jaywalk={}), "objective.jaywalk: unknown key"),
+    ],
+)
+def test_a_wrong_target_names_file_line_and_key(tmp_path, edit, says):
+    data = yaml.safe_load(TARGET.read_text())
+    edit(data)
+    (tmp_path / "t.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as e:
+        load_target(tmp_path / "t.yaml")
+    assert str(e.value).startswith(f"{tmp_path / 't.yaml'}:") and says in str(e.value), str(e.value)
+
+
+def test_a_target_scenario_the_protocol_lacks_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="delayed_crossing is not in"):
+        calibrate(Calibration(PILOT, TARGET, tmp_path / "c.yaml", 2, 2, 2, workers=1))
