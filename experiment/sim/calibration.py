@@ -135,14 +135,11 @@ class Calibration:
     restart: bool = False
 
 
-def _cells(pool, protocol, values: dict[str, float], c: Calibration, target: dict) -> dict:
-    """A candidate's cells on the training participants."""
-    return cells(_study(pool, protocol, cohort_of(values, "candidate"), c.seed, c.participants), target)
-
-
-def _study(pool, protocol, cohort: Cohort, seed: int, n: int, on_done=None) -> list[dict]:
-    jobs = [(protocol, seed, i, cohort) for i in range(n)]
-    return [r for part in run_jobs(pool, participant_trials, jobs, on_done=on_done) for r in part]
+def _studies(pool, protocol, cohorts: list[Cohort], seed: int, n: int, tick) -> list[list[dict]]:
+    """The objective trials of ``n`` participants of each cohort (study seed ``seed``), all at once."""
+    jobs = [(protocol, seed, i, cohort) for cohort in cohorts for i in range(n)]
+    parts = run_jobs(pool, participant_trials, jobs, on_done=tick)
+    return [[r for part in parts[k * n : (k + 1) * n] for r in part] for k in range(len(cohorts))]
 
 
 def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
@@ -166,7 +163,14 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     setup |= {"seed": c.seed, "population": pop, "budget": c.budget, "space": list(sp.names)}
     recorded = read_journal(journal, setup)
     bar = Progress(generations * pop * c.participants + 2 * c.held_out, "calibrate-cohort", progress, "participants")
-    t0, history = time.perf_counter(), []
+    history: list[tuple[float, dict[str, float]]] = []
+    t0, done = time.perf_counter(), [len(recorded[:generations]) * pop * c.participants]
+    note = [""]
+
+    def tick(i: int, _: Any) -> None:
+        done[0] += 1
+        bar.update(done[0], note[0])
+
     with executor(c.workers) as pool:
         for g in range(generations):
             xs = [opt.ask() for _ in range(pop)]
@@ -175,17 +179,24 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
                     raise ConfigError(f"{journal}: generation {g} does not replay (another cmaes version?)")
                 scores = recorded[g]["loss"]
             else:
-                scores = [loss(_cells(pool, protocol, sp.decode(x), c, target), target) for x in xs]
+                best = f" · best loss {min(h[0] for h in history):.1f}" if history else ""
+                note[0] = f"generation {g + 1}/{generations}{best}"
+                cohorts = [cohort_of(sp.decode(x), "candidate") for x in xs]
+                studies = _studies(pool, protocol, cohorts, c.seed, c.participants, tick)
+                scores = [loss(cells(rows, target), target) for rows in studies]
                 with journal.open("a") as f:
                     f.write(json.dumps({"generation": g, "x": [x.tolist() for x in xs], "loss": scores}) + "\n")
-            bar.update((g + 1) * pop * c.participants, f"generation {g + 1}/{generations}")
             history += list(zip(scores, [sp.decode(x) for x in xs]))
             opt.tell(list(zip(xs, scores)))
-        best = min(history, key=lambda h: h[0])[1]
-        fitted = cohort_of(best, f"fitted to {load_yaml(Path(c.target))[0].get('target', Path(c.target).stem)}")
+        fitted = cohort_of(
+            min(history, key=lambda h: h[0])[1],
+            f"fitted to {load_yaml(Path(c.target))[0].get('target', Path(c.target).stem)}",
+        )
         held = c.seed + HELD_OUT_SEED
-        before = cells(_study(pool, protocol, UNIFORM, held, c.held_out), target)
-        after = cells(_study(pool, protocol, fitted, held, c.held_out), target)
+        note[0] = "held-out participants"
+        before, after = (
+            cells(rows, target) for rows in _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick)
+        )
     bar.close()
     report = {
         "target": {f"{sc}/{a}/{m}": v for (sc, a, m), v in target.items()},
