@@ -38,6 +38,7 @@ def add_demo(sub) -> None:
     )
     d.add_argument("--seed", type=count(0), help="--headless: first simulated person's seed (0)")
     d.add_argument("--params", help="parameter file of the algorithms (e.g. from experiment tune)")
+    d.add_argument("--cohort", metavar="FILE", help="--headless: who the people are, a cohort file (the uniform one)")
     d.add_argument(
         "--defaults-only",
         action="store_true",
@@ -55,6 +56,7 @@ def demo(args) -> int:
             ("--scenario", args.scenario),
             ("--seed", args.seed),
             ("--defaults-only", args.defaults_only or None),
+            ("--cohort", args.cohort),
         ):
             if value is not None:
                 raise ConfigError(
@@ -63,6 +65,7 @@ def demo(args) -> int:
                 )
         return _live_demo(args)
     from ..core.script import PAPER_SCENARIOS as SCENARIOS
+    from .cohort import load_cohort
     from .demo import demo_table, format_table, run_demo
 
     args.runs = 30 if args.runs is None else args.runs
@@ -89,6 +92,7 @@ def demo(args) -> int:
         params=params,
         paper_forms=not args.defaults_only,
         situations=situations,
+        cohort=load_cohort(args.cohort),
     )
     table = demo_table(rows)
     if args.json:

@@ -10,6 +10,7 @@ from typing import IO
 import numpy as np
 
 from ..core.algorithms import NAMES, make
+from ..core.cohort import UNIFORM, Cohort
 from ..core.loop import Trial
 from ..core.metrics import METRICS as METRICS  # where the other parts have found it
 from ..core.people import make_person, simulate
@@ -29,13 +30,22 @@ def label(algorithm: str, form: str) -> str:
 
 
 def simulate_one(
-    algorithm: str, scenario: str, seed: int, params: dict | None = None, form: str = "", at: Situation | None = None
+    algorithm: str,
+    scenario: str,
+    seed: int,
+    params: dict | None = None,
+    form: str = "",
+    at: Situation | None = None,
+    cohort: Cohort = UNIFORM,
 ) -> dict:
     """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values,
-    ``form``: "paper" for a row of the paper's own form; ``at``: a protocol's scenario, else the paper's)."""
+    ``form``: "paper" for a row of the paper's own form; ``at``: a protocol's scenario, else the
+    paper's; the person one of ``cohort``)."""
     g, script = (Geometry(), None) if at is None else at[:2]
     params = params if at is None else {**(params or {}), "v_ref_veh": at[2]}
-    recs, result = simulate(Trial(make(algorithm, params), g), make_person(scenario, seed, g, script=script))
+    recs, result = simulate(
+        Trial(make(algorithm, params), g), make_person(scenario, seed, g, script=script, cohort=cohort)
+    )
     x, v, y = (np.array(c) for c in zip(*((r.x_veh, r.v_veh, r.y_ped) for r in recs)))
     both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
     return {
@@ -55,7 +65,7 @@ def simulate_one(
     }
 
 
-def _run(job: tuple[str, str, int, dict | None, str, Situation | None]) -> dict:
+def _run(job: tuple[str, str, int, dict | None, str, Situation | None, Cohort]) -> dict:
     return simulate_one(*job)
 
 
@@ -69,12 +79,14 @@ def run_demo(
     params: dict[str, dict] | None = None,
     paper_forms: bool = True,
     situations: dict[str, Situation] | None = None,
+    cohort: Cohort = UNIFORM,
 ) -> list[dict]:
     """All trials of the demo; runs in ``workers`` processes (each builds its own solver).
 
     ``params`` maps an algorithm to its parameter values (the defaults for the others);
     ``paper_forms`` adds a row for each of the paper's own forms (PAPER_FORMS); ``situations``,
-    a protocol's scenarios by name (their trials instead of the paper's four)."""
+    a protocol's scenarios by name (their trials instead of the paper's four); the people are
+    drawn from ``cohort``."""
     situations = situations or {}
     params = params or {}
     variants = [(a, "", params.get(a)) for a in (algorithms or NAMES)]
@@ -83,7 +95,12 @@ def run_demo(
             (a, "paper", {**(params.get(a) or {}), **PAPER_FORMS[a]}) for a, _, _ in variants if a in PAPER_FORMS
         ]
     names = scenarios or list(situations) or SCENARIOS
-    jobs = [(a, s, seed + k, p, form, situations.get(s)) for a, form, p in variants for s in names for k in range(runs)]
+    jobs = [
+        (a, s, seed + k, p, form, situations.get(s), cohort)
+        for a, form, p in variants
+        for s in names
+        for k in range(runs)
+    ]
     workers = workers or min(2, os.cpu_count() or 1)
     rows = []
     with ProcessPoolExecutor(max_workers=workers) as pool:

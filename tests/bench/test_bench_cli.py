@@ -3,6 +3,8 @@ import os
 
 import pytest
 
+from experiment.sim.cohort import load_cohort
+
 
 def test_bench_loop_json(cli):
     out = json.loads(cli("bench", "loop", "--algorithm", "rbdm", "--ticks", "2000", "--platoon", "6", "--json").stdout)
@@ -80,6 +82,24 @@ def test_demo_prints_the_table_with_the_papers_forms(cli_inprocess):
 def test_the_live_demo_refuses_the_tables_options(cli_inprocess):
     r = cli_inprocess("demo", "--runs", "1", check=False)
     assert r.returncode == 2 and "--runs is an option of --headless" in r.stderr and "Traceback" not in r.stderr
+    r = cli_inprocess("demo", "--cohort", "protocols/cohorts/uniform.yaml", check=False)
+    assert r.returncode == 2 and "--cohort is an option of --headless" in r.stderr
+
+
+def test_the_demos_table_draws_its_people_from_a_cohort(cli_inprocess, tmp_path):
+    """--cohort FILE: the table's people are the cohort's (as the demo's own code draws them), not the uniform ones."""
+    from experiment.core.cohort import Spread
+    from experiment.sim.demo import simulate_one
+
+    (tmp_path / "slow.yaml").write_text("cohort: slow\ntraits:\n  walk_speed: {normal: [0.6, 0.0]}\n")
+    args = ("demo", "--headless", "--runs", "1", "--algorithm", "rbdm", "--scenario", "crossing", "--json")
+    uniform, slow = (
+        json.loads(cli_inprocess(*args, *extra).stdout)[0]["T_end"]["mean"]
+        for extra in ((), ("--cohort", str(tmp_path / "slow.yaml")))
+    )
+    cohort = load_cohort(tmp_path / "slow.yaml")
+    assert cohort.traits["walk_speed"] == Spread("normal", 0.6, 0.0)
+    assert slow == simulate_one("rbdm", "crossing", 0, cohort=cohort)["T_end"] != uniform
 
 
 def test_bench_overrides_and_keeps_half_the_ticks_inside_interactions(cli_inprocess):
