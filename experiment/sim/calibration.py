@@ -160,7 +160,7 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     if c.restart:
         journal.unlink(missing_ok=True)
     setup = {"protocol": protocol.sha256, "target": str(c.target), "participants": c.participants}
-    setup |= {"seed": c.seed, "population": pop, "budget": c.budget, "space": list(sp.names)}
+    setup |= {"seed": c.seed, "population": pop, "space": list(sp.names)}  # not the budget: a larger one continues
     recorded = read_journal(journal, setup)
     bar = Progress(generations * pop * c.participants + 2 * c.held_out, "calibrate-cohort", progress, "participants")
     history: list[tuple[float, dict[str, float]]] = []

@@ -29,8 +29,8 @@ def test_the_papers_target_is_its_tables():
 
 
 def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(tmp_path, remaining_target):
-    def run(out, **kw):
-        c = Calibration(PILOT, remaining_target, tmp_path / out, 2, 2, 4, seed=3, workers=1, popsize=4, **kw)
+    def run(out, budget=4):
+        c = Calibration(PILOT, remaining_target, tmp_path / out, 2, 2, budget, seed=3, workers=1, popsize=4)
         return calibrate(c), load_cohort(tmp_path / out)
 
     first, a = run("a.yaml")
@@ -40,8 +40,11 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(t
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
     assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
     assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
-    again, c = run("a.yaml")  # its journal holds the generation: replayed, not evaluated
-    assert c == a and again["seconds"] < first["seconds"]
+    journal = tmp_path / "a.yaml.calibration.jsonl"
+    recorded = journal.read_text().splitlines()
+    again, _ = run("a.yaml", budget=8)  # its generation replayed, not evaluated; a second one after it
+    assert again["evaluations"] == 8 and journal.read_text().splitlines()[:2] == recorded
+    assert len(journal.read_text().splitlines()) == 3
     with pytest.raises(ConfigError, match="made with seed = 3, not 4"):
         calibrate(Calibration(PILOT, remaining_target, tmp_path / "a.yaml", 2, 2, 4, seed=4, workers=1, popsize=4))
 
