@@ -189,6 +189,7 @@ def measure(arms: list[tuple[Trial, Ticks]], seed: int) -> None:
         for trial, m in [(trial, m) for trial, m in arms if m.done < len(m.times)]:
             m.trials += 1
             timed, first = TimedStep(trial), m is arms[0][1]
+            limit = 0 if first else walked  # 0: to the trial's own end
             for n, tick in enumerate(closed_loop_ticks(shown, person, advance=timed), 1):
                 rec, ms, i = tick.record, timed.ms, m.done
                 m.times[i], m.cpu[i], m.waited[i], m.starts[i] = ms, timed.cpu, timed.waited, timed.start
@@ -204,9 +205,9 @@ def measure(arms: list[tuple[Trial, Ticks]], seed: int) -> None:
                 if rec.decided:
                     m.fallbacks += rec.fallback
                     m.failures += rec.fallback or ":" in rec.status  # a solve of this decision did not converge
-                walked = n if first else walked
-                if m.done == len(m.times) or (n == walked and not first):
+                if m.done == len(m.times) or n == limit:
                     break
+            walked = n if first else walked
             gc.collect(0)
 
 

@@ -54,8 +54,11 @@ class Spread:
         v = rng.uniform(self.a, self.b) if self.kind == "uniform" else rng.normal(self.a, self.b)
         return float(min(max(v, lo), hi))
 
-    def mean(self) -> float:
-        return 0.5 * (self.a + self.b) if self.kind == "uniform" else self.a
+    def moments(self) -> tuple[float, float]:
+        """Its mean and SD before clipping (a uniform one's: (a + b)/2 and (b − a)/√12)."""
+        return (
+            ((self.a + self.b) / 2, (self.b - self.a) / math.sqrt(12.0)) if self.kind == "uniform" else (self.a, self.b)
+        )
 
 
 def _uniform(**ranges: tuple[float, float]) -> dict[str, Spread]:
@@ -106,8 +109,8 @@ def cohort_mapping(c: Cohort) -> dict[str, Any]:
 
 
 def cohort_from(data: object, source: Source) -> Cohort:
-    """A cohort from a cohort file's mapping; a trait it leaves out is spread as :data:`UNIFORM`
-    spreads it. Errors name the file, line and key, and what is allowed."""
+    """A cohort from a cohort file's mapping; a trait (or a within-person SD) it leaves out is
+    as :data:`UNIFORM`'s. Errors name the file, line and key, and what is allowed."""
     if not isinstance(data, Mapping):
         source.fail("cohort", "expected a mapping with keys cohort, traits, within (and provenance)")
     source.unknown("", data, ("cohort", "traits", "within", "provenance"))
@@ -120,7 +123,7 @@ def cohort_from(data: object, source: Source) -> Cohort:
     source.unknown("traits", given, TRAITS)
     traits = dict(UNIFORM.traits)
     for k, spec in given.items():
-        traits[k] = _spread(spec, f"traits.{k}", source)
+        traits[k] = _spread(spec, k, source)
     within = data.get("within", {})
     if not isinstance(within, Mapping):
         source.fail("within", "expected a mapping of traits to their SD within a person")
@@ -129,15 +132,16 @@ def cohort_from(data: object, source: Source) -> Cohort:
         lo, hi, _ = TRAITS[k]
         if not _number(sd) or not 0.0 <= sd <= hi - lo:
             source.fail(f"within.{k}", f"{sd!r} is not allowed; expected an SD in [0, {hi - lo:g}]")
-    return Cohort(name, traits, {k: float(v) for k, v in within.items()})
+    return Cohort(name, traits, {**UNIFORM.within, **{k: float(v) for k, v in within.items()}})
 
 
 def _number(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _spread(spec: object, key: str, source: Source) -> Spread:
-    lo, hi, _ = TRAITS[key.split(".")[-1]]
+def _spread(spec: object, trait: str, source: Source) -> Spread:
+    lo, hi, _ = TRAITS[trait]
+    key = f"traits.{trait}"
     if not isinstance(spec, Mapping) or len(spec) != 1 or next(iter(spec)) not in SPREADS:
         source.fail(key, f"{spec!r} is not allowed; expected {{uniform: [low, high]}} or {{normal: [mean, sd]}}")
     kind, ab = next(iter(spec.items()))

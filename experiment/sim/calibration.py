@@ -27,7 +27,9 @@ from typing import IO, Any
 import numpy as np
 import pandas as pd
 
-from ..core.cohort import TRAITS, UNIFORM, Cohort, Spread
+from ..analysis.analysis import ALGORITHMS
+from ..core.cohort import UNIFORM, Cohort, Spread
+from ..core.metrics import METRICS
 from ..core.params import ConfigError, Source
 from ..wire.yamlfile import load_yaml
 from .cohort import write_cohort
@@ -36,8 +38,6 @@ from .power import DELAYED, participant_trials
 from .search import Space, optimizer
 from .tuning import read_journal
 
-ALGORITHMS = ("nia", "rbdm", "iampdm")
-METRICS = ("T_end", "TTC_avg", "DST_avg")
 # the fitted traits: the box of each one's mean, and its SD's upper bound (from 0)
 FIT: dict[str, tuple[float, float, float]] = {
     "walk_speed": (0.8, 1.8, 0.4),
@@ -51,8 +51,9 @@ HELD_OUT_SEED = 1000  # held-out participants are of the study seeded seed + thi
 BAD_CELL = 100.0  # a cell the candidate cannot fill (fewer than 2 values after outlier removal)
 
 
-def load_target(path: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
-    """(scenario, algorithm, metric) -> (mean, SD) of a target file's ``objective``."""
+def load_target(path: Path) -> tuple[str, dict[tuple[str, str, str], tuple[float, float]]]:
+    """A target file's name (``target``, else the file's stem) and its ``objective``:
+    (scenario, algorithm, metric) -> (mean, SD)."""
     data, lines = load_yaml(Path(path))
     src = Source(str(path), lines)
     if not isinstance(data, dict):
@@ -72,7 +73,7 @@ def load_target(path: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
                 if not ok or not ms[1] > 0:
                     src.fail(f"objective.{sc}.{alg}.{m}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
                 out[sc, alg, m] = (float(ms[0]), float(ms[1]))
-    return out
+    return str(data.get("target") or Path(path).stem), out
 
 
 def space() -> Space:
@@ -85,11 +86,8 @@ def space() -> Space:
 
 def cohort_of(values: dict[str, float], name: str) -> Cohort:
     """The cohort of a candidate: each fitted trait normal, the others as the uniform cohort spreads them."""
-    traits = dict(UNIFORM.traits)
-    for t in FIT:
-        lo, hi, _ = TRAITS[t]
-        traits[t] = Spread("normal", min(max(values[f"{t}.mean"], lo), hi), values[f"{t}.sd"])
-    return Cohort(name, traits, dict(UNIFORM.within))
+    fitted = {t: Spread("normal", values[f"{t}.mean"], values[f"{t}.sd"]) for t in FIT}  # FIT's boxes: in bounds
+    return Cohort(name, {**UNIFORM.traits, **fitted}, dict(UNIFORM.within))
 
 
 def cells(rows: list[dict], keys) -> dict[tuple[str, str, str], tuple[float, float, int]]:
@@ -148,12 +146,12 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
 
     if c.participants < 2 or c.held_out < 2 or c.budget < 1:
         raise ConfigError("--participants and --held-out must be at least 2, --budget at least 1")
-    protocol, target = load_protocol(Path(c.protocol)), load_target(Path(c.target))
+    protocol, (name, target) = load_protocol(Path(c.protocol)), load_target(Path(c.target))
     missing = sorted({sc for sc, _, _ in target} - set(protocol.scenarios))
     if missing:
         raise ConfigError(f"{c.target}: scenario {missing[0]} is not in {c.protocol}; its scenarios can be fitted")
     sp = space()
-    start = {f"{t}.{p}": v for t in FIT for p, v in zip(("mean", "sd"), _moments(UNIFORM.traits[t]))}
+    start = {f"{t}.{p}": v for t in FIT for p, v in zip(("mean", "sd"), UNIFORM.traits[t].moments())}
     opt = optimizer("cmaes", sp.encode(start), c.popsize, c.seed)
     pop, generations = opt.population_size, max(1, math.ceil(c.budget / opt.population_size))
     journal = Path(c.out).with_name(Path(c.out).name + ".calibration.jsonl")
@@ -174,6 +172,7 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     with executor(c.workers) as pool:
         for g in range(generations):
             xs = [opt.ask() for _ in range(pop)]
+            candidates = [sp.decode(x) for x in xs]
             if g < len(recorded):
                 if not np.allclose(np.array(recorded[g]["x"]), np.array(xs), rtol=0, atol=1e-12):
                     raise ConfigError(f"{journal}: generation {g} does not replay (another cmaes version?)")
@@ -181,17 +180,14 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
             else:
                 best = f" · best loss {min(h[0] for h in history):.1f}" if history else ""
                 note[0] = f"generation {g + 1}/{generations}{best}"
-                cohorts = [cohort_of(sp.decode(x), "candidate") for x in xs]
+                cohorts = [cohort_of(v, "candidate") for v in candidates]
                 studies = _studies(pool, protocol, cohorts, c.seed, c.participants, tick)
                 scores = [loss(cells(rows, target), target) for rows in studies]
                 with journal.open("a") as f:
                     f.write(json.dumps({"generation": g, "x": [x.tolist() for x in xs], "loss": scores}) + "\n")
-            history += list(zip(scores, [sp.decode(x) for x in xs]))
+            history += list(zip(scores, candidates))
             opt.tell(list(zip(xs, scores)))
-        fitted = cohort_of(
-            min(history, key=lambda h: h[0])[1],
-            f"fitted to {load_yaml(Path(c.target))[0].get('target', Path(c.target).stem)}",
-        )
+        fitted = cohort_of(min(history, key=lambda h: h[0])[1], f"fitted to {name}")
         held = c.seed + HELD_OUT_SEED
         note[0] = "held-out participants"
         before, after = (
@@ -219,11 +215,6 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     }
     write_cohort(Path(c.out), fitted, provenance)
     return report
-
-
-def _moments(s: Spread) -> tuple[float, float]:
-    """A spread's mean and SD (a uniform one's: (a + b)/2 and (b − a)/√12)."""
-    return (s.mean(), (s.b - s.a) / math.sqrt(12.0)) if s.kind == "uniform" else (s.a, s.b)
 
 
 def format_calibration(r: dict) -> str:

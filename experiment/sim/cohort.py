@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from ..analysis.report import write_atomic
 from ..core.cohort import UNIFORM, Cohort, cohort_from, cohort_mapping
 from ..core.params import Source
 from ..wire.yamlfile import load_yaml
@@ -39,6 +40,4 @@ def write_cohort(path: Path, c: Cohort, provenance: dict[str, Any]) -> None:
         default_flow_style=None,
         width=100,
     )
-    tmp = Path(path).with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    write_atomic(Path(path), text)

@@ -68,11 +68,11 @@ def _prepare(
     else:
         manifest.write_text(json.dumps(want, indent=2) + "\n")
     existing = set(participants(data))
+    kept = None if cohort == UNIFORM else cohort_mapping(cohort)
     ids = []
     for i in range(n):
         pid = participant_id(i, n)
         if pid not in existing:
-            kept = None if cohort == UNIFORM else cohort_mapping(cohort)
             create_participant(data, protocol, pid, seed, i, simulated="virtual", cohort=kept)
         ids.append(pid)
     return protocol, ids

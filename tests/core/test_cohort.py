@@ -26,7 +26,7 @@ def test_a_cohort_written_reads_back_the_same_and_spreads_its_traits_as_it_says(
     slow = Cohort(
         "slow",
         {**UNIFORM.traits, "walk_speed": Spread("normal", 0.8, 0.1), "gap": Spread("uniform", 6.0, 8.0)},
-        {"walk_speed": 0.0},
+        {**UNIFORM.within, "walk_speed": 0.0},
     )
     write_cohort(tmp_path / "slow.yaml", slow, {"target": "none", "seeds": [1, 2]})
     back = load_cohort(tmp_path / "slow.yaml")
@@ -37,7 +37,7 @@ def test_a_cohort_written_reads_back_the_same_and_spreads_its_traits_as_it_says(
     assert all(6.0 <= p.gap <= 8.0 for p in people)
     wide = Cohort("wide", {**UNIFORM.traits, "walk_speed": Spread("normal", 0.4, 2.0)}, {})
     assert min(draw_participant([4, i], None, wide).walk_speed for i in range(500)) == TRAITS["walk_speed"][0]
-    # a participant of the cohort keeps their traits up to its within-person SDs: none here
+    # a participant of the cohort keeps their traits up to its within-person SDs: none for walking speed here
     who = people[0]
     trial = make_person("crossing", 11, None, None, who, cohort=back)
     assert trial.traits.walk_speed == who.walk_speed
@@ -74,4 +74,5 @@ def test_the_readmes_cohort_example_is_a_cohort(tmp_path):
     block = [ln[4:] for ln in lines[start : start + 5]]
     (tmp_path / "c.yaml").write_text("\n".join(block) + "\n")
     c = load_cohort(tmp_path / "c.yaml")
-    assert c.traits["walk_speed"] == Spread("normal", 0.9, 0.15) and c.within == {"walk_speed": 0.05, "gap": 0.3}
+    assert c.traits["walk_speed"] == Spread("normal", 0.9, 0.15) and c.traits["noise"] == UNIFORM.traits["noise"]
+    assert c.within == {**UNIFORM.within, "walk_speed": 0.05, "gap": 0.3}  # what it leaves out: the uniform's

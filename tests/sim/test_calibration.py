@@ -23,8 +23,8 @@ def remaining_target(tmp_path):
 
 
 def test_the_papers_target_is_its_tables():
-    t = load_target(TARGET)
-    assert len(t) == 18 and t["delayed_crossing", "nia", "T_end"] == (28.49, 3.47)
+    name, t = load_target(TARGET)
+    assert name == "varga2026" and len(t) == 18 and t["delayed_crossing", "nia", "T_end"] == (28.49, 3.47)
     assert t["delayed_remaining", "iampdm", "TTC_avg"] == (7.59, 0.10)
 
 
