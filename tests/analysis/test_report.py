@@ -8,12 +8,8 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import shutil
-import subprocess
-import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -21,10 +17,10 @@ import pytest
 
 from experiment.analysis import analysis, report
 from experiment.study.store import open_participant
+from tests.analysis.conftest import PROTOCOL, REASON, build
 from tests.conftest import run_main
 
 ROOT = Path(__file__).resolve().parents[2]
-PROTOCOL = ROOT / "protocols" / "varga2026.yaml"
 TABLES = ["table_delayed_crossing", "table_delayed_remaining", "kruskal", "mannwhitney", "q1", "q2", "intermediate"]
 TABLES += ["within", "within_means"]
 PLOTS = [f"box_{s}_{m}.png" for s in report.DELAYED for m in analysis.METRICS] + ["box_q2.png"]
@@ -44,63 +40,16 @@ HEADINGS = [
     "Within-subject analysis: means over participants",
     "Within-subject analysis: tests",
 ]
-REASON = "could not recall the colors"
-
-
-def cli(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    p = subprocess.run(
-        [sys.executable, "-m", "experiment", *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=env,
-        cwd=ROOT,
-        timeout=600,
-    )
-    if check and p.returncode != 0:
-        raise AssertionError(f"experiment {' '.join(map(str, args))}: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
-    return p
-
-
-def build(data: Path, n: int, parallel: int = 2, protocol: Path = PROTOCOL) -> list[str]:
-    """n participants with complete headless sessions, each run by its own real process, two at
-    a time; P03 excluded."""
-    for _ in range(n):  # sequential: each one's counterbalancing index is the count so far
-        run_main("participant", "new", "--protocol", protocol, "--data", data)
-    ids = [f"P{k:02d}" for k in range(1, n + 1)]
-    with ThreadPoolExecutor(parallel) as pool:  # each session is its own process
-        list(
-            pool.map(lambda pid: cli("run", pid, "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data), ids)
-        )
-    run_main("exclude", "P03", "--reason", REASON, "--data", data)
-    return ids
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory) -> Path:
-    """Six participants of the paper's study with its first block (crossing, remaining: in no
-    table) once per algorithm, not three times: every table and questionnaire, in two thirds of the time."""
-    folder = tmp_path_factory.mktemp("report")
-    block = "  - scenarios: [crossing, remaining]\n    repetitions: 3"
-    text = PROTOCOL.read_text().replace(
-        "parameter_file: parameters.yaml", f"parameter_file: {ROOT}/protocols/parameters.yaml"
-    )
-    assert block in text
-    (folder / "varga2026.yaml").write_text(
-        text.replace(block, "  - scenarios: [crossing, remaining]\n    repetitions: 1")
-    )
-    build(folder / "participants", 6, protocol=folder / "varga2026.yaml")
-    return folder / "participants"
+def data(paper_study) -> Path:
+    return paper_study / "participants"
 
 
 @pytest.fixture(scope="module")
-def analyzed(data, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("report-out") / "out"  # missing: analyze creates it
-    t0 = time.perf_counter()
-    p = cli("analyze", data, "--out", out)
-    print(f"\nexperiment analyze, 6 participants: {time.perf_counter() - t0:.2f} s (CLI, whole process)")
-    assert "6 participants, 1 excluded" in p.stdout
-    return out
+def analyzed(paper_study) -> Path:
+    return paper_study / "out"
 
 
 def summary(out: Path) -> dict:

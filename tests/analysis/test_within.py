@@ -3,6 +3,7 @@ directly on the same data, and leaves the paper's procedure (Appendix B) untouch
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -14,27 +15,15 @@ from statsmodels.stats.multitest import multipletests
 from experiment.analysis import report, within
 from experiment.analysis.analysis import ALGORITHMS, METRICS
 from experiment.sim.virtual import simulate_study
+from tests.analysis.conftest import PARTICIPANTS
 from tests.conftest import ROOT
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
-    """A virtual study of the paper's protocol (8 participants), analysed: its objective block
-    only, twice per algorithm (the statistics are the same computations on a third of the trials)."""
-    d = tmp_path_factory.mktemp("within")
-    text = (ROOT / "protocols" / "varga2026.yaml").read_text()
-    first = "  - scenarios: [crossing, remaining]\n    repetitions: 3  # per algorithm: 9 trials per scenario\n"
-    first += "    questionnaire: intermediate\n"
-    assert first in text
-    text = text.replace(first, "").replace("    repetitions: 3\n", "    repetitions: 2\n")
-    (d / "objective.yaml").write_text(
-        text.replace(
-            "parameter_file: parameters.yaml", "parameter_file: " + str(ROOT / "protocols" / "parameters.yaml")
-        )
-    )
-    simulate_study(d / "objective.yaml", 8, d / "data", workers=2)
-    summary = report.analyze_store(d / "data", d / "out")
-    return d, summary
+def study(paper_study):
+    """The analysis tests' study (tests/analysis/conftest.py): six participants of the paper's
+    protocol, P03 excluded from the subjective analysis; its data and analyze's summary."""
+    return paper_study, json.loads((paper_study / "out" / "summary.json").read_text())
 
 
 def test_holm_is_statsmodels_holm():
@@ -47,7 +36,7 @@ def test_holm_is_statsmodels_holm():
 
 def test_within_subject_tests_agree_with_scipy_and_statsmodels_on_the_same_data(study):
     d, summary = study
-    _, trials, answers = report.collect(d / "data")
+    _, trials, answers = report.collect(d / "participants")
     ws = summary["within_subject"]
     family = []
     for sc in report.DELAYED:
@@ -56,7 +45,7 @@ def test_within_subject_tests_agree_with_scipy_and_statsmodels_on_the_same_data(
             ok = trials[(trials["scenario"] == sc) & np.isfinite(trials["T_end"]) & np.isfinite(trials[m])]
             means = ok.groupby(["participant", "algorithm"])[m].mean().unstack()[list(ALGORITHMS)].dropna()
             r = ws["comparisons"][f"{sc} / {m}"]
-            assert r["n"] == len(means) == 8
+            assert r["n"] == len(means) == PARTICIPANTS
             fr = stats.friedmanchisquare(*(means[a] for a in ALGORITHMS))
             assert r["friedman"]["statistic"] == pytest.approx(fr.statistic)
             assert r["friedman"]["p"] == pytest.approx(fr.pvalue)
@@ -69,7 +58,7 @@ def test_within_subject_tests_agree_with_scipy_and_statsmodels_on_the_same_data(
                 lo, hi = stats.t.interval(0.95, len(diff) - 1, loc=diff.mean(), scale=stats.sem(diff))
                 assert w["mean_diff_ci"] == [pytest.approx(lo), pytest.approx(hi)]
                 family.append(w)
-    q2 = answers[(answers["questionnaire"] == "final") & (answers["item"] == "q2")]
+    q2 = answers[(answers["questionnaire"] == "final") & (answers["item"] == "q2") & (answers["participant"] != "P03")]
     q2 = q2.pivot(index="participant", columns="algorithm", values="value").astype(float)[list(ALGORITHMS)]
     r = ws["comparisons"]["Q2"]
     assert r["friedman"]["p"] == pytest.approx(stats.friedmanchisquare(*(q2[a] for a in ALGORITHMS)).pvalue)
@@ -95,7 +84,7 @@ def test_the_tables_say_what_each_column_is_with_units(study):
 
 def test_the_papers_procedure_is_unchanged_beside_it(study):
     d, summary = study
-    _, trials, _ = report.collect(d / "data")
+    _, trials, _ = report.collect(d / "participants")
     obj, _ = report.objective(trials)
     assert json_equal(summary["objective"]["scenarios"], obj)
 
@@ -107,7 +96,7 @@ def json_equal(a, b) -> bool:
 
 
 def test_a_scenario_the_protocol_lacks_is_left_out_with_a_sentence(tmp_path):
-    simulate_study(ROOT / "protocols" / "pilot.yaml", 3, tmp_path / "data", workers=1)
+    simulate_study(ROOT / "protocols" / "pilot.yaml", 2, tmp_path / "data", workers=1)
     s = report.analyze_store(tmp_path / "data", tmp_path / "out")
     assert s["absent"] == ["Delayed Crossing is not in the protocol, so it is left out."]
     assert list(s["objective"]["scenarios"]) == ["delayed_remaining"]

@@ -16,15 +16,26 @@ from tests.conftest import ROOT
 PILOT = ROOT / "protocols" / "pilot.yaml"  # one objective scenario, 3 objective trials per participant
 
 
-def test_power_prints_a_table_per_effect_and_cohort_and_is_reproducible(cli):
+def test_power_prints_a_table_per_effect_and_cohort_and_is_reproducible(cli, cli_inprocess):
     args = ["power", "--protocol", str(PILOT), "--participants", "3,6", "--runs", "2", "--seed", "5"]
-    first = cli(*args).stdout
-    assert "delayed_remaining / T_end" in first and "delayed_crossing" not in first
-    assert all(t in first for t in TESTS) and first.splitlines()[3].split()[-2:] == ["3", "6"]
-    again = json.loads(cli(*args, "--json").stdout)
-    assert json.loads(cli(*args, "--json").stdout)["power"] == again["power"]  # same seed, same numbers
+    text = cli(*args).stdout  # the real command, once
+    assert "delayed_remaining / T_end" in text and "delayed_crossing" not in text
+    assert all(t in text for t in TESTS) and text.splitlines()[3].split()[-2:] == ["3", "6"]
+    printed, effect = {}, None  # (scenario / metric, test) -> the probabilities the table printed
+    for line in text.splitlines()[4:]:
+        if not line.strip():
+            break
+        if not line.startswith(" "):
+            effect = line.split("  ")[0]
+        test = next(t for t in TESTS if t in line)
+        printed[effect, test] = line.split()[-2:]
+    again = json.loads(cli_inprocess(*args, "--json").stdout)  # a second run, same seed: the same numbers
     assert {(p["participants"], p["test"]) for p in again["power"]} == {(n, t) for n in (3, 6) for t in TESTS}
     assert all(0.0 <= p["probability"] <= 1.0 for p in again["power"])
+    ran = {}
+    for p in again["power"]:
+        ran.setdefault((f"{p['scenario']} / {p['metric']}", p["test"]), []).append(f"{p['probability']:.2f}")
+    assert ran == printed and len(printed) == 3 * len(TESTS)
 
 
 SLOW = Cohort("slow", {**UNIFORM.traits, "walk_speed": Spread("normal", 0.7, 0.1)}, UNIFORM.within)

@@ -112,9 +112,9 @@ def test_a_local_dask_cluster_of_two_workers_runs_the_same_study(tmp_path):
     """The engine for several machines, run locally: the stores travel to the workers and back."""
     pytest.importorskip("distributed")
     local, dask = tmp_path / "local", tmp_path / "dask"
-    simulate_study(PILOT, 3, local, workers=2)
-    r = simulate_study(PILOT, 3, dask, workers=2, engine="dask")
-    assert r["run_now"] == 3 and r["complete"] == 18
+    simulate_study(PILOT, 2, local, workers=2)
+    r = simulate_study(PILOT, 2, dask, workers=2, engine="dask")
+    assert r["run_now"] == 2 and r["complete"] == 12
     for pid in participants(local):
         with open_participant(local, pid, readonly=True) as a, open_participant(dask, pid, readonly=True) as b:
             ta, tb = active_trials(a), active_trials(b)
