@@ -73,6 +73,11 @@ def _summary(kept: list[float], removed: list[float]) -> dict:
     return group
 
 
+def describe(values) -> dict:
+    """One group's summary as :func:`compare` gives it: mean, SD and n after IQR outlier removal."""
+    return _summary(*remove_outliers([float(v) for v in values]))
+
+
 def compare(groups: dict) -> dict:
     """SPEC §11 steps 1–4 for one comparison of the three algorithms.
 

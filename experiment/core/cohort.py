@@ -41,6 +41,21 @@ TRAITS: Mapping[str, tuple[float, float, str]] = MappingProxyType(
 )
 
 
+# How a person answers the questionnaires (SPEC §10), drawn per person as a trait is: a color's
+# rating is 15 + leniency − time_cost·(its mean T_end − 8 s) + caution·ln(its mean TTC_avg / 8 s),
+# on a 0–15 scale; each answer adds noise of SD rating_noise; the preferred color (Q1) is the best
+# rating after noise of SD choice_noise. Drawn from a stream of its own (people.draw_rater).
+RATING: Mapping[str, tuple[float, float, str]] = MappingProxyType(
+    {
+        "leniency": (-15.0, 15.0, "points: added to every rating"),
+        "time_cost": (0.0, 5.0, "points per s: what each second of a color's mean T_end above 8 s costs it"),
+        "caution": (-20.0, 20.0, "points per e-fold of a color's mean TTC_avg above 8 s: what a cautious car earns"),
+        "rating_noise": (0.0, 10.0, "points: the SD of each answer about the rating"),
+        "choice_noise": (0.0, 10.0, "points: the SD of the ratings' noise when choosing the preferred color"),
+    }
+)
+
+
 @dataclass(frozen=True)
 class Spread:
     """A trait's distribution between people: uniform on [a, b], or normal with mean a and
@@ -65,19 +80,60 @@ def _uniform(**ranges: tuple[float, float]) -> dict[str, Spread]:
     return {k: Spread("uniform", lo, hi) for k, (lo, hi) in ranges.items()}
 
 
+# The answers of every simulated person before cohorts were data: the same rating for everyone.
+_SAME = {"leniency": 0.0, "time_cost": 0.6, "caution": 0.0, "rating_noise": 1.5, "choice_noise": 0.5}
+SAME_RATINGS = MappingProxyType({k: Spread("normal", v, 0.0) for k, v in _SAME.items()})
+
+
+AGES = (18.0, 90.0)  # [years] the bounds an age is clipped to
+COVARIATES = ("walk_speed", "gap")  # the traits age and sex move
+
+
+@dataclass(frozen=True)
+class Demographics:
+    """A cohort's ages and sexes, and what they do to two traits: each person's walking speed
+    and accepted gap, as drawn, move by ``per_year`` for each year of age above ``age``'s mean
+    and by ``female`` for a woman (then clipped to the trait's bounds). Sex is a quota, as a
+    study recruits: participant i is a woman when ⌊(i + 1)·share⌋ > ⌊i·share⌋, so that any first
+    n participants hold ⌊n·share⌋ women."""
+
+    age: Spread
+    share_female: float = 0.5
+    per_year: Mapping[str, float] = field(default_factory=dict)
+    female: Mapping[str, float] = field(default_factory=dict)
+
+    def draw(self, rng: np.random.Generator, index: int) -> dict[str, Any]:
+        """Participant ``index``'s age and sex."""
+        woman = math.floor((index + 1) * self.share_female) > math.floor(index * self.share_female)
+        return {"age": round(self.age.draw(rng, *AGES), 1), "sex": "female" if woman else "male"}
+
+    def shift(self, who: Mapping[str, Any]) -> dict[str, float]:
+        """How far each covariate trait of a person of this age and sex moves."""
+        years = float(who["age"]) - self.age.moments()[0]
+        woman = who["sex"] == "female"
+        return {t: self.per_year.get(t, 0.0) * years + (self.female.get(t, 0.0) if woman else 0.0) for t in COVARIATES}
+
+
 @dataclass(frozen=True)
 class Cohort:
-    """The between-person distribution of every trait, and each trait's SD within a person."""
+    """The between-person distribution of every trait, each trait's SD within a person, and
+    how the people's answers spread (:data:`RATING`)."""
 
     name: str
     traits: Mapping[str, Spread]
     within: Mapping[str, float] = field(default_factory=dict)
+    answers: Mapping[str, Spread] = field(default_factory=lambda: dict(SAME_RATINGS))
+    demographics: Demographics | None = None  # None: people without age or sex, the traits as drawn
 
     def draw(self, rng: np.random.Generator, kerb: float) -> dict[str, float]:
         """One person's traits, in :data:`TRAITS`' order (``kerb``: the street's y of the kerb)."""
         out = {k: self.traits[k].draw(rng, lo, hi) for k, (lo, hi, _) in TRAITS.items()}
         out["wait_y"] += kerb
         return out
+
+    def draw_rating(self, rng: np.random.Generator) -> dict[str, float]:
+        """How one person answers, in :data:`RATING`'s order."""
+        return {k: self.answers[k].draw(rng, lo, hi) for k, (lo, hi, _) in RATING.items()}
 
 
 UNIFORM = Cohort(
@@ -105,15 +161,27 @@ def cohort_mapping(c: Cohort) -> dict[str, Any]:
         "cohort": c.name,
         "traits": {k: {s.kind: [s.a, s.b]} for k, s in c.traits.items()},
         "within": dict(c.within),
+        "answers": {k: {s.kind: [s.a, s.b]} for k, s in c.answers.items()},
+    } | ({"demographics": _demographics_mapping(c.demographics)} if c.demographics else {})
+
+
+def _demographics_mapping(d: Demographics) -> dict[str, Any]:
+    return {
+        "age": {d.age.kind: [d.age.a, d.age.b]},
+        "share_female": d.share_female,
+        "per_year": dict(d.per_year),
+        "female": dict(d.female),
     }
 
 
 def cohort_from(data: object, source: Source) -> Cohort:
-    """A cohort from a cohort file's mapping; a trait (or a within-person SD) it leaves out is
-    as :data:`UNIFORM`'s. Errors name the file, line and key, and what is allowed."""
+    """A cohort from a cohort file's mapping; a trait (a within-person SD, an answer's spread)
+    it leaves out is as :data:`UNIFORM`'s. Errors name the file, line and key, and what is allowed."""
     if not isinstance(data, Mapping):
-        source.fail("cohort", "expected a mapping with keys cohort, traits, within (and provenance)")
-    source.unknown("", data, ("cohort", "traits", "within", "provenance"))
+        source.fail(
+            "cohort", "expected a mapping with keys cohort, traits, within, answers, demographics (and provenance)"
+        )
+    source.unknown("", data, ("cohort", "traits", "within", "answers", "demographics", "provenance"))
     name = data.get("cohort")
     if not isinstance(name, str) or not name:
         source.fail("cohort", f"{name!r} is not allowed; expected the cohort's name")
@@ -121,9 +189,12 @@ def cohort_from(data: object, source: Source) -> Cohort:
     if not isinstance(given, Mapping):
         source.fail("traits", "expected a mapping of traits, each {uniform: [low, high]} or {normal: [mean, sd]}")
     source.unknown("traits", given, TRAITS)
-    traits = dict(UNIFORM.traits)
-    for k, spec in given.items():
-        traits[k] = _spread(spec, k, source)
+    traits = {**UNIFORM.traits, **{k: _spread(spec, f"traits.{k}", TRAITS[k], source) for k, spec in given.items()}}
+    rated = data.get("answers") or {}
+    if not isinstance(rated, Mapping):
+        source.fail("answers", "expected a mapping of rating terms, each {uniform: [lo, hi]} or {normal: [mean, sd]}")
+    source.unknown("answers", rated, RATING)
+    answers = {**SAME_RATINGS, **{k: _spread(spec, f"answers.{k}", RATING[k], source) for k, spec in rated.items()}}
     within = data.get("within", {})
     if not isinstance(within, Mapping):
         source.fail("within", "expected a mapping of traits to their SD within a person")
@@ -132,16 +203,40 @@ def cohort_from(data: object, source: Source) -> Cohort:
         lo, hi, _ = TRAITS[k]
         if not _number(sd) or not 0.0 <= sd <= hi - lo:
             source.fail(f"within.{k}", f"{sd!r} is not allowed; expected an SD in [0, {hi - lo:g}]")
-    return Cohort(name, traits, {**UNIFORM.within, **{k: float(v) for k, v in within.items()}})
+    within = {**UNIFORM.within, **{k: float(v) for k, v in within.items()}}
+    people = _demographics(data["demographics"], source) if data.get("demographics") is not None else None
+    return Cohort(name, traits, within, answers, people)
+
+
+def _demographics(d: object, source: Source) -> Demographics:
+    if not isinstance(d, Mapping):
+        source.fail("demographics", "expected a mapping with age, share_female, per_year, female")
+    source.unknown("demographics", d, ("age", "share_female", "per_year", "female"))
+    if "age" not in d:
+        source.fail("demographics.age", "missing; expected {uniform: [low, high]} or {normal: [mean, sd]} in years")
+    age = _spread(d["age"], "demographics.age", (*AGES, "years"), source)
+    share = d.get("share_female", 0.5)
+    if not _number(share) or not 0.0 <= share <= 1.0:
+        source.fail("demographics.share_female", f"{share!r} is not allowed; expected a share in [0, 1]")
+    effects = {}
+    for k in ("per_year", "female"):
+        given = d.get(k) or {}
+        if not isinstance(given, Mapping):
+            source.fail(f"demographics.{k}", f"expected a mapping of {' and '.join(COVARIATES)} to a change")
+        source.unknown(f"demographics.{k}", given, COVARIATES)
+        for t, v in given.items():
+            if not _number(v):
+                source.fail(f"demographics.{k}.{t}", f"{v!r} is not allowed; expected a number ({TRAITS[t][2]})")
+        effects[k] = {t: float(v) for t, v in given.items()}
+    return Demographics(age, float(share), effects["per_year"], effects["female"])
 
 
 def _number(v: object) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _spread(spec: object, trait: str, source: Source) -> Spread:
-    lo, hi, _ = TRAITS[trait]
-    key = f"traits.{trait}"
+def _spread(spec: object, key: str, bounds: tuple[float, float, str], source: Source) -> Spread:
+    lo, hi, _ = bounds
     if not isinstance(spec, Mapping) or len(spec) != 1 or next(iter(spec)) not in SPREADS:
         source.fail(key, f"{spec!r} is not allowed; expected {{uniform: [low, high]}} or {{normal: [mean, sd]}}")
     kind, ab = next(iter(spec.items()))

@@ -11,17 +11,17 @@ from the seed, so ``person_step`` is a pure function of its arguments.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from .cohort import UNIFORM, Cohort
+from .cohort import TRAITS, UNIFORM, Cohort
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
-from .scene import COLORS, Calibration, Geometry
+from .scene import Calibration, Geometry
 from .script import SCRIPTS, Script
 from .traffic import RoadUser, in_crosswalk
 
@@ -63,9 +63,28 @@ WITHIN_PERSON_SD = UNIFORM.within
 
 
 def draw_participant(seed: int | list[int], g: Geometry | None = None, cohort: Cohort = UNIFORM) -> Traits:
-    """The traits of one simulated participant of ``cohort``, who keeps them (up to its
-    ``within`` SDs) through every trial of a session."""
-    return draw_traits(np.random.default_rng(seed), g or Geometry(), cohort)
+    """The traits of one simulated participant of ``cohort`` (``seed``: [study seed, index]),
+    who keeps them (up to its ``within`` SDs) through every trial of a session; with the
+    cohort's demographics, their walking speed and gap as their age and sex move them."""
+    tr = draw_traits(np.random.default_rng(seed), g or Geometry(), cohort)
+    who = draw_demographics(seed, cohort)
+    if who is None or cohort.demographics is None:
+        return tr
+    moved = {t: getattr(tr, t) + d for t, d in cohort.demographics.shift(who).items()}
+    return replace(tr, **{t: min(max(v, TRAITS[t][0]), TRAITS[t][1]) for t, v in moved.items()})
+
+
+DEMOGRAPHICS_STREAM = 25  # age's own random stream beside the participant's (as the rater's)
+
+
+def draw_demographics(seed: int | list[int], cohort: Cohort = UNIFORM) -> dict[str, Any] | None:
+    """Age and sex of participant ``seed`` ([study seed, index]: the index keeps the cohort's
+    quota of women) of ``cohort``; None for a cohort without demographics."""
+    if cohort.demographics is None:
+        return None
+    entropy = [*seed, DEMOGRAPHICS_STREAM] if isinstance(seed, list) else [seed, DEMOGRAPHICS_STREAM]
+    index = seed[-1] if isinstance(seed, list) else 0
+    return cohort.demographics.draw(np.random.default_rng(entropy), index)
 
 
 @dataclass(frozen=True)
@@ -321,42 +340,3 @@ def simulate(trial: Trial, person: Person) -> tuple[list[TickRecord], TrialResul
     records, world = closed_loop(trial, person)
     assert world.end  # the closed loop runs until the trial ends
     return records, trial_result(world.end, world.flags, records, trial.geometry)
-
-
-class Question(Protocol):
-    """What a simulated participant reads of a questionnaire item (a study protocol's ``Item``)."""
-
-    @property
-    def id(self) -> str: ...
-    @property
-    def type(self) -> str: ...
-    @property
-    def min(self) -> int: ...
-    @property
-    def max(self) -> int: ...
-    @property
-    def options(self) -> tuple[str, ...]: ...
-
-
-def questionnaire_answer(
-    item: Question, color: str, block: int, trials: Sequence[Mapping[str, Any]], seed: int
-) -> int | str:
-    """What a simulated participant answers, from the trials they experienced: colors
-    whose trials ended sooner rate higher (SPEC §10); seeded, so reproducible."""
-    rng = np.random.default_rng([seed, block, sum(map(ord, item.id)), sum(map(ord, color))])
-    seen = [t for t in trials if t["status"] == "complete" and (block == 0 or t["block"] == block)]
-
-    def score(c: str) -> float:
-        te = [t["T_end"] for t in seen if t["color"] == c and t["T_end"] is not None]
-        mean = float(np.mean(te)) if te else 15.0
-        return min(max(15.0 - 0.6 * (mean - 8.0), 0.0), 15.0)
-
-    if item.type == "scale":
-        lo, hi = item.min, item.max
-        return int(min(max(round(lo + (hi - lo) * score(color) / 15.0 + rng.normal(0, 1.5)), lo), hi))
-    if item.type == "choice":
-        if set(item.options) <= set(COLORS):
-            return max(item.options, key=lambda c: score(c) + rng.normal(0, 0.5))
-        return str(rng.choice(list(item.options)))
-    te = [t["T_end"] for t in seen if t["color"] == color and t["T_end"] is not None]
-    return f"It let me cross after about {np.mean(te):.0f} s on average." if te else "No opinion."

@@ -13,15 +13,9 @@ import threading
 import time
 from types import SimpleNamespace
 
+from ..core.answers import questionnaire_answer
 from ..core.params import ConfigError, build
-from ..core.people import (
-    Person,
-    PersonState,
-    initial_state,
-    make_person,
-    person_step,
-    questionnaire_answer,
-)
+from ..core.people import Person, PersonState, initial_state, make_person, person_step
 from ..core.scene import Calibration, Geometry
 from ..core.script import SCENARIO_NAME, SCRIPTS, Script
 from ..core.traffic import RoadUser, road_users_of

@@ -11,8 +11,12 @@ target). Every generation is journalled beside the output, and a re-run continue
 best candidate is reported on held-out participants (another study seed) beside the
 target and the uniform cohort, and written as a cohort file with its provenance.
 
-Not yet fitted: age and sex as covariates and the answers to the questionnaires (the
-target's ``final`` is read, not used).
+With a target's ``final`` (Q1 counts, Q2 means and SDs), the fitted behaviour's training
+participants then run their whole sessions once, and the rating's spread between people is
+fitted to those answers (sim.answers); the held-out report shows them beside the target's.
+
+The candidates' people are of the target's ages and sexes (its ``demographics``), which move
+their walking speed and accepted gap by priors (:data:`PER_YEAR`, :data:`FEMALE`), not fitted.
 """
 
 from __future__ import annotations
@@ -22,16 +26,17 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 import pandas as pd
 
 from ..analysis.analysis import ALGORITHMS
-from ..core.cohort import UNIFORM, Cohort, Spread
+from ..core.cohort import UNIFORM, Cohort, Demographics, Spread
 from ..core.metrics import METRICS
 from ..core.params import ConfigError, Source
 from ..wire.yamlfile import load_yaml
+from .answers import Session, answer_cells, answer_loss, asks_final, final_answers, fit_answers
 from .cohort import write_cohort
 from .engine import Progress, executor, run_jobs
 from .power import DELAYED, participant_trials
@@ -47,18 +52,34 @@ FIT: dict[str, tuple[float, float, float]] = {
     "step_back": (0.1, 1.5, 0.6),
     "yield_speed": (0.5, 8.0, 3.0),
 }
+# What age and sex do to walking speed and the accepted gap: priors, not fitted (no target
+# breaks its results down by age or sex). Walking speed: −0.005 m/s a year, the size of
+# Knoblauch et al. (1996)'s younger against older pedestrians' crossing speeds (1.51 against
+# 1.27 m/s some 45 years apart); women 0.05 m/s slower; older people accept 0.01 s more gap a year.
+PER_YEAR = {"walk_speed": -0.005, "gap": 0.01}
+FEMALE = {"walk_speed": -0.05, "gap": 0.0}
 HELD_OUT_SEED = 1000  # held-out participants are of the study seeded seed + this: other plans, other people
 BAD_CELL = 100.0  # a cell the candidate cannot fill (fewer than 2 values after outlier removal)
 
 
-def load_target(path: Path) -> tuple[str, dict[tuple[str, str, str], tuple[float, float]]]:
-    """A target file's name (``target``, else the file's stem) and its ``objective``:
-    (scenario, algorithm, metric) -> (mean, SD)."""
+class Target(NamedTuple):
+    """A target file: its name (``target``, else the file's stem); its ``objective``:
+    (scenario, algorithm, metric) -> (mean, SD); its ``final``: q1 {algorithm: count}, q2
+    {algorithm: (mean, SD)} (empty without one); its participants' demographics (or None)."""
+
+    name: str
+    objective: dict[tuple[str, str, str], tuple[float, float]]
+    final: dict
+    people: Demographics | None
+
+
+def load_target(path: Path) -> Target:
+    """A target file, checked: errors name its line and key."""
     data, lines = load_yaml(Path(path))
     src = Source(str(path), lines)
     if not isinstance(data, dict):
         src.fail("objective", "expected a mapping with target, participants, objective (and final)")
-    src.unknown("", data, ("target", "participants", "objective", "final"))
+    src.unknown("", data, ("target", "participants", "demographics", "objective", "final"))
     objective = data.get("objective")
     if not isinstance(objective, dict) or not objective:
         src.fail("objective", "expected a mapping of scenarios to algorithms to metrics: [mean, sd]")
@@ -73,7 +94,44 @@ def load_target(path: Path) -> tuple[str, dict[tuple[str, str, str], tuple[float
                 if not ok or not ms[1] > 0:
                     src.fail(f"objective.{sc}.{alg}.{m}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
                 out[sc, alg, m] = (float(ms[0]), float(ms[1]))
-    return str(data.get("target") or Path(path).stem), out
+    people = _people(data["demographics"], src) if data.get("demographics") is not None else None
+    return Target(str(data.get("target") or Path(path).stem), out, _final(data.get("final") or {}, src), people)
+
+
+def _people(d: object, src: Source) -> Demographics:
+    """The target's participants by age ([mean, sd], years) and sex (counts), as a cohort's
+    demographics with the priors' effects."""
+    if not isinstance(d, dict):
+        src.fail("demographics", "expected {age: [mean, sd], female: count, male: count}")
+    src.unknown("demographics", d, ("age", "female", "male"))
+    age = d.get("age")
+    if not (isinstance(age, list) and len(age) == 2 and all(isinstance(v, (int, float)) for v in age) and age[1] >= 0):
+        src.fail("demographics.age", f"{age!r} is not allowed; expected [mean, sd] in years")
+    counts = [d.get(k, 0) for k in ("female", "male")]
+    if not all(isinstance(k, int) and k >= 0 for k in counts) or sum(counts) < 1:
+        src.fail("demographics", f"female {counts[0]!r}, male {counts[1]!r}: expected counts of participants")
+    return Demographics(Spread("normal", float(age[0]), float(age[1])), counts[0] / sum(counts), PER_YEAR, FEMALE)
+
+
+def _final(final: object, src: Source) -> dict:
+    """A target's final questions: q1's count of participants preferring each algorithm, q2's [mean, sd]."""
+    if not isinstance(final, dict):
+        src.fail("final", "expected a mapping with q1 {algorithm: count} and q2 {algorithm: [mean, sd]}")
+    src.unknown("final", final, ("q1", "q2"))
+    out: dict = {}
+    for alg, k in (final.get("q1") or {}).items():
+        src.unknown("final.q1", {alg: k}, ALGORITHMS)
+        if not isinstance(k, int) or isinstance(k, bool) or k < 0:
+            src.fail(f"final.q1.{alg}", f"{k!r} is not allowed; expected a count of participants")
+        out.setdefault("q1", {})[alg] = k
+    for alg, ms in (final.get("q2") or {}).items():
+        src.unknown("final.q2", {alg: ms}, ALGORITHMS)
+        if not (isinstance(ms, list) and len(ms) == 2 and all(isinstance(v, (int, float)) for v in ms) and ms[1] > 0):
+            src.fail(f"final.q2.{alg}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
+        out.setdefault("q2", {})[alg] = (float(ms[0]), float(ms[1]))
+    if "q1" in out and sum(out["q1"].values()) < 1:
+        src.fail("final.q1", "expected at least one participant's preference")
+    return out
 
 
 def space() -> Space:
@@ -84,10 +142,11 @@ def space() -> Space:
     return Space(names, lo, hi, (False,) * len(names))
 
 
-def cohort_of(values: dict[str, float], name: str) -> Cohort:
-    """The cohort of a candidate: each fitted trait normal, the others as the uniform cohort spreads them."""
+def cohort_of(values: dict[str, float], name: str, people: Demographics | None = None) -> Cohort:
+    """The cohort of a candidate: each fitted trait normal, the others as the uniform cohort
+    spreads them; its people of the target's ages and sexes."""
     fitted = {t: Spread("normal", values[f"{t}.mean"], values[f"{t}.sd"]) for t in FIT}  # FIT's boxes: in bounds
-    return Cohort(name, {**UNIFORM.traits, **fitted}, dict(UNIFORM.within))
+    return Cohort(name, {**UNIFORM.traits, **fitted}, dict(UNIFORM.within), demographics=people)
 
 
 def cells(rows: list[dict], keys) -> dict[tuple[str, str, str], tuple[float, float, int]]:
@@ -133,11 +192,16 @@ class Calibration:
     restart: bool = False
 
 
-def _studies(pool, protocol, cohorts: list[Cohort], seed: int, n: int, tick) -> list[list[dict]]:
-    """The objective trials of ``n`` participants of each cohort (study seed ``seed``), all at once."""
-    jobs = [(protocol, seed, i, cohort) for cohort in cohorts for i in range(n)]
+def _studies(pool, protocol, cohorts: list[Cohort], seed: int, n: int, tick, every=False) -> list[list[dict]]:
+    """The objective trials (``every``: all trials) of ``n`` participants of each cohort (study
+    seed ``seed``), all at once."""
+    jobs = [(protocol, seed, i, cohort, None if every else DELAYED) for cohort in cohorts for i in range(n)]
     parts = run_jobs(pool, participant_trials, jobs, on_done=tick)
     return [[r for part in parts[k * n : (k + 1) * n] for r in part] for k in range(len(cohorts))]
+
+
+def _sessions(rows: list[dict]) -> list[Session]:
+    return [(i, [r for r in rows if r["participant"] == i]) for i in sorted({r["participant"] for r in rows})]
 
 
 def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
@@ -146,7 +210,8 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
 
     if c.participants < 2 or c.held_out < 2 or c.budget < 1:
         raise ConfigError("--participants and --held-out must be at least 2, --budget at least 1")
-    protocol, (name, target) = load_protocol(Path(c.protocol)), load_target(Path(c.target))
+    protocol, (name, target, final, people) = load_protocol(Path(c.protocol)), load_target(Path(c.target))
+    final = final if asks_final(protocol) else {}  # no final Q1 or Q2 asked: the answers are not fitted
     missing = sorted({sc for sc, _, _ in target} - set(protocol.scenarios))
     if missing:
         raise ConfigError(f"{c.target}: scenario {missing[0]} is not in {c.protocol}; its scenarios can be fitted")
@@ -160,7 +225,8 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     setup = {"protocol": protocol.sha256, "target": str(c.target), "participants": c.participants}
     setup |= {"seed": c.seed, "population": pop, "space": list(sp.names)}  # not the budget: a larger one continues
     recorded = read_journal(journal, setup)
-    bar = Progress(generations * pop * c.participants + 2 * c.held_out, "calibrate-cohort", progress, "participants")
+    answers = (c.participants if final else 0) + 2 * c.held_out
+    bar = Progress(generations * pop * c.participants + answers, "calibrate-cohort", progress, "participants")
     history: list[tuple[float, dict[str, float]]] = []
     t0, done = time.perf_counter(), [len(recorded[:generations]) * pop * c.participants]
     note = [""]
@@ -180,27 +246,47 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
             else:
                 best = f" · best loss {min(h[0] for h in history):.1f}" if history else ""
                 note[0] = f"generation {g + 1}/{generations}{best}"
-                cohorts = [cohort_of(v, "candidate") for v in candidates]
+                cohorts = [cohort_of(v, "candidate", people) for v in candidates]
                 studies = _studies(pool, protocol, cohorts, c.seed, c.participants, tick)
                 scores = [loss(cells(rows, target), target) for rows in studies]
                 with journal.open("a") as f:
                     f.write(json.dumps({"generation": g, "x": [x.tolist() for x in xs], "loss": scores}) + "\n")
             history += list(zip(scores, candidates))
             opt.tell(list(zip(xs, scores)))
-        fitted = cohort_of(min(history, key=lambda h: h[0])[1], f"fitted to {name}")
+        fitted = cohort_of(min(history, key=lambda h: h[0])[1], f"fitted to {name}", people)
+        if final:  # the answers, on the training participants' whole sessions with the fitted behaviour
+            note[0] = "answers: the training participants' sessions"
+            (rows,) = _studies(pool, protocol, [fitted], c.seed, c.participants, tick, every=True)
+            fitted, _ = fit_answers(protocol, _sessions(rows), fitted, c.seed, final, search_seed=c.seed)
         held = c.seed + HELD_OUT_SEED
         note[0] = "held-out participants"
-        before, after = (
-            cells(rows, target) for rows in _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick)
-        )
+        studies = _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick, every=bool(final))
     bar.close()
-    report = {
+    report = _report(c, protocol, target, final, studies, fitted, generations * pop)
+    report["seconds"] = time.perf_counter() - t0
+    return report
+
+
+def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted: Cohort, evaluations: int) -> dict:
+    """The fit on the held-out participants (``studies``: the uniform cohort's, the fitted
+    one's) beside the target; the fitted cohort written with its provenance."""
+    held = c.seed + HELD_OUT_SEED
+    before, after = (cells(rows, target) for rows in studies)
+    said = (
+        [answer_cells(final_answers(protocol, _sessions(r), k, held)) for r, k in zip(studies, (UNIFORM, fitted))]
+        if final
+        else []
+    )
+    report: dict[str, Any] = {
         "target": {f"{sc}/{a}/{m}": v for (sc, a, m), v in target.items()},
         "uniform": {f"{sc}/{a}/{m}": before[sc, a, m] for sc, a, m in target},
         "fitted": {f"{sc}/{a}/{m}": after[sc, a, m] for sc, a, m in target},
         "loss": {"uniform": loss(before, target), "fitted": loss(after, target)},
-        "evaluations": generations * pop,
-        "seconds": time.perf_counter() - t0,
+        "final": {"target": final, "uniform": said[0], "fitted": said[1]} if final else None,
+        "answer_loss": {"uniform": answer_loss(said[0], final), "fitted": answer_loss(said[1], final)}
+        if final
+        else None,
+        "evaluations": evaluations,
         "out": str(c.out),
     }
     provenance: dict[str, Any] = {
@@ -209,9 +295,12 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
         "protocol": str(c.protocol),
         "target": str(c.target),
         "objective": "sum over the target's cells of ((mean - target)/target SD)^2 + ln(SD/target SD)^2",
+        "answers": "Q2 as the cells; Q1: sum of ((share - target share)/its SE)^2; fitted on the training sessions"
+        if final
+        else "not fitted (the target or the protocol has no final Q1/Q2)",
         "training": {"seed": c.seed, "participants": c.participants},
         "held_out": {"seed": held, "participants": c.held_out, "loss": report["loss"]["fitted"]},
-        "evaluations": generations * pop,
+        "evaluations": evaluations,
     }
     write_cohort(Path(c.out), fitted, provenance)
     return report
@@ -223,6 +312,20 @@ def format_calibration(r: dict) -> str:
     for cell, (mu, sd) in r["target"].items():
         u, f = r["uniform"][cell], r["fitted"][cell]
         out.append(f"{cell:32s}  {mu:7.2f} ± {sd:<6.2f}  {u[0]:7.2f} ± {u[1]:<6.2f}  {f[0]:7.2f} ± {f[1]:<6.2f}")
+    if r["final"]:
+        t, u, f = (r["final"][k] for k in ("target", "uniform", "fitted"))
+        for alg, (mu, sd) in t.get("q2", {}).items():
+            (um, us, _), (fm, fs, _) = u["q2"][alg], f["q2"][alg]
+            out.append(
+                f"{'final/' + alg + '/Q2':32s}  {mu:7.2f} ± {sd:<6.2f}  {um:7.2f} ± {us:<6.2f}  {fm:7.2f} ± {fs:<6.2f}"
+            )
+        people = sum(t.get("q1", {}).values())
+        for alg, k in t.get("q1", {}).items():
+            shares = f"{k / people:7.2f}{'':11s}{u['q1'][alg]:7.2f}{'':11s}{f['q1'][alg]:7.2f}"
+            out.append(f"{'final/' + alg + '/Q1 share':32s}  {shares}")
     out.append(f"loss on held-out participants: uniform {r['loss']['uniform']:.1f}, fitted {r['loss']['fitted']:.1f}")
+    if r["answer_loss"]:
+        a = r["answer_loss"]
+        out.append(f"answers' loss on them: uniform {a['uniform']:.1f}, fitted {a['fitted']:.1f}")
     out.append(f"{r['evaluations']} candidates in {r['seconds']:.0f} s; cohort written to {r['out']}")
     return "\n".join(out)

@@ -31,19 +31,27 @@ DELAYED = ("delayed_crossing", "delayed_remaining")  # the objective scenarios (
 TESTS = ("Kruskal–Wallis", "Mann–Whitney IAMPDM vs RBDM", "Friedman (Holm)", "Wilcoxon IAMPDM vs RBDM (Holm)")
 
 
-def participant_trials(protocol, seed: int, index: int, cohort: Cohort = UNIFORM) -> list[dict]:
-    """The objective trials of virtual participant ``index`` of ``cohort`` in the study seeded ``seed``."""
+def participant_trials(
+    protocol, seed: int, index: int, cohort: Cohort = UNIFORM, scenarios: tuple[str, ...] | None = DELAYED
+) -> list[dict]:
+    """The trials of ``scenarios`` (None: every one) of virtual participant ``index`` of ``cohort``
+    in the study seeded ``seed``, as their session runs them: each one's metrics, and its color,
+    block and status (what the participant answers questionnaires from)."""
     from ..study.plan import make_plan
     from ..study.session import simulate_trial
 
     plan, key = make_plan(protocol, index, seed)
     rows = []
     for pt in plan:
-        if pt.scenario not in DELAYED:
+        if scenarios is not None and pt.scenario not in scenarios:
             continue
         t = {"trial_id": f"v{index}-{pt.index}", "idx": pt.index, "attempt": 1, "scenario": pt.scenario}
         _, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index, cohort)
-        rows.append({"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], **result.metrics})
+        status = "aborted" if result.end.startswith("aborted") else "complete"  # as the session marks it
+        rows.append(
+            {"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], "color": pt.color}
+            | {"block": pt.block, "status": status, **result.metrics}
+        )
     return rows
 
 

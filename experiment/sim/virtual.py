@@ -39,6 +39,7 @@ def _prepare(
     protocol_path: Path, n: int, data: Path, seed: int | None, cohort: Cohort = UNIFORM
 ) -> tuple[Protocol, list[str]]:
     """The protocol, and the ids of the N participants of ``cohort``, created where missing."""
+    from ..core.people import draw_demographics
     from ..study.protocol import load_protocol
     from ..study.registry import create_participant
     from ..study.store import participants
@@ -73,7 +74,8 @@ def _prepare(
     for i in range(n):
         pid = participant_id(i, n)
         if pid not in existing:
-            create_participant(data, protocol, pid, seed, i, simulated="virtual", cohort=kept)
+            who = draw_demographics([seed, i], cohort)  # a cohort with demographics: their age and sex
+            create_participant(data, protocol, pid, seed, i, who, simulated="virtual", cohort=kept)
         ids.append(pid)
     return protocol, ids
 

@@ -164,13 +164,15 @@ class AutoUI(TerminalUI):
         return "quit"  # no one at a prompt: stop, and resume later
 
     def answer(self, item: Item, color: str, text: str, block: int):
-        from ..core.people import questionnaire_answer
+        from ..core.answers import draw_rater, questionnaire_answer
+        from .session import stored_cohort
 
         if self.pace:
             import time
 
             time.sleep(self.pace)
         p = self.store.meta("participant")
-        value = questionnaire_answer(item, color, block, self.store.trials(), seed=int(p["seed"]) + int(p["index"]))
+        rater = draw_rater([int(p["seed"]), int(p["index"])], stored_cohort(self.store))
+        value = questionnaire_answer(item, color, block, self.store.trials(), int(p["seed"]) + int(p["index"]), rater)
         self.say(f"   {text} → {value}")
         return value

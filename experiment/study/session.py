@@ -250,6 +250,12 @@ def free_disk_ok(path: Path, need: int = 500 * 2**20) -> tuple[bool, str]:
 # -- executing a trial ---------------------------------------------------------------------------
 
 
+def stored_cohort(store: Store) -> Cohort:
+    """The cohort a virtual participant was drawn from (meta ``cohort``; none kept: the uniform one)."""
+    kept = store.meta("cohort")
+    return UNIFORM if kept is None else cohort_from(kept, Source(f"{store.path}: meta cohort", {}))
+
+
 class SimExecutor:
     """``--clock sim``: the trial in this process, as fast as the machine allows, through
     the same loop step; the simulated participant stands in for the devices."""
@@ -260,9 +266,8 @@ class SimExecutor:
         self.protocol = protocol
 
     def run(self, store: Store, key: dict[str, str], t: TrialRow) -> TrialResult:
-        p, kept = store.meta("participant"), store.meta("cohort")
-        cohort = UNIFORM if kept is None else cohort_from(kept, Source(f"{store.path}: meta cohort", {}))
-        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]), cohort)
+        p = store.meta("participant")
+        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]), stored_cohort(store))
         for i in range(0, len(recs), self.batch):
             store.add_ticks(t["trial_id"], TICK_FIELDS, recs[i : i + self.batch])
         return result

@@ -24,5 +24,16 @@ traits:
   lateral:
     uniform: [-0.8, 0.8]
 within: {walk_speed: 0.05, gap: 0.3, reaction: 0.08, yield_speed: 0.3, press: 0.01}
+answers:
+  leniency:
+    normal: [0.0, 0.0]
+  time_cost:
+    normal: [0.6, 0.0]
+  caution:
+    normal: [0.0, 0.0]
+  rating_noise:
+    normal: [1.5, 0.0]
+  choice_noise:
+    normal: [0.5, 0.0]
 provenance: {source: the ranges every simulated person was drawn from before cohorts were data (core.cohort.UNIFORM);
     not fitted to any study}

@@ -5,6 +5,7 @@
 # (Table 6, mean and SD, 0-15).
 target: varga2026
 participants: 24
+demographics: {age: [47.48, 16.87], female: 12, male: 12}  # §4.3: age mean and SD (years), sexes
 objective:
   delayed_crossing:
     nia: {T_end: [28.49, 3.47], TTC_avg: [42.09, 36.75], DST_avg: [2.02, 1.33]}

@@ -51,7 +51,7 @@ def test_a_cohort_written_reads_back_the_same_and_spreads_its_traits_as_it_says(
         ("cohort: x\ntraits:\n  gap: {uniform: [5, 2]}\n", ":3: traits.gap.uniform", "low <= high, both in [0.5, 30]"),
         ("cohort: x\ntraits:\n  gap: {normal: [3, -1]}\n", ":3: traits.gap.normal", "an SD in [0, 29.5]"),
         ("cohort: x\nwithin: {gap: yes}\n", ":2: within.gap", "an SD in [0, 29.5]"),
-        ("cohort: x\nage: 40\n", ":2: age", "allowed keys: cohort, traits, within, provenance"),
+        ("cohort: x\nage: 40\n", ":2: age", "allowed keys: cohort, traits, within, answers, demographics, provenance"),
         ("traits: {}\n", "cohort", "expected the cohort's name"),
     ],
 )
@@ -76,3 +76,24 @@ def test_the_readmes_cohort_example_is_a_cohort(tmp_path):
     c = load_cohort(tmp_path / "c.yaml")
     assert c.traits["walk_speed"] == Spread("normal", 0.9, 0.15) and c.traits["noise"] == UNIFORM.traits["noise"]
     assert c.within == {**UNIFORM.within, "walk_speed": 0.05, "gap": 0.3}  # what it leaves out: the uniform's
+
+
+def test_a_cohorts_demographics_give_ages_a_quota_of_women_and_move_walking_speed_and_gap(tmp_path):
+    from experiment.core.cohort import Demographics
+    from experiment.core.people import draw_demographics
+
+    people = Demographics(Spread("normal", 47.5, 16.9), 0.5, {"walk_speed": -0.005, "gap": 0.01}, {"walk_speed": -0.1})
+    aged = Cohort("aged", UNIFORM.traits, UNIFORM.within, demographics=people)
+    write_cohort(tmp_path / "aged.yaml", aged, {})
+    assert load_cohort(tmp_path / "aged.yaml") == aged
+    who = [draw_demographics([5, i], aged) for i in range(600)]
+    assert [sum(w["sex"] == "female" for w in who[:n]) for n in (1, 2, 7, 24)] == [0, 1, 3, 12]  # a quota
+    ages = np.array([w["age"] for w in who])
+    assert abs(ages.mean() - 47.5) < 2 and abs(ages.std() - 16.9) < 2 and ages.min() >= 18
+    plain = [draw_participant([5, i], None, UNIFORM) for i in range(600)]
+    moved = [draw_participant([5, i], None, aged) for i in range(600)]
+    for w, a, b in zip(who, plain, moved):  # the same person, moved by their age and sex only
+        shift = -0.005 * (w["age"] - 47.5) - (0.1 if w["sex"] == "female" else 0.0)
+        assert b.walk_speed == pytest.approx(min(max(a.walk_speed + shift, 0.3), 3.0))
+        assert b.gap == pytest.approx(a.gap + 0.01 * (w["age"] - 47.5)) and b.reaction == a.reaction
+    assert draw_demographics([5, 0], UNIFORM) is None

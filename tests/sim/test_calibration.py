@@ -4,6 +4,7 @@ wrong target named by file, line and key."""
 import pytest
 import yaml
 
+from experiment.core.cohort import UNIFORM
 from experiment.core.params import ConfigError
 from experiment.sim.calibration import Calibration, calibrate, load_target
 from experiment.sim.cohort import load_cohort
@@ -23,20 +24,39 @@ def remaining_target(tmp_path):
 
 
 def test_the_papers_target_is_its_tables():
-    name, t = load_target(TARGET)
-    assert name == "varga2026" and len(t) == 18 and t["delayed_crossing", "nia", "T_end"] == (28.49, 3.47)
+    target = load_target(TARGET)
+    t = target.objective
+    assert target.name == "varga2026" and len(t) == 18 and t["delayed_crossing", "nia", "T_end"] == (28.49, 3.47)
     assert t["delayed_remaining", "iampdm", "TTC_avg"] == (7.59, 0.10)
+    assert target.final == {
+        "q1": {"nia": 5, "rbdm": 14, "iampdm": 5},
+        "q2": {"nia": (7.04, 3.629), "rbdm": (11.04, 3.665), "iampdm": (10.0, 2.69)},
+    }
+    assert target.people.age.moments() == (47.48, 16.87) and target.people.share_female == 0.5
 
 
-def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(tmp_path, remaining_target):
+@pytest.fixture
+def remaining_pilot(tmp_path):
+    """The pilot with its objective scenario only: its whole sessions (for the answers) are its objective trials."""
+    text = PILOT.read_text()
+    assert "  - scenarios: [crossing, delayed_remaining]\n" in text
+    (tmp_path / "pilot.yaml").write_text(text.replace("[crossing, delayed_remaining]", "[delayed_remaining]"))
+    return tmp_path / "pilot.yaml"
+
+
+def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
+    tmp_path, remaining_target, remaining_pilot
+):
     def run(out, budget=4):
-        c = Calibration(PILOT, remaining_target, tmp_path / out, 2, 2, budget, seed=3, workers=1, popsize=4)
+        c = Calibration(remaining_pilot, remaining_target, tmp_path / out, 2, 2, budget, seed=3, workers=1, popsize=4)
         return calibrate(c), load_cohort(tmp_path / out)
 
     first, a = run("a.yaml")
     second, b = run("b.yaml")
     assert a == b and first["fitted"] == second["fitted"]  # the same seed: the same cohort, the same fit
     assert a.traits["walk_speed"].kind == "normal" and a.name == "fitted to varga2026"
+    assert a.demographics is not None and a.demographics.age.moments() == (47.48, 16.87)  # the target's people
+    assert a.answers != UNIFORM.answers and set(first["final"]["fitted"]) == {"q1", "q2"}  # the answers fitted too
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
     assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
     assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
@@ -46,7 +66,9 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(t
     assert again["evaluations"] == 8 and journal.read_text().splitlines()[:2] == recorded
     assert len(journal.read_text().splitlines()) == 3
     with pytest.raises(ConfigError, match="made with seed = 3, not 4"):
-        calibrate(Calibration(PILOT, remaining_target, tmp_path / "a.yaml", 2, 2, 4, seed=4, workers=1, popsize=4))
+        calibrate(
+            Calibration(remaining_pilot, remaining_target, tmp_path / "a.yaml", 2, 2, 4, seed=4, workers=1, popsize=4)
+        )
 
 
 @pytest.mark.parametrize(
@@ -55,6 +77,9 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(t
         (lambda d: d["objective"]["delayed_remaining"]["nia"].update(T_mean=[1, 2]), "nia.T_mean: unknown key"),
         (lambda d: d["objective"]["delayed_remaining"]["nia"].update(T_end=[1, 0]), "expected [mean, sd] with sd > 0"),
         (lambda d: d["objective"].update(jaywalk={}), "objective.jaywalk: unknown key"),
+        (lambda d: d["final"]["q1"].update(nia=-1), "final.q1.nia: -1 is not allowed; expected a count"),
+        (lambda d: d["final"]["q2"].update(car=[1, 2]), "final.q2.car: unknown key 'car'"),
+        (lambda d: d["demographics"].update(age=[40]), "demographics.age: [40] is not allowed"),
     ],
 )
 def test_a_wrong_target_names_file_line_and_key(tmp_path, edit, says):

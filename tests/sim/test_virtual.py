@@ -1,5 +1,6 @@
 """Virtual studies: simulated participants through the normal session code into normal stores."""
 
+import json
 import os
 import signal
 import subprocess
@@ -162,6 +163,7 @@ def test_a_cohort_file_says_who_the_participants_are_and_stays_with_them(tmp_pat
     keeps it (a resumed session draws from it again), and the directory refuses another cohort."""
     (tmp_path / "slow.yaml").write_text(
         "cohort: slow\ntraits:\n  walk_speed: {normal: [0.6, 0.0]}\n  gap: {uniform: [2.0, 2.5]}\n"
+        "demographics: {age: {normal: [70, 0]}, share_female: 1.0}\n"
     )
     t_end = {}
     for name, extra in (("uniform", []), ("slow", ["--cohort", str(tmp_path / "slow.yaml")])):
@@ -173,6 +175,8 @@ def test_a_cohort_file_says_who_the_participants_are_and_stays_with_them(tmp_pat
             t_end[name] = {t["trial_id"]: t["T_end"] for t in active_trials(st) if t["scenario"] == "crossing"}
         assert (kept is None) == (name == "uniform")
     assert kept["cohort"] == "slow" and kept["traits"]["walk_speed"] == {"normal": [0.6, 0.0]}
+    assert json.loads((data / "P01" / "demographics.json").read_text()) == {"age": 70.0, "sex": "female"}
+    assert not (tmp_path / "uniform" / "P01" / "demographics.json").exists()  # the uniform cohort's have none
     assert all(t_end["slow"][k] > t_end["uniform"][k] + 2.0 for k in t_end["uniform"])  # 0.6 m/s, not 1.1-1.6
     mixed = cli_inprocess(
         "simulate-study", "--protocol", str(PILOT), "--participants", "2", "--data", str(tmp_path / "slow"), check=False
