@@ -86,3 +86,42 @@ def metrics_of_ticks(ticks: Sequence[Any] | Mapping[str, Any], g: Geometry | Non
     else:  # columns by name
         t, x, v, y, vp = (ticks[f] for f in TICK_COLUMNS)
     return trial_metrics(t, x, v, y, vp, g)
+
+
+# DST as the paper's text may be read (issue 24's sensitivity analysis; SPEC §7 is the first):
+# each the mean over its window of its per-tick value. "minus": the safety time as a distance the
+# vehicle must keep (Westhofen et al. 2023, after Hupfer 1997), over the ticks it can (positive
+# distance), each capped at 1 g; "near_zone": SPEC's, from the pedestrian entering the near zone;
+# "no_half": SPEC's without the ½; "vehicle": the vehicle's own, ½ v_veh² / (|x_veh| + v_veh·t_safe).
+DST_READINGS = ("spec", "minus", "near_zone", "no_half", "vehicle")
+G = 9.81  # [m/s²] the "minus" reading's cap
+
+
+def dst_readings(
+    t: Sequence[float],
+    x_veh: Sequence[float],
+    v_veh: Sequence[float],
+    y_ped: Sequence[float],
+    v_ped: Sequence[float],
+    g: Geometry | None = None,
+    t_safe: float = T_SAFE,
+) -> dict[str, float]:
+    """DST_avg of one trial's ticks in each of :data:`DST_READINGS` (NaN where undefined)."""
+    g = g or Geometry()
+    tt, x, v, y, vp = (np.asarray(a, dtype=float) for a in (t, x_veh, v_veh, y_ped, v_ped))
+    te = t_end(tt, x, y, g) if tt.size else math.nan
+    if math.isnan(te):
+        return dict.fromkeys(DST_READINGS, math.nan)
+    sel = tt <= te + 1e-12
+    x, v, y, vp = x[sel], v[sel], y[sel], vp[sel]
+    d, energy = np.abs(x) + np.abs(y), 0.5 * (vp**2 + v**2)
+    spec = energy / (d + v * t_safe)
+    room = d - v * t_safe
+    near = y <= g.near_limit
+    return {
+        "spec": float(np.mean(spec)),
+        "minus": float(np.mean(np.minimum(energy[room > 0] / room[room > 0], G))) if (room > 0).any() else math.nan,
+        "near_zone": float(np.mean(spec[np.argmax(near) :])) if near.any() else math.nan,
+        "no_half": float(np.mean(2 * spec)),
+        "vehicle": float(np.mean(np.where(v > 0, 0.5 * v**2 / (np.abs(x) + v * t_safe + 1e-9), 0.0))),
+    }

@@ -31,9 +31,9 @@ from typing import IO, Any, NamedTuple
 import numpy as np
 import pandas as pd
 
-from ..analysis.analysis import ALGORITHMS
+from ..analysis.analysis import ALGORITHMS, describe
 from ..core.cohort import UNIFORM, Cohort, Demographics, Spread
-from ..core.metrics import METRICS
+from ..core.metrics import DST_READINGS, METRICS
 from ..core.params import ConfigError, Source
 from ..wire.yamlfile import load_yaml
 from .answers import Session, answer_cells, answer_loss, asks_final, final_answers, fit_answers
@@ -192,10 +192,10 @@ class Calibration:
     restart: bool = False
 
 
-def _studies(pool, protocol, cohorts: list[Cohort], seed: int, n: int, tick, every=False) -> list[list[dict]]:
+def _studies(pool, protocol, cohorts, seed: int, n: int, tick, every=False, readings=False) -> list[list[dict]]:
     """The objective trials (``every``: all trials) of ``n`` participants of each cohort (study
-    seed ``seed``), all at once."""
-    jobs = [(protocol, seed, i, cohort, None if every else DELAYED) for cohort in cohorts for i in range(n)]
+    seed ``seed``), all at once; with ``readings``, each DST reading's too."""
+    jobs = [(protocol, seed, i, cohort, None if every else DELAYED, readings) for cohort in cohorts for i in range(n)]
     parts = run_jobs(pool, participant_trials, jobs, on_done=tick)
     return [[r for part in parts[k * n : (k + 1) * n] for r in part] for k in range(len(cohorts))]
 
@@ -260,7 +260,7 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
             fitted, _ = fit_answers(protocol, _sessions(rows), fitted, c.seed, final, search_seed=c.seed)
         held = c.seed + HELD_OUT_SEED
         note[0] = "held-out participants"
-        studies = _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick, every=bool(final))
+        studies = _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick, bool(final), readings=True)
     bar.close()
     report = _report(c, protocol, target, final, studies, fitted, generations * pop)
     report["seconds"] = time.perf_counter() - t0
@@ -286,6 +286,7 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
         "answer_loss": {"uniform": answer_loss(said[0], final), "fitted": answer_loss(said[1], final)}
         if final
         else None,
+        "dst_readings": dst_readings_cells(studies[1], target),
         "evaluations": evaluations,
         "out": str(c.out),
     }
@@ -304,6 +305,20 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
     }
     write_cohort(Path(c.out), fitted, provenance)
     return report
+
+
+def dst_readings_cells(rows: list[dict], target: dict) -> dict[str, dict[str, tuple[float, float, int]]]:
+    """The DST_avg cells of the target (mean, SD, n after IQR outlier removal), each DST reading's
+    (core.metrics.DST_READINGS): issue 24's sensitivity analysis, on the held-out participants."""
+    out: dict[str, dict[str, tuple[float, float, int]]] = {}
+    for reading in DST_READINGS:
+        for sc, alg, m in target:
+            if m != "DST_avg":
+                continue
+            values = [r[f"DST_avg:{reading}"] for r in rows if r["scenario"] == sc and r["algorithm"] == alg]
+            g = describe(v for v in values if math.isfinite(v))
+            out.setdefault(reading, {})[f"{sc}/{alg}"] = (g["mean"], g["std"], g["n"])
+    return out
 
 
 def format_calibration(r: dict) -> str:
@@ -327,5 +342,15 @@ def format_calibration(r: dict) -> str:
     if r["answer_loss"]:
         a = r["answer_loss"]
         out.append(f"answers' loss on them: uniform {a['uniform']:.1f}, fitted {a['fitted']:.1f}")
+    if r.get("dst_readings"):
+        cellnames = list(next(iter(r["dst_readings"].values())))
+        out.append(
+            "DST_avg of the fitted cohort as each reading of the paper's DST gives it (core.metrics.DST_READINGS):"
+        )
+        out.append(f"{'cell':32s}  {'target':14s}  " + "  ".join(f"{k:>10s}" for k in r["dst_readings"]))
+        for cell in cellnames:
+            mu, sd = r["target"][f"{cell}/DST_avg"]
+            values = "  ".join(f"{r['dst_readings'][k][cell][0]:10.2f}" for k in r["dst_readings"])
+            out.append(f"{cell:32s}  {mu:5.2f} ± {sd:<5.2f}  {values}")
     out.append(f"{r['evaluations']} candidates in {r['seconds']:.0f} s; cohort written to {r['out']}")
     return "\n".join(out)

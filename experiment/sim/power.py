@@ -32,11 +32,18 @@ TESTS = ("Kruskal–Wallis", "Mann–Whitney IAMPDM vs RBDM", "Friedman (Holm)",
 
 
 def participant_trials(
-    protocol, seed: int, index: int, cohort: Cohort = UNIFORM, scenarios: tuple[str, ...] | None = DELAYED
+    protocol,
+    seed: int,
+    index: int,
+    cohort: Cohort = UNIFORM,
+    scenarios: tuple[str, ...] | None = DELAYED,
+    readings: bool = False,
 ) -> list[dict]:
     """The trials of ``scenarios`` (None: every one) of virtual participant ``index`` of ``cohort``
     in the study seeded ``seed``, as their session runs them: each one's metrics, and its color,
-    block and status (what the participant answers questionnaires from)."""
+    block and status (what the participant answers questionnaires from); with ``readings``, its
+    DST_avg in each of core.metrics.DST_READINGS too (as ``DST_avg:<reading>``)."""
+    from ..core.metrics import TICK_COLUMNS, dst_readings
     from ..study.plan import make_plan
     from ..study.session import simulate_trial
 
@@ -46,12 +53,16 @@ def participant_trials(
         if scenarios is not None and pt.scenario not in scenarios:
             continue
         t = {"trial_id": f"v{index}-{pt.index}", "idx": pt.index, "attempt": 1, "scenario": pt.scenario}
-        _, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index, cohort)
+        records, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index, cohort)
         status = "aborted" if result.end.startswith("aborted") else "complete"  # as the session marks it
         rows.append(
             {"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], "color": pt.color}
             | {"block": pt.block, "status": status, **result.metrics}
         )
+        if readings:
+            c = [[getattr(r, f) for r in records] for f in TICK_COLUMNS]
+            read = dst_readings(c[0], c[1], c[2], c[3], c[4], protocol.street(pt.scenario)[0])
+            rows[-1] |= {f"DST_avg:{k}": value for k, value in read.items()}
     return rows
 
 

@@ -118,3 +118,31 @@ def test_the_metrics_of_tick_records_and_of_columns_are_the_same_numbers():
     assert tuple(expected) == METRICS
     assert metrics_of_ticks(recs) == expected == metrics_of_ticks(pd.DataFrame(cols)) == metrics_of_ticks(cols)
     assert all(math.isnan(v) for v in metrics_of_ticks([]).values())
+
+
+def test_the_dst_readings_of_a_trial_each_read_the_papers_formula_as_they_say():
+    from experiment.core.metrics import DST_READINGS, dst_readings
+
+    g = Geometry()
+    t = np.arange(0, 14, 1 / 90)
+    x = 80 - 8.33 * t  # a car passing at 30 km/h ...
+    v = np.full_like(t, 8.33)
+    y = np.maximum(4.25 - 0.5 * t, 2.0)  # ... while a pedestrian walks up to the kerb and waits
+    vp = np.where(y > 2.0, 0.5, 0.0)
+    r = dst_readings(t, x, v, y, vp, g)
+    assert list(r) == list(DST_READINGS)
+    assert r["spec"] == pytest.approx(trial_metrics(t, x, v, y, vp, g)["DST_avg"])  # SPEC §7: the metric itself
+    assert r["no_half"] == pytest.approx(2 * r["spec"])
+    te = trial_metrics(t, x, v, y, vp, g)["T_end"]
+    sel = t <= te + 1e-12
+    d = np.abs(x[sel]) + np.abs(y[sel])
+    onset = int(np.argmax(y[sel] <= g.near_limit))  # from the pedestrian entering the near zone
+    spec = 0.5 * (vp[sel] ** 2 + v[sel] ** 2) / (d + v[sel])
+    assert r["near_zone"] == pytest.approx(spec[onset:].mean()) and r["near_zone"] > r["spec"]
+    room = d - v[sel]
+    assert r["minus"] == pytest.approx(
+        np.minimum(0.5 * (vp[sel] ** 2 + v[sel] ** 2)[room > 0] / room[room > 0], 9.81).mean()
+    )
+    assert r["vehicle"] == pytest.approx((0.5 * v[sel] ** 2 / (np.abs(x[sel]) + v[sel] + 1e-9)).mean())
+    stopped = dst_readings(t, np.full_like(t, 50.0), 0 * v, np.full_like(t, 4.0), 0 * vp, g)  # nobody leaves
+    assert all(math.isnan(value) for value in stopped.values())

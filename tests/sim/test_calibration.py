@@ -5,13 +5,15 @@ import pytest
 import yaml
 
 from experiment.core.cohort import UNIFORM
+from experiment.core.metrics import DST_READINGS
 from experiment.core.params import ConfigError
-from experiment.sim.calibration import Calibration, calibrate, load_target
+from experiment.sim.calibration import Calibration, calibrate, format_calibration, load_target
 from experiment.sim.cohort import load_cohort
 from tests.conftest import ROOT
 
 PILOT = ROOT / "protocols" / "pilot.yaml"  # delayed_remaining: 3 objective trials per participant
 TARGET = ROOT / "protocols" / "targets" / "varga2026.yaml"
+ALGS = ("nia", "rbdm", "iampdm")
 
 
 @pytest.fixture
@@ -57,6 +59,14 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
     assert a.traits["walk_speed"].kind == "normal" and a.name == "fitted to varga2026"
     assert a.demographics is not None and a.demographics.age.moments() == (47.48, 16.87)  # the target's people
     assert a.answers != UNIFORM.answers and set(first["final"]["fitted"]) == {"q1", "q2"}  # the answers fitted too
+    readings = first["dst_readings"]  # the DST sensitivity analysis, on the held-out participants
+    assert set(readings) == set(DST_READINGS) and all(
+        set(r) == {f"delayed_remaining/{a}" for a in ALGS} for r in readings.values()
+    )
+    assert readings["no_half"]["delayed_remaining/nia"][0] > readings["spec"]["delayed_remaining/nia"][0]
+    shown = format_calibration(first).splitlines()  # what the command prints
+    assert shown[0].split() == ["cell", "target", "uniform", "fitted"] and "DST_avg of the fitted cohort" in shown[-6]
+    assert shown[-5].split() == ["cell", "target", *DST_READINGS] and shown[-4].startswith("delayed_remaining/iampdm")
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
     assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
     assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
@@ -94,3 +104,13 @@ def test_a_wrong_target_names_file_line_and_key(tmp_path, edit, says):
 def test_a_target_scenario_the_protocol_lacks_is_refused(tmp_path):
     with pytest.raises(ConfigError, match="delayed_crossing is not in"):
         calibrate(Calibration(PILOT, TARGET, tmp_path / "c.yaml", 2, 2, 2, workers=1))
+
+
+def test_the_120_m_reading_is_the_papers_protocol_but_for_the_vehicles_start():
+    """protocols/varga2026_120m.yaml (the study as its data read it) cannot drift from the study."""
+    study, reading = (
+        yaml.safe_load((ROOT / "protocols" / f).read_text()) for f in ("varga2026.yaml", "varga2026_120m.yaml")
+    )
+    assert reading.pop("geometry") == {"veh_start": 120.0} and study.pop("geometry") == {}
+    assert reading.pop("study") == "varga2026-120m" and study.pop("study") == "varga2026"
+    assert reading == study
