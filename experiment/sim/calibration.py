@@ -60,6 +60,7 @@ PER_YEAR = {"walk_speed": -0.005, "gap": 0.01}
 FEMALE = {"walk_speed": -0.05, "gap": 0.0}
 HELD_OUT_SEED = 1000  # held-out participants are of the study seeded seed + this: other plans, other people
 BAD_CELL = 100.0  # a cell the candidate cannot fill (fewer than 2 values after outlier removal)
+AGREEMENT_METRICS = ("T_end", "TTC_avg")  # the cells issue 24 counts (DST_avg: its own sensitivity analysis)
 
 
 class Target(NamedTuple):
@@ -176,6 +177,21 @@ def loss(fit: dict, target: dict) -> float:
     return total
 
 
+def agreement(fit: dict, target: dict, final_fit: dict | None = None, final: dict | None = None) -> dict[str, int]:
+    """Issue 24's counts over the T_end and TTC_avg cells: the virtual mean within one target SD,
+    the virtual SD within a factor of 2 of the target's; and the Q2 means within 1.5 points."""
+    keys = [k for k in target if k[2] in AGREEMENT_METRICS]
+    out = {
+        "cells": len(keys),
+        "means": sum(abs(fit[k][0] - target[k][0]) <= target[k][1] for k in keys),
+        "sds": sum(0.5 <= fit[k][1] / target[k][1] <= 2.0 for k in keys if fit[k][1] > 0),
+    }
+    if final_fit and final and "q2" in final:
+        q2 = final["q2"]
+        out |= {"q2": len(q2), "q2_means": sum(abs(final_fit["q2"][a][0] - q2[a][0]) <= 1.5 for a in q2)}
+    return out
+
+
 @dataclass(frozen=True)
 class Calibration:
     """The settings of one calibration (``experiment calibrate-cohort``'s options)."""
@@ -286,6 +302,10 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
         "answer_loss": {"uniform": answer_loss(said[0], final), "fitted": answer_loss(said[1], final)}
         if final
         else None,
+        "agreement": {
+            k: agreement(fit, target, said[i] if final else None, final)
+            for i, (k, fit) in enumerate((("uniform", before), ("fitted", after)))
+        },
         "dst_readings": dst_readings_cells(studies[1], target),
         "evaluations": evaluations,
         "out": str(c.out),
@@ -342,6 +362,12 @@ def format_calibration(r: dict) -> str:
     if r["answer_loss"]:
         a = r["answer_loss"]
         out.append(f"answers' loss on them: uniform {a['uniform']:.1f}, fitted {a['fitted']:.1f}")
+    for k, a in r.get("agreement", {}).items():
+        q2 = f"; Q2 means within 1.5 points: {a['q2_means']} of {a['q2']}" if "q2" in a else ""
+        out.append(
+            f"{k}: T_end and TTC_avg means within one target SD in {a['means']} of {a['cells']}, "
+            f"SDs within a factor of 2 in {a['sds']} of {a['cells']}{q2}"
+        )
     if r.get("dst_readings"):
         cellnames = list(next(iter(r["dst_readings"].values())))
         out.append(

@@ -7,7 +7,7 @@ import yaml
 from experiment.core.cohort import UNIFORM
 from experiment.core.metrics import DST_READINGS
 from experiment.core.params import ConfigError
-from experiment.sim.calibration import Calibration, calibrate, format_calibration, load_target
+from experiment.sim.calibration import Calibration, agreement, calibrate, format_calibration, load_target
 from experiment.sim.cohort import load_cohort
 from tests.conftest import ROOT
 
@@ -64,7 +64,12 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
         set(r) == {f"delayed_remaining/{a}" for a in ALGS} for r in readings.values()
     )
     assert readings["no_half"]["delayed_remaining/nia"][0] > readings["spec"]["delayed_remaining/nia"][0]
+    agree = first["agreement"]["fitted"]  # issue 24's counts, on the held-out participants
+    counted = [c for c in first["target"] if c.split("/")[2] in ("T_end", "TTC_avg")]
+    near = [abs(first["fitted"][c][0] - first["target"][c][0]) <= first["target"][c][1] for c in counted]
+    assert len(counted) == agree["cells"] == 6 and agree["means"] == sum(near) and agree["q2"] == 3
     shown = format_calibration(first).splitlines()  # what the command prints
+    assert f"fitted: T_end and TTC_avg means within one target SD in {agree['means']} of 6," in "\n".join(shown)
     assert shown[0].split() == ["cell", "target", "uniform", "fitted"] and "DST_avg of the fitted cohort" in shown[-6]
     assert shown[-5].split() == ["cell", "target", *DST_READINGS] and shown[-4].startswith("delayed_remaining/iampdm")
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
@@ -114,3 +119,16 @@ def test_the_120_m_reading_is_the_papers_protocol_but_for_the_vehicles_start():
     assert reading.pop("geometry") == {"veh_start": 120.0} and study.pop("geometry") == {}
     assert reading.pop("study") == "varga2026-120m" and study.pop("study") == "varga2026"
     assert reading == study
+
+
+def test_the_agreement_counts_means_within_one_sd_sds_within_a_factor_of_2_and_q2_within_15_points():
+    target = {("s", "nia", "T_end"): (20.0, 4.0), ("s", "nia", "TTC_avg"): (8.0, 1.0), ("s", "nia", "DST_avg"): (2, 1)}
+    fit = {
+        ("s", "nia", "T_end"): (24.0, 8.0, 9),
+        ("s", "nia", "TTC_avg"): (9.5, 0.4, 9),
+        ("s", "nia", "DST_avg"): (2, 1, 9),
+    }
+    final = {"q2": {"nia": (7.0, 3.0), "rbdm": (11.0, 3.0)}}
+    said = {"q2": {"nia": (8.5, 2.0, 24), "rbdm": (9.4, 2.0, 24)}}
+    assert agreement(fit, target, said, final) == {"cells": 2, "means": 1, "sds": 1, "q2": 2, "q2_means": 1}
+    assert agreement(fit, target) == {"cells": 2, "means": 1, "sds": 1}  # DST_avg is not counted
