@@ -46,6 +46,14 @@ def t_end(t: np.ndarray, x_veh: np.ndarray, y_ped: np.ndarray, g: Geometry) -> f
     return best
 
 
+def pedestrian_first(x_veh: Sequence[float] | np.ndarray, y_ped: Sequence[float] | np.ndarray, g: Geometry) -> bool:
+    """Whether the pedestrian crossed before the vehicle: reached the far kerb before the
+    vehicle's rear left the collision zone (or the vehicle never did)."""
+    x, y = np.asarray(x_veh), np.asarray(y_ped)
+    crossed, passed = y < -g.kerb, x < g.vehicle_clear
+    return bool(crossed.any() and (not passed.any() or np.argmax(crossed) < np.argmax(passed)))
+
+
 def trial_metrics(
     t: Sequence[float],
     x_veh: Sequence[float],

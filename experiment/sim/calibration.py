@@ -26,21 +26,19 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, NamedTuple
+from typing import IO, Any
 
 import numpy as np
-import pandas as pd
 
-from ..analysis.analysis import ALGORITHMS, describe
 from ..core.cohort import UNIFORM, Cohort, Demographics, Spread
-from ..core.metrics import DST_READINGS, METRICS
-from ..core.params import ConfigError, Source
-from ..wire.yamlfile import load_yaml
+from ..core.params import ConfigError
 from .answers import Session, answer_cells, answer_loss, asks_final, final_answers, fit_answers
 from .cohort import write_cohort
 from .engine import Progress, executor, run_jobs
 from .power import DELAYED, participant_trials
+from .readings import RBDM_READINGS, dst_readings_cells, format_readings, rbdm_readings, with_rbdm_rules
 from .search import Space, optimizer
+from .target import agreement, cells, load_target, loss
 from .tuning import read_journal
 
 # the fitted traits: the box of each one's mean, and its SD's upper bound (from 0)
@@ -52,87 +50,7 @@ FIT: dict[str, tuple[float, float, float]] = {
     "step_back": (0.1, 1.5, 0.6),
     "yield_speed": (0.5, 8.0, 3.0),
 }
-# What age and sex do to walking speed and the accepted gap: priors, not fitted (no target
-# breaks its results down by age or sex). Walking speed: −0.005 m/s a year, the size of
-# Knoblauch et al. (1996)'s younger against older pedestrians' crossing speeds (1.51 against
-# 1.27 m/s some 45 years apart); women 0.05 m/s slower; older people accept 0.01 s more gap a year.
-PER_YEAR = {"walk_speed": -0.005, "gap": 0.01}
-FEMALE = {"walk_speed": -0.05, "gap": 0.0}
 HELD_OUT_SEED = 1000  # held-out participants are of the study seeded seed + this: other plans, other people
-BAD_CELL = 100.0  # a cell the candidate cannot fill (fewer than 2 values after outlier removal)
-AGREEMENT_METRICS = ("T_end", "TTC_avg")  # the cells issue 24 counts (DST_avg: its own sensitivity analysis)
-
-
-class Target(NamedTuple):
-    """A target file: its name (``target``, else the file's stem); its ``objective``:
-    (scenario, algorithm, metric) -> (mean, SD); its ``final``: q1 {algorithm: count}, q2
-    {algorithm: (mean, SD)} (empty without one); its participants' demographics (or None)."""
-
-    name: str
-    objective: dict[tuple[str, str, str], tuple[float, float]]
-    final: dict
-    people: Demographics | None
-
-
-def load_target(path: Path) -> Target:
-    """A target file, checked: errors name its line and key."""
-    data, lines = load_yaml(Path(path))
-    src = Source(str(path), lines)
-    if not isinstance(data, dict):
-        src.fail("objective", "expected a mapping with target, participants, objective (and final)")
-    src.unknown("", data, ("target", "participants", "demographics", "objective", "final"))
-    objective = data.get("objective")
-    if not isinstance(objective, dict) or not objective:
-        src.fail("objective", "expected a mapping of scenarios to algorithms to metrics: [mean, sd]")
-    src.unknown("objective", objective, DELAYED)
-    out = {}
-    for sc, algs in objective.items():
-        src.unknown(f"objective.{sc}", algs if isinstance(algs, dict) else {}, ALGORITHMS)
-        for alg, metrics in (algs or {}).items():
-            src.unknown(f"objective.{sc}.{alg}", metrics if isinstance(metrics, dict) else {}, METRICS)
-            for m, ms in (metrics or {}).items():
-                ok = isinstance(ms, list) and len(ms) == 2 and all(isinstance(v, (int, float)) for v in ms)
-                if not ok or not ms[1] > 0:
-                    src.fail(f"objective.{sc}.{alg}.{m}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
-                out[sc, alg, m] = (float(ms[0]), float(ms[1]))
-    people = _people(data["demographics"], src) if data.get("demographics") is not None else None
-    return Target(str(data.get("target") or Path(path).stem), out, _final(data.get("final") or {}, src), people)
-
-
-def _people(d: object, src: Source) -> Demographics:
-    """The target's participants by age ([mean, sd], years) and sex (counts), as a cohort's
-    demographics with the priors' effects."""
-    if not isinstance(d, dict):
-        src.fail("demographics", "expected {age: [mean, sd], female: count, male: count}")
-    src.unknown("demographics", d, ("age", "female", "male"))
-    age = d.get("age")
-    if not (isinstance(age, list) and len(age) == 2 and all(isinstance(v, (int, float)) for v in age) and age[1] >= 0):
-        src.fail("demographics.age", f"{age!r} is not allowed; expected [mean, sd] in years")
-    counts = [d.get(k, 0) for k in ("female", "male")]
-    if not all(isinstance(k, int) and k >= 0 for k in counts) or sum(counts) < 1:
-        src.fail("demographics", f"female {counts[0]!r}, male {counts[1]!r}: expected counts of participants")
-    return Demographics(Spread("normal", float(age[0]), float(age[1])), counts[0] / sum(counts), PER_YEAR, FEMALE)
-
-
-def _final(final: object, src: Source) -> dict:
-    """A target's final questions: q1's count of participants preferring each algorithm, q2's [mean, sd]."""
-    if not isinstance(final, dict):
-        src.fail("final", "expected a mapping with q1 {algorithm: count} and q2 {algorithm: [mean, sd]}")
-    src.unknown("final", final, ("q1", "q2"))
-    out: dict = {}
-    for alg, k in (final.get("q1") or {}).items():
-        src.unknown("final.q1", {alg: k}, ALGORITHMS)
-        if not isinstance(k, int) or isinstance(k, bool) or k < 0:
-            src.fail(f"final.q1.{alg}", f"{k!r} is not allowed; expected a count of participants")
-        out.setdefault("q1", {})[alg] = k
-    for alg, ms in (final.get("q2") or {}).items():
-        src.unknown("final.q2", {alg: ms}, ALGORITHMS)
-        if not (isinstance(ms, list) and len(ms) == 2 and all(isinstance(v, (int, float)) for v in ms) and ms[1] > 0):
-            src.fail(f"final.q2.{alg}", f"{ms!r} is not allowed; expected [mean, sd] with sd > 0")
-        out.setdefault("q2", {})[alg] = (float(ms[0]), float(ms[1]))
-    if "q1" in out and sum(out["q1"].values()) < 1:
-        src.fail("final.q1", "expected at least one participant's preference")
-    return out
 
 
 def space() -> Space:
@@ -148,48 +66,6 @@ def cohort_of(values: dict[str, float], name: str, people: Demographics | None =
     spreads them; its people of the target's ages and sexes."""
     fitted = {t: Spread("normal", values[f"{t}.mean"], values[f"{t}.sd"]) for t in FIT}  # FIT's boxes: in bounds
     return Cohort(name, {**UNIFORM.traits, **fitted}, dict(UNIFORM.within), demographics=people)
-
-
-def cells(rows: list[dict], keys) -> dict[tuple[str, str, str], tuple[float, float, int]]:
-    """(mean, SD, n) of each target cell after IQR outlier removal, as ``analyze`` computes Tables 3–4."""
-    from ..analysis.analysis import compare
-    from ..analysis.report import objective_values
-
-    trials = pd.DataFrame(rows)
-    out = {}
-    for sc, m in sorted({(sc, m) for sc, _, m in keys}):
-        groups = compare(objective_values(trials, sc, m))["groups"]
-        for alg in ALGORITHMS:
-            g = groups[alg]
-            out[sc, alg, m] = (g["mean"], g["std"], g["n"])
-    return out
-
-
-def loss(fit: dict, target: dict) -> float:
-    """Σ over the target's cells of ((mean − target mean)/target SD)² + ln(SD/target SD)²."""
-    total = 0.0
-    for key, (mu, sd) in target.items():
-        m, s, n = fit[key]
-        if n < 2 or not (math.isfinite(m) and math.isfinite(s)) or s <= 0:
-            total += BAD_CELL
-            continue
-        total += ((m - mu) / sd) ** 2 + math.log(s / sd) ** 2
-    return total
-
-
-def agreement(fit: dict, target: dict, final_fit: dict | None = None, final: dict | None = None) -> dict[str, int]:
-    """Issue 24's counts over the T_end and TTC_avg cells: the virtual mean within one target SD,
-    the virtual SD within a factor of 2 of the target's; and the Q2 means within 1.5 points."""
-    keys = [k for k in target if k[2] in AGREEMENT_METRICS]
-    out = {
-        "cells": len(keys),
-        "means": sum(abs(fit[k][0] - target[k][0]) <= target[k][1] for k in keys),
-        "sds": sum(0.5 <= fit[k][1] / target[k][1] <= 2.0 for k in keys if fit[k][1] > 0),
-    }
-    if final_fit and final and "q2" in final:
-        q2 = final["q2"]
-        out |= {"q2": len(q2), "q2_means": sum(abs(final_fit["q2"][a][0] - q2[a][0]) <= 1.5 for a in q2)}
-    return out
 
 
 @dataclass(frozen=True)
@@ -210,7 +86,7 @@ class Calibration:
 
 def _studies(pool, protocol, cohorts, seed: int, n: int, tick, every=False, readings=False) -> list[list[dict]]:
     """The objective trials (``every``: all trials) of ``n`` participants of each cohort (study
-    seed ``seed``), all at once; with ``readings``, each DST reading's too."""
+    seed ``seed``), all at once; with ``readings``, each DST reading's and who crossed first too."""
     jobs = [(protocol, seed, i, cohort, None if every else DELAYED, readings) for cohort in cohorts for i in range(n)]
     parts = run_jobs(pool, participant_trials, jobs, on_done=tick)
     return [[r for part in parts[k * n : (k + 1) * n] for r in part] for k in range(len(cohorts))]
@@ -241,7 +117,9 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     setup = {"protocol": protocol.sha256, "target": str(c.target), "participants": c.participants}
     setup |= {"seed": c.seed, "population": pop, "space": list(sp.names)}  # not the budget: a larger one continues
     recorded = read_journal(journal, setup)
-    answers = (c.participants if final else 0) + 2 * c.held_out
+    rules = protocol.algorithms["rbdm"].rules if any(k[1] == "rbdm" for k in target) else None
+    others = [r for r in RBDM_READINGS if rules and r != rules]  # RBDM's other readings, run on the fitted cohort
+    answers = (c.participants if final else 0) + (2 + len(others)) * c.held_out
     bar = Progress(generations * pop * c.participants + answers, "calibrate-cohort", progress, "participants")
     history: list[tuple[float, dict[str, float]]] = []
     t0, done = time.perf_counter(), [len(recorded[:generations]) * pop * c.participants]
@@ -277,8 +155,15 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
         held = c.seed + HELD_OUT_SEED
         note[0] = "held-out participants"
         studies = _studies(pool, protocol, [UNIFORM, fitted], held, c.held_out, tick, bool(final), readings=True)
+        read = {rules: studies[1]} if rules else {}
+        for r in others:
+            note[0] = f"held-out participants, rbdm.rules: {r}"
+            (read[r],) = _studies(
+                pool, with_rbdm_rules(protocol, r), [fitted], held, c.held_out, tick, bool(final), True
+            )
     bar.close()
     report = _report(c, protocol, target, final, studies, fitted, generations * pop)
+    report["rbdm_readings"] = rbdm_readings(read, target) if read else {}
     report["seconds"] = time.perf_counter() - t0
     return report
 
@@ -327,20 +212,6 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
     return report
 
 
-def dst_readings_cells(rows: list[dict], target: dict) -> dict[str, dict[str, tuple[float, float, int]]]:
-    """The DST_avg cells of the target (mean, SD, n after IQR outlier removal), each DST reading's
-    (core.metrics.DST_READINGS): issue 24's sensitivity analysis, on the held-out participants."""
-    out: dict[str, dict[str, tuple[float, float, int]]] = {}
-    for reading in DST_READINGS:
-        for sc, alg, m in target:
-            if m != "DST_avg":
-                continue
-            values = [r[f"DST_avg:{reading}"] for r in rows if r["scenario"] == sc and r["algorithm"] == alg]
-            g = describe(v for v in values if math.isfinite(v))
-            out.setdefault(reading, {})[f"{sc}/{alg}"] = (g["mean"], g["std"], g["n"])
-    return out
-
-
 def format_calibration(r: dict) -> str:
     """The fit on held-out participants beside the target: one row per cell."""
     out = ["cell                              target            uniform           fitted"]
@@ -368,15 +239,6 @@ def format_calibration(r: dict) -> str:
             f"{k}: T_end and TTC_avg means within one target SD in {a['means']} of {a['cells']}, "
             f"SDs within a factor of 2 in {a['sds']} of {a['cells']}{q2}"
         )
-    if r.get("dst_readings"):
-        cellnames = list(next(iter(r["dst_readings"].values())))
-        out.append(
-            "DST_avg of the fitted cohort as each reading of the paper's DST gives it (core.metrics.DST_READINGS):"
-        )
-        out.append(f"{'cell':32s}  {'target':14s}  " + "  ".join(f"{k:>10s}" for k in r["dst_readings"]))
-        for cell in cellnames:
-            mu, sd = r["target"][f"{cell}/DST_avg"]
-            values = "  ".join(f"{r['dst_readings'][k][cell][0]:10.2f}" for k in r["dst_readings"])
-            out.append(f"{cell:32s}  {mu:5.2f} ± {sd:<5.2f}  {values}")
+    out += format_readings(r)
     out.append(f"{r['evaluations']} candidates in {r['seconds']:.0f} s; cohort written to {r['out']}")
     return "\n".join(out)

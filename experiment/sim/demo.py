@@ -13,6 +13,7 @@ from ..core.algorithms import NAMES, make
 from ..core.cohort import UNIFORM, Cohort
 from ..core.loop import Trial
 from ..core.metrics import METRICS as METRICS  # where the other parts have found it
+from ..core.metrics import pedestrian_first
 from ..core.people import make_person, simulate
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
@@ -54,10 +55,7 @@ def simulate_one(
         "scenario": scenario,
         "seed": seed,
         **result.metrics,
-        "pedestrian_first": bool(
-            np.any(y < -g.kerb)
-            and (not np.any(x < g.vehicle_clear) or np.argmax(y < -g.kerb) < np.argmax(x < g.vehicle_clear))
-        ),
+        "pedestrian_first": pedestrian_first(x, y, g),
         "stopped": bool(np.any(v < 0.05)),
         "conflict_ticks": int(both),
         "fallbacks": sum(r.decided and r.fallback for r in recs),

@@ -42,8 +42,9 @@ def participant_trials(
     """The trials of ``scenarios`` (None: every one) of virtual participant ``index`` of ``cohort``
     in the study seeded ``seed``, as their session runs them: each one's metrics, and its color,
     block and status (what the participant answers questionnaires from); with ``readings``, its
-    DST_avg in each of core.metrics.DST_READINGS too (as ``DST_avg:<reading>``)."""
-    from ..core.metrics import TICK_COLUMNS, dst_readings
+    DST_avg in each of core.metrics.DST_READINGS too (as ``DST_avg:<reading>``) and whether the
+    pedestrian crossed first."""
+    from ..core.metrics import TICK_COLUMNS, dst_readings, pedestrian_first
     from ..study.plan import make_plan
     from ..study.session import simulate_trial
 
@@ -61,8 +62,10 @@ def participant_trials(
         )
         if readings:
             c = [[getattr(r, f) for r in records] for f in TICK_COLUMNS]
-            read = dst_readings(c[0], c[1], c[2], c[3], c[4], protocol.street(pt.scenario)[0])
+            street = protocol.street(pt.scenario)[0]
+            read = dst_readings(c[0], c[1], c[2], c[3], c[4], street)
             rows[-1] |= {f"DST_avg:{k}": value for k, value in read.items()}
+            rows[-1]["pedestrian_first"] = pedestrian_first(c[1], c[3], street)
     return rows
 
 

@@ -7,7 +7,8 @@ import yaml
 from experiment.core.cohort import UNIFORM
 from experiment.core.metrics import DST_READINGS
 from experiment.core.params import ConfigError
-from experiment.sim.calibration import Calibration, agreement, calibrate, format_calibration, load_target
+from experiment.sim.calibration import Calibration, calibrate, format_calibration
+from experiment.sim.target import agreement, load_target
 from experiment.sim.cohort import load_cohort
 from tests.conftest import ROOT
 
@@ -68,10 +69,20 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
     counted = [c for c in first["target"] if c.split("/")[2] in ("T_end", "TTC_avg")]
     near = [abs(first["fitted"][c][0] - first["target"][c][0]) <= first["target"][c][1] for c in counted]
     assert len(counted) == agree["cells"] == 6 and agree["means"] == sum(near) and agree["q2"] == 3
+    rbdm = first["rbdm_readings"]  # RBDM's two readings on the fitted cohort's held-out participants
+    assert list(rbdm) == ["spec", "paper"] and set(rbdm["spec"]["cells"]) == {
+        f"delayed_remaining/{m}" for m in ("T_end", "TTC_avg", "DST_avg")
+    }
+    assert rbdm["spec"]["cells"]["delayed_remaining/T_end"] == first["fitted"]["delayed_remaining/rbdm/T_end"]
+    assert rbdm["paper"]["cells"] != rbdm["spec"]["cells"] and set(rbdm["paper"]["pedestrian_first"]) == {
+        "delayed_remaining"
+    }
     shown = format_calibration(first).splitlines()  # what the command prints
     assert f"fitted: T_end and TTC_avg means within one target SD in {agree['means']} of 6," in "\n".join(shown)
-    assert shown[0].split() == ["cell", "target", "uniform", "fitted"] and "DST_avg of the fitted cohort" in shown[-6]
-    assert shown[-5].split() == ["cell", "target", *DST_READINGS] and shown[-4].startswith("delayed_remaining/iampdm")
+    assert shown[0].split() == ["cell", "target", "uniform", "fitted"] and "DST_avg of the fitted cohort" in shown[-13]
+    assert shown[-12].split() == ["cell", "target", *DST_READINGS] and shown[-11].startswith("delayed_remaining/iampdm")
+    assert shown[-8].startswith("RBDM as each reading") and shown[-7].split() == ["cell", "target", "spec", "paper"]
+    assert shown[-3].startswith("pedestrian first, delayed_remaining") and shown[-2].startswith("loss on the RBDM rows")
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
     assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
     assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
