@@ -100,8 +100,10 @@ def metrics_of_ticks(ticks: Sequence[Any] | Mapping[str, Any], g: Geometry | Non
 # each the mean over its window of its per-tick value. "minus": the safety time as a distance the
 # vehicle must keep (Westhofen et al. 2023, after Hupfer 1997), over the ticks it can (positive
 # distance), each capped at 1 g; "near_zone": SPEC's, from the pedestrian entering the near zone;
-# "no_half": SPEC's without the ½; "vehicle": the vehicle's own, ½ v_veh² / (|x_veh| + v_veh·t_safe).
-DST_READINGS = ("spec", "minus", "near_zone", "no_half", "vehicle")
+# "no_half": SPEC's without the ½; "vehicle": the vehicle's own, ½ v_veh² / (|x_veh| + v_veh·t_safe);
+# "signed": x_veh + y_ped as printed (no |·|), over the ticks of a positive sum, capped at 1 g;
+# "kmh": the speeds in km/h, the distances in m (a unit slip a lab's code could make).
+DST_READINGS = ("spec", "minus", "near_zone", "no_half", "vehicle", "signed", "kmh")
 G = 9.81  # [m/s²] the "minus" reading's cap
 
 
@@ -126,10 +128,16 @@ def dst_readings(
     spec = energy / (d + v * t_safe)
     room = d - v * t_safe
     near = y <= g.near_limit
+    signed = x + y + v * t_safe
+    kmh = 0.5 * 3.6**2 * (vp**2 + v**2) / (d + 3.6 * v * t_safe)
     return {
         "spec": float(np.mean(spec)),
         "minus": float(np.mean(np.minimum(energy[room > 0] / room[room > 0], G))) if (room > 0).any() else math.nan,
         "near_zone": float(np.mean(spec[np.argmax(near) :])) if near.any() else math.nan,
         "no_half": float(np.mean(2 * spec)),
         "vehicle": float(np.mean(np.where(v > 0, 0.5 * v**2 / (np.abs(x) + v * t_safe + 1e-9), 0.0))),
+        "signed": float(np.mean(np.minimum(energy[signed > 0] / signed[signed > 0], G)))
+        if (signed > 0).any()
+        else math.nan,
+        "kmh": float(np.mean(kmh)),
     }

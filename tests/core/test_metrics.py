@@ -144,5 +144,12 @@ def test_the_dst_readings_of_a_trial_each_read_the_papers_formula_as_they_say():
         np.minimum(0.5 * (vp[sel] ** 2 + v[sel] ** 2)[room > 0] / room[room > 0], 9.81).mean()
     )
     assert r["vehicle"] == pytest.approx((0.5 * v[sel] ** 2 / (np.abs(x[sel]) + v[sel] + 1e-9)).mean())
+    signed = x[sel] + y[sel] + v[sel]  # the pedestrian stays on the kerb: as |x| + |y| while the car approaches
+    kept = signed > 0
+    assert r["signed"] == pytest.approx(
+        np.minimum(0.5 * (vp[sel] ** 2 + v[sel] ** 2)[kept] / signed[kept], 9.81).mean()
+    )
+    assert r["signed"] > r["spec"]  # ... and beyond the conflict point, x < 0, the sum shrinks
+    assert r["kmh"] == pytest.approx((0.5 * 3.6**2 * (vp[sel] ** 2 + v[sel] ** 2) / (d + 3.6 * v[sel])).mean())
     stopped = dst_readings(t, np.full_like(t, 50.0), 0 * v, np.full_like(t, 4.0), 0 * vp, g)  # nobody leaves
     assert all(math.isnan(value) for value in stopped.values())

@@ -8,8 +8,8 @@ from experiment.core.cohort import UNIFORM
 from experiment.core.metrics import DST_READINGS
 from experiment.core.params import ConfigError
 from experiment.sim.calibration import Calibration, calibrate, format_calibration
-from experiment.sim.target import agreement, load_target
 from experiment.sim.cohort import load_cohort
+from experiment.sim.target import agreement, load_target
 from tests.conftest import ROOT
 
 PILOT = ROOT / "protocols" / "pilot.yaml"  # delayed_remaining: 3 objective trials per participant
