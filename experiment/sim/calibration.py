@@ -31,6 +31,7 @@ from typing import IO, Any
 import numpy as np
 
 from ..core.cohort import UNIFORM, Cohort, Demographics, Spread
+from ..core.metrics import METRICS
 from ..core.params import ConfigError
 from .answers import Session, answer_cells, answer_loss, asks_final, final_answers, fit_answers
 from .cohort import write_cohort
@@ -82,6 +83,7 @@ class Calibration:
     workers: int = 2
     popsize: int | None = None
     restart: bool = False
+    metrics: tuple[str, ...] | None = None  # the metrics fitted (None: all the target's); every one reported
 
 
 def _studies(pool, protocol, cohorts, seed: int, n: int, tick, every=False, readings=False) -> list[list[dict]]:
@@ -104,6 +106,10 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
         raise ConfigError("--participants and --held-out must be at least 2, --budget at least 1")
     protocol, (name, target, final, people) = load_protocol(Path(c.protocol)), load_target(Path(c.target))
     final = final if asks_final(protocol) else {}  # no final Q1 or Q2 asked: the answers are not fitted
+    unknown = sorted(set(c.metrics or ()) - {m for _, _, m in target})
+    if unknown:
+        raise ConfigError(f"--metrics: {unknown[0]} is not in {c.target}; it has {sorted({m for *_, m in target})}")
+    fit = {k: v for k, v in target.items() if k[2] in (c.metrics or METRICS)}  # the cells the loss counts
     missing = sorted({sc for sc, _, _ in target} - set(protocol.scenarios))
     if missing:
         raise ConfigError(f"{c.target}: scenario {missing[0]} is not in {c.protocol}; its scenarios can be fitted")
@@ -115,7 +121,12 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
     if c.restart:
         journal.unlink(missing_ok=True)
     setup = {"protocol": protocol.sha256, "target": str(c.target), "participants": c.participants}
-    setup |= {"seed": c.seed, "population": pop, "space": list(sp.names)}  # not the budget: a larger one continues
+    setup |= {
+        "seed": c.seed,
+        "population": pop,
+        "space": list(sp.names),
+        "metrics": sorted({m for *_, m in fit}),
+    }  # not the budget: a larger one continues
     recorded = read_journal(journal, setup)
     rules = protocol.algorithms["rbdm"].rules if any(k[1] == "rbdm" for k in target) else None
     others = [r for r in RBDM_READINGS if rules and r != rules]  # RBDM's other readings, run on the fitted cohort
@@ -142,7 +153,7 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
                 note[0] = f"generation {g + 1}/{generations}{best}"
                 cohorts = [cohort_of(v, "candidate", people) for v in candidates]
                 studies = _studies(pool, protocol, cohorts, c.seed, c.participants, tick)
-                scores = [loss(cells(rows, target), target) for rows in studies]
+                scores = [loss(cells(rows, fit), fit) for rows in studies]
                 with journal.open("a") as f:
                     f.write(json.dumps({"generation": g, "x": [x.tolist() for x in xs], "loss": scores}) + "\n")
             history += list(zip(scores, candidates))
@@ -162,15 +173,16 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
                 pool, with_rbdm_rules(protocol, r), [fitted], held, c.held_out, tick, bool(final), True
             )
     bar.close()
-    report = _report(c, protocol, target, final, studies, fitted, generations * pop)
+    report = _report(c, protocol, target, fit, final, studies, fitted, generations * pop)
     report["rbdm_readings"] = rbdm_readings(read, target) if read else {}
     report["seconds"] = time.perf_counter() - t0
     return report
 
 
-def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted: Cohort, evaluations: int) -> dict:
+def _report(c: Calibration, protocol, target, fit, final: dict, studies, fitted: Cohort, evaluations: int) -> dict:
     """The fit on the held-out participants (``studies``: the uniform cohort's, the fitted
-    one's) beside the target; the fitted cohort written with its provenance."""
+    one's) beside the target (``fit``: its cells the loss counts); the fitted cohort written
+    with its provenance."""
     held = c.seed + HELD_OUT_SEED
     before, after = (cells(rows, target) for rows in studies)
     said = (
@@ -182,14 +194,15 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
         "target": {f"{sc}/{a}/{m}": v for (sc, a, m), v in target.items()},
         "uniform": {f"{sc}/{a}/{m}": before[sc, a, m] for sc, a, m in target},
         "fitted": {f"{sc}/{a}/{m}": after[sc, a, m] for sc, a, m in target},
-        "loss": {"uniform": loss(before, target), "fitted": loss(after, target)},
+        "loss": {"uniform": loss(before, fit), "fitted": loss(after, fit)},
+        "metrics": sorted({m for *_, m in fit}),
         "final": {"target": final, "uniform": said[0], "fitted": said[1]} if final else None,
         "answer_loss": {"uniform": answer_loss(said[0], final), "fitted": answer_loss(said[1], final)}
         if final
         else None,
         "agreement": {
-            k: agreement(fit, target, said[i] if final else None, final)
-            for i, (k, fit) in enumerate((("uniform", before), ("fitted", after)))
+            k: agreement(cells_of, target, said[i] if final else None, final)
+            for i, (k, cells_of) in enumerate((("uniform", before), ("fitted", after)))
         },
         "dst_readings": dst_readings_cells(studies[1], target),
         "evaluations": evaluations,
@@ -201,6 +214,7 @@ def _report(c: Calibration, protocol, target: dict, final: dict, studies, fitted
         "protocol": str(c.protocol),
         "target": str(c.target),
         "objective": "sum over the target's cells of ((mean - target)/target SD)^2 + ln(SD/target SD)^2",
+        "metrics": report["metrics"],
         "answers": "Q2 as the cells; Q1: sum of ((share - target share)/its SE)^2; fitted on the training sessions"
         if final
         else "not fitted (the target or the protocol has no final Q1/Q2)",
@@ -229,7 +243,8 @@ def format_calibration(r: dict) -> str:
         for alg, k in t.get("q1", {}).items():
             shares = f"{k / people:7.2f}{'':11s}{u['q1'][alg]:7.2f}{'':11s}{f['q1'][alg]:7.2f}"
             out.append(f"{'final/' + alg + '/Q1 share':32s}  {shares}")
-    out.append(f"loss on held-out participants: uniform {r['loss']['uniform']:.1f}, fitted {r['loss']['fitted']:.1f}")
+    lost = f"uniform {r['loss']['uniform']:.1f}, fitted {r['loss']['fitted']:.1f}"
+    out.append(f"loss ({', '.join(r['metrics'])}) on held-out participants: {lost}")
     if r["answer_loss"]:
         a = r["answer_loss"]
         out.append(f"answers' loss on them: uniform {a['uniform']:.1f}, fitted {a['fitted']:.1f}")

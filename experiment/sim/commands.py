@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from ..analysis.commands import print_json
+from ..core.metrics import METRICS
 from ..core.params import ConfigError
 from ..wire.flags import count, page_host, port
 
@@ -372,6 +373,9 @@ def add_calibrate_cohort(sub) -> None:
     cc.add_argument("--seed", type=count(0), default=0)
     cc.add_argument("--workers", type=count(1), default=2)
     cc.add_argument("--restart", action="store_true", help="forget the journal of an earlier run")
+    cc.add_argument(
+        "--metrics", metavar="M1,M2", help=f"the metrics fitted (default: all the target's, of {','.join(METRICS)})"
+    )
     cc.add_argument("--json", action="store_true")
     cc.set_defaults(func=calibrate_cohort)
 
@@ -382,6 +386,7 @@ def calibrate_cohort(args) -> int:
     settings = Calibration(
         Path(args.protocol), Path(args.target), Path(args.out), args.participants, args.held_out, args.budget,
         args.seed, args.workers, args.population, args.restart,
+        tuple(args.metrics.split(",")) if args.metrics else None,
     )  # fmt: skip
     r = calibrate(settings, progress=None if args.json else sys.stderr)
     print_json(r) if args.json else print(format_calibration(r))

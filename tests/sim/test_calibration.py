@@ -9,7 +9,7 @@ from experiment.core.metrics import DST_READINGS
 from experiment.core.params import ConfigError
 from experiment.sim.calibration import Calibration, calibrate, format_calibration
 from experiment.sim.cohort import load_cohort
-from experiment.sim.target import agreement, load_target
+from experiment.sim.target import agreement, load_target, loss
 from tests.conftest import ROOT
 
 PILOT = ROOT / "protocols" / "pilot.yaml"  # delayed_remaining: 3 objective trials per participant
@@ -95,6 +95,25 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
         calibrate(
             Calibration(remaining_pilot, remaining_target, tmp_path / "a.yaml", 2, 2, 4, seed=4, workers=1, popsize=4)
         )
+    with pytest.raises(ConfigError, match=r"made with metrics = \['DST_avg', 'TTC_avg', 'T_end'\], not \['T_end'\]"):
+        calibrate(
+            Calibration(remaining_pilot, remaining_target, tmp_path / "a.yaml", 2, 2, 4, 3, 1, 4, metrics=("T_end",))
+        )
+
+
+def test_the_metrics_fitted_are_the_ones_the_loss_counts_and_every_one_is_reported(
+    tmp_path, remaining_target, remaining_pilot
+):
+    c = Calibration(remaining_pilot, remaining_target, tmp_path / "t.yaml", 2, 2, 4, 3, 1, 4, metrics=("T_end",))
+    r = calibrate(c)
+    assert r["metrics"] == ["T_end"] and len(r["fitted"]) == 9  # every cell reported, T_end's 3 fitted
+    cell = {k: (*v, 9) for k, v in load_target(remaining_target).objective.items() if k[2] == "T_end"}
+    fit = {k: tuple(r["fitted"]["/".join(k)]) for k in cell}
+    assert r["loss"]["fitted"] == pytest.approx(loss(fit, {k: v[:2] for k, v in cell.items()}))
+    provenance = yaml.safe_load((tmp_path / "t.yaml").read_text())["provenance"]
+    assert provenance["metrics"] == ["T_end"]
+    with pytest.raises(ConfigError, match=r"--metrics: speed is not in .*; it has \['DST_avg', 'TTC_avg', 'T_end'\]"):
+        calibrate(Calibration(remaining_pilot, remaining_target, tmp_path / "u.yaml", 2, 2, 4, metrics=("speed",)))
 
 
 @pytest.mark.parametrize(
