@@ -6,17 +6,18 @@ Each fitted trait spreads normally between people; CMA-ES (sim.search, as ``tune
 every fitted trait's mean and SD. A candidate is scored on a virtual study of training
 participants — the very participants ``power`` and ``simulate-study`` simulate — by the
 squared distance of its means from the target's, in target SDs, plus the squared log-ratio
-of its SDs to the target's, over every cell (metrics, scenarios and algorithms of the
-target). Every generation is journalled beside the output, and a re-run continues it. The
+of its SDs to the target's, over every cell of the fitted metrics (``metrics``, default all
+the target's; sim.target). Every generation is journalled beside the output, and a re-run continues it. The
 best candidate is reported on held-out participants (another study seed) beside the
-target and the uniform cohort, and written as a cohort file with its provenance.
+target and the uniform cohort, and written as a cohort file with its provenance; beside it,
+the paper's DST and RBDM read each other way (sim.readings).
 
 With a target's ``final`` (Q1 counts, Q2 means and SDs), the fitted behaviour's training
 participants then run their whole sessions once, and the rating's spread between people is
 fitted to those answers (sim.answers); the held-out report shows them beside the target's.
 
 The candidates' people are of the target's ages and sexes (its ``demographics``), which move
-their walking speed and accepted gap by priors (:data:`PER_YEAR`, :data:`FEMALE`), not fitted.
+their walking speed and accepted gap by priors (sim.target's ``PER_YEAR``, ``FEMALE``), not fitted.
 """
 
 from __future__ import annotations
