@@ -175,7 +175,7 @@ def calibrate(c: Calibration, progress: IO[str] | None = None) -> dict:
             )
     bar.close()
     report = _report(c, protocol, target, fit, final, studies, fitted, generations * pop)
-    report["rbdm_readings"] = rbdm_readings(read, target) if read else {}
+    report["rbdm_readings"] = rbdm_readings(read, target, fit) if read else {}
     report["seconds"] = time.perf_counter() - t0
     return report
 

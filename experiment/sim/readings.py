@@ -36,14 +36,15 @@ def dst_readings_cells(rows: list[dict], target: dict) -> dict[str, dict[str, tu
     return out
 
 
-def rbdm_readings(studies: dict[str, list[dict]], target: dict) -> dict[str, dict]:
+def rbdm_readings(studies: dict[str, list[dict]], target: dict, fit: dict | None = None) -> dict[str, dict]:
     """For each RBDM reading's study (rows with ``pedestrian_first``) its RBDM cells of the
-    target, their loss and issue 24's counts, and per scenario the share of RBDM trials in
-    which the pedestrian crossed first."""
+    target, their loss over the cells of ``fit`` (default: all) and issue 24's counts, and per
+    scenario the share of RBDM trials in which the pedestrian crossed first."""
     rows_of = {k: v for k, v in target.items() if k[1] == "rbdm"}
+    fitted = {k: v for k, v in (fit or target).items() if k[1] == "rbdm"}
     out = {}
     for reading, rows in studies.items():
-        fit = cells(rows, rows_of)
+        cells_of = cells(rows, rows_of)
         rbdm = [r for r in rows if r["algorithm"] == "rbdm"]
         first = {
             sc: sum(r["pedestrian_first"] for r in rbdm if r["scenario"] == sc) / n
@@ -51,9 +52,9 @@ def rbdm_readings(studies: dict[str, list[dict]], target: dict) -> dict[str, dic
             if (n := sum(r["scenario"] == sc for r in rbdm))
         }
         out[reading] = {
-            "cells": {f"{sc}/{m}": fit[sc, a, m] for sc, a, m in rows_of},
-            "loss": loss(fit, rows_of),
-            "agreement": agreement(fit, rows_of),
+            "cells": {f"{sc}/{m}": cells_of[sc, a, m] for sc, a, m in rows_of},
+            "loss": loss(cells_of, fitted),
+            "agreement": agreement(cells_of, rows_of),
             "pedestrian_first": first,
         }
     return out
@@ -82,5 +83,8 @@ def format_readings(r: dict) -> list[str]:
         for sc in next(iter(rb.values()))["pedestrian_first"]:
             shares = "  ".join(f"{v['pedestrian_first'].get(sc, math.nan):14.2f}" for v in rb.values())
             out.append(f"{'pedestrian first, ' + sc:32s}  {'':14s}  {shares}")
-        out.append(f"{'loss on the RBDM rows':32s}  {'':14s}  " + "  ".join(f"{v['loss']:14.1f}" for v in rb.values()))
+        out.append(
+            f"{'loss on its rows (' + ', '.join(r['metrics']) + ')':32s}  {'':14s}  "
+            + "  ".join(f"{v['loss']:14.1f}" for v in rb.values())
+        )
     return out

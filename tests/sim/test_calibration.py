@@ -82,7 +82,9 @@ def test_the_same_seed_gives_the_same_cohort_and_a_rerun_continues_its_journal(
     assert shown[0].split() == ["cell", "target", "uniform", "fitted"] and "DST_avg of the fitted cohort" in shown[-13]
     assert shown[-12].split() == ["cell", "target", *DST_READINGS] and shown[-11].startswith("delayed_remaining/iampdm")
     assert shown[-8].startswith("RBDM as each reading") and shown[-7].split() == ["cell", "target", "spec", "paper"]
-    assert shown[-3].startswith("pedestrian first, delayed_remaining") and shown[-2].startswith("loss on the RBDM rows")
+    assert shown[-3].startswith("pedestrian first, delayed_remaining") and shown[-2].startswith(
+        "loss on its rows (DST_avg, TTC_avg, T_end)"
+    )
     provenance = yaml.safe_load((tmp_path / "a.yaml").read_text())["provenance"]
     assert provenance["training"] == {"seed": 3, "participants": 2} and provenance["evaluations"] == 4
     assert provenance["held_out"]["seed"] == 1003 and provenance["target"] == str(remaining_target)
@@ -110,6 +112,8 @@ def test_the_metrics_fitted_are_the_ones_the_loss_counts_and_every_one_is_report
     cell = {k: (*v, 9) for k, v in load_target(remaining_target).objective.items() if k[2] == "T_end"}
     fit = {k: tuple(r["fitted"]["/".join(k)]) for k in cell}
     assert r["loss"]["fitted"] == pytest.approx(loss(fit, {k: v[:2] for k, v in cell.items()}))
+    rbdm, key = r["rbdm_readings"]["spec"], ("delayed_remaining", "rbdm", "T_end")  # its loss: the fitted rows
+    assert rbdm["loss"] == pytest.approx(loss({key: rbdm["cells"]["delayed_remaining/T_end"]}, {key: cell[key][:2]}))
     provenance = yaml.safe_load((tmp_path / "t.yaml").read_text())["provenance"]
     assert provenance["metrics"] == ["T_end"]
     with pytest.raises(ConfigError, match=r"--metrics: speed is not in .*; it has \['DST_avg', 'TTC_avg', 'T_end'\]"):
