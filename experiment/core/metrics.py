@@ -107,6 +107,12 @@ DST_READINGS = ("spec", "minus", "near_zone", "no_half", "vehicle", "signed", "k
 G = 9.81  # [m/s²] the "minus" reading's cap
 
 
+def _capped_mean(energy: np.ndarray, distance: np.ndarray) -> float:
+    """The mean of energy / distance, capped at 1 g, over the ticks of a positive distance."""
+    keep = distance > 0
+    return float(np.mean(np.minimum(energy[keep] / distance[keep], G))) if keep.any() else math.nan
+
+
 def dst_readings(
     t: Sequence[float],
     x_veh: Sequence[float],
@@ -132,12 +138,10 @@ def dst_readings(
     kmh = 0.5 * 3.6**2 * (vp**2 + v**2) / (d + 3.6 * v * t_safe)
     return {
         "spec": float(np.mean(spec)),
-        "minus": float(np.mean(np.minimum(energy[room > 0] / room[room > 0], G))) if (room > 0).any() else math.nan,
+        "minus": _capped_mean(energy, room),
         "near_zone": float(np.mean(spec[np.argmax(near) :])) if near.any() else math.nan,
         "no_half": float(np.mean(2 * spec)),
         "vehicle": float(np.mean(np.where(v > 0, 0.5 * v**2 / (np.abs(x) + v * t_safe + 1e-9), 0.0))),
-        "signed": float(np.mean(np.minimum(energy[signed > 0] / signed[signed > 0], G)))
-        if (signed > 0).any()
-        else math.nan,
+        "signed": _capped_mean(energy, signed),
         "kmh": float(np.mean(kmh)),
     }
