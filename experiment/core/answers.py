@@ -11,7 +11,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .cohort import UNIFORM, Cohort
+from .cohort import SAME_RATING, UNIFORM, Cohort, own_stream
 from .scene import COLORS
 
 
@@ -32,23 +32,22 @@ class Question(Protocol):
 
 @dataclass(frozen=True)
 class Rater:
-    """How one simulated participant answers (core.cohort.RATING); by default, as every
-    simulated person answered before cohorts were data."""
+    """How one simulated participant answers (core.cohort.RATING)."""
 
-    leniency: float = 0.0
-    time_cost: float = 0.6
-    caution: float = 0.0
-    rating_noise: float = 1.5
-    choice_noise: float = 0.5
+    leniency: float
+    time_cost: float
+    caution: float
+    rating_noise: float
+    choice_noise: float
 
 
+SAME_RATER = Rater(**SAME_RATING)  # as every simulated person answered before cohorts were data
 RATER_STREAM = 24  # the rater's own random stream beside the participant's: their traits stay as they were
 
 
 def draw_rater(seed: int | list[int], cohort: Cohort = UNIFORM) -> Rater:
     """How the simulated participant ``seed`` (as :func:`draw_participant`'s) of ``cohort`` answers."""
-    entropy = [*seed, RATER_STREAM] if isinstance(seed, list) else [seed, RATER_STREAM]
-    return Rater(**cohort.draw_rating(np.random.default_rng(entropy)))
+    return Rater(**cohort.draw_rating(np.random.default_rng(own_stream(seed, RATER_STREAM))))
 
 
 def questionnaire_answer(
@@ -57,7 +56,7 @@ def questionnaire_answer(
     block: int,
     trials: Sequence[Mapping[str, Any]],
     seed: int,
-    rater: Rater = Rater(),
+    rater: Rater = SAME_RATER,
 ) -> int | str:
     """What a simulated participant answers, from the trials they experienced: colors
     whose trials ended sooner rate higher, and, for a cautious rater, colors that kept

@@ -44,7 +44,7 @@ TRAITS: Mapping[str, tuple[float, float, str]] = MappingProxyType(
 # How a person answers the questionnaires (SPEC §10), drawn per person as a trait is: a color's
 # rating is 15 + leniency − time_cost·(its mean T_end − 8 s) + caution·ln(its mean TTC_avg / 8 s),
 # on a 0–15 scale; each answer adds noise of SD rating_noise; the preferred color (Q1) is the best
-# rating after noise of SD choice_noise. Drawn from a stream of its own (people.draw_rater).
+# rating after noise of SD choice_noise. Drawn from a stream of its own (core.answers.draw_rater).
 RATING: Mapping[str, tuple[float, float, str]] = MappingProxyType(
     {
         "leniency": (-15.0, 15.0, "points: added to every rating"),
@@ -81,8 +81,16 @@ def _uniform(**ranges: tuple[float, float]) -> dict[str, Spread]:
 
 
 # The answers of every simulated person before cohorts were data: the same rating for everyone.
-_SAME = {"leniency": 0.0, "time_cost": 0.6, "caution": 0.0, "rating_noise": 1.5, "choice_noise": 0.5}
-SAME_RATINGS = MappingProxyType({k: Spread("normal", v, 0.0) for k, v in _SAME.items()})
+SAME_RATING = MappingProxyType(
+    {"leniency": 0.0, "time_cost": 0.6, "caution": 0.0, "rating_noise": 1.5, "choice_noise": 0.5}
+)
+SAME_RATINGS = MappingProxyType({k: Spread("normal", v, 0.0) for k, v in SAME_RATING.items()})
+
+
+def own_stream(seed: int | list[int], stream: int) -> list[int]:
+    """The entropy of a person's own random stream ``stream`` beside the one their traits are
+    drawn from (``seed``: an int or [study seed, index])."""
+    return [*seed, stream] if isinstance(seed, list) else [seed, stream]
 
 
 AGES = (18.0, 90.0)  # [years] the bounds an age is clipped to

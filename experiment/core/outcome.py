@@ -37,6 +37,11 @@ class TrialResult(NamedTuple):
     flags: tuple[Flag, ...]
     ticks: int
 
+    @property
+    def status(self) -> Literal["complete", "aborted"]:
+        """The status its trial row gets (docs/DATA.md): an aborted attempt, or a complete trial."""
+        return "aborted" if self.end.startswith("aborted") else "complete"
+
 
 def marked_flags(end: End, flags: Iterable[Flag]) -> tuple[Flag, ...]:
     """What marks a trial's data: its world's flags, and "timeout" when it timed out."""

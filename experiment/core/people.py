@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .cohort import TRAITS, UNIFORM, Cohort
+from .cohort import TRAITS, UNIFORM, Cohort, own_stream
 from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
@@ -82,9 +82,8 @@ def draw_demographics(seed: int | list[int], cohort: Cohort = UNIFORM) -> dict[s
     quota of women) of ``cohort``; None for a cohort without demographics."""
     if cohort.demographics is None:
         return None
-    entropy = [*seed, DEMOGRAPHICS_STREAM] if isinstance(seed, list) else [seed, DEMOGRAPHICS_STREAM]
     index = seed[-1] if isinstance(seed, list) else 0
-    return cohort.demographics.draw(np.random.default_rng(entropy), index)
+    return cohort.demographics.draw(np.random.default_rng(own_stream(seed, DEMOGRAPHICS_STREAM)), index)
 
 
 @dataclass(frozen=True)

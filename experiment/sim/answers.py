@@ -1,6 +1,6 @@
 """The simulated participants' final answers, fitted (issue 24): Q1 (the preferred color) and
-Q2 (each color's 0–15 rating) as a cohort's people answer them (core.people.questionnaire_answer,
-their rating drawn by core.people.draw_rater, as in a virtual session), scored against a
+Q2 (each color's 0–15 rating) as a cohort's people answer them (core.answers.questionnaire_answer,
+their rating drawn by core.answers.draw_rater, as in a virtual session), scored against a
 target's published ones, and the rating's spread between people (core.cohort.RATING) fitted by
 CMA-ES. The answers do not change what happens in a trial, so the fit re-answers trials
 simulated once: no trial is run again.
@@ -16,6 +16,7 @@ from ..analysis.analysis import ALGORITHMS, describe
 from ..core.answers import draw_rater, questionnaire_answer
 from ..core.cohort import Cohort, Spread
 from .search import Space, optimizer
+from .target import BAD_CELL, loss
 
 Q1, Q2 = "q1", "q2"
 # the fitted rating terms: the box of each one's mean, and its SD's upper bound (from 0; None: no spread)
@@ -68,19 +69,15 @@ def answer_cells(answers: list[dict]) -> dict:
 
 
 def answer_loss(cells: dict, final: dict) -> float:
-    """Q2 as the objective cells are scored (calibration.loss), plus Q1's shares off the
+    """Q2 as the objective cells are scored (sim.target.loss), plus Q1's shares off the
     target's in the target's own sampling SE: Σ ((p − P) / √(P(1 − P)/N))²."""
-    total = 0.0
-    for alg, (mu, sd) in final.get(Q2, {}).items():
-        m, s, n = cells[Q2][alg]
-        ok = n >= 2 and math.isfinite(m) and math.isfinite(s) and s > 0
-        total += ((m - mu) / sd) ** 2 + math.log(s / sd) ** 2 if ok else 100.0
+    total = loss(cells[Q2], final.get(Q2, {}))
     counts = final.get(Q1, {})
     people = sum(counts.values())
     for alg, k in counts.items():
         share = min(max(k / people, 0.5 / people), 1 - 0.5 / people)  # a count of 0 still has an SE
         p = cells[Q1][alg]
-        total += ((p - share) / math.sqrt(share * (1 - share) / people)) ** 2 if math.isfinite(p) else 100.0
+        total += ((p - share) / math.sqrt(share * (1 - share) / people)) ** 2 if math.isfinite(p) else BAD_CELL
     return total
 
 

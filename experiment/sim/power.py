@@ -55,10 +55,9 @@ def participant_trials(
             continue
         t = {"trial_id": f"v{index}-{pt.index}", "idx": pt.index, "attempt": 1, "scenario": pt.scenario}
         records, result = simulate_trial(protocol, key, {**t, "color": pt.color}, seed, index, cohort)
-        status = "aborted" if result.end.startswith("aborted") else "complete"  # as the session marks it
         rows.append(
             {"participant": index, "scenario": pt.scenario, "algorithm": key[pt.color], "color": pt.color}
-            | {"block": pt.block, "status": status, **result.metrics}
+            | {"block": pt.block, "status": result.status, **result.metrics}
         )
         if readings:
             c = [[getattr(r, f) for r in records] for f in TICK_COLUMNS]

@@ -288,8 +288,7 @@ def finish_trial(store: Store, t: TrialRow, result: TrialResult) -> None:
         "ticks": result.ticks,
     }
     fields |= {name: m.get(name) for name in METRICS}
-    status = "aborted" if result.end.startswith("aborted") else "complete"
-    store.set_trial(t["trial_id"], status, **fields)
+    store.set_trial(t["trial_id"], result.status, **fields)
     store.add_event(
         "trial_stored",
         t["trial_id"],

@@ -53,7 +53,7 @@ def test_the_uniform_cohort_answers_as_every_simulated_person_answered_before():
     rng = np.random.default_rng(1)
     for seed in range(40):
         rater = draw_rater([seed, 3], UNIFORM)
-        assert rater == Rater()
+        assert rater == Rater(leniency=0.0, time_cost=0.6, caution=0.0, rating_noise=1.5, choice_noise=0.5)
         _, trials = session(rng, 0)
         for item, color in [(SCALE, c) for c in ALG] + [(CHOICE, "")]:
             assert questionnaire_answer(item, color, 0, trials, seed, rater) == old_answer(item, color, 0, trials, seed)
