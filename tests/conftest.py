@@ -268,39 +268,69 @@ def heard_nonce(session, keys, item: str, timeout: float = 5.0) -> str:
 # deadlines or arrival times needs a quiet machine, as a lab PC running a session has: it takes
 # the room exclusively, every other test shares it. A turnstile in front of the room gives the
 # exclusive test priority: once it waits, no new shared test enters, and it runs as soon as the
-# running ones end.
+# running ones end. A worker whose next test needs the machine too keeps it: each hand-over
+# costs the wait for the other worker's running test.
 
 
 def _needs_the_machine(item) -> bool:
     return item.get_closest_marker("realtime") is not None or "witness" in getattr(item, "fixturenames", ())
 
 
-@contextlib.contextmanager
-def _machine_share(item):
-    run = getattr(item.config, "workerinput", {}).get("testrunuid")
-    if run is None:  # not under xdist: nothing runs beside it
-        yield
-        return
+def _locks(config) -> Path | None:
+    """This run's lock files (one directory per xdist run), or None when nothing runs beside."""
+    run = getattr(config, "workerinput", {}).get("testrunuid")
+    if run is None:
+        return None
     locks = Path(tempfile.gettempdir()) / f"hil-tests-{run}"
     locks.mkdir(exist_ok=True)
-    with open(locks / "turnstile", "a+") as turnstile, open(locks / "room", "a+") as room:
+    return locks
+
+
+_kept: list = []  # the turnstile and the room, held exclusively from one realtime test into the next
+
+
+@contextlib.contextmanager
+def _machine_share(item, nextitem):
+    locks = _locks(item.config)
+    if locks is None:
+        yield
+        return
+    exclusive = _needs_the_machine(item)
+    if not _kept:
+        turnstile, room = open(locks / "turnstile", "a+"), open(locks / "room", "a+")
         fcntl.flock(turnstile, fcntl.LOCK_EX)
-        if _needs_the_machine(item):
+        if exclusive:
             fcntl.flock(room, fcntl.LOCK_EX)  # the turnstile stays closed behind it until it is done
         else:
             fcntl.flock(turnstile, fcntl.LOCK_UN)
             fcntl.flock(room, fcntl.LOCK_SH)
-        try:
-            yield
-        finally:
-            fcntl.flock(room, fcntl.LOCK_UN)
-            fcntl.flock(turnstile, fcntl.LOCK_UN)
+        _kept.extend((turnstile, room))
+    try:
+        yield
+    finally:
+        if not (exclusive and nextitem is not None and _needs_the_machine(nextitem)):
+            for f in reversed(_kept):  # the room, then the turnstile
+                fcntl.flock(f, fcntl.LOCK_UN)
+                f.close()
+            _kept.clear()
 
 
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    with _machine_share(item):
+    with _machine_share(item, nextitem):
         return (yield)
+
+
+@pytest.fixture
+def default_endpoint(request):
+    """The rig's default endpoint (tcp/127.0.0.1:7447), which only one test at a time may listen on."""
+    locks = _locks(request.config)
+    if locks is None:
+        yield
+        return
+    with open(locks / "default-endpoint", "a+") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
 
 
 # A test that holds the loop to its deadlines runs once more if it fails. Misses inside a

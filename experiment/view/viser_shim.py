@@ -5,7 +5,8 @@ tests/view/test_viser_shim.py, which names what moved when a new viser changes i
 - ``ClientHandle._websock_connection``: one page's connection, to queue a message to it alone;
 - ``viser._messages.RunJavascriptMessage(source=...)``: a script the page runs (web/participant.js);
 - viser starts its server through ``websockets.asyncio.server.serve(..., process_request=...)``:
-  wrapped while it starts, so that the pages' guard (view/server.py) sees every request first.
+  wrapped while it starts, so that the pages' guard (view/server.py) sees every request first,
+  and so that a connection that never sends its request is dropped after ``OPEN_TIMEOUT``.
 
 The page has one more, in web/participant.js: ``window.__viserMutable`` (three.js's camera and
 scene), which the browser tests check.
@@ -25,6 +26,10 @@ from websockets.http11 import Request
 
 VISER = "1.1.1"  # the version these hooks were written against (pyproject.toml keeps viser <1.2)
 _serve_lock = threading.Lock()  # the wrapped serve is a module global: one server starts at a time
+# A browser keeps a spare connection open without a request on it; stopping the server waits for
+# every connection's opening handshake, and viser waits 6 s before it gives up (websockets' own
+# default is 10 s). A request on loopback or a lab's LAN arrives in milliseconds.
+OPEN_TIMEOUT = 2.0  # [s]
 
 
 def run_js(client, source: str) -> None:
@@ -49,7 +54,7 @@ def gated_server(host: str, port: int, check: Callable) -> viser.ViserServer:
                 return process_request(connection, answer) if process_request else None
 
             called.append(True)
-            return serve(*args, process_request=both, **kw)
+            return serve(*args, process_request=both, **{"open_timeout": OPEN_TIMEOUT, **kw})
 
         ws_server.serve = guarded  # type: ignore[misc, assignment]  # the hook itself
         try:

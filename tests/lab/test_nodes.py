@@ -28,8 +28,6 @@ from experiment.wire.messages import (
 )
 from tests.conftest import own_misses
 
-pytestmark = pytest.mark.realtime  # every test here holds the loop node to its deadlines
-
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -126,13 +124,14 @@ def test_a_trial_over_zenoh_with_a_simulated_participant(rig, tmp_path, witness)
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
         vehicle = s.declare_subscriber(bus.Keys(rig.name).vehicle, bus.fifo(100_000))
         rec = Recorder(s, rig.name, store)
-        rec.expect("T1", start(s, rig, trial_id="T1", algorithm="rbdm", scenario="crossing", color="green")["key"])
+        request = {"algorithm": "rbdm", "scenario": "crossing", "color": "green", "geometry": {"veh_start": 45.0}}
+        rec.expect("T1", start(s, rig, trial_id="T1", **request)["key"])  # 45 m: a trial of 9 s, not 14 s
         seen: list = []
         ended = wait_event(rec, "trial_ended", 60.0, seen)
         time.sleep(0.3)
         rec.poll()
         assert ended["end"] == "complete" and ended["flags"] == []
-        assert 8.0 < ended["metrics"]["T_end"] < 30.0
+        assert 4.0 < ended["metrics"]["T_end"] < 30.0
         ticks = store.ticks("T1")
         assert len(ticks) == ended["ticks"] and [r.tick for r in ticks] == list(range(len(ticks)))
         assert any(r.y_ped < -1.75 for r in ticks)  # the simulated person crossed in front of the car
@@ -173,6 +172,7 @@ def test_iampdm_with_a_decision_delay_solves_beside_the_ticks_keeps_every_deadli
     assert r.identical, (r.first, r.differing_fields)
 
 
+@pytest.mark.realtime  # the drift of trial time against the clock is the measurement
 def test_a_stopped_loop_process_catches_up_so_trial_time_stays_wall_time(rig):
     """SIGSTOP freezes the loop node for 0.3 s, as an overloaded machine might: the ticks it
     missed are simulated, so the vehicle's trial time keeps pace with the clock."""
@@ -197,45 +197,6 @@ def test_a_stopped_loop_process_catches_up_so_trial_time_stays_wall_time(rig):
     assert running[-1].t_src - first.t_src > 2.0
     assert max(abs(d) for d in drift) < 1.5 / 90, max(drift, key=abs)
     assert 20 <= status["ticks_simulated"] <= 40 and status["deadline_misses"] >= 20
-
-
-def _sockets_of(pid: int) -> set[str]:
-    inodes = set()
-    for fd in Path(f"/proc/{pid}/fd").iterdir():
-        try:
-            target = os.readlink(fd)
-        except OSError:
-            continue
-        if target.startswith("socket:["):
-            inodes.add(target[8:-1])
-    return inodes
-
-
-def _net_table(name: str) -> list[tuple[str, str, str]]:
-    rows = []
-    for line in Path(f"/proc/net/{name}").read_text().splitlines()[1:]:
-        parts = line.split()
-        rows.append((parts[1], parts[3], parts[9]))  # local address, state, inode
-    return rows
-
-
-def test_default_config_listens_on_loopback_only_and_sends_no_multicast(rig, tmp_path):
-    rig.participant("remaining", 2)
-    rig.spawn("record", "--rig", rig.name, "--connect", rig.endpoint, "--out", str(tmp_path / "r.sqlite"))
-    with rig.session() as s:
-        start(s, rig, trial_id="T2", algorithm="nia", scenario="remaining")
-        time.sleep(2.0)
-        pids = [p.pid for p in rig.procs] + [os.getpid()]
-        owned = set().union(*(_sockets_of(pid) for pid in pids))
-        listening, udp = [], []
-        for table in ("tcp", "tcp6"):
-            listening += [local for local, state, inode in _net_table(table) if inode in owned and state == "0A"]
-        for table in ("udp", "udp6"):
-            udp += [local for local, _, inode in _net_table(table) if inode in owned]
-        assert listening, "the loop node should listen"
-        assert all(local.split(":")[0] == "0100007F" for local in listening), listening  # 127.0.0.1
-        assert udp == [], f"UDP sockets (scouting/multicast) opened: {udp}"
-        ask(s, bus.Keys(rig.name), {"command": "stop", "reason": "test"})
 
 
 def _garbage(rng: random.Random, k: int, kind: str) -> bytes:
@@ -291,6 +252,7 @@ def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig, 
         assert after["inputs"]["tracker"]["accepted"] > before["inputs"]["tracker"]["accepted"] + 45
 
 
+@pytest.mark.realtime  # the ticks between the last sample and the brake are the measurement
 def test_a_silent_tracker_brakes_within_a_tick_flags_the_trial_and_stores_an_event(rig, tmp_path):
     rig.participant("remaining", 4, "--stop-tracker-after", "3.0")
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
@@ -314,27 +276,6 @@ def test_a_silent_tracker_brakes_within_a_tick_flags_the_trial_and_stores_an_eve
     assert ticks[first_stale].status == "watchdog:tracker" and ticks[first_stale].a_cmd < 0
     assert all(r.a_cmd <= 0 for r in ticks[first_stale:])
     assert ticks[-1].v_veh < ticks[first_stale].v_veh
-
-
-def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
-    with rig.session() as s:
-        keys = bus.Keys(rig.name)
-        r = ask(s, keys, {"command": "start", "algorithm": "mpc"}, timeout=30.0)
-        assert not r["ok"] and "allowed: iampdm, rbdm, nia" in r["error"]
-        r = ask(s, keys, {"command": "start", "algorithm": "rbdm", "parameters": {"tau_rb": "soon"}})
-        assert not r["ok"] and "tau_rb" in r["error"]
-        r = ask(s, keys, {"command": "start", "algorithm": "nia", "trial": {"rate": 120}, "require_inputs": False})
-        assert not r["ok"] and "120 Hz, but this loop node runs at 90 Hz" in r["error"]
-        assert r["code"] == "bad_request"
-        r = ask(s, keys, {"command": "dance"})
-        assert not r["ok"] and "allowed: start, stop, status" in r["error"] and r["code"] == "unknown_command"
-        r = ask(s, keys, {"command": "stop"})
-        assert (r["ok"], r["code"]) == (False, "not_running")
-        raw = bus.query(s, keys.trial_control, encode_json({"command": "status"})[:-1] + b', "v": true}', 5.0)
-        assert raw and decode_json(raw[0])["code"] == "malformed"  # v: true is not version 1
-        assert "Error" not in decode_json(raw[0])["error"]  # no Python in what a client reads
-        assert bus.query(s, keys.trial_control, b"\xff\x00not json", 5.0)
-        assert ask(s, keys, {"command": "status"})["ok"]
 
 
 @pytest.mark.slow
@@ -366,6 +307,7 @@ def test_ten_minutes_of_iampdm_with_a_participant_in_another_process(rig, witnes
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 def test_the_live_preflight_with_a_simulated_participant_passes_20_times_in_20(tmp_path):
     """As ``experiment run --inputs sim`` starts: a fresh loop node and participant each time."""
     from experiment.study.live import preflight
@@ -383,3 +325,66 @@ def test_the_live_preflight_with_a_simulated_participant_passes_20_times_in_20(t
         finally:
             assert all(c == 0 for c in rig.stop()), rig.logs()
     assert not failures, failures
+
+
+# -- What holds no deadline: these share the machine --------------------------------------------
+
+
+def _sockets_of(pid: int) -> set[str]:
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    return inodes
+
+
+def _net_table(name: str) -> list[tuple[str, str, str]]:
+    rows = []
+    for line in Path(f"/proc/net/{name}").read_text().splitlines()[1:]:
+        parts = line.split()
+        rows.append((parts[1], parts[3], parts[9]))  # local address, state, inode
+    return rows
+
+
+def test_default_config_listens_on_loopback_only_and_sends_no_multicast(rig, tmp_path):
+    rig.participant("remaining", 2)
+    rig.spawn("record", "--rig", rig.name, "--connect", rig.endpoint, "--out", str(tmp_path / "r.sqlite"))
+    with rig.session() as s:
+        start(s, rig, trial_id="T2", algorithm="nia", scenario="remaining")
+        time.sleep(2.0)
+        pids = [p.pid for p in rig.procs] + [os.getpid()]
+        owned = set().union(*(_sockets_of(pid) for pid in pids))
+        listening, udp = [], []
+        for table in ("tcp", "tcp6"):
+            listening += [local for local, state, inode in _net_table(table) if inode in owned and state == "0A"]
+        for table in ("udp", "udp6"):
+            udp += [local for local, _, inode in _net_table(table) if inode in owned]
+        assert listening, "the loop node should listen"
+        assert all(local.split(":")[0] == "0100007F" for local in listening), listening  # 127.0.0.1
+        assert udp == [], f"UDP sockets (scouting/multicast) opened: {udp}"
+        ask(s, bus.Keys(rig.name), {"command": "stop", "reason": "test"})
+
+
+def test_bad_control_requests_get_a_clear_reply_and_the_loop_stays_up(rig):
+    with rig.session() as s:
+        keys = bus.Keys(rig.name)
+        r = ask(s, keys, {"command": "start", "algorithm": "mpc"}, timeout=30.0)
+        assert not r["ok"] and "allowed: iampdm, rbdm, nia" in r["error"]
+        r = ask(s, keys, {"command": "start", "algorithm": "rbdm", "parameters": {"tau_rb": "soon"}})
+        assert not r["ok"] and "tau_rb" in r["error"]
+        r = ask(s, keys, {"command": "start", "algorithm": "nia", "trial": {"rate": 120}, "require_inputs": False})
+        assert not r["ok"] and "120 Hz, but this loop node runs at 90 Hz" in r["error"]
+        assert r["code"] == "bad_request"
+        r = ask(s, keys, {"command": "dance"})
+        assert not r["ok"] and "allowed: start, stop, status" in r["error"] and r["code"] == "unknown_command"
+        r = ask(s, keys, {"command": "stop"})
+        assert (r["ok"], r["code"]) == (False, "not_running")
+        raw = bus.query(s, keys.trial_control, encode_json({"command": "status"})[:-1] + b', "v": true}', 5.0)
+        assert raw and decode_json(raw[0])["code"] == "malformed"  # v: true is not version 1
+        assert "Error" not in decode_json(raw[0])["error"]  # no Python in what a client reads
+        assert bus.query(s, keys.trial_control, b"\xff\x00not json", 5.0)
+        assert ask(s, keys, {"command": "status"})["ok"]

@@ -269,7 +269,7 @@ def test_terminal_questionnaire_validates_every_answer():
     )
 
 
-def test_preflight_says_plainly_what_is_missing(tmp_path, cli):
+def test_preflight_says_plainly_what_is_missing(tmp_path, cli, default_endpoint):
     run_main(
         "participant",
         "new",
@@ -302,7 +302,7 @@ def test_yes_starts_trials_at_once_but_never_answers_for_a_person():
     assert ui.answer(item, "red", item.text, 1) == 7  # typed, not simulated
 
 
-def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path):
+def test_devices_on_the_default_endpoint_reach_the_loop_that_run_embeds(tmp_path, default_endpoint):
     """A simulated participant stands in for the bridges (same keys, same default endpoint):
     the tracker check passes, and the range check too — asked on the bus to press and
     release the trigger (as the participant's page asks a person), the simulated person does."""

@@ -67,3 +67,20 @@ def test_a_server_started_without_the_serve_hook_is_refused(monkeypatch):
     monkeypatch.setattr(viser, "ViserServer", Unhooked)
     with pytest.raises(RuntimeError, match=r"no longer starts its server through websockets\.asyncio\.server\.serve"):
         gated_server("127.0.0.1", 1, lambda connection, request: request)
+
+
+def test_a_connection_that_never_sends_its_request_does_not_hold_the_server_open():
+    """As a browser's spare connection: viser's stop() waited 6 s for it before the shim's open_timeout."""
+    import socket
+    import time
+
+    server = gated_server("127.0.0.1", bus.free_port(), lambda connection, request: request)
+    idle = socket.create_connection(("127.0.0.1", server.get_port()))
+    try:
+        time.sleep(0.2)  # accepted: its opening handshake waits for a request
+        t0 = time.monotonic()
+        server.stop()
+        took = time.monotonic() - t0
+    finally:
+        idle.close()
+    assert took < viser_shim.OPEN_TIMEOUT + 1.0, took
