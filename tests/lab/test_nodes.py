@@ -254,11 +254,11 @@ def test_fuzzed_inputs_are_rejected_and_counted_without_missing_a_deadline(rig, 
 
 @pytest.mark.realtime  # the ticks between the last sample and the brake are the measurement
 def test_a_silent_tracker_brakes_within_a_tick_flags_the_trial_and_stores_an_event(rig, tmp_path):
-    rig.participant("remaining", 4, "--stop-tracker-after", "3.0")
+    rig.participant("remaining", 4, "--stop-tracker-after", "2.0")
     with rig.session() as s, Store(tmp_path / "store.sqlite", create=True) as store:
         rec = Recorder(s, rig.name, store)
         rec.expect(
-            "T4", start(s, rig, trial_id="T4", algorithm="rbdm", scenario="remaining", trial={"timeout": 8.0})["key"]
+            "T4", start(s, rig, trial_id="T4", algorithm="rbdm", scenario="remaining", trial={"timeout": 5.0})["key"]
         )
         seen: list = []
         ended = wait_event(rec, "trial_ended", 30.0, seen)

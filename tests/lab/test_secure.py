@@ -99,8 +99,15 @@ def test_rogues_on_a_secure_rig_can_neither_read_nor_command_nor_forge(certs, tm
                 probes = dict(zip(rogues, pool.map(probe, rogues.values()), strict=True))
             assert all(quiet and replies == [[]] * 3 for quiet, replies in probes.values()), probes
             deadline = time.monotonic() + 30
-            while not (reply := ask(s, keys, {"command": "start", "trial_id": "T1", "algorithm": "rbdm",
-                                                  "scenario": "crossing", "color": "red"}))["ok"]:  # fmt: skip
+            start_t1 = {
+                "command": "start",
+                "trial_id": "T1",
+                "algorithm": "rbdm",
+                "scenario": "crossing",
+                "color": "red",
+            }
+            start_t1["geometry"] = {"veh_start": 45.0}  # a trial of 9 s, not 14 s
+            while not (reply := ask(s, keys, start_t1))["ok"]:
                 assert time.monotonic() < deadline, reply
                 time.sleep(0.1)
             time.sleep(1.0)

@@ -19,7 +19,7 @@ from experiment.study.store import open_participant, trial_id
 from experiment.wire import bus
 from experiment.wire.bus import ask, free_port
 from experiment.wire.messages import encode_json, seal
-from tests.conftest import run_main, short_pilot
+from tests.conftest import run_main, tiny_protocol
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -47,10 +47,8 @@ def _forge(s, keys: bus.Keys, pid: str, stop: threading.Event) -> int:
 
 
 def test_forged_ticks_and_trial_ended_events_are_rejected_counted_and_never_stored(tmp_path, cli):
-    text = short_pilot()
-    (tmp_path / "tiny.yaml").write_text(
-        text.replace("scenarios: [crossing, delayed_remaining]", "scenarios: [crossing]")
-    )
+    tiny = tiny_protocol(tmp_path)
+    tiny.write_text(tiny.read_text().replace("veh_start: 45.0", "veh_start: 30.0"))  # 7 s trials
     run_main("participant", "new", "--protocol", str(tmp_path / "tiny.yaml"), "--id", "A1", "--data", str(tmp_path))
     rig, endpoint = f"a{os.getpid()}x{random.randrange(1 << 30)}", f"tcp/127.0.0.1:{free_port()}"
     loop = subprocess.Popen(

@@ -14,7 +14,7 @@ import pytest
 
 from experiment.core.algorithms import PARAMS
 from experiment.wire import bus
-from tests.conftest import own_misses
+from tests.conftest import own_misses, short_pilot
 
 from .conftest import capture, decode_frame, shot, strings, wait_for
 
@@ -36,8 +36,8 @@ def forbidden_words() -> set[str]:
 @pytest.mark.parametrize(
     "scenarios,trials,strict",
     [
-        # one scenario: three trials and both questionnaires, in the default run beside other tests (it
-        # holds no deadline, so it needs no quiet machine); blind, and every miss reported
+        # one scenario: three 45 m trials and both questionnaires, in the default run beside other tests
+        # (it holds no deadline, so it needs no quiet machine); blind, and every miss reported
         ("[crossing]", 3, False),
         # the whole pilot session, and issue #9's "rendering never costs the loop a deadline" (of its own:
         # 9 of 9 runs since the nodes keep idle CPUs polling; about one in seven missed one before)
@@ -49,7 +49,7 @@ def test_the_demo_in_a_browser_is_blind_and_counts_the_loops_misses(
 ):
     witness = request.getfixturevalue("witness") if strict else None  # strict: the machine to itself
     pport, mport = bus.free_port(), bus.free_port()
-    pilot = (ROOT / "protocols" / "pilot.yaml").read_text()
+    pilot = (ROOT / "protocols" / "pilot.yaml").read_text() if strict else short_pilot()  # 45 m trials: 9 s, not 14 s
     (tmp_path / "demo.yaml").write_text(
         pilot.replace("scenarios: [crossing, delayed_remaining]", f"scenarios: {scenarios}")
     )
