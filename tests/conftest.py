@@ -337,7 +337,10 @@ def default_endpoint(request):
 # pause of the host are forgiven (the witness), but this VM's host also slows a vCPU without
 # stopping it, seen once in ~5 clean runs of the suite (6 misses of 12-31 ms in 0.6 s, the
 # witness quiet). A regression of the loop fails both runs; the rerun shows as an R in the report.
+# They run first, one after another on one worker: scattered, each waited for whatever long test
+# the other worker was in (up to the demo's 55 s).
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if _needs_the_machine(item):
             item.add_marker(pytest.mark.flaky(reruns=int(os.environ.get("HIL_RERUNS", "1"))))
+    items.sort(key=lambda item: not _needs_the_machine(item))  # stable: each part in its files' order
