@@ -26,77 +26,40 @@ from experiment.wire.messages import (
     encode_json,
     encode_tracker,
 )
-from tests.conftest import own_misses
+from tests.conftest import Rig, own_misses
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-class Rig:
-    """A loop node in its own process, and helpers to add nodes and talk to it."""
+class LoopRig(Rig):
+    """The conftest's :class:`Rig` with a loop node of its own on a free port, and helpers to add
+    simulated participants and talk to the loop."""
 
     def __init__(self, tmp: Path):
+        super().__init__(tmp)
         self.name = f"t{os.getpid()}x{random.randrange(1 << 30)}"
         self.endpoint = f"tcp/127.0.0.1:{free_port()}"
-        self.tmp = tmp
-        self.procs: list[subprocess.Popen] = []
-        self.loop = self.spawn("loop", "--rig", self.name, "--listen", self.endpoint)
-
-    def spawn(self, *args: str) -> subprocess.Popen:
-        log = open(self.tmp / f"{args[0]}-{len(self.procs)}.log", "w")
-        p = subprocess.Popen(
-            [sys.executable, "-m", "experiment", *args],
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            cwd=ROOT,
-            env={**os.environ, "PYTHONPATH": str(ROOT)},
-        )
-        self.procs.append(p)
-        return p
+        self.loop = self.start("loop", "--rig", self.name, "--listen", self.endpoint)
 
     def participant(self, scenario: str, seed: int = 1, *extra: str) -> subprocess.Popen:
-        return self.spawn(
-            "sim-participant",
-            "--scenario",
-            scenario,
-            "--seed",
-            str(seed),
-            "--rig",
-            self.name,
-            "--connect",
-            self.endpoint,
-            *extra,
-        )
+        args = ("--scenario", scenario, "--seed", str(seed), "--rig", self.name, "--connect", self.endpoint)
+        return self.start("sim-participant", *args, *extra)
 
     def session(self):
         return bus.session(bus.Endpoints.node([self.endpoint]), wait=30.0, say=lambda m: None)
 
-    def stop(self) -> list[int]:
-        """SIGINT every process (as Ctrl-C would) and return their exit codes."""
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        codes = []
-        for p in reversed(self.procs):
-            try:
-                codes.append(p.wait(15))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes.append("hung")
-        return codes
-
-    def logs(self) -> str:
-        return "\n".join(f"--- {f.name}\n{f.read_text()}" for f in sorted(self.tmp.glob("*.log")))
-
 
 @pytest.fixture
 def rig(tmp_path):
-    r = Rig(tmp_path)
-    yield r
-    codes = r.stop()
+    r = LoopRig(tmp_path)
+    try:
+        yield r
+    finally:
+        codes = r.stop()
     assert all(c == 0 for c in codes), f"a node did not exit cleanly: {codes}\n{r.logs()}"
 
 
-def start(s, rig: Rig, **req) -> dict:
+def start(s, rig: LoopRig, **req) -> dict:
     """Start a trial once the participant's samples flow (the loop refuses before)."""
     deadline = time.monotonic() + 30.0
     while True:
@@ -315,7 +278,7 @@ def test_the_live_preflight_with_a_simulated_participant_passes_20_times_in_20(t
     failures = []
     for i in range(20):
         (tmp_path / str(i)).mkdir()
-        rig = Rig(tmp_path / str(i))
+        rig = LoopRig(tmp_path / str(i))
         try:
             rig.participant("follow", i)
             said: list[str] = []
@@ -352,7 +315,7 @@ def _net_table(name: str) -> list[tuple[str, str, str]]:
 
 def test_default_config_listens_on_loopback_only_and_sends_no_multicast(rig, tmp_path):
     rig.participant("remaining", 2)
-    rig.spawn("record", "--rig", rig.name, "--connect", rig.endpoint, "--out", str(tmp_path / "r.sqlite"))
+    rig.start("record", "--rig", rig.name, "--connect", rig.endpoint, "--out", str(tmp_path / "r.sqlite"))
     with rig.session() as s:
         start(s, rig, trial_id="T2", algorithm="nia", scenario="remaining")
         time.sleep(2.0)
