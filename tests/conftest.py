@@ -339,8 +339,12 @@ def default_endpoint(request):
 # witness quiet). A regression of the loop fails both runs; the rerun shows as an R in the report.
 # They run first, one after another on one worker: scattered, each waited for whatever long test
 # the other worker was in (up to the demo's 55 s).
+# A test that takes the witness is a realtime one, marked so before `-m` selects.
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if _needs_the_machine(item):
+            if item.get_closest_marker("realtime") is None:
+                item.add_marker(pytest.mark.realtime)
             item.add_marker(pytest.mark.flaky(reruns=int(os.environ.get("HIL_RERUNS", "1"))))
     items.sort(key=lambda item: not _needs_the_machine(item))  # stable: each part in its files' order
