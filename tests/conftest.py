@@ -264,12 +264,12 @@ def heard_nonce(session, keys, item: str, timeout: float = 5.0) -> str:
 
 
 # -- The machine to itself for tests that measure time ------------------------------------------
-# Under xdist (pyproject's addopts) two tests run at once, one per core. A test that asserts
+# Under xdist (pyproject's addopts) three tests run at once on two cores. A test that asserts
 # deadlines or arrival times needs a quiet machine, as a lab PC running a session has: it takes
 # the room exclusively, every other test shares it. A turnstile in front of the room gives the
 # exclusive test priority: once it waits, no new shared test enters, and it runs as soon as the
 # running ones end. A worker whose next test needs the machine too keeps it: each hand-over
-# costs the wait for the other worker's running test.
+# costs the wait for the other workers' running tests.
 
 
 def _needs_the_machine(item) -> bool:
@@ -338,7 +338,7 @@ def default_endpoint(request):
 # stopping it, seen once in ~5 clean runs of the suite (6 misses of 12-31 ms in 0.6 s, the
 # witness quiet). A regression of the loop fails both runs; the rerun shows as an R in the report.
 # They run first, one after another on one worker: scattered, each waited for whatever long test
-# the other worker was in (up to the demo's 55 s).
+# another worker was in (up to the demo's 55 s).
 # A test that takes the witness is a realtime one, marked so before `-m` selects.
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):

@@ -242,6 +242,7 @@ def _wakeup_latency_us() -> int:
         return int.from_bytes(f.read(4), sys.byteorder)
 
 
+@pytest.mark.realtime  # the PM QoS request is the machine's: no other test's loop node may hold one meanwhile
 def test_a_real_time_process_keeps_idle_cpus_polling_while_it_lives():
     """The PM QoS request is held for the process's life and ends with it, even on SIGKILL."""
     if not os.access(QOS, os.W_OK):
