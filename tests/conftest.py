@@ -333,13 +333,12 @@ def default_endpoint(request):
         yield
 
 
-# A test that holds the loop to its deadlines runs once more if it fails. Misses inside a
-# pause of the host are forgiven (the witness), but this VM's host also slows a vCPU without
-# stopping it, seen once in ~5 clean runs of the suite (6 misses of 12-31 ms in 0.6 s, the
-# witness quiet). A regression of the loop fails both runs; the rerun shows as an R in the report.
-# They run first, one after another on one worker: scattered, each waited for whatever long test
-# another worker was in (up to the demo's 55 s).
-# A test that takes the witness is a realtime one, marked so before `-m` selects.
+# The tests that need the machine. One that takes the witness is marked realtime here, before `-m`
+# selects. Each runs once more if it fails: misses inside a pause of the host are forgiven (the
+# witness), but this VM's host also slows a vCPU without stopping it, seen once in ~5 clean runs of
+# the suite (6 misses of 12-31 ms in 0.6 s, the witness quiet); a regression of the loop fails both
+# runs, and the rerun shows as an R in the report. They run first, one after another on one worker:
+# scattered, each waited for whatever long test another worker was in (up to the demo's 55 s).
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
     for item in items:
