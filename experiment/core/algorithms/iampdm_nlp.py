@@ -16,6 +16,7 @@ structure FATROP needs survives.
 
 from __future__ import annotations
 
+import atexit
 import functools
 import hashlib
 import os
@@ -120,12 +121,21 @@ def cache_dir() -> Path:
     return Path(root)
 
 
+def _own_dir() -> Path:
+    """A directory of this process's, removed when it exits: where the NLP is compiled when
+    the cache cannot be written (a read-only home): compiled still, but once per process."""
+    d = Path(tempfile.mkdtemp(prefix="hil-nlp-"))
+    atexit.register(shutil.rmtree, d, True)
+    return d
+
+
 def _compile(solver_fn: ca.Function) -> Path | None:
     """C code of the NLP's functions compiled once per machine, keyed by its hash.
 
     Generated code evaluates the NLP several times faster than CasADi's virtual
     machine. Written to a temporary name and renamed, so concurrent processes
-    never load a half-written library; None when no C compiler is available."""
+    never load a half-written library; None when no C compiler is available. A cache that
+    cannot be written is passed by (:func:`_own_dir`), never a reason to fail."""
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         try:
@@ -140,7 +150,13 @@ def _compile(solver_fn: ca.Function) -> Path | None:
         cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
         if cc is None:
             return None
-        lib.parent.mkdir(parents=True, exist_ok=True)
+        probe = lib.with_suffix(f".{os.getpid()}.probe")
+        try:
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            probe.touch()
+            probe.unlink()
+        except OSError:
+            lib = _own_dir() / lib.name
         part = lib.with_suffix(f".{os.getpid()}.part")
         done = subprocess.run(
             [cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)], capture_output=True
