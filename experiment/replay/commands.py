@@ -7,7 +7,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..wire.flags import page_host, playback_speed, port, trial_time
+from ..wire.flags import data_dir, page_host, playback_speed, port, trial_time
 from ..wire.messages import json_safe
 
 
@@ -28,7 +28,7 @@ def add_replay(sub) -> None:
     rp.add_argument("--algorithm", choices=NAMES, help="counterfactual: drive the recorded pedestrian with this one")
     rp.add_argument("--params", help="counterfactual: YAML parameter file for the algorithm")
     rp.add_argument("--param", action="append", metavar="KEY=VALUE", help="counterfactual: override one parameter")
-    rp.add_argument("--data", default="participants", help="data directory (default participants/)")
+    rp.add_argument("--data", type=data_dir, default="participants", help="data directory (default participants/)")
     rp.add_argument("--json", action="store_true")
     rp.add_argument("--unblind", action="store_true", help="name the algorithm behind each color (colors only without)")
     rp.add_argument("--view", action="store_true", help="play the trial into the participant's view and the monitor")
@@ -259,7 +259,7 @@ def add_show(sub) -> None:
     sh.add_argument("--algorithm", choices=NAMES, help="also draw this algorithm's open-loop counterfactual")
     sh.add_argument("--params", help="... with this YAML parameter file")
     sh.add_argument("--param", action="append", metavar="KEY=VALUE", help="... with this parameter (repeatable)")
-    sh.add_argument("--data", default="participants", help="data directory (default participants/)")
+    sh.add_argument("--data", type=data_dir, default="participants", help="data directory (default participants/)")
     sh.add_argument(
         "--unblind", action="store_true", help="name the algorithm and draw its own decisions (I*, a_cmd, statuses)"
     )

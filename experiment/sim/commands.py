@@ -11,7 +11,7 @@ from pathlib import Path
 from ..analysis.commands import print_json
 from ..core.metrics import METRICS
 from ..core.params import ConfigError
-from ..wire.flags import count, page_host, port
+from ..wire.flags import count, data_dir, page_host, port
 
 
 def add_demo(sub) -> None:
@@ -28,7 +28,7 @@ def add_demo(sub) -> None:
     d.add_argument("--host", default="127.0.0.1", help="address the pages are served on (default 127.0.0.1)")
     d.add_argument("--insecure", action="store_true", help="allow --host beyond loopback: plain HTTP pages")
     d.add_argument("--screen", help="show the participant's page head-coupled on this wall screen (YAML)")
-    d.add_argument("--data", help="data directory (default: a fresh temporary one)")
+    d.add_argument("--data", type=data_dir, help="data directory (default: a fresh temporary one)")
     d.add_argument("--headless", action="store_true", help="no session: every algorithm in every scenario, a table")
     d.add_argument("--runs", type=count(1), help="--headless: pedestrians per algorithm × scenario (30)")
     d.add_argument("--algorithm", action="append", choices=NAMES, help="--headless: only this algorithm (repeatable)")
@@ -177,7 +177,9 @@ def add_simulate_study(sub) -> None:
     )
     vs.add_argument("--protocol", required=True, help="study protocol YAML")
     vs.add_argument("--participants", type=count(1), required=True, metavar="N", help="how many simulated participants")
-    vs.add_argument("--data", required=True, help="data directory for their stores (empty, or this study's)")
+    vs.add_argument(
+        "--data", type=data_dir, required=True, help="data directory for their stores (empty, or this study's)"
+    )
     vs.add_argument("--seed", type=count(0), help="the participants' seed: plans and traits (default: the protocol's)")
     vs.add_argument(
         "--cohort", metavar="FILE", help="who the participants are: a cohort file (default: the uniform cohort)"

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..core.params import ConfigError, key_values
-from ..wire.flags import add_bus_flags, answer_delay, count, port, seconds
+from ..wire.flags import add_bus_flags, answer_delay, count, data_dir, port, seconds
 
 
 def add_participant(sub) -> None:
@@ -19,7 +19,7 @@ def add_participant(sub) -> None:
     pa.add_argument("--seed", type=count(0), help="plan seed (default: the protocol's)")
     pa.add_argument("--index", type=count(0), help="counterbalancing index (default: participants so far)")
     pa.add_argument("--demographic", action="append", metavar="KEY=VALUE", help="kept apart from the data")
-    pa.add_argument("--data", default="participants", help="data directory (default participants/)")
+    pa.add_argument("--data", type=data_dir, default="participants", help="data directory (default participants/)")
     pa.set_defaults(func=participant)
 
 
@@ -73,7 +73,7 @@ def add_plan(sub) -> None:
     pl.add_argument("id")
     pl.add_argument("--json", action="store_true")
     pl.add_argument("--unblind", action="store_true", help="also show which algorithm each color hides")
-    pl.add_argument("--data", default="participants")
+    pl.add_argument("--data", type=data_dir, default="participants")
     pl.set_defaults(func=plan)
 
 
@@ -107,7 +107,7 @@ def add_export(sub) -> None:
     )
     ex.add_argument("--out", required=True)
     ex.add_argument("--unblind", action="store_true", help="add the algorithm behind each color")
-    ex.add_argument("--data", default="participants")
+    ex.add_argument("--data", type=data_dir, default="participants")
     ex.set_defaults(func=export)
 
 
@@ -179,7 +179,7 @@ def add_run(sub) -> None:
         "--yes", action="store_true", help="start each trial without waiting for Enter or the monitor's Start"
     )
     ru.add_argument("--pace", type=float, default=0.0, help=argparse.SUPPRESS)
-    ru.add_argument("--data", default="participants")
+    ru.add_argument("--data", type=data_dir, default="participants")
     add_bus_flags(ru, hub=False)
     ru.set_defaults(func=run)
 
@@ -233,7 +233,7 @@ def add_exclude(sub) -> None:
     xc.add_argument("id")
     xc.add_argument("--reason", help="why (recorded), e.g. 'could not recall which color was which'")
     xc.add_argument("--undo", action="store_true", help="remove the exclusion")
-    xc.add_argument("--data", default="participants")
+    xc.add_argument("--data", type=data_dir, default="participants")
     xc.set_defaults(func=exclude)
 
 
@@ -278,7 +278,7 @@ def add_import_xdf(sub) -> None:
     p.add_argument("--participant", required=True, help="the participant whose trials the recording holds")
     p.add_argument("--rig", help="the rig whose markers to use (default: the one marker stream hil-<rig>-markers)")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv", help="csv (default) or parquet")
-    p.add_argument("--data", default="participants", help="data directory (default participants/)")
+    p.add_argument("--data", type=data_dir, default="participants", help="data directory (default participants/)")
     p.set_defaults(func=import_xdf)
 
 

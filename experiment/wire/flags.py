@@ -9,6 +9,7 @@ import math
 import re
 import socket
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 from .messages import RIG_PATTERN
@@ -55,6 +56,18 @@ def _host_name(text: str) -> str | None:
 
 
 host_name = flag_type(_host_name, bool, "a DNS name (letters, digits, '-' and dots) or an IP address")
+
+
+def _directory(text: str) -> str | None:
+    """``text`` if it is a directory, or one that can be made (no file where a directory of its path would be)."""
+    path = Path(text).expanduser()
+    for p in (path, *path.parents):
+        if p.exists():
+            return text if p.is_dir() else None
+    return text
+
+
+data_dir = flag_type(_directory, bool, "a directory, or a path where one can be made (no file on its way)")
 
 
 LOOPBACK = frozenset({"127.0.0.1", "localhost", "::1"})

@@ -164,6 +164,20 @@ def test_bad_flags_name_the_flag_and_what_is_allowed(capsys, tmp_path, argv, mes
     assert rc == 2 and message in err, err
 
 
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("participant", "list"),
+        ("demo", "--headless"),
+        ("simulate-study", "--protocol", str(PILOT), "--participants", "2"),
+    ],
+)
+def test_a_data_directory_with_a_file_on_its_way_is_named_before_anything_runs(capsys, tmp_path, argv):
+    (tmp_path / "a-file").write_text("")
+    rc, _, err = run(capsys, *argv, "--data", str(tmp_path / "a-file" / "study"))
+    assert rc == 2 and f"--data: '{tmp_path / 'a-file' / 'study'}' is not allowed; expected a directory" in err, err
+
+
 def test_a_huge_csv_field_and_a_rating_off_the_scale(capsys, tmp_path):
     f = tmp_path / "ratings.csv"
     f.write_text("participant,algorithm,score\nP01,iampdm," + "9" * 200_000 + "\n")
