@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -59,6 +60,19 @@ def config_path() -> Path:
     return Path(root) / "lsl_api-machine.cfg"
 
 
+def _spare_path() -> Path:
+    """Where it is written when the cache cannot be (a read-only home): this user's temporary directory."""
+    return Path(tempfile.gettempdir()) / f"hil-experiment-{os.getuid()}" / "lsl_api-machine.cfg"
+
+
+def _write_config(path: Path) -> None:
+    if not path.is_file() or path.read_text() != MACHINE_CONFIG:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(MACHINE_CONFIG)
+        os.replace(tmp, path)
+
+
 def use_lsl_config(scope: str, say: Callable[[str], object] | None = None) -> str | None:
     """Point liblsl at the rig's configuration before this process first uses it (liblsl reads its
     configuration once, at its first resolve, outlet or inlet); the path, or None for ``lan``. The
@@ -67,15 +81,15 @@ def use_lsl_config(scope: str, say: Callable[[str], object] | None = None) -> st
         raise ValueError(f"--lsl-scope {scope!r} is not allowed; allowed: {', '.join(SCOPES)}")
     if scope == "lan":
         (say or (lambda m: print(m, file=sys.stderr)))(LAN_SCOPE_NOTE)
-        if os.environ.get("LSLAPICFG") == str(config_path()):  # inherited from a machine-scope parent
+        if os.environ.get("LSLAPICFG") in (str(config_path()), str(_spare_path())):  # from a machine-scope parent
             del os.environ["LSLAPICFG"]
         return os.environ.get("LSLAPICFG")
     path = config_path()
-    if not path.is_file() or path.read_text() != MACHINE_CONFIG:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(MACHINE_CONFIG)
-        os.replace(tmp, path)
+    try:
+        _write_config(path)
+    except OSError:
+        path = _spare_path()
+        _write_config(path)
     os.environ["LSLAPICFG"] = str(path)
     return str(path)
 

@@ -3,6 +3,8 @@ the commands' refusals of bad input (no process, no liblsl traffic)."""
 
 import json
 import math
+import os
+from pathlib import Path
 
 import pytest
 
@@ -117,3 +119,16 @@ def test_another_streams_sample_belongs_to_a_trial_only_inside_it_the_rigs_marke
     assert list(rows["ch0"]) == [2.0, 3.0] and rows["t"].between(0, 5.0).all()  # CI once kept one at -0.4 ms
     marks = xdf._markers_table("P1", [{"lsl_time": 9.9996, "marker": "trial_start"}], windows)
     assert marks["trial"][0] == "T1" and abs(marks["t"][0] + 4e-4) < 1e-9
+
+
+def test_a_cache_that_cannot_be_written_puts_the_machine_scope_config_in_the_temporary_directory(tmp_path, monkeypatch):
+    """A read-only home: discovery still stays on the machine, never a failed bridge."""
+    from experiment.lab.lsl import MACHINE_CONFIG, use_lsl_config
+
+    (tmp_path / "a-file").write_text("")
+    monkeypatch.setenv("HIL_CACHE", str(tmp_path / "a-file" / "cache"))  # no directory can be made under a file
+    monkeypatch.delenv("LSLAPICFG", raising=False)
+    path = Path(use_lsl_config("machine"))
+    assert path.read_text() == MACHINE_CONFIG and not path.is_relative_to(tmp_path)
+    assert os.environ["LSLAPICFG"] == str(path)
+    assert use_lsl_config("lan", say=lambda m: None) is None and "LSLAPICFG" not in os.environ  # and lan drops it
