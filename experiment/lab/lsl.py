@@ -15,7 +15,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..core.cache import cache_dir
 from ..core.params import build, param
 from ..wire import bus
 from ..wire.messages import JoystickMessage, TrackerMessage, encode_joystick, encode_json, encode_tracker
@@ -55,22 +55,8 @@ AXES = ("x", "-x", "y", "-y", "z", "-z")
 
 
 def config_path() -> Path:
-    """Where the machine-scope configuration is written ($HIL_CACHE, else ~/.cache/hil-experiment)."""
-    root = os.environ.get("HIL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hil-experiment")
-    return Path(root) / "lsl_api-machine.cfg"
-
-
-def _spare_path() -> Path:
-    """Where it is written when the cache cannot be (a read-only home): this user's temporary directory."""
-    return Path(tempfile.gettempdir()) / f"hil-experiment-{os.getuid()}" / "lsl_api-machine.cfg"
-
-
-def _write_config(path: Path) -> None:
-    if not path.is_file() or path.read_text() != MACHINE_CONFIG:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_text(MACHINE_CONFIG)
-        os.replace(tmp, path)
+    """Where the machine-scope configuration is written (core.cache: $HIL_CACHE, else ~/.cache/hil-experiment)."""
+    return cache_dir() / "lsl_api-machine.cfg"
 
 
 def use_lsl_config(scope: str, say: Callable[[str], object] | None = None) -> str | None:
@@ -81,15 +67,14 @@ def use_lsl_config(scope: str, say: Callable[[str], object] | None = None) -> st
         raise ValueError(f"--lsl-scope {scope!r} is not allowed; allowed: {', '.join(SCOPES)}")
     if scope == "lan":
         (say or (lambda m: print(m, file=sys.stderr)))(LAN_SCOPE_NOTE)
-        if os.environ.get("LSLAPICFG") in (str(config_path()), str(_spare_path())):  # from a machine-scope parent
+        if os.environ.get("LSLAPICFG") == str(config_path()):  # inherited from a machine-scope parent
             del os.environ["LSLAPICFG"]
         return os.environ.get("LSLAPICFG")
     path = config_path()
-    try:
-        _write_config(path)
-    except OSError:
-        path = _spare_path()
-        _write_config(path)
+    if not path.is_file() or path.read_text() != MACHINE_CONFIG:
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_text(MACHINE_CONFIG)
+        os.replace(tmp, path)
     os.environ["LSLAPICFG"] = str(path)
     return str(path)
 

@@ -143,8 +143,9 @@ def test_the_softened_distance_constraint_is_exact_whenever_a_plan_satisfying_it
 
 
 def test_a_solver_cache_that_cannot_be_written_still_gives_a_compiled_solver(tmp_path, monkeypatch):
-    """A read-only home: the NLP compiles into a directory of the process's own, never fails."""
+    """A read-only home: the NLP compiles into core.cache's spare directory, never fails."""
     import shutil
+    import tempfile
 
     import casadi as ca
 
@@ -154,8 +155,10 @@ def test_a_solver_cache_that_cannot_be_written_still_gives_a_compiled_solver(tmp
         pytest.skip("no C compiler: the solver runs uncompiled")
     (tmp_path / "a-file").write_text("")
     monkeypatch.setenv("HIL_CACHE", str(tmp_path / "a-file" / "cache"))  # no directory can be made under a file
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
     problem, eq = iampdm_nlp.nlp(3, 0.3, 0.1, "per_stage")
     lib = iampdm_nlp._compile(ca.nlpsol("small", "ipopt", problem, {"expand": True}))
-    assert lib is not None and lib.is_file() and not lib.is_relative_to(tmp_path)
+    assert lib is not None and lib.is_file() and lib.parent.parent == tmp_path / "tmp"
     solver = ca.nlpsol("small", "ipopt", str(lib), iampdm_nlp._options("ipopt", eq, 10, 1e-6, 1e-3))
     assert solver.n_in() > 0  # it loads

@@ -123,12 +123,16 @@ def test_another_streams_sample_belongs_to_a_trial_only_inside_it_the_rigs_marke
 
 def test_a_cache_that_cannot_be_written_puts_the_machine_scope_config_in_the_temporary_directory(tmp_path, monkeypatch):
     """A read-only home: discovery still stays on the machine, never a failed bridge."""
+    import tempfile
+
     from experiment.lab.lsl import MACHINE_CONFIG, use_lsl_config
 
     (tmp_path / "a-file").write_text("")
     monkeypatch.setenv("HIL_CACHE", str(tmp_path / "a-file" / "cache"))  # no directory can be made under a file
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
     monkeypatch.delenv("LSLAPICFG", raising=False)
     path = Path(use_lsl_config("machine"))
-    assert path.read_text() == MACHINE_CONFIG and not path.is_relative_to(tmp_path)
+    assert path.read_text() == MACHINE_CONFIG and path.parent.parent == tmp_path / "tmp"
     assert os.environ["LSLAPICFG"] == str(path)
     assert use_lsl_config("lan", say=lambda m: None) is None and "LSLAPICFG" not in os.environ  # and lan drops it

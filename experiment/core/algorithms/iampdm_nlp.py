@@ -16,7 +16,6 @@ structure FATROP needs survives.
 
 from __future__ import annotations
 
-import atexit
 import functools
 import hashlib
 import os
@@ -28,6 +27,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from ..cache import cache_dir
 
 NU = 2  # input [u (acceleration), slack of eq. 7]
 # parameters: x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε,
@@ -115,27 +116,12 @@ def _options(solver: str, eq: list[bool], max_iter: int, tol: float, mu_init: fl
     }
 
 
-def cache_dir() -> Path:
-    """Where compiled NLPs are kept between processes ($HIL_CACHE, else ~/.cache)."""
-    root = os.environ.get("HIL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "hil-experiment")
-    return Path(root)
-
-
-def _own_dir() -> Path:
-    """A directory of this process's, removed when it exits: where the NLP is compiled when
-    the cache cannot be written (a read-only home): compiled still, but once per process."""
-    d = Path(tempfile.mkdtemp(prefix="hil-nlp-"))
-    atexit.register(shutil.rmtree, d, True)
-    return d
-
-
 def _compile(solver_fn: ca.Function) -> Path | None:
     """C code of the NLP's functions compiled once per machine, keyed by its hash.
 
     Generated code evaluates the NLP several times faster than CasADi's virtual
     machine. Written to a temporary name and renamed, so concurrent processes
-    never load a half-written library; None when no C compiler is available. A cache that
-    cannot be written is passed by (:func:`_own_dir`), never a reason to fail."""
+    never load a half-written library; None when no C compiler is available."""
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         try:
@@ -150,13 +136,6 @@ def _compile(solver_fn: ca.Function) -> Path | None:
         cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
         if cc is None:
             return None
-        probe = lib.with_suffix(f".{os.getpid()}.probe")
-        try:
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            probe.touch()
-            probe.unlink()
-        except OSError:
-            lib = _own_dir() / lib.name
         part = lib.with_suffix(f".{os.getpid()}.part")
         done = subprocess.run(
             [cc, "-O2", "-shared", "-fPIC", str(Path(tmp, "iampdm_nlp.c")), "-o", str(part)], capture_output=True
