@@ -18,14 +18,14 @@ from __future__ import annotations
 import math
 from concurrent.futures import Executor
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from ..pedestrian import NO_DISCOUNT, Discount, discounted_intention, onset_speed
+from ..pedestrian import NO_DISCOUNT, discounted_intention, onset_speed
 from ..scene import Zone
 from .base import BuiltBase, Decision, Observation, built_status, track_speed
-from .iampdm_nlp import NU, bounds, build_solver, objective, state_size
+from .iampdm_nlp import bounds, build_solver, input_size, objective, state_size
 from .iampdm_params import IampdmParams
 from .iampdm_start import braking, going, rollout, shifted, shifted_multipliers, with_slack
 
@@ -74,14 +74,15 @@ class Problem(NamedTuple):
     p: np.ndarray
     lbx: np.ndarray
     ubx: np.ndarray
-    d_min: float  # [m] d*_min of eq. (8)–(9)
+    d_min: Any  # [m] d*_min of eq. (8)–(9) (with several pedestrians, a tuple: one each)
+    d_sq: Any  # [m²] its square (... one each)
 
 
 @dataclass(frozen=True)
 class MpcMemory:
     """Between decisions: the discount, the warm start and the last good plan."""
 
-    discount: Discount = NO_DISCOUNT
+    discount: Any = NO_DISCOUNT  # a Discount (with several pedestrians, a tuple: one each)
     start: Start | None = None  # where the next solve of the chosen class starts
     rival: Start | None = None  # ... and of the other class, while it is a minimum of its own
     chosen: int = 1  # the class applied last (an index of CLASSES); a trial starts going
@@ -89,7 +90,7 @@ class MpcMemory:
     plan_age: int = 0  # decisions since that plan was made
     accel: float = 0.0  # last commanded acceleration (for the jerk-limited fallback)
     cost: float = math.nan  # cost of the plan applied last
-    d_min: float = 0.0  # [m] d*_min of the last decision
+    d_min: Any = 0.0  # [m] d*_min of the last decision (... a tuple: one each)
 
 
 class Iampdm:
@@ -97,33 +98,32 @@ class Iampdm:
 
     name = "iampdm"
 
+    pedestrians = 1  # the NLP's pedestrian models (iampdm_group.GroupIampdm: several)
+
     def __init__(self, params: IampdmParams | None = None, helper: Executor | None = None):
         """``helper``: a one-thread executor on which the solves from guesses run beside the
         warm solve (the loop node's second core). FATROP's results are bit-identical on any
         thread, so decisions do not depend on it; IPOPT's MUMPS is not thread-safe and never
         uses it."""
         self.params = params or IampdmParams()
-        prm = self.params
+        prm, m = self.params, self.pedestrians
         self.period = prm.dt
-        self.nx = state_size(prm.safety_cost)
+        self.nx = state_size(prm.safety_cost, m)
         self.helper = helper if prm.solver == "fatrop" else None
         # warm starts sit near the optimum: a small initial barrier; cold guesses need a large one
         build = (prm.horizon, prm.dt, prm.solver)
-        self._warm, eq, self.compiled = build_solver(
-            *build, prm.max_iter, prm.tol, 1e-3, prm.compiled, safety=prm.safety_cost
-        )
-        self._cold, _, _ = build_solver(
-            *build, prm.restart_max_iter, prm.tol, 1e-1, prm.compiled, safety=prm.safety_cost
-        )
+        kw = {"safety": prm.safety_cost, "pedestrians": m}
+        self._warm, eq, self.compiled = build_solver(*build, prm.max_iter, prm.tol, 1e-3, prm.compiled, **kw)
+        self._cold, _, _ = build_solver(*build, prm.restart_max_iter, prm.tol, 1e-1, prm.compiled, **kw)
         # the rival class's solvers: their own instances, as they may run on the helper thread
         rival = (prm.rival_max_iter, 1e-3)
-        self._rival_warm = build_solver(*build, *rival, 1e-3, prm.compiled, safety=prm.safety_cost, copy=1)[0]
-        self._rival_cold = build_solver(*build, *rival, 1e-1, prm.compiled, safety=prm.safety_cost, copy=1)[0]
-        self._objective = objective(prm.horizon, prm.dt, safety=prm.safety_cost)
+        self._rival_warm = build_solver(*build, *rival, 1e-3, prm.compiled, copy=1, **kw)[0]
+        self._rival_cold = build_solver(*build, *rival, 1e-1, prm.compiled, copy=1, **kw)[0]
+        self._objective = objective(prm.horizon, prm.dt, **kw)
         self._lbg = np.zeros(eq.size)
         self._ubg = np.where(eq, 0.0, np.inf)
-        self._lbx, self._ubx = bounds(prm.horizon, self.nx, prm.v_max, prm.a_min, prm.a_max)
-        self._stride = self.nx + NU
+        self._lbx, self._ubx = bounds(prm.horizon, self.nx, prm.v_max, prm.a_min, prm.a_max, m)
+        self._stride = self.nx + input_size(m)
         self._onset_speed = onset_speed(prm.discount_onset, prm.deadlock_speed)
 
     def initial_memory(self) -> MpcMemory:
@@ -131,28 +131,18 @@ class Iampdm:
 
     def decide(self, memory: MpcMemory, obs: Observation) -> tuple[MpcMemory, Decision]:
         prm = self.params
-        discount, i_star = discounted_intention(
-            memory.discount,
-            obs.t,
-            obs.intention,
-            obs.still_since,
-            obs.zone,
-            prm.k_d,
-            prm.intention_band,
-            obs.v_veh,
-            self._onset_speed,
-        )
+        discount, i_star, scale = self.intentions(memory, obs)
         if obs.ped_passed or obs.veh_passed:  # Algorithm 1, first branch
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)
             return (MpcMemory(discount=discount, accel=a), Decision(a, "velocity_control", intention_star=i_star))
-        # eq. (8)–(9): intention scales the safety weight and distance outside the CZ
-        pb = self.problem(obs, 1.0 if obs.zone == Zone.CROSSING else i_star)
+        pb = self.problem(obs, scale)
         split = self._split(pb)
         # a warm start from another problem leads nowhere: d*_min jumps when the button is pressed
         # or released, or the pedestrian steps onto the road
-        same = abs(pb.d_min - memory.d_min) <= D_MIN_JUMP
+        same = self._same(pb.d_min, memory.d_min)
         start, rival_start = (memory.start, memory.rival) if same else (None, None)
-        main, rival = (memory.chosen, 1 - memory.chosen) if split else (1, 0)  # one class: the plan is to go
+        # one class: the plan is to go (before every pedestrian)
+        main, rival = (memory.chosen, self._rival(memory, pb)) if split else (self.pedestrians, 0)
         # a guess far costlier than the plan in force descends into that plan's basin (measured): only
         # one class exists there, e.g. going through while the pedestrian is on the road
         if split and same and rival_start is None and memory.cost < math.inf:
@@ -189,6 +179,31 @@ class Iampdm:
         mem = MpcMemory(discount, self._start(best), kept, c, plan, 0, a, best.cost, pb.d_min)
         return mem, Decision(a, status, solve_ms, False, iters, i_star)
 
+    def intentions(self, memory: MpcMemory, obs: Observation) -> tuple[Any, float, Any]:
+        """Eq. (10)'s discount after this observation, I*, and eq. (8)–(9)'s scale of the safety
+        weight and distance: I* outside the CZ, 1 on the road."""
+        prm = self.params
+        discount, i_star = discounted_intention(
+            memory.discount,
+            obs.t,
+            obs.intention,
+            obs.still_since,
+            obs.zone,
+            prm.k_d,
+            prm.intention_band,
+            obs.v_veh,
+            self._onset_speed,
+        )
+        return discount, i_star, 1.0 if obs.zone == Zone.CROSSING else i_star
+
+    @staticmethod
+    def _same(d_min: Any, last: Any) -> bool:
+        return abs(d_min - last) <= D_MIN_JUMP
+
+    def _rival(self, memory: MpcMemory, pb: Problem) -> int:
+        """The class solved beside the one applied last: the other one."""
+        return 1 - memory.chosen
+
     def _better(self, a: Solution, b: Solution) -> bool:
         """Whether plan ``a`` replaces plan ``b``: converged, and keeping d*_min where ``b`` leans
         on the slack (the L1 penalty is exact only within a class: a plan of the other class
@@ -203,7 +218,8 @@ class Iampdm:
 
     def violates(self, sol: Solution) -> bool:
         """The plan leans on the slack of eq. (7): it comes closer than d*_min."""
-        return bool(np.max(sol.z[self._stride + self.nx + 1 :: self._stride]) > SLACK_TOL)
+        s, first = self._stride, self._stride + self.nx + 1
+        return bool(max(np.max(sol.z[first + i :: s]) for i in range(self.pedestrians)) > SLACK_TOL)
 
     def homotopy(self, z: np.ndarray) -> int:
         """The class of a plan: 1 (go) if the vehicle reaches the conflict point before the
@@ -244,7 +260,7 @@ class Iampdm:
         )
         lbx, ubx = self._lbx.copy(), self._ubx.copy()
         lbx[: self.nx] = ubx[: self.nx] = x0
-        return Problem(x0, p, lbx, ubx, d_min)
+        return Problem(x0, p, lbx, ubx, d_min, d_min**2)
 
     def _solve_class(self, c: int, start: Start | None, pb: Problem) -> Solution:
         """One solve of class ``c``: warm from its last iterate, else cold from its guess."""
@@ -277,7 +293,7 @@ class Iampdm:
 
     def _guess_cost(self, c: int, pb: Problem) -> float:
         """The cost of class ``c``'s guess, its slacks at the guess's violation of eq. (7)."""
-        return float(self._objective(self._with_slack(self.guess(c, pb), pb.d_min**2), pb.p))
+        return float(self._objective(self._with_slack(self.guess(c, pb), pb.d_sq), pb.p))
 
     def solve(
         self,
@@ -293,7 +309,7 @@ class Iampdm:
         if shift:
             lam_g0, lam_x0 = self._shift_multipliers(np.asarray(lam_g0), np.asarray(lam_x0))
         sol = solver(
-            x0=self._with_slack(z0, pb.d_min**2),
+            x0=self._with_slack(z0, pb.d_sq),
             p=pb.p,
             lbx=pb.lbx,
             ubx=pb.ubx,
@@ -317,18 +333,18 @@ class Iampdm:
         )
 
     def _shift(self, start: Start, x0: np.ndarray) -> np.ndarray:
-        return shifted(start.z, self.nx, x0)
+        return shifted(start.z, self.nx, x0, self.pedestrians)
 
     def _shift_multipliers(self, lam_g: np.ndarray, lam_x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return shifted_multipliers(lam_g, lam_x, self.nx)
+        return shifted_multipliers(lam_g, lam_x, self.nx, self.pedestrians)
 
-    def _with_slack(self, z: np.ndarray, d_sq: float) -> np.ndarray:
-        return with_slack(z, self.nx, d_sq)
+    def _with_slack(self, z: np.ndarray, d_sq: Any) -> np.ndarray:
+        return with_slack(z, self.nx, d_sq, self.pedestrians)
 
-    def rollout(self, x0: np.ndarray, accel: float) -> np.ndarray:
-        return rollout(self.params, self.nx, x0, accel)
+    def rollout(self, x0: np.ndarray, accel: Any) -> np.ndarray:
+        return rollout(self.params, self.nx, x0, accel, self.pedestrians)
 
-    def braking(self, x0: np.ndarray, d_min: float) -> float:
+    def braking(self, x0: np.ndarray, d_min: Any) -> float:
         return braking(self.params, x0, d_min)
 
     def going(self, x0: np.ndarray) -> float:
@@ -337,13 +353,13 @@ class Iampdm:
     def _fallback(
         self,
         m: MpcMemory,
-        discount: Discount,
+        discount: Any,
         i_star: float,
         obs: Observation,
         solve_ms: float,
         iters: int,
         attempt: Solution,
-        d_min: float,
+        d_min: Any,
     ) -> tuple[MpcMemory, Decision]:
         """The shifted previous plan while it lasts, then jerk-limited braking (SPEC §4).
 

@@ -30,16 +30,27 @@ import numpy as np
 
 from ..cache import cache_dir
 
-NU = 2  # input [u (acceleration), slack of eq. 7]
+NU = 2  # input [u (acceleration), slack of eq. 7] with one pedestrian; one slack more per pedestrian more
 # parameters: x0 (unused: pinned by bounds), w*_safe, d*², w_com, w_ref_veh, w_ref_ped, v_ref_veh, v_ped_ref, c, ε,
-# slack price
+# slack price; then w*_safe and d*² of every further pedestrian
 N_PARAM = 14
 SAFETY_COSTS = ("per_stage", "paper")
+MAX_PEDESTRIANS = 4  # the NLP's cap: the tick budget is measured for 1 to 4 (README, bench loop --pedestrians)
 
 
-def state_size(safety: str) -> int:
-    """[x_veh, v_veh, y_ped, ẏ_ped], and for the paper's safety cost the running sum of eq. (6c)."""
-    return 5 if safety == "paper" else 4
+def state_size(safety: str, pedestrians: int = 1) -> int:
+    """[x_veh, v_veh, (y_ped, ẏ_ped) per pedestrian], and for the paper's safety cost the running
+    sum of eq. (6c) per pedestrian."""
+    return 2 + 2 * pedestrians + (pedestrians if safety == "paper" else 0)
+
+
+def input_size(pedestrians: int = 1) -> int:
+    """[u, a slack of eq. (7) per pedestrian]."""
+    return 1 + pedestrians
+
+
+def param_size(pedestrians: int = 1) -> int:
+    return N_PARAM + 2 * (pedestrians - 1)
 
 
 def _smooth_floor(v: ca.SX, floor: float) -> ca.SX:
@@ -51,25 +62,38 @@ def _sigmoid(a: ca.SX) -> ca.SX:
     return 0.5 * (1 + ca.tanh(0.5 * a))  # 1/(1+exp(−a)) without overflow in exp or its derivative
 
 
-def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> tuple[dict[str, ca.SX], list[bool]]:
-    """The NLP of eq. (3)–(7), stage by stage, with every setting an NLP parameter."""
-    n, nx = horizon, state_size(safety)
+def nlp(
+    horizon: int, dt: float, v_floor: float, safety: str = "per_stage", pedestrians: int = 1
+) -> tuple[dict[str, ca.SX], list[bool]]:
+    """The NLP of eq. (3)–(7), stage by stage, with every setting an NLP parameter.
+
+    With several pedestrians each has the model of eq. (1)–(2), the distance constraint of
+    eq. (7) with its own slack and the safety cost of eq. (6c), each scaled by its own
+    intention (eq. 8–9); with one, the expressions are the single pedestrian's, term for term."""
+    n, m, nx = horizon, pedestrians, state_size(safety, pedestrians)
     x = ca.SX.sym("x", nx)
-    u = ca.SX.sym("u", NU)
-    p = ca.SX.sym("p", N_PARAM)
-    w_safe, d_min_sq, w_com, w_ref_veh, w_ref_ped = p[4], p[5], p[6], p[7], p[8]
+    u = ca.SX.sym("u", input_size(m))
+    p = ca.SX.sym("p", param_size(m))
+    w_com, w_ref_veh, w_ref_ped = p[6], p[7], p[8]
     v_ref_veh, v_ped_ref, c, eps, rho = p[9], p[10], p[11], p[12], p[13]
+    w_safe = [p[4], *(p[N_PARAM + 2 * i] for i in range(m - 1))]
+    d_min_sq = [p[5], *(p[N_PARAM + 2 * i + 1] for i in range(m - 1))]
+    ped = [2 + 2 * i for i in range(m)]  # where each pedestrian's y_ped sits in the state
+    total = [2 + 2 * m + i for i in range(m)]  # ... and, for the paper's safety cost, its running sum
 
     # eq. (4) in the distance convention, with the pedestrian model eq. (1)–(2) as ẏ⁺
-    ttc = x[0] / _smooth_floor(x[1], v_floor) - x[2] / v_ped_ref
-    x_next, y_next = x[0] - dt * x[1] - 0.5 * dt * dt * u[0], x[2] - dt * x[3]
-    rows = [x_next, x[1] + dt * u[0], y_next, v_ped_ref * _sigmoid(ttc - c)]
-    if nx == 5:  # the paper's eq. (6c): Σ_k x_k² + y_k² over the predicted stages
-        rows.append(x[4] + x_next**2 + y_next**2)
+    floor = _smooth_floor(x[1], v_floor)
+    x_next = x[0] - dt * x[1] - 0.5 * dt * dt * u[0]
+    rows, y_next = [x_next, x[1] + dt * u[0]], []
+    for i in ped:
+        y_next.append(x[i] - dt * x[i + 1])
+        rows += [y_next[-1], v_ped_ref * _sigmoid(x[0] / floor - x[i] / v_ped_ref - c)]
+    if safety == "paper":  # the paper's eq. (6c): Σ_k x_k² + y_k² over the predicted stages
+        rows += [x[s] + x_next**2 + y**2 for s, y in zip(total, y_next, strict=True)]
     dyn = ca.Function("F", [x, u, p], [ca.vertcat(*rows)])
 
     xs = [ca.SX.sym(f"x{k}", nx) for k in range(n + 1)]
-    us = [ca.SX.sym(f"u{k}", NU) for k in range(n)]
+    us = [ca.SX.sym(f"u{k}", input_size(m)) for k in range(n)]
     z, g, eq = [], [], []
     cost = ca.SX(0)
     for k in range(n):
@@ -78,15 +102,24 @@ def nlp(horizon: int, dt: float, v_floor: float, safety: str = "per_stage") -> t
         eq += [True] * nx
         if k > 0:
             # eq. (7) softened: d*² ≤ x_veh² + y_ped² + slack, slack ≥ 0 priced by rho
-            g.append(xs[k][0] ** 2 + xs[k][2] ** 2 + us[k][1] - d_min_sq)
-            eq.append(False)
+            for j, i in enumerate(ped):
+                g.append(xs[k][0] ** 2 + xs[k][i] ** 2 + us[k][1 + j] - d_min_sq[j])
+                eq.append(False)
         xn = xs[k + 1]
-        cost += w_com * us[k][0] ** 2 + rho * us[k][1] + 1e-3 * us[k][1] ** 2
-        cost += w_ref_veh * (xn[1] - v_ref_veh) ** 2 + w_ref_ped * (xn[3] - v_ped_ref) ** 2  # eq. (6b)
-        if nx == 4:
-            cost += w_safe / (xn[0] ** 2 + xn[2] ** 2 + eps)  # eq. (6c), a barrier per stage
-    if nx == 5:
-        cost += w_safe / (xs[n][4] + eps)  # eq. (6c) as the paper writes it
+        effort = w_com * us[k][0] ** 2
+        for j in range(m):
+            effort = effort + rho * us[k][1 + j] + 1e-3 * us[k][1 + j] ** 2
+        cost += effort
+        track = w_ref_veh * (xn[1] - v_ref_veh) ** 2
+        for i in ped:
+            track = track + w_ref_ped * (xn[i + 1] - v_ped_ref) ** 2  # eq. (6b)
+        cost += track
+        if safety != "paper":
+            for j, i in enumerate(ped):
+                cost += w_safe[j] / (xn[0] ** 2 + xn[i] ** 2 + eps)  # eq. (6c), a barrier per stage
+    if safety == "paper":
+        for j, s in enumerate(total):
+            cost += w_safe[j] / (xs[n][s] + eps)  # eq. (6c) as the paper writes it
     z.append(xs[n])
     return {"x": ca.vertcat(*z), "f": cost, "g": ca.vertcat(*g), "p": p}, eq
 
@@ -159,12 +192,13 @@ def build_solver(
     v_floor: float = 0.1,
     safety: str = "per_stage",
     copy: int = 0,
+    pedestrians: int = 1,
 ) -> tuple[ca.Function, np.ndarray, bool]:
-    """The NLP solver for one horizon, step and safety cost, built once per process
-    (``copy`` numbers separate instances of the same solver, one per thread).
+    """The NLP solver for one horizon, step, safety cost and number of pedestrians, built once
+    per process (``copy`` numbers separate instances of the same solver, one per thread).
 
     Returns (solver, equality flags of g, whether the NLP runs compiled)."""
-    problem, eq = nlp(horizon, dt, v_floor, safety)
+    problem, eq = nlp(horizon, dt, v_floor, safety, pedestrians)
     opts = _options(solver, eq, max_iter, tol, mu_init)
     plain = ca.nlpsol("iampdm", solver, problem, {**opts, "expand": True})
     lib = _compile(plain) if compiled else None
@@ -174,17 +208,22 @@ def build_solver(
 
 
 @functools.lru_cache(maxsize=8)
-def objective(horizon: int, dt: float, v_floor: float = 0.1, safety: str = "per_stage") -> ca.Function:
+def objective(
+    horizon: int, dt: float, v_floor: float = 0.1, safety: str = "per_stage", pedestrians: int = 1
+) -> ca.Function:
     """The cost J of eq. (5)–(6) as a function of (z, p), to price an initial guess."""
-    problem, _ = nlp(horizon, dt, v_floor, safety)
+    problem, _ = nlp(horizon, dt, v_floor, safety, pedestrians)
     return ca.Function("J", [problem["x"], problem["p"]], [problem["f"]])
 
 
-def bounds(horizon: int, nx: int, v_max: float, a_min: float, a_max: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of z: speed in [0, v_max], acceleration in [a_min, a_max], slack ≥ 0 (none at stage 0)."""
-    stage_lo = [-np.inf, 0.0, -np.inf, -np.inf, *([-np.inf] * (nx - 4)), a_min, 0.0]
-    stage_hi = [np.inf, v_max, np.inf, np.inf, *([np.inf] * (nx - 4)), a_max, np.inf]
+def bounds(
+    horizon: int, nx: int, v_max: float, a_min: float, a_max: float, pedestrians: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of z: speed in [0, v_max], acceleration in [a_min, a_max], slacks ≥ 0 (none at stage 0)."""
+    m = pedestrians
+    stage_lo = [-np.inf, 0.0, *([-np.inf] * (nx - 2)), a_min, *([0.0] * m)]
+    stage_hi = [np.inf, v_max, *([np.inf] * (nx - 2)), a_max, *([np.inf] * m)]
     lbx = np.array(stage_lo * horizon + stage_lo[:nx])
     ubx = np.array(stage_hi * horizon + stage_hi[:nx])
-    ubx[nx + 1] = 0.0  # no slack at stage 0 (no distance constraint there)
+    ubx[nx + 1 : nx + 1 + m] = 0.0  # no slack at stage 0 (no distance constraint there)
     return lbx, ubx
