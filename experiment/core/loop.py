@@ -17,11 +17,21 @@ from typing import Any, Literal, NamedTuple
 from .algorithms import NAMES, Algorithm, make, parameters
 from .algorithms.base import Decision, Observation
 from .ehmi import Ehmi, ehmi_state
+from .group import (
+    Companion,
+    all_passed,
+    check_companions,
+    estimate_of,
+    followed,
+    held_intention,
+    observations,
+    road_path,
+)
 from .guards import CONFLICT_STATUS, YIELDS, Conflict, Stale, conflict_rule, held_yield, minimal_risk_braking
 from .metrics import ttc as ttc_metric
 from .outcome import Flag, StepEnd
 from .params import ConfigError, build, checked, param
-from .pedestrian import EstimatorParams, PedestrianEstimate, initial_estimate, update_estimate
+from .pedestrian import EstimatorParams, PedestrianEstimate
 from .scene import (
     COLORS,
     CROSSING,
@@ -68,6 +78,7 @@ class Inputs(NamedTuple):
     tracker: TrackerSample | None
     joystick: JoystickSample | None
     stale: Stale = ""
+    others: tuple[tuple[TrackerSample | None, JoystickSample | None], ...] = ()  # each companion's, in order
 
 
 RECOVERY = ("resume", "hold", "abort")
@@ -108,8 +119,11 @@ class Trial:
     # is decide(memory, obs); by default at once (headless); the loop node passes its thread's submit
     decide_later: Callable[..., Any] = field(default=lambda f, *a: Made(f(*a)), compare=False, repr=False)
     traffic: tuple[RoadUser, ...] = ()  # the other road users (a start request's "traffic")
+    companions: tuple[str, ...] = ()  # the further pedestrians' kerbs (group.SIDES), in order (core/group.py)
 
     def __post_init__(self) -> None:
+        if self.companions:
+            check_companions(self)
         if self.decision_delay and self.algorithm is not None and 1 < self.decision_ticks <= self.decision_delay:
             raise ConfigError(
                 f"trial.decision_delay: {self.decision_delay} ticks, but {self.algorithm.name} decides every "
@@ -154,6 +168,7 @@ class World(NamedTuple):
     conflict: Conflict = ""  # the conflict rule in force
     yielding: bool = False  # a stop for the pedestrian is in force (the algorithm's, or the yield guard's)
     pending: Any = None  # a decision being made (Trial.decision_delay): its result() is (memory, decision)
+    others: tuple[Companion, ...] = ()  # the further pedestrians (Trial.companions), in order
 
 
 class TickRecord(NamedTuple):
@@ -250,6 +265,7 @@ def initial_world(trial: Trial) -> World:
         intention=0.0,
         memory=trial.algorithm.initial_memory(),
         decision=Decision(0.0, "start"),
+        others=(Companion(None, 0.0),) * len(trial.companions),
     )
 
 
@@ -257,13 +273,17 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     """Advance the trial by one tick of 1/rate."""
     g, rate = trial.geometry, trial.rate
     t = world.tick / rate
-    ped = _estimate(world.pedestrian, inputs.tracker, t, trial)
+    ped = estimate_of(world.pedestrian, inputs.tracker, t, trial)
     j = inputs.joystick  # the intention, min(max(·, 0), 1) written out: faster
     intention = world.intention if j is None else 0.0 if j.value < 0.0 else 1.0 if j.value > 1.0 else j.value
     veh = world.vehicle
     y, v_ped = (ped.y, ped.v) if ped is not None else (g.ped_start, 0.0)
     z = zone(y, g)
     ped_passed, veh_passed = pedestrian_passed(y, g), vehicle_passed(veh.x, g)
+    others = world.others
+    if others:
+        others = followed(others, inputs.others, t, trial)
+    all_across = all_passed(ped_passed, others, g) if others else ped_passed
     phase, delay = world.tick % trial.decision_ticks, trial.delay
     decided, memory, decision, pending = phase == 0, world.memory, world.decision, world.pending
     due = delay and phase == delay and pending is not None  # a delayed decision takes effect now
@@ -279,17 +299,26 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     elif decided:
         still = ped.still_since if ped is not None and ped.standing_still(t, trial.estimator) else None
         ttc = ttc_metric(veh.x, veh.v, y)
+        group = observations(others, t, veh.x, veh.v, veh.a, veh_passed, trial) if others else ()
         # in the order of Observation's fields (see _new)
-        obs = _new(Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed))
+        obs = _new(
+            Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed, group)
+        )
         if delay:
             pending, decided = trial.decide_later(trial.algorithm.decide, memory, obs), False
         else:
             memory, decision = trial.algorithm.decide(memory, obs)
     guarded = world.yielding and trial.yield_guard and not minimal_risk
-    applied = held_yield(decision, veh, intention, ped_passed, trial) if guarded else decision
+    if guarded:
+        held = held_intention(intention, ped_passed, others, g) if others else intention
+        applied = held_yield(decision, veh, held, all_across, trial)
+    else:
+        applied = decision
     yielding = applied.status.startswith(YIELDS)
-    if not minimal_risk and z == CROSSING and not veh_passed:
-        conflict = conflict_rule(world.conflict, veh, ped.x if ped is not None else 0.0, trial)
+    x_ped = ped.x if ped is not None else 0.0
+    path = (x_ped if z == CROSSING else None) if not others else road_path(z == CROSSING, x_ped, others, g)
+    if not minimal_risk and path is not None and not veh_passed:
+        conflict = conflict_rule(world.conflict, veh, path, trial)
         if conflict:
             a = trial.conflict_decel if conflict == "brake" else max(decision.accel, 0.0)
             applied = decision._replace(accel=a, status=CONFLICT_STATUS[conflict])
@@ -299,7 +328,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     command = applied.accel
     ehmi = int(ehmi_state(world.ehmi, veh.v, command, veh.x < -g.crosswalk_edge)) if trial.ehmi else _EHMI_OFF
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
-    t_end = t if math.isnan(world.t_end) and (veh_passed or ped_passed) else world.t_end
+    t_end = t if math.isnan(world.t_end) and (veh_passed or all_across) else world.t_end
     end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial, t, y)
     record = _new(  # a TickRecord, in its field order
         TickRecord,
@@ -331,7 +360,7 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         ),
     )
     after = (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi)
-    world = _new(World, (*after, conflict, yielding, pending))  # in World's field order
+    world = _new(World, (*after, conflict, yielding, pending, others))  # in World's field order
     return world, command, record
 
 
@@ -357,14 +386,3 @@ def _watchdog(world: World, stale: Stale, trial: Trial) -> tuple[tuple[Flag, ...
         flag = WATCHDOG_FLAG[stale]
         return (world.flags if flag in world.flags else (*world.flags, flag)), True
     return world.flags, world.minimal_risk and trial.on_recovery != "resume"
-
-
-def _estimate(
-    e: PedestrianEstimate | None, s: TrackerSample | None, now: float, trial: Trial
-) -> PedestrianEstimate | None:
-    if s is None:
-        return e
-    x, y = trial.calibration.to_scene(s.x, s.y)
-    if e is None:
-        return initial_estimate(y, x, s.t, trial.estimator)
-    return update_estimate(e, y, x, s.t, now, trial.estimator)

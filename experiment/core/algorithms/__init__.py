@@ -6,11 +6,13 @@ from collections.abc import Mapping
 from concurrent.futures import Executor
 from typing import Any
 
+from ..group import MostRestrictive
 from ..params import ConfigError, build
 from ..scene import Geometry
 from .base import Algorithm, Decision, Observation
 from .iampdm import Iampdm
 from .iampdm import build_key as _iampdm_build_key
+from .iampdm_group import GroupIampdm
 from .iampdm_params import IampdmParams
 from .nia import Nia, NiaParams
 from .rbdm import Rbdm, RbdmParams
@@ -36,17 +38,23 @@ def parameters(
     return build(PARAMS[name], values, where, lines, source)
 
 
-def make(name: str, params: Any = None, geometry: Geometry | None = None, helper: Executor | None = None) -> Algorithm:
+def make(
+    name: str,
+    params: Any = None,
+    geometry: Geometry | None = None,
+    helper: Executor | None = None,
+    pedestrians: int = 1,
+) -> Algorithm:
     """The algorithm called ``name`` with a parameter set (object or mapping); ``helper``, a
-    one-thread executor, lets IAMPDM solve its second homotopy class on another core."""
+    one-thread executor, lets IAMPDM solve its second homotopy class on another core. With
+    several ``pedestrians``, IAMPDM models each one, and the rules act for each (core/group.py)."""
     if params is None or isinstance(params, Mapping):
         params = parameters(name, params)
     geometry = geometry or Geometry()
     if name == "iampdm":
-        return Iampdm(params, helper)
-    if name == "rbdm":
-        return Rbdm(params, geometry)
-    return Nia(params, geometry)
+        return Iampdm(params, helper) if pedestrians == 1 else GroupIampdm(params, helper, pedestrians)
+    rules = Rbdm(params, geometry) if name == "rbdm" else Nia(params, geometry)
+    return rules if pedestrians == 1 else MostRestrictive(rules, pedestrians)
 
 
 def build_key(name: str, params: Any) -> tuple[tuple[str, object], ...]:

@@ -28,6 +28,7 @@ class Observation(NamedTuple):
     ttc: float  # [s] TTC of SPEC §7 at this tick
     ped_passed: bool
     veh_passed: bool
+    others: tuple[Observation, ...] = ()  # the further pedestrians', each with others () (core/group.py)
 
 
 # A decision's status (docs/DATA.md lists them all): one of the words below as it stands, or

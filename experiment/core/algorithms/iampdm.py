@@ -132,7 +132,7 @@ class Iampdm:
     def decide(self, memory: MpcMemory, obs: Observation) -> tuple[MpcMemory, Decision]:
         prm = self.params
         discount, i_star, scale = self.intentions(memory, obs)
-        if obs.ped_passed or obs.veh_passed:  # Algorithm 1, first branch
+        if self._done(obs):  # Algorithm 1, first branch
             a = track_speed(obs.v_veh, prm.v_ref_veh, prm.speed_gain, prm.a_min, prm.a_max)
             return (MpcMemory(discount=discount, accel=a), Decision(a, "velocity_control", intention_star=i_star))
         pb = self.problem(obs, scale)
@@ -172,7 +172,7 @@ class Iampdm:
             suffix += f":{CLASSES[main]}_{first.status}"  # the warm solve failed: a solver failure
         if other is not None and not other.ok:
             suffix += "~"  # the rival class's solve did not converge within its cap
-        status = built_status(MPC_STATUS[c], suffix)
+        status = built_status(MPC_STATUS[int(c == self.pedestrians)], suffix)
         # the loser is the rival's next warm start while it stays in the other class (an unconverged
         # iterate too: the solver carries on from where it stopped)
         kept = self._start(loser) if loser is not None and self._usable(loser) and self.homotopy(loser.z) != c else None
@@ -195,6 +195,10 @@ class Iampdm:
             self._onset_speed,
         )
         return discount, i_star, 1.0 if obs.zone == Zone.CROSSING else i_star
+
+    @staticmethod
+    def _done(obs: Observation) -> bool:
+        return obs.ped_passed or obs.veh_passed
 
     @staticmethod
     def _same(d_min: Any, last: Any) -> bool:
