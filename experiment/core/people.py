@@ -22,7 +22,7 @@ from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, Worl
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
 from .scene import Calibration, Geometry
-from .script import SCRIPTS, Script
+from .script import SCRIPTS, CompanionScript, Script
 from .traffic import RoadUser, in_crosswalk
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
@@ -99,6 +99,7 @@ class Person:
     geometry: Geometry
     calibration: Calibration
     traffic: tuple[RoadUser, ...] = ()  # the other road users they see (closed_loop_ticks: the trial's)
+    mirrored: bool = False  # a companion from the opposite kerb: walks the same model, mirrored in the room
 
 
 def make_person(
@@ -187,9 +188,18 @@ def _gap_accepted(p: Person, y: float, x_veh: float, v_veh: float, a_veh: float,
 
 
 def person_step(
-    p: Person, s: PersonState, k: int, t: float, dt: float, x_veh: float, v_veh: float, a_veh: float
+    p: Person,
+    s: PersonState,
+    k: int,
+    t: float,
+    dt: float,
+    x_veh: float,
+    v_veh: float,
+    a_veh: float,
+    leader: PersonState | None = None,
 ) -> tuple[PersonState, TrackerSample, JoystickSample]:
-    """Advance the person by one sample period; ``k`` indexes the pre-drawn noise."""
+    """Advance the person by one sample period; ``k`` indexes the pre-drawn noise; ``leader``:
+    the first pedestrian of a group, whom a follower's script follows."""
     g, tr = p.geometry, p.traits
     passed = x_veh < g.vehicle_clear
     if s.phase == "wait_start":
@@ -209,7 +219,7 @@ def person_step(
             )
     elif s.phase == "at_kerb":
         s = _walk(s, 0.0, dt)
-        s = _at_kerb(p, s, t, x_veh, v_veh, a_veh, passed)
+        s = _at_kerb(p, s, t, x_veh, v_veh, a_veh, passed, leader)
     elif s.phase == "step_back":
         target = tr.wait_y + tr.step_back
         s = _walk(s, -0.5 if s.y < target else 0.0, dt)
@@ -225,6 +235,7 @@ def person_step(
         s = _walk(s, 0.0, dt)
     i = k % MAX_SAMPLES
     sx, sy = tr.lateral + float(p.noise_x[i]), s.y + float(p.noise_y[i])
+    sy = -sy if p.mirrored else sy
     rx, ry = p.calibration.to_room(sx, sy)
     joy = min(max(_held(tr, t) + float(p.noise_joy[i]), 0.0), 1.0) if s.pressing else 0.0
     return s, TrackerSample(t, rx, ry), JoystickSample(t, joy)
@@ -237,7 +248,14 @@ def _held(tr: Traits, t: float) -> float:
 
 
 def _at_kerb(
-    p: Person, s: PersonState, t: float, x_veh: float, v_veh: float, a_veh: float, passed: bool
+    p: Person,
+    s: PersonState,
+    t: float,
+    x_veh: float,
+    v_veh: float,
+    a_veh: float,
+    passed: bool,
+    leader: PersonState | None = None,
 ) -> PersonState:
     tr, sc = p.traits, p.script
     if s.go_at <= t:  # a last look before stepping onto the road
@@ -249,6 +267,8 @@ def _at_kerb(
     intent = sc.change_to if s.changed_mind else sc.intent
     if intent == "stay":
         return s
+    if intent == "follow":  # goes when the one they follow steps onto the road
+        return replace(s, go_at=t + tr.reaction) if leader is not None and leader.phase == "crossing" else s
     pending = sc.change_to != "none" and not s.changed_mind  # a person who will change their mind waits for it
     if pending and _change_due(sc.change_when, tr.delay, t - s.since, x_veh, v_veh):
         s = replace(s, changed_mind=True, pressing=sc.presses(sc.change_to))
@@ -296,7 +316,11 @@ Step = Callable[[World, Inputs, Trial], tuple[World, float, TickRecord]]  # the 
 
 
 def closed_loop_ticks(
-    trial: Trial, person: Person, sense: Sense | None = None, advance: Step = step
+    trial: Trial,
+    person: Person,
+    sense: Sense | None = None,
+    advance: Step = step,
+    companions: tuple[Person, ...] = (),
 ) -> Iterator[LoopTick]:
     """One trial in closed loop with a simulated person, tick by tick, until it ends: every
     closed loop of the project (the session's simulated trials, the demo, the tuning, the
@@ -306,18 +330,36 @@ def closed_loop_ticks(
     see the last published vehicle state over the bus. ``sense`` turns the person's samples
     into the loop's inputs (by default both, never stale): a recording silences a device so.
     ``advance`` is called for each tick instead of :func:`~experiment.core.loop.step`, with its
-    arguments, and must return what it returns: ``bench loop`` times the step so."""
+    arguments, and must return what it returns: ``bench loop`` times the step so.
+    ``companions``: the further pedestrians of a group (the trial's companions, in order), each
+    seeing the vehicle as the first one does; a follower follows the first one."""
     world, s, dt = initial_world(trial), initial_state(person), 1.0 / trial.rate
     person = replace(person, traffic=trial.traffic) if trial.traffic != person.traffic else person
+    if len(companions) != len(trial.companions):
+        raise ValueError(f"{len(companions)} simulated companions for a trial of {len(trial.companions)}")
+    states = [initial_state(c) for c in companions]
     while not world.end:
         t = world.tick * dt
-        s, tracker, joystick = person_step(
-            person, s, world.tick, t, dt, world.vehicle.x, world.vehicle.v, world.vehicle.a
-        )
+        veh = world.vehicle
+        s, tracker, joystick = person_step(person, s, world.tick, t, dt, veh.x, veh.v, veh.a)
         inputs = Inputs(tracker, joystick) if sense is None else sense(t, tracker, joystick)
+        if companions:
+            samples = []
+            for i, c in enumerate(companions):
+                states[i], *pair = person_step(c, states[i], world.tick, t, dt, veh.x, veh.v, veh.a, s)
+                samples.append(tuple(pair))
+            inputs = inputs._replace(others=tuple(samples))
         after, _, record = advance(world, inputs, trial)
         yield LoopTick(world, after, record)
         world = after
+
+
+def make_companion(spec: CompanionScript, seed: int, person: Person, cohort: Cohort = UNIFORM) -> Person:
+    """A simulated companion of ``person`` (a group's further pedestrian) following ``spec``:
+    a person of their own, drawn from ``seed``, standing ``spec.offset`` m beside them."""
+    c = make_person(person.behaviour, seed, person.geometry, person.calibration, script=spec.script, cohort=cohort)
+    lateral = person.traits.lateral + spec.offset
+    return replace(c, traits=replace(c.traits, lateral=lateral), mirrored=spec.side == "opposite")
 
 
 def run_trial(trial: Trial, person: Person) -> list[TickRecord]:

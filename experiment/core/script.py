@@ -15,8 +15,9 @@ from dataclasses import dataclass, fields
 
 from .params import Range, param
 
-INTENTS = ("before", "after", "stay")  # cross before the vehicle, after it, or press and never cross
-CHANGES = ("none", *INTENTS)
+# cross before the vehicle, after it, press and never cross, or (a companion) cross when the first pedestrian does
+INTENTS = ("before", "after", "stay", "follow")
+CHANGES = ("none", "before", "after", "stay")
 TRIGGERS = ("time", "distance", "ttc")
 PRESSES = ("while_first", "always", "never")
 SCENARIO_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]{0,31}\Z")  # a protocol's key, the wire's start.scenario
@@ -30,7 +31,8 @@ class Script:
     intent: str = param(
         "before",
         choices=INTENTS,
-        doc="what they want at the kerb: cross before the vehicle, after it, or press and never cross",
+        doc="what they want at the kerb: cross before the vehicle, after it, press and never cross, or (a "
+        "companion) cross when the first pedestrian does",
     )
     change_to: str = param("none", choices=CHANGES, doc="the intent a change of mind turns to; none: no change of mind")
     change_when: str = param(
@@ -84,7 +86,7 @@ class Script:
 
     def presses(self, intent: str) -> bool:
         """Whether the person holds the button while their intent is ``intent``."""
-        return self.press == "always" or (self.press == "while_first" and intent in ("before", "stay"))
+        return self.press == "always" or (self.press == "while_first" and intent in ("before", "stay", "follow"))
 
 
 TRAIT = {"approach": "start_distance", "change_at": "delay"}  # a script's range -> the Traits field it draws
@@ -100,3 +102,53 @@ SCRIPTS = {
     "press_and_stay": Script(intent="stay"),
 }
 PAPER_SCENARIOS = ("crossing", "remaining", "delayed_crossing", "delayed_remaining")
+
+
+@dataclass(frozen=True)
+class CompanionScript:
+    """A further pedestrian of a group (core/group.py): their own script, their kerb, and where
+    they stand along it beside the first pedestrian."""
+
+    script: Script
+    side: str = "near"  # group.SIDES: the first pedestrian's kerb, or the opposite one
+    offset: float = 1.0  # [m] along the road from the first pedestrian's place
+
+
+def _c(side: str = "near", offset: float = 1.0, **script: object) -> CompanionScript:
+    return CompanionScript(Script(**script), side, offset)  # type: ignore[arg-type]
+
+
+# Simulated groups (issue 25): the first pedestrian's script and up to three companions; a group of
+# N pedestrians takes the first N − 1. A follower goes when the first pedestrian steps onto the
+# road (after their own reaction, with a last look); the hesitant one changes their mind at the
+# kerb; a late joiner reaches the kerb when the car is already near.
+GROUPS: dict[str, tuple[Script, tuple[CompanionScript, ...]]] = {
+    "leader_follower": (
+        Script(intent="before"),
+        (_c(offset=0.8, intent="follow"), _c(offset=-0.8, intent="follow"), _c(offset=1.6, intent="follow")),
+    ),
+    "decided_hesitant": (
+        Script(intent="before"),
+        (
+            _c(offset=1.0, intent="before", change_to="after", change_at=(0.5, 2.0)),
+            _c(offset=-1.0, intent="after", change_to="before", change_at=(1.0, 3.0)),
+            _c(offset=2.0, intent="before", change_to="after", change_at=(0.5, 2.0)),
+        ),
+    ),
+    "opposite_kerbs": (
+        Script(intent="before"),
+        (
+            _c("opposite", 0.5, intent="before"),
+            _c("near", 1.0, intent="after"),
+            _c("opposite", -0.5, intent="after", change_to="before", change_at=(1.0, 3.0)),
+        ),
+    ),
+    "late_joiner": (
+        Script(intent="after"),
+        (
+            _c(offset=1.0, intent="before", approach=(15.0, 30.0)),
+            _c(offset=-1.0, intent="before", approach=(25.0, 40.0)),
+            _c(offset=1.8, intent="follow", approach=(20.0, 35.0)),
+        ),
+    ),
+}

@@ -169,7 +169,7 @@ class Iampdm:
         a = min(max(plan[0], prm.a_min), prm.a_max)
         suffix = ""
         if start is not None and not first.ok:
-            suffix += f":{CLASSES[main]}_{first.status}"  # the warm solve failed: a solver failure
+            suffix += f":{self.class_name(main)}_{first.status}"  # the warm solve failed: a solver failure
         if other is not None and not other.ok:
             suffix += "~"  # the rival class's solve did not converge within its cap
         status = built_status(MPC_STATUS[int(c == self.pedestrians)], suffix)
@@ -195,6 +195,10 @@ class Iampdm:
             self._onset_speed,
         )
         return discount, i_star, 1.0 if obs.zone == Zone.CROSSING else i_star
+
+    def class_name(self, c: int) -> str:
+        """How a status names class ``c``."""
+        return CLASSES[c]
 
     @staticmethod
     def _done(obs: Observation) -> bool:

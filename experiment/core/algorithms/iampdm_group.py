@@ -113,6 +113,10 @@ class GroupIampdm(Iampdm):
             c += int(k_veh < k_ped)
         return c
 
+    def class_name(self, c: int) -> str:
+        """yield (to all), go (before all), or ahead_of_<c> between."""
+        return "yield" if c == 0 else "go" if c == self.pedestrians else f"ahead_of_{c}"
+
     def guess(self, c: int, pb: Problem) -> np.ndarray:
         """Class ``c``'s guess: going (c = N), braking before every disc (the fewest), or between:
         braking until the first arrivals of the braking guess have crossed, then going."""
