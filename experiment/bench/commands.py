@@ -22,6 +22,9 @@ def add_bench(sub) -> None:
 
 def _add_loop(bsub) -> None:
     from ..core.algorithms import NAMES
+    from ..core.group import MAX_COMPANIONS
+
+    MAX_PEDESTRIANS = MAX_COMPANIONS + 1
 
     bl = bsub.add_parser("loop", help="time the decision loop's ticks in closed loop, headless")
     bl.add_argument("--algorithm", choices=NAMES, required=True)
@@ -58,6 +61,15 @@ def _add_loop(bsub) -> None:
         help="N other road users beside the vehicle: a platoon on a second lane, the other way, timed against "
         "the same people's trials on that street without it (default 0)",
     )
+    bl.add_argument(
+        "--pedestrians",
+        type=count(1),
+        choices=range(1, MAX_PEDESTRIANS + 1),
+        default=1,
+        metavar="N",
+        help="pedestrians in each interaction: the paper's scenarios with 1 (default), the group scripts "
+        f"(a leader and followers, decided and hesitant, opposite kerbs, a late joiner) with 2 to {MAX_PEDESTRIANS}",
+    )
     bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=bench_loop)
 
@@ -73,7 +85,16 @@ def bench_loop(args) -> int:
         values = dataclasses.asdict(load_parameter_file(Path(args.params), args.algorithm))
     values.update(key_values(args.param, "--param"))
     prm = parameters(args.algorithm, values, "--param")
-    r = bench_loop(args.algorithm, args.ticks, prm, args.seed, args.load, args.decision_delay, platoon_of=args.platoon)
+    r = bench_loop(
+        args.algorithm,
+        args.ticks,
+        prm,
+        args.seed,
+        args.load,
+        args.decision_delay,
+        platoon_of=args.platoon,
+        pedestrians=args.pedestrians,
+    )
     if args.json:
         print(
             json.dumps(
@@ -85,6 +106,7 @@ def bench_loop(args) -> int:
                         "load",
                         "decision_delay",
                         "platoon",
+                        "pedestrians",
                         "without_platoon",
                         "tick_ms",
                         "cpu_ms",
@@ -108,6 +130,7 @@ def bench_loop(args) -> int:
         print(f"load             {r['load']} busy processes at normal priority beside the loop")
         print(f"decision delay   {r['decision_delay']} ticks")
         print(f"other road users {r['platoon']}")
+        print(f"pedestrians      {r['pedestrians']} in each interaction")
         if w := r["without_platoon"]:  # the same people's trials on the same street, without the platoon
             wt, wo = w["tick_ms"], w["own_ms"]
             print(

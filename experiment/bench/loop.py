@@ -36,9 +36,11 @@ from typing import Any
 import numpy as np
 
 from ..core.algorithms import make
+from ..core.companions import make_group
 from ..core.loop import Inputs, TickRecord, Trial, World, step
 from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import Geometry, pedestrian_passed, vehicle_passed
+from ..core.script import GROUPS
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
 from ..core.traffic import RoadUser, platoon
 from ..lab.runtime import SOLVER_PRIORITY, realtime_priority
@@ -102,9 +104,11 @@ def bench_loop(
     load: int = 0,
     decision_delay: int = 0,
     platoon_of: int = 0,
+    pedestrians: int = 1,
 ) -> dict:
     """Run ``ticks`` loop ticks in closed loop, paced, with ``load`` busy processes beside it
-    (and ``platoon_of`` other road users), and summarise their wall, CPU and stopped times."""
+    (and ``platoon_of`` other road users; several ``pedestrians``: the group scripts in turn),
+    and summarise their wall, CPU and stopped times."""
     # as the loop node runs IAMPDM: its second class on a helper thread, a delayed decision on the
     # decider, both just below the loop's real-time priority
     start = partial(realtime_priority, SOLVER_PRIORITY)
@@ -117,7 +121,8 @@ def bench_loop(
     # second busy CPU only gives the host reason to take one (own max 7.3-16 ms with it, 5.9-6.5 without)
     realtime_priority()
     g, traffic = street_with(platoon_of)
-    trial = Trial(make(algorithm, params, g, helper=helper), g, decision_delay=decision_delay, traffic=traffic)
+    algo = make(algorithm, params, g, helper=helper, pedestrians=pedestrians)
+    trial = Trial(algo, g, decision_delay=decision_delay, traffic=traffic, companions=("near",) * (pedestrians - 1))
     if trial.delay:
         trial = replace(trial, decide_later=decider.submit)
     # with a platoon, the same street without it beside: the single-vehicle run it is compared with
@@ -127,7 +132,7 @@ def bench_loop(
     gc.disable()  # as the real-time runner does during a trial: no collector pauses inside ticks
     witness = Witness()
     try:
-        measure(arms, seed)
+        measure(arms, seed, pedestrians)
     finally:
         for p in spinners:
             p.kill()
@@ -150,6 +155,7 @@ def bench_loop(
         **summary(algorithm, load, m, pauses),
         "decision_delay": trial.delay,
         "platoon": platoon_of,
+        "pedestrians": pedestrians,
         "without_platoon": without,
     }
 
@@ -172,25 +178,33 @@ class TimedStep:
         return out
 
 
-def measure(arms: list[tuple[Trial, Ticks]], seed: int) -> None:
+def measure(arms: list[tuple[Trial, Ticks]], seed: int, pedestrians: int = 1) -> None:
     """Fill each arm's ticks: trials through the four scenarios in turn, each tick's step() timed, then
     paced. Each person walks one trial in every arm in turn (a drift of the machine falls on all
     alike) and sees the first arm's street: with a platoon, the one without it, so that every arm
     steps the same inputs to the same states, and only the loop's work for the road users differs.
     (People who watch the stream wait for gaps: other trials.) A later arm's trial stops where the
     first arm's ended: with a platoon, a trial would go on until the stream has passed — more
-    ticks, not dearer ones."""
+    ticks, not dearer ones. With several pedestrians, the trials go through the group scripts."""
     shown, ticked, people = arms[0][0], 0, 0
     g = shown.geometry
     period, t0 = 1.0 / shown.rate, time.monotonic()
     while any(m.done < len(m.times) for _, m in arms):
-        person = make_person(SCENARIOS[people % len(SCENARIOS)], seed + people, g)
+        companions: tuple = ()
+        if pedestrians > 1:
+            groups = list(GROUPS)
+            person, companions, sides = make_group(groups[people % len(groups)], seed + people, pedestrians, g)
+            shown = replace(shown, companions=sides)
+        else:
+            person = make_person(SCENARIOS[people % len(SCENARIOS)], seed + people, g)
         people, walked = people + 1, 0
         for trial, m in [(trial, m) for trial, m in arms if m.done < len(m.times)]:
             m.trials += 1
+            trial = replace(trial, companions=shown.companions) if companions else trial
             timed, first = TimedStep(trial), m is arms[0][1]
             limit = 0 if first else walked  # 0: to the trial's own end
-            for n, tick in enumerate(closed_loop_ticks(shown, person, advance=timed), 1):
+            ticks = closed_loop_ticks(shown, person, advance=timed, companions=companions)
+            for n, tick in enumerate(ticks, 1):
                 rec, ms, i = tick.record, timed.ms, m.done
                 m.times[i], m.cpu[i], m.waited[i], m.starts[i] = ms, timed.cpu, timed.waited, timed.start
                 m.done, ticked = i + 1, ticked + 1

@@ -22,7 +22,7 @@ from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, Worl
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
 from .scene import Calibration, Geometry
-from .script import SCRIPTS, CompanionScript, Script
+from .script import SCRIPTS, Script
 from .traffic import RoadUser, in_crosswalk
 
 MAX_SAMPLES = 90 * 200  # noise drawn up front: 200 s at 90 Hz
@@ -352,14 +352,6 @@ def closed_loop_ticks(
         after, _, record = advance(world, inputs, trial)
         yield LoopTick(world, after, record)
         world = after
-
-
-def make_companion(spec: CompanionScript, seed: int, person: Person, cohort: Cohort = UNIFORM) -> Person:
-    """A simulated companion of ``person`` (a group's further pedestrian) following ``spec``:
-    a person of their own, drawn from ``seed``, standing ``spec.offset`` m beside them."""
-    c = make_person(person.behaviour, seed, person.geometry, person.calibration, script=spec.script, cohort=cohort)
-    lateral = person.traits.lateral + spec.offset
-    return replace(c, traits=replace(c.traits, lateral=lateral), mirrored=spec.side == "opposite")
 
 
 def run_trial(trial: Trial, person: Person) -> list[TickRecord]:
