@@ -96,6 +96,32 @@ def metrics_of_ticks(ticks: Sequence[Any] | Mapping[str, Any], g: Geometry | Non
     return trial_metrics(t, x, v, y, vp, g)
 
 
+def group_metrics(
+    t: Sequence[float],
+    x_veh: Sequence[float],
+    v_veh: Sequence[float],
+    y_peds: Sequence[Sequence[float]],
+    v_peds: Sequence[Sequence[float]],
+    g: Geometry | None = None,
+) -> dict[str, Any]:
+    """Several pedestrians' trial (issue 25): each one's T_end, TTC_avg and DST_avg with the
+    vehicle (``pedestrians``, in the loop's order), and the group's — T_end when the last of
+    their interactions ends (the largest), TTC_avg the closest (the smallest), DST_avg the
+    hardest (the largest); NaN where a pedestrian's is undefined is left out of the group's."""
+    each = [trial_metrics(t, x_veh, v_veh, y, v, g) for y, v in zip(y_peds, v_peds, strict=True)]
+
+    def over(name: str, pick: Any) -> float:
+        values = [m[name] for m in each if not math.isnan(m[name])]
+        return float(pick(values)) if values else math.nan
+
+    return {
+        "T_end": over("T_end", max),
+        "TTC_avg": over("TTC_avg", min),
+        "DST_avg": over("DST_avg", max),
+        "pedestrians": each,
+    }
+
+
 # DST as the paper's text may be read (issue 24's sensitivity analysis; SPEC §7 is the first):
 # each the mean over its window of its per-tick value. "minus": the safety time as a distance the
 # vehicle must keep (Westhofen et al. 2023, after Hupfer 1997), over the ticks it can (positive

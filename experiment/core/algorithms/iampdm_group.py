@@ -129,9 +129,9 @@ class GroupIampdm(Iampdm):
         if c <= ahead:
             return braked
         s, n = self._stride, self.params.horizon
-        # the stage at which each pedestrian not yet across is out of their disc on the far side
-        coming = [(braked[2 + 2 * i :: s], pb.d_min[i]) for i in range(self.pedestrians) if pb.x0[2 + 2 * i] > 0.0]
-        clear = sorted(int(np.argmax(ys < -d)) if np.any(ys < -d) else n + 1 for ys, d in coming)
+        # the stage at which each pedestrian still to come has passed the conflict point
+        coming = [braked[2 + 2 * i :: s] for i in range(self.pedestrians) if pb.x0[2 + 2 * i] > 0.0]
+        clear = sorted(int(np.argmax(ys < 0.0)) if np.any(ys < 0.0) else n + 1 for ys in coming)
         k = clear[yielded - 1]
         if k > n:  # they do not cross within the horizon: the guess is to yield
             return braked
