@@ -28,14 +28,23 @@ KINDS = ("put", "subscribe", "query", "serve", "announce", "watch")  # what a ro
 # the session and the loop see what names an algorithm: start requests, tick batches.
 ROLES: dict[str, dict[str, list[str]]] = {
     "loop": {  # the decision loop, when it is not itself the hub
-        "put": ["vehicle", "trial/ticks", "trial/events", "trial/scene", "health/*"],
+        "put": ["vehicle", "pedestrians", "trial/ticks", "trial/events", "trial/scene", "health/*"],
         "subscribe": ["tracker/*", "joystick/*"],
         "serve": ["trial/control", "trial/scene"],
         "announce": ["ready/loop"],
     },
     "session": {  # the session manager: the only one that starts and stops trials and stores their data
         "query": ["trial/control", "trial/scene"],
-        "subscribe": ["trial/ticks", "trial/events", "trial/scene", "health/*", "vehicle", "tracker/*", "joystick/*"],
+        "subscribe": [
+            "trial/ticks",
+            "trial/events",
+            "trial/scene",
+            "health/*",
+            "vehicle",
+            "pedestrians",
+            "tracker/*",
+            "joystick/*",
+        ],
         "put": ["session/state", "session/questionnaire", "session/progress", "session/unblinded"],
         "serve": ["session/answer", "session/command"],
         "watch": ["ready/*"],
@@ -45,7 +54,7 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "announce": ["ready/bridge-$*"],
     },
     "lsl": {  # the rig's LSL outlet (lsl-out): what a view hears, and the trial events; no key names an algorithm
-        "subscribe": ["vehicle", "trial/events", "trial/scene", "session/state"],
+        "subscribe": ["vehicle", "pedestrians", "trial/events", "trial/scene", "session/state"],
         "announce": ["ready/lsl-out"],
     },
     "simulated": {  # a simulated participant, told each trial's scenario by its events (no event names an algorithm);
@@ -54,13 +63,21 @@ ROLES: dict[str, dict[str, list[str]]] = {
             "joystick/*",
             "pad/*",
         ],  # it answers the questionnaires its page would show, as a view does
-        "subscribe": ["vehicle", "trial/events", "trial/scene", "session/state", "session/questionnaire"],
+        "subscribe": [
+            "vehicle",
+            "pedestrians",
+            "trial/events",
+            "trial/scene",
+            "session/state",
+            "session/questionnaire",
+        ],
         "query": ["session/answer", "trial/scene"],
         "announce": ["ready/sim-$*"],
     },
     "view": {  # the participant's page: what it draws and asks, and its answers; never trial data or the key
         "subscribe": [
             "vehicle",
+            "pedestrians",
             "trial/scene",
             "tracker/*",
             "joystick/*",
@@ -72,7 +89,15 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "announce": ["ready/view-participant"],
     },
     "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
-        "subscribe": ["vehicle", "trial/scene", "health/*", "session/state", "session/progress", "session/unblinded"],
+        "subscribe": [
+            "vehicle",
+            "pedestrians",
+            "trial/scene",
+            "health/*",
+            "session/state",
+            "session/progress",
+            "session/unblinded",
+        ],
         "query": ["session/command", "trial/scene"],
         "announce": ["ready/view-monitor"],
     },

@@ -168,6 +168,10 @@ class Keys:
         return f"hil/{self.rig}/vehicle"
 
     @property
+    def pedestrians(self) -> str:
+        return f"hil/{self.rig}/pedestrians"
+
+    @property
     def trial_control(self) -> str:
         return f"hil/{self.rig}/trial/control"
 

@@ -30,6 +30,9 @@ _JOYSTICK = struct.Struct("<4sHxxQdd")  # magic, version, seq, t_src, value
 _PAD = struct.Struct("<4sHxxQddd")  # magic, version, seq, t_src, right, up: a gamepad's stick or d-pad
 _VEHICLE = struct.Struct("<4sHBBQdI10d")  # magic, version, state, color, seq, t_src, tick, 10 doubles
 TRACKER_MAGIC, JOYSTICK_MAGIC, VEHICLE_MAGIC, PAD_MAGIC = b"HILT", b"HILJ", b"HILV", b"HILP"
+MAX_PEDESTRIANS = 4  # in one interaction (core/group.py: the first and up to three companions)
+_PEDESTRIANS = struct.Struct(f"<4sHBBQdI{3 * MAX_PEDESTRIANS}d")  # magic, version, count, kerbs, seq, t_src, tick
+PEDESTRIANS_MAGIC = b"HILW"
 MAX_POSITION = 1000.0  # [m] a tracker position beyond this is garbage
 COLORS = ("", *SCENE_COLORS)  # "": no trial
 VEHICLE_STATES = ("idle", "running", "minimal_risk", "ended")
@@ -243,6 +246,54 @@ def decode_vehicle(payload: bytes) -> VehicleMessage:
     if state >= len(VEHICLE_STATES) or color >= len(COLORS):
         raise WireError("range", "state or color")
     return VehicleMessage(f[4], f[5], f[6], VEHICLE_STATES[state], COLORS[color], *f[7:])
+
+
+class Walker(NamedTuple):
+    """One pedestrian as a view draws them: where they stand in the scene, their intention, their kerb."""
+
+    x: float  # [m] scene x, along the road
+    y: float  # [m] scene y (positive on the first pedestrian's kerb): as drawn, not mirrored
+    intention: float
+    kerb: str  # "near" or "opposite" (core.group.SIDES)
+
+
+class PedestriansMessage(NamedTuple):
+    """Every pedestrian of a trial of several (``hil/<rig>/pedestrians``), in the loop's order:
+    sent with the vehicle message of the same tick, only while such a trial runs."""
+
+    seq: int
+    t_src: float  # [s] the loop's monotonic clock at publication
+    tick: int
+    pedestrians: tuple[Walker, ...]
+
+
+def encode_pedestrians(m: PedestriansMessage) -> bytes:
+    if not 1 <= len(m.pedestrians) <= MAX_PEDESTRIANS:
+        raise ValueError(f"{len(m.pedestrians)} pedestrians; allowed: 1 to {MAX_PEDESTRIANS}")
+    values = [math.nan] * (3 * MAX_PEDESTRIANS)
+    kerbs = 0
+    for i, w in enumerate(m.pedestrians):
+        values[3 * i : 3 * i + 3] = (w.x, w.y, w.intention)
+        kerbs |= (w.kerb == "opposite") << i
+    return _PEDESTRIANS.pack(PEDESTRIANS_MAGIC, VERSION, len(m.pedestrians), kerbs, m.seq, m.t_src, m.tick, *values)
+
+
+def decode_pedestrians(payload: bytes) -> PedestriansMessage:
+    f = _check_header(payload, _PEDESTRIANS, PEDESTRIANS_MAGIC)
+    count, kerbs, seq, t_src, tick, values = f[2], f[3], f[4], f[5], f[6], f[7:]
+    if not 1 <= count <= MAX_PEDESTRIANS or kerbs >> count:
+        raise WireError("range", f"{count} pedestrians, kerbs {kerbs:#x}")
+    walkers = []
+    for i in range(count):
+        x, y, intention = values[3 * i : 3 * i + 3]
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(intention)):
+            raise WireError("nonfinite", f"pedestrian {i + 1}")
+        if max(abs(x), abs(y)) > MAX_POSITION or not 0.0 <= intention <= 1.0:
+            raise WireError("range", f"pedestrian {i + 1}")
+        walkers.append(Walker(x, y, intention, "opposite" if kerbs >> i & 1 else "near"))
+    if not math.isfinite(t_src):
+        raise WireError("nonfinite", "t_src")
+    return PedestriansMessage(seq, t_src, tick, tuple(walkers))
 
 
 def json_safe(obj: Any) -> Any:

@@ -281,9 +281,17 @@ def binary() -> dict[str, Any]:
             m.VEHICLE_MAGIC,
             "hil/<rig>/vehicle",
         ),
+        "pedestrians": (
+            "magic version count kerbs seq t_src tick "
+            + " ".join(f"x_{i} y_{i} intention_{i}" for i in range(1, m.MAX_PEDESTRIANS + 1)),
+            m._PEDESTRIANS,
+            m.PEDESTRIANS_MAGIC,
+            "hil/<rig>/pedestrians",
+        ),
     }
     units = {"t_src": "s", "x": "m", "y": "m", "z": "m", "t": "s", "x_veh": "m", "v_veh": "m/s", "a_veh": "m/s²"}
     units |= {"y_ped": "m", "v_ped": "m/s", "x_ped": "m", "t_end": "s"}
+    units |= {f"{c}_{i}": "m" for c in "xy" for i in range(1, m.MAX_PEDESTRIANS + 1)}
     out: dict[str, Any] = {"byte_order": "little", "version": m.VERSION, "messages": {}}
     for kind, (fields, layout, magic, key) in names.items():
         rows: list[dict[str, Any]] = []
@@ -330,6 +338,13 @@ def binary() -> dict[str, Any]:
     p = out["messages"]["pad"]
     p["refused"] = {"nonfinite": "any float64 field NaN or infinite", "range": "right or up outside [-1, 1]"}
     p["limits"] = {"right": [-1.0, 1.0], "up": [-1.0, 1.0]}
+    w = out["messages"]["pedestrians"]
+    w["refused"] = {
+        "range": f"count outside 1..{m.MAX_PEDESTRIANS}, a kerb bit beyond count, abs(x) or abs(y) > "
+        f"{m.MAX_POSITION} m, or an intention outside [0, 1]",
+        "nonfinite": "t_src, or x, y or intention of one of the first count pedestrians, NaN or infinite",
+    }
+    w["codes"] = {"kerbs": "bit i set: pedestrian i+1 starts from the opposite kerb", "unused slots": "NaN"}
     v["codes"] = {
         "state": list(m.VEHICLE_STATES),
         "color": ["none", *COLORS],

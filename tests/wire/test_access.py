@@ -22,13 +22,14 @@ def test_only_the_session_may_use_trial_control_and_only_the_loop_publish_trial_
     queriers = {role for role in ROLES if "hil/*/trial/control" in _allowed(acl, role, "query", "ingress")}
     servers = {role for role in ROLES if "hil/*/trial/control" in _allowed(acl, role, "declare_queryable", "ingress")}
     assert queriers == {"session"} and servers == {"loop"}
-    for key in ("trial/ticks", "trial/events", "vehicle"):
+    for key in ("trial/ticks", "trial/events", "vehicle", "pedestrians"):
         assert {r for r in ROLES if f"hil/*/{key}" in _allowed(acl, r, "put", "ingress")} == {"loop"}
     readers = {r for r in ROLES if "hil/*/trial/ticks" in _allowed(acl, r, "put", "egress")}
     assert readers == {"session"}  # tick batches name the algorithm's decisions
     views = {"hil/*/vehicle", "hil/*/tracker/*", "hil/*/session/state", "hil/*/session/questionnaire"}
     views |= {"hil/*/joystick/*", "hil/*/pad/*"}  # the gamepad, to answer at the wall
     views |= {"hil/*/trial/scene"}  # the street of the running trial: geometry, calibration, eHMI, color
+    views |= {"hil/*/pedestrians"}  # every pedestrian of a trial of several, to draw them
     assert _allowed(acl, "view", "put", "egress") == views  # the participant's page: never the unblinded key
     monitor_only = ("session/progress", "session/unblinded")
     for key in monitor_only:

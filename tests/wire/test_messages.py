@@ -104,3 +104,27 @@ def test_the_vehicle_message_of_a_tick_record_between_trials_and_after_a_step():
     after = vehicle_message(6, 3.0, "running", r, "red", math.nan, (w.tick, w.tick / 90.0, w.vehicle))
     assert after.tick == r.tick + 1 and (after.x_veh, after.v_veh, after.a_veh) == tuple(w.vehicle)
     assert after.ehmi == float(w.ehmi) == float(r.ehmi) and after.y_ped == r.y_ped
+
+
+def test_the_pedestrians_message_round_trips_and_refuses_what_is_not_a_group():
+    from experiment.wire.messages import PedestriansMessage, Walker, decode_pedestrians, encode_pedestrians
+
+    m = PedestriansMessage(5, 12.5, 90, (Walker(0.0, 4.25, 1.0, "near"), Walker(0.8, -4.25, 0.3, "opposite")))
+    payload = encode_pedestrians(m)
+    assert len(payload) == 124 and decode_pedestrians(payload) == m
+    with pytest.raises(WireError) as e:
+        decode_pedestrians(payload[:-1])
+    assert e.value.reason == "size"
+    bad = bytearray(payload)
+    bad[6] = 5  # five pedestrians
+    with pytest.raises(WireError) as e:
+        decode_pedestrians(bytes(bad))
+    assert e.value.reason == "range"
+    with pytest.raises(WireError) as e:  # the second pedestrian's x is NaN
+        decode_pedestrians(
+            encode_pedestrians(m._replace(pedestrians=(m.pedestrians[0], Walker(math.nan, 0, 0, "near"))))
+        )
+    assert e.value.reason == "nonfinite"
+    with pytest.raises(WireError) as e:
+        decode_pedestrians(encode_pedestrians(m._replace(pedestrians=(Walker(0.0, 0.0, 1.5, "near"),))))
+    assert e.value.reason == "range"
