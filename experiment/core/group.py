@@ -11,6 +11,8 @@ approaching from its own kerb: ``y_ped`` stays each one's distance to the confli
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -25,6 +27,43 @@ if TYPE_CHECKING:
 
 SIDES = ("near", "opposite")  # the kerb a pedestrian starts from: the first one's, or the far one
 MAX_COMPANIONS = 3  # four pedestrians in all: IAMPDM's NLP cap (iampdm_nlp.MAX_PEDESTRIANS)
+
+
+DEVICE = re.compile(r"^[A-Za-z0-9_-]{1,32}\Z")  # one chunk of hil/<rig>/tracker/<device>
+PEDESTRIAN_KEYS = ("tracker", "joystick", "kerb")
+
+
+def pedestrians_of(value: Any, where: str = "start.pedestrians") -> tuple[dict[str, str], ...]:
+    """A start request's ``pedestrians`` (docs/WIRE.md), checked: 2 to MAX_COMPANIONS + 1 of
+    {tracker, joystick, kerb}, the first on the near kerb, no device twice; () when left out
+    (one pedestrian, whose devices the loop node's own settings name)."""
+    if value is None:
+        return ()
+    n = MAX_COMPANIONS + 1
+    if not isinstance(value, list) or not 2 <= len(value) <= n:
+        raise ConfigError(f"{where}: expected a list of 2 to {n} pedestrians, each {{tracker, joystick, kerb}}")
+    out = []
+    for i, p in enumerate(value):
+        key = f"{where}[{i}]"
+        if not isinstance(p, dict):
+            raise ConfigError(f"{key}: expected a mapping of {', '.join(PEDESTRIAN_KEYS)}")
+        unknown = sorted(set(p) - set(PEDESTRIAN_KEYS))
+        if unknown:
+            raise ConfigError(f"{key}.{unknown[0]}: unknown key; allowed: {', '.join(PEDESTRIAN_KEYS)}")
+        for device in ("tracker", "joystick"):
+            if not isinstance(p.get(device), str) or not DEVICE.match(p[device]):
+                raise ConfigError(f"{key}.{device}: {p.get(device)!r} is not allowed; expected a device name of 1-32 "
+                                  "letters, digits, _ or -")  # fmt: skip
+        kerb = p.get("kerb", "near")
+        if kerb not in SIDES or (i == 0 and kerb != "near"):
+            allowed = "near (the first pedestrian's kerb is the scene's)" if i == 0 else ", ".join(SIDES)
+            raise ConfigError(f"{key}.kerb: {kerb!r} is not allowed; allowed: {allowed}")
+        out.append({"tracker": p["tracker"], "joystick": p["joystick"], "kerb": kerb})
+    for device in ("tracker", "joystick"):
+        names = [p[device] for p in out]
+        if len(set(names)) < len(names):
+            raise ConfigError(f"{where}: {device} devices {names}; each pedestrian needs their own")
+    return tuple(out)
 
 
 class Companion(NamedTuple):
@@ -117,23 +156,54 @@ def check_companions(trial: Trial) -> None:
         raise ConfigError("trial.companions: a pedestrian from the opposite kerb needs a road of one lane (lanes: 1)")
 
 
-class MostRestrictive:
-    """RBDM's or NIA's rules over several pedestrians: each pedestrian's decision from their own
-    observation and memory, the most restrictive (the lowest acceleration) applied; at a tie, the
-    first pedestrian's. As the paper's rules extend: any one of them can stop the car."""
+class CompanionTick(NamedTuple):
+    """One further pedestrian at one tick (the store's ``companion_ticks``, docs/DATA.md): their
+    estimate and intention as the tick's decision saw them, and the raw samples it consumed."""
 
-    def __init__(self, inner: Any, pedestrians: int):
-        self.inner, self.pedestrians = inner, pedestrians
-        self.name, self.period = inner.name, inner.period
+    tick: int
+    pedestrian: int  # 2, 3, 4: their number in the trial (1 is the tick record's)
+    y_ped: float  # [m] their distance to the conflict point (mirrored for the opposite kerb)
+    v_ped: float  # [m/s]
+    x_ped: float  # [m] along the road
+    zone: int  # a scene.Zone
+    intention: float
+    tracker_t: float  # source time of the tracker sample in use
+    joystick_t: float
+    tracker_x: float  # [m] raw room position of that sample (inputs as consumed, for replay)
+    tracker_y: float
+    joystick: float  # raw joystick value as consumed
 
-    def initial_memory(self) -> tuple[Any, ...]:
-        return tuple(self.inner.initial_memory() for _ in range(self.pedestrians))
 
-    def decide(self, memory: tuple[Any, ...], obs: Observation) -> tuple[tuple[Any, ...], Any]:
-        mems, best = [], None
-        for m, o in zip(memory, (obs, *obs.others), strict=True):
-            m, d = self.inner.decide(m, o)
-            mems.append(m)
-            if best is None or d.accel < best.accel:
-                best = d
-        return tuple(mems), best
+def companion_ticks(
+    tick: int,
+    others: tuple[Companion, ...],
+    samples: Sequence[tuple[TrackerSample | None, JoystickSample | None]],
+    g: Geometry,
+) -> list[CompanionTick]:
+    """The companions' rows of one tick: ``others`` as the step left them, ``samples`` its inputs."""
+    nan, rows = math.nan, []
+    for i, c in enumerate(others):
+        tracker, joystick = samples[i] if i < len(samples) else (None, None)
+        e = c.estimate
+        y, v, x = (e.y, e.v, e.x) if e is not None else (g.ped_start, 0.0, 0.0)
+        raw = (
+            e.t if e is not None else nan,
+            joystick.t if joystick is not None else nan,
+            tracker.x if tracker is not None else nan,
+            tracker.y if tracker is not None else nan,
+            joystick.value if joystick is not None else nan,
+        )
+        rows.append(CompanionTick(tick, i + 2, y, v, x, int(zone(y, g)), c.intention, *raw))
+    return rows
+
+
+def samples_of(rows: Sequence[CompanionTick]) -> tuple[tuple[TrackerSample | None, JoystickSample | None], ...]:
+    """The companions' inputs of one tick, from its stored rows (a replay's ``Inputs.others``)."""
+    from .loop import JoystickSample, TrackerSample  # the loop imports this module
+
+    out = []
+    for r in sorted(rows, key=lambda r: r.pedestrian):
+        tracker = TrackerSample(r.tracker_t, r.tracker_x, r.tracker_y) if not math.isnan(r.tracker_x) else None
+        joystick = JoystickSample(r.joystick_t, r.joystick) if not math.isnan(r.joystick) else None
+        out.append((tracker, joystick))
+    return tuple(out)

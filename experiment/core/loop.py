@@ -25,6 +25,7 @@ from .group import (
     followed,
     held_intention,
     observations,
+    pedestrians_of,
     road_path,
 )
 from .guards import CONFLICT_STATUS, YIELDS, Conflict, Stale, conflict_rule, held_yield, minimal_risk_braking
@@ -230,15 +231,21 @@ def trial_from_request(
     geometry = build(Geometry, req.get("geometry"), "start.geometry")
     calibration = build(Calibration, req.get("calibration"), "start.calibration")
     options = checked(Trial, req.get("trial"), "start.trial", params_only=True)
-    algorithm = algorithm_of(name, parameters(name, req.get("parameters"), "start.parameters"), geometry)
+    group = pedestrians_of(req.get("pedestrians"))
+    prm = parameters(name, req.get("parameters"), "start.parameters")
+    algorithm = (
+        algorithm_of(name, prm, geometry, pedestrians=len(group)) if group else algorithm_of(name, prm, geometry)
+    )
     trial = Trial(
         algorithm,
         geometry,
         calibration,
         **options,
         traffic=road_users_of(req.get("traffic"), "start.traffic", geometry),
+        companions=tuple(p["kerb"] for p in group[1:]),
     )
-    return trial, {"trial_id": trial_id, "color": color, "scenario": scenario}
+    info = {"trial_id": trial_id, "color": color, "scenario": scenario}
+    return trial, {**info, "pedestrians": list(group)} if group else info
 
 
 def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) -> dict[str, Any]:
@@ -249,11 +256,12 @@ def scene_message(trial: Trial | None, info: Mapping[str, str] | None = None) ->
         return {"running": False, "color": "", "scenario": "", "scene": None}
     scene = scene_json(trial.geometry, trial.calibration, trial.ehmi, trial.traffic)
     info = info or {}
-    return {"running": True, "color": info.get("color", ""), "scenario": info.get("scenario", ""), "scene": scene}
+    out = {"running": True, "color": info.get("color", ""), "scenario": info.get("scenario", ""), "scene": scene}
+    return {**out, "pedestrians": info["pedestrians"]} if info.get("pedestrians") else out
 
 
 START_KEYS = {"v", "command", "trial_id", "algorithm", "parameters", "scenario", "color", "geometry", "calibration"}
-START_KEYS |= {"trial", "require_inputs", "traffic"}
+START_KEYS |= {"trial", "require_inputs", "traffic", "pedestrians"}
 
 
 def initial_world(trial: Trial) -> World:

@@ -9,6 +9,7 @@ done and keep its time equal to wall time.
 
 from __future__ import annotations
 
+import heapq
 import math
 import threading
 import time
@@ -54,6 +55,22 @@ class SimClock:
 
     def sleep_until(self, deadline: float) -> None:
         self.t = max(self.t, deadline)
+
+
+class Slowest:
+    """The ``n`` slowest ticks and what they did, for diagnosis (a heap: no sort per tick)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self._heap: list[tuple[float, int, dict]] = []
+
+    def keep(self, ms: float, tick: int, what: dict) -> None:
+        if len(self._heap) < self.n or ms > self._heap[0][0]:
+            entry = (ms, tick, {"ms": round(ms, 3), "tick": tick, **what})
+            (heapq.heappush if len(self._heap) < self.n else heapq.heapreplace)(self._heap, entry)
+
+    def worst(self, n: int) -> list[dict]:
+        return [e[2] for e in sorted(self._heap, reverse=True)[:n]]
 
 
 class Series:

@@ -12,7 +12,6 @@ falls behind the real pedestrian.
 from __future__ import annotations
 
 import gc
-import heapq
 import math
 import sys
 import time
@@ -24,17 +23,18 @@ from typing import Any
 import numpy as np
 
 from ..core.algorithms import NAMES
+from ..core.group import companion_ticks
 from ..core.guards import Stale
 from ..core.loop import Inputs, TickRecord, Trial, World, initial_world, step, trial_from_request
 from ..core.outcome import End, aborted_end
 from ..core.params import ConfigError
 from ..wire import access, bus
-from ..wire.inputs import Watchdog, inputs_of, new_slots
+from ..wire.inputs import MAX_DEVICES, GroupInputs, Watchdog, inputs_of, new_slots
 from ..wire.messages import WireError, decode_json, encode_json, encode_vehicle, refused, vehicle_message
-from .clock import MonotonicClock, Runner, Series, SimClock, summary
+from .clock import MonotonicClock, Runner, Series, SimClock, Slowest, summary
 from .control import Solvers, check_command
 from .runtime import Outbox, normal_priority, realtime_priority, realtime_process
-from .trial_messages import TrialMessages, answer
+from .trial_messages import TrialMessages, answer, pedestrians_message
 
 
 @dataclass(frozen=True)
@@ -91,13 +91,19 @@ class LoopNode:
         self.latency_ms = Series()  # tracker publish → arrival, same-machine clocks
         self.trial_misses = 0
         self.scheduling = "normal"
-        self.slow: list = []  # the slowest ticks and what they did, for diagnosis
+        self.slow = Slowest(20)  # the slowest ticks and what they did, for diagnosis
         self._served = ""
         self._k = self._k0 = 0  # the runner's deadline index now, and at the trial's start
         self._now = 0.0  # [s] the loop clock at this tick
         self._next_health = 0
         self.simulated = 0  # ticks of trials stepped for skipped deadlines
         self._outgoing: bytes | None = None  # this tick's vehicle message, sent at the next deadline
+        self._outgoing_walkers: bytes | None = None  # ... and its pedestrians message (a trial of several)
+        self._latest: dict[tuple[str, str], tuple[bytes, float]] = {}  # each device's last payload, undecoded
+        self.group: GroupInputs | None = None  # the slots of a running trial of several pedestrians
+        self._walkers = session.declare_publisher(
+            self.keys.pedestrians, congestion_control=bus.CongestionControl.DROP, express=True
+        )
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -118,6 +124,10 @@ class LoopNode:
             slot = self.tracker if kind == "tracker" else self.joystick
             if slot.offer(device, payload, rx) and kind == "tracker":
                 self.latency_ms.add((rx - slot.latest.t_src) * 1e3)
+            if (kind, device) in self._latest or len(self._latest) < MAX_DEVICES:  # to prime a group trial
+                self._latest[(kind, device)] = (payload, rx)
+            if self.group is not None:
+                self.group.offer(kind, device, payload, rx)
 
     # -- control ------------------------------------------------------------------------
     def _serve(self) -> None:
@@ -172,14 +182,17 @@ class LoopNode:
                     "bad_request",
                     f"start.trial.rate: {trial.rate:g} Hz, but this loop node runs at {self.cfg.rate:g} Hz",
                 )
-            stale = self.cfg.watchdog.stale(self.tracker, self.joystick, self.clock.now())
+            group = GroupInputs(info["pedestrians"], self._latest) if info.get("pedestrians") else None
+            stale = self._stale(self.clock.now(), group)
             if stale and req.get("require_inputs", True):
+                who = group.whose(self.cfg.watchdog, self.clock.now()) if group is not None else ""
                 return refused(
                     "inputs_silent",
-                    f"inputs silent: {stale} (no valid samples within the watchdog "
+                    f"inputs silent: {stale}{who} (no valid samples within the watchdog "
                     "timeout); is the participant's device publishing?",
                     stale=stale,
                 )
+            self.group = group
             key = self._start(trial, info)  # the key goes only to the requester: a reply is routed to it alone
             return {"ok": True, "trial_id": info["trial_id"], "key": key}
         if cmd == "stop":
@@ -213,7 +226,7 @@ class LoopNode:
         self.messages.end(t, end, self.world.flags, self.records, self.trial.geometry, misses)
         self.messages.publish_scene(None, {})
         self.trials_run += 1
-        self.world = self.trial = None
+        self.world = self.trial = self.group = None
 
     def _event(self, event: str, **fields: Any) -> None:
         t = self.world.tick / self.trial.rate if self.world is not None and self.trial is not None else math.nan
@@ -224,6 +237,9 @@ class LoopNode:
         if self._outgoing is not None:  # the last tick's vehicle, sent at this tick's deadline (blinding)
             self._vehicle.put(self._outgoing)
             self._outgoing = None
+        if self._outgoing_walkers is not None:
+            self._walkers.put(self._outgoing_walkers)
+            self._outgoing_walkers = None
         t0 = time.perf_counter()
         self._k, self._now = k, now
         arrivals = len(self._arrivals)
@@ -232,11 +248,11 @@ class LoopNode:
         self._serve()
         state, rec = "idle", None
         if self.world is not None:
-            stale = self.cfg.watchdog.stale(self.tracker, self.joystick, now)
+            stale = self._stale(now, self.group)
             if stale != self.stale:
                 self._watchdog_event(stale, now)
                 self.stale = stale
-            inputs = inputs_of(self.tracker, self.joystick, stale)
+            inputs = inputs_of(self.tracker, self.joystick, stale) if self.group is None else self.group.inputs(stale)
             behind = k - self._k0 - self.world.tick  # deadlines skipped during this trial
             if behind > 0:
                 self._event("ticks_simulated", first=self.world.tick, count=behind)
@@ -259,37 +275,33 @@ class LoopNode:
             if self.world is None:
                 gc.collect(1)  # the collector is off in the loop node: young objects go between trials
         ms = (time.perf_counter() - t0) * 1e3
-        if ms > 4.0 and (len(self.slow) < 20 or ms > self.slow[0][0]):  # keep the 20 slowest
-            entry = (
-                ms,
-                k,
-                {
-                    "ms": round(ms, 3),
-                    "tick": k,
-                    "state": state,
-                    "arrivals": arrivals,
-                    "decided": bool(rec and rec.decided),
-                    "status": rec.status if rec else "",
-                    "iterations": rec.iterations if rec else 0,
-                    "served": self._served,
-                },
-            )
-            (heapq.heappush if len(self.slow) < 20 else heapq.heapreplace)(self.slow, entry)
+        if ms > 4.0:
+            rec_of = {"decided": bool(rec and rec.decided), "status": rec.status if rec else ""}
+            rec_of["iterations"] = rec.iterations if rec else 0
+            self.slow.keep(ms, k, {"state": state, "arrivals": arrivals, **rec_of, "served": self._served})
+
+    def _stale(self, now: float, group: GroupInputs | None) -> Stale:
+        """The watchdog's verdict: on the trial's pedestrians, else on the one this node follows."""
+        dog = self.cfg.watchdog
+        return dog.stale(self.tracker, self.joystick, now) if group is None else group.stale(dog, now)
 
     def _watchdog_event(self, stale: Stale, now: float) -> None:
         if not stale:
             self._event("watchdog_recovered", input=self.stale)
             return
-        silent = max(slot.silent_for(now) for slot in (self.tracker, self.joystick) if slot.kind in stale.split("+"))
+        pairs, kinds = [(self.tracker, self.joystick)] if self.group is None else self.group.slots, stale.split("+")
+        silent = max(s.silent_for(now) for pair in pairs for s in pair if s.kind in kinds)
         # when on the loop's clock, and for how long: to tell a silent device from a stopped machine
-        self._event("watchdog", input=stale, silent_s=silent if math.isfinite(silent) else None, monotonic=now)
+        extra = {"pedestrians": self.group.silent(self.cfg.watchdog, now)} if self.group is not None else {}
+        self._event("watchdog", input=stale, silent_s=silent if math.isfinite(silent) else None, monotonic=now, **extra)
 
     def _advance(self, inputs: Inputs) -> TickRecord:
         """One step of the trial, its record kept and batched for the store."""
         assert self.world is not None and self.trial is not None
         self.world, _, rec = step(self.world, inputs, self.trial)
         self.records.append(rec)
-        self.messages.add(rec)
+        others = self.world.others  # a trial of several pedestrians: their rows beside the tick's
+        self.messages.add(rec, companion_ticks(rec.tick, others, inputs.others, self.trial.geometry) if others else ())
         return rec
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:
@@ -304,6 +316,8 @@ class LoopNode:
         # ends would arrive later on IAMPDM's decision ticks than on others, and a listener's
         # stopwatch would tell the algorithm behind a color (WIRE.md: the vehicle message).
         self._outgoing = encode_vehicle(m)
+        if rec is not None and w is not None and w.others and self.trial is not None:
+            self._outgoing_walkers = pedestrians_message(self.seq, now, rec, w, self.trial)
 
     # -- reporting ----------------------------------------------------------------------
     def health(self) -> dict:
@@ -318,6 +332,7 @@ class LoopNode:
                 "joystick": sum(self.joystick.rejected.values()),
             },
             "inputs": {"tracker": self.tracker.counts(), "joystick": self.joystick.counts()},
+            **({"pedestrians": self.group.counts()} if self.group is not None else {}),
             "inputs_waiting": len(self._arrivals),
             "inputs_overflowed": self.overflowed,
             "watchdog": self.stale or "ok",
@@ -338,7 +353,7 @@ class LoopNode:
             "compute_ms": summary(tm.compute_ms.values()),
             "lateness_ms": summary(tm.lateness_ms.values()),
             "tracker_last_seq": self.tracker.last_seq,
-            "slowest_ticks": [e[2] for e in sorted(self.slow, reverse=True)[:10]],
+            "slowest_ticks": self.slow.worst(10),
             "miss_windows": [list(w) for w in tm.miss_windows],  # monotonic [s]: to compare with machine pauses
         }
 
@@ -352,6 +367,7 @@ class LoopNode:
             self.solvers.close()
             for sub in self._subs:
                 sub.undeclare()
+            self._walkers.undeclare()
 
 
 def run_loop_node(cfg: LoopConfig, endpoints: bus.Endpoints, say=None, preload=NAMES, realtime: bool = True) -> None:

@@ -10,16 +10,18 @@ import secrets
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from ..core.loop import TickRecord, Trial, scene_message
+from ..core.group import CompanionTick
+from ..core.loop import TickRecord, Trial, World, scene_message
 from ..core.metrics import METRICS, metrics_of_ticks
 from ..core.outcome import End, Flag, TrialResult, aborted_end, marked_flags, trial_result
 from ..core.scene import Geometry
 from ..wire import bus
-from ..wire.messages import encode_json, seal
+from ..wire.messages import PedestriansMessage, Walker, encode_json, encode_pedestrians, seal
 from .runtime import Outbox
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
 FIELDS = list(TickRecord._fields)
+COMPANION_FIELDS = list(CompanionTick._fields)
 
 
 class TrialMessages:
@@ -32,34 +34,37 @@ class TrialMessages:
         self.key = b""  # seals this trial's ticks and events
         self.batches = 0  # tick batches sent of this trial
         self.batch: list[TickRecord] = []
+        self.companions: list[CompanionTick] = []  # the batch's further pedestrians' rows (a trial of several)
         self.scene = encode_json(scene_message(None))  # what a view that joins now is told
 
     def begin(self, trial_id: str) -> str:
         """A new trial: its key, hex, for the start reply alone (a reply is routed to its requester)."""
         self.trial_id, self.key, self.batches, self.batch = trial_id, secrets.token_bytes(32), 0, []
+        self.companions = []
         return self.key.hex()
 
     def event(self, event: str, t: float, **fields: Any) -> None:
         msg, key = {"event": event, "trial_id": self.trial_id, "t": t, **fields}, self.key
         self.outbox.call(lambda: self._send_sealed(self.keys.trial_events, msg, key), "trial_event")
 
-    def add(self, rec: TickRecord) -> None:
-        """A tick's record, batched for the store."""
+    def add(self, rec: TickRecord, companions: Sequence[CompanionTick] = ()) -> None:
+        """A tick's record (and its further pedestrians' rows), batched for the store."""
         self.batch.append(rec)
+        self.companions += companions
         if len(self.batch) >= TICK_BATCH:
             self.flush()
 
     def flush(self) -> None:
-        batch, tid, n, key = self.batch, self.trial_id, self.batches, self.key
-        self.outbox.call(  # encoded and sealed off the tick
-            lambda: self._send_sealed(
-                self.keys.trial_ticks,
-                {"trial_id": tid, "batch": n, "fields": FIELDS, "rows": [list(r) for r in batch]},
-                key,
-            ),
-            "ticks",
-        )
-        self.batch, self.batches = [], n + 1
+        batch, others, tid, n, key = self.batch, self.companions, self.trial_id, self.batches, self.key
+
+        def send() -> None:  # encoded and sealed off the tick
+            msg = {"trial_id": tid, "batch": n, "fields": FIELDS, "rows": [list(r) for r in batch]}
+            if others:
+                msg |= {"companion_fields": COMPANION_FIELDS, "companions": [list(r) for r in others]}
+            self._send_sealed(self.keys.trial_ticks, msg, key)
+
+        self.outbox.call(send, "ticks")
+        self.batch, self.companions, self.batches = [], [], n + 1
 
     def end(
         self, t: float, end: End, flags: Sequence[Flag], recs: list[TickRecord], geometry: Geometry, misses: int
@@ -106,6 +111,17 @@ class TrialMessages:
         """On the outbox thread: a trial's message with the tag that proves it comes from here."""
         payload = encode_json(msg)
         self.outbox.send(key_expr, payload, seal(key, payload))
+
+
+def pedestrians_message(seq: int, now: float, rec: TickRecord, world: World, trial: Trial) -> bytes:
+    """The pedestrians message of a tick of a trial of several (WIRE.md): each drawn where they
+    stand (the opposite kerb's mirrored back), the first as in ``rec``."""
+    walkers = [Walker(rec.x_ped, rec.y_ped, rec.intention, "near")]
+    for c, kerb in zip(world.others, trial.companions, strict=True):
+        e, mirror = c.estimate, -1.0 if kerb == "opposite" else 1.0
+        y = e.y if e is not None else trial.geometry.ped_start
+        walkers.append(Walker(e.x if e is not None else 0.0, mirror * y, c.intention, kerb))
+    return encode_pedestrians(PedestriansMessage(seq, now, world.tick, tuple(walkers)))
 
 
 def answer(q: Any, key: str, payload: bytes) -> None:

@@ -90,6 +90,8 @@ class Recorder:
         for m in self._arrived("ticks", self._ticks):
             try:
                 self.store.add_ticks(m["trial_id"], m["fields"], m["rows"])
+                if "companions" in m:  # a trial of several pedestrians
+                    self.store.add_companion_ticks(m["trial_id"], m["companion_fields"], m["companions"])
                 self.batches[m["trial_id"]].add(m.get("batch"))
             except (KeyError, ValueError, TypeError):
                 self.rejected["malformed"] += 1

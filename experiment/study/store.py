@@ -4,14 +4,16 @@ commit survives a crash of any process at any instant (SQLite's journal, not our
 Tables: ``meta`` (participant record, protocol and its hash, plan), ``color_key``
 (kept apart from the plan), ``requests`` (each attempt's start request, which names
 its algorithm: kept apart like the key, for replay), ``trials`` (status and metrics of each attempt),
-``ticks`` (every tick of every trial: inputs as consumed, state, decision, timing),
-``events`` and ``answers``. Writes are small transactions; a reader never sees a
-half-written trial because a trial's status changes only after its ticks are in.
+``ticks`` (every tick of every trial: inputs as consumed, state, decision, timing), for a trial
+of several pedestrians ``companion_ticks`` (the others' states and inputs), ``events`` and
+``answers``. Writes are small transactions; a reader never sees a half-written trial because a
+trial's status changes only after its ticks are in.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import sqlite3
 import time
@@ -19,6 +21,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any, TypedDict, cast
 
+from ..core.group import CompanionTick
 from ..core.loop import TickRecord
 from ..wire.messages import json_safe
 from .storefile import DamagedStore, StoreError, connect, damaged, store_error
@@ -40,6 +43,8 @@ _TICK_TYPES = {
     "ehmi": "INTEGER",
 }
 _TICK_DEFAULTS = {"ehmi": 0}  # fields added after schema 1: what older stores hold
+COMPANION_FIELDS = CompanionTick._fields
+_COMPANION_TYPES = {"tick": "INTEGER", "pedestrian": "INTEGER", "zone": "INTEGER"}
 
 SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -53,6 +58,9 @@ CREATE TABLE IF NOT EXISTS trials (
 CREATE TABLE IF NOT EXISTS ticks (
     trial_id TEXT NOT NULL, {", ".join(f"{f} {_TICK_TYPES.get(f, 'REAL')}" for f in TICK_FIELDS)},
     PRIMARY KEY (trial_id, tick)) WITHOUT ROWID;
+CREATE TABLE IF NOT EXISTS companion_ticks (
+    trial_id TEXT NOT NULL, {", ".join(f"{f} {_COMPANION_TYPES.get(f, 'REAL')}" for f in COMPANION_FIELDS)},
+    PRIMARY KEY (trial_id, tick, pedestrian)) WITHOUT ROWID;
 CREATE TABLE IF NOT EXISTS events (
     id INTEGER PRIMARY KEY, trial_id TEXT, t REAL, wall REAL NOT NULL, event TEXT NOT NULL, data TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS answers (
@@ -82,8 +90,9 @@ class TrialRow(TypedDict):
     ticks: int
 
 
-# every store has these; a missing one is damage (``requests`` came later: older stores lack it)
-TABLES = tuple(t for t in re.findall(r"CREATE TABLE IF NOT EXISTS (\w+)", SCHEMA) if t != "requests")
+# every store has these; a missing one is damage (older stores lack the LATER ones)
+LATER = ("requests", "companion_ticks")
+TABLES = tuple(t for t in re.findall(r"CREATE TABLE IF NOT EXISTS (\w+)", SCHEMA) if t not in LATER)
 
 
 class Store:
@@ -113,6 +122,7 @@ class Store:
                     self.con.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
                     self._add_tick_columns()
             self._tick_columns = {r[1] for r in self.con.execute("PRAGMA table_info(ticks)")}
+            self._companions = bool(self.con.execute("PRAGMA table_info(companion_ticks)").fetchall())
         except sqlite3.Error as e:
             self.con.close()
             raise store_error(self.path, e) from e
@@ -268,6 +278,22 @@ class Store:
             self.con.executemany(f"INSERT OR IGNORE INTO ticks ({cols}) VALUES ({marks})", rows)
         return len(rows)
 
+    def add_companion_ticks(self, trial_id: str, fields: Sequence[str], rows: Iterable[Sequence[Any]]) -> int:
+        """Insert the further pedestrians' rows of a tick batch (a trial of several); repeats are ignored."""
+        if list(fields) != list(COMPANION_FIELDS):
+            raise ValueError(f"companion tick fields {list(fields)}; expected {list(COMPANION_FIELDS)}")
+        marks = ", ".join("?" * (len(COMPANION_FIELDS) + 1))
+        rows = [(trial_id, *r) for r in rows]
+        with self.con:
+            self.con.executemany(f"INSERT OR IGNORE INTO companion_ticks VALUES ({marks})", rows)
+        return len(rows)
+
+    def companion_ticks(self, trial_id: str) -> list[CompanionTick]:
+        """The further pedestrians' rows of a trial, by tick then pedestrian ([] for one pedestrian)."""
+        q = f"SELECT {', '.join(COMPANION_FIELDS)} FROM companion_ticks WHERE trial_id = ? ORDER BY tick, pedestrian"
+        rows = self.con.execute(q, (trial_id,)) if self._companions else []
+        return [CompanionTick(*(math.nan if v is None else v for v in r)) for r in rows]
+
     def add_event(self, event: str, trial_id: str | None = None, t: float | None = None, **data) -> None:
         with self.con:
             self.con.execute(
@@ -300,15 +326,9 @@ class Store:
 
 def _tick_types(row: Sequence[Any]) -> tuple:
     """SQLite gives back 0/1 for booleans and None for NaN: restore the record's types."""
-    out: list[Any] = []  # the record's fields: numbers, text and flags
-    for f, v in zip(TICK_FIELDS, row):
-        if f in ("fallback", "decided"):
-            out.append(bool(v))
-        elif v is None and _TICK_TYPES.get(f, "REAL") == "REAL":
-            out.append(float("nan"))
-        else:
-            out.append(v)
-    return tuple(out)
+    real = [_TICK_TYPES.get(f, "REAL") == "REAL" for f in TICK_FIELDS]
+    flags = [f in ("fallback", "decided") for f in TICK_FIELDS]
+    return tuple(bool(v) if b else math.nan if v is None and r else v for v, b, r in zip(row, flags, real))
 
 
 # -- participants -----------------------------------------------------------------------------

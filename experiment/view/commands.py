@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -28,8 +29,29 @@ def _add_participant(vws) -> None:
         "--align", action="store_true", help="the alignment page: floor grid, crosswalk, 1 m ticks, the wall's frame"
     )
     vp.add_argument("--protocol", help="--align: the study's protocol, for its geometry and calibration")
+    vp.add_argument(
+        "--pedestrian",
+        type=pedestrian_number,
+        default=1,
+        metavar="K",
+        help="in a trial of several pedestrians, the page is pedestrian K's (1-4, default 1): "
+        "the camera follows their tracker, the others are drawn",
+    )
     add_bus_flags(vp, hub=False)
     vp.set_defaults(func=participant)
+
+
+def pedestrian_number(text: str) -> int:
+    """``--pedestrian``: a pedestrian's number in a trial, 1 to 4."""
+    from ..wire.messages import MAX_PEDESTRIANS
+
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if not 1 <= k <= MAX_PEDESTRIANS:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a pedestrian's number; allowed: 1 to {MAX_PEDESTRIANS}")
+    return k
 
 
 def participant(args) -> int:
@@ -47,6 +69,7 @@ def participant(args) -> int:
         screen,
         say=lambda m: print(m, file=sys.stderr, flush=True),
         align=alignment(args.protocol) if args.align else None,
+        pedestrian=args.pedestrian,
     )
     return 0
 

@@ -1,7 +1,8 @@
-"""What a view hears on the bus: the latest vehicle state, the tracked participant, the
-running trial's scene (from the loop node: a view that joins mid-trial asks for it), the
-session's state and questionnaire, and (for the monitor only) the session's progress, the
-loop's health and an unblinded color. Drained once per frame; invalid messages are counted and dropped."""
+"""What a view hears on the bus: the latest vehicle state, every pedestrian of a trial of
+several, the tracked participant, the running trial's scene (from the loop node: a view that
+joins mid-trial asks for it), the session's state and questionnaire, and (for the monitor
+only) the session's progress, the loop's health and an unblinded color. Drained once per
+frame; invalid messages are counted and dropped."""
 
 from __future__ import annotations
 
@@ -13,18 +14,28 @@ from ..wire.inputs import InputSlot
 from ..wire.messages import (
     JoystickMessage,
     PadMessage,
+    PedestriansMessage,
     VehicleMessage,
     WireError,
     decode_joystick,
     decode_json,
     decode_pad,
+    decode_pedestrians,
     decode_tracker,
     decode_vehicle,
 )
 
-PARTICIPANT = ("vehicle", "scene", "tracker", "joystick", "pad", "state", "questionnaire")  # never the unblinded key
-DECODE = {"vehicle": decode_vehicle, "joystick": decode_joystick, "pad": decode_pad}
-MONITOR = ("vehicle", "scene", "state", "progress", "health", "unblinded")
+PARTICIPANT = ("vehicle", "pedestrians", "scene", "tracker", "joystick", "pad", "state", "questionnaire")
+DECODE = {"vehicle": decode_vehicle, "pedestrians": decode_pedestrians, "joystick": decode_joystick, "pad": decode_pad}
+MONITOR = (
+    "vehicle",
+    "pedestrians",
+    "scene",
+    "state",
+    "progress",
+    "health",
+    "unblinded",
+)  # PARTICIPANT: never unblinded
 ASK_EVERY = 1.0  # [s] a view without the running trial's scene asks the loop node for it
 
 
@@ -35,6 +46,7 @@ class Feed:
         k = bus.Keys(rig)
         keys = {
             "vehicle": k.vehicle,
+            "pedestrians": k.pedestrians,
             "scene": k.trial_scene,
             "tracker": k.tracker(tracker_device or "*"),
             "joystick": k.joystick(),
@@ -51,6 +63,7 @@ class Feed:
         self.tracker = InputSlot("tracker", decode_tracker, tracker_device)
         self.vehicle: VehicleMessage | None = None
         self.vehicle_rx = 0.0  # [s] monotonic arrival of the latest vehicle message
+        self.pedestrians: PedestriansMessage | None = None  # a trial of several pedestrians only
         self.joystick: JoystickMessage | None = None  # the trigger, and the stick, for answering at the wall
         self.pad: PadMessage | None = None
         self.answering: list[JoystickMessage | PadMessage] = []  # this poll's trigger and stick samples, in order
@@ -94,7 +107,24 @@ class Feed:
                     changed.add(what)
                 except WireError as e:
                     self.rejected[f"{what}:{e.reason}"] += 1
+        if self.pedestrians is not None and self._no_group():
+            self.pedestrians = None
+            changed.add("pedestrians")
         return changed
+
+    def _no_group(self) -> bool:
+        """The trial of several is over (the vehicle idle, the scene not running) or the
+        running trial is of one pedestrian (its scene names none)."""
+        vm, sc = self.vehicle, self.scene
+        return (vm is not None and vm.state == "idle") or (
+            bool(sc) and not (sc.get("running") and sc.get("pedestrians"))
+        )
+
+    def follow_tracker(self, device: str | None) -> None:
+        """Follow the tracker ``device`` from now on (None: the first one heard), as the
+        running trial names it for the page's pedestrian."""
+        if device != (self.tracker.device if self.tracker.named else None):
+            self.tracker = InputSlot("tracker", decode_tracker, device)
 
     def _ask_scene(self) -> None:
         """Ask the loop node for the running trial's scene while a trial runs that this view

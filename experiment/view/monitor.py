@@ -1,5 +1,6 @@
 """The experimenter's monitor: the crossing from above (lane, crosswalk, zones, collision
-zone, vehicle, pedestrian), the camera following the vehicle from its start; where the
+zone, vehicle, pedestrian: in a trial of several every pedestrian, numbered and shaded by
+their intention, view/group.py), the camera following the vehicle from its start; where the
 session stands, the instruction to read out, the questionnaire's progress and the loop's
 timing and input health, all above the fold of a 1280×720 screen; start/repeat/pause
 buttons that mirror the terminal; the trials done, and live plots of the running trial.
@@ -23,6 +24,7 @@ from ..core.traffic import road_users_of
 from ..wire import bus
 from ..wire.messages import WireError
 from .feed import MONITOR, Feed
+from .group import ZONE_NAMES, MonitorGroup, add_marker, status_rows
 from .server import serve_view
 from .street import Traffic, add_car, add_lights, add_street, add_traffic
 
@@ -31,7 +33,6 @@ FOV = math.radians(40.0)  # the camera's vertical field of view
 PANEL_SHARE = 0.32  # of the page's width, covered by the panel on the right
 DONE_SHOWN = 12  # the latest trials the list shows
 HISTORY = 90 * 120  # samples of the running trial kept for the plots (2 min at 90 Hz)
-ZONE_NAMES = ("safe zone", "near zone", "crossing zone", "passed")
 SWATCH = {"red": "#e03131", "green": "#2f9e44", "blue": "#1c7ed6"}
 
 
@@ -83,6 +84,7 @@ class MonitorView:
         gui.add_html(f"<style>{MONITOR_CSS}</style>")
         add_lights(server.scene)
         self.traffic = Traffic((), [])
+        self.group = MonitorGroup(server.scene)  # the pedestrians of a trial of several
         self._build(self.geometry)
         server.on_client_connect(self._connect)
         with gui.add_folder("Session"):
@@ -136,14 +138,7 @@ class MonitorView:
         sc = self.server.scene
         add_street(sc, g, scenery=False)
         self.car = add_car(sc, g)
-        self.pedestrian = sc.add_cylinder(
-            "/pedestrian",
-            radius=0.28,
-            height=1.75,
-            color=(250, 250, 250),
-            position=(0.0, g.ped_start, 0.9),
-            cast_shadow=False,
-        )
+        self.pedestrian = add_marker(sc, "/pedestrian", g.ped_start)
         k, near = g.kerb, g.near_limit
         zones = ((0.0, k, near, (255, 212, 59)), (0.0, near, near + 2.0, (105, 219, 124)), (0.0, -k, k, (77, 171, 247)))
         for i, (_x, y0, y1, color) in enumerate(zones):  # near, safe and crossing zones along the crosswalk
@@ -229,6 +224,7 @@ class MonitorView:
             self.traffic.place(vm.t)
         self.car.frame.visible = vm is not None and vm.state in ("running", "minimal_risk")
         self.traffic.show(self.car.frame.visible)
+        self.group.draw(self.pedestrian, self.feed.pedestrians if self.car.frame.visible else None)
         if "health" in changed:
             self._health(self.feed.health, now)
         self._k += 1
@@ -316,7 +312,11 @@ class MonitorView:
                 [
                     ("t", f"{vm.t:.1f} s · {vm.state} · T_end {te}"),
                     ("vehicle", f"x_veh {vm.x_veh:.1f} m · v_veh {vm.v_veh:.1f} m/s · a_veh {vm.a_veh:+.1f} m/s²"),
-                    ("pedestrian", f"y_ped {vm.y_ped:.2f} m ({z}) · intention {vm.intention:.2f}"),
+                    *(
+                        status_rows(self.feed.pedestrians, self.geometry)
+                        if self.feed.pedestrians is not None
+                        else [("pedestrian", f"y_ped {vm.y_ped:.2f} m ({z}) · intention {vm.intention:.2f}")]
+                    ),
                     (
                         "TTC · eHMI",
                         f"{min(ttc(vm.x_veh, vm.v_veh, vm.y_ped), 999):.1f} s · {Ehmi(int(vm.ehmi)).name.lower()}",

@@ -1,6 +1,8 @@
 """The participant's view: the street and the car in the trial's color, seen from the
 tracked eye through the rig's wall screen (or a plain perspective camera for a monitor),
 a dark screen with the instruction between trials, and the questionnaires, full screen.
+In a trial of several pedestrians the page is one pedestrian's (``--pedestrian K``): its
+camera follows the tracker the trial names for them, and it draws the others (view/group.py).
 
 A Zenoh node like any other: it hears the vehicle, the tracker and the session's state and
 questionnaire (docs/WIRE.md) and never the store or the color key, so that a game engine
@@ -24,6 +26,7 @@ from ..wire import bus
 from ..wire.messages import SESSION_PHASES
 from .feed import PARTICIPANT, Feed
 from .gamepad import Moment, moments
+from .group import PageGroup
 from .modal import Modals
 from .projection import Screen
 from .server import serve_view
@@ -52,8 +55,18 @@ def web_file(name: str) -> str:
 class ParticipantView:
     """One viser server drawing what the participant sees, fed by ``Feed``."""
 
-    def __init__(self, server, s, rig: str, screen: Screen | None = None, say=print, align: Alignment | None = None):
+    def __init__(
+        self,
+        server,
+        s,
+        rig: str,
+        screen: Screen | None = None,
+        say=print,
+        align: Alignment | None = None,
+        pedestrian: int = 1,
+    ):
         self.server, self.s, self.keys, self.say = server, s, bus.Keys(rig), say
+        self.pedestrian, self.mirrored = pedestrian, False  # whose page; on the opposite kerb
         self.screen = screen
         self.feed = Feed(s, rig, PARTICIPANT)
         self.align = align
@@ -71,6 +84,7 @@ class ParticipantView:
         add_lights(server.scene)
         server.scene.configure_fog(80.0, 450.0, color=SKY)
         self.traffic = Traffic((), [])  # the other road users' cars
+        self.group = PageGroup(server.scene, pedestrian)  # the other pedestrians of a trial of several
         self._build(align.geometry if align else Geometry())
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self.modals.gone)
@@ -123,6 +137,8 @@ class ParticipantView:
         changed = self.feed.poll(now)
         if "state" in changed:
             self._session(self.feed.state)
+        if "scene" in changed:
+            self._own(self.feed.scene)
         if "scene" in changed and not self.feed.state and self.align is None and self.feed.scene.get("scene"):
             self._scene(self.feed.scene["scene"], "the loop node's")  # no session: a loop-only rig
         if "questionnaire" in changed or "state" in changed:
@@ -140,10 +156,24 @@ class ParticipantView:
         if self.car.frame.visible != showing:
             self.car.frame.visible = showing
         self.traffic.show(showing)
+        self.group.draw(self.feed.pedestrians if showing else None, self.geometry, self.mirrored)
         if "tracker" in changed:
             self._eye()
         self._gamepad(now)
         self.server.flush()
+
+    def _own(self, scene: dict) -> None:
+        """The page's pedestrian in the trial that starts: the tracker the scene names for
+        them (none named, a trial of one: the first heard, as ever) and their kerb; kept
+        between trials."""
+        if not scene.get("running"):
+            return
+        group = scene.get("pedestrians")
+        me = group[self.pedestrian - 1] if isinstance(group, list) and len(group) >= self.pedestrian else None
+        me = me if isinstance(me, dict) else {}
+        device = me.get("tracker")
+        self.feed.follow_tracker(device if isinstance(device, str) and device else None)
+        self.mirrored = me.get("kerb") == "opposite"
 
     def _gamepad(self, now: float) -> None:
         for moment in moments(self.feed.answering, self._pad, now):
@@ -279,12 +309,15 @@ def run_participant_view(
     stop=None,
     on_ready=None,
     align: Alignment | None = None,
+    pedestrian: int = 1,
 ) -> None:
     """``experiment view participant``: until interrupted (or ``stop`` is set); with
-    ``align``, the alignment page instead of a session's."""
+    ``align``, the alignment page instead of a session's; pedestrian ``pedestrian``'s page in
+    a trial of several."""
     camera = f"wall screen {screen.pixels}" if screen else "monitor camera"
+    camera += f", pedestrian {pedestrian}" if pedestrian != 1 else ""
     serve_view(
-        lambda server, s: ParticipantView(server, s, rig, screen, say, align),
+        lambda server, s: ParticipantView(server, s, rig, screen, say, align, pedestrian),
         "view-participant",
         rig,
         endpoints,

@@ -5,7 +5,8 @@ pedestrian's start side; z up; metres).
 Static geometry is laid out as plain arrays (``street_boxes``, ``street_crowns``: pure,
 tested) and sent as two batched meshes, so the whole street costs the browser two draw
 calls; the car is a dozen separate parts so that its paint and its light strip change
-without re-sending a model.
+without re-sending a model. A pedestrian (the others of a trial of several, on a
+participant's page) is a figure of a few boxes and a sphere.
 """
 
 from __future__ import annotations
@@ -289,3 +290,51 @@ def add_traffic(scene, g: Geometry, users: tuple[RoadUser, ...], name: str = "/t
         car.frame.visible = False
         cars.append(car)
     return Traffic(users, cars)
+
+
+# -- people ----------------------------------------------------------------------------------
+
+SKIN = (214, 170, 138)
+CLOTHES = ((196, 160, 96), (72, 72, 78), (226, 224, 216), (146, 104, 74))  # none a car's red, green or blue
+
+
+@dataclass
+class Person:
+    """Handles of a pedestrian's figure; its frame has its origin between the feet."""
+
+    frame: FrameHandle
+
+    def place(self, x: float, y: float, z: float = 0.0) -> None:
+        self.frame.position = (x, y, z)
+
+    def show(self, visible: bool) -> None:
+        if self.frame.visible != visible:
+            self.frame.visible = visible
+
+
+def add_person(scene, name: str, clothes: tuple[int, int, int] = CLOTHES[0], height: float = 1.75) -> Person:
+    """A person of ``height`` [m] from a few boxes and a sphere (legs, body, arms, head),
+    facing across the road, hidden until placed."""
+    h = height / 1.75  # the parts below are those of a 1.75 m figure
+    frame = scene.add_frame(name, show_axes=False, visible=False)
+    legs = (60, 62, 70)
+    parts = (
+        ("leg_l", (0.16, 0.14, 0.84), (-0.1, 0.0, 0.42), legs),  # the shoulders along the road
+        ("leg_r", (0.16, 0.14, 0.84), (0.1, 0.0, 0.42), legs),
+        ("body", (0.44, 0.26, 0.62), (0.0, 0.0, 1.15), clothes),
+        ("arm_l", (0.1, 0.12, 0.6), (-0.28, 0.0, 1.13), clothes),
+        ("arm_r", (0.1, 0.12, 0.6), (0.28, 0.0, 1.13), clothes),
+    )
+    for part, size, centre, color in parts:
+        scene.add_box(
+            f"{name}/{part}",
+            dimensions=tuple(s * h for s in size),
+            position=tuple(c * h for c in centre),
+            color=color,
+            cast_shadow=False,
+            receive_shadow=False,
+        )
+    scene.add_icosphere(
+        f"{name}/head", radius=0.12 * h, color=SKIN, subdivisions=2, position=(0.0, 0.0, 1.6 * h), cast_shadow=False
+    )
+    return Person(frame)

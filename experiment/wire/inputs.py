@@ -113,3 +113,52 @@ def inputs_of(tracker: InputSlot, joystick: InputSlot, stale: Stale) -> Inputs:
 
 def new_slots(tracker_device: str | None = None, joystick_device: str | None = None) -> tuple[InputSlot, InputSlot]:
     return InputSlot("tracker", decode_tracker, tracker_device), InputSlot("joystick", decode_joystick, joystick_device)
+
+
+MAX_DEVICES = 16  # devices whose latest payload the loop keeps between trials, to prime a group trial's slots
+
+
+class GroupInputs:
+    """The slots of a trial of several pedestrians (a start request's ``pedestrians``): a named
+    tracker and joystick slot per pedestrian, in the trial's order, primed with each device's
+    latest payload heard before the start, so that the first tick sees every pedestrian."""
+
+    def __init__(self, pedestrians: list[dict[str, str]], latest: dict[tuple[str, str], tuple[bytes, float]]):
+        self.slots = [new_slots(p["tracker"], p["joystick"]) for p in pedestrians]
+        self._by_key = {}
+        for tracker, joystick in self.slots:
+            self._by_key[("tracker", tracker.device)] = tracker
+            self._by_key[("joystick", joystick.device)] = joystick
+        for (kind, device), (payload, rx) in latest.items():
+            if (slot := self._by_key.get((kind, device))) is not None:
+                slot.offer(device, payload, rx)
+
+    def offer(self, kind: str, device: str, payload: bytes, rx: float) -> None:
+        if (slot := self._by_key.get((kind, device))) is not None:
+            slot.offer(device, payload, rx)
+
+    def each(self, watchdog: Watchdog, now: float) -> list[Stale]:
+        """The watchdog's verdict on each pedestrian's inputs, in the trial's order."""
+        return [watchdog.stale(tracker, joystick, now) for tracker, joystick in self.slots]
+
+    def silent(self, watchdog: Watchdog, now: float) -> list[int]:
+        """The numbers (1 = the first) of the pedestrians with a stale input."""
+        return [i + 1 for i, v in enumerate(self.each(watchdog, now)) if v]
+
+    def whose(self, watchdog: Watchdog, now: float) -> str:
+        """Whose inputs are stale, for a refusal's text: " of pedestrian 2 (tracker)"."""
+        each = self.each(watchdog, now)
+        return " of pedestrian " + ", ".join(f"{i + 1} ({v})" for i, v in enumerate(each) if v)
+
+    def stale(self, watchdog: Watchdog, now: float) -> Stale:
+        """The watchdog's verdict over every pedestrian: an input kind is stale if any one's is."""
+        kinds = {k for verdict in self.each(watchdog, now) for k in verdict.split("+") if k}
+        return cast(Stale, "+".join(k for k in ("tracker", "joystick") if k in kinds))
+
+    def inputs(self, stale: Stale) -> Inputs:
+        (tracker, joystick), *others = self.slots
+        first = inputs_of(tracker, joystick, stale)
+        return first._replace(others=tuple(inputs_of(t, j, "")[:2] for t, j in others))
+
+    def counts(self) -> list[dict[str, Any]]:
+        return [{"tracker": t.counts(), "joystick": j.counts()} for t, j in self.slots]

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES, PARAMS
+from ..core.group import CompanionTick
 from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.metrics import METRICS
 from ..core.scene import COLORS, Calibration, Geometry
@@ -181,6 +182,22 @@ def tick_batch() -> dict[str, Any]:
                         "items": {"type": ["number", "string", "boolean", "null"]},
                         "minItems": len(TickRecord._fields),
                         "maxItems": len(TickRecord._fields),
+                    },
+                },
+                "companion_fields": {
+                    "const": list(CompanionTick._fields),
+                    "description": "a trial of several pedestrians only: the further pedestrians' row fields, each "
+                    "documented in DATA.md's companion_ticks table",
+                },
+                "companions": {
+                    "type": "array",
+                    "description": "a trial of several pedestrians only: a row per further pedestrian and tick of "
+                    "this batch's ticks",
+                    "items": {
+                        "type": "array",
+                        "items": {"type": ["number", "null"]},
+                        "minItems": len(CompanionTick._fields),
+                        "maxItems": len(CompanionTick._fields),
                     },
                 },
             },

@@ -11,8 +11,8 @@ import pytest
 from experiment.core.algorithms import make
 from experiment.core.algorithms.base import Decision, Observation
 from experiment.core.algorithms.iampdm_group import GroupIampdm
+from experiment.core.algorithms.restrictive import MostRestrictive
 from experiment.core.companions import make_companion, make_group, metrics_of_group
-from experiment.core.group import MostRestrictive
 from experiment.core.loop import Trial
 from experiment.core.params import ConfigError
 from experiment.core.people import closed_loop_ticks, make_person

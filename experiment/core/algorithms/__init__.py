@@ -6,7 +6,6 @@ from collections.abc import Mapping
 from concurrent.futures import Executor
 from typing import Any
 
-from ..group import MostRestrictive
 from ..params import ConfigError, build
 from ..scene import Geometry
 from .base import Algorithm, Decision, Observation
@@ -16,6 +15,7 @@ from .iampdm_group import GroupIampdm
 from .iampdm_params import IampdmParams
 from .nia import Nia, NiaParams
 from .rbdm import Rbdm, RbdmParams
+from .restrictive import MostRestrictive
 
 PARAMS: dict[str, type[IampdmParams | RbdmParams | NiaParams]] = {
     "iampdm": IampdmParams,
@@ -57,10 +57,13 @@ def make(
     return rules if pedestrians == 1 else MostRestrictive(rules, pedestrians)
 
 
-def build_key(name: str, params: Any) -> tuple[tuple[str, object], ...]:
-    """What making algorithm ``name`` with ``params`` builds once per process (IAMPDM's
-    solver): equal keys share one build; () when nothing is built (the rules)."""
-    return _iampdm_build_key(params) if name == "iampdm" else ()
+def build_key(name: str, params: Any, pedestrians: int = 1) -> tuple[tuple[str, object], ...]:
+    """What making algorithm ``name`` with ``params`` (for ``pedestrians``) builds once per process
+    (IAMPDM's solver): equal keys share one build; () when nothing is built (the rules)."""
+    if name != "iampdm":
+        return ()
+    key = _iampdm_build_key(params)
+    return (*key, ("pedestrians", pedestrians)) if pedestrians > 1 else key
 
 
 __all__ = ["NAMES", "PARAMS", "Algorithm", "Decision", "Observation", "build_key", "make", "parameters"]
