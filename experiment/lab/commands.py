@@ -60,6 +60,9 @@ def add_sim_participant(sub) -> None:
     sp.add_argument("--device", default="sim", help="device name in the keys (default sim)")
     sp.add_argument("--duration", type=seconds, help="stop after this many seconds (default: until interrupted)")
     sp.add_argument("--stop-tracker-after", type=float, help=argparse.SUPPRESS)
+    companion = "a companion in a trial of several pedestrians: the kerb they start from"
+    sp.add_argument("--kerb", choices=("near", "opposite"), default="near", help=f"{companion} (default near)")
+    sp.add_argument("--offset", type=float, default=0.0, help="... and their place along it [m] (default 0)")
     sp.add_argument(
         "--answer-delay", type=answer_delay, default=1.0, help="seconds the person takes per questionnaire answer (1.0)"
     )
@@ -82,6 +85,8 @@ def sim_participant(args) -> int:
         stop_tracker_after=args.stop_tracker_after,
         realtime=not args.no_realtime,
         answer_delay=args.answer_delay,
+        kerb=args.kerb,
+        offset=args.offset,
     )
     print(json.dumps(counts), file=sys.stderr)
     return 0

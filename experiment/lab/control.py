@@ -17,6 +17,8 @@ from itertools import islice
 from typing import Any
 
 from ..core.algorithms import Algorithm, build_key, make, parameters
+from ..core.companions import make_group
+from ..core.group import MAX_COMPANIONS
 from ..core.loop import START_KEYS, Trial
 from ..core.params import ConfigError
 from ..core.people import closed_loop_ticks, make_person
@@ -29,7 +31,7 @@ COMMANDS: dict[str, set[str]] = {
     "stop": {"v", "command", "reason"},
     "status": {"v", "command"},
     "stats": {"v", "command", "reset"},
-    "prepare": {"v", "command", "algorithm", "parameters"},
+    "prepare": {"v", "command", "algorithm", "parameters", "pedestrians"},
 }
 REASON = STOP_REASON
 MAX_BUILDS = 4  # solver structures kept; IAMPDM's build_solver caches 8 solvers, two per structure
@@ -54,15 +56,19 @@ def check_command(req: Any) -> str:
     return cmd
 
 
-def warm_up(algorithm: Algorithm, max_ticks: int = 3000) -> None:
+def warm_up(algorithm: Algorithm, max_ticks: int = 3000, pedestrians: int = 1) -> None:
     """Drive a new build through one headless Crossing trial with a simulated pedestrian.
     A solver's first calls pay one-off costs — the helper thread's start, the rival class's
     first solve on it, first allocations: 33 ms in one tick of a first live trial, measured
     in the demo — which must fall here and not in a participant's trial. Decisions do not
     depend on it: each trial gets its own instance, and FATROP's results on any thread are
     bit-identical (the replay tests check live trials against headless ones)."""
-    trial = Trial(algorithm)
-    for _ in islice(closed_loop_ticks(trial, make_person("crossing", 0, trial.geometry)), max_ticks):
+    if pedestrians > 1:  # a group's trial: a leader and followers
+        person, companions, kerbs = make_group("leader_follower", 0, pedestrians)
+        ticks = closed_loop_ticks(Trial(algorithm, companions=kerbs), person, companions=companions)
+    else:
+        ticks = closed_loop_ticks(Trial(algorithm), make_person("crossing", 0, Geometry()))
+    for _ in islice(ticks, max_ticks):
         pass
 
 
@@ -98,9 +104,9 @@ class Solvers:
             self.built_s[(name, key)] = round(time.monotonic() - t0, 3)
             say(f"loop: {name} ready in {time.monotonic() - t0:.1f} s")
 
-    def algorithm_of(self, name: str, params: Any, geometry: Geometry) -> Algorithm:
-        """The algorithm for a start request; ConfigError if its solver was never built here."""
-        key = (name, build_key(name, params))
+    def algorithm_of(self, name: str, params: Any, geometry: Geometry, pedestrians: int = 1) -> Algorithm:
+        """The algorithm for a start request (of ``pedestrians``); ConfigError if its solver was never built here."""
+        key = (name, build_key(name, params, pedestrians))
         if key[1] and key not in self.ready:
             have = [_describe(k[1]) for k in self.ready if k[0] == name] or ["none"]
             raise ConfigError(
@@ -108,7 +114,7 @@ class Solvers:
                 f"(built: {'; '.join(have)}); send a 'prepare' request with these parameters between trials "
                 "(experiment run does this at pre-flight)"
             )
-        return make(name, params, geometry, self.helper)
+        return make(name, params, geometry, self.helper, pedestrians)
 
     def close(self) -> None:
         self.helper.shutdown()
@@ -118,7 +124,10 @@ class Solvers:
         """Answer a ``prepare`` request at once: ready, being built (ask again), or refused."""
         name = str(req.get("algorithm"))  # parameters() refuses any name but the algorithms'
         params = parameters(name, req.get("parameters"), "prepare.parameters")
-        key = (name, build_key(name, params))
+        n = req.get("pedestrians", 1)
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_COMPANIONS + 1:
+            raise ConfigError(f"prepare.pedestrians: {n!r} is not allowed; allowed: 1 to {MAX_COMPANIONS + 1}")
+        key = (name, build_key(name, params, n))
         if key in self.ready:
             return {"ok": True, "ready": True, "built_s": self.built_s.get(key, 0.0)}
         if key in self.failed:
@@ -132,13 +141,13 @@ class Solvers:
         if len([k for k in self.ready if k[1]]) >= MAX_BUILDS:
             return refused("busy", f"prepare: this loop node holds {MAX_BUILDS} solver builds; restart it")
         self.building = key
-        threading.Thread(target=self._build, args=(key, name, params), name="prepare", daemon=True).start()
+        threading.Thread(target=self._build, args=(key, name, params, n), name="prepare", daemon=True).start()
         return {"ok": True, "ready": False, "building": _describe(key[1])}
 
-    def _build(self, key: tuple, name: str, params: Any) -> None:
+    def _build(self, key: tuple, name: str, params: Any, pedestrians: int = 1) -> None:
         t0 = time.monotonic()
         try:
-            warm_up(make(name, params, helper=self.helper))
+            warm_up(make(name, params, helper=self.helper, pedestrians=pedestrians), pedestrians=pedestrians)
             self.built_s[key] = round(time.monotonic() - t0, 3)
             self.ready.add(key)
         except Exception as e:  # reported to the next prepare of these parameters

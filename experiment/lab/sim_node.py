@@ -37,8 +37,11 @@ from .runtime import realtime_priority, realtime_process
 class SimParticipant:
     """The person between deadlines: who they are in this trial, and what they saw last."""
 
-    def __init__(self, scenario: str | None, seed: int, g: Geometry, dt: float):
+    def __init__(
+        self, scenario: str | None, seed: int, g: Geometry, dt: float, kerb: str = "near", offset: float = 0.0
+    ):
         self.scenario, self.seed, self.g, self.dt = scenario, seed, g, dt
+        self.kerb, self.offset = kerb, offset  # a companion of a group trial: their kerb and place along it
         self.calibration = Calibration()
         self.script: Script | None = None  # the session's for the current trial (its state's script)
         self.block = 0  # the block the session says it is in
@@ -80,7 +83,9 @@ class SimParticipant:
                 if script is None:  # a scenario of a protocol this node has no script for: stays at the start
                     return
                 person = make_person(self.scenario, self.seed + self.trials, self.g, self.calibration, script=script)
-                self.person = dataclasses.replace(person, traffic=self.traffic)
+                traits = dataclasses.replace(person.traits, lateral=person.traits.lateral + self.offset)
+                mirrored = self.kerb == "opposite"
+                self.person = dataclasses.replace(person, traffic=self.traffic, traits=traits, mirrored=mirrored)
                 self.state, self.n = initial_state(self.person), 0
                 self.trials += 1
             self.last_tick, self.t_trial, self.veh = m.tick, m.t, (m.x_veh, m.v_veh, m.a_veh)
@@ -98,7 +103,8 @@ class SimParticipant:
         if self.person is None:
             check = self.checking_since
             pressed = check is not None and 0.2 <= now - check < 1.0  # press fully, then release, as asked
-            return self.calibration.to_room(0.0, self.g.ped_start), 1.0 if pressed else 0.0
+            y = -self.g.ped_start if self.kerb == "opposite" else self.g.ped_start
+            return self.calibration.to_room(self.offset, y), 1.0 if pressed else 0.0
         assert self.state is not None  # drawn with the person (saw)
         for _ in range(steps if self.n else 1):
             self.state, ts, js = person_step(self.person, self.state, self.n, self.t_trial, self.dt, *self.veh)
@@ -183,6 +189,8 @@ def run_sim_participant(
     stop_tracker_after: float | None = None,
     realtime: bool = False,
     answer_delay: float = 1.0,
+    kerb: str = "near",
+    offset: float = 0.0,
 ) -> dict:
     """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
 
@@ -193,7 +201,8 @@ def run_sim_participant(
     at the start mark; they press and release the trigger fully when the session checks
     its range, and answer the questionnaires the session shows on the participant's page.
     ``stop_tracker_after`` silences the tracker that many seconds into a trial (a test of
-    the watchdog). Samples go out on absolute deadlines (a
+    the watchdog). ``kerb`` and ``offset``: a companion in a trial of several pedestrians, from
+    that kerb, ``offset`` m along it from the first one's place. Samples go out on absolute deadlines (a
     missed one is skipped, not burst); with ``realtime`` the process runs with
     SCHED_FIFO when allowed, as the loop node does."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
@@ -207,7 +216,7 @@ def run_sim_participant(
         events = s.declare_subscriber(keys.trial_events, bus.fifo(64)) if scenario == "follow" else None
         session = s.declare_subscriber(keys.session_state, bus.fifo(64))
         questions = s.declare_subscriber(keys.session_questionnaire, bus.fifo(64))
-        me = SimParticipant(None if scenario == "follow" else scenario, seed, Geometry(), 1.0 / rate)
+        me = SimParticipant(None if scenario == "follow" else scenario, seed, Geometry(), 1.0 / rate, kerb, offset)
         answerer = Answerer(s, keys, seed, answer_delay, say)
         answerer.experienced = me.experienced
         runner = Runner(rate, keep=1)

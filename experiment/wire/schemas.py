@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES, PARAMS
-from ..core.group import CompanionTick
+from ..core.group import DEVICE as GROUP_DEVICE
+from ..core.group import MAX_COMPANIONS, SIDES, CompanionTick
 from ..core.loop import TRIAL_ID, TickRecord, Trial
 from ..core.metrics import METRICS
 from ..core.scene import COLORS, Calibration, Geometry
@@ -20,6 +21,20 @@ from . import messages as m
 from .bridge_schema import bridge_health
 from .schema_parts import BASE, COUNT, DRAFT, NUM, SCENARIO, obj, object_of, refusal, scene_schema, strict
 from .session_schema import session
+
+DEVICE = {"type": "string", "pattern": strict(GROUP_DEVICE.pattern)}
+PEDESTRIANS = {
+    "type": "array",
+    "description": "a trial of several pedestrians (WIRE.md): the first the tick record's, then companions",
+    "minItems": 2,
+    "maxItems": MAX_COMPANIONS + 1,
+    "items": {
+        "type": "object",
+        "required": ["tracker", "joystick"],
+        "additionalProperties": False,
+        "properties": {"tracker": DEVICE, "joystick": DEVICE, "kerb": {"enum": list(SIDES), "default": "near"}},
+    },
+}
 
 
 def control_request() -> dict[str, Any]:
@@ -42,6 +57,7 @@ def control_request() -> dict[str, Any]:
             "trial": {"$ref": "#/$defs/trial"},
             "require_inputs": {"type": "boolean", "default": True},
             "traffic": scene_schema()["properties"]["traffic"],  # the scene's road users
+            "pedestrians": PEDESTRIANS,
         },
         "allOf": [
             {
@@ -61,7 +77,8 @@ def control_request() -> dict[str, Any]:
         }
 
     reason = {"type": "string", "pattern": strict(m.STOP_REASON.pattern), "default": "stop"}
-    prepare = simple("prepare", algorithm={"enum": list(NAMES)}, parameters={"type": ["object", "null"]})
+    n = {"type": "integer", "minimum": 1, "maximum": MAX_COMPANIONS + 1, "default": 1}
+    prepare = simple("prepare", algorithm={"enum": list(NAMES)}, parameters={"type": ["object", "null"]}, pedestrians=n)
     prepare["required"] = ["v", "command", "algorithm"]
     prepare["allOf"] = start["allOf"]
     variants = {
