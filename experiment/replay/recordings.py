@@ -68,7 +68,8 @@ def from_store(store, which: str | dict) -> Recording:
         raise ValueError(f"{t['trial_id']}: no ticks recorded (status {t['status']}); nothing to replay")
     pid = (store.meta("participant") or {}).get("id", "")
     info = {**t, "events": store.events(t["trial_id"])}
-    return Recording(pid, t["trial_id"], request_of(store, t), ticks, t.get("end_reason") or "", info)
+    companions = tuple(store.companion_ticks(t["trial_id"]))
+    return Recording(pid, t["trial_id"], request_of(store, t), ticks, t.get("end_reason") or "", info, companions)
 
 
 def recorded_trials(store) -> Iterator[dict]:

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
+from ..core.group import CompanionTick, companion_ticks, samples_of
 from ..core.loop import (
     Inputs,
     JoystickSample,
@@ -50,6 +51,7 @@ class Recording(NamedTuple):
     ticks: list[TickRecord]
     end: str = ""  # why it ended, as stored ("" unknown)
     info: dict[str, Any] | None = None  # the stored trial: scenario, color, metrics, flags, events
+    companions: tuple[CompanionTick, ...] = ()  # a trial of several pedestrians: the others' rows, by tick
 
     @property
     def algorithm(self) -> str:
@@ -115,7 +117,7 @@ def recorded_inputs(r: TickRecord) -> Inputs:
     # tuple.__new__ with every field in order: the named tuples' own constructors cost 0.1 µs more each
     tracker = None if r.tracker_x != r.tracker_x else _new(TrackerSample, (r.tracker_t, r.tracker_x, r.tracker_y))
     joystick = None if r.joystick != r.joystick else _new(JoystickSample, (r.joystick_t, r.joystick))
-    return _new(Inputs, (tracker, joystick, r.stale))
+    return _new(Inputs, (tracker, joystick, r.stale, ()))
 
 
 def trial_of(request: Mapping[str, Any], algorithm: str | None = None, parameters: Mapping | None = None) -> Trial:
@@ -140,12 +142,26 @@ def replay(rec: Recording, trial: Trial | None = None) -> ReplayResult:
         world = initial_world(trial)
         out: list[TickRecord] = []
         ended_at, end = -1, ""
+        by_tick: dict[int, list[CompanionTick]] = {}
+        for c in rec.companions:
+            by_tick.setdefault(c.tick, []).append(c)
+        again: list[CompanionTick] = []  # the companions' rows as the replay makes them
         for r in recorded:
-            world, _, new = step(world, recorded_inputs(r), trial)
+            inputs = recorded_inputs(r)
+            if world.others:  # each companion's samples as consumed at this tick
+                inputs = inputs._replace(others=samples_of(by_tick.get(r.tick, ())))
+            world, _, new = step(world, inputs, trial)
             out.append(new)
+            if world.others:
+                again += companion_ticks(new.tick, world.others, inputs.others, trial.geometry)
             if world.end and ended_at < 0:
                 ended_at, end = new.tick, world.end
         worst, first, n_ticks, fields = compare(recorded, out)
+        if first is None and repr(tuple(again)) != repr(tuple(rec.companions)):  # repr: NaN equals NaN
+            bad = next((a for a, b in zip(rec.companions, again) if repr(a) != repr(b)), None)
+            tick = bad.tick if bad is not None else (recorded[-1].tick if recorded else 0)
+            first = Difference(tick, tick / trial.rate, "companions", bad, None)
+            n_ticks, fields = max(n_ticks, 1), (*fields, "companions")
         wall = time.perf_counter() - t0
     finally:
         if collecting:
