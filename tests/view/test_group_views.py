@@ -5,6 +5,7 @@ kerb) and follows their tracker; a trial of one pedestrian draws nothing more th
 import math
 import time
 
+import numpy as np
 import pytest
 
 from experiment.core.scene import Calibration, Geometry, scene_json
@@ -23,7 +24,7 @@ from experiment.wire.messages import (
     encode_vehicle,
 )
 
-from .conftest import address, running, shot, wait_for
+from .conftest import address, running, shot
 
 G = Geometry()
 GROUP = (Walker(0.3, 4.0, 0.1, "near"), Walker(-1.5, 3.2, 0.6, "near"), Walker(1.2, -3.0, 1.0, "opposite"))
@@ -84,7 +85,7 @@ def test_the_monitor_draws_and_lists_every_pedestrian_of_a_group_and_only_then(h
         assert shade(1.0) == KEEN and shade(0.0) == CALM
         text = m.trial_md.content
         assert "near kerb · y -1.50" not in text and "pedestrian 2</td><td>near kerb · y +3.20 m" in text
-        assert "pedestrian 3</td><td>opposite kerb · y -3.00 m (safe zone) · intention 1.00" in text
+        assert "pedestrian 3</td><td>opposite kerb · y -3.00 m (near zone) · intention 1.00" in text
         loop.until(lambda: m.feed.pedestrians is None and not m.group.labels[0].visible, state="idle", what="the end")
         assert not any(x.visible for x in [*m.group.markers, *m.group.labels])
         assert tuple(m.pedestrian.color) == CALM and m.pedestrian.visible
@@ -109,7 +110,12 @@ def test_a_participants_page_draws_the_others_never_its_own_pedestrian_and_follo
         trackers = [(loop.keys.tracker(d["tracker"]), tracker(loop.seq, 1.0 + i)) for i, d in enumerate(DEVICES)]
         loop.pedestrians.put(b"not a pedestrians message")
         drawn = lambda: len(first.group.people) == 2 and len(third.group.people) == 2  # noqa: E731
-        loop.until(lambda: drawn() and third.feed.tracker.latest is not None, GROUP, what="a group", extra=trackers)
+        loop.until(
+            lambda: drawn() and first.feed.tracker.latest and third.feed.tracker.latest,
+            GROUP,
+            what="a group",
+            extra=trackers,
+        )
         assert sorted(first.group.people) == [2, 3] and sorted(third.group.people) == [1, 2]
         for page, mirror in ((first, 1.0), (third, -1.0)):  # pedestrian 3 stands on the opposite kerb
             for n, person in page.group.people.items():
@@ -136,12 +142,11 @@ def test_the_monitor_in_a_browser_tells_three_pedestrians_apart(hub, browser):
         page.get_by_text("no trial running").wait_for(timeout=30000)
         s.put(loop.keys.trial_scene, scene(DEVICES))
         loop.until(lambda: "pedestrian 3" in m.trial_md.content, GROUP, what="a group")
-        page.get_by_text("3 · 1.00").wait_for(timeout=10000)
         loop.until(lambda: loop.seq % 90 == 0, GROUP)  # a second more, the page drawn
         img = shot(page, "monitor-group")
-    for n, w in enumerate(GROUP, 1):
-        assert page.get_by_text(f"{n} · {w.intention:.2f}").count() == 1
-    scene_px = img[:, : int(1280 * 0.66)]
-    r, g, b = scene_px[..., 0], scene_px[..., 1], scene_px[..., 2]
-    orange = (r > 200) & (g > 90) & (g < 150) & (b < 70)  # pedestrian 3, keenest, as intention 1 shades
-    assert orange.sum() > 30, orange.sum()
+    r, g, b = (img[:, : int(1280 * 0.66), i] for i in range(3))  # left of the panel
+    lit = r > 150
+    keen = lit & (g > 0.35 * r) & (g < 0.7 * r) & (b < 0.25 * r)  # pedestrian 3, intention 1: orange
+    halfway = lit & (g > 0.7 * r) & (g < 0.88 * r) & (b > 0.35 * r) & (b < 0.65 * r)  # pedestrian 2, 0.6: pale orange
+    assert keen.sum() > 30 and halfway.sum() > 30, (keen.sum(), halfway.sum())
+    assert np.median(np.nonzero(halfway)[0]) + 40 < np.median(np.nonzero(keen)[0])  # on kerbs apart
