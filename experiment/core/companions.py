@@ -41,10 +41,10 @@ def make_group(
     return person, companions, tuple(s.side for s in specs)
 
 
-def group_ticks(ticks: Iterable[LoopTick]) -> dict[str, list]:
+def group_ticks(ticks: Iterable[LoopTick]) -> dict[str, list[Any]]:
     """The columns of a group's trial, tick by tick: the vehicle's, and each pedestrian's y_ped
     and v_ped as the loop estimated them (``y_peds[0]`` the first pedestrian's: its records')."""
-    cols: dict[str, list] = {"t": [], "x_veh": [], "v_veh": [], "y_peds": [], "v_peds": []}
+    cols: dict[str, list[Any]] = {"t": [], "x_veh": [], "v_veh": [], "y_peds": [], "v_peds": []}
     for tick in ticks:
         r, others = tick.record, tick.world.others
         if not cols["y_peds"]:

@@ -17,13 +17,15 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from .algorithms.base import Observation
+from .metrics import group_metrics
 from .metrics import ttc as ttc_metric
 from .params import ConfigError
 from .pedestrian import PedestrianEstimate, initial_estimate, update_estimate
+from .samples import JoystickSample, TrackerSample
 from .scene import CROSSING, Geometry, pedestrian_passed, zone
 
 if TYPE_CHECKING:
-    from .loop import JoystickSample, TrackerSample, Trial
+    from .loop import Trial
 
 SIDES = ("near", "opposite")  # the kerb a pedestrian starts from: the first one's, or the far one
 MAX_COMPANIONS = 3  # four pedestrians in all: IAMPDM's NLP cap (iampdm_nlp.MAX_PEDESTRIANS)
@@ -199,11 +201,24 @@ def companion_ticks(
 
 def samples_of(rows: Sequence[CompanionTick]) -> tuple[tuple[TrackerSample | None, JoystickSample | None], ...]:
     """The companions' inputs of one tick, from its stored rows (a replay's ``Inputs.others``)."""
-    from .loop import JoystickSample, TrackerSample  # the loop imports this module
-
     out = []
     for r in sorted(rows, key=lambda r: r.pedestrian):
         tracker = TrackerSample(r.tracker_t, r.tracker_x, r.tracker_y) if not math.isnan(r.tracker_x) else None
         joystick = JoystickSample(r.joystick_t, r.joystick) if not math.isnan(r.joystick) else None
         out.append((tracker, joystick))
     return tuple(out)
+
+
+def group_metrics_of(records: Sequence[Any], rows: Sequence[CompanionTick], g: Geometry) -> dict[str, Any]:
+    """:func:`~experiment.core.metrics.group_metrics` of a trial of several pedestrians from its tick
+    records (the first pedestrian's) and its companions' rows (NaN where a tick has no row of one)."""
+    ticks = [r.tick for r in records]
+    numbers = sorted({r.pedestrian for r in rows})
+    y = {n: dict.fromkeys(ticks, math.nan) for n in numbers}
+    v = {n: dict.fromkeys(ticks, 0.0) for n in numbers}
+    for r in rows:
+        y[r.pedestrian][r.tick], v[r.pedestrian][r.tick] = r.y_ped, r.v_ped
+    ys = [[rec.y_ped for rec in records], *([y[n][k] for k in ticks] for n in numbers)]
+    vs = [[rec.v_ped for rec in records], *([v[n][k] for k in ticks] for n in numbers)]
+    t, x, vv = ([getattr(r, f) for r in records] for f in ("t", "x_veh", "v_veh"))
+    return group_metrics(t, x, vv, ys, vs, g)

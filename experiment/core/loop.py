@@ -33,6 +33,7 @@ from .metrics import ttc as ttc_metric
 from .outcome import Flag, StepEnd
 from .params import ConfigError, build, checked, param
 from .pedestrian import EstimatorParams, PedestrianEstimate
+from .samples import JoystickSample, TrackerSample
 from .scene import (
     COLORS,
     CROSSING,
@@ -51,21 +52,6 @@ from .vehicle import VehicleParams, VehicleState, step_vehicle
 WATCHDOG_FLAG: dict[Stale, Flag] = {
     "tracker": "watchdog:tracker", "joystick": "watchdog:joystick", "tracker+joystick": "watchdog:tracker+joystick"
 }  # fmt: skip
-
-
-class TrackerSample(NamedTuple):
-    """A tracker position in room coordinates, stamped by its source [s, m, m]."""
-
-    t: float
-    x: float
-    y: float
-
-
-class JoystickSample(NamedTuple):
-    """The crossing intention in [0, 1], stamped by its source [s]."""
-
-    t: float
-    value: float
 
 
 class Inputs(NamedTuple):
@@ -203,7 +189,7 @@ class TickRecord(NamedTuple):
 
 def trial_from_request(
     req: dict[str, Any], algorithm_of: Callable[..., Algorithm] = make
-) -> tuple[Trial, dict[str, str]]:
+) -> tuple[Trial, dict[str, Any]]:
     """The trial a start request describes (docs/WIRE.md), every field validated; errors
     name the field and what is allowed.
 
@@ -309,9 +295,8 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
         ttc = ttc_metric(veh.x, veh.v, y)
         group = observations(others, t, veh.x, veh.v, veh.a, veh_passed, trial) if others else ()
         # in the order of Observation's fields (see _new)
-        obs = _new(
-            Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed, group)
-        )
+        obs = _new(Observation, (t, veh.x, veh.v, veh.a, y, v_ped, z, intention, still, ttc, ped_passed, veh_passed,
+                                 group))  # fmt: skip
         if delay:
             pending, decided = trial.decide_later(trial.algorithm.decide, memory, obs), False
         else:
@@ -338,35 +323,15 @@ def step(world: World, inputs: Inputs, trial: Trial) -> tuple[World, float, Tick
     veh_next = step_vehicle(veh, command, 1.0 / rate, trial.vehicle)
     t_end = t if math.isnan(world.t_end) and (veh_passed or all_across) else world.t_end
     end = _end(inputs.stale, t_end, (world.tick + 1) / rate, veh_next, trial, t, y)
-    record = _new(  # a TickRecord, in its field order
-        TickRecord,
-        (
-            world.tick,
-            t,
-            veh.x,
-            veh.v,
-            veh.a,
-            command,
-            y,
-            v_ped,
-            ped.x if ped is not None else 0.0,
-            int(z),
-            intention,
-            applied.intention_star,
-            applied.status,
-            applied.solve_ms if decided else 0.0,
-            applied.iterations if decided else 0,
-            applied.fallback,
-            decided,
-            ped.t if ped is not None else math.nan,
-            inputs.joystick.t if inputs.joystick is not None else math.nan,
-            inputs.tracker.x if inputs.tracker is not None else math.nan,
-            inputs.tracker.y if inputs.tracker is not None else math.nan,
-            inputs.joystick.value if inputs.joystick is not None else math.nan,
-            inputs.stale,
-            ehmi,
-        ),
-    )
+    record = _new(TickRecord, (  # in its field order
+        world.tick, t, veh.x, veh.v, veh.a, command, y, v_ped, ped.x if ped is not None else 0.0, int(z),
+        intention, applied.intention_star, applied.status, applied.solve_ms if decided else 0.0,
+        applied.iterations if decided else 0, applied.fallback, decided, ped.t if ped is not None else math.nan,
+        inputs.joystick.t if inputs.joystick is not None else math.nan,
+        inputs.tracker.x if inputs.tracker is not None else math.nan,
+        inputs.tracker.y if inputs.tracker is not None else math.nan,
+        inputs.joystick.value if inputs.joystick is not None else math.nan, inputs.stale, ehmi,
+    ))  # fmt: skip
     after = (world.tick + 1, veh_next, ped, intention, memory, decision, t_end, end, flags, minimal_risk, ehmi)
     world = _new(World, (*after, conflict, yielding, pending, others))  # in World's field order
     return world, command, record

@@ -18,9 +18,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .cohort import TRAITS, UNIFORM, Cohort, own_stream
-from .loop import Inputs, JoystickSample, TickRecord, TrackerSample, Trial, World, initial_world, step
+from .loop import Inputs, TickRecord, Trial, World, initial_world, step
 from .outcome import TrialResult, trial_result
 from .pedestrian import ttc_mpc
+from .samples import JoystickSample, TrackerSample
 from .scene import Calibration, Geometry
 from .script import SCRIPTS, Script
 from .traffic import RoadUser, in_crosswalk
@@ -304,11 +305,13 @@ def _change_due(when: str, at: float, waited: float, x_veh: float, v_veh: float)
 
 
 class LoopTick(NamedTuple):
-    """One tick of a closed loop: the world the step started from, the world after it, its record."""
+    """One tick of a closed loop: the world the step started from, the world after it, its record,
+    and the inputs it stepped."""
 
     before: World
     world: World
     record: TickRecord
+    inputs: Inputs | None = None
 
 
 Sense = Callable[[float, TrackerSample, JoystickSample], Inputs]  # (t, what the devices gave) -> the loop's inputs
@@ -346,11 +349,11 @@ def closed_loop_ticks(
         if companions:
             samples = []
             for i, c in enumerate(companions):
-                states[i], *pair = person_step(c, states[i], world.tick, t, dt, veh.x, veh.v, veh.a, s)
-                samples.append(tuple(pair))
+                states[i], tracked, pressed = person_step(c, states[i], world.tick, t, dt, veh.x, veh.v, veh.a, s)
+                samples.append((tracked, pressed))
             inputs = inputs._replace(others=tuple(samples))
         after, _, record = advance(world, inputs, trial)
-        yield LoopTick(world, after, record)
+        yield LoopTick(world, after, record, inputs)
         world = after
 
 

@@ -58,7 +58,7 @@ class TrialMessages:
         batch, others, tid, n, key = self.batch, self.companions, self.trial_id, self.batches, self.key
 
         def send() -> None:  # encoded and sealed off the tick
-            msg = {"trial_id": tid, "batch": n, "fields": FIELDS, "rows": [list(r) for r in batch]}
+            msg: dict[str, Any] = {"trial_id": tid, "batch": n, "fields": FIELDS, "rows": [list(r) for r in batch]}
             if others:
                 msg |= {"companion_fields": COMPANION_FIELDS, "companions": [list(r) for r in others]}
             self._send_sealed(self.keys.trial_ticks, msg, key)

@@ -48,7 +48,8 @@ def request_of(store, trial: dict) -> dict:
     req = store.request(trial["trial_id"])
     if req is not None:
         return req
-    from ..study.session import participant_protocol, trial_request
+    from ..study.session import participant_protocol
+    from ..study.trials import trial_request
 
     try:
         protocol = participant_protocol(store)

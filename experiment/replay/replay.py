@@ -21,19 +21,11 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from ..core.group import CompanionTick, companion_ticks, samples_of
-from ..core.loop import (
-    Inputs,
-    JoystickSample,
-    TickRecord,
-    TrackerSample,
-    Trial,
-    initial_world,
-    step,
-    trial_from_request,
-)
+from ..core.loop import Inputs, TickRecord, Trial, initial_world, step, trial_from_request
 from ..core.metrics import metrics_of_ticks
 from ..core.outcome import STEP_ENDS as STEP_ENDS  # the ends the step itself decides
 from ..core.params import build
+from ..core.samples import JoystickSample, TrackerSample
 from ..core.scene import Geometry
 
 FIELDS = TickRecord._fields

@@ -46,7 +46,7 @@ def participant_trials(
     pedestrian crossed first."""
     from ..core.metrics import TICK_COLUMNS, dst_readings, pedestrian_first
     from ..study.plan import make_plan
-    from ..study.session import simulate_trial
+    from ..study.trials import simulate_trial
 
     plan, key = make_plan(protocol, index, seed)
     rows = []

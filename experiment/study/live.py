@@ -25,8 +25,9 @@ from ..wire.flags import TOKEN_ENV
 from ..wire.messages import WireError, decode_joystick
 from .panel import PanelUI, SessionPanel
 from .recorder import Recorder
-from .session import run_session, trial_request
+from .session import run_session
 from .store import TrialRow
+from .trials import trial_request
 
 PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
 

@@ -25,8 +25,8 @@ from ..wire.messages import SESSION_COMMANDS, SESSION_PHASES, WireError, decode_
 from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
-from .session import protocol_scene
 from .store import TrialRow
+from .trials import protocol_scene
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.algorithms import NAMES
+from ..core.group import DEVICE, MAX_COMPANIONS, SIDES
 from ..core.params import REQUIRED, ConfigError, Source, build, checked, declared, param, refused, walk
 from ..core.scene import Geometry
 from ..core.script import SCENARIO_NAME, SCRIPTS, Script
@@ -81,6 +82,52 @@ def _traffic(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[R
 
 
 BOOL_OR_NONE = refused(lambda v, ctx: v is None or isinstance(v, bool), "expected true or false")
+DEVICE_NAME = refused(
+    lambda v, ctx: v == "" or (isinstance(v, str) and bool(DEVICE.match(v))),
+    "expected a device name of 1-32 letters, digits, _ or -",
+)
+
+
+def _companion_person(value, key: str, source: Source, ctx: Mapping[str, Any]) -> Script:
+    """A simulated companion's script; left out: one who crosses before the car."""
+    script = None if value is None else _person(value, key, source, {**ctx, "name": ""})
+    return script if script is not None else Script(intent="before")
+
+
+@dataclass(frozen=True)
+class ScenarioCompanion:
+    """A further pedestrian of the scenario's trials (core/group.py): a second participant with
+    devices of their own, or, in rehearsals, demos and virtual studies, a simulated companion."""
+
+    kerb: str = param("near", choices=SIDES, doc="the kerb they start from: the participant's, or the opposite one")
+    offset: float = param(
+        1.0, lo=-10.0, hi=10.0, unit="m", doc="where they stand along the kerb, from the participant's place"
+    )
+    tracker: str = param("", rules=(DEVICE_NAME,), doc="their tracker's device; left out: p2, p3, p4 by their number")
+    joystick: str = param("", rules=(DEVICE_NAME,), doc="their trigger's device; left out: as their tracker's")
+    person: Script = param(
+        None,
+        read=_companion_person,
+        doc="what a simulated companion does (intent follow: crosses when the participant does); left out: "
+        "crosses before the car",
+        section=Script,
+    )
+
+
+def _companions(value, key: str, source: Source, ctx: Mapping[str, Any]) -> tuple[ScenarioCompanion, ...]:
+    """The scenario's further pedestrians, in order (the participant is pedestrian 1)."""
+    if value is None or (isinstance(value, (list, tuple)) and not value):
+        return ()
+    if not isinstance(value, list) or len(value) > MAX_COMPANIONS:
+        source.fail(key, f"expected a list of at most {MAX_COMPANIONS} companions, each a mapping of kerb, offset, ...")
+    out = []
+    for i, item in enumerate(value):
+        k = f"{key}[{i}]"
+        if not isinstance(item, dict):
+            source.fail(k, "expected a mapping of kerb, offset, tracker, joystick, person")
+        source.unknown(k, item, [f.name for f in declared(ScenarioCompanion)])
+        out.append(ScenarioCompanion(**walk(ScenarioCompanion, item, k, source, ctx)))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -108,9 +155,28 @@ class Scenario:
         doc="what a simulated person does; left out: the paper's script of a scenario of its names",
         section=Script,
     )
+    companions: tuple[ScenarioCompanion, ...] = param(
+        (),
+        read=_companions,
+        doc="further pedestrians in the same interaction (at most 3): a second participant, or a simulated "
+        "companion; left out: none",
+        section=ScenarioCompanion,
+        each="[i]",
+    )
 
     base: str = ""  # of a condition (the scenario at factor levels): its scenario
     levels: tuple[str, ...] = ()  # ... and its level of each factor, in the factors' order
+
+    def pedestrians(self) -> list[dict[str, str]]:
+        """The start request's ``pedestrians`` (WIRE.md) of a scenario with companions ([] without):
+        the participant's devices are p1, a companion's their own, else p<their number>."""
+        if not self.companions:
+            return []
+        others = []
+        for n, c in enumerate(self.companions, 2):
+            tracker = c.tracker or f"p{n}"
+            others.append({"tracker": tracker, "joystick": c.joystick or tracker, "kerb": c.kerb})
+        return [{"tracker": "p1", "joystick": "p1", "kerb": "near"}, *others]
 
     def street(self, geometry: Geometry, ehmi: bool) -> tuple[Geometry, bool, float]:
         """This scenario's geometry (the vehicle's start in it), eHMI and cruising speed, in a
@@ -155,6 +221,10 @@ def _scenario(spec: Mapping[str, Any], k: str, name: str, source: Source, ctx: M
         source.fail(f"{k}.traffic", f"a road user on lane {sc.traffic[lanes[0]].lane}; the street has lanes 0 to "
                     f"{g.lanes - 1} (geometry.lanes: {g.lanes})")  # fmt: skip
     _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
+    if any(c.kerb == "opposite" for c in sc.companions) and g.lanes != 1:
+        source.fail(
+            f"{k}.companions", f"a companion from the opposite kerb needs a road of one lane (lanes: {g.lanes})"
+        )
     return sc
 
 

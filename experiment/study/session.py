@@ -9,11 +9,10 @@ attempt; an answer is committed the moment it is given and never asked again.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -23,14 +22,14 @@ from ..core.cohort import UNIFORM, Cohort, cohort_from
 from ..core.metrics import METRICS
 from ..core.outcome import TrialResult, aborted_end
 from ..core.params import ConfigError, Source
-from ..core.scene import scene_json
 from ..lab.children import Terminated
 from ..wire.messages import trial_number
 from .protocol import Protocol
-from .store import TICK_FIELDS, Store, TrialRow
+from .store import COMPANION_FIELDS, TICK_FIELDS, Store, TrialRow
+from .trials import simulate_group_trial, trial_request
 
 if TYPE_CHECKING:
-    from ..core.loop import TickRecord
+    pass
 
 
 @dataclass(frozen=True)
@@ -133,74 +132,9 @@ def trials_done(store: Store) -> list[dict]:
     ]
 
 
-def protocol_scene(protocol: Protocol, scenario: str | None = None) -> dict:
-    """The street of a scenario (between trials, the protocol's) — geometry, room→scene
-    calibration, eHMI — as the session's state tells the views and every start request tells
-    the loop node: one source for both."""
-    if scenario is None:
-        return scene_json(protocol.geometry, protocol.calibration, protocol.ehmi)
-    geometry, ehmi, _ = protocol.street(scenario)
-    return scene_json(geometry, protocol.calibration, ehmi, protocol.scenarios[scenario].traffic)
-
-
-def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
-    """The loop node's start request for a trial (SPEC geometry, timing, parameters): of a TrialRow,
-    or of any mapping with its trial_id, scenario and color (a recording's, a virtual participant's)."""
-    algorithm = key[t["color"]]
-    tm, scene = protocol.timing, protocol_scene(protocol, t["scenario"])
-    return {
-        "command": "start",
-        "trial_id": t["trial_id"],
-        "algorithm": algorithm,
-        "parameters": dataclasses.asdict(protocol.parameters(algorithm, t["scenario"])),
-        "scenario": t["scenario"],
-        "color": t["color"],
-        "geometry": scene["geometry"],
-        "calibration": scene["calibration"],
-        "trial": {
-            "rate": tm.rate,
-            "timeout": tm.timeout,
-            "end_delay": tm.end_delay,
-            "x_end": tm.x_end,
-            "on_recovery": tm.on_recovery,
-            "decision_delay": tm.decision_delay,
-            "ehmi": scene["ehmi"],
-        },
-        **({"traffic": scene["traffic"]} if "traffic" in scene else {}),
-    }
-
-
-def trial_seed(seed: int, index: int, idx: int, attempt: int) -> int:
-    """The situation of a simulated trial: fixed by the participant, the trial and the attempt."""
-    return seed * 100_003 + index * 1009 + idx * 11 + attempt
-
-
-def simulate_trial(
-    protocol: Protocol, key: dict[str, str], t: Mapping[str, Any], seed: int, index: int, cohort: Cohort = UNIFORM
-) -> tuple[list[TickRecord], TrialResult]:
-    """Trial ``t`` of simulated participant ``index`` (plan seed ``seed``) in closed loop,
-    as fast as the machine allows, through the very trial a loop node would build.
-
-    The participant, one of ``cohort``, keeps their traits across the session
-    (``people.draw_participant``); returns the tick records and the outcome ``finish_trial`` stores."""
-    from ..core.loop import trial_from_request
-    from ..core.people import draw_participant, make_person, simulate
-
-    p, sc = protocol, protocol.scenarios[t["scenario"]]
-    if sc.person is None:
-        raise ConfigError(f"{p.path}: scenarios.{t['scenario']}: no person script: a simulated participant needs one")
-    trial, _ = trial_from_request(trial_request(p, key, t))
-    who = draw_participant([seed, index], p.geometry, cohort)
-    situation = trial_seed(seed, index, int(t["idx"]), int(t["attempt"]))
-    street = p.street(t["scenario"])[0]
-    person = make_person(t["scenario"], situation, street, p.calibration, who, sc.person, cohort)
-    return simulate(trial, person)
-
-
 def participant_protocol(store: Store) -> Protocol:
     """The participant's protocol, checked against the hash stored at creation: a study
     whose protocol or parameter files changed mid-way must not go on unnoticed."""
-    from ..core.params import ConfigError
     from .protocol import load_protocol
 
     meta = store.meta("protocol")
@@ -218,7 +152,6 @@ def participant_protocol(store: Store) -> Protocol:
 
 def standing(store: Store) -> dict:
     """Where a participant stands, for listings."""
-    from ..core.params import ConfigError
 
     p, meta = store.meta("participant"), store.meta("protocol")
     trials = store.trials()
@@ -267,9 +200,12 @@ class SimExecutor:
 
     def run(self, store: Store, key: dict[str, str], t: TrialRow) -> TrialResult:
         p = store.meta("participant")
-        recs, result = simulate_trial(self.protocol, key, t, int(p["seed"]), int(p["index"]), stored_cohort(store))
+        seed, index, cohort = int(p["seed"]), int(p["index"]), stored_cohort(store)
+        recs, result, rows = simulate_group_trial(self.protocol, key, t, seed, index, cohort)
         for i in range(0, len(recs), self.batch):
             store.add_ticks(t["trial_id"], TICK_FIELDS, recs[i : i + self.batch])
+        if rows:  # a trial of several pedestrians: their rows, as a loop node's batches bring them
+            store.add_companion_ticks(t["trial_id"], COMPANION_FIELDS, rows)
         return result
 
 

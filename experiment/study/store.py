@@ -292,7 +292,7 @@ class Store:
         """The further pedestrians' rows of a trial, by tick then pedestrian ([] for one pedestrian)."""
         q = f"SELECT {', '.join(COMPANION_FIELDS)} FROM companion_ticks WHERE trial_id = ? ORDER BY tick, pedestrian"
         rows = self.con.execute(q, (trial_id,)) if self._companions else []
-        return [CompanionTick(*(math.nan if v is None else v for v in r)) for r in rows]
+        return [CompanionTick._make(math.nan if v is None else v for v in r) for r in rows]
 
     def add_event(self, event: str, trial_id: str | None = None, t: float | None = None, **data) -> None:
         with self.con:

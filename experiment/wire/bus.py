@@ -9,9 +9,8 @@ mutual TLS and access control (:mod:`experiment.wire.access`): the hub listens o
 CA and its own certificate, whose common name is its role. Plain TCP beyond
 loopback is refused unless ``--insecure`` says otherwise.
 
-:class:`Bus` is the part of a Zenoh session the rig uses, and all the code may rely on;
-Zenoh's session is one (mypy checks it, in :func:`session`), and so is
-:class:`experiment.wire.memory.MemoryBus`, an in-process bus for unit tests.
+:class:`Bus` is the part of a Zenoh session the rig uses and the code relies on; Zenoh's
+session is one (mypy checks it), and so is :class:`~experiment.wire.memory.MemoryBus` (unit tests).
 """
 
 from __future__ import annotations
@@ -168,7 +167,7 @@ class Keys:
         return f"hil/{self.rig}/vehicle"
 
     @property
-    def pedestrians(self) -> str:
+    def pedestrians(self) -> str:  # every pedestrian of a trial of several, with each vehicle message
         return f"hil/{self.rig}/pedestrians"
 
     @property
@@ -181,8 +180,7 @@ class Keys:
 
     @property
     def trial_scene(self) -> str:
-        """The running trial's street, as a view draws it: published at each start, and
-        served to a view that joins later (never the algorithm, nor an id)."""
+        """The running trial's street, as a view draws it, also to one that joins later (never the algorithm)."""
         return f"hil/{self.rig}/trial/scene"
 
     @property
@@ -193,8 +191,7 @@ class Keys:
         return f"hil/{self.rig}/health/{node}"
 
     def ready(self, node: str = "*") -> str:
-        """A node's liveliness token once it serves: the loop with its solvers warm, a view
-        with its page answering, a bridge with its device open (docs/WIRE.md, "Readiness")."""
+        """A node's liveliness token once it serves: solvers warm, page answering (WIRE.md, "Readiness")."""
         return f"hil/{self.rig}/ready/{node}"
 
     @property

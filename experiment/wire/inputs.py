@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import Any, cast
 
 from ..core.guards import Stale
-from ..core.loop import Inputs, JoystickSample, TrackerSample
+from ..core.loop import Inputs
+from ..core.samples import JoystickSample, TrackerSample
 from .messages import WireError, decode_joystick, decode_tracker
 
 RESTART_GAP = 1.0  # [s] a device silent this long may restart its sequence numbers

@@ -12,6 +12,7 @@ def test_bench_loop_json(cli):
         "algorithm",
         "ticks",
         "load",
+        "pedestrians",
         "decision_delay",
         "platoon",
         "without_platoon",
@@ -130,3 +131,12 @@ def test_bench_bus_json(cli):
     assert out["misses_outside_pauses"] == 0 and out["deadline_misses"] >= 0
     assert out["samples"] == 180 and 0 <= out["lost"] < 180  # what was sent, and what never arrived
     assert 0 < out["latency_ms"]["median"] < 5.0 and out["period_jitter_ms"]["median"] < 1.0
+
+
+def test_bench_loop_times_groups_of_pedestrians(cli):
+    out = json.loads(
+        cli("bench", "loop", "--algorithm", "nia", "--pedestrians", "3", "--ticks", "1500", "--json").stdout
+    )
+    assert out["pedestrians"] == 3 and out["ticks"] == 1500 and out["solver_failures"] == 0
+    bad = cli("bench", "loop", "--algorithm", "nia", "--pedestrians", "5", check=False)
+    assert bad.returncode == 2 and "--pedestrians: invalid choice: 5" in bad.stderr and "Traceback" not in bad.stderr

@@ -128,7 +128,7 @@ def test_the_softened_distance_constraint_is_exact_whenever_a_plan_satisfying_it
 
     checked, largest = 0, 0.0
     for behaviour, seed in [("crossing", 0), ("crossing", 1), ("delayed_crossing", 0), ("press_and_stay", 0)]:
-        for _, world, rec in closed_loop_ticks(Trial(ALG), make_person(behaviour, seed)):
+        for _, world, rec, _ in closed_loop_ticks(Trial(ALG), make_person(behaviour, seed)):
             if not (rec.decided and rec.status.startswith("mpc")):
                 continue
             obs = Observation(rec.t, rec.x_veh, rec.v_veh, rec.a_veh, rec.y_ped, rec.v_ped, Zone(rec.zone),

@@ -14,7 +14,7 @@ from experiment.core.algorithms import make
 from experiment.core.algorithms.base import can_stop_before
 from experiment.core.loop import YIELDS, Inputs, JoystickSample, TrackerSample, Trial, initial_world, step
 from experiment.core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
-from experiment.study import session
+from experiment.study import trials as study_trials
 from experiment.study.plan import make_plan
 from experiment.study.protocol import load_protocol
 from tests.conftest import ROOT
@@ -44,14 +44,14 @@ def cohort_trial(p, index: int, plan_index: int, guard: bool):
     trials, key = make_plan(p, index, p.seed)
     t = trials[plan_index]
     row = dict(dataclasses.asdict(t), idx=t.index, trial_id=f"v{index}-{t.index}", attempt=0)
-    request = session.trial_request
+    request = study_trials.trial_request
 
     def with_guard(*args):
         req = request(*args)
         return {**req, "trial": {**req["trial"], "yield_guard": guard}}
 
-    with mock.patch.object(session, "trial_request", with_guard):
-        return key[t.color], session.simulate_trial(p, key, row, p.seed, index)
+    with mock.patch.object(study_trials, "trial_request", with_guard):
+        return key[t.color], study_trials.simulate_trial(p, key, row, p.seed, index)
 
 
 @pytest.fixture(scope="module")

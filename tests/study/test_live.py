@@ -48,7 +48,7 @@ def test_the_views_and_the_loop_node_are_told_one_calibration():
 
     from experiment.core.loop import trial_from_request
     from experiment.core.scene import Calibration
-    from experiment.study.session import protocol_scene, trial_request
+    from experiment.study.trials import protocol_scene, trial_request
 
     p = replace(PILOT, calibration=Calibration(yaw=0.3, offset_x=1.5, offset_y=-2.0), ehmi=True)
     key = {"red": "nia", "green": "rbdm", "blue": "iampdm"}

@@ -6,7 +6,7 @@ import pytest
 from experiment.core.params import ConfigError
 from experiment.core.traffic import RoadUser
 from experiment.study.protocol import load_protocol
-from experiment.study.session import protocol_scene, simulate_trial, trial_request
+from experiment.study.trials import protocol_scene, simulate_trial, trial_request
 
 STREAM = """study: stream
 seed: 3

@@ -206,7 +206,7 @@ class Iampdm:
 
     @staticmethod
     def _same(d_min: Any, last: Any) -> bool:
-        return abs(d_min - last) <= D_MIN_JUMP
+        return bool(abs(d_min - last) <= D_MIN_JUMP)
 
     def _rival(self, memory: MpcMemory, pb: Problem) -> int:
         """The class solved beside the one applied last: the other one."""
@@ -243,7 +243,7 @@ class Iampdm:
         prm = self.params
         horizon = prm.horizon * prm.dt
         reach = pb.x0[1] * horizon + 0.5 * prm.a_max * horizon * horizon
-        return pb.d_min > 0 and pb.x0[0] - reach < pb.d_min
+        return bool(pb.d_min > 0 and pb.x0[0] - reach < pb.d_min)
 
     def problem(self, obs: Observation, scale: float) -> Problem:
         """The NLP's parameters and bounds for an observation and the intention's scale."""

@@ -87,7 +87,7 @@ class GroupIampdm(Iampdm):
         horizon = prm.horizon * prm.dt
         reach = pb.x0[1] * horizon + 0.5 * prm.a_max * horizon * horizon
         widest = max(pb.d_min)
-        return widest > 0 and pb.x0[0] - reach < widest
+        return bool(widest > 0 and pb.x0[0] - reach < widest)
 
     def _rival(self, memory: MpcMemory, pb: Problem) -> int:
         """The class it kept exploring, else the cheapest guess of the classes not applied last."""

@@ -37,13 +37,14 @@ def rollout(
     ys, yds = [float(c) for c in x0[2 : 2 + 2 * m : 2]], [float(c) for c in x0[3 : 3 + 2 * m : 2]]
     totals = [0.0] * m
     paper = nx > 2 + 2 * m
-    per_stage = accel if isinstance(accel, Sequence) else None
+    per_stage = [float(a) for a in accel] if isinstance(accel, Sequence) else None
+    held = 0.0 if isinstance(accel, Sequence) else float(accel)
     for k in range(n + 1):
         z[k * s : k * s + 2] = (xv, v)
         z[k * s + 2 : k * s + 2 + 2 * m : 2], z[k * s + 3 : k * s + 3 + 2 * m : 2] = ys, yds
         if paper:
             z[k * s + 2 + 2 * m : k * s + nx] = totals
-        wanted = float(per_stage[min(k, len(per_stage) - 1)]) if per_stage is not None else accel
+        wanted = per_stage[min(k, len(per_stage) - 1)] if per_stage is not None else held
         a = min(max(wanted, -v / dt), (prm.v_max - v) / dt)  # the speed stays in [0, v_max]
         if k < n:
             z[k * s + nx] = a
@@ -59,7 +60,7 @@ def braking(prm: IampdmParams, x0: np.ndarray, d_min: float | Sequence[float]) -
     """The yielding guess: constant deceleration to rest 1 m outside the d*_min disc (of every
     pedestrian: ``d_min`` one per pedestrian)."""
     x, v = float(x0[0]), float(x0[1])
-    ds = d_min if isinstance(d_min, Sequence) else (d_min,)
+    ds: Sequence[float] = d_min if isinstance(d_min, Sequence) else (d_min,)
     stop = max(np.sqrt(max(d * d - float(x0[2 + 2 * i]) ** 2, 0.0)) for i, d in enumerate(ds)) + 1.0
     if x <= stop:
         return prm.a_min
