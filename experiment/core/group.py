@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from .algorithms.base import Observation
-from .metrics import group_metrics
+from .metrics import METRICS, group_metrics
 from .metrics import ttc as ttc_metric
 from .params import ConfigError
 from .pedestrian import PedestrianEstimate, initial_estimate, update_estimate
@@ -222,3 +222,9 @@ def group_metrics_of(records: Sequence[Any], rows: Sequence[CompanionTick], g: G
     vs = [[rec.v_ped for rec in records], *([v[n][k] for k in ticks] for n in numbers)]
     t, x, vv = ([getattr(r, f) for r in records] for f in ("t", "x_veh", "v_veh"))
     return group_metrics(t, x, vv, ys, vs, g)
+
+
+def group_trial_metrics(records: Sequence[Any], g: Geometry, rows: Sequence[CompanionTick]) -> dict[str, float]:
+    """A trial of several pedestrians' metrics as a trial's are stored: the group's three."""
+    m = group_metrics_of(records, rows, g)
+    return {name: m[name] for name in METRICS}

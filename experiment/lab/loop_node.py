@@ -1,12 +1,9 @@
-"""The processes of a lab, over Zenoh: the loop node (the hub) and simulated participants.
-
-The loop node takes tracker and joystick samples, runs trials started over its
-queryable, publishes the vehicle every tick, tick batches and events for the
-store, and its health once per second. Nothing that can block (publishing ticks,
-events, health, replies) runs on the loop's thread. When the runner had to skip deadlines (the
-machine stalled the process), the trial is stepped once for each skipped tick with the
-latest inputs, so trial time stays equal to wall time and the simulated vehicle never
-falls behind the real pedestrian.
+"""The loop node (the hub), over Zenoh: it takes tracker and joystick samples, runs trials
+started over its queryable, publishes the vehicle every tick, tick batches and events for the
+store, and its health once per second. Nothing that can block (publishing ticks, events,
+health, replies) runs on the loop's thread. When the runner had to skip deadlines (the machine
+stalled the process), the trial is stepped once for each skipped tick with the latest inputs,
+so trial time stays equal to wall time and the vehicle never falls behind the pedestrian.
 """
 
 from __future__ import annotations
@@ -85,6 +82,7 @@ class LoopNode:
         self.trial: Trial | None = None
         self.info: dict = {}
         self.records: list[TickRecord] = []
+        self.companion_rows: list = []  # a trial of several pedestrians: the others' rows (core.group.CompanionTick)
         self.stale: Stale = ""
         self.seq = 0
         self.trials_run = 0
@@ -101,9 +99,8 @@ class LoopNode:
         self._outgoing_walkers: bytes | None = None  # ... and its pedestrians message (a trial of several)
         self._latest: dict[tuple[str, str], tuple[bytes, float]] = {}  # each device's last payload, undecoded
         self.group: GroupInputs | None = None  # the slots of a running trial of several pedestrians
-        self._walkers = session.declare_publisher(
-            self.keys.pedestrians, congestion_control=bus.CongestionControl.DROP, express=True
-        )
+        drop = bus.CongestionControl.DROP
+        self._walkers = session.declare_publisher(self.keys.pedestrians, congestion_control=drop, express=True)
 
     # -- inputs -------------------------------------------------------------------------
     def _on(self, kind: str):
@@ -210,7 +207,7 @@ class LoopNode:
         self.trial, self.info = trial, info
         self.world = initial_world(trial)
         self._k0 = self._k
-        self.records, self.stale = [], ""
+        self.records, self.companion_rows, self.stale = [], [], ""
         key = self.messages.begin(info["trial_id"])
         self.trial_misses = self.runner.timing.deadline_misses
         # monotonic: the loop's clock at tick 0, so a source time on the same clock is trial time t_src - monotonic
@@ -223,7 +220,7 @@ class LoopNode:
         assert self.world is not None and self.trial is not None
         misses = self.runner.timing.deadline_misses - self.trial_misses
         t = self.world.tick / self.trial.rate
-        self.messages.end(t, end, self.world.flags, self.records, self.trial.geometry, misses)
+        self.messages.end(t, end, self.world.flags, self.records, self.trial.geometry, misses, self.companion_rows)
         self.messages.publish_scene(None, {})
         self.trials_run += 1
         self.world = self.trial = self.group = None
@@ -236,10 +233,9 @@ class LoopNode:
     def tick(self, k: int, now: float) -> None:
         if self._outgoing is not None:  # the last tick's vehicle, sent at this tick's deadline (blinding)
             self._vehicle.put(self._outgoing)
-            self._outgoing = None
-        if self._outgoing_walkers is not None:
-            self._walkers.put(self._outgoing_walkers)
-            self._outgoing_walkers = None
+            if self._outgoing_walkers is not None:  # a trial of several pedestrians: with it
+                self._walkers.put(self._outgoing_walkers)
+            self._outgoing = self._outgoing_walkers = None
         t0 = time.perf_counter()
         self._k, self._now = k, now
         arrivals = len(self._arrivals)
@@ -301,7 +297,9 @@ class LoopNode:
         self.world, _, rec = step(self.world, inputs, self.trial)
         self.records.append(rec)
         others = self.world.others  # a trial of several pedestrians: their rows beside the tick's
-        self.messages.add(rec, companion_ticks(rec.tick, others, inputs.others, self.trial.geometry) if others else ())
+        rows = companion_ticks(rec.tick, others, inputs.others, self.trial.geometry) if others else []
+        self.companion_rows += rows
+        self.messages.add(rec, rows)
         return rec
 
     def _publish_vehicle(self, state: str, rec: TickRecord | None, now: float) -> None:

@@ -8,9 +8,10 @@ from __future__ import annotations
 import math
 import secrets
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any
 
-from ..core.group import CompanionTick
+from ..core.group import CompanionTick, group_trial_metrics
 from ..core.loop import TickRecord, Trial, World, scene_message
 from ..core.metrics import METRICS, metrics_of_ticks
 from ..core.outcome import End, Flag, TrialResult, aborted_end, marked_flags, trial_result
@@ -67,14 +68,24 @@ class TrialMessages:
         self.batch, self.companions, self.batches = [], [], n + 1
 
     def end(
-        self, t: float, end: End, flags: Sequence[Flag], recs: list[TickRecord], geometry: Geometry, misses: int
+        self,
+        t: float,
+        end: End,
+        flags: Sequence[Flag],
+        recs: list[TickRecord],
+        geometry: Geometry,
+        misses: int,
+        companions: Sequence[CompanionTick] = (),
     ) -> None:
-        """The trial's last batch, then ``trial_ended`` with its metrics, made off the loop's thread.
+        """The trial's last batch, then ``trial_ended`` with its metrics (of a trial of several
+        pedestrians, with their ``companions`` rows: the group's), made off the loop's thread.
         Should they fail, the event goes at once all the same — end ``aborted:internal``, no
         metrics, ``error`` naming the cause — and the failure is the outbox's to log and count."""
         if self.batch:
             self.flush()
         tid, key, batches, metrics = self.trial_id, self.key, self.batches, self.metrics
+        if companions:
+            metrics = partial(group_trial_metrics, rows=companions)
 
         def publish() -> None:
             error: Exception | None = None

@@ -17,6 +17,7 @@ from pathlib import Path
 import pandas as pd
 
 from ..core.blinding import DECISION_FIELDS, neutral_status
+from ..core.group import group_metrics_of
 from ..core.metrics import METRICS
 from ..core.params import build
 from ..core.scene import Geometry
@@ -106,7 +107,27 @@ def tables(store: Store, unblind: bool = False) -> dict[str, pd.DataFrame]:
     )
     _add_utc(events, "wall")
     out = {"trials": trials, "ticks": ticks, "answers": answers, "events": events}
-    return {**out, **traffic_tables(store, pid, ticks)}
+    return {**out, **traffic_tables(store, pid, ticks), **group_tables(store, pid)}
+
+
+def group_tables(store: Store, pid: str) -> dict[str, pd.DataFrame]:
+    """For a participant whose trials had several pedestrians: ``companions``, the others' rows
+    tick by tick, and ``pedestrian_metrics``, each pedestrian's metrics with the vehicle; none without."""
+    rows, metrics = [], []
+    for t in store.trials():
+        own = store.companion_ticks(t["trial_id"])
+        if not own:
+            continue
+        rows += [{"participant": pid, "trial": t["trial_id"], **r._asdict()} for r in own]
+        g = build(Geometry, (store.request(t["trial_id"]) or {}).get("geometry"), "start.geometry")
+        each = group_metrics_of(store.ticks(t["trial_id"]), own, g)["pedestrians"]
+        metrics += [{"participant": pid, "trial": t["trial_id"], "pedestrian": n, **m} for n, m in enumerate(each, 1)]
+    if not rows:
+        return {}
+    return {
+        "companions": pd.DataFrame(rows, columns=columns("companions", unblind=True)),
+        "pedestrian_metrics": pd.DataFrame(metrics, columns=columns("pedestrian_metrics", unblind=True)),
+    }
 
 
 def traffic_tables(store: Store, pid: str, ticks: pd.DataFrame) -> dict[str, pd.DataFrame]:

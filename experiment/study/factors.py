@@ -26,7 +26,8 @@ CHANGES = (
     "ehmi",
     "person",
     "traffic",
-)  # what a level may change in a scenario (traffic: replaces it)
+    "companions",
+)  # what a level may change in a scenario (traffic and companions: replace them)
 
 
 def _levels(value, key: str, source: Source, ctx: Mapping[str, Any]) -> dict[str, dict[str, Any]]:

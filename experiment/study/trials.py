@@ -10,12 +10,12 @@ from functools import partial
 from typing import Any
 
 from ..core.cohort import UNIFORM, Cohort
-from ..core.group import CompanionTick, companion_ticks, group_metrics_of
+from ..core.group import CompanionTick, companion_ticks, group_trial_metrics
 from ..core.loop import TickRecord
-from ..core.metrics import METRICS, metrics_of_ticks
+from ..core.metrics import metrics_of_ticks
 from ..core.outcome import TrialResult
 from ..core.params import ConfigError
-from ..core.scene import Geometry, scene_json
+from ..core.scene import scene_json
 from .protocol import Protocol
 
 
@@ -106,9 +106,3 @@ def simulate_group_trial(
     assert world is not None and world.end  # the closed loop runs until the trial ends
     metrics = partial(group_trial_metrics, rows=rows) if companions else metrics_of_ticks
     return records, trial_result(world.end, world.flags, records, trial.geometry, metrics), rows
-
-
-def group_trial_metrics(records: list[TickRecord], g: Geometry, rows: list[CompanionTick]) -> dict[str, float]:
-    """A trial of several pedestrians' metrics: the group's (core/group.py), as a trial's are stored."""
-    m = group_metrics_of(records, rows, g)
-    return {name: m[name] for name in METRICS}

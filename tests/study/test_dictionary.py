@@ -12,6 +12,8 @@ from experiment.cli import main
 from experiment.study.dictionary import TABLES
 
 ROOT = Path(__file__).resolve().parents[2]
+# tables only some studies have: tests/study/test_traffic_protocol.py, tests/study/test_group_protocol.py
+ONLY_SOME = ("traffic", "crossings", "companions", "pedestrian_metrics")
 ROW = re.compile(r"^\| `([A-Za-z_]+)` \| (\w+) \| ([^|]+) \| ([^|]+) \| (✓|–) \|$")
 
 
@@ -53,13 +55,23 @@ def exports(tmp_path_factory):
 
 def test_every_exported_column_is_documented_with_its_unit(exports):
     docs = documented()
-    assert set(docs) == set(TABLES) == {"trials", "ticks", "answers", "events", "traffic", "crossings"}
+    assert set(docs) == set(TABLES)
+    assert set(TABLES) == {
+        "trials",
+        "ticks",
+        "answers",
+        "events",
+        "traffic",
+        "crossings",
+        "companions",
+        "pedestrian_metrics",
+    }
     for table, cols in TABLES.items():
         assert list(docs[table]) == [c.name for c in cols], table  # the same columns, in the export's order
         for c in cols:
             assert docs[table][c.name] == (c.type, c.unit, c.meaning, not c.unblinded_only), (table, c.name)
         for unblind in (False, True):
-            if table in ("traffic", "crossings"):  # the pilot has no other road users: test_traffic_protocol.py
+            if table in ONLY_SOME:  # the pilot has no other road users nor companions: their own tests
                 assert not (exports["csv", unblind] / f"{table}.csv").exists()
                 continue
             header = list(pd.read_csv(exports["csv", unblind] / f"{table}.csv", nrows=0).columns)
@@ -69,7 +81,7 @@ def test_every_exported_column_is_documented_with_its_unit(exports):
 
 def test_parquet_fields_carry_the_dictionarys_units_and_descriptions(exports):
     docs = documented()
-    for table in set(TABLES) - {"traffic", "crossings"}:  # those: tests/study/test_traffic_protocol.py
+    for table in set(TABLES) - set(ONLY_SOME):  # those: their own tests
         schema = pq.read_schema(exports["parquet", True] / f"{table}.parquet")
         assert schema.names == list(docs[table])
         for f in schema:

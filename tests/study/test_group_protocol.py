@@ -1,0 +1,68 @@
+"""protocols/two_pedestrians.yaml (issue 25): a session of two pedestrians run headless with a
+simulated companion, its companions' rows stored, the group's metrics on every trial, each
+pedestrian's in the export, and every trial replayed bit-exactly from the store."""
+
+import math
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from experiment.cli import main
+from experiment.study.store import open_participant
+from tests.conftest import ROOT
+from tests.study.test_dictionary import documented
+
+PROTOCOL = ROOT / "protocols" / "two_pedestrians.yaml"
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    d = tmp_path_factory.mktemp("group")
+    data = str(d / "data")
+    assert main(["participant", "new", "--protocol", str(PROTOCOL), "--data", data]) == 0
+    assert main(["run", "P01", "--inputs", "sim", "--clock", "sim", "--no-view", "--data", data]) == 0
+    for fmt in ("csv", "parquet"):
+        assert main(["export", "P01", "--format", fmt, "--out", str(d / fmt), "--data", data]) == 0
+    return d, data
+
+
+def test_a_two_pedestrian_session_stores_the_companion_and_the_groups_metrics(session):
+    d, _ = session
+    with open_participant(d / "data", "P01", readonly=True) as store:
+        trials = [t for t in store.trials() if t["status"] == "complete"]
+        assert len(trials) == 12 and {t["scenario"] for t in trials} == {"crossing-crosses", "crossing-waits"}
+        for t in trials:
+            assert len(store.companion_ticks(t["trial_id"])) == t["ticks"] == len(store.ticks(t["trial_id"]))
+    each = pd.read_csv(d / "csv" / "pedestrian_metrics.csv")
+    rows = pd.read_csv(d / "csv" / "trials.csv").set_index("trial_id")
+    assert set(each["pedestrian"]) == {1, 2} and len(each) == 2 * 12
+    for trial, m in each.groupby("trial"):
+        assert rows.loc[trial, "T_end"] == pytest.approx(m["T_end"].max())  # the last interaction's
+        assert rows.loc[trial, "TTC_avg"] == pytest.approx(m["TTC_avg"].min())  # the closest
+        assert rows.loc[trial, "DST_avg"] == pytest.approx(m["DST_avg"].max())  # the hardest
+    # the companion who crosses does so before the car has passed; the one who waits, after it
+    companions = pd.read_csv(d / "csv" / "companions.csv")
+    ticks = pd.read_csv(d / "csv" / "ticks.csv")
+    before_the_car = {"crossing-crosses": 0, "crossing-waits": 0}
+    for trial, c in companions.groupby("trial"):
+        t = ticks[ticks.trial == trial]
+        passed = t.t[t.x_veh < -6.0].min() if (t.x_veh < -6.0).any() else math.inf  # the rear has left the crosswalk
+        theirs = t.t.values[(c.y_ped < -1.75).values].min() if (c.y_ped < -1.75).any() else math.inf
+        before_the_car[rows.loc[trial, "scenario"]] += theirs < passed
+        assert (c.intention > 0.5).any() == rows.loc[trial, "scenario"].endswith(
+            "crosses"
+        )  # only the crossing one presses
+    assert before_the_car == {"crossing-crosses": 6, "crossing-waits": 0}
+
+
+def test_the_group_tables_are_documented_and_every_trial_replays_identically(session, capsys):
+    d, data = session
+    docs = documented()
+    for table in ("companions", "pedestrian_metrics"):
+        assert list(pd.read_csv(d / "csv" / f"{table}.csv", nrows=0).columns) == list(docs[table])
+        schema = pq.read_schema(d / "parquet" / f"{table}.parquet")
+        assert schema.names == list(docs[table])
+        assert all(f.metadata[b"unit"] == docs[table][f.name][1].encode() for f in schema)
+    assert main(["replay", "P01", "--all", "--data", data]) == 0
+    assert "12 of 12 trials identical" in capsys.readouterr().out
