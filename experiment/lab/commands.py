@@ -63,6 +63,7 @@ def add_sim_participant(sub) -> None:
     companion = "a companion in a trial of several pedestrians: the kerb they start from"
     sp.add_argument("--kerb", choices=("near", "opposite"), default="near", help=f"{companion} (default near)")
     sp.add_argument("--offset", type=float, default=0.0, help="... and their place along it [m] (default 0)")
+    sp.add_argument("--companion", type=int, choices=(1, 2, 3), help="with follow: play the trial's companion K")
     sp.add_argument(
         "--answer-delay", type=answer_delay, default=1.0, help="seconds the person takes per questionnaire answer (1.0)"
     )
@@ -87,6 +88,7 @@ def sim_participant(args) -> int:
         answer_delay=args.answer_delay,
         kerb=args.kerb,
         offset=args.offset,
+        companion=args.companion or 0,
     )
     print(json.dumps(counts), file=sys.stderr)
     return 0

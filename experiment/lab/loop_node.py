@@ -12,7 +12,7 @@ import gc
 import math
 import sys
 import time
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, replace
 from functools import partial
 from typing import Any
@@ -84,11 +84,9 @@ class LoopNode:
         self.records: list[TickRecord] = []
         self.companion_rows: list = []  # a trial of several pedestrians: the others' rows (core.group.CompanionTick)
         self.stale: Stale = ""
-        self.seq = 0
-        self.trials_run = 0
+        self.seq = self.trials_run = 0
         self.latency_ms = Series()  # tracker publish → arrival, same-machine clocks
-        self.trial_misses = 0
-        self.scheduling = "normal"
+        self.trial_misses, self.scheduling = 0, "normal"
         self.slow = Slowest(20)  # the slowest ticks and what they did, for diagnosis
         self._served = ""
         self._k = self._k0 = 0  # the runner's deadline index now, and at the trial's start
@@ -99,6 +97,7 @@ class LoopNode:
         self._outgoing_walkers: bytes | None = None  # ... and its pedestrians message (a trial of several)
         self._latest: dict[tuple[str, str], tuple[bytes, float]] = {}  # each device's last payload, undecoded
         self.group: GroupInputs | None = None  # the slots of a running trial of several pedestrians
+        self.heard: Counter[str] = Counter()  # samples per kind/device: a pre-flight of several pedestrians
         drop = bus.CongestionControl.DROP
         self._walkers = session.declare_publisher(self.keys.pedestrians, congestion_control=drop, express=True)
 
@@ -123,6 +122,7 @@ class LoopNode:
                 self.latency_ms.add((rx - slot.latest.t_src) * 1e3)
             if (kind, device) in self._latest or len(self._latest) < MAX_DEVICES:  # to prime a group trial
                 self._latest[(kind, device)] = (payload, rx)
+                self.heard[f"{kind}/{device}"] += 1
             if self.group is not None:
                 self.group.offer(kind, device, payload, rx)
 
@@ -145,7 +145,7 @@ class LoopNode:
                     if req.get("reset"):
                         self.runner.timing.reset_samples()
                         self.latency_ms.clear()
-                    self.outbox.call(partial(self._reply_stats, q), "stats")
+                    self.outbox.call(partial(self._reply_with, q, self.stats), "stats")
                     continue
                 reply = self._handle(req)
             except WireError as e:
@@ -161,8 +161,8 @@ class LoopNode:
     def _reply(self, q: Any, reply: dict) -> None:
         answer(q, self.keys.trial_control, encode_json(reply))
 
-    def _reply_stats(self, q: Any) -> None:
-        self._reply(q, {"ok": True, **self.stats()})
+    def _reply_with(self, q: Any, made: Any) -> None:  # a reply made off the loop's thread
+        self._reply(q, {"ok": True, **made()})
 
     def _handle(self, req: dict) -> dict:
         cmd = req.get("command")
@@ -333,6 +333,7 @@ class LoopNode:
             **({"pedestrians": self.group.counts()} if self.group is not None else {}),
             "inputs_waiting": len(self._arrivals),
             "inputs_overflowed": self.overflowed,
+            "devices": dict(self.heard),
             "watchdog": self.stale or "ok",
             "trial": self.info.get("trial_id") if self.world else None,
             "trials_run": self.trials_run,

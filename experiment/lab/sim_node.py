@@ -38,10 +38,18 @@ class SimParticipant:
     """The person between deadlines: who they are in this trial, and what they saw last."""
 
     def __init__(
-        self, scenario: str | None, seed: int, g: Geometry, dt: float, kerb: str = "near", offset: float = 0.0
+        self,
+        scenario: str | None,
+        seed: int,
+        g: Geometry,
+        dt: float,
+        kerb: str = "near",
+        offset: float = 0.0,
+        companion: int = 0,
     ):
         self.scenario, self.seed, self.g, self.dt = scenario, seed, g, dt
         self.kerb, self.offset = kerb, offset  # a companion of a group trial: their kerb and place along it
+        self.companion = companion  # following the session: its companion number (1-3), whose script it plays
         self.calibration = Calibration()
         self.script: Script | None = None  # the session's for the current trial (its state's script)
         self.block = 0  # the block the session says it is in
@@ -64,7 +72,12 @@ class SimParticipant:
             self.calibration = build(Calibration, scene.get("calibration"), "scene.calibration")
             self.traffic = road_users_of(scene.get("traffic"), "scene.traffic", self.g)  # the cars they watch
             self.script = None if state.get("script") is None else build(Script, state["script"], "script")
-        except (ConfigError, ValueError):
+            if self.companion:  # the session's companion of this number, if the trial has one
+                mine = (state.get("companions") or [])[self.companion - 1 :][:1]
+                self.script = build(Script, mine[0]["script"], "script") if mine else None
+                if mine:
+                    self.kerb, self.offset = str(mine[0]["kerb"]), float(mine[0]["offset"])
+        except (ConfigError, ValueError, KeyError, TypeError):
             pass
         self.block = int((state.get("trial") or {}).get("block") or self.block)
         if state.get("phase") == "joystick_check":
@@ -79,7 +92,7 @@ class SimParticipant:
     def saw(self, m: VehicleMessage) -> None:
         if m.state in ("running", "minimal_risk") and self.scenario is not None:
             if self.person is None or m.tick < self.last_tick:  # a new trial: a new person
-                script = self.script or SCRIPTS.get(self.scenario)
+                script = self.script or (None if self.companion else SCRIPTS.get(self.scenario))
                 if script is None:  # a scenario of a protocol this node has no script for: stays at the start
                     return
                 person = make_person(self.scenario, self.seed + self.trials, self.g, self.calibration, script=script)
@@ -191,6 +204,7 @@ def run_sim_participant(
     answer_delay: float = 1.0,
     kerb: str = "near",
     offset: float = 0.0,
+    companion: int = 0,
 ) -> dict:
     """``experiment sim-participant``: a simulated person on the bus at 90 Hz in real time.
 
@@ -202,7 +216,9 @@ def run_sim_participant(
     its range, and answer the questionnaires the session shows on the participant's page.
     ``stop_tracker_after`` silences the tracker that many seconds into a trial (a test of
     the watchdog). ``kerb`` and ``offset``: a companion in a trial of several pedestrians, from
-    that kerb, ``offset`` m along it from the first one's place. Samples go out on absolute deadlines (a
+    that kerb, ``offset`` m along it from the first one's place; following the session,
+    ``companion`` K plays the trial's K-th companion (kerb, place and script as the session's
+    state gives them). Samples go out on absolute deadlines (a
     missed one is skipped, not burst); with ``realtime`` the process runs with
     SCHED_FIFO when allowed, as the loop node does."""
     say = say or (lambda m: print(m, file=sys.stderr, flush=True))
@@ -216,7 +232,9 @@ def run_sim_participant(
         events = s.declare_subscriber(keys.trial_events, bus.fifo(64)) if scenario == "follow" else None
         session = s.declare_subscriber(keys.session_state, bus.fifo(64))
         questions = s.declare_subscriber(keys.session_questionnaire, bus.fifo(64))
-        me = SimParticipant(None if scenario == "follow" else scenario, seed, Geometry(), 1.0 / rate, kerb, offset)
+        me = SimParticipant(
+            None if scenario == "follow" else scenario, seed, Geometry(), 1.0 / rate, kerb, offset, companion
+        )
         answerer = Answerer(s, keys, seed, answer_delay, say)
         answerer.experienced = me.experienced
         runner = Runner(rate, keep=1)
@@ -232,7 +250,8 @@ def run_sim_participant(
             for m in _drain(session):
                 me.heard(m, now)
             for m in _drain(questions):
-                answerer.offer(m, now)
+                if not companion:  # the participant answers; a companion is not asked
+                    answerer.offer(m, now)
             answerer.tick(now)
             for e in _drain(events) if events is not None else ():
                 if e.get("event") == "trial_started" and SCENARIO_NAME.match(str(e.get("scenario", ""))):

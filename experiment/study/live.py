@@ -10,11 +10,12 @@ import os
 import sys
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
+from ..core.group import group_trial_metrics
 from ..core.metrics import metrics_of_ticks
 from ..core.outcome import TrialResult, aborted_end, end_of, flags_of
 from ..lab.children import Child, Children, Terminated, ready_within
@@ -23,13 +24,15 @@ from ..wire import bus
 from ..wire.bus import ask, free_port
 from ..wire.flags import TOKEN_ENV
 from ..wire.messages import WireError, decode_joystick
+from .kerbside import Kerbside
 from .panel import PanelUI, SessionPanel
 from .recorder import Recorder
 from .session import run_session
 from .store import TrialRow
-from .trials import trial_request
+from .trials import companions_of, pedestrian_devices, trial_request
 
 PREFLIGHT_WINDOW = 2.0  # [s] over which the devices' sample rates are counted
+KERB_WAIT = 60.0  # [s] a start waits at most this long for its pedestrians to be back on their kerb
 
 
 def _silent_device(kind: str, rig: str, sim: bool, children: Children | None) -> str:
@@ -43,10 +46,19 @@ def _silent_device(kind: str, rig: str, sim: bool, children: Children | None) ->
 
 
 def preflight(
-    s, rig: str, sim: bool, say, ask_person=None, check_range: bool | None = None, panel=None, children=None
+    s,
+    rig: str,
+    sim: bool,
+    say,
+    ask_person=None,
+    check_range: bool | None = None,
+    panel=None,
+    children=None,
+    devices: Sequence[tuple[str, str]] = (),
 ) -> bool:
     """Tracker at about 90 Hz, joystick present, and (with a person, or in a rehearsal) moving
-    over its full range when the participant is asked to press and release it."""
+    over its full range when the participant is asked to press and release it; with several
+    pedestrians, each of the ``devices`` (kind, name) their trials name."""
     keys = bus.Keys(rig)
     a = ask(s, keys, {"command": "status"}, timeout=30.0)
     if sim:  # announced ready, the simulated participant's first samples are on their way to the loop
@@ -72,6 +84,12 @@ def preflight(
         rejected = b["rejected"][kind] - a["rejected"][kind]
         if rejected:
             say(f"  ! {rejected} invalid {kind} samples were dropped in {elapsed:.1f} s")
+    for kind, device in devices:  # a study of several pedestrians: every device its trials follow
+        k, lo = f"{kind}/{device}", 80 if kind == "tracker" else 10
+        rate = round((b["devices"].get(k, 0) - a["devices"].get(k, 0)) / elapsed)
+        ok &= rate >= lo
+        hint = "" if rate >= lo else f"  — nothing on hil/{rig}/{k}? (experiment bridge ... --device {device})"
+        say(f"{'✓' if rate >= lo else '✗'} {kind} {device}: {rate} samples/s{hint}")
     if check_range is None:
         check_range = not sim
     if ok and check_range and ask_person is not None:
@@ -100,11 +118,14 @@ def preflight(
 
 
 def prepare_solvers(s, rig: str, protocol, say, timeout: float = 600.0) -> bool:
-    """Every parameter set of the protocol built on the loop node before the first trial,
-    so that no start request ever waits for (or is refused for) a solver build."""
+    """Every parameter set of the protocol built on the loop node before the first trial (for
+    each number of pedestrians its scenarios have), so that no start request ever waits for (or
+    is refused for) a solver build."""
     keys = bus.Keys(rig)
-    for name, params in protocol.algorithms.items():
+    sizes = sorted({1 + len(sc.companions) for sc in protocol.scenarios.values()})
+    for (name, params), n in ((a, n) for a in protocol.algorithms.items() for n in sizes):
         req = {"command": "prepare", "algorithm": name, "parameters": dataclasses.asdict(params)}
+        req |= {"pedestrians": n} if n > 1 else {}
         deadline, told = time.monotonic() + timeout, False
         while True:
             r = ask(s, keys, req, timeout=30.0)
@@ -143,10 +164,13 @@ class BusExecutor:
         self.say = say
         self.margin = timeout_margin
         self.children = children  # the session's processes: one that ends, ends the wait
+        self.kerbside = Kerbside(session, rig)  # where the pedestrians stand before a start
 
     def run(self, store, key: dict[str, str], t: TrialRow) -> TrialResult:
         keys = bus.Keys(self.rig)
         req = trial_request(self.protocol, key, t)
+        followed = None if req.get("pedestrians") else ask(self.s, keys, {"command": "status"})["inputs"]["tracker"]
+        self.kerbside.wait(req, followed and followed["device"], self.say, KERB_WAIT)
         rejected = sum(self.recorder.rejected.values())
         deadline = time.monotonic() + 30.0
         while True:
@@ -184,9 +208,14 @@ class BusExecutor:
         while self.recorder.batches[tid] != batches and time.monotonic() < deadline:
             time.sleep(0.05)
             self.recorder.poll()
-        ticks = store.ticks(tid)
+        ticks, rows = store.ticks(tid), store.companion_ticks(tid)
         end = end_of(ended["end"])
-        if [r.tick for r in ticks] != list(range(n)) or self.recorder.batches[tid] != batches:
+        others = len(self.protocol.scenarios[t["scenario"]].companions)  # a trial of several: their rows too
+        if (
+            [r.tick for r in ticks] != list(range(n))
+            or self.recorder.batches[tid] != batches
+            or len(rows) != others * n
+        ):
             self.say(f"   ! {len(ticks)} of the {n} ticks the loop node sent arrived: the trial is run again")
             end = aborted_end("incomplete")
         rejected = Counter(self.recorder.rejected)
@@ -194,7 +223,8 @@ class BusExecutor:
             counts = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items()))
             self.say(f"   ! messages on the rig's trial keys rejected, never stored (so far: {counts})")
             store.add_event("messages_rejected", tid, **rejected)
-        return TrialResult(end, metrics_of_ticks(ticks, geometry), flags_of(ended["flags"]), len(ticks))
+        metrics = group_trial_metrics(ticks, geometry, rows) if others else metrics_of_ticks(ticks, geometry)
+        return TrialResult(end, metrics, flags_of(ended["flags"]), len(ticks))
 
 
 @dataclass(frozen=True)
@@ -273,11 +303,28 @@ def live_session(store, protocol, live: Live) -> dict:
             waiting = [loop]
             if live.sim and not secure:  # one simulated person for the session, told each trial's scenario
                 p = store.meta("participant")
-                seed = str(p["seed"] * 1009 + p["index"])
-                args = ["sim-participant", "--scenario", "follow", "--seed", seed, "--rig", rig, "--connect", endpoint]
+                seed = p["seed"] * 1009 + p["index"]
+                args = [
+                    "sim-participant",
+                    "--scenario",
+                    "follow",
+                    "--seed",
+                    str(seed),
+                    "--rig",
+                    rig,
+                    "--connect",
+                    endpoint,
+                ]
                 args += ["--answer-delay", str(live.answer_delay)]
                 log = logs / "sim-participant.log"
-                waiting.append(children.start("sim-sim", "the simulated participant", args, log))
+                group = companions_of(protocol)  # a protocol of several pedestrians: p1 and its companions
+                first = ["--device", "p1"] if group else []
+                node = "sim-p1" if group else "sim-sim"  # its readiness token: sim-<its device>
+                waiting.append(children.start(node, "the simulated participant", [*args, *first], log))
+                for k in range(1, group + 1):  # each companion a person of their own, as the session says
+                    extra = ["--device", f"p{k + 1}", "--companion", str(k), "--seed", str(seed + 7919 * k)]
+                    log = logs / f"sim-companion-{k}.log"
+                    waiting.append(children.start(f"sim-p{k + 1}", f"simulated companion {k}", [*args, *extra], log))
             views = [] if secure else live.views
             if secure and live.views:
                 say("a secure rig: start the views on their machines with their certificates (view … --lab FILE)")
@@ -321,8 +368,9 @@ def _session(s, store, protocol, live: Live, rig: str, children: Children) -> di
         def ask_person(m: str) -> str:
             return ui.input(f"{m} > ")
 
+        devices = pedestrian_devices(protocol)
         if not prepare_solvers(s, rig, protocol, say) or not preflight(
-            s, rig, live.sim, say, ask_person=ask_person, check_range=check, panel=panel, children=children
+            s, rig, live.sim, say, ask_person, check, panel, children, devices
         ):
             say("pre-flight checks failed: fix what is marked ✗ and run again")
             return {"result": "preflight", "deadline_misses": None, "miss_windows": [], "slowest_ticks": []}

@@ -38,6 +38,12 @@ def _script(p: Protocol, trial: Mapping[str, Any] | None) -> dict[str, Any] | No
     return None if script is None else dataclasses.asdict(script)
 
 
+def _companions(p: Protocol, trial: Mapping[str, Any] | None) -> list[dict[str, Any]]:
+    """The trial's simulated companions (kerb, place, script), for those that follow the session."""
+    found = p.scenarios[trial["scenario"]].companions if trial and "scenario" in trial else ()
+    return [{"kerb": c.kerb, "offset": c.offset, "script": dataclasses.asdict(c.person)} for c in found]
+
+
 class SessionPanel:
     """Publishes the session's state and questionnaire, serves answers and commands."""
 
@@ -90,6 +96,7 @@ class SessionPanel:
                 "instruction": instruction,
                 "scene": protocol_scene(p, trial["scenario"] if trial else None),  # the start request's own
                 "script": _script(p, trial),
+                "companions": _companions(p, trial),
                 **extra,
             }
             if phase != "questionnaire":

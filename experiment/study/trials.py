@@ -29,6 +29,21 @@ def protocol_scene(protocol: Protocol, scenario: str | None = None) -> dict:
     return scene_json(geometry, protocol.calibration, ehmi, protocol.scenarios[scenario].traffic)
 
 
+def companions_of(protocol: Protocol) -> int:
+    """The most companions any scenario of the protocol has (0: a study of one pedestrian)."""
+    return max((len(sc.companions) for sc in protocol.scenarios.values()), default=0)
+
+
+def pedestrian_devices(protocol: Protocol) -> list[tuple[str, str]]:
+    """The (kind, device) pairs a protocol of several pedestrians names (tracker p1, joystick p1,
+    ...), each once, in order; [] for a study of one pedestrian."""
+    seen: dict[tuple[str, str], None] = {}
+    for sc in protocol.scenarios.values():
+        for p in sc.pedestrians():
+            seen |= {("tracker", p["tracker"]): None, ("joystick", p["joystick"]): None}
+    return list(seen)
+
+
 def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters): of a TrialRow,
     or of any mapping with its trial_id, scenario and color (a recording's, a virtual participant's)."""

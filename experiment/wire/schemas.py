@@ -276,6 +276,12 @@ def health() -> dict[str, Any]:
                         **COUNT,
                         "description": "samples dropped undecoded from a full queue (a flood)",
                     },
+                    "devices": {
+                        "type": "object",
+                        "additionalProperties": COUNT,
+                        "description": "samples heard per <kind>/<device> (the first 16 devices): the pre-flight "
+                        "of a protocol of several pedestrians checks each one's",
+                    },
                     "watchdog": {
                         "enum": ["ok", "tracker", "joystick", "tracker+joystick"],
                         "description": "ok, or the inputs silent past their timeout during the trial",
@@ -290,7 +296,14 @@ def health() -> dict[str, Any]:
                     },
                 }
             ),
-            props,
+            {
+                **props,
+                "pedestrians": {
+                    "type": "array",
+                    "description": "during a trial of several pedestrians only: each one's slots, in order",
+                    "items": obj(["tracker", "joystick"], {"tracker": slot, "joystick": slot}, more=False),
+                },
+            },
             more=False,
         ),
     }

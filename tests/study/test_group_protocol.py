@@ -10,7 +10,7 @@ import pytest
 
 from experiment.cli import main
 from experiment.study.store import open_participant
-from tests.conftest import ROOT
+from tests.conftest import ROOT, tiny_protocol
 from tests.study.test_dictionary import documented
 
 PROTOCOL = ROOT / "protocols" / "two_pedestrians.yaml"
@@ -66,3 +66,36 @@ def test_the_group_tables_are_documented_and_every_trial_replays_identically(ses
         assert all(f.metadata[b"unit"] == docs[table][f.name][1].encode() for f in schema)
     assert main(["replay", "P01", "--all", "--data", data]) == 0
     assert "12 of 12 trials identical" in capsys.readouterr().out
+
+
+def test_a_live_session_of_two_pedestrians_over_zenoh_is_stored_exported_and_replayed(tmp_path, cli):
+    """Issue 25's acceptance: the loop node and two simulated participants in processes of their own
+    (the session starts them: p1, and its companion p2 from the opposite kerb), in real time over
+    Zenoh; every trial stored with its companion's rows, exported, and replayed bit-exactly."""
+    text = (
+        tiny_protocol(tmp_path)
+        .read_text()
+        .replace(
+            "    instruction: You want to cross in front of the vehicle.",
+            "    companions: [{kerb: opposite, offset: 1.0, person: {intent: before}}]\n"
+            "    instruction: You want to cross in front of the vehicle.",
+            1,
+        )
+    )
+    (tmp_path / "group.yaml").write_text(text)
+    data = str(tmp_path / "data")
+    cli("participant", "new", "--protocol", str(tmp_path / "group.yaml"), "--data", data)
+    run = cli("run", "P01", "--inputs", "sim", "--no-view", "--data", data, timeout=240)
+    assert "session complete: 3 of 3 trials" in run.stdout, run.stdout + run.stderr
+    assert "simulated companion 1 ready" in run.stdout + run.stderr
+    with open_participant(tmp_path / "data", "P01", readonly=True) as store:
+        trials = store.trials()
+        assert [t["status"] for t in trials] == ["complete"] * 3
+        for t in trials:
+            ticks, rows = store.ticks(t["trial_id"]), store.companion_ticks(t["trial_id"])
+            assert len(rows) == len(ticks) == t["ticks"] and t["T_end"] > 4.0  # none started with someone across
+            assert rows[0].y_ped > 1.75 and min(r.y_ped for r in rows) < -1.75  # the companion crossed
+    cli("export", "P01", "--out", str(tmp_path / "csv"), "--data", data)
+    assert len(pd.read_csv(tmp_path / "csv" / "pedestrian_metrics.csv")) == 6
+    replayed = cli("replay", "P01", "--all", "--data", data)
+    assert "3 of 3 trials identical" in replayed.stdout
