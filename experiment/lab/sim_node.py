@@ -85,6 +85,19 @@ class SimParticipant:
         else:
             self.checking_since = None
 
+    def listen(self, session, questions, events, answerer: Answerer | None, now: float) -> None:
+        """What the session and the loop said since the last sample: the session's state, the
+        page's questionnaire (for ``answerer``), and a new trial's scenario (``events``: following)."""
+        for m in _drain(session):
+            self.heard(m, now)
+        if answerer is not None:
+            for m in _drain(questions):
+                answerer.offer(m, now)
+            answerer.tick(now)
+        for e in _drain(events) if events is not None else ():
+            if e.get("event") == "trial_started" and SCENARIO_NAME.match(str(e.get("scenario", ""))):
+                self.instructed(e["scenario"])
+
     def instructed(self, scenario: str) -> None:
         """A trial_started event named the scenario: a new trial, a new person."""
         self.scenario, self.person = scenario, None
@@ -247,15 +260,7 @@ def run_sim_participant(
             if duration is not None and now - t0 >= duration:
                 runner.stop.set()
                 return
-            for m in _drain(session):
-                me.heard(m, now)
-            for m in _drain(questions):
-                if not companion:  # the participant answers; a companion is not asked
-                    answerer.offer(m, now)
-            answerer.tick(now)
-            for e in _drain(events) if events is not None else ():
-                if e.get("event") == "trial_started" and SCENARIO_NAME.match(str(e.get("scenario", ""))):
-                    me.instructed(e["scenario"])
+            me.listen(session, questions, events, None if companion else answerer, now)  # a companion is not asked
             if (latest := _latest_vehicle(vehicle)) is not None:
                 me.saw(latest)
             room, value = me.step(k - last[0], now)

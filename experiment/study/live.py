@@ -164,13 +164,14 @@ class BusExecutor:
         self.say = say
         self.margin = timeout_margin
         self.children = children  # the session's processes: one that ends, ends the wait
-        self.kerbside = Kerbside(session, rig)  # where the pedestrians stand before a start
+        self.kerbside = Kerbside(session, rig) if session is not None else None  # where they stand before a start
 
     def run(self, store, key: dict[str, str], t: TrialRow) -> TrialResult:
         keys = bus.Keys(self.rig)
         req = trial_request(self.protocol, key, t)
-        followed = None if req.get("pedestrians") else ask(self.s, keys, {"command": "status"})["inputs"]["tracker"]
-        self.kerbside.wait(req, followed and followed["device"], self.say, KERB_WAIT)
+        if self.kerbside is not None:
+            followed = None if req.get("pedestrians") else ask(self.s, keys, {"command": "status"})["inputs"]["tracker"]
+            self.kerbside.wait(req, followed and followed["device"], self.say, KERB_WAIT)
         rejected = sum(self.recorder.rejected.values())
         deadline = time.monotonic() + 30.0
         while True:
@@ -301,30 +302,8 @@ def live_session(store, protocol, live: Live) -> dict:
         # the hub listens before it builds its solvers: the others start once it does, and connect at once
         with bus.session(endpoints, wait=loop.within, say=say, give_up=loop.failure) as s:
             waiting = [loop]
-            if live.sim and not secure:  # one simulated person for the session, told each trial's scenario
-                p = store.meta("participant")
-                seed = p["seed"] * 1009 + p["index"]
-                args = [
-                    "sim-participant",
-                    "--scenario",
-                    "follow",
-                    "--seed",
-                    str(seed),
-                    "--rig",
-                    rig,
-                    "--connect",
-                    endpoint,
-                ]
-                args += ["--answer-delay", str(live.answer_delay)]
-                log = logs / "sim-participant.log"
-                group = companions_of(protocol)  # a protocol of several pedestrians: p1 and its companions
-                first = ["--device", "p1"] if group else []
-                node = "sim-p1" if group else "sim-sim"  # its readiness token: sim-<its device>
-                waiting.append(children.start(node, "the simulated participant", [*args, *first], log))
-                for k in range(1, group + 1):  # each companion a person of their own, as the session says
-                    extra = ["--device", f"p{k + 1}", "--companion", str(k), "--seed", str(seed + 7919 * k)]
-                    log = logs / f"sim-companion-{k}.log"
-                    waiting.append(children.start(f"sim-p{k + 1}", f"simulated companion {k}", [*args, *extra], log))
+            if live.sim and not secure:  # the simulated participant, and the companions of a study of several
+                waiting += _simulated(children, store, protocol, live, rig, endpoint, logs)
             views = [] if secure else live.views
             if secure and live.views:
                 say("a secure rig: start the views on their machines with their certificates (view … --lab FILE)")
@@ -344,6 +323,24 @@ def live_session(store, protocol, live: Live) -> dict:
 
             children.wait_ready(s, keys, waiting, on_ready=ready)
             return _session(s, store, protocol, live, rig, children)
+
+
+def _simulated(children: Children, store, protocol, live: Live, rig: str, endpoint: str, logs: Path) -> list[Child]:
+    """One simulated person for the session, told each trial's scenario; in a study of several
+    pedestrians on p1, with a simulated companion per companion slot, each a person of their own."""
+    p = store.meta("participant")
+    seed = p["seed"] * 1009 + p["index"]
+    args = ["sim-participant", "--scenario", "follow", "--seed", str(seed), "--rig", rig, "--connect", endpoint]
+    args += ["--answer-delay", str(live.answer_delay)]
+    group = companions_of(protocol)
+    node = "sim-p1" if group else "sim-sim"  # its readiness token: sim-<its device>
+    first = ["--device", "p1"] if group else []
+    started = [children.start(node, "the simulated participant", [*args, *first], logs / "sim-participant.log")]
+    for k in range(1, group + 1):
+        extra = ["--device", f"p{k + 1}", "--companion", str(k), "--seed", str(seed + 7919 * k)]
+        log = logs / f"sim-companion-{k}.log"
+        started.append(children.start(f"sim-p{k + 1}", f"simulated companion {k}", [*args, *extra], log))
+    return started
 
 
 def _session(s, store, protocol, live: Live, rig: str, children: Children) -> dict:

@@ -9,13 +9,12 @@ prompts and read-outs, answers taken from the page (or typed), commands from eit
 
 from __future__ import annotations
 
-import dataclasses
 import queue
 import secrets
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from typing import Any
 
 from ..core.outcome import TrialResult
@@ -26,22 +25,10 @@ from .answers import check_answer, item_json, item_key, not_asked
 from .console import TerminalUI, parse_answer, rerun_or_quit
 from .protocol import Item, Protocol
 from .store import TrialRow
-from .trials import protocol_scene
+from .trials import protocol_scene, trial_companions, trial_script
 
 AS_TYPED = {"start": "", "repeat": "r", "pause": "p", "resume": "", "quit": "q"}  # a command as the terminal takes it
 REPUBLISH = 1.0  # [s] state and questionnaire again, for views that (re)connect
-
-
-def _script(p: Protocol, trial: Mapping[str, Any] | None) -> dict[str, Any] | None:
-    """The trial's simulated person (core.script), for a simulated participant that follows the session."""
-    script = p.scenarios[trial["scenario"]].person if trial and "scenario" in trial else None
-    return None if script is None else dataclasses.asdict(script)
-
-
-def _companions(p: Protocol, trial: Mapping[str, Any] | None) -> list[dict[str, Any]]:
-    """The trial's simulated companions (kerb, place, script), for those that follow the session."""
-    found = p.scenarios[trial["scenario"]].companions if trial and "scenario" in trial else ()
-    return [{"kerb": c.kerb, "offset": c.offset, "script": dataclasses.asdict(c.person)} for c in found]
 
 
 class SessionPanel:
@@ -95,8 +82,8 @@ class SessionPanel:
                 "trial": shown,
                 "instruction": instruction,
                 "scene": protocol_scene(p, trial["scenario"] if trial else None),  # the start request's own
-                "script": _script(p, trial),
-                "companions": _companions(p, trial),
+                "script": trial_script(p, trial),
+                "companions": trial_companions(p, trial),
                 **extra,
             }
             if phase != "questionnaire":

@@ -44,6 +44,18 @@ def pedestrian_devices(protocol: Protocol) -> list[tuple[str, str]]:
     return list(seen)
 
 
+def trial_script(p: Protocol, trial: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """The trial's simulated person (core.script), for a simulated participant that follows the session."""
+    script = p.scenarios[trial["scenario"]].person if trial and "scenario" in trial else None
+    return None if script is None else dataclasses.asdict(script)
+
+
+def trial_companions(p: Protocol, trial: Mapping[str, Any] | None) -> list[dict[str, Any]]:
+    """The trial's simulated companions (kerb, place, script), for those that follow the session."""
+    found = p.scenarios[trial["scenario"]].companions if trial and "scenario" in trial else ()
+    return [{"kerb": c.kerb, "offset": c.offset, "script": dataclasses.asdict(c.person)} for c in found]
+
+
 def trial_request(protocol: Protocol, key: dict[str, str], t: Mapping[str, Any]) -> dict:
     """The loop node's start request for a trial (SPEC geometry, timing, parameters): of a TrialRow,
     or of any mapping with its trial_id, scenario and color (a recording's, a virtual participant's)."""

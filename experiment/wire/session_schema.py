@@ -10,7 +10,7 @@ from ..core.params import declared
 from ..core.scene import COLORS
 from ..core.script import Script
 from . import messages as m
-from .schema_parts import BASE, COUNT, DRAFT, SCENARIO, obj, refusal, scene_schema
+from .schema_parts import BASE, COUNT, DRAFT, NUM, SCENARIO, obj, refusal, scene_schema
 
 HEAD = {"v": {"const": m.VERSION}, "seq": {"type": "integer", "minimum": 1}}
 COLOR = {"enum": list(COLORS)}
@@ -131,6 +131,16 @@ def state() -> dict[str, Any]:
             "instruction": {"type": "string", "description": "the next trial's text, in phase instruction"},
             "scene": scene_schema(),
             "script": {"oneOf": [{"type": "null"}, script()], "description": "the trial's simulated person"},
+            "companions": {
+                "type": "array",
+                "maxItems": 3,
+                "description": "the trial's further pedestrians, for simulated companions that follow (none: [])",
+                "items": obj(
+                    ["kerb", "offset", "script"],
+                    {"kerb": {"enum": ["near", "opposite"]}, "offset": NUM, "script": script()},
+                    more=False,
+                ),
+            },
             "elapsed": {"type": "number", "minimum": 0, "description": "[s] since the session began"},
             "end": {"type": "string", "description": "after_trial: how the trial ended"},
             "questionnaire": {"type": "string", "description": "questionnaire: its id"},

@@ -28,6 +28,9 @@ def test_a_trial_the_loop_node_could_not_end_is_aborted_and_the_session_says_why
         def ticks(self, tid):
             return recs
 
+        def companion_ticks(self, tid):
+            return []
+
     said = []
     ended = {"event": "trial_ended", "trial_id": "T", "t": 9.0, "end": "aborted:internal", "ticks": len(recs)}
     ended |= {"batches": 1, "metrics": dict.fromkeys(("T_end", "TTC_avg", "DST_avg")), "flags": []}
