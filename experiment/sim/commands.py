@@ -105,6 +105,7 @@ def demo(args) -> int:
 
 def _situations(path: Path) -> dict:
     """A protocol's scenarios the headless demo runs (its conditions, with factors): street, script, cruise."""
+    from ..core.script import CompanionScript
     from ..study.protocol import load_protocol
 
     p = load_protocol(path)
@@ -112,7 +113,11 @@ def _situations(path: Path) -> dict:
     missing = [n for n in conditions if p.scenarios[n].person is None]
     if missing:
         raise ConfigError(f"{path}: scenarios.{missing[0]}: no person script: the headless demo simulates one")
-    return {n: (*p.street(n)[:1], p.scenarios[n].person, p.street(n)[2]) for n in conditions}
+
+    def companions(name: str) -> tuple:
+        return tuple(CompanionScript(c.person, c.kerb, c.offset) for c in p.scenarios[name].companions)
+
+    return {n: (*p.street(n)[:1], p.scenarios[n].person, p.street(n)[2], companions(n)) for n in conditions}
 
 
 def _live_demo(args) -> int:

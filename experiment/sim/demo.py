@@ -11,15 +11,17 @@ import numpy as np
 
 from ..core.algorithms import NAMES, make
 from ..core.cohort import UNIFORM, Cohort
+from ..core.companions import COMPANION_SEED, make_companion, metrics_of_group
 from ..core.loop import Trial
 from ..core.metrics import METRICS as METRICS  # where the other parts have found it
-from ..core.metrics import pedestrian_first
-from ..core.people import make_person, simulate
+from ..core.metrics import metrics_of_ticks, pedestrian_first
+from ..core.people import closed_loop_ticks, make_person
 from ..core.scene import Geometry, pedestrian_in_collision_zone, vehicle_in_collision_zone
 from ..core.script import PAPER_SCENARIOS as SCENARIOS
-from ..core.script import Script
+from ..core.script import CompanionScript, Script
 
-Situation = tuple[Geometry, Script | None, float]  # a protocol's scenario: its street, person's script, cruise
+# a protocol's scenario: its street, person's script, cruise, and its companions' scripts (a group's)
+Situation = tuple[Geometry, Script | None, float, tuple[CompanionScript, ...]]
 
 # the paper's own forms, run beside the defaults: its safety cost (6c) and its RBDM prose read literally
 PAPER_FORMS = {"iampdm": {"safety_cost": "paper"}, "rbdm": {"rules": "paper"}}
@@ -42,19 +44,25 @@ def simulate_one(
     """One closed-loop trial and what the demo reports of it (``params``: the algorithm's values,
     ``form``: "paper" for a row of the paper's own form; ``at``: a protocol's scenario, else the
     paper's; the person one of ``cohort``)."""
-    g, script = (Geometry(), None) if at is None else at[:2]
+    g, script, specs = (Geometry(), None, ()) if at is None else (at[0], at[1], at[3])
     params = params if at is None else {**(params or {}), "v_ref_veh": at[2]}
-    recs, result = simulate(
-        Trial(make(algorithm, params), g), make_person(scenario, seed, g, script=script, cohort=cohort)
-    )
+    person = make_person(scenario, seed, g, script=script, cohort=cohort)
+    companions = tuple(make_companion(c, seed + COMPANION_SEED * n, person, cohort) for n, c in enumerate(specs, 1))
+    trial = Trial(make(algorithm, params, pedestrians=1 + len(specs)), g, companions=tuple(c.side for c in specs))
+    ticks = list(closed_loop_ticks(trial, person, companions=companions))
+    recs = [t.record for t in ticks]
     x, v, y = (np.array(c) for c in zip(*((r.x_veh, r.v_veh, r.y_ped) for r in recs)))
-    both = sum(vehicle_in_collision_zone(a, g) and pedestrian_in_collision_zone(b, g) for a, b in zip(x, y))
+    ys = [[r.y_ped, *(c.estimate.y for c in t.world.others if c.estimate is not None)] for r, t in zip(recs, ticks)]
+    both = sum(
+        vehicle_in_collision_zone(a, g) and any(pedestrian_in_collision_zone(b, g) for b in w) for a, w in zip(x, ys)
+    )
+    metrics = {k: metrics_of_group(ticks, g)[k] for k in METRICS} if specs else metrics_of_ticks(recs, g)
     return {
         "algorithm": algorithm,
         "form": form,
         "scenario": scenario,
         "seed": seed,
-        **result.metrics,
+        **metrics,
         "pedestrian_first": pedestrian_first(x, y, g),
         "stopped": bool(np.any(v < 0.05)),
         "conflict_ticks": int(both),
