@@ -27,6 +27,7 @@ from .analysis import ALGORITHMS, METRICS, compare, remove_outliers
 from .crossings import crossing_tables
 from .factors import DELAYED, by_factor, factor_tables, objective_scenarios, study_factors
 from .page import page, reading
+from .pedestrians import PEDESTRIANS, pedestrian_tables
 from .tables import (
     LABEL,
     ORDER,
@@ -289,7 +290,8 @@ def analyze_store(data_dir: Path, out: Path, progress=None) -> dict:
         figs[name] = box_plot(values, title, ylabel)
         write_atomic(out / name, figs[name])
     factors = by_factor(trials, study_factors([p["protocol"] for p in people]), objective)
-    tables = _write_tables(out, obj, subj, ws, present, say, factor_tables(factors) | crossing_tables(data_dir, people))
+    more = factor_tables(factors) | crossing_tables(data_dir, people) | pedestrian_tables(data_dir, people)
+    tables = _write_tables(out, obj, subj, ws, present, say, more)
     summary = json_safe(
         {
             "data_dir": str(data_dir),
@@ -392,6 +394,6 @@ def _sections(tables: dict, figs: dict, present: list[str]) -> list[tuple]:
     ]
     by_factor = [n.removeprefix("factor_") for n in tables if n.startswith("factor_") and not n.endswith("_kruskal")]
     sections += [(f"By {f}: the algorithms at each level", tables[f"factor_{f}"], []) for f in by_factor]
-    if "crossings" in tables:
-        sections.append(("Gap acceptance: crossings among other road users", tables["crossings"], []))
+    titles = {"crossings": "Gap acceptance: crossings among other road users", "pedestrians": PEDESTRIANS}
+    sections += [(title, tables[name], []) for name, title in titles.items() if name in tables]
     return sections + [(f"By {f}: Kruskal–Wallis at each level", tables[f"factor_{f}_kruskal"], []) for f in by_factor]

@@ -99,3 +99,12 @@ def test_a_live_session_of_two_pedestrians_over_zenoh_is_stored_exported_and_rep
     assert len(pd.read_csv(tmp_path / "csv" / "pedestrian_metrics.csv")) == 6
     replayed = cli("replay", "P01", "--all", "--data", data)
     assert "3 of 3 trials identical" in replayed.stdout
+
+
+def test_analyze_reports_each_pedestrians_metrics_beside_the_groups(session):
+    d, data = session
+    assert main(["analyze", data, "--out", str(d / "report")]) == 0
+    each = pd.read_csv(d / "report" / "pedestrians.csv")
+    assert len(each) == 2 * 3 * 2 and set(each["pedestrian"]) == {1, 2}  # conditions × algorithms × pedestrians
+    assert (each["trials"] == 2).all()
+    assert "Several pedestrians: each one" in (d / "report" / "report.html").read_text()
