@@ -54,8 +54,8 @@ def pedestrians_of(value: Any, where: str = "start.pedestrians") -> tuple[dict[s
             raise ConfigError(f"{key}.{unknown[0]}: unknown key; allowed: {', '.join(PEDESTRIAN_KEYS)}")
         for device in ("tracker", "joystick"):
             if not isinstance(p.get(device), str) or not DEVICE.match(p[device]):
-                raise ConfigError(f"{key}.{device}: {p.get(device)!r} is not allowed; expected a device name of 1-32 "
-                                  "letters, digits, _ or -")  # fmt: skip
+                given = "required" if device not in p else f"{p[device]!r} is not allowed"
+                raise ConfigError(f"{key}.{device}: {given}; expected a device name of 1-32 letters, digits, _ or -")
         kerb = p.get("kerb", "near")
         if kerb not in SIDES or (i == 0 and kerb != "near"):
             allowed = "near (the first pedestrian's kerb is the scene's)" if i == 0 else ", ".join(SIDES)

@@ -161,3 +161,38 @@ def test_500_group_trials_never_put_the_car_and_a_pedestrian_in_the_collision_zo
         ends[ticks[-1].world.end] = ends.get(ticks[-1].world.end, 0) + 1
     assert hits == 0
     assert ends == {"complete": 500}
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ([{"tracker": "p1", "joystick": "p1"}], "expected a list of 2 to 4 pedestrians"),
+        ("p1,p2", "expected a list of 2 to 4 pedestrians"),
+        ([{"tracker": "p1", "joystick": "p1"}, {"tracker": "p2"}], "start.pedestrians[1].joystick: required"),
+        ([{"tracker": "p1", "joystick": "p1"}, {"tracker": "a/b", "joystick": "p2"}], "pedestrians[1].tracker: 'a/b'"),
+        ([{"tracker": "p1", "joystick": "p1", "kerb": "opposite"}, {"tracker": "p2", "joystick": "p2"}],
+         "start.pedestrians[0].kerb: 'opposite' is not allowed; allowed: near"),
+        ([{"tracker": "p1", "joystick": "p1"}, {"tracker": "p2", "joystick": "p2", "kerb": "left"}],
+         "allowed: near, opposite"),
+        ([{"tracker": "p1", "joystick": "p1"}, {"tracker": "p1", "joystick": "p2"}], "each pedestrian needs their own"),
+        ([{"tracker": "p1", "joystick": "p1"}, {"tracker": "p2", "joystick": "p2", "seat": 1}],
+         "start.pedestrians[1].seat: unknown key; allowed: tracker, joystick, kerb"),
+    ],
+)  # fmt: skip
+def test_a_start_requests_pedestrians_are_checked_naming_the_field_and_what_is_allowed(value, message):
+    from experiment.core.loop import trial_from_request
+
+    with pytest.raises(ConfigError) as e:
+        trial_from_request({"v": 1, "command": "start", "algorithm": "rbdm", "pedestrians": value})
+    assert message in str(e.value)
+
+
+def test_a_start_request_with_pedestrians_builds_a_trial_of_them():
+    from experiment.core.loop import scene_message, trial_from_request
+
+    group = [{"tracker": "p1", "joystick": "p1"}, {"tracker": "p2", "joystick": "p2", "kerb": "opposite"}]
+    trial, info = trial_from_request({"v": 1, "command": "start", "algorithm": "nia", "pedestrians": group})
+    assert trial.companions == ("opposite",) and trial.algorithm.pedestrians == 2
+    assert scene_message(trial, info)["pedestrians"][1] == {"tracker": "p2", "joystick": "p2", "kerb": "opposite"}
+    trial, info = trial_from_request({"v": 1, "command": "start", "algorithm": "nia"})
+    assert trial.companions == () and "pedestrians" not in scene_message(trial, info)

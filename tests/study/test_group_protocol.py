@@ -108,3 +108,40 @@ def test_analyze_reports_each_pedestrians_metrics_beside_the_groups(session):
     assert len(each) == 2 * 3 * 2 and set(each["pedestrian"]) == {1, 2}  # conditions × algorithms × pedestrians
     assert (each["trials"] == 2).all()
     assert "Several pedestrians: each one" in (d / "report" / "report.html").read_text()
+
+
+@pytest.mark.parametrize(
+    "companions, message",
+    [
+        (
+            "[{kerb: left}]",
+            "scenarios.crossing.companions[0].kerb: 'left' is not allowed; expected one of near, opposite",
+        ),
+        ("[{seat: 2}]", "scenarios.crossing.companions[0].seat: unknown key 'seat'; allowed keys: kerb, offset"),
+        ("[{}, {}, {}, {}]", "scenarios.crossing.companions: expected a list of at most 3 companions"),
+        ("[{tracker: a/b}]", "scenarios.crossing.companions[0].tracker"),
+        ("[{person: {intent: fly}}]", "scenarios.crossing.companions[0].person.intent"),
+        ("{kerb: near}", "scenarios.crossing.companions: expected a list"),
+    ],
+)
+def test_a_bad_companion_names_the_file_line_key_and_what_is_allowed(tmp_path, companions, message):
+    from experiment.core.params import ConfigError
+    from experiment.study.protocol import load_protocol
+
+    text = PROTOCOL.read_text().replace("    companions: [{kerb: near, offset: 1.0}]", f"    companions: {companions}")
+    (tmp_path / "p.yaml").write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_protocol(tmp_path / "p.yaml")
+    assert str(e.value).startswith(f"{tmp_path / 'p.yaml'}:") and message in str(e.value), str(e.value)
+
+
+def test_the_opposite_kerb_needs_a_road_of_one_lane(tmp_path):
+    from experiment.core.params import ConfigError
+    from experiment.study.protocol import load_protocol
+
+    text = PROTOCOL.read_text().replace(
+        "    companions: [{kerb: near, offset: 1.0}]", "    companions: [{kerb: opposite}]"
+    )
+    (tmp_path / "p.yaml").write_text(text.replace("geometry: {}", "geometry: {lanes: 2}"))
+    with pytest.raises(ConfigError, match="a companion from the opposite kerb needs a road of one lane"):
+        load_protocol(tmp_path / "p.yaml")
