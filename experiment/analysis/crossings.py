@@ -4,7 +4,7 @@ and how many trials a road user was in conflict with them (export's ``crossings`
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -13,34 +13,41 @@ import pandas as pd
 TICKS = ("t", "x_veh", "y_ped", "x_ped", "intention")  # what the crossing metrics read of a trial's ticks
 
 
-def crossing_tables(data_dir: Path, people: Sequence[dict[str, Any]]) -> dict[str, pd.DataFrame]:
-    """``{"crossings": table}`` over the included participants' complete trials with road users;
-    ``{}`` when no trial had any (the paper's study)."""
-    from ..study.export import traffic_tables
+def complete_trials(data_dir: Path, people: Sequence[dict[str, Any]]) -> Iterator[tuple[Any, str, dict]]:
+    """Each included participant's store (open while the caller uses it), id, and complete
+    trials by id."""
     from ..study.session import active_trials
     from ..study.store import open_participant
 
-    rows = []
     for p in people:
         if p["excluded"]:
             continue
         with open_participant(Path(data_dir), p["id"], readonly=True) as st:
-            done = {t["trial_id"]: t for t in active_trials(st) if t["status"] == "complete"}
-            if not any((st.request(tid) or {}).get("traffic") for tid in done):
+            yield st, p["id"], {t["trial_id"]: t for t in active_trials(st) if t["status"] == "complete"}
+
+
+def crossing_tables(data_dir: Path, people: Sequence[dict[str, Any]]) -> dict[str, pd.DataFrame]:
+    """``{"crossings": table}`` over the included participants' complete trials with road users;
+    ``{}`` when no trial had any (the paper's study)."""
+    from ..study.export import traffic_tables
+
+    rows = []
+    for st, pid, done in complete_trials(data_dir, people):
+        if not any((st.request(tid) or {}).get("traffic") for tid in done):
+            continue
+        query = f"SELECT trial_id, {', '.join(TICKS)} FROM ticks ORDER BY trial_id, tick"
+        ticks = pd.DataFrame(st.con.execute(query).fetchall(), columns=["trial", *TICKS])
+        key = st.color_key()
+        for r in traffic_tables(st, pid, ticks)["crossings"].itertuples():
+            t = done.get(str(r.trial))
+            if t is None:
                 continue
-            query = f"SELECT trial_id, {', '.join(TICKS)} FROM ticks ORDER BY trial_id, tick"
-            ticks = pd.DataFrame(st.con.execute(query).fetchall(), columns=["trial", *TICKS])
-            key = st.color_key()
-            for r in traffic_tables(st, p["id"], ticks)["crossings"].itertuples():
-                t = done.get(str(r.trial))
-                if t is None:
-                    continue
-                rows.append({
-                    "scenario": t["scenario"], "algorithm": key[t["color"]].upper(),
-                    "crossed": bool(pd.notna(r.crossing_start)), "accepted_gap": r.accepted_gap,
-                    "crossing_start": r.crossing_start, "button_held": r.button_held,
-                    "conflict": "traffic_conflict" in t["flags"],
-                })  # fmt: skip
+            rows.append({
+                "scenario": t["scenario"], "algorithm": key[t["color"]].upper(),
+                "crossed": bool(pd.notna(r.crossing_start)), "accepted_gap": r.accepted_gap,
+                "crossing_start": r.crossing_start, "button_held": r.button_held,
+                "conflict": "traffic_conflict" in t["flags"],
+            })  # fmt: skip
     if not rows:
         return {}
     table = (

@@ -11,6 +11,7 @@ from typing import Any
 import pandas as pd
 
 from ..core.metrics import METRICS
+from .crossings import complete_trials
 
 PEDESTRIANS = "Several pedestrians: each one's metrics with the vehicle (1: the participant)"
 
@@ -20,24 +21,18 @@ def pedestrian_tables(data_dir: Path, people: Sequence[dict[str, Any]]) -> dict[
     pedestrians: per condition, algorithm and pedestrian (1 the participant) the trials and each
     metric's mean and SD; ``{}`` when no trial had companions."""
     from ..study.export import group_tables
-    from ..study.session import active_trials
-    from ..study.store import open_participant
 
     rows = []
-    for p in people:
-        if p["excluded"]:
+    for st, pid, done in complete_trials(data_dir, people):
+        each = group_tables(st, pid).get("pedestrian_metrics")
+        if each is None:
             continue
-        with open_participant(Path(data_dir), p["id"], readonly=True) as st:
-            done = {t["trial_id"]: t for t in active_trials(st) if t["status"] == "complete"}
-            each = group_tables(st, p["id"]).get("pedestrian_metrics")
-            if each is None:
-                continue
-            key = st.color_key()
-            for r in each.itertuples():
-                if (t := done.get(str(r.trial))) is not None:
-                    metrics = {m: getattr(r, m) for m in METRICS}
-                    rows.append({"scenario": t["scenario"], "algorithm": key[t["color"]].upper(),
-                                 "pedestrian": int(r.pedestrian), **metrics})  # fmt: skip
+        key = st.color_key()
+        for r in each.to_dict("records"):
+            if (t := done.get(str(r["trial"]))) is not None:
+                metrics = {m: r[m] for m in METRICS}
+                rows.append({"scenario": t["scenario"], "algorithm": key[t["color"]].upper(),
+                             "pedestrian": int(r["pedestrian"]), **metrics})  # fmt: skip
     if not rows:
         return {}
     spread = {f"{m}_{s}": (m, "mean" if s == "mean" else "std") for m in METRICS for s in ("mean", "sd")}
