@@ -315,7 +315,8 @@ class LoopNode:
         # stopwatch would tell the algorithm behind a color (WIRE.md: the vehicle message).
         self._outgoing = encode_vehicle(m)
         if rec is not None and w is not None and w.others and self.trial is not None:
-            self._outgoing_walkers = pedestrians_message(self.seq, now, rec, w, self.trial)
+            rows = self.companion_rows[-len(w.others) :]  # this tick's: its step's, as the views see it
+            self._outgoing_walkers = pedestrians_message(self.seq, now, rec, w, self.trial, rows)
 
     # -- reporting ----------------------------------------------------------------------
     def health(self) -> dict:

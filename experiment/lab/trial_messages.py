@@ -17,7 +17,8 @@ from ..core.metrics import METRICS, metrics_of_ticks
 from ..core.outcome import End, Flag, TrialResult, aborted_end, marked_flags, trial_result
 from ..core.scene import Geometry
 from ..wire import bus
-from ..wire.messages import PedestriansMessage, Walker, encode_json, encode_pedestrians, seal
+from ..wire.messages import encode_json, encode_pedestrians, seal
+from ..wire.messages import pedestrians_message as walkers_message
 from .runtime import Outbox
 
 TICK_BATCH = 9  # records per published tick batch (10 batches a second at 90 Hz)
@@ -124,15 +125,13 @@ class TrialMessages:
         self.outbox.send(key_expr, payload, seal(key, payload))
 
 
-def pedestrians_message(seq: int, now: float, rec: TickRecord, world: World, trial: Trial) -> bytes:
-    """The pedestrians message of a tick of a trial of several (WIRE.md): each drawn where they
-    stand (the opposite kerb's mirrored back), the first as in ``rec``."""
-    walkers = [Walker(rec.x_ped, rec.y_ped, rec.intention, "near")]
-    for c, kerb in zip(world.others, trial.companions, strict=True):
-        e, mirror = c.estimate, -1.0 if kerb == "opposite" else 1.0
-        y = e.y if e is not None else trial.geometry.ped_start
-        walkers.append(Walker(e.x if e is not None else 0.0, mirror * y, c.intention, kerb))
-    return encode_pedestrians(PedestriansMessage(seq, now, world.tick, tuple(walkers)))
+def pedestrians_message(
+    seq: int, now: float, rec: TickRecord, world: World, trial: Trial, rows: Sequence[CompanionTick]
+) -> bytes:
+    """The pedestrians message of a tick of a trial of several (WIRE.md), from the tick's record
+    and its companions' ``rows`` (companion_ticks of ``world.others``): each drawn where they
+    stand (the opposite kerb's mirrored back), the first as in ``rec``; a replay builds it so too."""
+    return encode_pedestrians(walkers_message(seq, now, world.tick, rec, rows, trial.companions))
 
 
 def answer(q: Any, key: str, payload: bytes) -> None:

@@ -3,8 +3,9 @@ experimenter's monitor, at 0.25×–4×, with pause and seek, for debriefing.
 
 The views are the live ones, unchanged, in processes of their own: they hear the vehicle,
 the tracker and the session's state on a private rig on loopback, which this player
-publishes from the recorded ticks as the loop node and the session would. The monitor
-shows colors only, as in a session; nothing here reads the color key.
+publishes from the recorded ticks as the loop node and the session would (of a trial of
+several pedestrians, every one of them too: replay_group.py). The monitor shows colors
+only, as in a session; nothing here reads the color key.
 """
 
 from __future__ import annotations
@@ -42,12 +43,12 @@ from ..wire.messages import (
     trial_number,
     vehicle_message,
 )
+from .replay_group import EYE_HEIGHT, Group
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0)  # playback speeds, slowest to fastest
 FRAME_RATE = 90.0  # [Hz] frames published: the participant's view draws at the tracker's 90 Hz
 STEP = 1.0  # [s] of trial time a '<' or '>' moves
 REPUBLISH = 1.0  # [s] the session's state again, for a page that (re)connects
-EYE_HEIGHT = 1.0  # [m] the tracker's z: the recording keeps the head's room position, not its height
 HELP = (
     "controls (type, then Enter): Enter pause/play (or play, pause) · + faster · - slower · > ahead 1 s · < back 1 s · "
     "a number: go to that time [s] · x0.5: that speed · r restart · q quit"
@@ -260,7 +261,8 @@ class Player:
         self.rec, self.p, self.study = rec, p, study
         self.frames = Frames(rec, float((rec.request.get("trial") or {}).get("rate", 90.0)))
         self.pub_vehicle = s.declare_publisher(keys.vehicle)
-        self.pub_tracker = s.declare_publisher(keys.tracker("replay"))
+        self.group = Group(s, rig, rec, self.frames.scene, self.frames.color)  # a trial of several pedestrians
+        self.pub_tracker = s.declare_publisher(keys.tracker(self.group.first_tracker))
         self.pub_state = s.declare_publisher(keys.session_state)
         self.pub_progress = s.declare_publisher(keys.session_progress)  # for the monitor only: whose trial this is
         self.progress: dict = {"participant": f"{rec.participant} (replay)", "trials": [], "questionnaire": None}
@@ -278,11 +280,13 @@ class Player:
             ahead = 0 <= self.shown < target <= self.shown + 8  # played on (a seek jumps)
             for i in range(self.shown + 1, target + 1) if ahead else (target,):
                 self.seq += 1
-                self.pub_vehicle.put(encode_vehicle(frames.vehicle(i, self.seq, now)))
+                self.pub_vehicle.put(encode_vehicle(vm := frames.vehicle(i, self.seq, now)))
+                self.group.tick(frames.rec.ticks[i], vm.tick, self.seq, now)
                 m = frames.tracker(i, self.seq, now)
                 if m is not None:
                     self.pub_tracker.put(encode_tracker(m))
             self.shown = target
+        self.group.serve()
         if (p.speed, p.paused) != self.mode or now - self.last_state >= REPUBLISH:
             self.pub_state.put(encode_json({**frames.state(p, self.study), "seq": self.seq}))
             self.pub_progress.put(encode_json({**self.progress, "seq": self.seq}))

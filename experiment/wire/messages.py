@@ -16,11 +16,13 @@ import json
 import math
 import re
 import struct
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ..core.scene import COLORS as SCENE_COLORS
 
 if TYPE_CHECKING:
+    from ..core.group import CompanionTick
     from ..core.loop import TickRecord
 
 VERSION = 1
@@ -265,6 +267,19 @@ class PedestriansMessage(NamedTuple):
     t_src: float  # [s] the loop's monotonic clock at publication
     tick: int
     pedestrians: tuple[Walker, ...]
+
+
+def pedestrians_message(
+    seq: int, now: float, tick: int, first: TickRecord, rows: Sequence[CompanionTick], kerbs: Sequence[str]
+) -> PedestriansMessage:
+    """The pedestrians message of a tick of a trial of several, the loop node's and a replay's:
+    each drawn where they stand, the first as in its tick record ``first``, each further one as
+    in their row of that tick (``rows``, in order; ``kerbs``, theirs), the opposite kerb's
+    mirrored back (a row's ``y_ped`` is their distance to the conflict point from their kerb)."""
+    walkers = [Walker(first.x_ped, first.y_ped, first.intention, "near")]
+    for r, kerb in zip(rows, kerbs, strict=True):
+        walkers.append(Walker(r.x_ped, -r.y_ped if kerb == "opposite" else r.y_ped, r.intention, kerb))
+    return PedestriansMessage(seq, now, tick, tuple(walkers))
 
 
 def encode_pedestrians(m: PedestriansMessage) -> bytes:

@@ -1,6 +1,7 @@
 """Replay in the browser: a golden recording played into the participant's page and the
 monitor (their own processes, over Zenoh on loopback) in a real Chromium, with seek, pause,
-speed and the monitor's buttons; and the playback's arithmetic on its own."""
+speed and the monitor's buttons; the playback's arithmetic on its own; and what a replay of
+a trial of several pedestrians tells the views (on the in-memory bus), beside one of one."""
 
 import queue
 import re
@@ -12,9 +13,16 @@ from pathlib import Path
 
 import pytest
 
+from experiment.core.companions import make_group
+from experiment.core.group import companion_ticks
+from experiment.core.loop import trial_from_request
+from experiment.core.people import closed_loop_ticks
 from experiment.replay.recordings import load_golden
-from experiment.view.replay_view import Playback, command, play
+from experiment.replay.replay import Recording
+from experiment.view.replay_view import Playback, Player, command, play
 from experiment.wire import bus
+from experiment.wire.memory import MemoryNetwork
+from experiment.wire.messages import Walker, decode_json, decode_pedestrians, decode_tracker, decode_vehicle
 
 from .conftest import shot, wait_for
 from .test_participant_page import red_pixels
@@ -140,3 +148,98 @@ def test_view_options_out_of_range_are_refused_naming_what_is_allowed(cli, tmp_p
     for extra, says in ((["--speed", "8"], "a playback speed from 0.25 to 4"), (["--all"], "not with --all")):
         p = cli("replay", "P1", "--trial", "0", "--view", *extra, "--data", str(tmp_path), check=False)
         assert p.returncode == 2 and says in p.stderr and "Traceback" not in p.stderr
+
+
+PEDESTRIANS = [
+    {"tracker": "vive-a", "joystick": "pad-a", "kerb": "near"},
+    {"tracker": "vive-b", "joystick": "pad-b", "kerb": "opposite"},
+]
+
+
+def two_pedestrians() -> Recording:
+    """A short headless trial of two pedestrians from both kerbs, recorded as the store keeps it."""
+    request = {"command": "start", "trial_id": "two", "algorithm": "rbdm", "parameters": {}, "color": "blue",
+               "scenario": "opposite_kerbs", "geometry": {"veh_start": 30.0}, "calibration": {},
+               "trial": {"timeout": 20.0}, "pedestrians": PEDESTRIANS}  # fmt: skip
+    trial, _ = trial_from_request(request)
+    person, companions, kerbs = make_group("opposite_kerbs", 3, 2, trial.geometry)
+    assert kerbs == ("opposite",)
+    ticks, rows = [], []
+    for tick in closed_loop_ticks(trial, person, companions=companions):
+        ticks.append(tick.record)
+        if tick.inputs is not None:
+            rows += companion_ticks(tick.record.tick, tick.world.others, tick.inputs.others, trial.geometry)
+    info = {"scenario": "opposite_kerbs", "color": "blue"}
+    return Recording("P1", "two", request, ticks, "completed", info, tuple(rows))
+
+
+class Heard:
+    """Everything a view's session hears of a replay's rig, decoded."""
+
+    def __init__(self, s, rig: str):
+        k = bus.Keys(rig)
+        what = {"vehicle": k.vehicle, "pedestrians": k.pedestrians, "scene": k.trial_scene, "tracker": k.tracker()}
+        self.subs = {name: s.declare_subscriber(key, bus.fifo(100_000)) for name, key in what.items()}
+        self.got: dict[str, list] = {name: [] for name in what}
+
+    def drain(self) -> dict[str, list]:
+        decode = {"vehicle": decode_vehicle, "pedestrians": decode_pedestrians, "scene": decode_json}
+        for name, sub in self.subs.items():
+            while (sample := sub.try_recv()) is not None:
+                payload = sample.payload.to_bytes()
+                if name == "tracker":
+                    self.got[name].append((str(sample.key_expr).rsplit("/", 1)[-1], decode_tracker(payload)))
+                else:
+                    self.got[name].append(decode[name](payload))
+        return self.got
+
+
+def test_a_replay_of_two_pedestrians_tells_the_views_of_each_as_the_loop_node_did():
+    rec = two_pedestrians()
+    rows = {r.tick: r for r in rec.companions}
+    net, rig = MemoryNetwork(), "replaytest"
+    with net.session() as s, net.session() as view:
+        heard = Heard(view, rig)
+        p = Playback(duration=(len(rec.ticks) - 1) / 90.0)
+        player = Player(s, rig, rec, p, "a study")
+        scene = heard.drain()["scene"]
+        assert len(scene) == 1 and scene[0]["running"] and scene[0]["pedestrians"] == PEDESTRIANS
+        assert scene[0]["scene"] == player.frames.scene and scene[0]["scenario"] == "opposite_kerbs"
+        for k in range(len(rec.ticks) + 10):  # one frame a tick at 1×, to the end and a little past
+            player.frame(k, 100.0 + k / 90.0)
+        got = heard.drain()
+        assert p.paused and len(got["vehicle"]) == len(rec.ticks)  # every tick shown once, in order
+        assert [m.tick for m in got["pedestrians"]] == [m.tick for m in got["vehicle"]] == list(range(len(rec.ticks)))
+        for m, vm in zip(got["pedestrians"], got["vehicle"], strict=True):
+            r, row = rec.ticks[m.tick], rows[m.tick]
+            assert (m.seq, m.t_src) == (vm.seq, vm.t_src)  # sent with the tick's vehicle message
+            assert m.pedestrians == (
+                Walker(r.x_ped, r.y_ped, r.intention, "near"),
+                Walker(row.x_ped, -row.y_ped, row.intention, "opposite"),  # drawn on the far kerb: mirrored
+            )
+        assert got["pedestrians"][0].pedestrians[1].y < 0 < got["pedestrians"][0].pedestrians[0].y
+        trackers = {device: [(t.x, t.y) for d, t in got["tracker"] if d == device] for device in ("vive-a", "vive-b")}
+        assert {d for d, _ in got["tracker"]} == {"vive-a", "vive-b"}  # each pedestrian's on their own device
+        assert trackers["vive-a"] == [(r.tracker_x, r.tracker_y) for r in rec.ticks]
+        assert trackers["vive-b"] == [(rows[r.tick].tracker_x, rows[r.tick].tracker_y) for r in rec.ticks]
+        command(p, "2")  # a seek shows that tick's pedestrians
+        player.frame(len(rec.ticks) + 10, 200.0)
+        assert [m.tick for m in heard.drain()["pedestrians"][-1:]] == [180]
+        asked = view.get(bus.Keys(rig).trial_scene, timeout=2.0)  # a view that joins asks for the scene
+        player.frame(len(rec.ticks) + 11, 200.1)
+        replies = [decode_json(r.ok.payload.to_bytes()) for r in asked]
+        assert replies == scene
+
+
+def test_a_replay_of_one_pedestrian_tells_nothing_more_than_before():
+    rec, _ = load_golden(GOLDEN)
+    net, rig = MemoryNetwork(), "replaytest"
+    with net.session() as s, net.session() as view:
+        heard = Heard(view, rig)
+        player = Player(s, rig, rec, Playback(duration=(len(rec.ticks) - 1) / 90.0), "")
+        for k in range(90):
+            player.frame(k, 100.0 + k / 90.0)
+        got = heard.drain()
+        assert len(got["vehicle"]) == 90 and not got["pedestrians"] and not got["scene"]
+        assert {d for d, _ in got["tracker"]} == {"replay"}
+        assert not list(view.get(bus.Keys(rig).trial_scene, timeout=0.5))  # no one answers for a scene
