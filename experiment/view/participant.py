@@ -318,7 +318,7 @@ def run_participant_view(
     camera += f", pedestrian {pedestrian}" if pedestrian != 1 else ""
     serve_view(
         lambda server, s: ParticipantView(server, s, rig, screen, say, align, pedestrian),
-        "view-participant",
+        "view-participant" if pedestrian == 1 else f"view-participant-{pedestrian}",  # each page its own token
         rig,
         endpoints,
         host,

@@ -86,7 +86,7 @@ ROLES: dict[str, dict[str, list[str]]] = {
             "session/questionnaire",
         ],
         "query": ["session/answer", "trial/scene"],
-        "announce": ["ready/view-participant"],
+        "announce": ["ready/view-participant", "ready/view-participant-$*"],  # -K: pedestrian K's page (K > 1)
     },
     "monitor": {  # the experimenter's monitor: its buttons, the loop's health, the key only if the session unblinds
         "subscribe": [

@@ -326,6 +326,7 @@ def test_on_a_secure_rig_each_role_announces_only_its_own_readiness_and_the_sess
         tokens += [bus.announce(d, keys, "bridge-vive"), bus.announce(m, keys, "view-monitor")]
         tokens += [bus.announce(v, keys, "loop-forged"), bus.announce(d, keys, "view-monitor")]
         tokens += [bus.announce(m, keys, "loop")]  # a monitor posing as the loop: refused, so one token of 'loop'
+        tokens += [bus.announce(v, keys, "view-participant-2")]  # pedestrian 2's page, a token of its own
         time.sleep(1.0)
         changes = bus.ready_changes(heard)
         assert sorted(changes) == [
@@ -333,6 +334,7 @@ def test_on_a_secure_rig_each_role_announces_only_its_own_readiness_and_the_sess
             ("loop", True),
             ("view-monitor", True),
             ("view-participant", True),
+            ("view-participant-2", True),
         ]
         assert bus.ready_changes(spy) == []
         for t in tokens:
