@@ -19,6 +19,7 @@ from ..wire import bus
 from ..wire.messages import WireError, decode_tracker
 
 SAY_AFTER = 2.0  # [s] waiting this long, the terminal says whom it waits for
+HEARD_WITHIN = 2.0  # [s] a device not heard yet is waited for this long (a new subscription's first samples)
 
 
 class Kerbside:
@@ -36,9 +37,10 @@ class Kerbside:
                 continue
             self.latest[str(sample.key_expr).rsplit("/", 1)[-1]] = (m.x, m.y)
 
-    def away(self, req: Mapping[str, Any], followed: str | None) -> list[str]:
+    def away(self, req: Mapping[str, Any], followed: str | None, unheard: bool = False) -> list[str]:
         """The trackers of the trial ``req`` starts whose pedestrian is not on their kerb: the named
-        ones of a trial of several pedestrians, else ``followed`` (the device the loop follows)."""
+        ones of a trial of several pedestrians, else ``followed`` (the device the loop follows);
+        with ``unheard``, those not heard yet too."""
         self._drain()
         g = build(Geometry, req.get("geometry"), "start.geometry")
         cal = build(Calibration, req.get("calibration"), "start.calibration")
@@ -46,8 +48,9 @@ class Kerbside:
         out = []
         for p in group:
             room = self.latest.get(p["tracker"])
-            if room is None:
-                continue  # silent: the loop's own refusal names it
+            if room is None:  # not heard yet; a silent one the loop's own refusal names
+                out += [p["tracker"]] * unheard
+                continue
             y = cal.to_scene(*room)[1] * (-1.0 if p.get("kerb") == "opposite" else 1.0)
             if y <= g.kerb:
                 out.append(p["tracker"])
@@ -56,7 +59,9 @@ class Kerbside:
     def wait(self, req: Mapping[str, Any], followed: str | None, say: Callable[[str], None], limit: float) -> None:
         """Until every pedestrian of ``req`` is on their kerb, at most ``limit`` seconds."""
         t0, told = time.monotonic(), False
-        while (away := self.away(req, followed)) and time.monotonic() - t0 < limit:
+        while (
+            away := self.away(req, followed, time.monotonic() - t0 < HEARD_WITHIN)
+        ) and time.monotonic() - t0 < limit:
             if not told and time.monotonic() - t0 > SAY_AFTER:
                 say(f"   waiting for the pedestrian{'s' * (len(away) > 1)} on {', '.join(away)} to be back on the kerb")
                 told = True

@@ -338,6 +338,9 @@ def _simulated(children: Children, store, protocol, live: Live, rig: str, endpoi
     started = [children.start(node, "the simulated participant", [*args, *first], logs / "sim-participant.log")]
     for k in range(1, group + 1):
         extra = ["--device", f"p{k + 1}", "--companion", str(k), "--seed", str(seed + 7919 * k)]
+        # where they stand before the session names their trial: the first scenario's place for them
+        slot = next(sc.companions[k - 1] for sc in protocol.scenarios.values() if len(sc.companions) >= k)
+        extra += ["--kerb", slot.kerb, "--offset", str(slot.offset)]
         log = logs / f"sim-companion-{k}.log"
         started.append(children.start(f"sim-p{k + 1}", f"simulated companion {k}", [*args, *extra], log))
     return started

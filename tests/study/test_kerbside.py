@@ -28,6 +28,7 @@ def test_a_pedestrian_across_the_road_or_on_it_is_waited_for_and_one_on_their_ke
     put(s, "sim", 4.25, 3)  # on the start mark
     assert side.away(REQ, "sim") == []
     assert side.away(REQ, None) == []  # no device followed yet: nothing to wait for
+    assert side.away(REQ, "vive") == [] and side.away(REQ, "vive", unheard=True) == ["vive"]  # not heard yet
     said: list[str] = []
     side.wait(REQ, "sim", said.append, 1.0)
     assert said == []
