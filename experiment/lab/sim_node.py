@@ -50,6 +50,7 @@ class SimParticipant:
         self.scenario, self.seed, self.g, self.dt = scenario, seed, g, dt
         self.kerb, self.offset = kerb, offset  # a companion of a group trial: their kerb and place along it
         self.companion = companion  # following the session: its companion number (1-3), whose script it plays
+        self.first_y = g.ped_start  # [m] the first pedestrian's y_ped, as the vehicle message says
         self.calibration = Calibration()
         self.script: Script | None = None  # the session's for the current trial (its state's script)
         self.block = 0  # the block the session says it is in
@@ -115,6 +116,7 @@ class SimParticipant:
                 self.state, self.n = initial_state(self.person), 0
                 self.trials += 1
             self.last_tick, self.t_trial, self.veh = m.tick, m.t, (m.x_veh, m.v_veh, m.a_veh)
+            self.first_y = m.y_ped  # the first pedestrian, whom a companion of intent follow follows
             self._seen = {"status": "complete", "block": self.block, "color": m.color, "T_end": m.t_end}
         else:
             self.person, self.last_tick = None, -1
@@ -132,8 +134,11 @@ class SimParticipant:
             y = -self.g.ped_start if self.kerb == "opposite" else self.g.ped_start
             return self.calibration.to_room(self.offset, y), 1.0 if pressed else 0.0
         assert self.state is not None  # drawn with the person (saw)
+        # a companion sees the first pedestrian step onto the road (the vehicle message's y_ped)
+        on_road = self.companion and self.first_y <= self.g.kerb
+        leader = PersonState("crossing", self.first_y, 0.0, False, 0.0, math.inf, False) if on_road else None
         for _ in range(steps if self.n else 1):
-            self.state, ts, js = person_step(self.person, self.state, self.n, self.t_trial, self.dt, *self.veh)
+            self.state, ts, js = person_step(self.person, self.state, self.n, self.t_trial, self.dt, *self.veh, leader)
             self.n += 1
         return (ts.x, ts.y), js.value
 

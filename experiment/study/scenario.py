@@ -221,6 +221,9 @@ def _scenario(spec: Mapping[str, Any], k: str, name: str, source: Source, ctx: M
         source.fail(f"{k}.traffic", f"a road user on lane {sc.traffic[lanes[0]].lane}; the street has lanes 0 to "
                     f"{g.lanes - 1} (geometry.lanes: {g.lanes})")  # fmt: skip
     _same_speed(cruise, k, "cruise" if sc.vehicle.cruise is not None else "speed", source, ctx)
+    if sc.person is not None and sc.person.intent == "follow":
+        source.fail(f"{k}.person.intent", "follow is a companion's (crosses when the participant does); "
+                    "allowed for the participant: before, after, stay")  # fmt: skip
     if any(c.kerb == "opposite" for c in sc.companions) and g.lanes != 1:
         source.fail(
             f"{k}.companions", f"a companion from the opposite kerb needs a road of one lane (lanes: {g.lanes})"

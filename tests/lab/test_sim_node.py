@@ -42,3 +42,27 @@ def test_a_scenario_the_node_has_no_script_for_leaves_the_person_at_the_start():
     me.instructed("crossing")  # a paper's scenario: its own script
     _walk(me, 0.1)
     assert me.person is not None and me.person.script.intent == "before"
+
+
+def test_a_simulated_companion_plays_the_sessions_companion_and_a_follower_goes_when_the_first_pedestrian_does():
+    follow = {"kerb": "opposite", "offset": 1.5, "script": dataclasses.asdict(Script(intent="follow"))}
+    me = SimParticipant(None, 5, Geometry(), 1 / 90, companion=1)
+    me.heard({"scene": {}, "script": dataclasses.asdict(Script(intent="before")), "companions": [follow]}, 0.0)
+    assert (me.kerb, me.offset, me.script.intent) == ("opposite", 1.5, "follow")
+    me.instructed("crossing")
+    first_y = 4.25
+
+    def walk(seconds: float, start: int) -> None:
+        for k in range(start, start + int(seconds * 90)):
+            m = _vehicle(k, 50.0 - 2.0 * k / 90)._replace(v_veh=2.0, y_ped=first_y)  # a slow car, far off
+            me.saw(m)
+            me.step(1)
+
+    walk(8.0, 0)  # the first pedestrian waits at their kerb: so does the follower
+    assert me.state.phase == "at_kerb"
+    first_y = 1.0  # ... and steps onto the road: the follower goes after their reaction
+    walk(2.0, 720)
+    assert me.state.phase == "crossing"
+    assert me.step(1)[0][1] < 0  # walking from the opposite kerb, in room coordinates
+    me.heard({"scene": {}, "script": None, "companions": []}, 0.0)  # a trial without companion 1
+    assert me.script is None

@@ -145,3 +145,14 @@ def test_the_opposite_kerb_needs_a_road_of_one_lane(tmp_path):
     (tmp_path / "p.yaml").write_text(text.replace("geometry: {}", "geometry: {lanes: 2}"))
     with pytest.raises(ConfigError, match="a companion from the opposite kerb needs a road of one lane"):
         load_protocol(tmp_path / "p.yaml")
+
+
+def test_follow_is_a_companions_intent_not_the_participants(tmp_path):
+    from experiment.core.params import ConfigError
+    from experiment.study.protocol import load_protocol
+
+    (tmp_path / "p.yaml").write_text(
+        PROTOCOL.read_text().replace("    person: {intent: before}\n", "    person: {intent: follow}\n", 1)
+    )
+    with pytest.raises(ConfigError, match=r"scenarios\.crossing\.person\.intent: follow is a companion's"):
+        load_protocol(tmp_path / "p.yaml")
