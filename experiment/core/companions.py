@@ -3,13 +3,12 @@ person of their own (core/people.py), drawn from the group script of core/script
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import replace
 from typing import Any
 
 from .cohort import UNIFORM, Cohort
-from .metrics import group_metrics
+from .group import CompanionTick, companion_ticks, group_metrics_of
 from .people import LoopTick, Person, make_person
 from .scene import Geometry
 from .script import GROUPS, CompanionScript
@@ -41,26 +40,16 @@ def make_group(
     return person, companions, tuple(s.side for s in specs)
 
 
-def group_ticks(ticks: Iterable[LoopTick]) -> dict[str, list[Any]]:
-    """The columns of a group's trial, tick by tick: the vehicle's, and each pedestrian's y_ped
-    and v_ped as the loop estimated them (``y_peds[0]`` the first pedestrian's: its records')."""
-    cols: dict[str, list[Any]] = {"t": [], "x_veh": [], "v_veh": [], "y_peds": [], "v_peds": []}
+def companion_rows(ticks: Iterable[LoopTick], g: Geometry) -> list[CompanionTick]:
+    """The companions' rows of a group's closed-loop ticks, as a loop node stores them."""
+    rows: list[CompanionTick] = []
     for tick in ticks:
-        r, others = tick.record, tick.world.others
-        if not cols["y_peds"]:
-            cols["y_peds"], cols["v_peds"] = [[] for _ in range(1 + len(others))], [[] for _ in range(1 + len(others))]
-        cols["t"].append(r.t)
-        cols["x_veh"].append(r.x_veh)
-        cols["v_veh"].append(r.v_veh)
-        for k, (y, v) in enumerate(
-            [(r.y_ped, r.v_ped), *((c.estimate.y, c.estimate.v) if c.estimate else (math.nan, 0.0) for c in others)]
-        ):
-            cols["y_peds"][k].append(y)
-            cols["v_peds"][k].append(v)
-    return cols
+        if tick.world.others and tick.inputs is not None:
+            rows += companion_ticks(tick.record.tick, tick.world.others, tick.inputs.others, g)
+    return rows
 
 
-def metrics_of_group(ticks: Iterable[LoopTick], g: Geometry | None = None) -> dict[str, Any]:
-    """:func:`~experiment.core.metrics.group_metrics` of a group's closed-loop ticks."""
-    c = group_ticks(ticks)
-    return group_metrics(c["t"], c["x_veh"], c["v_veh"], c["y_peds"], c["v_peds"], g)
+def metrics_of_group(ticks: Sequence[LoopTick], g: Geometry | None = None) -> dict[str, Any]:
+    """:func:`~experiment.core.group.group_metrics_of` of a group's closed-loop ticks."""
+    g = g or Geometry()
+    return group_metrics_of([t.record for t in ticks], companion_rows(ticks, g), g)

@@ -97,7 +97,7 @@ class LoopNode:
         self._outgoing_walkers: bytes | None = None  # ... and its pedestrians message (a trial of several)
         self._latest: dict[tuple[str, str], tuple[bytes, float]] = {}  # each device's last payload, undecoded
         self.group: GroupInputs | None = None  # the slots of a running trial of several pedestrians
-        self.heard: Counter[str] = Counter()  # samples per kind/device: a pre-flight of several pedestrians
+        self.heard: Counter[tuple[str, str]] = Counter()  # samples per (kind, device): a group's pre-flight
         drop = bus.CongestionControl.DROP
         self._walkers = session.declare_publisher(self.keys.pedestrians, congestion_control=drop, express=True)
 
@@ -122,7 +122,7 @@ class LoopNode:
                 self.latency_ms.add((rx - slot.latest.t_src) * 1e3)
             if (kind, device) in self._latest or len(self._latest) < MAX_DEVICES:  # to prime a group trial
                 self._latest[(kind, device)] = (payload, rx)
-                self.heard[f"{kind}/{device}"] += 1
+                self.heard[kind, device] += 1
             if self.group is not None:
                 self.group.offer(kind, device, payload, rx)
 
@@ -334,7 +334,7 @@ class LoopNode:
             **({"pedestrians": self.group.counts()} if self.group is not None else {}),
             "inputs_waiting": len(self._arrivals),
             "inputs_overflowed": self.overflowed,
-            "devices": dict(self.heard),
+            "devices": {f"{kind}/{device}": n for (kind, device), n in self.heard.items()},
             "watchdog": self.stale or "ok",
             "trial": self.info.get("trial_id") if self.world else None,
             "trials_run": self.trials_run,

@@ -10,7 +10,7 @@ from functools import partial
 from typing import Any
 
 from ..core.cohort import UNIFORM, Cohort
-from ..core.group import CompanionTick, companion_ticks, group_trial_metrics
+from ..core.group import CompanionTick, group_trial_metrics
 from ..core.loop import TickRecord
 from ..core.metrics import metrics_of_ticks
 from ..core.outcome import TrialResult
@@ -106,7 +106,7 @@ def simulate_group_trial(
 ) -> tuple[list[TickRecord], TrialResult, list[CompanionTick]]:
     """:func:`simulate_trial`, and the companions' rows of a scenario with companions (each a
     simulated person of their own, drawn from the trial's situation); their metrics are the group's."""
-    from ..core.companions import COMPANION_SEED, make_companion
+    from ..core.companions import COMPANION_SEED, companion_rows, make_companion
     from ..core.loop import trial_from_request
     from ..core.outcome import trial_result
     from ..core.people import closed_loop_ticks, draw_participant, make_person
@@ -124,12 +124,8 @@ def simulate_group_trial(
         make_companion(CompanionScript(c.person, c.kerb, c.offset), situation + COMPANION_SEED * n, person, cohort)
         for n, c in enumerate(sc.companions, 1)
     )
-    records, rows, world = [], [], None
-    for tick in closed_loop_ticks(trial, person, companions=companions):
-        records.append(tick.record)
-        world = tick.world
-        if companions and tick.inputs is not None:
-            rows += companion_ticks(tick.record.tick, world.others, tick.inputs.others, trial.geometry)
-    assert world is not None and world.end  # the closed loop runs until the trial ends
+    ticks = list(closed_loop_ticks(trial, person, companions=companions))
+    records, rows, world = [t.record for t in ticks], companion_rows(ticks, trial.geometry), ticks[-1].world
+    assert world.end  # the closed loop runs until the trial ends
     metrics = partial(group_trial_metrics, rows=rows) if companions else metrics_of_ticks
     return records, trial_result(world.end, world.flags, records, trial.geometry, metrics), rows

@@ -238,12 +238,13 @@ class Iampdm:
         return int(k_veh < k_ped)
 
     def _split(self, pb: Problem) -> bool:
-        """Whether the plans can split into two classes: the distance constraint is in force and
-        the vehicle could reach the d*_min disc within the horizon."""
+        """Whether the plans can split into classes: the distance constraint is in force and the
+        vehicle could reach the d*_min disc (of several pedestrians, the widest) within the horizon."""
         prm = self.params
         horizon = prm.horizon * prm.dt
         reach = pb.x0[1] * horizon + 0.5 * prm.a_max * horizon * horizon
-        return bool(pb.d_min > 0 and pb.x0[0] - reach < pb.d_min)
+        widest = max(pb.d_min) if isinstance(pb.d_min, tuple) else pb.d_min
+        return bool(widest > 0 and pb.x0[0] - reach < widest)
 
     def problem(self, obs: Observation, scale: float) -> Problem:
         """The NLP's parameters and bounds for an observation and the intention's scale."""

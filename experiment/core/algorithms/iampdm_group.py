@@ -82,13 +82,6 @@ class GroupIampdm(Iampdm):
     def _same(d_min: Any, last: Any) -> bool:
         return isinstance(last, tuple) and all(abs(a - b) <= D_MIN_JUMP for a, b in zip(d_min, last, strict=True))
 
-    def _split(self, pb: Problem) -> bool:
-        prm = self.params
-        horizon = prm.horizon * prm.dt
-        reach = pb.x0[1] * horizon + 0.5 * prm.a_max * horizon * horizon
-        widest = max(pb.d_min)
-        return bool(widest > 0 and pb.x0[0] - reach < widest)
-
     def _rival(self, memory: MpcMemory, pb: Problem) -> int:
         """The class it kept exploring, else the cheapest guess of the classes not applied last."""
         if memory.rival is not None and self._same(pb.d_min, memory.d_min):
